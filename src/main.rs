@@ -1,1 +1,13 @@
-fn main() {}
+//! `nekton`: the command-line front door to Nekton (generate, run, evaluate).
+//!
+//! Errors are printed as one line on stderr. Exit codes: 0 success, 2 bad input (a scenario,
+//! dataset or results file that is missing or malformed, or bad arguments), 1 anything else.
+
+mod cli;
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    cli::install_panic_hook();
+    cli::main()
+}

@@ -1,0 +1,102 @@
+//! End-to-end tests of the `nekton` binary's argument and error handling.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn nekton(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nekton"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the nekton binary runs")
+}
+
+fn repo(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+/// The `# expect: ...` line at the top of a broken scenario, if any.
+fn expectation(path: &Path) -> Option<String> {
+    let text = std::fs::read(path).ok()?;
+    let text = String::from_utf8(text).ok()?;
+    text.lines()
+        .next()?
+        .strip_prefix("# expect: ")
+        .map(str::to_owned)
+}
+
+#[test]
+fn broken_scenarios_give_one_line_and_exit_code_2() {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(repo("tests/data/bad-scenarios"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 10, "the broken-scenario corpus is there");
+    for file in &files {
+        let out = nekton(&["validate", file.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let name = file.display();
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{name}: exit code; stderr: {stderr}"
+        );
+        assert!(out.stdout.is_empty(), "{name}: nothing on stdout");
+        let lines: Vec<&str> = stderr.lines().collect();
+        assert_eq!(lines.len(), 1, "{name}: one line, got {stderr:?}");
+        let line = lines[0];
+        assert!(line.starts_with("error: "), "{name}: {line}");
+        assert!(
+            line.contains(file.file_name().unwrap().to_str().unwrap()),
+            "{name}: {line}"
+        );
+        assert!(
+            !line.contains("panicked") && !line.contains("internal error"),
+            "{name}: {line}"
+        );
+        if let Some(want) = expectation(file) {
+            assert!(line.contains(&want), "{name}: got {line:?}, want {want:?}");
+        }
+    }
+}
+
+#[test]
+fn missing_scenario_file_is_bad_input() {
+    let out = nekton(&["validate", "no/such/scenario.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no/such/scenario.toml"), "{stderr}");
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    assert_eq!(nekton(&["validate"]).status.code(), Some(2));
+    assert_eq!(nekton(&["frobnicate"]).status.code(), Some(2));
+}
+
+#[test]
+fn validate_prints_the_resolved_scenario() {
+    for name in ["tiny", "two-auvs", "four-auvs-reuse"] {
+        let path = format!("datasets/{name}.toml");
+        let out = nekton(&["validate", &path]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let printed = String::from_utf8(out.stdout).unwrap();
+        // Defaults are filled in: keys the file leaves out appear in the output.
+        assert!(
+            printed.contains("gyro_bias_init"),
+            "{name}: defaults filled in"
+        );
+        let reparsed = nekton_scenario::Scenario::from_toml_str(&printed).unwrap();
+        let original = nekton_scenario::Scenario::load(&repo(&path)).unwrap();
+        assert_eq!(
+            reparsed, original,
+            "{name}: printed scenario is the loaded one"
+        );
+    }
+}

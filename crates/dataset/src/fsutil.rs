@@ -12,7 +12,11 @@ pub(crate) fn read_text(path: &Path) -> Result<String> {
     String::from_utf8(bytes).map_err(|e| {
         let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
         let line = 1 + valid.iter().filter(|&&b| b == b'\n').count();
-        Error::at_line(path, line, ErrorKind::Invalid("not valid UTF-8".to_string()))
+        Error::at_line(
+            path,
+            line,
+            ErrorKind::Invalid("not valid UTF-8".to_string()),
+        )
     })
 }
 

@@ -56,9 +56,7 @@ pub const RESERVED_ROBOT_NAMES: [&str; 5] = ["world", "comm", "map", "new", "rej
 /// landmark keys, hence the small alphabet. Returns the reason on failure.
 pub fn validate_robot_name(name: &str) -> Result<(), String> {
     if name.is_empty() || name.len() > 64 {
-        return Err(format!(
-            "robot name {name:?} must have 1 to 64 characters"
-        ));
+        return Err(format!("robot name {name:?} must have 1 to 64 characters"));
     }
     if !name
         .bytes()

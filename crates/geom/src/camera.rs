@@ -14,7 +14,9 @@
 
 mod jacobians;
 
-use nalgebra::{Matrix2, Matrix3, SMatrix, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    Matrix2, Matrix2x3, Matrix2x6, Matrix3, Rotation3, SMatrix, UnitQuaternion, Vector2, Vector3,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::se3::Pose;
@@ -25,8 +27,9 @@ pub type Matrix2x8 = SMatrix<f64, 2, 8>;
 /// Points closer to the camera plane than this (metres, along z) do not project.
 pub const MIN_DEPTH: f64 = 1e-9;
 
-/// [`PinholeRadtan::undistort_normalized`] stops when `|distort(x) - xd|` is below this
-/// (normalized units; ~1e-9 px for a 500 px focal length).
+/// [`PinholeRadtan::undistort_normalized`] stops when its Newton step is below this, and
+/// requires `|distort(x) - xd|` below it too (normalized units; 1e-12 is ~4e-10 px at
+/// fx = 400, and the final step leaves the point exact to rounding).
 pub const UNDISTORT_TOL: f64 = 1e-12;
 
 /// Iteration cap of the undistortion's Newton solve; it converges in ~5 for realistic lenses.
@@ -74,8 +77,7 @@ pub fn from_opencv_pixel(pixel: &Vector2<f64>) -> Vector2<f64> {
 pub fn body_from_camera_down(offset: Vector3<f64>) -> Pose {
     // Columns are the camera axes expressed in B.
     let r = Matrix3::new(0.0, -1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0);
-    let rotation =
-        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r));
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     Pose::new(rotation, offset)
 }
 
@@ -124,7 +126,17 @@ impl PinholeRadtan {
     /// OpenCV's camera matrix `[[fx, 0, cx - 0.5], [0, fy, cy - 0.5], [0, 0, 1]]`, for pixels in
     /// OpenCV's convention (see [`to_opencv_pixel`]).
     pub fn opencv_camera_matrix(&self) -> Matrix3<f64> {
-        Matrix3::new(self.fx, 0.0, self.cx - 0.5, 0.0, self.fy, self.cy - 0.5, 0.0, 0.0, 1.0)
+        Matrix3::new(
+            self.fx,
+            0.0,
+            self.cx - 0.5,
+            0.0,
+            self.fy,
+            self.cy - 0.5,
+            0.0,
+            0.0,
+            1.0,
+        )
     }
 
     /// Normalized undistorted `xn` to normalized distorted coordinates (OpenCV's radtan):
@@ -157,27 +169,40 @@ impl PinholeRadtan {
 
     /// Inverts [`PinholeRadtan::distort`] by Newton's method from `xn = xd`.
     ///
-    /// Converged when `|distort(xn) - xd| < UNDISTORT_TOL`; `None` if it does not converge
-    /// within [`UNDISTORT_MAX_ITERATIONS`], if the Jacobian becomes singular, or if the root lies
-    /// where the distortion has folded over (`det(d distort / d xn) <= 0`, not a physical ray).
+    /// Converged when a Newton step is shorter than [`UNDISTORT_TOL`] (Newton converges
+    /// quadratically, so the point is then exact to rounding) and the residual
+    /// `|distort(xn) - xd|` is below `UNDISTORT_TOL`. `None` if it does not converge within
+    /// [`UNDISTORT_MAX_ITERATIONS`], if the Jacobian becomes singular, or if the root lies
+    /// where the radial distortion has folded over (`1 + k1 r² + k2 r⁴ <= 0`,
+    /// `d r_d / d r <= 0` or `det(d distort / d xn) <= 0`): such a root is not the ray the lens
+    /// imaged.
     pub fn undistort_normalized(&self, xd: &Vector2<f64>) -> Option<Vector2<f64>> {
         if !(xd.x.is_finite() && xd.y.is_finite()) {
             return None;
         }
         let mut xn = *xd;
         for _ in 0..UNDISTORT_MAX_ITERATIONS {
-            let residual = self.distort(&xn) - xd;
             let jac = self.distort_jacobian(&xn);
-            if residual.norm() < UNDISTORT_TOL {
-                return (jac.determinant() > 0.0).then_some(xn);
-            }
-            let step = jac.try_inverse()? * residual;
+            let step = jac.try_inverse()? * (self.distort(&xn) - xd);
             xn -= step;
             if !(xn.x.is_finite() && xn.y.is_finite()) {
                 return None;
             }
+            if step.norm() < UNDISTORT_TOL {
+                let converged = (self.distort(&xn) - xd).norm() < UNDISTORT_TOL;
+                let physical = self.is_unfolded(&xn) && jac.determinant() > 0.0;
+                return (converged && physical).then_some(xn);
+            }
         }
         None
+    }
+
+    /// True where the radial distortion is monotonic and keeps its sign at `xn`:
+    /// `1 + k1 r² + k2 r⁴ > 0` and `d r_d / d r = 1 + 3 k1 r² + 5 k2 r⁴ > 0`.
+    fn is_unfolded(&self, xn: &Vector2<f64>) -> bool {
+        let r2 = xn.norm_squared();
+        1.0 + r2 * (self.k1 + self.k2 * r2) > 0.0
+            && 1.0 + r2 * (3.0 * self.k1 + 5.0 * self.k2 * r2) > 0.0
     }
 
     /// Projects a point in the camera frame to a (distorted) pixel; `None` if `z <= MIN_DEPTH`.
@@ -193,7 +218,7 @@ impl PinholeRadtan {
     pub fn project_with_jacobians(
         &self,
         point_in_camera: &Vector3<f64>,
-    ) -> Option<(Vector2<f64>, nalgebra::Matrix2x3<f64>, Matrix2x8)> {
+    ) -> Option<(Vector2<f64>, Matrix2x3<f64>, Matrix2x8)> {
         jacobians::project_with_jacobians(self, point_in_camera)
     }
 
@@ -204,7 +229,7 @@ impl PinholeRadtan {
         &self,
         camera_from_world: &Pose,
         point_in_world: &Vector3<f64>,
-    ) -> Option<(Vector2<f64>, nalgebra::Matrix2x6<f64>, nalgebra::Matrix2x3<f64>)> {
+    ) -> Option<(Vector2<f64>, Matrix2x6<f64>, Matrix2x3<f64>)> {
         jacobians::project_world(self, camera_from_world, point_in_world)
     }
 

@@ -56,14 +56,23 @@ impl fmt::Display for GeomError {
         match self {
             Self::NonFinite => write!(f, "transform contains NaN or infinity"),
             Self::NotHomogeneous { last_row } => {
-                write!(f, "bottom row of the 4x4 transform is {last_row:?}, expected [0, 0, 0, 1]")
+                write!(
+                    f,
+                    "bottom row of the 4x4 transform is {last_row:?}, expected [0, 0, 0, 1]"
+                )
             }
-            Self::NotOrthonormal { max_error, tolerance } => write!(
+            Self::NotOrthonormal {
+                max_error,
+                tolerance,
+            } => write!(
                 f,
                 "rotation block is not orthonormal: max |R^T R - I| = {max_error:.3e} > {tolerance:.1e}"
             ),
             Self::Reflection { det } => {
-                write!(f, "rotation block is a reflection (det = {det:.6}), expected det = +1")
+                write!(
+                    f,
+                    "rotation block is a reflection (det = {det:.6}), expected det = +1"
+                )
             }
         }
     }

@@ -51,27 +51,42 @@ impl Default for Pose {
 impl Pose {
     /// The identity transform.
     pub fn identity() -> Self {
-        Self { rotation: UnitQuaternion::identity(), translation: Vector3::zeros() }
+        Self {
+            rotation: UnitQuaternion::identity(),
+            translation: Vector3::zeros(),
+        }
     }
 
     /// The transform `p_a = rotation * p_b + translation`.
     pub fn new(rotation: UnitQuaternion<f64>, translation: Vector3<f64>) -> Self {
-        Self { rotation, translation }
+        Self {
+            rotation,
+            translation,
+        }
     }
 
     /// A pure translation.
     pub fn from_translation(translation: Vector3<f64>) -> Self {
-        Self { rotation: UnitQuaternion::identity(), translation }
+        Self {
+            rotation: UnitQuaternion::identity(),
+            translation,
+        }
     }
 
     /// A pure rotation.
     pub fn from_rotation(rotation: UnitQuaternion<f64>) -> Self {
-        Self { rotation, translation: Vector3::zeros() }
+        Self {
+            rotation,
+            translation: Vector3::zeros(),
+        }
     }
 
     /// From a nalgebra isometry (same meaning: `iso * p_b = p_a`).
     pub fn from_isometry(iso: &Isometry3<f64>) -> Self {
-        Self { rotation: iso.rotation, translation: iso.translation.vector }
+        Self {
+            rotation: iso.rotation,
+            translation: iso.translation.vector,
+        }
     }
 
     /// As a nalgebra isometry.
@@ -91,22 +106,33 @@ impl Pose {
 
     /// From a homogeneous 4x4 matrix `[[R, t], [0, 1]]`, e.g. a `T_BS` read from a file.
     ///
-    /// Rejects non-finite entries, a bottom row other than `[0, 0, 0, 1]` (within
-    /// [`ORTHONORMAL_TOL`]), a rotation block with `max |RᵀR - I| > ORTHONORMAL_TOL`, and
-    /// reflections. The accepted rotation is re-orthonormalised (nearest unit quaternion).
+    /// The accepted rotation is re-orthonormalised (nearest unit quaternion).
+    ///
+    /// # Errors
+    /// [`GeomError::NonFinite`] for NaN or infinite entries, [`GeomError::NotHomogeneous`] for a
+    /// bottom row other than `[0, 0, 0, 1]` (within [`ORTHONORMAL_TOL`]),
+    /// [`GeomError::NotOrthonormal`] when `max |RᵀR - I| > ORTHONORMAL_TOL`, and
+    /// [`GeomError::Reflection`] when `det R < 0`.
     pub fn from_matrix4(m: &Matrix4<f64>) -> Result<Self, GeomError> {
         if m.iter().any(|x| !x.is_finite()) {
             return Err(GeomError::NonFinite);
         }
         let last_row = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
         let expected = [0.0, 0.0, 0.0, 1.0];
-        if last_row.iter().zip(expected).any(|(a, b)| (a - b).abs() > ORTHONORMAL_TOL) {
+        if last_row
+            .iter()
+            .zip(expected)
+            .any(|(a, b)| (a - b).abs() > ORTHONORMAL_TOL)
+        {
             return Err(GeomError::NotHomogeneous { last_row });
         }
         let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
         let max_error = (r.transpose() * r - Matrix3::identity()).abs().max();
         if max_error > ORTHONORMAL_TOL {
-            return Err(GeomError::NotOrthonormal { max_error, tolerance: ORTHONORMAL_TOL });
+            return Err(GeomError::NotOrthonormal {
+                max_error,
+                tolerance: ORTHONORMAL_TOL,
+            });
         }
         let det = r.determinant();
         if det < 0.0 {
@@ -117,13 +143,19 @@ impl Pose {
             UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)).into_inner(),
         );
         let translation = m.fixed_view::<3, 1>(0, 3).into_owned();
-        Ok(Self { rotation, translation })
+        Ok(Self {
+            rotation,
+            translation,
+        })
     }
 
     /// The inverse transform: `a_from_b.inverse() == b_from_a`.
     pub fn inverse(&self) -> Self {
         let rotation = self.rotation.inverse();
-        Self { rotation, translation: -(rotation * self.translation) }
+        Self {
+            rotation,
+            translation: -(rotation * self.translation),
+        }
     }
 
     /// `p_a = R p_b + t` for a point `p_b` in the source frame.
@@ -145,14 +177,19 @@ impl Pose {
         let r = self.rotation_matrix();
         let mut d_pose = Matrix3x6::zeros();
         d_pose.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        d_pose.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-r * hat(point)));
+        d_pose
+            .fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-r * hat(point)));
         (self.transform_point(point), d_pose, r)
     }
 
     /// The group exponential of `xi = [rho; phi]`: rotation `exp(phi)`, translation `Jl(phi) rho`.
     pub fn exp(xi: &Vector6<f64>) -> Self {
         let (rho, phi) = split(xi);
-        Self { rotation: so3::exp(&phi), translation: so3::left_jacobian(&phi) * rho }
+        Self {
+            rotation: so3::exp(&phi),
+            translation: so3::left_jacobian(&phi) * rho,
+        }
     }
 
     /// The group logarithm `[rho; phi]` with `|phi| <= pi`; `Pose::exp(&t.log()) == t`.
@@ -178,7 +215,8 @@ impl Pose {
         let r = self.rotation_matrix();
         let mut ad = Matrix6::zeros();
         ad.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        ad.fixed_view_mut::<3, 3>(0, 3).copy_from(&(hat(&self.translation) * r));
+        ad.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(hat(&self.translation) * r));
         ad.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
         ad
     }
@@ -230,15 +268,6 @@ impl Mul for Pose {
     }
 }
 
-impl Mul<&Pose> for &Pose {
-    type Output = Pose;
-
-    /// `a_from_b * b_from_c = a_from_c`.
-    fn mul(self, rhs: &Pose) -> Pose {
-        *self * *rhs
-    }
-}
-
 impl From<Isometry3<f64>> for Pose {
     fn from(iso: Isometry3<f64>) -> Self {
         Self::from_isometry(&iso)
@@ -253,7 +282,10 @@ impl From<Pose> for Isometry3<f64> {
 
 /// `(rho, phi)` of a tangent vector `[rho; phi]`.
 fn split(xi: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    (xi.fixed_rows::<3>(0).into_owned(), xi.fixed_rows::<3>(3).into_owned())
+    (
+        xi.fixed_rows::<3>(0).into_owned(),
+        xi.fixed_rows::<3>(3).into_owned(),
+    )
 }
 
 /// The tangent vector `[rho; phi]`.

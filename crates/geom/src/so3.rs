@@ -95,7 +95,10 @@ fn jacobian_coefficients(theta: f64) -> (f64, f64) {
             1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
         )
     } else {
-        ((1.0 - theta.cos()) / t2, (theta - theta.sin()) / (t2 * theta))
+        (
+            (1.0 - theta.cos()) / t2,
+            (theta - theta.sin()) / (t2 * theta),
+        )
     }
 }
 

@@ -12,8 +12,8 @@ mod validate;
 use std::path::Path;
 
 pub use schema::{
-    Camera, Comm, Depth, Formation, Imu, Jerlov, Layout, PathKind, Robot, Scenario, Seabed,
-    TagFamily, Tags, Texture, Water,
+    Camera, Comm, Depth, Disturbance, Formation, Imu, Jerlov, Layout, PathKind, Robot, Scenario,
+    Seabed, TagFamily, Tags, Texture, Water,
 };
 pub use validate::tag_capacity;
 

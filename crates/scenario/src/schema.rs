@@ -32,6 +32,8 @@ pub struct Scenario {
     pub comm: Comm,
     /// Topology-coupled formation motion (Dong & Luo).
     pub formation: Formation,
+    /// Disturbances acting on the vehicles.
+    pub disturbance: Disturbance,
     /// The robots, `[[robot]]` in TOML. At least one.
     #[serde(rename = "robot")]
     pub robots: Vec<Robot>,
@@ -51,6 +53,7 @@ impl Default for Scenario {
             tags: Tags::default(),
             comm: Comm::default(),
             formation: Formation::default(),
+            disturbance: Disturbance::default(),
             robots: Vec::new(),
         }
     }
@@ -354,6 +357,27 @@ impl Default for Formation {
         Self {
             enabled: false,
             gain: 0.3,
+        }
+    }
+}
+
+/// `[disturbance]`: what pushes the vehicles off their commanded motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Disturbance {
+    /// Speed of the water current, m/s, in [0, 2]; its direction is seeded and wanders slowly.
+    /// Default `0.03`.
+    pub current_mps: f64,
+    /// Amplitude of the roll and pitch oscillation (wave and trim motion), degrees, in [0, 20].
+    /// Default `1.0`.
+    pub roll_pitch_deg: f64,
+}
+
+impl Default for Disturbance {
+    fn default() -> Self {
+        Self {
+            current_mps: 0.03,
+            roll_pitch_deg: 1.0,
         }
     }
 }

@@ -165,6 +165,10 @@ fn range_errors_name_field_and_range() {
             "comm.max_message_bytes = 8: must be in [16, 65535]",
         ),
         (
+            "[disturbance]\ncurrent_mps = 3",
+            "disturbance.current_mps = 3: must be in [0, 2]",
+        ),
+        (
             "[formation]\ngain = -1",
             "formation.gain = -1: must be in [0, 10]",
         ),

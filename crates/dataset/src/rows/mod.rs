@@ -2,11 +2,13 @@
 
 mod dataset;
 mod results;
+mod tum;
 
 pub use dataset::{
-    CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, TumRow, VisibleRow,
+    CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, VisibleRow,
 };
 pub use results::{AssociationRow, CovarianceRow, DetectionRow, MapLandmarkRow};
+pub use tum::TumRow;
 
 use crate::csv::Fields;
 use crate::error::{ErrorKind, Result};
@@ -41,6 +43,7 @@ pub(crate) mod test_util {
     use std::path::Path;
 
     use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use proptest::prelude::*;
 
     use crate::csv::{TableRow, read_rows, write_rows};
 
@@ -64,6 +67,15 @@ pub(crate) mod test_util {
             Translation3::new(0.1 + seed, -0.0, 1.0 / 3.0 * seed + 1e-300),
             UnitQuaternion::from_euler_angles(0.3 * seed, -1.2, 2.9 + seed),
         )
+    }
+
+    /// Any finite f64, both signs, subnormals and zeros included.
+    pub(crate) fn finite() -> impl Strategy<Value = f64> {
+        prop::num::f64::POSITIVE
+            | prop::num::f64::NEGATIVE
+            | prop::num::f64::NORMAL
+            | prop::num::f64::SUBNORMAL
+            | prop::num::f64::ZERO
     }
 
     /// A vector with awkward floats.

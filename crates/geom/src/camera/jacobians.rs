@@ -24,12 +24,10 @@ pub(super) fn project_with_jacobians(
     let (x, y) = (xn.x, xn.y);
     let r2 = x * x + y * y;
     let r4 = r2 * r2;
-    let d_xd_d_dist = [[x * r2, x * r4, 2.0 * x * y, r2 + 2.0 * x * x], [
-        y * r2,
-        y * r4,
-        r2 + 2.0 * y * y,
-        2.0 * x * y,
-    ]];
+    let d_xd_d_dist = [
+        [x * r2, x * r4, 2.0 * x * y, r2 + 2.0 * x * x],
+        [y * r2, y * r4, r2 + 2.0 * y * y, 2.0 * x * y],
+    ];
     let mut d_pixel_d_intrinsics = Matrix2x8::zeros();
     d_pixel_d_intrinsics[(0, 0)] = xd.x;
     d_pixel_d_intrinsics[(1, 1)] = xd.y;
@@ -51,5 +49,9 @@ pub(super) fn project_world(
     let (point_in_camera, d_point_d_pose, d_point_d_world) =
         camera_from_world.transform_point_with_jacobians(point_in_world);
     let (pixel, d_pixel_d_point, _) = project_with_jacobians(camera, &point_in_camera)?;
-    Some((pixel, d_pixel_d_point * d_point_d_pose, d_pixel_d_point * d_point_d_world))
+    Some((
+        pixel,
+        d_pixel_d_point * d_point_d_pose,
+        d_pixel_d_point * d_point_d_world,
+    ))
 }

@@ -17,7 +17,13 @@ fn camera() -> PinholeRadtan {
 /// A camera with unequal focal lengths and an off-centre principal point, so that Jacobian
 /// tests catch swapped fx/fy or cx/cy.
 fn asymmetric_camera() -> PinholeRadtan {
-    PinholeRadtan { fx: 390.0, fy: 370.0, cx: 331.0, cy: 228.5, ..camera() }
+    PinholeRadtan {
+        fx: 390.0,
+        fy: 370.0,
+        cx: 331.0,
+        cy: 228.5,
+        ..camera()
+    }
 }
 
 fn intrinsics_vector(c: &PinholeRadtan) -> SVector<f64, 8> {
@@ -42,7 +48,11 @@ fn with_intrinsics(c: &PinholeRadtan, v: &SVector<f64, 8>) -> PinholeRadtan {
 fn from_hfov_gives_square_pixels_centred() {
     let c = camera();
     let f = 320.0 / 40f64.to_radians().tan();
-    assert!((c.fx - f).abs() < 1e-12 && (c.fy - f).abs() < 1e-12, "fx = {}", c.fx);
+    assert!(
+        (c.fx - f).abs() < 1e-12 && (c.fy - f).abs() < 1e-12,
+        "fx = {}",
+        c.fx
+    );
     assert_eq!((c.cx, c.cy), (320.0, 240.0));
     assert!((c.hfov_deg() - 80.0).abs() < 1e-12);
     // vfov = 2 atan(240 / f).
@@ -61,7 +71,10 @@ fn pixel_convention_is_continuous() {
     assert!(right_down.x > 320.0 && right_down.y > 240.0);
     // OpenCV's centre of pixel 0 is 0.0, ours is 0.5.
     assert_eq!(to_opencv_pixel(&Vector2::new(0.5, 0.5)), Vector2::zeros());
-    assert_eq!(from_opencv_pixel(&Vector2::new(319.5, 239.5)), Vector2::new(320.0, 240.0));
+    assert_eq!(
+        from_opencv_pixel(&Vector2::new(319.5, 239.5)),
+        Vector2::new(320.0, 240.0)
+    );
     let k = c.opencv_camera_matrix();
     assert_eq!((k[(0, 2)], k[(1, 2)], k[(2, 2)]), (319.5, 239.5, 1.0));
     // in_image is half-open on [0, width) x [0, height).
@@ -80,16 +93,24 @@ fn project_rejects_points_behind_or_on_the_camera_plane() {
     assert!(c.project(&Vector3::new(0.1, 0.1, -1.0)).is_none());
     assert!(c.project(&Vector3::new(0.1, 0.1, 1e-10)).is_none());
     assert!(c.project(&Vector3::new(f64::NAN, 0.1, 1.0)).is_none());
-    assert!(c.project_with_jacobians(&Vector3::new(0.0, 0.0, -1.0)).is_none());
+    assert!(
+        c.project_with_jacobians(&Vector3::new(0.0, 0.0, -1.0))
+            .is_none()
+    );
     let behind = Pose::from_translation(Vector3::new(0.0, 0.0, -5.0));
-    assert!(c.project_world(&behind, &Vector3::new(0.0, 0.0, 1.0)).is_none());
+    assert!(
+        c.project_world(&behind, &Vector3::new(0.0, 0.0, 1.0))
+            .is_none()
+    );
 }
 
 #[test]
 fn unproject_inverts_project() {
     let c = camera();
     let p = Vector3::new(0.7, -0.4, 1.3);
-    let ray = c.unproject(&c.project(&p).expect("in front")).expect("undistortable");
+    let ray = c
+        .unproject(&c.project(&p).expect("in front"))
+        .expect("undistortable");
     assert!((ray - p / p.z).norm() < 1e-12);
     assert_eq!(ray.z, 1.0);
 }
@@ -140,15 +161,23 @@ fn undistort_round_trips_over_the_whole_image() {
             worst = worst.max((c.distort_pixel(&ideal) - pixel).norm());
         }
     }
-    assert!(worst < UNDISTORT_ROUNDTRIP_TOL, "worst pixel round trip {worst:e}");
+    assert!(
+        worst < UNDISTORT_ROUNDTRIP_TOL,
+        "worst pixel round trip {worst:e}"
+    );
 }
 
 #[test]
 fn distort_then_undistort_returns_the_point() {
     for c in [camera(), asymmetric_camera()] {
         for xn in sample_normalized_points() {
-            let back = c.undistort_normalized(&c.distort(&xn)).expect("undistortable");
-            assert!((back - xn).norm() < UNDISTORT_ROUNDTRIP_TOL, "{xn} -> {back}");
+            let back = c
+                .undistort_normalized(&c.distort(&xn))
+                .expect("undistortable");
+            assert!(
+                (back - xn).norm() < UNDISTORT_ROUNDTRIP_TOL,
+                "{xn} -> {back}"
+            );
         }
     }
 }
@@ -156,11 +185,28 @@ fn distort_then_undistort_returns_the_point() {
 #[test]
 fn undistort_rejects_folded_or_invalid_input() {
     let c = camera();
-    assert!(c.undistort_normalized(&Vector2::new(f64::NAN, 0.0)).is_none());
+    assert!(
+        c.undistort_normalized(&Vector2::new(f64::NAN, 0.0))
+            .is_none()
+    );
     // A strongly folding lens: r_d = r (1 - 0.5 r²) peaks at r_d ≈ 0.544; beyond it no root.
-    let folding = PinholeRadtan { k1: -0.5, k2: 0.0, p1: 0.0, p2: 0.0, ..c };
-    assert!(folding.undistort_normalized(&Vector2::new(0.7, 0.0)).is_none());
-    assert!(folding.undistort_normalized(&Vector2::new(0.3, 0.0)).is_some());
+    let folding = PinholeRadtan {
+        k1: -0.5,
+        k2: 0.0,
+        p1: 0.0,
+        p2: 0.0,
+        ..c
+    };
+    assert!(
+        folding
+            .undistort_normalized(&Vector2::new(0.7, 0.0))
+            .is_none()
+    );
+    assert!(
+        folding
+            .undistort_normalized(&Vector2::new(0.3, 0.0))
+            .is_some()
+    );
 }
 
 #[test]
@@ -187,11 +233,23 @@ fn check_project_world(c: &PinholeRadtan, camera_from_world: &Pose, point: &Vect
     let direct = c.project(&camera_from_world.transform_point(point));
     assert_eq!(Some(pixel), direct);
     let f = |d: &Vector6<f64>| {
-        c.project(&camera_from_world.retract(d).transform_point(point)).expect("in front")
+        c.project(&camera_from_world.retract(d).transform_point(point))
+            .expect("in front")
     };
-    assert_jacobian_close("d pixel / d pose", &d_pose, &numeric_jacobian(f, &Vector6::zeros()));
-    let f = |q: &Vector3<f64>| c.project(&camera_from_world.transform_point(q)).expect("in front");
-    assert_jacobian_close("d pixel / d world point", &d_point, &numeric_jacobian(f, point));
+    assert_jacobian_close(
+        "d pixel / d pose",
+        &d_pose,
+        &numeric_jacobian(f, &Vector6::zeros()),
+    );
+    let f = |q: &Vector3<f64>| {
+        c.project(&camera_from_world.transform_point(q))
+            .expect("in front")
+    };
+    assert_jacobian_close(
+        "d pixel / d world point",
+        &d_point,
+        &numeric_jacobian(f, point),
+    );
 }
 
 #[test]
@@ -210,22 +268,32 @@ fn body_from_camera_down_is_the_documented_mount() {
     let body_from_camera = body_from_camera_down(offset);
     let r = body_from_camera.rotation_matrix();
     assert!((r.determinant() - 1.0).abs() < 1e-15, "proper rotation");
-    assert!((r.column(0) - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-15, "x_C = -y_B");
-    assert!((r.column(1) - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-15, "y_C = -x_B");
-    assert!((r.column(2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-15, "z_C = -z_B");
+    assert!(
+        (r.column(0) - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-15,
+        "x_C = -y_B"
+    );
+    assert!(
+        (r.column(1) - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-15,
+        "y_C = -x_B"
+    );
+    assert!(
+        (r.column(2) - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-15,
+        "z_C = -z_B"
+    );
     assert_eq!(body_from_camera.translation, offset);
     // A point ahead of and below the robot appears in the upper half of the image (image-up is
     // forward).
     let c = camera();
-    let ahead_below = Vector3::new(1.0, 0.0, -3.0);
+    let ahead_below = Vector3::new(1.0, offset.y, -3.0);
     let pixel = c
         .project(&body_from_camera.inverse().transform_point(&ahead_below))
         .expect("in front");
     assert!(pixel.y < c.cy && (pixel.x - c.cx).abs() < 1.0, "{pixel}");
     // A point to the robot's left appears on the image's left.
     let left_below = Vector3::new(offset.x, 1.0, -3.0);
-    let pixel =
-        c.project(&body_from_camera.inverse().transform_point(&left_below)).expect("in front");
+    let pixel = c
+        .project(&body_from_camera.inverse().transform_point(&left_below))
+        .expect("in front");
     assert!(pixel.x < c.cx, "{pixel}");
 }
 

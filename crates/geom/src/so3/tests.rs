@@ -24,10 +24,20 @@ fn quaternion_close(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, tol: f64) 
 /// Angles straddling the Taylor threshold and the identity, plus a generic one.
 fn special_vectors() -> Vec<Vector3<f64>> {
     let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
-    [0.0, 1e-12, 1e-7, 0.5 * SMALL_ANGLE, 0.999 * SMALL_ANGLE, 1.001 * SMALL_ANGLE, 0.3, 2.0, 3.0]
-        .iter()
-        .map(|t| axis * *t)
-        .collect()
+    [
+        0.0,
+        1e-12,
+        1e-7,
+        0.5 * SMALL_ANGLE,
+        0.999 * SMALL_ANGLE,
+        1.001 * SMALL_ANGLE,
+        0.3,
+        2.0,
+        3.0,
+    ]
+    .iter()
+    .map(|t| axis * *t)
+    .collect()
 }
 
 #[test]
@@ -43,14 +53,20 @@ fn exp_matches_nalgebra_axis_angle() {
     for phi in special_vectors() {
         let ours = exp(&phi);
         let theirs = UnitQuaternion::from_scaled_axis(phi);
-        assert!(quaternion_close(&ours, &theirs, ROUNDTRIP_TOL), "phi = {phi}");
+        assert!(
+            quaternion_close(&ours, &theirs, ROUNDTRIP_TOL),
+            "phi = {phi}"
+        );
     }
 }
 
 #[test]
 fn log_is_robust_near_zero_and_pi() {
     for phi in special_vectors() {
-        assert!((log(&exp(&phi)) - phi).norm() < ROUNDTRIP_TOL, "phi = {phi}");
+        assert!(
+            (log(&exp(&phi)) - phi).norm() < ROUNDTRIP_TOL,
+            "phi = {phi}"
+        );
     }
     let axis = Vector3::new(1.0, 2.0, -2.0).normalize();
     for eps in [0.0, 1e-12, 1e-8, 1e-4] {
@@ -139,4 +155,27 @@ proptest! {
     fn jacobians_match_central_differences(phi in moderate_rotation_vector()) {
         check_jacobians_numerically(&phi);
     }
+}
+
+/// The series just below `SMALL_ANGLE` agree with the closed forms evaluated there (whose
+/// cancellation error at θ ≈ 0.01 is ~1e-11 relative), which pins every series coefficient.
+#[test]
+fn series_match_closed_forms_below_the_threshold() {
+    let theta = 0.9 * SMALL_ANGLE;
+    let t2 = theta * theta;
+    let (a, b) = jacobian_coefficients(theta);
+    assert!((a - (1.0 - theta.cos()) / t2).abs() < 1e-10);
+    assert!((b - (theta - theta.sin()) / (t2 * theta)).abs() < 1e-10);
+    let c = inverse_coefficient(theta);
+    let closed = 1.0 / t2 - (1.0 + theta.cos()) / (2.0 * theta * theta.sin());
+    assert!((c - closed).abs() < 1e-8, "{c} vs {closed}");
+    // The tan form used above the threshold equals the textbook form, and is finite at π.
+    let theta = 2.0;
+    assert!(
+        (inverse_coefficient(theta)
+            - (1.0 / 4.0 - (1.0 + theta.cos()) / (2.0 * theta * theta.sin())))
+        .abs()
+            < 1e-15
+    );
+    assert!((inverse_coefficient(PI) - 1.0 / (PI * PI)).abs() < 1e-15);
 }

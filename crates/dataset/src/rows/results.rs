@@ -1,0 +1,302 @@
+//! Rows of the RESULTS/ tables (what `nekton run` writes).
+
+use nalgebra::{Isometry3, Matrix6, Vector2, Vector3};
+
+use super::f64_where;
+use crate::csv::{Fields, RowWriter, TableRow, TimeOrder};
+use crate::error::Result;
+use crate::types::{AssociationTarget, LandmarkKey, Nanos, TagId};
+
+/// `<robot>/covariance.csv`: the pose covariance at one camera frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CovarianceRow {
+    /// Frame time.
+    pub timestamp: Nanos,
+    /// 6x6 covariance of the pose error [position in W (m); rotation right-perturbation in B
+    /// (rad)], written row-major as `c00,c01,...,c55`.
+    pub covariance: Matrix6<f64>,
+}
+
+impl TableRow for CovarianceRow {
+    const ORDER: TimeOrder = TimeOrder::StrictlyIncreasing;
+
+    fn header() -> &'static str {
+        "#timestamp [ns],\
+         c00,c01,c02,c03,c04,c05,c10,c11,c12,c13,c14,c15,c20,c21,c22,c23,c24,c25,\
+         c30,c31,c32,c33,c34,c35,c40,c41,c42,c43,c44,c45,c50,c51,c52,c53,c54,c55"
+    }
+
+    fn timestamp(&self) -> Option<Nanos> {
+        Some(self.timestamp)
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        let timestamp = f.nanos()?;
+        let mut covariance = Matrix6::zeros();
+        for row in 0..6 {
+            for col in 0..6 {
+                covariance[(row, col)] = f.f64()?;
+            }
+        }
+        Ok(Self {
+            timestamp,
+            covariance,
+        })
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.nanos(self.timestamp);
+        // nalgebra stores column-major; the file is row-major.
+        out.f64s(self.covariance.transpose().iter().copied())
+    }
+}
+
+/// `<robot>/detections.csv`: one tag detection of the front-end.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DetectionRow {
+    /// Frame time (several detections share it).
+    pub timestamp: Nanos,
+    /// Index of the detection within its frame.
+    pub detection: u32,
+    /// Decoded tag id.
+    pub tag_id: TagId,
+    /// Refined pixel corners, apriltag order.
+    pub corners: [Vector2<f64>; 4],
+    /// apriltag's decision margin.
+    pub decision_margin: f64,
+    /// Number of corrected bits.
+    pub hamming: u32,
+}
+
+impl TableRow for DetectionRow {
+    const ORDER: TimeOrder = TimeOrder::NonDecreasing;
+
+    fn header() -> &'static str {
+        "#timestamp [ns],detection,tag_id,c0x,c0y,c1x,c1y,c2x,c2y,c3x,c3y,decision_margin,hamming"
+    }
+
+    fn timestamp(&self) -> Option<Nanos> {
+        Some(self.timestamp)
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        Ok(Self {
+            timestamp: f.nanos()?,
+            detection: f.u32()?,
+            tag_id: f.tag_id()?,
+            corners: f.corners()?,
+            decision_margin: f.f64()?,
+            hamming: f.u32()?,
+        })
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.nanos(self.timestamp);
+        out.u64(self.detection.into());
+        out.u64(self.tag_id.0.into());
+        out.corners(&self.corners)?;
+        out.f64(self.decision_margin)?;
+        out.u64(self.hamming.into());
+        Ok(())
+    }
+}
+
+/// `<robot>/associations.csv`: what one detection was associated with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AssociationRow {
+    /// Frame time.
+    pub timestamp: Nanos,
+    /// The detection's index within its frame (as in `detections.csv`).
+    pub detection: u32,
+    /// Existing landmark, `new:<k>`, or `reject`.
+    pub landmark_key: AssociationTarget,
+    /// How the association was decided (free word, e.g. `id`, `pose`, `mahalanobis`).
+    pub method: String,
+    /// The method's score (its meaning depends on the method).
+    pub score: f64,
+}
+
+impl TableRow for AssociationRow {
+    const ORDER: TimeOrder = TimeOrder::NonDecreasing;
+
+    fn header() -> &'static str {
+        "#timestamp [ns],detection,landmark_key,method,score"
+    }
+
+    fn timestamp(&self) -> Option<Nanos> {
+        Some(self.timestamp)
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        Ok(Self {
+            timestamp: f.nanos()?,
+            detection: f.u32()?,
+            landmark_key: f.parse_with()?,
+            method: f.str()?.to_string(),
+            score: f.f64()?,
+        })
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.nanos(self.timestamp);
+        out.u64(self.detection.into());
+        out.display(&self.landmark_key)?;
+        out.str(&self.method)?;
+        out.f64(self.score)
+    }
+}
+
+/// `map/landmarks.csv`: one landmark of the fused map after the last merge.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapLandmarkRow {
+    /// The landmark's key.
+    pub landmark_key: LandmarkKey,
+    /// Its tag id.
+    pub tag_id: TagId,
+    /// Estimated `T_W_T`: `x,y,z,qw,qx,qy,qz`.
+    pub world_from_tag: Isometry3<f64>,
+    /// `sxx,syy,szz`: the diagonal of the position covariance in W, m² (each ≥ 0).
+    pub position_variance: Vector3<f64>,
+}
+
+impl TableRow for MapLandmarkRow {
+    fn header() -> &'static str {
+        "#landmark_key,tag_id,x,y,z,qw,qx,qy,qz,sxx,syy,szz"
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        let landmark_key = f.parse_with()?;
+        let tag_id = f.tag_id()?;
+        let world_from_tag = f.pose_wxyz()?;
+        let non_negative = |v: f64| v >= 0.0;
+        let position_variance = Vector3::new(
+            f64_where(f, "≥ 0", non_negative)?,
+            f64_where(f, "≥ 0", non_negative)?,
+            f64_where(f, "≥ 0", non_negative)?,
+        );
+        Ok(Self {
+            landmark_key,
+            tag_id,
+            world_from_tag,
+            position_variance,
+        })
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.display(&self.landmark_key)?;
+        out.u64(self.tag_id.0.into());
+        out.pose_wxyz(&self.world_from_tag)?;
+        out.f64s(self.position_variance.iter().copied())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::fs;
+
+    use super::*;
+    use crate::csv::read_rows;
+    use crate::rows::test_util::{pose, round_trip, vector};
+
+    #[test]
+    fn covariance_round_trip_row_major() {
+        let dir = tempfile::tempdir().unwrap();
+        let covariance = Matrix6::from_fn(|r, c| (r * 6 + c) as f64 + 0.1);
+        let rows = [
+            CovarianceRow {
+                timestamp: Nanos(1),
+                covariance,
+            },
+            CovarianceRow {
+                timestamp: Nanos(2),
+                covariance: covariance * 1e-7,
+            },
+        ];
+        round_trip(dir.path(), "auv0/covariance.csv", &rows);
+        let text = fs::read_to_string(dir.path().join("auv0/covariance.csv")).unwrap();
+        let first = text.lines().nth(1).unwrap();
+        assert!(
+            first.starts_with("1,0.1,1.1,2.1,3.1,4.1,5.1,6.1,"),
+            "{first}"
+        );
+        assert_eq!(text.lines().next().unwrap().split(',').count(), 37);
+    }
+
+    #[test]
+    fn detections_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows: Vec<DetectionRow> = [(5u64, 0u32), (5, 1), (9, 0)]
+            .iter()
+            .map(|&(t, d)| DetectionRow {
+                timestamp: Nanos(t),
+                detection: d,
+                tag_id: TagId(586),
+                corners: [Vector2::new(1.25, 2.0); 4],
+                decision_margin: 71.33333333333333,
+                hamming: d,
+            })
+            .collect();
+        round_trip(dir.path(), "detections.csv", &rows);
+    }
+
+    #[test]
+    fn associations_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let key = LandmarkKey {
+            robot: "auv0".into(),
+            index: 3,
+        };
+        let targets = [
+            AssociationTarget::Existing(key),
+            AssociationTarget::New(4),
+            AssociationTarget::Reject,
+        ];
+        let rows: Vec<AssociationRow> = targets
+            .into_iter()
+            .enumerate()
+            .map(|(i, landmark_key)| AssociationRow {
+                timestamp: Nanos(10),
+                detection: i as u32,
+                landmark_key,
+                method: "mahalanobis".into(),
+                score: 0.5 / (i as f64 + 1.0),
+            })
+            .collect();
+        round_trip(dir.path(), "associations.csv", &rows);
+        let text = fs::read_to_string(dir.path().join("associations.csv")).unwrap();
+        assert!(
+            text.contains("\n10,0,auv0:3,mahalanobis,0.5\n10,1,new:4,"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn associations_reject_bad_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("associations.csv");
+        let header = AssociationRow::header();
+        fs::write(&path, format!("{header}\n1,0,auv0,id,1\n")).unwrap();
+        let msg = read_rows::<AssociationRow>(&path).unwrap_err().to_string();
+        assert!(
+            msg.contains("associations.csv:2:3: field `landmark_key`"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn map_landmarks_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows: Vec<MapLandmarkRow> = (0..3)
+            .map(|i| MapLandmarkRow {
+                landmark_key: LandmarkKey {
+                    robot: format!("auv{i}"),
+                    index: i,
+                },
+                tag_id: TagId(i),
+                world_from_tag: pose(f64::from(i)),
+                position_variance: vector(f64::from(i)).abs(),
+            })
+            .collect();
+        round_trip(dir.path(), "map/landmarks.csv", &rows);
+    }
+}

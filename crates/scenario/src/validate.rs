@@ -170,6 +170,16 @@ fn validate(s: &Scenario) -> Result<(), ScenarioError> {
         s.formation.gain,
         Interval::closed(0.0, 10.0),
     )?;
+    check(
+        "disturbance.current_mps",
+        s.disturbance.current_mps,
+        Interval::closed(0.0, 2.0),
+    )?;
+    check(
+        "disturbance.roll_pitch_deg",
+        s.disturbance.roll_pitch_deg,
+        Interval::closed(0.0, 20.0),
+    )?;
     validate_robots(s)
 }
 

@@ -31,6 +31,20 @@ enum Command {
         /// The scenario TOML (e.g. datasets/tiny.toml).
         scenario: PathBuf,
     },
+    /// Simulate a scenario and write its dataset (DATASET/ of datasets/FORMAT.md).
+    Generate {
+        /// The scenario TOML.
+        scenario: PathBuf,
+        /// The dataset directory to create.
+        #[arg(long)]
+        out: PathBuf,
+        /// Write everything but the camera images (IMU, depth, links, truth, labels).
+        #[arg(long)]
+        no_images: bool,
+        /// Replace an existing dataset at --out.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 /// An error that is the user's input's fault: reported with exit code 2.
@@ -66,7 +80,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .context("writing to stdout")?;
             Ok(())
         }
+        Command::Generate {
+            scenario,
+            out,
+            no_images,
+            force,
+        } => {
+            if !no_images {
+                return Err(bad_input(anyhow::anyhow!(
+                    "generate: image rendering has not landed yet (renderer issue); pass --no-images"
+                )));
+            }
+            let s = load_scenario(&scenario)?;
+            let summary = crate::generate::generate(&s, &out, force)?;
+            writeln!(std::io::stdout(), "{}: {summary}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
+        }
     }
+}
+
+/// Marks an error as the user's input's fault (exit code 2), keeping its message.
+pub(crate) fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
+    let err = err.into();
+    anyhow::Error::new(BadInput(format!("{err:#}")))
 }
 
 /// Loads a scenario, reporting any problem as bad input that names the file.

@@ -4,6 +4,8 @@
 //! dataset or results file that is missing or malformed, or bad arguments), 1 anything else.
 
 mod cli;
+mod generate;
+mod progress;
 
 use std::process::ExitCode;
 

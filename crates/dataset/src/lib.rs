@@ -38,7 +38,10 @@
 //! Errors ([`Error`]) display as one line, `<path>:<line>:<column>: <message>` when the position
 //! is known (1-based; in CSV/TUM files the column is the 1-based field index), else
 //! `<path>: <message>`, e.g.
-//! `DATASET/auv0/imu0/data.csv:12:5: field `a_RS_S_x [m s^-2]`: value "NaN" is not finite`.
+//! ```text
+//! DATASET/auv0/imu0/data.csv:12:5: field `a_RS_S_x [m s^-2]`: value "NaN" is not finite
+//! DATASET/manifest.json: unsupported format version 2 (this build reads version 1)
+//! ```
 
 pub mod csv;
 mod dataset;

@@ -157,7 +157,9 @@ impl Guidance {
             let (a, b) = path.segment(self.segment);
             let d = b - a;
             let len = d.norm();
-            if len < 1e-9 || (p - a).dot(&d) / len >= len {
+            // Switch when past the segment's end or within the lookahead of it: the vehicle
+            // then turns onto the next leg early instead of overshooting and circling back.
+            if len < 1e-9 || (p - a).dot(&d) / len >= len || (b - p).norm() < LOOKAHEAD_M {
                 self.segment = (self.segment + 1) % path.len();
             } else {
                 break;

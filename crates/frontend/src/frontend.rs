@@ -1,0 +1,280 @@
+//! The per-frame pipeline: detect → (optional) `cornerSubPix` → rejection tests → undistort →
+//! tag pose → reprojection test, with every outcome counted in [`FrontendStats`].
+
+use nalgebra::Vector2;
+use nekton_geom::PinholeRadtan;
+use serde::{Deserialize, Serialize};
+
+use crate::cv::{SubPixConfig, refine_corners, undistort_corners};
+use crate::detect::{Detection, Detector, DetectorConfig};
+use crate::error::{FrontendError, Result};
+use crate::image::GrayImage;
+use crate::pose::{PoseConfig, TagPose, estimate_tag_pose};
+use crate::reject::{FrontendStats, RejectReason, RejectionConfig};
+
+/// Everything the front-end is configured with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrontendConfig {
+    /// The apriltag detector.
+    pub detector: DetectorConfig,
+    /// Optional corner refinement (off by default).
+    pub subpix: SubPixConfig,
+    /// Tag pose and its covariance.
+    pub pose: PoseConfig,
+    /// Rejection thresholds.
+    pub rejection: RejectionConfig,
+    /// Side of the tags' black square, metres (default 0.25, the scenario's default
+    /// `tags.size_m`).
+    pub tag_size_m: f64,
+}
+
+impl Default for FrontendConfig {
+    fn default() -> Self {
+        Self {
+            detector: DetectorConfig::default(),
+            subpix: SubPixConfig::default(),
+            pose: PoseConfig::default(),
+            rejection: RejectionConfig::default(),
+            tag_size_m: 0.25,
+        }
+    }
+}
+
+/// An accepted tag: the raw detection, its corners as measured and undistorted, and its pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TagMeasurement {
+    /// The detector's output (raw corners, id, margin, hamming).
+    pub detection: Detection,
+    /// The corners after the optional refinement, distorted (as seen), Nekton pixels.
+    pub corners: [Vector2<f64>; 4],
+    /// The same corners in the ideal pinhole of the camera (same `fx, fy, cx, cy`).
+    pub undistorted_corners: [Vector2<f64>; 4],
+    /// `camera_from_tag` with covariance, and the ambiguous alternative if any.
+    pub pose: TagPose,
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameOutput {
+    /// Accepted tags, in the detector's order (by id, then centre).
+    pub accepted: Vec<TagMeasurement>,
+    /// Rejected detections with the reason.
+    pub rejected: Vec<(Detection, RejectReason)>,
+}
+
+/// The front-end of one camera: owns the detector (not `Send`: one per thread) and the stats.
+#[derive(Debug)]
+pub struct Frontend {
+    camera: PinholeRadtan,
+    config: FrontendConfig,
+    detector: Detector,
+    stats: FrontendStats,
+}
+
+impl Frontend {
+    /// A front-end for `camera` (its intrinsics, distortion and image size).
+    ///
+    /// # Errors
+    /// [`FrontendError::InvalidConfig`] for a bad value, [`FrontendError::Apriltag`] when the
+    /// detector cannot be built.
+    pub fn new(camera: PinholeRadtan, config: FrontendConfig) -> Result<Self> {
+        if !(config.tag_size_m.is_finite() && config.tag_size_m > 0.0) {
+            return Err(FrontendError::InvalidConfig(format!(
+                "tag_size_m = {} (> 0)",
+                config.tag_size_m
+            )));
+        }
+        if !(config.pose.corner_sigma_px.is_finite() && config.pose.corner_sigma_px > 0.0) {
+            return Err(FrontendError::InvalidConfig(format!(
+                "pose.corner_sigma_px = {} (> 0)",
+                config.pose.corner_sigma_px
+            )));
+        }
+        let detector = Detector::new(config.detector.clone())?;
+        Ok(Self {
+            camera,
+            config,
+            detector,
+            stats: FrontendStats::default(),
+        })
+    }
+
+    /// The counts so far.
+    pub fn stats(&self) -> &FrontendStats {
+        &self.stats
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FrontendConfig {
+        &self.config
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &PinholeRadtan {
+        &self.camera
+    }
+
+    /// Counts a frame that the caller could not even decode (unreadable or truncated file,
+    /// empty image); the caller warns and goes on.
+    pub fn skip_frame(&mut self) {
+        self.stats.frames += 1;
+        self.stats.frames_skipped += 1;
+    }
+
+    /// Processes one frame.
+    ///
+    /// # Errors
+    /// [`FrontendError::WrongImageSize`] when the image does not match the camera (the frame is
+    /// counted as skipped; the caller warns and goes on), [`FrontendError::OpenCv`] or
+    /// [`FrontendError::Apriltag`] when a library call fails.
+    pub fn process(&mut self, image: &GrayImage) -> Result<FrameOutput> {
+        if (image.width(), image.height()) != (self.camera.width, self.camera.height) {
+            self.skip_frame();
+            return Err(FrontendError::WrongImageSize {
+                width: image.width(),
+                height: image.height(),
+                expected_width: self.camera.width,
+                expected_height: self.camera.height,
+            });
+        }
+        self.stats.frames += 1;
+        let detections = self.detector.detect(image)?;
+        self.stats.detections += detections.len() as u64;
+        let mut output = FrameOutput::default();
+        for detection in detections {
+            match self.measure(image, &detection)? {
+                Ok(measurement) => {
+                    self.stats.accepted += 1;
+                    output.accepted.push(measurement);
+                }
+                Err(reason) => {
+                    self.stats.record_rejection(reason);
+                    output.rejected.push((detection, reason));
+                }
+            }
+        }
+        Ok(output)
+    }
+
+    /// One detection through the tests: the measurement, or why it was rejected.
+    fn measure(
+        &self,
+        image: &GrayImage,
+        detection: &Detection,
+    ) -> Result<std::result::Result<TagMeasurement, RejectReason>> {
+        let rejection = &self.config.rejection;
+        if let Some(reason) = rejection.check_detection(detection) {
+            return Ok(Err(reason));
+        }
+        let corners = refine_corners(image, &detection.corners, &self.config.subpix)?;
+        let undistorted_corners = undistort_corners(&self.camera, &corners)?;
+        let pose = estimate_tag_pose(
+            &self.camera,
+            &corners,
+            self.config.tag_size_m,
+            &self.config.pose,
+        )?;
+        let Some(pose) = pose else {
+            return Ok(Err(RejectReason::NoPose));
+        };
+        if let Some(reason) = rejection.check_reprojection(pose.best.reprojection_rms_px) {
+            return Ok(Err(reason));
+        }
+        Ok(Ok(TagMeasurement {
+            detection: *detection,
+            corners,
+            undistorted_corners,
+            pose,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The library's synthetic tag (160 px black square centred in 400x400).
+    fn synthetic() -> GrayImage {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/external/apriltag-c-test/synth_tag0_x20_400x400.pgm"
+        );
+        GrayImage::open(std::path::Path::new(path)).expect("regression data present")
+    }
+
+    /// A distortion-free 400x400 camera with f = 400 px: the 160 px tag of side 0.25 m is then
+    /// 0.625 m straight ahead.
+    fn camera() -> PinholeRadtan {
+        PinholeRadtan {
+            width: 400,
+            height: 400,
+            fx: 400.0,
+            fy: 400.0,
+            cx: 200.0,
+            cy: 200.0,
+            k1: 0.0,
+            k2: 0.0,
+            p1: 0.0,
+            p2: 0.0,
+        }
+    }
+
+    #[test]
+    fn synthetic_tag_is_accepted_with_its_pose() {
+        let mut frontend = Frontend::new(camera(), FrontendConfig::default()).expect("valid");
+        let out = frontend.process(&synthetic()).expect("processes");
+        let [tag] = out.accepted.as_slice() else {
+            panic!("one accepted tag: {out:?}")
+        };
+        let t = tag.pose.best.camera_from_tag.translation;
+        // 0.25 m * 400 px / 160 px = 0.625 m; the corners are within 0.02 px of exact, i.e.
+        // 1e-4 relative, so depth within 1 mm.
+        assert!((t.z - 0.625).abs() < 1e-3, "{t}");
+        assert!(t.x.abs() < 1e-3 && t.y.abs() < 1e-3, "{t}");
+        // Upright tag facing the camera: camera_from_tag is (near) the identity rotation.
+        assert!(tag.pose.best.camera_from_tag.rotation.angle() < 0.01);
+        let stats = frontend.stats();
+        assert_eq!((stats.frames, stats.detections, stats.accepted), (1, 1, 1));
+    }
+
+    #[test]
+    fn rejections_and_skipped_frames_are_counted() {
+        let config = FrontendConfig {
+            rejection: RejectionConfig {
+                min_side_px: 200.0,
+                ..RejectionConfig::default()
+            },
+            ..FrontendConfig::default()
+        };
+        let mut frontend = Frontend::new(camera(), config).expect("valid");
+        let out = frontend.process(&synthetic()).expect("processes");
+        assert!(out.accepted.is_empty());
+        assert_eq!(out.rejected.len(), 1);
+        assert_eq!(out.rejected[0].1, RejectReason::TooSmall);
+
+        let wrong = GrayImage::from_fn(640, 480, |_, _| 0).expect("non-empty");
+        assert!(matches!(
+            frontend.process(&wrong),
+            Err(FrontendError::WrongImageSize { .. })
+        ));
+        frontend.skip_frame();
+        let stats = frontend.stats();
+        assert_eq!(stats.frames, 3);
+        assert_eq!(stats.frames_skipped, 2);
+        assert_eq!(stats.rejected(RejectReason::TooSmall), 1);
+        assert_eq!(stats.rejected_total(), 1);
+    }
+
+    #[test]
+    fn bad_config_is_refused() {
+        let config = FrontendConfig {
+            tag_size_m: 0.0,
+            ..FrontendConfig::default()
+        };
+        assert!(matches!(
+            Frontend::new(camera(), config),
+            Err(FrontendError::InvalidConfig(_))
+        ));
+    }
+}

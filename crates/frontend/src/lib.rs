@@ -1,0 +1,30 @@
+//! The Nekton front-end: turns camera frames into tag measurements. It owns AprilTag detection
+//! ([`detect`], the apriltag C library), the grey image type every stage reads ([`image`]), the
+//! OpenCV operations on corners ([`cv`]: optional `cornerSubPix` refinement, `undistortPoints`),
+//! the tag pose with its covariance ([`pose`]: `solvePnPGeneric` with `SOLVEPNP_IPPE_SQUARE`),
+//! the rejection tests and their counts ([`reject`]), and the per-frame pipeline that strings
+//! them together ([`frontend`]).
+//!
+//! Pixels follow `shared/DESIGN.md`: pixel (i, j) covers [i, i+1) x [j, j+1), so its centre is
+//! (i + 0.5, j + 0.5), in every public type of this crate. The apriltag library uses the same
+//! convention; OpenCV puts centres at integers, and only [`cv`] shifts by 0.5 on the way in and
+//! out.
+
+pub mod cv;
+pub mod detect;
+pub mod error;
+pub mod frontend;
+pub mod image;
+pub mod pose;
+pub mod reject;
+
+#[cfg(test)]
+mod testutil;
+
+pub use cv::{SubPixConfig, refine_corners, undistort_corners, undistort_pixels};
+pub use detect::{Detection, Detector, DetectorConfig, TagId};
+pub use error::{FrontendError, Result};
+pub use frontend::{FrameOutput, Frontend, FrontendConfig, TagMeasurement};
+pub use image::GrayImage;
+pub use pose::{PoseConfig, PoseSolution, TagPose, estimate_tag_pose, pose_covariance};
+pub use reject::{FrontendStats, RejectReason, RejectionConfig};

@@ -1,0 +1,202 @@
+//! Tag pose from its four corners: OpenCV's `solvePnPGeneric` with `SOLVEPNP_IPPE_SQUARE`
+//! (both solutions of the planar ambiguity), optionally polished by `solvePnPRefineLM`, and the
+//! pose covariance from the corner noise.
+//!
+//! Covariance (Gauss–Newton, first order): with the reprojection Jacobian `J` (8x6, the four
+//! corners' `d pixel / d d` from nekton-geom's `project_world`, for the right perturbation
+//! `camera_from_tag * exp(d)`, `d = [rho; phi]` in the tag frame) and independent corner noise
+//! of `sigma` pixels per coordinate, the least-squares pose has `Cov(d) = sigma² (JᵀJ)⁻¹`. It is
+//! exact for the maximum-likelihood pose to first order, so it is computed for the LM-refined
+//! pose; IPPE alone is close but not the minimiser of the reprojection error.
+
+use nalgebra::{Matrix6, Vector2};
+use nekton_geom::{PinholeRadtan, Pose, so3, tag::tag_corners_in_tag};
+use opencv::calib3d;
+use opencv::core::{self as cvcore, Mat, TermCriteria};
+use serde::{Deserialize, Serialize};
+
+use crate::cv;
+use crate::error::Result;
+
+/// χ² with 2 degrees of freedom at 99%: the four corners (8 numbers) minus the pose (6).
+pub const CHI2_2DOF_99: f64 = 9.210_340_371_976_182;
+
+/// Two solutions closer than this (radians and metres) are one: LM can pull IPPE's second
+/// solution into the first one's minimum.
+pub const SAME_SOLUTION_TOL: f64 = 1e-6;
+
+/// Iteration cap of the LM refinement (it converges in 2–5 from IPPE's solution).
+pub const LM_MAX_ITERATIONS: i32 = 20;
+
+/// Settings of the tag pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseConfig {
+    /// Standard deviation of each corner coordinate, pixels (default 0.5: the detector's
+    /// corner error on the rendered frames' noise, to be calibrated by the front-end benchmark).
+    pub corner_sigma_px: f64,
+    /// Polish each IPPE solution with `solvePnPRefineLM` (default true): the covariance is the
+    /// maximum-likelihood pose's.
+    pub refine_lm: bool,
+    /// Keep the second IPPE solution when its reprojection `Σ|r|² / sigma²` is at most this
+    /// (default [`CHI2_2DOF_99`]): the data cannot tell the two apart.
+    pub ambiguity_chi2: f64,
+}
+
+impl Default for PoseConfig {
+    fn default() -> Self {
+        Self {
+            corner_sigma_px: 0.5,
+            refine_lm: true,
+            ambiguity_chi2: CHI2_2DOF_99,
+        }
+    }
+}
+
+/// One pose hypothesis of a tag.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSolution {
+    /// The tag frame (see nekton-geom's `tag` module) in the camera frame.
+    pub camera_from_tag: Pose,
+    /// RMS over the four corners of the reprojection error's length, pixels.
+    pub reprojection_rms_px: f64,
+    /// `Cov(d)` of `camera_from_tag * exp(d)`, `d = [rho; phi]` (metres, radians).
+    pub covariance: Matrix6<f64>,
+}
+
+/// A tag's pose: the better IPPE solution, and the other one where the corners cannot rule it
+/// out ([`PoseConfig::ambiguity_chi2`]) and it is a distinct pose ([`SAME_SOLUTION_TOL`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TagPose {
+    /// The solution with the smaller reprojection error.
+    pub best: PoseSolution,
+    /// The second solution of the planar ambiguity, when it is statistically compatible.
+    pub alternative: Option<PoseSolution>,
+}
+
+/// The pose of a square tag of side `tag_size_m` from its (distorted) corners in the library's
+/// order, Nekton pixel convention. `None` when OpenCV finds no solution, or a solution puts a
+/// corner behind the camera or has a singular Jacobian.
+///
+/// # Errors
+/// [`crate::FrontendError::OpenCv`] if OpenCV fails.
+pub fn estimate_tag_pose(
+    camera: &PinholeRadtan,
+    corners: &[Vector2<f64>; 4],
+    tag_size_m: f64,
+    config: &PoseConfig,
+) -> Result<Option<TagPose>> {
+    let object = cv::to_cv_points3(&tag_corners_in_tag(tag_size_m));
+    let image = cv::to_cv_points(corners);
+    let k = cv::camera_matrix(camera)?;
+    let dist = cv::dist_coeffs(camera)?;
+    let mut rvecs = cvcore::Vector::<Mat>::new();
+    let mut tvecs = cvcore::Vector::<Mat>::new();
+    let mut opencv_errors = Mat::default();
+    calib3d::solve_pnp_generic(
+        &object,
+        &image,
+        &k,
+        &dist,
+        &mut rvecs,
+        &mut tvecs,
+        false,
+        calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+        &cvcore::no_array(),
+        &cvcore::no_array(),
+        &mut opencv_errors,
+    )?;
+    let criteria = TermCriteria::new(
+        cvcore::TermCriteria_COUNT + cvcore::TermCriteria_EPS,
+        LM_MAX_ITERATIONS,
+        f64::EPSILON,
+    )?;
+    let mut solutions = Vec::with_capacity(2);
+    for (mut rvec, mut tvec) in rvecs.iter().zip(tvecs.iter()) {
+        if config.refine_lm {
+            calib3d::solve_pnp_refine_lm(
+                &object, &image, &k, &dist, &mut rvec, &mut tvec, criteria,
+            )?;
+        }
+        let camera_from_tag = Pose::new(
+            so3::exp(&cv::vector3_from_mat(&rvec)?),
+            cv::vector3_from_mat(&tvec)?,
+        );
+        if let Some(solution) = solution(camera, camera_from_tag, corners, tag_size_m, config) {
+            solutions.push(solution);
+        }
+    }
+    solutions.sort_by(|a, b| a.reprojection_rms_px.total_cmp(&b.reprojection_rms_px));
+    let mut solutions = solutions.into_iter();
+    let Some(best) = solutions.next() else {
+        return Ok(None);
+    };
+    let sigma2 = config.corner_sigma_px * config.corner_sigma_px;
+    let alternative = solutions.next().filter(|alt| {
+        4.0 * alt.reprojection_rms_px.powi(2) / sigma2 <= config.ambiguity_chi2
+            && !alt
+                .camera_from_tag
+                .approx_eq(&best.camera_from_tag, SAME_SOLUTION_TOL)
+    });
+    Ok(Some(TagPose { best, alternative }))
+}
+
+/// A candidate pose with its reprojection error and covariance; `None` if it does not project.
+fn solution(
+    camera: &PinholeRadtan,
+    camera_from_tag: Pose,
+    corners: &[Vector2<f64>; 4],
+    tag_size_m: f64,
+    config: &PoseConfig,
+) -> Option<PoseSolution> {
+    Some(PoseSolution {
+        camera_from_tag,
+        reprojection_rms_px: reprojection_rms(camera, &camera_from_tag, corners, tag_size_m)?,
+        covariance: pose_covariance(camera, &camera_from_tag, tag_size_m, config.corner_sigma_px)?,
+    })
+}
+
+/// RMS over the four corners of `|project(corner) - observed|`, pixels; `None` if a corner is
+/// behind the camera.
+pub fn reprojection_rms(
+    camera: &PinholeRadtan,
+    camera_from_tag: &Pose,
+    corners: &[Vector2<f64>; 4],
+    tag_size_m: f64,
+) -> Option<f64> {
+    let mut sum = 0.0;
+    for (p, observed) in tag_corners_in_tag(tag_size_m).iter().zip(corners) {
+        let projected = camera.project(&camera_from_tag.transform_point(p))?;
+        sum += (projected - observed).norm_squared();
+    }
+    Some((sum / 4.0).sqrt())
+}
+
+/// `sigma² (JᵀJ)⁻¹`: the covariance of the right perturbation `d` of `camera_from_tag`
+/// (module doc); `None` if a corner is behind the camera or `JᵀJ` is singular.
+pub fn pose_covariance(
+    camera: &PinholeRadtan,
+    camera_from_tag: &Pose,
+    tag_size_m: f64,
+    corner_sigma_px: f64,
+) -> Option<Matrix6<f64>> {
+    let information = pose_information(camera, camera_from_tag, tag_size_m)?;
+    Some(information.try_inverse()? * corner_sigma_px.powi(2))
+}
+
+/// `JᵀJ` over the four corners (pixels⁻² per unit σ).
+fn pose_information(
+    camera: &PinholeRadtan,
+    camera_from_tag: &Pose,
+    tag_size_m: f64,
+) -> Option<Matrix6<f64>> {
+    let mut jtj = Matrix6::zeros();
+    for p in tag_corners_in_tag(tag_size_m) {
+        let (_, d_pose, _) = camera.project_world(camera_from_tag, &p)?;
+        jtj += d_pose.transpose() * d_pose;
+    }
+    Some(jtj)
+}
+
+#[cfg(test)]
+mod tests;

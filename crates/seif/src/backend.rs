@@ -1,0 +1,63 @@
+//! What every estimator offers: the frame-level interface the pipeline drives.
+
+use nalgebra::{Matrix6, Vector2};
+use nekton_geom::Pose;
+
+use crate::imu::Motion;
+use crate::measure::CameraRig;
+use crate::state::NavState;
+
+/// One associated tag detection of a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TagObservation {
+    /// The landmark it was associated with (a new key adds a landmark).
+    pub key: u32,
+    /// Side of the tag's black square, metres.
+    pub size_m: f64,
+    /// Measured corner pixels (library order).
+    pub corners: [Vector2<f64>; 4],
+    /// PnP pose of the tag in the camera, used to initialise new landmarks and to relocalise.
+    pub camera_from_tag: Pose,
+    /// Covariance of `camera_from_tag` (right perturbation `[ρ; φ]`).
+    pub camera_from_tag_cov: Matrix6<f64>,
+}
+
+/// Noise of the measurements, as the front-end and the sensors declare it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasurementNoise {
+    /// Corner pixel standard deviation.
+    pub corner_px: f64,
+    /// Depth standard deviation, metres.
+    pub depth_m: f64,
+}
+
+/// An estimator of one robot's state and map (SEIF, ESEIF or the dense EKF).
+pub trait Backend {
+    /// Short name for reports (`seif`, `eseif`, `ekf`).
+    fn name(&self) -> &'static str;
+    /// The robot's current mean.
+    fn nav(&self) -> &NavState;
+    /// Motion update: the mean propagated by the caller and the preintegrated Φ, Q.
+    fn predict(&mut self, nav_next: NavState, motion: &Motion);
+    /// Tag updates of one camera frame (new keys add landmarks), then sparsification and mean
+    /// recovery.
+    fn update_frame(
+        &mut self,
+        rig: &CameraRig,
+        observations: &[TagObservation],
+        noise: &MeasurementNoise,
+    );
+    /// A depth reading (positive down).
+    fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise);
+    /// Marginal covariance of the robot pose error `[δp, δθ]`.
+    fn pose_covariance(&mut self) -> Matrix6<f64>;
+    /// Landmarks: key, mean T_MT, marginal covariance of `[δt, δφ]`, after an exact solve.
+    fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)>;
+    /// Number of landmarks in the map.
+    fn landmark_count(&self) -> usize;
+    /// The mean of one landmark.
+    fn landmark_mean(&self, key: u32) -> Option<Pose>;
+}
+
+/// Weak prior of a new landmark: σ = 100 m on position, 10 rad on rotation (docs/seif.md).
+pub const NEW_LANDMARK_INFO: [f64; 6] = [1e-4, 1e-4, 1e-4, 1e-2, 1e-2, 1e-2];

@@ -1,0 +1,237 @@
+//! Drives an estimator through one robot's data in time order: IMU propagation to each event,
+//! depth updates, camera frames with their associated tag observations.
+
+use std::time::Instant;
+
+use nalgebra::{DMatrix, Matrix6, UnitQuaternion, Vector3};
+use nekton_geom::Pose;
+
+use crate::backend::{Backend, MeasurementNoise, TagObservation};
+use crate::imu::{ImuNoise, ImuReading, Motion, integrate};
+use crate::measure::CameraRig;
+use crate::state::{NavState, ROBOT_DIM, idx};
+
+/// Observations of one camera frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameInput {
+    /// Timestamp, ns.
+    pub t_ns: u64,
+    /// Associated tag detections.
+    pub observations: Vec<TagObservation>,
+}
+
+/// Pipeline settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineConfig {
+    /// Measurement noise.
+    pub noise: MeasurementNoise,
+    /// IMU noise densities.
+    pub imu: ImuNoise,
+    /// An IMU interval longer than this many nominal periods is a gap.
+    pub gap_factor: f64,
+    /// Process-noise multiplier while bridging a gap.
+    pub gap_inflation: f64,
+    /// Prior standard deviation of the initial velocity, m/s.
+    pub velocity_sigma: f64,
+    /// Prior standard deviation of the initial gyro bias, rad/s.
+    pub gyro_bias_sigma: f64,
+    /// Prior standard deviation of the initial accelerometer bias, m/s².
+    pub accel_bias_sigma: f64,
+    /// Prior standard deviation of the initial roll and pitch (from the accelerometer), rad.
+    pub tilt_sigma: f64,
+}
+
+impl PipelineConfig {
+    /// Defaults for the given sensor noise.
+    pub fn new(noise: MeasurementNoise, imu: ImuNoise) -> Self {
+        Self {
+            noise,
+            imu,
+            gap_factor: 2.5,
+            gap_inflation: 10.0,
+            velocity_sigma: 1.0,
+            gyro_bias_sigma: 2e-3,
+            accel_bias_sigma: 5e-2,
+            tilt_sigma: 0.01,
+        }
+    }
+}
+
+/// Gauge of the map frame: the start fixes x, y and yaw (docs/seif.md, "Map frame").
+const GAUGE_SIGMA: f64 = 1e-3;
+
+/// The estimate after one camera frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameOutput {
+    /// Timestamp, ns.
+    pub t_ns: u64,
+    /// T_MB.
+    pub pose: Pose,
+    /// Covariance of `[δp, δθ]`.
+    pub covariance: Matrix6<f64>,
+    /// Wall time of this frame's motion + measurement update, ms (not part of any result file
+    /// that must be deterministic).
+    pub step_ms: f64,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunReport {
+    /// One entry per camera frame.
+    pub frames: Vec<FrameOutput>,
+    /// IMU gaps bridged with inflated process noise: (start ns, length ns).
+    pub imu_gaps: Vec<(u64, u64)>,
+}
+
+/// Initial state and covariance from the first IMU reading (tilt) and depth (z).
+pub fn initial_state(
+    first: &ImuReading,
+    depth_m: Option<f64>,
+    cfg: &PipelineConfig,
+) -> (NavState, DMatrix<f64>) {
+    let f = first.accel;
+    let roll = f.y.atan2(f.z);
+    let pitch = (-f.x).atan2(f.y.hypot(f.z));
+    let nav = NavState {
+        p: Vector3::new(0.0, 0.0, -depth_m.unwrap_or(0.0)),
+        v: Vector3::zeros(),
+        q: UnitQuaternion::from_euler_angles(roll, pitch, 0.0),
+        bg: Vector3::zeros(),
+        ba: Vector3::zeros(),
+    };
+    let mut p0 = DMatrix::zeros(ROBOT_DIM, ROBOT_DIM);
+    let z_sigma = if depth_m.is_some() {
+        cfg.noise.depth_m
+    } else {
+        10.0
+    };
+    let diag = [
+        (idx::P, GAUGE_SIGMA),
+        (idx::P + 1, GAUGE_SIGMA),
+        (idx::P + 2, z_sigma),
+        (idx::V, cfg.velocity_sigma),
+        (idx::V + 1, cfg.velocity_sigma),
+        (idx::V + 2, cfg.velocity_sigma),
+        (idx::TH, cfg.tilt_sigma),
+        (idx::TH + 1, cfg.tilt_sigma),
+        (idx::TH + 2, GAUGE_SIGMA),
+    ];
+    for (i, s) in diag {
+        p0[(i, i)] = s * s;
+    }
+    for k in 0..3 {
+        p0[(idx::BG + k, idx::BG + k)] = cfg.gyro_bias_sigma.powi(2);
+        p0[(idx::BA + k, idx::BA + k)] = cfg.accel_bias_sigma.powi(2);
+    }
+    (nav, p0)
+}
+
+/// IMU integration state between events.
+struct Propagator<'a> {
+    imu: &'a [ImuReading],
+    nominal_ns: u64,
+    k: usize,
+    t_ns: u64,
+}
+
+impl Propagator<'_> {
+    /// Integrates from the current time to `t_ns`.
+    fn to(
+        &mut self,
+        nav: &mut NavState,
+        t_ns: u64,
+        cfg: &PipelineConfig,
+        gaps: &mut Vec<(u64, u64)>,
+    ) -> Motion {
+        let mut motion = Motion::identity();
+        while self.t_ns < t_ns {
+            while self.k + 1 < self.imu.len() && self.imu[self.k + 1].t_ns <= self.t_ns {
+                self.k += 1;
+            }
+            let reading = self.imu[self.k];
+            let next = self.imu.get(self.k + 1).map_or(u64::MAX, |r| r.t_ns);
+            let interval = next.saturating_sub(reading.t_ns);
+            let gap = interval as f64 > cfg.gap_factor * self.nominal_ns as f64;
+            if gap && (gaps.last().is_none_or(|g| g.0 != reading.t_ns)) {
+                gaps.push((
+                    reading.t_ns,
+                    interval.min(t_ns.saturating_sub(reading.t_ns)),
+                ));
+            }
+            let end = next.min(t_ns);
+            let dt = (end - self.t_ns) as f64 * 1e-9;
+            let scale = if gap { cfg.gap_inflation } else { 1.0 };
+            integrate(nav, &mut motion, &reading, dt, &cfg.imu, scale);
+            self.t_ns = end;
+        }
+        motion
+    }
+}
+
+/// Runs `backend` (already initialised at the first IMU time) over the data.
+pub fn run(
+    backend: &mut dyn Backend,
+    rig: &CameraRig,
+    imu: &[ImuReading],
+    depth: &[(u64, f64)],
+    frames: &[FrameInput],
+    cfg: &PipelineConfig,
+    progress: &dyn Fn(f64),
+) -> RunReport {
+    let mut report = RunReport::default();
+    let Some(first) = imu.first() else {
+        return report;
+    };
+    let nominal_ns = if imu.len() > 1 {
+        let mut d: Vec<u64> = imu
+            .windows(2)
+            .take(100)
+            .map(|w| w[1].t_ns - w[0].t_ns)
+            .collect();
+        d.sort_unstable();
+        d[d.len() / 2].max(1)
+    } else {
+        1
+    };
+    let mut prop = Propagator {
+        imu,
+        nominal_ns,
+        k: 0,
+        t_ns: first.t_ns,
+    };
+    let (mut di, mut fi) = (0, 0);
+    while fi < frames.len() {
+        // Depth readings up to (and at) the next frame's time come first.
+        let take_depth = di < depth.len() && depth[di].0 <= frames[fi].t_ns;
+        let t = if take_depth {
+            depth[di].0
+        } else {
+            frames[fi].t_ns
+        };
+        let start = Instant::now();
+        if t > prop.t_ns {
+            let mut nav = *backend.nav();
+            let motion = prop.to(&mut nav, t, cfg, &mut report.imu_gaps);
+            backend.predict(nav, &motion);
+        }
+        if take_depth {
+            if depth[di].0 >= first.t_ns {
+                backend.update_depth(depth[di].1, &cfg.noise);
+            }
+            di += 1;
+            continue;
+        }
+        let f = &frames[fi];
+        backend.update_frame(rig, &f.observations, &cfg.noise);
+        let step_ms = start.elapsed().as_secs_f64() * 1e3;
+        report.frames.push(FrameOutput {
+            t_ns: f.t_ns,
+            pose: backend.nav().pose(),
+            covariance: backend.pose_covariance(),
+            step_ms,
+        });
+        fi += 1;
+        progress(fi as f64 / frames.len() as f64);
+    }
+    report
+}

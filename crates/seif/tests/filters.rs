@@ -1,0 +1,205 @@
+//! The filters on simulated data: SEIF = EKF without sparsification, consistency, accuracy,
+
+// Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+//! faults.
+
+mod common;
+
+use common::*;
+use nekton_seif::{Backend, Recovery, SeifConfig, Sparsification};
+
+#[test]
+fn seif_without_sparsification_equals_the_ekf() {
+    let s = scenario("tiny", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    let mut ekf = ekf(&i);
+    let mut seif = seif(
+        &i,
+        SeifConfig {
+            sparsification: Sparsification::Off,
+            recovery: Recovery::Exact,
+            ..SeifConfig::default()
+        },
+    );
+    let re = run(&mut ekf, &i);
+    let rs = run(&mut seif, &i);
+    assert!(
+        ekf.landmark_count() >= 5,
+        "{} landmarks",
+        ekf.landmark_count()
+    );
+    // Relative agreement 1e-6 (issue); both are the same algebra in two forms.
+    const REL: f64 = 1e-6;
+    for (a, b) in re.frames.iter().zip(&rs.frames) {
+        let d = (a.pose.translation - b.pose.translation).norm();
+        assert!(
+            d <= REL * a.pose.translation.norm(),
+            "t={} mean differs by {d}",
+            a.t_ns
+        );
+        let dc = (a.covariance - b.covariance).norm();
+        assert!(
+            dc <= REL * a.covariance.norm(),
+            "t={} covariance differs by {dc}",
+            a.t_ns
+        );
+    }
+    let le = ekf.landmarks();
+    let ls = seif.landmarks();
+    for ((ka, pa, ca), (kb, pb, cb)) in le.iter().zip(&ls) {
+        assert_eq!(ka, kb);
+        assert!((pa.translation - pb.translation).norm() <= REL * pa.translation.norm());
+        assert!(
+            (ca - cb).norm() <= REL * ca.norm(),
+            "landmark {ka} marginal covariance"
+        );
+    }
+}
+
+/// 95% two-sided χ² bounds of the average of `n` NEES values with `dof` degrees of freedom,
+/// Wilson–Hilferty approximation (accurate to < 1% for n·dof ≥ 60).
+fn anees_bounds(dof: f64, n: f64) -> (f64, f64) {
+    let k = dof * n;
+    let q = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3) / n;
+    (q(-1.959_964), q(1.959_964))
+}
+
+/// ANEES of each back-end over `seeds` runs of tiny: per run the time-averaged NEES, then the
+/// mean over runs, checked against the bounds of a mean of `seeds` values (6 dof each).
+fn anees(seeds: u64, make: &dyn Fn(&Inputs) -> Box<dyn Backend>) -> (f64, f64) {
+    let mut total = 0.0;
+    let mut rmse = 0.0;
+    for seed in 0..seeds {
+        let s = scenario("tiny", 100 + seed);
+        let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+        let i = inputs(&s, &sim, &sim.robots[0]);
+        let mut b = make(&i);
+        let rep = run(b.as_mut(), &i);
+        let (nees, e) = score(&i, &sim.robots[0], &rep);
+        total += nees;
+        rmse += e;
+    }
+    (total / seeds as f64, rmse / seeds as f64)
+}
+
+#[test]
+fn consistency_over_20_seeds() {
+    let seeds = 20;
+    let (lo, hi) = anees_bounds(6.0, seeds as f64);
+    let (ekf_anees, ekf_rmse) = anees(seeds, &|i| Box::new(ekf(i)));
+    let (seif_anees, seif_rmse) = anees(seeds, &|i| Box::new(seif(i, SeifConfig::default())));
+    let (eseif_anees, eseif_rmse) = anees(seeds, &|i| {
+        Box::new(seif(
+            i,
+            SeifConfig {
+                sparsification: Sparsification::Eseif,
+                ..SeifConfig::default()
+            },
+        ))
+    });
+    println!(
+        "ANEES bounds [{lo:.2}, {hi:.2}]: EKF {ekf_anees:.2} (rmse {ekf_rmse:.4} m), SEIF {seif_anees:.2} ({seif_rmse:.4}), ESEIF {eseif_anees:.2} ({eseif_rmse:.4})"
+    );
+    assert!(
+        ekf_anees > lo && ekf_anees < hi,
+        "EKF ANEES {ekf_anees} outside [{lo}, {hi}]"
+    );
+    // ESEIF keeps Ω sparse without SEIF's false independence: consistent here too.
+    assert!(
+        eseif_anees > lo && eseif_anees < hi,
+        "ESEIF ANEES {eseif_anees} outside [{lo}, {hi}]"
+    );
+    // SEIF sparsification is overconfident (measured 17.4 against the upper bound 7.61).
+    assert!(
+        seif_anees > ekf_anees,
+        "SEIF {seif_anees} vs EKF {ekf_anees}"
+    );
+    // All three estimate the trajectory equally well on tiny.
+    assert!(seif_rmse < 1.3 * ekf_rmse && eseif_rmse < 1.3 * ekf_rmse);
+}
+
+#[test]
+fn seif_is_as_accurate_as_the_ekf_on_two_auvs() {
+    // Mean ATE over three seeds per robot: one seed is too noisy a yardstick for a ratio.
+    let seeds = [7, 8, 9];
+    let mut ate = [[0.0; 3]; 2];
+    for seed in seeds {
+        let s = scenario("two-auvs", seed);
+        let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+        for (k, r) in sim.robots.iter().enumerate() {
+            let i = inputs(&s, &sim, r);
+            let mut e = ekf(&i);
+            let mut sf = seif(&i, SeifConfig::default());
+            let mut es = seif(
+                &i,
+                SeifConfig {
+                    sparsification: Sparsification::Eseif,
+                    ..SeifConfig::default()
+                },
+            );
+            let runs: [&mut dyn Backend; 3] = [&mut e, &mut sf, &mut es];
+            for (j, b) in runs.into_iter().enumerate() {
+                let rep = run(b, &i);
+                ate[k][j] += score(&i, r, &rep).1 / seeds.len() as f64;
+            }
+        }
+    }
+    for (k, [ekf_ate, seif_ate, eseif_ate]) in ate.iter().enumerate() {
+        println!(
+            "auv{k}: mean ATE EKF {ekf_ate:.4} m, SEIF {seif_ate:.4} m ({:.2}x), ESEIF {eseif_ate:.4} m ({:.2}x)",
+            seif_ate / ekf_ate,
+            eseif_ate / ekf_ate
+        );
+        assert!(
+            *seif_ate <= 1.3 * ekf_ate,
+            "auv{k}: SEIF {seif_ate} vs EKF {ekf_ate}"
+        );
+        assert!(
+            *eseif_ate <= 1.3 * ekf_ate,
+            "auv{k}: ESEIF {eseif_ate} vs EKF {ekf_ate}"
+        );
+    }
+}
+
+#[test]
+fn an_imu_gap_is_bridged_and_no_detections_still_dead_reckons() {
+    let s = scenario("tiny", 3);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let r = &sim.robots[0];
+    let mut i = inputs(&s, &sim, r);
+    // Drop 1 s of IMU (t = 4..5 s).
+    i.imu
+        .retain(|m| m.t_ns < 4_000_000_000 || m.t_ns >= 5_000_000_000);
+    let mut e = ekf(&i);
+    let rep = run(&mut e, &i);
+    assert_eq!(rep.imu_gaps.len(), 1, "{:?}", rep.imu_gaps);
+    assert_eq!(rep.imu_gaps[0].0, 3_995_000_000);
+    assert_eq!(rep.frames.len(), r.frames.len());
+    let (nees, rmse) = score(&i, r, &rep);
+    assert!(
+        rmse < 0.5 && nees.is_finite(),
+        "gap bridged: rmse {rmse}, NEES {nees}"
+    );
+
+    let mut blind = inputs(&s, &sim, r);
+    for f in &mut blind.frames {
+        f.observations.clear();
+    }
+    let mut e = ekf(&blind);
+    let rep = run(&mut e, &blind);
+    assert_eq!(
+        rep.frames.len(),
+        r.frames.len(),
+        "a pose per frame without any tag"
+    );
+    assert_eq!(e.landmark_count(), 0);
+    let (nees, rmse) = score(&blind, r, &rep);
+    // Dead reckoning from an unknown initial velocity (σ = 1 m/s): metres of drift, but the
+    // covariance says so.
+    assert!(
+        rmse > 0.05 && nees < 30.0,
+        "dead reckoning: rmse {rmse}, NEES {nees}"
+    );
+}

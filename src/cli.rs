@@ -45,6 +45,38 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Run the pipeline (front-end, association, back-end) on a dataset; writes RESULTS/.
+    Run {
+        /// The dataset directory.
+        dataset: PathBuf,
+        /// The results directory to create.
+        #[arg(long)]
+        out: PathBuf,
+        /// Estimator.
+        #[arg(long, value_enum, default_value = "seif")]
+        backend: crate::run::BackendKind,
+        /// Data association.
+        #[arg(long, value_enum, default_value = "id")]
+        association: crate::run::AssociationKind,
+        /// Front-end: AprilTag on the images, or the dataset's labels plus pixel noise.
+        #[arg(long, value_enum, default_value = "apriltag")]
+        frontend: crate::run::FrontendKind,
+        /// Corner noise the labels front-end adds (and the filter assumes), pixels.
+        #[arg(long, default_value_t = 0.5)]
+        label_noise_px: f64,
+        /// Seed of the labels front-end's noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Most landmarks linked to the robot (SEIF, ESEIF).
+        #[arg(long, default_value_t = 10)]
+        max_active: usize,
+        /// Tag size in metres (default: the dataset's scenario.toml).
+        #[arg(long)]
+        tag_size: Option<f64>,
+        /// Replace existing results at --out.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 /// An error that is the user's input's fault: reported with exit code 2.
@@ -86,18 +118,62 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             no_images,
             force,
         } => {
-            if !no_images {
-                return Err(bad_input(anyhow::anyhow!(
-                    "generate: image rendering has not landed yet (renderer issue); pass --no-images"
-                )));
-            }
             let s = load_scenario(&scenario)?;
-            let summary = crate::generate::generate(&s, &out, force)?;
+            let summary = crate::generate::generate(&s, &out, force, !no_images)?;
             writeln!(std::io::stdout(), "{}: {summary}", out.display())
                 .context("writing to stdout")?;
             Ok(())
         }
+        Command::Run {
+            dataset,
+            out,
+            backend,
+            association,
+            frontend,
+            label_noise_px,
+            seed,
+            max_active,
+            tag_size,
+            force,
+        } => {
+            if !(label_noise_px.is_finite() && label_noise_px >= 0.0) {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--label-noise-px = {label_noise_px}: must be >= 0"
+                )));
+            }
+            if max_active == 0 {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--max-active = 0: must be at least 1"
+                )));
+            }
+            if tag_size.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--tag-size: must be a positive number of metres"
+                )));
+            }
+            let opts = crate::run::RunOptions {
+                frontend,
+                backend,
+                association,
+                label_noise_px,
+                seed,
+                max_active,
+                tag_size_m: tag_size,
+            };
+            let summary = crate::run::run(&dataset, &out, &opts, force)?;
+            let mut stdout = std::io::stdout();
+            for line in &summary.lines {
+                writeln!(stdout, "{line}").context("writing to stdout")?;
+            }
+            writeln!(stdout, "results: {}", out.display()).context("writing to stdout")?;
+            Ok(())
+        }
     }
+}
+
+/// A one-line warning on stderr (the run goes on).
+pub(crate) fn warn(message: &str) {
+    let _ = writeln!(std::io::stderr(), "warning: {}", message.replace('\n', " "));
 }
 
 /// Marks an error as the user's input's fault (exit code 2), keeping its message.

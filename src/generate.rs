@@ -11,6 +11,7 @@ use nekton_scenario::Scenario;
 use nekton_sim::{RobotSim, Simulation};
 
 use crate::progress;
+use crate::render::image_name;
 
 /// What `generate` reports when it is done.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,19 +39,23 @@ impl std::fmt::Display for Summary {
     }
 }
 
-/// The file name of a frame's image.
-fn image_name(t_ns: u64) -> String {
-    format!("{t_ns}.png")
-}
-
-/// Simulates `scenario` and writes the dataset to `out` (without images).
-pub(crate) fn generate(scenario: &Scenario, out: &Path, force: bool) -> anyhow::Result<Summary> {
+/// Simulates `scenario` and writes the dataset to `out`, with rendered images unless
+/// `images` is false.
+pub(crate) fn generate(
+    scenario: &Scenario,
+    out: &Path,
+    force: bool,
+    images: bool,
+) -> anyhow::Result<Summary> {
     // Fail on an existing destination before spending time simulating.
     let mut writer = DatasetWriter::create(out, force).map_err(crate::cli::bad_input)?;
     let bar = progress::fraction_bar("simulate");
-    let sim = nekton_sim::simulate(scenario, &|f| progress::set_fraction(&bar, f))
+    let mut sim = nekton_sim::simulate(scenario, &|f| progress::set_fraction(&bar, f))
         .map_err(|e| crate::cli::bad_input(anyhow::anyhow!("scenario: {e}")))?;
     bar.finish_and_clear();
+    if images {
+        crate::render::render_images(&mut writer, scenario, &mut sim)?;
+    }
     write_dataset(&mut writer, scenario, &sim)
         .with_context(|| format!("writing {}", writer.staging_path().display()))?;
     let manifest = DatasetManifest {

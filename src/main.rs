@@ -6,6 +6,8 @@
 mod cli;
 mod generate;
 mod progress;
+mod render;
+mod run;
 
 use std::process::ExitCode;
 

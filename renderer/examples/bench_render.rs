@@ -1,0 +1,68 @@
+//! Times render, readback and PNG encoding per 640x480 frame on this machine's adapter:
+//! `cargo run --release -p nekton-renderer --example bench_render [mesh_step_m] [supersample]`.
+#![allow(clippy::print_stdout)]
+
+use nalgebra::Vector3;
+use nekton_geom::{PinholeRadtan, Pose, body_from_camera_down};
+use nekton_renderer::{Renderer, Scene, SeabedMesh, bench};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let step: f64 = args.get(1).map_or(Ok(0.25), |s| s.parse())?;
+    let supersample: u32 = args.get(2).map_or(Ok(2), |s| s.parse())?;
+    let half = 20.0;
+    let n = (2.0 * half / step).ceil() as u32;
+    let coord = |k: u32| -half + 2.0 * half * f64::from(k) / f64::from(n);
+    let mut mesh = SeabedMesh::default();
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, y) = (coord(i), coord(j));
+            mesh.vertices
+                .push([x, y, -10.0 + 0.2 * (0.4 * x).sin() * (0.3 * y).cos()]);
+        }
+    }
+    for j in 0..n {
+        for i in 0..n {
+            let at = |i: u32, j: u32| j * (n + 1) + i;
+            mesh.triangles
+                .push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            mesh.triangles
+                .push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    let triangles = mesh.triangles.len();
+    let camera = PinholeRadtan::from_hfov(640, 480, 80.0, [-0.1, 0.01, 0.0, 0.0]);
+    let mut scene = Scene::new(camera, mesh);
+    scene.supersample = supersample;
+    let mut renderer = Renderer::new(&scene)?;
+    let poses: Vec<Pose> = (0..30)
+        .map(|k| {
+            let t = Vector3::new(-5.0 + 0.3 * f64::from(k), 0.0, -7.5);
+            Pose::from_translation(t) * body_from_camera_down(Vector3::zeros())
+        })
+        .collect();
+    bench::time_frames(&mut renderer, &poses[..3])?; // warm-up
+    let timings = bench::time_frames(&mut renderer, &poses)?;
+    let median = |f: &dyn Fn(&bench::FrameTiming) -> f64| {
+        let mut v: Vec<f64> = timings.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let start = std::time::Instant::now();
+    let mut frames = 0;
+    renderer.render_sequence(poses.iter().copied().zip(0..), |f| {
+        frames += 1;
+        f.rgb.encode_png().map(drop)
+    })?;
+    let streamed = start.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
+    println!(
+        "{} | {triangles} triangles, supersample {supersample}, wide {:?} | median ms: render {:.1}, readback {:.1}, encode {:.1}, total {:.1} | streamed (overlapped) {streamed:.1} ms/frame",
+        renderer.adapter_name(),
+        renderer.wide_size(),
+        median(&|t| t.render_ms),
+        median(&|t| t.readback_ms),
+        median(&|t| t.encode_ms),
+        median(&|t| t.total_ms()),
+    );
+    Ok(())
+}

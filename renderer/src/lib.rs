@@ -1,0 +1,90 @@
+//! Off-screen wgpu renderer of Nekton's camera images: a downward camera over a textured
+//! seabed with AprilTag fiducials, seen through water, with the landmark-id buffer that the
+//! labels' `visible_fraction` comes from.
+//!
+//! Input is plain data ([`Scene`]: the seabed mesh, texture kind and seed, tags, water, lamp,
+//! camera model, sensor, seed), so the renderer depends only on `nekton-geom` and wgpu. A
+//! [`Renderer`] holds one device and one pair of pipelines for the whole scene:
+//! 1. the **scene pass** draws the seabed (procedural seeded albedo: [`SeabedTexture`]) and the
+//!    tags (exact tag36h11 cells, [`tag36h11`]) with an ideal pinhole that has the camera's
+//!    intrinsics but no distortion, over a margin wide enough for every output pixel's ray and
+//!    `supersample` times finer; it shades with sunlight falling off with depth and the lamp at
+//!    the camera, and applies the water model of Akkaynak & Treibitz ([`water`]) along each
+//!    ray; it also writes the landmark id;
+//! 2. the **remap pass** gives each output (distorted) pixel the ray that nekton-geom's
+//!    `PinholeRadtan::undistort_pixel` assigns to its centre (a lookup table made on the CPU):
+//!    colour averaged over the pixel footprint from bilinear taps, id nearest; then
+//!    vignetting, the tone curve, seeded shot + read noise and 8-bit quantisation.
+//!
+//! Output ([`RenderedFrame`]): an RGB8 image and a `u32` id per pixel (0 = seabed, water or a
+//! tag's white ring; `landmark + 1` on a tag's black square), both at the camera resolution.
+//! Readback goes through staging buffers with rows padded to `COPY_BYTES_PER_ROW_ALIGNMENT`
+//! ([`readback`]); [`FrameStream`] keeps two frames in flight so the GPU renders frame n + 1
+//! while the caller encodes frame n.
+//!
+//! Adapter: Vulkan or GL; on a machine without a GPU, Mesa's lavapipe (Debian package
+//! `mesa-vulkan-drivers`). `NEKTON_BACKEND=vulkan|gl` forces one ([`gpu`]). Everything is
+//! deterministic for a given adapter: the same scene, seed and frame index give the same bytes.
+
+pub mod bench;
+mod frame;
+pub mod gpu;
+mod pipeline;
+pub mod readback;
+mod remap;
+mod renderer;
+mod scene;
+pub mod tag36h11;
+pub mod water;
+
+#[cfg(test)]
+mod testdata;
+#[cfg(test)]
+mod tests;
+
+pub use frame::{
+    IdImage, RenderedFrame, RgbImage, projected_tag_area, tag_visible_fractions, visible_fraction,
+};
+pub use renderer::{FrameStream, Renderer, frame_seed};
+pub use scene::{
+    Ambient, LAMP_INTENSITY_PER_W, LAMP_VEIL_PER_INTENSITY, Lamp, Scene, SeabedMesh, SeabedTexture,
+    Sensor, TagQuad,
+};
+pub use water::{Jerlov, WaterOptics};
+
+/// Why rendering failed. Display is one line.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RenderError {
+    /// No adapter on the allowed backends.
+    #[error(
+        "no GPU adapter found (backends {backends}): install Mesa's Vulkan driver (apt-get install mesa-vulkan-drivers), or set NEKTON_BACKEND=gl"
+    )]
+    NoAdapter {
+        /// The backends that were tried.
+        backends: String,
+    },
+    /// `NEKTON_BACKEND` has an unknown value.
+    #[error("NEKTON_BACKEND={0:?}: expected vulkan or gl")]
+    BadBackend(String),
+    /// The adapter refused the device.
+    #[error("cannot open a device on {adapter}: {message}")]
+    Device {
+        /// The adapter's name and backend.
+        adapter: String,
+        /// What wgpu said.
+        message: String,
+    },
+    /// The scene cannot be rendered; names the field.
+    #[error("scene: {0}")]
+    Scene(String),
+    /// The GPU reported an error (validation, out of memory, lost device).
+    #[error("GPU error: {0}")]
+    Gpu(String),
+    /// Reading a frame back failed.
+    #[error("GPU readback: {0}")]
+    Readback(String),
+    /// PNG encoding failed.
+    #[error("PNG encoding: {0}")]
+    Encode(String),
+}

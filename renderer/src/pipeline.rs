@@ -1,0 +1,390 @@
+//! GPU resources made once per [`crate::Renderer`]: geometry buffers, render targets, the two
+//! pipelines (scene and remap) and their bind groups.
+
+use bytemuck::{Pod, Zeroable};
+use nalgebra::Vector3;
+use nekton_geom::tag::tag_point_in_tag;
+
+use crate::gpu::Gpu;
+use crate::remap::RemapLayout;
+use crate::scene::Scene;
+use crate::tag36h11::row_major_data_mask;
+
+/// Linear radiance of the undistorted image (filterable, for bilinear remap taps).
+pub(crate) const RADIANCE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+/// Landmark ids.
+pub(crate) const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+/// The 8-bit output image.
+pub(crate) const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// One vertex of the seabed or of a tag quad.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct Vertex {
+    pos: [f32; 3],
+    normal: [f32; 3],
+    /// Tag cell coordinates (`nekton_geom::tag`), unused on the seabed.
+    uv: [f32; 2],
+    /// 0 for the seabed, `landmark + 1` for a tag.
+    material: u32,
+    /// Row-major data bits of the tag (low, high word).
+    bits: [u32; 2],
+}
+
+/// Per-frame uniforms of the scene pass (layout of `Frame` in `scene.wgsl`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct SceneUniforms {
+    pub clip_from_rel: [[f32; 4]; 4],
+    pub camera_pos: [f32; 4],
+    pub axis: [f32; 4],
+    pub beta_d: [f32; 4],
+    pub beta_b: [f32; 4],
+    pub veil: [f32; 4],
+    pub params: [u32; 4],
+    pub extra: [f32; 4],
+}
+
+/// Per-frame uniforms of the remap pass (layout of `Remap` in `remap.wgsl`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub(crate) struct RemapUniforms {
+    pub size: [u32; 4],
+    pub noise: [f32; 4],
+    pub seed: [u32; 4],
+    pub gains: [f32; 4],
+}
+
+fn f32x3(v: Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// Vertices and triangle indices of the seabed (smooth normals, facing up) and the tag quads.
+pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>) {
+    let mesh = &scene.seabed;
+    let mut normals = vec![Vector3::zeros(); mesh.vertices.len()];
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| Vector3::from(mesh.vertices[i as usize]));
+        // Area-weighted, oriented up whatever the winding.
+        let mut n = (b - a).cross(&(c - a));
+        if n.z < 0.0 {
+            n = -n;
+        }
+        for &i in t {
+            normals[i as usize] += n;
+        }
+    }
+    let mut vertices: Vec<Vertex> = mesh
+        .vertices
+        .iter()
+        .zip(&normals)
+        .map(|(p, n)| Vertex {
+            pos: f32x3(Vector3::from(*p)),
+            normal: f32x3(n.try_normalize(0.0).unwrap_or_else(Vector3::z)),
+            uv: [0.0; 2],
+            material: 0,
+            bits: [0; 2],
+        })
+        .collect();
+    let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+    for tag in &scene.tags {
+        let mask = row_major_data_mask(tag.tag_id).unwrap_or(0);
+        let normal = tag.world_from_tag.transform_vector(&-Vector3::z());
+        let first = vertices.len() as u32;
+        for (u, v) in [(-1.0, -1.0), (9.0, -1.0), (9.0, 9.0), (-1.0, 9.0)] {
+            let p = tag
+                .world_from_tag
+                .transform_point(&tag_point_in_tag(u, v, tag.size_m));
+            vertices.push(Vertex {
+                pos: f32x3(p),
+                normal: f32x3(normal),
+                uv: [u as f32, v as f32],
+                material: tag.landmark + 1,
+                bits: [mask as u32, (mask >> 32) as u32],
+            });
+        }
+        indices.extend([0, 1, 2, 0, 2, 3].map(|k| first + k));
+    }
+    (vertices, indices)
+}
+
+/// A 2-D texture with a default view.
+pub(crate) struct Target {
+    pub texture: wgpu::Texture,
+    pub view: wgpu::TextureView,
+}
+
+pub(crate) fn target(
+    gpu: &Gpu,
+    label: &str,
+    size: [u32; 2],
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> Target {
+    let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: size[0],
+            height: size[1],
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    });
+    let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+    Target { texture, view }
+}
+
+/// The wide and output render targets.
+pub(crate) struct Targets {
+    pub wide_radiance: Target,
+    pub wide_ids: Target,
+    pub depth: Target,
+    pub lut: Target,
+    pub output: Target,
+    pub output_ids: Target,
+}
+
+impl Targets {
+    pub fn new(gpu: &Gpu, layout: &RemapLayout, out_size: [u32; 2]) -> Self {
+        use wgpu::TextureUsages as U;
+        let sampled = U::RENDER_ATTACHMENT | U::TEXTURE_BINDING;
+        let lut = target(
+            gpu,
+            "lut",
+            out_size,
+            wgpu::TextureFormat::Rgba32Float,
+            U::TEXTURE_BINDING | U::COPY_DST,
+        );
+        gpu.queue.write_texture(
+            lut.texture.as_image_copy(),
+            bytemuck::cast_slice(&layout.lut),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(16 * out_size[0]),
+                rows_per_image: Some(out_size[1]),
+            },
+            lut.texture.size(),
+        );
+        Self {
+            wide_radiance: target(
+                gpu,
+                "wide radiance",
+                layout.wide_size,
+                RADIANCE_FORMAT,
+                sampled,
+            ),
+            wide_ids: target(gpu, "wide ids", layout.wide_size, ID_FORMAT, sampled),
+            depth: target(
+                gpu,
+                "depth",
+                layout.wide_size,
+                DEPTH_FORMAT,
+                U::RENDER_ATTACHMENT,
+            ),
+            lut,
+            output: target(
+                gpu,
+                "output",
+                out_size,
+                OUTPUT_FORMAT,
+                U::RENDER_ATTACHMENT | U::COPY_SRC,
+            ),
+            output_ids: target(
+                gpu,
+                "output ids",
+                out_size,
+                ID_FORMAT,
+                U::RENDER_ATTACHMENT | U::COPY_SRC,
+            ),
+        }
+    }
+}
+
+fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn texture_entry(binding: u32, sample_type: wgpu::TextureSampleType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type,
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
+        count: None,
+    }
+}
+
+fn colour_targets(first: wgpu::TextureFormat) -> [Option<wgpu::ColorTargetState>; 2] {
+    [Some(first.into()), Some(ID_FORMAT.into())]
+}
+
+/// A pipeline with its single bind group.
+pub(crate) struct Pass {
+    pub pipeline: wgpu::RenderPipeline,
+    pub bind_group: wgpu::BindGroup,
+}
+
+/// What differs between the two passes.
+struct PassDesc<'a> {
+    label: &'a str,
+    source: &'a str,
+    entries: &'a [wgpu::BindGroupLayoutEntry],
+    resources: &'a [wgpu::BindingResource<'a>],
+    buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
+    targets: &'a [Option<wgpu::ColorTargetState>],
+    depth: Option<wgpu::DepthStencilState>,
+}
+
+fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
+    let PassDesc {
+        label,
+        source,
+        entries,
+        resources,
+        buffers,
+        targets,
+        depth,
+    } = desc;
+    let device = &gpu.device;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries,
+    });
+    let entries: Vec<wgpu::BindGroupEntry<'_>> = resources
+        .iter()
+        .enumerate()
+        .map(|(i, r)| wgpu::BindGroupEntry {
+            binding: i as u32,
+            resource: r.clone(),
+        })
+        .collect();
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout: &bind_layout,
+        entries: &entries,
+    });
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(&bind_layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(&layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers,
+        },
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: depth,
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    Pass {
+        pipeline,
+        bind_group,
+    }
+}
+
+/// The scene pass: geometry into the wide radiance + id targets.
+pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer) -> Pass {
+    let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32x2];
+    let buffers = [Some(wgpu::VertexBufferLayout {
+        array_stride: size_of::<Vertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &attributes,
+    })];
+    let depth = wgpu::DepthStencilState {
+        format: DEPTH_FORMAT,
+        depth_write_enabled: Some(true),
+        depth_compare: Some(wgpu::CompareFunction::Less),
+        stencil: wgpu::StencilState::default(),
+        bias: wgpu::DepthBiasState::default(),
+    };
+    let stages = wgpu::ShaderStages::VERTEX_FRAGMENT;
+    pipeline(
+        gpu,
+        PassDesc {
+            label: "scene",
+            source: include_str!("shaders/scene.wgsl"),
+            entries: &[uniform_entry(0, stages)],
+            resources: &[uniforms.as_entire_binding()],
+            buffers: &buffers,
+            targets: &colour_targets(RADIANCE_FORMAT),
+            depth: Some(depth),
+        },
+    )
+}
+
+/// The remap pass: wide targets through the LUT into the output targets.
+pub(crate) fn remap_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, targets: &Targets) -> Pass {
+    let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor {
+        label: Some("wide bilinear"),
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        ..Default::default()
+    });
+    use wgpu::TextureSampleType as T;
+    let entries = [
+        uniform_entry(0, wgpu::ShaderStages::FRAGMENT),
+        texture_entry(1, T::Float { filterable: false }),
+        texture_entry(2, T::Float { filterable: true }),
+        wgpu::BindGroupLayoutEntry {
+            binding: 3,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+            count: None,
+        },
+        texture_entry(4, T::Uint),
+    ];
+    let resources = [
+        uniforms.as_entire_binding(),
+        wgpu::BindingResource::TextureView(&targets.lut.view),
+        wgpu::BindingResource::TextureView(&targets.wide_radiance.view),
+        wgpu::BindingResource::Sampler(&sampler),
+        wgpu::BindingResource::TextureView(&targets.wide_ids.view),
+    ];
+    pipeline(
+        gpu,
+        PassDesc {
+            label: "remap",
+            source: include_str!("shaders/remap.wgsl"),
+            entries: &entries,
+            resources: &resources,
+            buffers: &[],
+            targets: &colour_targets(OUTPUT_FORMAT),
+            depth: None,
+        },
+    )
+}

@@ -1,0 +1,124 @@
+//! The distortion remap: the scene is drawn by an ideal pinhole (same `fx, fy, cx, cy`, no
+//! distortion) over a wider area than the output image, `supersample` times finer; each output
+//! (distorted) pixel centre is then looked up through `PinholeRadtan::undistort_pixel`, the very
+//! model the labels are projected with, so labels and pixels agree.
+
+use nalgebra::Vector2;
+use nekton_geom::PinholeRadtan;
+
+use crate::RenderError;
+
+/// Border kept around the undistorted footprint of the output image, in output pixels: room for
+/// bilinear taps and for the supersampling footprint of edge pixels.
+const MARGIN_PX: f64 = 2.0;
+
+/// The undistorted ("wide") render target and the per-output-pixel lookup table into it.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct RemapLayout {
+    /// Wide image size, texels.
+    pub wide_size: [u32; 2],
+    /// Intrinsics of the wide pinhole `[fx, fy, cx, cy]`, in wide texels.
+    pub wide_intrinsics: [f64; 4],
+    /// Per output pixel (row-major): `[x, y]` in wide texels (continuous convention: texel
+    /// `(i, j)` covers `[i, i+1) x [j, j+1)`), the vignetting factor `cos^k θ`, and `1` where
+    /// undistortion succeeded (`0`: the pixel is drawn black with id 0).
+    pub lut: Vec<[f32; 4]>,
+}
+
+impl RemapLayout {
+    /// The layout for `camera` at `supersample` texels per output pixel, with vignetting
+    /// `cos^vignetting_exponent` of the ray angle; fails if the wide image would exceed
+    /// `max_texture_side` texels or no pixel undistorts.
+    pub fn new(
+        camera: &PinholeRadtan,
+        supersample: u32,
+        vignetting_exponent: f64,
+        max_texture_side: u32,
+    ) -> Result<Self, RenderError> {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let mut ideal: Vec<Option<Vector2<f64>>> = Vec::with_capacity(w * h);
+        let (mut lo, mut hi) = (Vector2::repeat(f64::MAX), Vector2::repeat(f64::MIN));
+        for j in 0..h {
+            for i in 0..w {
+                let centre = Vector2::new(i as f64 + 0.5, j as f64 + 0.5);
+                let u = camera.undistort_pixel(&centre);
+                if let Some(u) = u {
+                    lo = lo.inf(&u);
+                    hi = hi.sup(&u);
+                }
+                ideal.push(u);
+            }
+        }
+        if lo.x > hi.x {
+            return Err(RenderError::Scene(
+                "camera: no output pixel undistorts (distortion folds over)".to_owned(),
+            ));
+        }
+        let s = f64::from(supersample);
+        let origin = (lo - Vector2::repeat(MARGIN_PX)).map(f64::floor);
+        let extent = (hi + Vector2::repeat(MARGIN_PX) - origin) * s;
+        let wide_size = [extent.x.ceil() as u32, extent.y.ceil() as u32];
+        if wide_size.iter().any(|&n| n > max_texture_side) {
+            return Err(RenderError::Scene(format!(
+                "camera: the undistorted image at supersample {supersample} needs {}x{} texels, more than the adapter's {max_texture_side}",
+                wide_size[0], wide_size[1]
+            )));
+        }
+        let wide_intrinsics = [
+            camera.fx * s,
+            camera.fy * s,
+            (camera.cx - origin.x) * s,
+            (camera.cy - origin.y) * s,
+        ];
+        let lut = ideal
+            .iter()
+            .map(|u| match u {
+                Some(u) => {
+                    let wide = (u - origin) * s;
+                    let xn =
+                        Vector2::new((u.x - camera.cx) / camera.fx, (u.y - camera.cy) / camera.fy);
+                    let cos_theta = 1.0 / (1.0 + xn.norm_squared()).sqrt();
+                    let vignette = cos_theta.powf(vignetting_exponent);
+                    [wide.x as f32, wide.y as f32, vignette as f32, 1.0]
+                }
+                None => [0.0, 0.0, 0.0, 0.0],
+            })
+            .collect();
+        Ok(Self {
+            wide_size,
+            wide_intrinsics,
+            lut,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lut_points_at_the_ideal_pixel_of_each_ray() {
+        let camera = PinholeRadtan::from_hfov(64, 48, 80.0, [-0.2, 0.05, 0.001, -0.002]);
+        let layout = RemapLayout::new(&camera, 2, 3.0, 8192).expect("layout");
+        let [fx, fy, cx, cy] = layout.wide_intrinsics;
+        for (k, e) in layout.lut.iter().enumerate() {
+            let (i, j) = ((k % 64) as f64 + 0.5, (k / 64) as f64 + 0.5);
+            assert_eq!(e[3], 1.0);
+            // The wide pinhole sees the ray of output pixel (i, j) at the LUT's texel.
+            let ray = camera.unproject(&Vector2::new(i, j)).expect("undistorts");
+            let wide = Vector2::new(fx * ray.x + cx, fy * ray.y + cy);
+            assert!((wide.x - f64::from(e[0])).abs() < 1e-3, "pixel {k}");
+            assert!((wide.y - f64::from(e[1])).abs() < 1e-3, "pixel {k}");
+            assert!(e[0] > 0.0 && e[1] > 0.0);
+            assert!(f64::from(e[0]) < f64::from(layout.wide_size[0]));
+            assert!(f64::from(e[1]) < f64::from(layout.wide_size[1]));
+            assert!(e[2] > 0.0 && e[2] <= 1.0);
+        }
+    }
+
+    #[test]
+    fn oversized_targets_are_an_error() {
+        let camera = PinholeRadtan::from_hfov(640, 480, 80.0, [0.0; 4]);
+        assert!(RemapLayout::new(&camera, 4, 3.0, 2048).is_err());
+    }
+}

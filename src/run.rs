@@ -1,0 +1,524 @@
+//! `nekton run`: DATASET/ → front-end → association → back-end, per robot → RESULTS/.
+//!
+//! Each robot runs alone here (merging is the multi-robot stage). Robots run in parallel; each
+//! robot's result depends only on its own data and the run's seed, so RESULTS/ is the same at
+//! any thread count (except `timing.json`, which measures wall time).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context as _, anyhow};
+use nalgebra::{Matrix6, Vector2, Vector3};
+use nekton_dataset::{
+    AssociationRow, AssociationTarget, CovarianceRow, DatasetDir, DetectionRow, LandmarkKey,
+    MapLandmarkRow, Nanos, PerFrameMs, ResultsManifest, ResultsWriter, StageTiming, TagId, Timing,
+    TumRow,
+};
+use nekton_frontend::{Frontend, FrontendConfig, GrayImage, PoseConfig, estimate_tag_pose};
+use nekton_geom::Pose;
+use nekton_geom::camera::PinholeRadtan;
+use nekton_scenario::Scenario;
+use nekton_scenario::rng::gaussian;
+use nekton_seif::backend::{MeasurementNoise, TagObservation};
+use nekton_seif::imu::{ImuNoise, ImuReading};
+use nekton_seif::measure::CameraRig;
+use nekton_seif::pipeline::{self, FrameInput, PipelineConfig};
+use nekton_seif::{Backend, Ekf, Seif, SeifConfig, Sparsification};
+
+use crate::cli::bad_input;
+use crate::progress;
+
+/// Which front-end produces the tag measurements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum FrontendKind {
+    /// AprilTag detection on the images.
+    Apriltag,
+    /// The exact corner labels plus Gaussian pixel noise (no images needed).
+    Labels,
+}
+
+/// Which estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum BackendKind {
+    /// Sparse extended information filter.
+    Seif,
+    /// Exactly sparse extended information filter.
+    Eseif,
+    /// Dense EKF baseline.
+    Ekf,
+}
+
+/// How detections are associated with landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum AssociationKind {
+    /// Trust tag ids (wrong when ids repeat).
+    Id,
+}
+
+impl AssociationKind {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Id => "id",
+        }
+    }
+}
+
+/// Settings of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct RunOptions {
+    pub frontend: FrontendKind,
+    pub backend: BackendKind,
+    pub association: AssociationKind,
+    /// Corner noise added by the labels front-end, pixels.
+    pub label_noise_px: f64,
+    /// Seed of the labels front-end's noise.
+    pub seed: u64,
+    /// SEIF/ESEIF active-set bound.
+    pub max_active: usize,
+    /// Tag size override, metres (default: the dataset's scenario.toml `tags.size_m`).
+    pub tag_size_m: Option<f64>,
+}
+
+/// One detection of one frame, whichever front-end made it.
+struct Detected {
+    tag_id: u32,
+    corners: [Vector2<f64>; 4],
+    decision_margin: f64,
+    hamming: u32,
+    /// PnP pose and covariance; `None` when the front-end rejected the detection.
+    pose: Option<(Pose, Matrix6<f64>)>,
+}
+
+/// Everything one robot's run produced.
+struct RobotResult {
+    name: String,
+    trajectory: Vec<TumRow>,
+    covariance: Vec<CovarianceRow>,
+    detections: Vec<DetectionRow>,
+    associations: Vec<AssociationRow>,
+    landmarks: Vec<MapLandmarkRow>,
+    frontend_ms: Vec<f64>,
+    backend_ms: Vec<f64>,
+    skipped_frames: usize,
+    imu_gaps: usize,
+}
+
+/// Printed when the run is done.
+pub(crate) struct RunSummary {
+    pub lines: Vec<String>,
+}
+
+fn stage(ms: &[f64]) -> StageTiming {
+    let mut v = ms.to_vec();
+    v.sort_by(f64::total_cmp);
+    let pick = |q: f64| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v[((v.len() - 1) as f64 * q).round() as usize]
+        }
+    };
+    StageTiming {
+        frames: v.len() as u64,
+        total_s: v.iter().sum::<f64>() / 1e3,
+        per_frame_ms: PerFrameMs {
+            mean: if v.is_empty() {
+                0.0
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            },
+            p50: pick(0.5),
+            p95: pick(0.95),
+            max: v.last().copied().unwrap_or(0.0),
+        },
+    }
+}
+
+/// Runs the pipeline on `dataset` and writes RESULTS/ to `out`.
+pub(crate) fn run(
+    dataset: &Path,
+    out: &Path,
+    opts: &RunOptions,
+    force: bool,
+) -> anyhow::Result<RunSummary> {
+    let ds = DatasetDir::open(dataset).map_err(bad_input)?;
+    let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
+    let scenario = ds
+        .read_scenario_toml()
+        .ok()
+        .and_then(|t| Scenario::from_toml_str(&t).ok());
+    let tag_size = match (opts.tag_size_m, &scenario) {
+        (Some(s), _) => s,
+        (None, Some(s)) => s.tags.size_m,
+        (None, None) => {
+            return Err(bad_input(anyhow!(
+                "{}: no readable scenario.toml to take the tag size from; pass --tag-size",
+                dataset.display()
+            )));
+        }
+    };
+    let robots: Vec<String> = ds.robots().to_vec();
+    let bars: Vec<_> = robots.iter().map(|r| progress::fraction_bar(r)).collect();
+    let results: Vec<anyhow::Result<RobotResult>> = {
+        use rayon::prelude::*;
+        robots
+            .par_iter()
+            .zip(bars.par_iter())
+            .map(|(r, bar)| {
+                run_robot(&ds, r, opts, tag_size, scenario.as_ref(), &|f| {
+                    progress::set_fraction(bar, f)
+                })
+            })
+            .collect()
+    };
+    for b in &bars {
+        b.finish_and_clear();
+    }
+    let mut timing = Timing::default();
+    let mut map = Vec::new();
+    let mut lines = Vec::new();
+    for res in results {
+        let r = res?;
+        writer.write_trajectory(&r.name, &r.trajectory)?;
+        writer.write_covariance(&r.name, &r.covariance)?;
+        writer.write_detections(&r.name, &r.detections)?;
+        writer.write_associations(&r.name, &r.associations)?;
+        timing
+            .stages
+            .insert(format!("{}/frontend", r.name), stage(&r.frontend_ms));
+        timing
+            .stages
+            .insert(format!("{}/backend", r.name), stage(&r.backend_ms));
+        lines.push(format!(
+            "{}: {} frames, {} detections, {} landmarks, {} frames skipped, {} IMU gaps bridged",
+            r.name,
+            r.trajectory.len(),
+            r.detections.len(),
+            r.landmarks.len(),
+            r.skipped_frames,
+            r.imu_gaps
+        ));
+        map.extend(r.landmarks);
+    }
+    writer.write_map_landmarks(&map)?;
+    // Each robot alone: no messages, no merges (the multi-robot stage writes them).
+    writer.write_merges(&[])?;
+    writer.write_comm(&[])?;
+    writer.write_timing(&timing)?;
+    let mut config = serde_json::Map::new();
+    let backend = match opts.backend {
+        BackendKind::Seif => "seif",
+        BackendKind::Eseif => "eseif",
+        BackendKind::Ekf => "ekf",
+    };
+    config.insert("backend".into(), backend.into());
+    config.insert("association".into(), opts.association.name().into());
+    let frontend = match opts.frontend {
+        FrontendKind::Apriltag => "apriltag",
+        FrontendKind::Labels => "labels",
+    };
+    config.insert("frontend".into(), frontend.into());
+    config.insert("label_noise_px".into(), opts.label_noise_px.into());
+    config.insert("seed".into(), opts.seed.into());
+    config.insert("max_active".into(), opts.max_active.into());
+    config.insert("tag_size_m".into(), tag_size.into());
+    let manifest = ResultsManifest {
+        dataset: ds.manifest().scenario.clone(),
+        config,
+    };
+    writer
+        .finish(&manifest)
+        .with_context(|| format!("finishing {}", out.display()))?;
+    Ok(RunSummary { lines })
+}
+
+fn camera_rig(ds: &DatasetDir, robot: &str) -> anyhow::Result<CameraRig> {
+    let s = ds.read_camera_sensor(robot).map_err(bad_input)?;
+    let [fx, fy, cx, cy] = s.intrinsics;
+    let [k1, k2, p1, p2] = s.distortion_coefficients;
+    let camera = PinholeRadtan {
+        width: s.resolution[0],
+        height: s.resolution[1],
+        fx,
+        fy,
+        cx,
+        cy,
+        k1,
+        k2,
+        p1,
+        p2,
+    };
+    let body_from_camera = Pose::from_matrix4(&s.body_from_sensor)
+        .map_err(|e| bad_input(anyhow!("{robot}/cam0/sensor.yaml: T_BS: {e}")))?;
+    Ok(CameraRig {
+        camera,
+        body_from_camera,
+    })
+}
+
+/// The labels front-end: the dataset's exact corners plus seeded Gaussian noise.
+fn label_frames(
+    ds: &DatasetDir,
+    robot: &str,
+    opts: &RunOptions,
+    rig: &CameraRig,
+    tag_size: f64,
+) -> anyhow::Result<BTreeMap<u64, Vec<Detected>>> {
+    let labels = ds.read_visible_labels(robot).map_err(bad_input)?;
+    let mut rng = nekton_scenario::rng::stream(opts.seed, &format!("run.labels/{robot}"));
+    let pose_cfg = PoseConfig {
+        corner_sigma_px: opts.label_noise_px.max(1e-3),
+        ..PoseConfig::default()
+    };
+    let mut out: BTreeMap<u64, Vec<Detected>> = BTreeMap::new();
+    for l in labels {
+        let corners = l.corners.map(|c| {
+            c + Vector2::new(gaussian(&mut rng), gaussian(&mut rng)) * opts.label_noise_px
+        });
+        let pose = estimate_tag_pose(&rig.camera, &corners, tag_size, &pose_cfg)?
+            .map(|p| (p.best.camera_from_tag, p.best.covariance));
+        out.entry(l.timestamp.0).or_default().push(Detected {
+            tag_id: l.tag_id.0,
+            corners,
+            decision_margin: 0.0,
+            hamming: 0,
+            pose,
+        });
+    }
+    Ok(out)
+}
+
+fn run_robot(
+    ds: &DatasetDir,
+    robot: &str,
+    opts: &RunOptions,
+    tag_size: f64,
+    scenario: Option<&Scenario>,
+    progress: &dyn Fn(f64),
+) -> anyhow::Result<RobotResult> {
+    let rig = camera_rig(ds, robot)?;
+    let imu_sensor = ds.read_imu_sensor(robot).map_err(bad_input)?;
+    let imu: Vec<ImuReading> = ds
+        .read_imu(robot)
+        .map_err(bad_input)?
+        .iter()
+        .map(|r| ImuReading {
+            t_ns: r.timestamp.0,
+            gyro: r.gyro,
+            accel: r.accel,
+        })
+        .collect();
+    let Some(first_imu) = imu.first().copied() else {
+        return Err(bad_input(anyhow!("{robot}/imu0/data.csv: no IMU samples")));
+    };
+    let depth: Vec<(u64, f64)> = ds
+        .read_depth(robot)
+        .map_err(bad_input)?
+        .iter()
+        .map(|d| (d.timestamp.0, d.depth_m))
+        .collect();
+    let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
+    let depth_noise = scenario.map_or(0.05, |s| s.depth.noise_m.max(1e-3));
+    let noise = MeasurementNoise {
+        corner_px: opts.label_noise_px.max(0.1),
+        depth_m: depth_noise,
+    };
+    let imu_noise = ImuNoise {
+        gyro: imu_sensor.gyroscope_noise_density,
+        accel: imu_sensor.accelerometer_noise_density,
+        gyro_walk: imu_sensor.gyroscope_random_walk,
+        accel_walk: imu_sensor.accelerometer_random_walk,
+    };
+    let mut cfg = PipelineConfig::new(noise, imu_noise);
+    if let Some(s) = scenario {
+        cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
+        cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
+    }
+
+    // Front-end, frame by frame.
+    let mut frontend_ms = Vec::new();
+    let mut skipped_frames = 0;
+    let mut per_frame: Vec<(u64, Vec<Detected>)> = Vec::new();
+    match opts.frontend {
+        FrontendKind::Labels => {
+            let start = Instant::now();
+            let mut labels = label_frames(ds, robot, opts, &rig, tag_size)?;
+            let ms = start.elapsed().as_secs_f64() * 1e3 / cam_frames.len().max(1) as f64;
+            for f in &cam_frames {
+                per_frame.push((
+                    f.timestamp.0,
+                    labels.remove(&f.timestamp.0).unwrap_or_default(),
+                ));
+                frontend_ms.push(ms);
+            }
+        }
+        FrontendKind::Apriltag => {
+            let config = FrontendConfig {
+                tag_size_m: tag_size,
+                ..FrontendConfig::default()
+            };
+            let mut fe = Frontend::new(rig.camera, config)?;
+            for f in &cam_frames {
+                let start = Instant::now();
+                let path: PathBuf = ds.image_path(robot, &f.filename).map_err(bad_input)?;
+                let dets = match GrayImage::open(&path).and_then(|img| fe.process(&img)) {
+                    Ok(out) => out
+                        .accepted
+                        .iter()
+                        .map(|m| Detected {
+                            tag_id: m.detection.id.0,
+                            corners: m.corners,
+                            decision_margin: m.detection.decision_margin,
+                            hamming: m.detection.hamming,
+                            pose: Some((m.pose.best.camera_from_tag, m.pose.best.covariance)),
+                        })
+                        .chain(out.rejected.iter().map(|(d, _)| Detected {
+                            tag_id: d.id.0,
+                            corners: d.corners,
+                            decision_margin: d.decision_margin,
+                            hamming: d.hamming,
+                            pose: None,
+                        }))
+                        .collect(),
+                    Err(e) => {
+                        crate::cli::warn(&format!(
+                            "{robot}: skipping frame {}: {e}",
+                            f.timestamp.0
+                        ));
+                        fe.skip_frame();
+                        skipped_frames += 1;
+                        Vec::new()
+                    }
+                };
+                frontend_ms.push(start.elapsed().as_secs_f64() * 1e3);
+                per_frame.push((f.timestamp.0, dets));
+            }
+        }
+    }
+
+    // Association (ids) and the records of every decision.
+    let method = opts.association.name();
+    let mut key_of_id: BTreeMap<u32, u32> = BTreeMap::new();
+    let mut tag_of_key: BTreeMap<u32, u32> = BTreeMap::new();
+    let mut detections = Vec::new();
+    let mut associations = Vec::new();
+    let mut inputs = Vec::with_capacity(per_frame.len());
+    for (t, dets) in &per_frame {
+        let mut observations = Vec::new();
+        for (k, d) in dets.iter().enumerate() {
+            detections.push(DetectionRow {
+                timestamp: Nanos(*t),
+                detection: k as u32,
+                tag_id: TagId(d.tag_id),
+                corners: d.corners,
+                decision_margin: d.decision_margin,
+                hamming: d.hamming,
+            });
+            let target = match (d.pose, key_of_id.get(&d.tag_id)) {
+                (None, _) => AssociationTarget::Reject,
+                (Some(_), Some(&key)) => AssociationTarget::Existing(LandmarkKey {
+                    robot: robot.to_owned(),
+                    index: key,
+                }),
+                (Some(_), None) => {
+                    let key = key_of_id.len() as u32;
+                    key_of_id.insert(d.tag_id, key);
+                    tag_of_key.insert(key, d.tag_id);
+                    AssociationTarget::New(key)
+                }
+            };
+            if let (Some((pose, cov)), Some(&key)) = (d.pose, key_of_id.get(&d.tag_id)) {
+                observations.push(TagObservation {
+                    key,
+                    size_m: tag_size,
+                    corners: d.corners,
+                    camera_from_tag: pose,
+                    camera_from_tag_cov: cov,
+                });
+            }
+            associations.push(AssociationRow {
+                timestamp: Nanos(*t),
+                detection: k as u32,
+                landmark_key: target,
+                method: method.to_owned(),
+                score: 0.0,
+            });
+        }
+        inputs.push(FrameInput {
+            t_ns: *t,
+            observations,
+        });
+    }
+
+    // Back-end.
+    let (nav, p0) = pipeline::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
+    let seif_cfg = |sparsification| SeifConfig {
+        sparsification,
+        max_active: opts.max_active,
+        ..SeifConfig::default()
+    };
+    let mut backend: Box<dyn Backend> = match opts.backend {
+        BackendKind::Seif => Box::new(Seif::new(seif_cfg(Sparsification::Seif), nav, &p0)),
+        BackendKind::Eseif => Box::new(Seif::new(seif_cfg(Sparsification::Eseif), nav, &p0)),
+        BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
+    };
+    let report = pipeline::run(
+        backend.as_mut(),
+        &rig,
+        &imu,
+        &depth,
+        &inputs,
+        &cfg,
+        progress,
+    );
+    for (start, len) in &report.imu_gaps {
+        crate::cli::warn(&format!(
+            "{robot}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
+            *len as f64 * 1e-9,
+            *start as f64 * 1e-9
+        ));
+    }
+    let trajectory = report
+        .frames
+        .iter()
+        .map(|f| TumRow {
+            timestamp: Nanos(f.t_ns),
+            world_from_body: f.pose.to_isometry(),
+        })
+        .collect();
+    let covariance = report
+        .frames
+        .iter()
+        .map(|f| CovarianceRow {
+            timestamp: Nanos(f.t_ns),
+            covariance: f.covariance,
+        })
+        .collect();
+    let backend_ms = report.frames.iter().map(|f| f.step_ms).collect();
+    let landmarks = backend
+        .landmarks()
+        .into_iter()
+        .map(|(key, pose, cov)| MapLandmarkRow {
+            landmark_key: LandmarkKey {
+                robot: robot.to_owned(),
+                index: key,
+            },
+            tag_id: TagId(tag_of_key.get(&key).copied().unwrap_or(0)),
+            world_from_tag: pose.to_isometry(),
+            position_variance: Vector3::new(cov[(0, 0)], cov[(1, 1)], cov[(2, 2)]),
+        })
+        .collect();
+    Ok(RobotResult {
+        name: robot.to_owned(),
+        trajectory,
+        covariance,
+        detections,
+        associations,
+        landmarks,
+        frontend_ms,
+        backend_ms,
+        skipped_frames,
+        imu_gaps: report.imu_gaps.len(),
+    })
+}

@@ -2,6 +2,10 @@
 SHELL := /bin/bash
 CARGO ?= cargo
 DEMO_OUT ?= out/demo
+# Mesa's Vulkan loader complains on stderr without a runtime dir (headless machines, CI).
+ifeq ($(XDG_RUNTIME_DIR),)
+export XDG_RUNTIME_DIR := $(shell d=/tmp/nekton-xdg-$$(id -u); mkdir -p $$d && chmod 700 $$d && echo $$d)
+endif
 
 .PHONY: deps build demo test fmt clippy unit
 
@@ -11,10 +15,9 @@ deps:
 build: deps
 	$(CARGO) build --release --locked
 
-# Runs what exists of the pipeline on datasets/tiny.toml.
+# Generates datasets/tiny.toml with images, runs the pipeline, evaluates, prints the report path.
 demo: build
-	./target/release/nekton validate datasets/tiny.toml > /dev/null
-	@echo "demo: datasets/tiny.toml is valid (generate/run/eval land with their issues)"
+	./target/release/nekton demo --out $(DEMO_OUT)
 
 test: deps fmt clippy unit
 

@@ -45,6 +45,31 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Evaluate RESULTS against their dataset's truth; several RESULTS give one comparison.
+    Eval {
+        /// The dataset directory.
+        dataset: PathBuf,
+        /// One or more results directories.
+        #[arg(required = true)]
+        results: Vec<PathBuf>,
+        /// The report directory (metrics.json, report.md, plots).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Generate datasets/tiny.toml with images, run the pipeline, evaluate; prints the report.
+    Demo {
+        /// Where the dataset, results and report go.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+        /// The scenario to demo.
+        #[arg(long, default_value = "datasets/tiny.toml")]
+        scenario: PathBuf,
+    },
+    /// Benchmarks: each candidate against its baseline in the same run, as JSON.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
     /// Run the pipeline (front-end, association, back-end) on a dataset; writes RESULTS/.
     Run {
         /// The dataset directory.
@@ -76,6 +101,16 @@ enum Command {
         /// Replace existing results at --out.
         #[arg(long)]
         force: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// SEIF and ESEIF step time at 100, 1 000, 10 000 landmarks; dense EKF at 100 and 1 000.
+    Seif {
+        /// Where to write the JSON.
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -121,6 +156,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let s = load_scenario(&scenario)?;
             let summary = crate::generate::generate(&s, &out, force, !no_images)?;
             writeln!(std::io::stdout(), "{}: {summary}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Eval {
+            dataset,
+            results,
+            out,
+        } => {
+            let e = crate::eval_cmd::eval(&dataset, &results, &out)?;
+            print_eval(&e)
+        }
+        Command::Demo { out, scenario } => {
+            let e = crate::eval_cmd::demo(&out, &scenario)?;
+            print_eval(&e)
+        }
+        Command::Bench {
+            what: BenchWhat::Seif { out },
+        } => {
+            let report = crate::bench::bench_seif(&out)?;
+            let text = serde_json::to_string_pretty(&report["ratios"])?;
+            writeln!(std::io::stdout(), "{}\n{text}", out.display())
                 .context("writing to stdout")?;
             Ok(())
         }
@@ -171,9 +227,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// A progress note on stderr (stdout stays for results).
+pub(crate) fn note(message: &str) {
+    let _ = writeln!(std::io::stderr(), "{message}");
+}
+
 /// A one-line warning on stderr (the run goes on).
 pub(crate) fn warn(message: &str) {
     let _ = writeln!(std::io::stderr(), "warning: {}", message.replace('\n', " "));
+}
+
+fn print_eval(e: &crate::eval_cmd::EvalOutput) -> anyhow::Result<()> {
+    let mut stdout = std::io::stdout();
+    writeln!(stdout, "report: {}", e.report_md.display()).context("writing to stdout")?;
+    for line in &e.summary {
+        writeln!(stdout, "  {line}").context("writing to stdout")?;
+    }
+    Ok(())
 }
 
 /// Marks an error as the user's input's fault (exit code 2), keeping its message.

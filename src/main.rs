@@ -3,7 +3,9 @@
 //! Errors are printed as one line on stderr. Exit codes: 0 success, 2 bad input (a scenario,
 //! dataset or results file that is missing or malformed, or bad arguments), 1 anything else.
 
+mod bench;
 mod cli;
+mod eval_cmd;
 mod generate;
 mod progress;
 mod render;

@@ -19,7 +19,13 @@ const RENDER_MESH_M: f64 = 0.1;
 /// The renderer's scene for a simulated scenario.
 pub(crate) fn scene(s: &Scenario, sim: &Simulation) -> Scene {
     let m = sim.terrain.mesh(RENDER_MESH_M);
-    let mut scene = Scene::new(sim.camera, SeabedMesh { vertices: m.vertices, triangles: m.triangles });
+    let mut scene = Scene::new(
+        sim.camera,
+        SeabedMesh {
+            vertices: m.vertices,
+            triangles: m.triangles,
+        },
+    );
     scene.texture = match s.seabed.texture {
         Texture::Sand => SeabedTexture::Sand,
         Texture::Rock => SeabedTexture::Rock,
@@ -30,10 +36,20 @@ pub(crate) fn scene(s: &Scenario, sim: &Simulation) -> Scene {
     scene.tags = sim
         .tags
         .iter()
-        .map(|t| TagQuad { landmark: t.landmark, tag_id: t.tag_id, size_m: t.size_m, world_from_tag: t.world_from_tag })
+        .map(|t| TagQuad {
+            landmark: t.landmark,
+            tag_id: t.tag_id,
+            size_m: t.size_m,
+            world_from_tag: t.world_from_tag,
+        })
         .collect();
     let w = &s.water;
-    scene.water = match (w.jerlov, w.attenuation_per_m, w.backscatter_per_m, w.veiling_light) {
+    scene.water = match (
+        w.jerlov,
+        w.attenuation_per_m,
+        w.backscatter_per_m,
+        w.veiling_light,
+    ) {
         (None, Some(a), Some(b), Some(v)) => WaterOptics::explicit(a, b, v),
         (j, ..) => WaterOptics::jerlov(match j.unwrap_or(Jerlov::II) {
             Jerlov::I => J::I,
@@ -60,7 +76,11 @@ pub(crate) fn image_name(t_ns: u64) -> String {
 
 /// Renders every robot's frames into the dataset and replaces each label's visible fraction
 /// with the id buffer's, dropping tags below `camera.min_visible_fraction`.
-pub(crate) fn render_images(w: &mut DatasetWriter, s: &Scenario, sim: &mut Simulation) -> anyhow::Result<()> {
+pub(crate) fn render_images(
+    w: &mut DatasetWriter,
+    s: &Scenario,
+    sim: &mut Simulation,
+) -> anyhow::Result<()> {
     let scene = scene(s, sim);
     let mut renderer = Renderer::new(&scene).context("starting the renderer")?;
     let total: usize = sim.robots.iter().map(|r| r.frames.len()).sum();
@@ -73,7 +93,12 @@ pub(crate) fn render_images(w: &mut DatasetWriter, s: &Scenario, sim: &mut Simul
             .frames
             .iter()
             .enumerate()
-            .map(|(i, f)| (f.world_from_body * body_from_camera, ((k as u64) << 32) | i as u64))
+            .map(|(i, f)| {
+                (
+                    f.world_from_body * body_from_camera,
+                    ((k as u64) << 32) | i as u64,
+                )
+            })
             .collect();
         let frames = &mut robot.frames;
         renderer.render_sequence(poses, |frame| -> anyhow::Result<()> {

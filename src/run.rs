@@ -15,7 +15,10 @@ use nekton_dataset::{
     MapLandmarkRow, Nanos, PerFrameMs, ResultsManifest, ResultsWriter, StageTiming, TagId, Timing,
     TumRow,
 };
-use nekton_frontend::{Frontend, FrontendConfig, GrayImage, PoseConfig, estimate_tag_pose};
+use nekton_frontend::{
+    AssociationConfig, Candidate, Frontend, FrontendConfig, GrayImage, MapPredictor, Method,
+    Observed, PoseConfig, Target, associate, estimate_tag_pose,
+};
 use nekton_geom::Pose;
 use nekton_geom::camera::PinholeRadtan;
 use nekton_scenario::Scenario;
@@ -23,7 +26,7 @@ use nekton_scenario::rng::gaussian;
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading};
 use nekton_seif::measure::CameraRig;
-use nekton_seif::pipeline::{self, FrameInput, PipelineConfig};
+use nekton_seif::pipeline::{self, PipelineConfig};
 use nekton_seif::{Backend, Ekf, Seif, SeifConfig, Sparsification};
 
 use crate::cli::bad_input;
@@ -52,16 +55,90 @@ pub(crate) enum BackendKind {
 /// How detections are associated with landmarks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum AssociationKind {
-    /// Trust tag ids (wrong when ids repeat).
+    /// Trust tag ids (wrong when ids repeat): the naive baseline.
     Id,
+    /// Id plus χ² 99% gating of the predicted corners, nearest compatible.
+    Nn,
+    /// Joint compatibility branch and bound over each frame's detections.
+    Jcbb,
 }
 
 impl AssociationKind {
-    fn name(self) -> &'static str {
+    fn method(self) -> Method {
         match self {
-            Self::Id => "id",
+            Self::Id => Method::Id,
+            Self::Nn => Method::Nn,
+            Self::Jcbb => Method::Jcbb,
         }
     }
+
+    fn name(self) -> &'static str {
+        self.method().as_str()
+    }
+}
+
+/// The filter's prediction of the landmarks that may explain this frame's detections.
+struct Prediction(Vec<Candidate>);
+
+impl MapPredictor for Prediction {
+    fn candidates(&self) -> Vec<Candidate> {
+        self.0.clone()
+    }
+}
+
+/// Predicted corners and their covariance H Σ Hᵀ (robot–landmark joint marginal) of every
+/// mapped landmark that carries an id seen in this frame and is in front of the camera.
+fn predict(
+    backend: &mut dyn Backend,
+    rig: &CameraRig,
+    tag_of_key: &BTreeMap<u32, u32>,
+    observed: &[Observed],
+    tag_size: f64,
+) -> Prediction {
+    let ids: std::collections::BTreeSet<u32> = observed.iter().map(|o| o.tag_id).collect();
+    let nav = *backend.nav();
+    let mut keys = Vec::new();
+    let mut preds = Vec::new();
+    for (&key, &tag_id) in tag_of_key {
+        if !ids.contains(&tag_id) {
+            continue;
+        }
+        let Some(pose) = backend.landmark_mean(key) else {
+            continue;
+        };
+        let Some(corners) = rig.predict(&nav, &pose, tag_size) else {
+            continue;
+        };
+        let Some(lin) = rig.linearise_tag(&nav, &pose, tag_size, &corners) else {
+            continue;
+        };
+        keys.push(key);
+        preds.push((key, tag_id, corners, lin));
+    }
+    if keys.is_empty() {
+        return Prediction(Vec::new());
+    }
+    let m = backend.joint_marginals(&keys);
+    let sxx = nalgebra::SMatrix::<f64, 15, 15>::from_fn(|i, j| m.robot[(i, j)]);
+    let cands = preds
+        .into_iter()
+        .zip(m.landmarks)
+        .map(|((key, tag_id, predicted, lin), (sll, sxl))| {
+            let sxl = nalgebra::SMatrix::<f64, 15, 6>::from_fn(|i, j| sxl[(i, j)]);
+            let hx = lin.h_robot;
+            let hl = lin.h_landmark;
+            let cross = hx * sxl * hl.transpose();
+            let covariance =
+                hx * sxx * hx.transpose() + cross + cross.transpose() + hl * sll * hl.transpose();
+            Candidate {
+                key,
+                tag_id,
+                predicted,
+                covariance,
+            }
+        })
+        .collect();
+    Prediction(cands)
 }
 
 /// Settings of a run.
@@ -397,61 +474,7 @@ fn run_robot(
         }
     }
 
-    // Association (ids) and the records of every decision.
-    let method = opts.association.name();
-    let mut key_of_id: BTreeMap<u32, u32> = BTreeMap::new();
-    let mut tag_of_key: BTreeMap<u32, u32> = BTreeMap::new();
-    let mut detections = Vec::new();
-    let mut associations = Vec::new();
-    let mut inputs = Vec::with_capacity(per_frame.len());
-    for (t, dets) in &per_frame {
-        let mut observations = Vec::new();
-        for (k, d) in dets.iter().enumerate() {
-            detections.push(DetectionRow {
-                timestamp: Nanos(*t),
-                detection: k as u32,
-                tag_id: TagId(d.tag_id),
-                corners: d.corners,
-                decision_margin: d.decision_margin,
-                hamming: d.hamming,
-            });
-            let target = match (d.pose, key_of_id.get(&d.tag_id)) {
-                (None, _) => AssociationTarget::Reject,
-                (Some(_), Some(&key)) => AssociationTarget::Existing(LandmarkKey {
-                    robot: robot.to_owned(),
-                    index: key,
-                }),
-                (Some(_), None) => {
-                    let key = key_of_id.len() as u32;
-                    key_of_id.insert(d.tag_id, key);
-                    tag_of_key.insert(key, d.tag_id);
-                    AssociationTarget::New(key)
-                }
-            };
-            if let (Some((pose, cov)), Some(&key)) = (d.pose, key_of_id.get(&d.tag_id)) {
-                observations.push(TagObservation {
-                    key,
-                    size_m: tag_size,
-                    corners: d.corners,
-                    camera_from_tag: pose,
-                    camera_from_tag_cov: cov,
-                });
-            }
-            associations.push(AssociationRow {
-                timestamp: Nanos(*t),
-                detection: k as u32,
-                landmark_key: target,
-                method: method.to_owned(),
-                score: 0.0,
-            });
-        }
-        inputs.push(FrameInput {
-            t_ns: *t,
-            observations,
-        });
-    }
-
-    // Back-end.
+    // Back-end, with association at each frame against the filter's prediction.
     let (nav, p0) = pipeline::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
     let seif_cfg = |sparsification| SeifConfig {
         sparsification,
@@ -463,14 +486,92 @@ fn run_robot(
         BackendKind::Eseif => Box::new(Seif::new(seif_cfg(Sparsification::Eseif), nav, &p0)),
         BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
     };
-    let report = pipeline::run(
+    let method = opts.association.method();
+    let assoc_cfg = AssociationConfig::default();
+    let mut tag_of_key: BTreeMap<u32, u32> = BTreeMap::new();
+    let mut detections = Vec::new();
+    let mut associations = Vec::new();
+    let times: Vec<u64> = per_frame.iter().map(|(t, _)| *t).collect();
+    let mut observe = |i: usize, backend: &mut dyn Backend| -> Vec<TagObservation> {
+        let (t, dets) = &per_frame[i];
+        let accepted: Vec<usize> = (0..dets.len())
+            .filter(|&k| dets[k].pose.is_some())
+            .collect();
+        let observed: Vec<Observed> = accepted
+            .iter()
+            .map(|&k| Observed {
+                tag_id: dets[k].tag_id,
+                corners: dets[k].corners,
+            })
+            .collect();
+        let predictor = predict(backend, &rig, &tag_of_key, &observed, tag_size);
+        let decisions = associate(method, &observed, &predictor, noise.corner_px, &assoc_cfg);
+        let mut target: Vec<(AssociationTarget, f64)> =
+            vec![(AssociationTarget::Reject, 0.0); dets.len()];
+        let mut observations = Vec::new();
+        for d in decisions {
+            let k = accepted[d.detection];
+            let det = &dets[k];
+            let key = match d.target {
+                Target::Existing(key) => {
+                    target[k] = (
+                        AssociationTarget::Existing(LandmarkKey {
+                            robot: robot.to_owned(),
+                            index: key,
+                        }),
+                        d.score,
+                    );
+                    key
+                }
+                Target::New => {
+                    let key = tag_of_key.len() as u32;
+                    tag_of_key.insert(key, det.tag_id);
+                    target[k] = (AssociationTarget::New(key), d.score);
+                    key
+                }
+                Target::Reject => {
+                    target[k] = (AssociationTarget::Reject, d.score);
+                    continue;
+                }
+            };
+            if let Some((pose, cov)) = det.pose {
+                observations.push(TagObservation {
+                    key,
+                    size_m: tag_size,
+                    corners: det.corners,
+                    camera_from_tag: pose,
+                    camera_from_tag_cov: cov,
+                });
+            }
+        }
+        for (k, (det, (landmark_key, score))) in dets.iter().zip(target).enumerate() {
+            detections.push(DetectionRow {
+                timestamp: Nanos(*t),
+                detection: k as u32,
+                tag_id: TagId(det.tag_id),
+                corners: det.corners,
+                decision_margin: det.decision_margin,
+                hamming: det.hamming,
+            });
+            associations.push(AssociationRow {
+                timestamp: Nanos(*t),
+                detection: k as u32,
+                landmark_key,
+                method: method.as_str().to_owned(),
+                score,
+            });
+        }
+        observations
+    };
+    let report = pipeline::run_with(
         backend.as_mut(),
         &rig,
         &imu,
         &depth,
-        &inputs,
+        &times,
         &cfg,
         progress,
+        &mut observe,
     );
     for (start, len) in &report.imu_gaps {
         crate::cli::warn(&format!(

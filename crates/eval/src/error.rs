@@ -75,6 +75,40 @@ pub enum EvalError {
     /// The RPE delta is not usable (zero frames, negative or non-finite metres).
     #[error("invalid RPE delta: {0}")]
     InvalidDelta(String),
+    /// Reading a DATASET/ or RESULTS/ file failed; the reader's one-line message
+    /// (`<file>:<line>:<column>: …`) is shown as is.
+    #[error(transparent)]
+    Dataset(#[from] nekton_dataset::Error),
+    /// The dataset has a robot that the results lack.
+    #[error(
+        "{}: no results for robot {robot:?} of the dataset (results have: {})",
+        results.display(),
+        if have.is_empty() { "none".to_string() } else { have.join(", ") }
+    )]
+    MissingRobot {
+        /// The RESULTS/ directory.
+        results: PathBuf,
+        /// The dataset's robot without results.
+        robot: String,
+        /// The robots the results have.
+        have: Vec<String>,
+    },
+    /// A robot's estimate shares no timestamp with its ground truth.
+    #[error("{robot}: {message}")]
+    Robot {
+        /// The robot.
+        robot: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Writing the report failed.
+    #[error("{}: {message}", path.display())]
+    Report {
+        /// The file or directory being written.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// The RPE delta selected no pose pairs.
     #[error("RPE delta {delta} produced no pose pairs; try a lower delta or a looser tolerance")]
     NoPairs {

@@ -5,6 +5,7 @@ use nalgebra::Vector2;
 use nekton_geom::PinholeRadtan;
 use serde::{Deserialize, Serialize};
 
+use crate::association::AssociationConfig;
 use crate::cv::{SubPixConfig, refine_corners, undistort_corners};
 use crate::detect::{Detection, Detector, DetectorConfig};
 use crate::error::{FrontendError, Result};
@@ -27,6 +28,10 @@ pub struct FrontendConfig {
     /// Side of the tags' black square, metres (default 0.25, the scenario's default
     /// `tags.size_m`).
     pub tag_size_m: f64,
+    /// Data association's gates and search cap (the method is chosen per run,
+    /// `--association`); [`Frontend::process`] does not associate, the caller does, with the
+    /// back-end's map.
+    pub association: AssociationConfig,
 }
 
 impl Default for FrontendConfig {
@@ -37,6 +42,7 @@ impl Default for FrontendConfig {
             pose: PoseConfig::default(),
             rejection: RejectionConfig::default(),
             tag_size_m: 0.25,
+            association: AssociationConfig::default(),
         }
     }
 }
@@ -91,6 +97,7 @@ impl Frontend {
                 config.pose.corner_sigma_px
             )));
         }
+        config.association.validate()?;
         let detector = Detector::new(config.detector.clone())?;
         Ok(Self {
             camera,

@@ -57,6 +57,19 @@ pub trait Backend {
     fn landmark_count(&self) -> usize;
     /// The mean of one landmark.
     fn landmark_mean(&self, key: u32) -> Option<Pose>;
+    /// Joint marginal covariances for data association: the robot's (15 × 15) and, per key in
+    /// `keys` (existing landmarks only), the landmark's (6 × 6) and its cross-covariance with
+    /// the robot (15 × 6).
+    fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals;
+}
+
+/// See [`Backend::joint_marginals`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointMarginals {
+    /// Σ_xx of the robot.
+    pub robot: nalgebra::DMatrix<f64>,
+    /// Per requested key: (Σ_ll, Σ_xl).
+    pub landmarks: Vec<(Matrix6<f64>, nalgebra::DMatrix<f64>)>,
 }
 
 /// Weak prior of a new landmark: σ = 100 m on position, 10 rad on rotation (docs/seif.md).

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 use nalgebra::{DMatrix, DVector, Matrix6};
 use nekton_geom::Pose;
 
-use crate::backend::{Backend, MeasurementNoise, NEW_LANDMARK_INFO, TagObservation};
+use crate::backend::{
+    Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, TagObservation,
+};
 use crate::imu::Motion;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, idx, retract_landmark};
@@ -202,9 +204,42 @@ impl Backend for Ekf {
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
         self.slot.get(&key).map(|&s| self.landmarks[s])
     }
+
+    fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
+        let robot = self.p.view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let landmarks = keys
+            .iter()
+            .filter_map(|k| self.slot.get(k))
+            .map(|&s| {
+                let o = ROBOT_DIM + LANDMARK_DIM * s;
+                (
+                    Matrix6::from_fn(|i, j| self.p[(o + i, o + j)]),
+                    self.p.view((0, o), (ROBOT_DIM, LANDMARK_DIM)).clone_owned(),
+                )
+            })
+            .collect();
+        JointMarginals { robot, landmarks }
+    }
 }
 
 impl Ekf {
+    /// Adds landmarks with only their weak prior (benchmarks: a big map in one go).
+    pub fn insert_prior_landmarks(&mut self, landmarks: &[(u32, Pose, f64)]) {
+        let n = self.dim();
+        let m = n + LANDMARK_DIM * landmarks.len();
+        let mut p = DMatrix::zeros(m, m);
+        p.view_mut((0, 0), (n, n)).copy_from(&self.p);
+        for i in n..m {
+            p[(i, i)] = 1.0 / NEW_LANDMARK_INFO[(i - n) % LANDMARK_DIM];
+        }
+        self.p = p;
+        for (key, pose, _) in landmarks {
+            self.landmarks.push(*pose);
+            self.keys.push(*key);
+            self.slot.insert(*key, self.landmarks.len() - 1);
+        }
+    }
+
     /// The full covariance (tests compare it with the SEIF's).
     pub fn covariance(&self) -> &DMatrix<f64> {
         &self.p

@@ -168,7 +168,8 @@ impl Propagator<'_> {
     }
 }
 
-/// Runs `backend` (already initialised at the first IMU time) over the data.
+/// Runs `backend` (already initialised at the first IMU time) over the data, with each frame's
+/// observations given up front.
 pub fn run(
     backend: &mut dyn Backend,
     rig: &CameraRig,
@@ -177,6 +178,34 @@ pub fn run(
     frames: &[FrameInput],
     cfg: &PipelineConfig,
     progress: &dyn Fn(f64),
+) -> RunReport {
+    let times: Vec<u64> = frames.iter().map(|f| f.t_ns).collect();
+    let mut observe = |i: usize, _: &mut dyn Backend| frames[i].observations.clone();
+    run_with(
+        backend,
+        rig,
+        imu,
+        depth,
+        &times,
+        cfg,
+        progress,
+        &mut observe,
+    )
+}
+
+/// Runs `backend` over the data; `observe(i, backend)` is called once the filter has been
+/// propagated to frame `i` (`frame_times[i]`) and returns its associated observations, so data
+/// association can use the prediction.
+#[allow(clippy::too_many_arguments)]
+pub fn run_with(
+    backend: &mut dyn Backend,
+    rig: &CameraRig,
+    imu: &[ImuReading],
+    depth: &[(u64, f64)],
+    frame_times: &[u64],
+    cfg: &PipelineConfig,
+    progress: &dyn Fn(f64),
+    observe: &mut dyn FnMut(usize, &mut dyn Backend) -> Vec<TagObservation>,
 ) -> RunReport {
     let mut report = RunReport::default();
     let Some(first) = imu.first() else {
@@ -200,13 +229,13 @@ pub fn run(
         t_ns: first.t_ns,
     };
     let (mut di, mut fi) = (0, 0);
-    while fi < frames.len() {
+    while fi < frame_times.len() {
         // Depth readings up to (and at) the next frame's time come first.
-        let take_depth = di < depth.len() && depth[di].0 <= frames[fi].t_ns;
+        let take_depth = di < depth.len() && depth[di].0 <= frame_times[fi];
         let t = if take_depth {
             depth[di].0
         } else {
-            frames[fi].t_ns
+            frame_times[fi]
         };
         let start = Instant::now();
         if t > prop.t_ns {
@@ -221,17 +250,17 @@ pub fn run(
             di += 1;
             continue;
         }
-        let f = &frames[fi];
-        backend.update_frame(rig, &f.observations, &cfg.noise);
+        let observations = observe(fi, backend);
+        backend.update_frame(rig, &observations, &cfg.noise);
         let step_ms = start.elapsed().as_secs_f64() * 1e3;
         report.frames.push(FrameOutput {
-            t_ns: f.t_ns,
+            t_ns: frame_times[fi],
             pose: backend.nav().pose(),
             covariance: backend.pose_covariance(),
             step_ms,
         });
         fi += 1;
-        progress(fi as f64 / frames.len() as f64);
+        progress(fi as f64 / frame_times.len() as f64);
     }
     report
 }

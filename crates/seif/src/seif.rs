@@ -7,7 +7,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use nalgebra::{DMatrix, DVector, Matrix6};
 use nekton_geom::{Pose, so3};
 
-use crate::backend::{Backend, MeasurementNoise, NEW_LANDMARK_INFO, TagObservation};
+use crate::backend::{
+    Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, TagObservation,
+};
 use crate::ekf::POSE_IDX;
 use crate::imu::Motion;
 use crate::info::BlockInfo;
@@ -89,6 +91,9 @@ pub struct Seif {
     last_seen: Vec<u64>,
     frame: u64,
     round_robin: usize,
+    /// Blocks most recently unlinked from the robot, newest first (at most `extra` kept): they
+    /// carry most of the pending ξ after sparsification.
+    recently_passive: std::collections::VecDeque<usize>,
     cache: SolveCache,
     /// Counters for reports.
     pub stats: SeifStats,
@@ -125,8 +130,16 @@ impl Seif {
             last_seen: Vec::new(),
             frame: 0,
             round_robin: 0,
+            recently_passive: std::collections::VecDeque::new(),
             cache: SolveCache::default(),
             stats: SeifStats::default(),
+        }
+    }
+
+    /// Adds landmarks with only their weak prior (benchmarks: a big map in one go).
+    pub fn insert_prior_landmarks(&mut self, landmarks: &[(u32, Pose, f64)]) {
+        for (key, pose, size) in landmarks {
+            self.add_landmark(*key, *pose, *size);
         }
     }
 
@@ -230,10 +243,11 @@ impl Seif {
                 let mut blocks = vec![ROBOT];
                 blocks.extend(self.active());
                 let n = self.landmarks.len();
-                // The most recently seen passive landmarks carry most of the pending ξ.
-                let mut recent: Vec<usize> = (1..=n).filter(|b| !blocks.contains(b)).collect();
-                recent.sort_by_key(|&b| (std::cmp::Reverse(self.last_seen[b - 1]), b));
-                blocks.extend(recent.into_iter().take(extra));
+                for &b in &self.recently_passive {
+                    if !blocks.contains(&b) {
+                        blocks.push(b);
+                    }
+                }
                 for _ in 0..extra.min(n) {
                     self.round_robin = (self.round_robin + 1) % n;
                     let b = self.round_robin + 1;
@@ -244,6 +258,19 @@ impl Seif {
                 self.relax(&blocks, sweeps);
             }
         }
+    }
+
+    /// Remembers blocks that just became passive for the next mean recoveries.
+    fn note_passive(&mut self, blocks: &[usize]) {
+        let cap = match self.config.recovery {
+            Recovery::Relaxation { extra, .. } => extra,
+            Recovery::Exact => 0,
+        };
+        for &b in blocks {
+            self.recently_passive.retain(|&x| x != b);
+            self.recently_passive.push_front(b);
+        }
+        self.recently_passive.truncate(cap);
     }
 
     /// SEIF sparsification: deactivates `m0`, keeps `m_plus` linked (docs/seif.md).
@@ -280,18 +307,27 @@ impl Seif {
         for &l in m0 {
             self.info.unlink(ROBOT, l);
         }
+        self.note_passive(m0);
         self.stats.deactivated += m0.len() as u64;
     }
 
     /// ESEIF: marginalises the robot, then relocalises it from observation `beta` of landmark
     /// block `lb` (its information was not applied).
     fn relocalise(&mut self, rig: &CameraRig, lb: usize, beta: &TagObservation) {
-        let cov = solve::marginal(&self.info, ROBOT, &mut self.cache);
         let active = self.active();
-        // Marginalise the robot over (x, active).
         let mut b = vec![ROBOT];
         b.extend(&active);
         let dense = self.info.dense(&b);
+        // Covariance of the robot from its neighbourhood (robot + active landmarks, the rest
+        // held fixed): constant time, unlike the global marginal.
+        let Some(local) = dense.clone().cholesky() else {
+            return;
+        };
+        let cov = local
+            .inverse()
+            .view((0, 0), (ROBOT_DIM, ROBOT_DIM))
+            .clone_owned();
+        // Marginalise the robot over (x, active).
         let xi = self.info.dense_xi(&b);
         let x_idx: Vec<usize> = (0..ROBOT_DIM).collect();
         let (m, v) = marginalise_with_xi(&dense, &xi, &x_idx);
@@ -300,6 +336,7 @@ impl Seif {
         for &l in &active {
             self.info.unlink(ROBOT, l);
         }
+        self.note_passive(&active);
         // New pose from the landmark and the PnP pose.
         let lm = self.landmarks[lb - 1];
         let reloc = |l: &Pose, z: &Pose| *l * z.inverse() * rig.body_from_camera.inverse();
@@ -590,6 +627,48 @@ impl Backend for Seif {
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
         self.block.get(&key).map(|&b| self.landmarks[b - 1])
+    }
+
+    fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
+        let blocks: Vec<usize> = keys
+            .iter()
+            .filter_map(|k| self.block.get(k).copied())
+            .collect();
+        // One solve with the robot's and each landmark's unit columns: Ω X = E.
+        let cols = ROBOT_DIM + LANDMARK_DIM * blocks.len();
+        let mut rhs: Vec<DMatrix<f64>> = (0..self.info.len())
+            .map(|i| DMatrix::zeros(self.info.dim(i), cols))
+            .collect();
+        for k in 0..ROBOT_DIM {
+            rhs[ROBOT][(k, k)] = 1.0;
+        }
+        for (a, &b) in blocks.iter().enumerate() {
+            for k in 0..LANDMARK_DIM {
+                rhs[b][(k, ROBOT_DIM + LANDMARK_DIM * a + k)] = 1.0;
+            }
+        }
+        let Some(x) = solve::solve(&self.info, &rhs, None) else {
+            return JointMarginals {
+                robot: DMatrix::identity(ROBOT_DIM, ROBOT_DIM) * 1e6,
+                landmarks: Vec::new(),
+            };
+        };
+        let robot = x[ROBOT].view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let landmarks = blocks
+            .iter()
+            .enumerate()
+            .map(|(a, &b)| {
+                let c = ROBOT_DIM + LANDMARK_DIM * a;
+                let ll = x[b].view((0, c), (LANDMARK_DIM, LANDMARK_DIM));
+                (
+                    Matrix6::from_fn(|i, j| ll[(i, j)]),
+                    x[ROBOT]
+                        .view((0, c), (ROBOT_DIM, LANDMARK_DIM))
+                        .clone_owned(),
+                )
+            })
+            .collect();
+        JointMarginals { robot, landmarks }
     }
 }
 

@@ -1,0 +1,502 @@
+//! [`evaluate`]: every metric of one RESULTS/ against its DATASET/.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use nalgebra::{Matrix3, Vector3};
+use nekton_dataset::{DatasetDir, LandmarkId, LandmarkKey, Nanos, ResultsDir};
+use nekton_geom::Pose;
+
+use crate::align::{Alignment, umeyama};
+use crate::assignment::ospa;
+use crate::consistency::{NeesSummary, nees, pose_error};
+use crate::data_association::{
+    DaMetrics, LabelledDetection, label_detections, map_keys, score_merges, score_robot,
+};
+use crate::frames::{Transform, pose_at, team_frames, trajectory_from_rows, world_from_map};
+use crate::metrics::*;
+use crate::{
+    AssociateOptions, Delta, ErrorStats, EvalError, RpeOptions, Trajectory, associate, ate, rpe,
+};
+
+/// OSPA cut-off, metres (DESIGN.md).
+pub const OSPA_C_M: f64 = 1.0;
+/// OSPA order (DESIGN.md).
+pub const OSPA_P: f64 = 2.0;
+/// Largest time difference at which a covariance row is paired with a true pose.
+const COVARIANCE_TIME_TOL: Nanos = Nanos(10_000_000);
+
+/// Per robot, what the later (joint) steps need.
+struct RobotWork {
+    truth_world: Trajectory,
+    estimate: Trajectory,
+    truth_map: Trajectory,
+}
+
+/// Computes every metric of `results` against `dataset` (see the crate doc for definitions).
+///
+/// Errors: results of another dataset (manifest), a dataset robot without results, any file
+/// that does not read (the reader's `<file>:<line>:<column>: …` passes through), an estimate
+/// with no timestamp in common with its ground truth.
+pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, EvalError> {
+    results.check_matches(dataset)?;
+    let robots: Vec<String> = dataset.robots().to_vec();
+    for robot in &robots {
+        if !results.robots().contains(robot) {
+            return Err(EvalError::MissingRobot {
+                results: results.root().to_path_buf(),
+                robot: robot.clone(),
+                have: results.robots().to_vec(),
+            });
+        }
+    }
+    let mut warnings = Vec::new();
+    for extra in results.robots().iter().filter(|r| !robots.contains(r)) {
+        warnings.push(format!(
+            "results have robot {extra:?}, which the dataset does not: ignored"
+        ));
+    }
+
+    let merges = results.read_merges()?;
+    let frame_of = team_frames(&robots, &merges);
+    let mut world_from_start: BTreeMap<String, Pose> = BTreeMap::new();
+    for robot in &robots {
+        let gt = dataset.read_groundtruth(robot)?;
+        let first = gt.first().ok_or_else(|| EvalError::Robot {
+            robot: robot.clone(),
+            message: "groundtruth/data.csv has no rows".into(),
+        })?;
+        world_from_start.insert(robot.clone(), Pose::from_isometry(&first.world_from_body));
+    }
+    let world_from_map_of = |robot: &str| -> Pose {
+        let frame = frame_of.get(robot).map_or(robot, String::as_str);
+        world_from_start
+            .get(frame)
+            .map_or_else(Pose::identity, world_from_map)
+    };
+
+    // Data association first: the key mapping is shared by every robot and by the map.
+    let mut all_detections: Vec<LabelledDetection> = Vec::new();
+    let mut labels_seen: BTreeSet<LandmarkId> = BTreeSet::new();
+    for robot in &robots {
+        let labels = dataset.read_visible_labels(robot)?;
+        labels_seen.extend(labels.iter().map(|l| l.landmark));
+        let detections = results.read_detections(robot)?;
+        let associations = results.read_associations(robot)?;
+        let (labelled, orphans) = label_detections(robot, &labels, &detections, &associations);
+        if orphans > 0 {
+            warnings.push(format!(
+                "{robot}: {orphans} rows of associations.csv name no detection of detections.csv: ignored"
+            ));
+        }
+        let unassociated = labelled.iter().filter(|d| !d.has_association).count();
+        if unassociated > 0 {
+            warnings.push(format!(
+                "{robot}: {unassociated} detections have no row in associations.csv: counted as rejects"
+            ));
+        }
+        all_detections.extend(labelled);
+    }
+    let key_map = map_keys(&all_detections);
+
+    let comm = results.read_comm()?;
+    let mut robot_metrics = BTreeMap::new();
+    let mut series = BTreeMap::new();
+    let mut work = BTreeMap::new();
+    let mut t_min = f64::INFINITY;
+    let mut t_max = f64::NEG_INFINITY;
+    for robot in &robots {
+        let w_m = world_from_map_of(robot);
+        let m_w = w_m.inverse();
+        let gt_rows = dataset.read_groundtruth_tum(robot)?;
+        let est_rows = results.read_trajectory(robot)?;
+        let truth_world = trajectory_from_rows(&gt_rows)?;
+        if let (Some(a), Some(b)) = (truth_world.stamps().first(), truth_world.stamps().last()) {
+            t_min = t_min.min(*a);
+            t_max = t_max.max(*b);
+        }
+        let estimate = trajectory_from_rows(&est_rows)?;
+        let pairs =
+            associate(&truth_world, &estimate, &AssociateOptions::default()).map_err(|e| {
+                EvalError::Robot {
+                    robot: robot.clone(),
+                    message: format!("trajectory.tum against groundtruth/trajectory.tum: {e}"),
+                }
+            })?;
+        let truth_map = pairs.reference.map_poses(|p| m_w * *p);
+        let known = ate(&truth_map, &pairs.estimate, Alignment::None)?;
+        if nearly_straight(&pairs.reference.positions()) {
+            warnings.push(format!(
+                "{robot}: the path is nearly a straight line, so the SE(3) fit's rotation about it is \
+                 poorly determined (the aligned ATE is still the smallest error over all rigid fits)"
+            ));
+        }
+        let aligned = match ate(&pairs.reference, &pairs.estimate, Alignment::Se3) {
+            Ok(a) => Some(a),
+            Err(e) => {
+                warnings.push(format!("{robot}: no SE(3)-aligned ATE: {e}"));
+                None
+            }
+        };
+        let rpe_over = |metres: f64| {
+            let options = RpeOptions {
+                delta: Delta::Metres(metres),
+                ..RpeOptions::default()
+            };
+            rpe(&pairs.reference, &pairs.estimate, &options)
+                .ok()
+                .map(|r| r.stats)
+        };
+
+        // Pose NEES in the known-start frame.
+        let est_by_t: BTreeMap<Nanos, Pose> = est_rows
+            .iter()
+            .map(|r| (r.timestamp, Pose::from_isometry(&r.world_from_body)))
+            .collect();
+        let truth_by_t: BTreeMap<Nanos, Pose> = gt_rows
+            .iter()
+            .map(|r| (r.timestamp, m_w * Pose::from_isometry(&r.world_from_body)))
+            .collect();
+        let mut nees_t = Vec::new();
+        let mut nees_v = Vec::new();
+        let mut skipped = 0;
+        for row in results.read_covariance(robot)? {
+            let value = est_by_t.get(&row.timestamp).and_then(|est| {
+                let truth = pose_at(&truth_by_t, row.timestamp, COVARIANCE_TIME_TOL)?;
+                nees(&pose_error(&truth, est), &row.covariance)
+            });
+            match value {
+                Some(v) => {
+                    nees_t.push(row.timestamp.as_secs_f64());
+                    nees_v.push(v);
+                }
+                None => skipped += 1,
+            }
+        }
+        if skipped > 0 {
+            warnings.push(format!(
+                "{robot}: {skipped} covariance rows skipped (no pose at that time, or not positive definite)"
+            ));
+        }
+
+        let mine: Vec<LabelledDetection> = all_detections
+            .iter()
+            .filter(|d| &d.robot == robot)
+            .cloned()
+            .collect();
+        let (da, da_errors) = score_robot(&mine, &key_map);
+
+        let mut cumulative = 0;
+        let (comm_t_s, comm_cumulative_bytes) = comm
+            .iter()
+            .filter(|c| &c.from == robot)
+            .map(|c| {
+                cumulative += c.bytes;
+                (c.timestamp.as_secs_f64(), cumulative)
+            })
+            .unzip();
+
+        series.insert(
+            robot.clone(),
+            RobotSeries {
+                t_s: pairs.estimate.stamps().to_vec(),
+                ate_known_start_m: known.errors.clone(),
+                ate_se3_m: aligned
+                    .as_ref()
+                    .map(|a| a.errors.clone())
+                    .unwrap_or_default(),
+                nees_t_s: nees_t,
+                nees: nees_v.clone(),
+                da_errors,
+                comm_t_s,
+                comm_cumulative_bytes,
+            },
+        );
+        robot_metrics.insert(
+            robot.clone(),
+            RobotMetrics {
+                frame_of: frame_of
+                    .get(robot)
+                    .cloned()
+                    .unwrap_or_else(|| robot.clone()),
+                world_from_map: Transform::from_pose(&w_m),
+                estimated_poses: estimate.len(),
+                matched_poses: pairs.len(),
+                path_length_m: pairs.reference.path_length(),
+                ate_se3: aligned.map(|a| aligned_ate(a.stats, &a.alignment)),
+                ate_known_start: known.stats,
+                rpe_1m: rpe_over(1.0),
+                rpe_5m: rpe_over(5.0),
+                pose_nees: NeesSummary::from_values(&nees_v, 6),
+                nees_skipped_frames: skipped,
+                data_association: da,
+            },
+        );
+        work.insert(
+            robot.clone(),
+            RobotWork {
+                truth_world: pairs.reference,
+                estimate: pairs.estimate,
+                truth_map,
+            },
+        );
+    }
+
+    let joint = joint_metrics(&robots, &work, &all_detections, &key_map, &mut warnings)?;
+    let map = map_metrics(
+        dataset,
+        results,
+        &key_map,
+        &labels_seen,
+        &world_from_map_of,
+        &mut warnings,
+    )?;
+    let duration_s = if t_max > t_min { t_max - t_min } else { 0.0 };
+    Ok(Metrics {
+        format: METRICS_FORMAT.into(),
+        version: METRICS_VERSION,
+        dataset: dataset.manifest().scenario.clone(),
+        results: results.root().display().to_string(),
+        config: results.manifest().config.clone(),
+        robots: robot_metrics,
+        joint,
+        map,
+        merges: score_merges(&merges, &all_detections, &key_map),
+        comm: comm_metrics(&comm, duration_s),
+        series,
+        warnings,
+    })
+}
+
+/// Whether the positions' spread across their main direction is under 1 % of the spread along
+/// it (standard deviations).
+fn nearly_straight(points: &[Vector3<f64>]) -> bool {
+    if points.len() < 3 {
+        return true;
+    }
+    let n = points.len() as f64;
+    let mean = points.iter().sum::<Vector3<f64>>() / n;
+    let cov = points
+        .iter()
+        .map(|p| (p - mean) * (p - mean).transpose())
+        .sum::<Matrix3<f64>>()
+        / n;
+    let mut ev: Vec<f64> = cov.symmetric_eigenvalues().iter().copied().collect();
+    ev.sort_by(|a, b| b.total_cmp(a));
+    ev[1].max(0.0).sqrt() < 0.01 * ev[0].max(0.0).sqrt()
+}
+
+fn aligned_ate(stats: ErrorStats, alignment: &crate::Sim3) -> AlignedAte {
+    let pose = Pose::new(
+        nalgebra::UnitQuaternion::from_rotation_matrix(&alignment.rotation),
+        alignment.translation,
+    );
+    AlignedAte {
+        alignment: "se3".into(),
+        stats,
+        world_from_estimate: Transform::from_pose(&pose),
+    }
+}
+
+fn joint_metrics(
+    robots: &[String],
+    work: &BTreeMap<String, RobotWork>,
+    detections: &[LabelledDetection],
+    key_map: &BTreeMap<LandmarkKey, Option<LandmarkId>>,
+    warnings: &mut Vec<String>,
+) -> Result<JointMetrics, EvalError> {
+    let mut truth = Vec::new();
+    let mut est = Vec::new();
+    let mut known = Vec::new();
+    for w in work.values() {
+        truth.extend(w.truth_world.positions());
+        est.extend(w.estimate.positions());
+        known.extend(
+            w.truth_map
+                .positions()
+                .iter()
+                .zip(w.estimate.positions())
+                .map(|(t, e)| (t - e).norm()),
+        );
+    }
+    let ate_se3 = match umeyama(&est, &truth, false) {
+        Ok(fit) => {
+            let errors: Vec<f64> = est
+                .iter()
+                .zip(&truth)
+                .map(|(e, t)| (fit.transform_point(e) - t).norm())
+                .collect();
+            Some(aligned_ate(ErrorStats::from_errors(&errors)?, &fit))
+        }
+        Err(e) => {
+            warnings.push(format!("joint: no SE(3)-aligned ATE: {e}"));
+            None
+        }
+    };
+    // Every robot scored against what it knew, then the counts summed.
+    let mut da = DaMetrics::default();
+    for robot in robots {
+        let mine: Vec<LabelledDetection> = detections
+            .iter()
+            .filter(|d| &d.robot == robot)
+            .cloned()
+            .collect();
+        for m in score_robot(&mine, key_map).0.values() {
+            da.add_counts(m);
+        }
+    }
+    da.finish();
+    Ok(JointMetrics {
+        robots: robots.to_vec(),
+        ate_se3,
+        ate_known_start: ErrorStats::from_errors(&known)?,
+        data_association: da,
+    })
+}
+
+fn map_metrics(
+    dataset: &DatasetDir,
+    results: &ResultsDir,
+    key_map: &BTreeMap<LandmarkKey, Option<LandmarkId>>,
+    observed: &BTreeSet<LandmarkId>,
+    world_from_map_of: &dyn Fn(&str) -> Pose,
+    warnings: &mut Vec<String>,
+) -> Result<MapMetrics, EvalError> {
+    let truth: BTreeMap<LandmarkId, Vector3<f64>> = dataset
+        .read_landmarks()?
+        .into_iter()
+        .map(|l| (l.landmark, l.world_from_tag.translation.vector))
+        .collect();
+    let map = results.read_map_landmarks()?;
+    let mut est_matched = Vec::new();
+    let mut truth_matched = Vec::new();
+    let mut known_errors = Vec::new();
+    let mut nees_values = Vec::new();
+    let mut nees_skipped = 0;
+    let mut per_tag: BTreeMap<LandmarkId, usize> = BTreeMap::new();
+    let mut all_known_start_world = Vec::new();
+    for row in &map {
+        let w_m = world_from_map_of(&row.landmark_key.robot);
+        let p_est = row.world_from_tag.translation.vector;
+        all_known_start_world.push(w_m.transform_point(&p_est));
+        let Some(id) = key_map.get(&row.landmark_key).copied().flatten() else {
+            continue;
+        };
+        let Some(p_true_w) = truth.get(&id) else {
+            continue;
+        };
+        *per_tag.entry(id).or_default() += 1;
+        let p_true_m = w_m.inverse().transform_point(p_true_w);
+        let e = p_true_m - p_est;
+        known_errors.push(e.norm());
+        est_matched.push(p_est);
+        truth_matched.push(*p_true_w);
+        match nees(&e, &Matrix3::from_diagonal(&row.position_variance)) {
+            Some(v) => nees_values.push(v),
+            None => nees_skipped += 1,
+        }
+    }
+    if nees_skipped > 0 {
+        warnings.push(format!(
+            "map: {nees_skipped} landmarks without a positive variance left out of the landmark NEES"
+        ));
+    }
+    let fit = if est_matched.len() >= 3 {
+        match umeyama(&est_matched, &truth_matched, false) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                warnings.push(format!("map: no SE(3) fit of the landmarks: {e}"));
+                None
+            }
+        }
+    } else {
+        warnings.push(format!(
+            "map: {} matched landmarks, too few for an SE(3) fit (3 needed)",
+            est_matched.len()
+        ));
+        None
+    };
+    let rmse = |errors: &[f64]| {
+        (!errors.is_empty())
+            .then(|| (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt())
+    };
+    let rmse_se3_m = fit.as_ref().and_then(|f| {
+        let errors: Vec<f64> = est_matched
+            .iter()
+            .zip(&truth_matched)
+            .map(|(e, t)| (f.transform_point(e) - t).norm())
+            .collect();
+        rmse(&errors)
+    });
+    let true_positions: Vec<Vector3<f64>> = observed
+        .iter()
+        .filter_map(|id| truth.get(id).copied())
+        .collect();
+    let (frame, estimated_positions): (&str, Vec<Vector3<f64>>) = match &fit {
+        Some(f) => (
+            "se3",
+            map.iter()
+                .map(|r| f.transform_point(&r.world_from_tag.translation.vector))
+                .collect(),
+        ),
+        None => ("known_start", all_known_start_world),
+    };
+    let o = ospa(&estimated_positions, &true_positions, OSPA_C_M, OSPA_P);
+    Ok(MapMetrics {
+        landmarks: map.len(),
+        matched: est_matched.len(),
+        duplicated_tags: per_tag.values().filter(|&&n| n > 1).count(),
+        observed_tags: observed.len(),
+        rmse_se3_m,
+        world_from_map_se3: fit.map(|f| {
+            Transform::from_pose(&Pose::new(
+                nalgebra::UnitQuaternion::from_rotation_matrix(&f.rotation),
+                f.translation,
+            ))
+        }),
+        rmse_known_start_m: rmse(&known_errors),
+        ospa: OspaMetrics {
+            c_m: OSPA_C_M,
+            p: OSPA_P,
+            frame: frame.into(),
+            estimated: estimated_positions.len(),
+            truth: true_positions.len(),
+            distance_m: o.distance,
+            localisation_m: o.localisation,
+            cardinality_m: o.cardinality,
+        },
+        landmark_nees: NeesSummary::from_values(&nees_values, 3),
+    })
+}
+
+fn comm_metrics(comm: &[nekton_dataset::CommRecord], duration_s: f64) -> CommMetrics {
+    let per_s = |bytes: u64| {
+        if duration_s > 0.0 {
+            bytes as f64 / duration_s
+        } else {
+            0.0
+        }
+    };
+    let mut m = CommMetrics {
+        duration_s,
+        ..CommMetrics::default()
+    };
+    for c in comm {
+        m.messages += 1;
+        m.bytes_sent += c.bytes;
+        *m.bytes_per_kind.entry(c.kind.clone()).or_default() += c.bytes;
+        let r = m.per_robot.entry(c.from.clone()).or_default();
+        r.messages += 1;
+        r.bytes_sent += c.bytes;
+        *r.bytes_per_kind.entry(c.kind.clone()).or_default() += c.bytes;
+        if c.delivered {
+            m.delivered += 1;
+            m.bytes_delivered += c.bytes;
+            r.bytes_delivered += c.bytes;
+        }
+    }
+    m.bytes_per_second = per_s(m.bytes_sent);
+    for r in m.per_robot.values_mut() {
+        r.bytes_per_second = per_s(r.bytes_sent);
+    }
+    m
+}

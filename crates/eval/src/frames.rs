@@ -1,0 +1,156 @@
+//! The estimator's map frames, as the truth defines them, and small conversions.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use nekton_dataset::{MergeRecord, Nanos, TumRow};
+use nekton_geom::Pose;
+use serde::{Deserialize, Serialize};
+
+use crate::{EvalError, Trajectory};
+
+/// `T_W_M` of a robot's map frame M from its first true pose `T_W_B0`: origin at the start's x,
+/// y on the surface (z = 0, so depths stay absolute), x axis along the start heading (the
+/// horizontal direction of B0's x axis), z up: `Trans(x0, y0, 0) · Rz(yaw0)`.
+pub fn world_from_map(world_from_start: &Pose) -> Pose {
+    let forward = world_from_start.rotation * Vector3::x();
+    let yaw = forward.y.atan2(forward.x);
+    let p = world_from_start.translation;
+    Pose::new(
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        Vector3::new(p.x, p.y, 0.0),
+    )
+}
+
+/// The robot whose map frame each robot's results end in: results are expressed in the frame
+/// of the team a robot merged into, the frame of its first-named member. Merges are applied in
+/// file order; merging `[a, b]` puts b's whole team into a's team's frame. Robots that never
+/// merged keep their own frame.
+pub fn team_frames(robots: &[String], merges: &[MergeRecord]) -> BTreeMap<String, String> {
+    let mut frame: BTreeMap<String, String> =
+        robots.iter().map(|r| (r.clone(), r.clone())).collect();
+    for merge in merges {
+        let [a, b] = &merge.robots;
+        let target = frame.get(a).cloned().unwrap_or_else(|| a.clone());
+        let moving = frame.get(b).cloned().unwrap_or_else(|| b.clone());
+        if target == moving {
+            continue;
+        }
+        for f in frame.values_mut() {
+            if *f == moving {
+                *f = target.clone();
+            }
+        }
+    }
+    frame
+}
+
+/// A TUM file's rows as a [`Trajectory`] (seconds, `world_from_body`).
+pub fn trajectory_from_rows(rows: &[TumRow]) -> Result<Trajectory, EvalError> {
+    Trajectory::new(
+        rows.iter().map(|r| r.timestamp.as_secs_f64()).collect(),
+        rows.iter()
+            .map(|r| Pose::from_isometry(&r.world_from_body))
+            .collect(),
+    )
+}
+
+/// The pose of `rows` at `t` (exact nanoseconds, else the nearest within `tol`).
+pub fn pose_at(rows: &BTreeMap<Nanos, Pose>, t: Nanos, tol: Nanos) -> Option<Pose> {
+    if let Some(p) = rows.get(&t) {
+        return Some(*p);
+    }
+    let before = rows.range(..t).next_back();
+    let after = rows.range(t..).next();
+    let mut best: Option<(u64, Pose)> = None;
+    for (s, p) in before.into_iter().chain(after) {
+        let d = s.0.abs_diff(t.0);
+        if d <= tol.0 && best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, *p));
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
+/// A rigid transform as written in metrics.json.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// Translation, metres.
+    pub translation: [f64; 3],
+    /// Rotation quaternion, `w` first.
+    pub rotation_wxyz: [f64; 4],
+}
+
+impl Transform {
+    /// From a pose.
+    pub fn from_pose(pose: &Pose) -> Self {
+        let q = pose.rotation;
+        Self {
+            translation: pose.translation.into(),
+            rotation_wxyz: [q.w, q.i, q.j, q.k],
+        }
+    }
+
+    /// Back to a pose.
+    pub fn to_pose(&self) -> Pose {
+        let [w, x, y, z] = self.rotation_wxyz;
+        Pose::new(
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+            Vector3::from(self.translation),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Isometry3;
+
+    use super::*;
+
+    #[test]
+    fn map_frame_is_the_start_heading_on_the_surface() {
+        // A start at (3, -1, -5.5), heading 90° (north), a little pitched.
+        let start = Pose::new(
+            UnitQuaternion::from_euler_angles(0.0, 0.05, std::f64::consts::FRAC_PI_2),
+            Vector3::new(3.0, -1.0, -5.5),
+        );
+        let w_m = world_from_map(&start);
+        assert!((w_m.translation - Vector3::new(3.0, -1.0, 0.0)).norm() < 1e-12);
+        // The start in M: at the origin's x, y, at its true depth, facing M's x axis.
+        let m_b = w_m.inverse() * start;
+        assert!(m_b.translation.xy().norm() < 1e-12);
+        assert!((m_b.translation.z + 5.5).abs() < 1e-12);
+        let forward = m_b.rotation * Vector3::x();
+        assert!(forward.y.abs() < 1e-12 && forward.x > 0.99);
+    }
+
+    #[test]
+    fn teams_follow_the_first_named_robot() {
+        let robots: Vec<String> = ["a", "b", "c", "d"].iter().map(|s| s.to_string()).collect();
+        let merge = |a: &str, b: &str| MergeRecord {
+            timestamp: Nanos(0),
+            robots: [a.into(), b.into()],
+            matched: vec![],
+            a_from_b: Isometry3::identity(),
+            bytes: 0,
+        };
+        let f = team_frames(&robots, &[merge("b", "c"), merge("a", "b")]);
+        assert_eq!(f["a"], "a");
+        assert_eq!(f["b"], "a");
+        assert_eq!(f["c"], "a");
+        assert_eq!(f["d"], "d");
+    }
+
+    #[test]
+    fn nearest_pose_within_tolerance() {
+        let rows: BTreeMap<Nanos, Pose> = [
+            (Nanos(100), Pose::identity()),
+            (Nanos(200), Pose::identity()),
+        ]
+        .into_iter()
+        .collect();
+        assert!(pose_at(&rows, Nanos(100), Nanos(0)).is_some());
+        assert!(pose_at(&rows, Nanos(190), Nanos(10)).is_some());
+        assert!(pose_at(&rows, Nanos(150), Nanos(10)).is_none());
+    }
+}

@@ -1,0 +1,256 @@
+//! End to end: generate (with images, on lavapipe) → run → eval, and the CLI's bad-input paths.
+
+// Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn nekton(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nekton"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the nekton binary runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = nekton(args);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn bad(args: &[&str]) -> String {
+    let out = nekton(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{args:?} must be bad input: {stderr}"
+    );
+    let errors: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("error: "))
+        .collect();
+    assert_eq!(errors.len(), 1, "one error line: {stderr}");
+    errors[0].to_owned()
+}
+
+fn metrics(report: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap()).unwrap()
+}
+
+/// The whole pipeline on tiny with rendered images and the AprilTag front-end. Bounds are the
+/// measured values (ATE 0.022 m, DA F1 0.997, precision 0.993) with margin: a regression in the
+/// renderer, detector, association or filter breaks them.
+#[test]
+fn generate_run_eval_on_tiny_with_images() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    let res = tmp.path().join("res");
+    let rep = tmp.path().join("rep");
+    let (ds_s, res_s, rep_s) = (
+        ds.to_str().unwrap(),
+        res.to_str().unwrap(),
+        rep.to_str().unwrap(),
+    );
+    ok(&["generate", "datasets/tiny.toml", "--out", ds_s]);
+    let images = std::fs::read_dir(ds.join("auv0/cam0/data"))
+        .unwrap()
+        .count();
+    assert_eq!(images, 101, "one PNG per frame");
+    ok(&[
+        "run",
+        ds_s,
+        "--out",
+        res_s,
+        "--frontend",
+        "apriltag",
+        "--backend",
+        "seif",
+        "--association",
+        "jcbb",
+    ]);
+    let printed = ok(&["eval", ds_s, res_s, "--out", rep_s]);
+    assert!(printed.contains("report.md"), "{printed}");
+    let m = metrics(&rep);
+    let run = &m["runs"]["res"];
+    let robot = &run["robots"]["auv0"];
+    let ate = robot["ate_known_start"]["rmse"].as_f64().unwrap();
+    assert!(ate < 0.06, "ATE {ate} m (measured 0.02)");
+    let da = &run["joint"]["data_association"];
+    let f1 = da["f1"].as_f64().unwrap();
+    assert!(f1 > 0.97, "DA F1 {f1}");
+    assert!(
+        da["detections"].as_u64().unwrap() >= 280,
+        "the detector finds the labelled tags: {da}"
+    );
+    let anees = robot["pose_nees"]["anees"].as_f64().unwrap();
+    // Known overconfidence from single-view landmark initialisation (issue note): bounded, not
+    // yet consistent; a filter that diverges breaks this.
+    assert!(anees.is_finite() && anees < 200.0, "ANEES {anees}");
+    for png in ["trajectory_res_auv0.png", "ate_auv0.png", "nees_auv0.png"] {
+        assert!(rep.join(png).is_file(), "{png} written");
+    }
+}
+
+/// `--frontend labels` needs no images; the three back-ends give comparable trajectories.
+#[test]
+fn labels_frontend_runs_every_backend() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    let ds_s = ds.to_str().unwrap();
+    ok(&[
+        "generate",
+        "datasets/tiny.toml",
+        "--no-images",
+        "--out",
+        ds_s,
+    ]);
+    let mut dirs = Vec::new();
+    for backend in ["seif", "eseif", "ekf"] {
+        let res = tmp.path().join(backend);
+        ok(&[
+            "run",
+            ds_s,
+            "--out",
+            res.to_str().unwrap(),
+            "--frontend",
+            "labels",
+            "--backend",
+            backend,
+        ]);
+        dirs.push(res);
+    }
+    let rep = tmp.path().join("rep");
+    let mut args = vec!["eval", ds_s];
+    args.extend(dirs.iter().map(|d| d.to_str().unwrap()));
+    args.extend(["--out", rep.to_str().unwrap()]);
+    ok(&args);
+    let m = metrics(&rep);
+    for backend in ["seif", "eseif", "ekf"] {
+        let ate = m["runs"][backend]["robots"]["auv0"]["ate_known_start"]["rmse"]
+            .as_f64()
+            .unwrap();
+        assert!(ate < 0.05, "{backend}: ATE {ate}");
+    }
+    let report = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    assert!(
+        report.contains("| auv0 | ekf |") && report.contains("| auv0 | eseif |"),
+        "one comparison table"
+    );
+    // Same dataset, same seed: byte-identical results (timing.json aside).
+    let again = tmp.path().join("again");
+    ok(&[
+        "run",
+        ds_s,
+        "--out",
+        again.to_str().unwrap(),
+        "--frontend",
+        "labels",
+        "--backend",
+        "seif",
+    ]);
+    for f in [
+        "auv0/trajectory.tum",
+        "auv0/covariance.csv",
+        "auv0/associations.csv",
+        "map/landmarks.csv",
+    ] {
+        assert_eq!(
+            std::fs::read(dirs[0].join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let tiny = tmp.path().join("tiny");
+    let two = tmp.path().join("two");
+    ok(&[
+        "generate",
+        "datasets/tiny.toml",
+        "--no-images",
+        "--out",
+        tiny.to_str().unwrap(),
+    ]);
+    ok(&[
+        "generate",
+        "datasets/two-auvs.toml",
+        "--no-images",
+        "--out",
+        two.to_str().unwrap(),
+    ]);
+    let res = tmp.path().join("res");
+    ok(&[
+        "run",
+        tiny.to_str().unwrap(),
+        "--out",
+        res.to_str().unwrap(),
+        "--frontend",
+        "labels",
+    ]);
+    let rep = tmp.path().join("rep");
+    // RESULTS from another dataset.
+    let e = bad(&[
+        "eval",
+        two.to_str().unwrap(),
+        res.to_str().unwrap(),
+        "--out",
+        rep.to_str().unwrap(),
+    ]);
+    assert!(e.contains("tiny") && e.contains("two-auvs"), "{e}");
+    // A truncated CSV in RESULTS.
+    let traj = res.join("auv0/covariance.csv");
+    let text = std::fs::read_to_string(&traj).unwrap();
+    std::fs::write(&traj, &text[..text.len() / 2]).unwrap();
+    let e = bad(&[
+        "eval",
+        tiny.to_str().unwrap(),
+        res.to_str().unwrap(),
+        "--out",
+        rep.to_str().unwrap(),
+    ]);
+    assert!(e.contains("covariance.csv:"), "{e}");
+    // NaN in the IMU CSV: the run names the file and line.
+    let imu = tiny.join("auv0/imu0/data.csv");
+    let mut lines: Vec<String> = std::fs::read_to_string(&imu)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    let mut fields: Vec<String> = lines[5].split(',').map(str::to_owned).collect();
+    fields[4] = "NaN".to_owned();
+    lines[5] = fields.join(",");
+    std::fs::write(&imu, lines.join("\n") + "\n").unwrap();
+    let res2 = tmp.path().join("res2");
+    let e = bad(&[
+        "run",
+        tiny.to_str().unwrap(),
+        "--out",
+        res2.to_str().unwrap(),
+        "--frontend",
+        "labels",
+    ]);
+    assert!(e.contains("imu0/data.csv:6:5"), "{e}");
+    assert!(!res2.exists(), "nothing written on failure");
+    // No camera directory.
+    std::fs::remove_dir_all(tiny.join("auv0/cam0")).unwrap();
+    let e = bad(&[
+        "run",
+        tiny.to_str().unwrap(),
+        "--out",
+        res2.to_str().unwrap(),
+        "--frontend",
+        "labels",
+    ]);
+    assert!(e.contains("cam0"), "{e}");
+}

@@ -83,6 +83,13 @@ fn generate_run_eval_on_tiny_with_images() {
     let robot = &run["robots"]["auv0"];
     let ate = robot["ate_known_start"]["rmse"].as_f64().unwrap();
     assert!(ate < 0.06, "ATE {ate} m (measured 0.02)");
+    // Sim(3) has one more degree of freedom than SE(3): never a larger residual.
+    if let (Some(se3), Some(sim3)) = (
+        robot["ate_se3"]["stats"]["rmse"].as_f64(),
+        robot["ate_sim3"]["stats"]["rmse"].as_f64(),
+    ) {
+        assert!(sim3 <= se3 + 1e-9, "Sim(3) {sim3} vs SE(3) {se3}");
+    }
     let da = &run["joint"]["data_association"];
     let f1 = da["f1"].as_f64().unwrap();
     assert!(f1 > 0.97, "DA F1 {f1}");

@@ -137,6 +137,8 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
                 None
             }
         };
+        // Sim(3) too (evo's `-as`): a scale error of the estimate shows as the gap to SE(3).
+        let aligned_sim3 = ate(&pairs.reference, &pairs.estimate, Alignment::Sim3).ok();
         let rpe_over = |metres: f64| {
             let options = RpeOptions {
                 delta: Delta::Metres(metres),
@@ -223,6 +225,11 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
                 matched_poses: pairs.len(),
                 path_length_m: pairs.reference.path_length(),
                 ate_se3: aligned.map(|a| aligned_ate(a.stats, &a.alignment)),
+                ate_sim3: aligned_sim3.map(|a| AlignedSim3Ate {
+                    alignment: "sim3".into(),
+                    scale: a.alignment.scale,
+                    stats: a.stats,
+                }),
                 ate_known_start: known.stats,
                 rpe_1m: rpe_over(1.0),
                 rpe_5m: rpe_over(5.0),

@@ -59,6 +59,7 @@
 //!       "frame_of", "world_from_map" {translation [3], rotation_wxyz [4]},
 //!       "estimated_poses", "matched_poses", "path_length_m",
 //!       "ate_se3": {"alignment": "se3", "stats": Stats, "world_from_estimate"} | null,
+//!       "ate_sim3": {"alignment": "sim3", "scale", "stats": Stats} | null,
 //!       "ate_known_start": Stats, "rpe_1m": Stats | null, "rpe_5m": Stats | null,
 //!       "pose_nees": Nees | null, "nees_skipped_frames",
 //!       "data_association": { "<method>": Da } } },

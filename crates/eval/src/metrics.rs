@@ -12,6 +12,17 @@ use crate::consistency::NeesSummary;
 use crate::data_association::{DaEvent, DaMetrics, MergeMetrics};
 use crate::frames::Transform;
 
+/// An ATE after a Sim(3) fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlignedSim3Ate {
+    /// Always `"sim3"`.
+    pub alignment: String,
+    /// The fitted scale (estimate → truth).
+    pub scale: f64,
+    /// Position errors after the fit, metres.
+    pub stats: ErrorStats,
+}
+
 /// Value of [`Metrics::format`].
 pub const METRICS_FORMAT: &str = "nekton-metrics";
 /// Value of [`Metrics::version`].
@@ -72,6 +83,8 @@ pub struct RobotMetrics {
     pub path_length_m: f64,
     /// ATE with SE(3) Umeyama alignment; `null` when the path is degenerate (a line).
     pub ate_se3: Option<AlignedAte>,
+    /// ATE with Sim(3) Umeyama alignment (scale fitted too); `null` when degenerate.
+    pub ate_sim3: Option<AlignedSim3Ate>,
     /// ATE without alignment in the known-start frame M, metres.
     pub ate_known_start: ErrorStats,
     /// RPE (translation) over 1 m of path, metres; `null` when the path is shorter.

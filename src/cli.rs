@@ -44,6 +44,9 @@ enum Command {
         /// Replace an existing dataset at --out.
         #[arg(long)]
         force: bool,
+        /// Override the scenario's seed (Monte Carlo runs of one scenario).
+        #[arg(long)]
+        seed: Option<u64>,
     },
     /// Evaluate RESULTS against their dataset's truth; several RESULTS give one comparison.
     Eval {
@@ -152,8 +155,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             no_images,
             force,
+            seed,
         } => {
-            let s = load_scenario(&scenario)?;
+            let mut s = load_scenario(&scenario)?;
+            if let Some(seed) = seed {
+                s.seed = seed;
+            }
             let summary = crate::generate::generate(&s, &out, force, !no_images)?;
             writeln!(std::io::stdout(), "{}: {summary}", out.display())
                 .context("writing to stdout")?;

@@ -17,7 +17,7 @@ use nekton_dataset::{
 };
 use nekton_frontend::{
     AssociationConfig, Candidate, Frontend, FrontendConfig, GrayImage, MapPredictor, Method,
-    Observed, PoseConfig, Target, associate, estimate_tag_pose,
+    Observed, PoseConfig, PoseSolution, TagPose, Target, associate, estimate_tag_pose,
 };
 use nekton_geom::Pose;
 use nekton_geom::camera::PinholeRadtan;
@@ -334,6 +334,20 @@ fn camera_rig(ds: &DatasetDir, robot: &str) -> anyhow::Result<CameraRig> {
     })
 }
 
+/// The IPPE solution to initialise a landmark from. Where the planar ambiguity leaves two
+/// (the corners cannot tell them apart), take the one whose tag plane is closer to parallel to
+/// the image plane: a downward camera sees seabed tags nearly fronto-parallel, and the mirror
+/// solution is tilted by about twice the viewing angle. Measured on tiny's labels with 0.5 px
+/// noise: mean initial rotation error 5.8° → 4.0°, worst 68° → 44°, and the rotation NEES of the
+/// PnP covariance 22 → 4.7 (3 expected).
+fn downward_solution(pose: &TagPose) -> PoseSolution {
+    let facing = |s: &PoseSolution| (s.camera_from_tag.rotation * Vector3::z()).z;
+    match pose.alternative {
+        Some(alt) if facing(&alt) > facing(&pose.best) => alt,
+        _ => pose.best,
+    }
+}
+
 /// The labels front-end: the dataset's exact corners plus seeded Gaussian noise.
 fn label_frames(
     ds: &DatasetDir,
@@ -353,8 +367,10 @@ fn label_frames(
         let corners = l.corners.map(|c| {
             c + Vector2::new(gaussian(&mut rng), gaussian(&mut rng)) * opts.label_noise_px
         });
-        let pose = estimate_tag_pose(&rig.camera, &corners, tag_size, &pose_cfg)?
-            .map(|p| (p.best.camera_from_tag, p.best.covariance));
+        let pose = estimate_tag_pose(&rig.camera, &corners, tag_size, &pose_cfg)?.map(|p| {
+            let s = downward_solution(&p);
+            (s.camera_from_tag, s.covariance)
+        });
         out.entry(l.timestamp.0).or_default().push(Detected {
             tag_id: l.tag_id.0,
             corners,
@@ -448,7 +464,10 @@ fn run_robot(
                             corners: m.corners,
                             decision_margin: m.detection.decision_margin,
                             hamming: m.detection.hamming,
-                            pose: Some((m.pose.best.camera_from_tag, m.pose.best.covariance)),
+                            pose: {
+                                let s = downward_solution(&m.pose);
+                                Some((s.camera_from_tag, s.covariance))
+                            },
                         })
                         .chain(out.rejected.iter().map(|(d, _)| Detected {
                             tag_id: d.id.0,

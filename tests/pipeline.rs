@@ -261,3 +261,72 @@ fn bad_input_is_one_line_and_exit_2() {
     ]);
     assert!(e.contains("cam0"), "{e}");
 }
+
+/// The consistency check through the CLI: 20 seeds of tiny, `--frontend labels`, each
+/// run's time-averaged pose NEES, averaged over the runs, against the 95% bounds of a mean of 20
+/// χ²(6) values (conservative for time averages, which vary less).
+#[test]
+fn ekf_is_consistent_over_20_seeds_of_tiny() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seeds = 20;
+    let mut anees = std::collections::BTreeMap::<&str, f64>::new();
+    for seed in 0..seeds {
+        let ds = tmp.path().join(format!("ds{seed}"));
+        let ds_s = ds.to_str().unwrap();
+        let seed_s = seed.to_string();
+        ok(&[
+            "generate",
+            "datasets/tiny.toml",
+            "--no-images",
+            "--seed",
+            &seed_s,
+            "--out",
+            ds_s,
+        ]);
+        let mut dirs = Vec::new();
+        for backend in ["ekf", "seif", "eseif"] {
+            let res = tmp.path().join(format!("{backend}{seed}"));
+            ok(&[
+                "run",
+                ds_s,
+                "--out",
+                res.to_str().unwrap(),
+                "--frontend",
+                "labels",
+                "--backend",
+                backend,
+                "--seed",
+                &seed_s,
+            ]);
+            dirs.push((backend, res));
+        }
+        for (backend, res) in &dirs {
+            let rep = tmp.path().join(format!("rep-{backend}{seed}"));
+            ok(&[
+                "eval",
+                ds_s,
+                res.to_str().unwrap(),
+                "--out",
+                rep.to_str().unwrap(),
+            ]);
+            let m = metrics(&rep);
+            let label = res.file_name().unwrap().to_str().unwrap();
+            let v = m["runs"][label]["robots"]["auv0"]["pose_nees"]["anees"]
+                .as_f64()
+                .unwrap();
+            *anees.entry(backend).or_default() += v / f64::from(seeds);
+        }
+    }
+    // χ²(120) quantiles / 20 (Wilson–Hilferty): [4.58, 7.61].
+    let (lo, hi) = (4.58, 7.61);
+    println!("ANEES over {seeds} seeds (bounds [{lo}, {hi}]): {anees:?}");
+    let ekf = anees["ekf"];
+    assert!(ekf > lo && ekf < hi, "EKF ANEES {ekf} outside [{lo}, {hi}]");
+    let eseif = anees["eseif"];
+    assert!(
+        eseif > lo && eseif < hi,
+        "ESEIF ANEES {eseif} outside [{lo}, {hi}]"
+    );
+    // SEIF's sparsification is overconfident (measured 8.4): more so than the EKF.
+    assert!(anees["seif"] > ekf, "SEIF {} vs EKF {ekf}", anees["seif"]);
+}

@@ -330,3 +330,49 @@ fn ekf_is_consistent_over_20_seeds_of_tiny() {
     // SEIF's sparsification is overconfident (measured 8.4): more so than the EKF.
     assert!(anees["seif"] > ekf, "SEIF {} vs EKF {ekf}", anees["seif"]);
 }
+
+/// Unreadable, truncated, empty and wrong-size images: the frame is skipped with a warning and
+/// counted, the run goes on.
+#[test]
+fn bad_images_are_skipped_and_counted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let toml = tmp.path().join("short.toml");
+    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
+        .unwrap();
+    std::fs::write(&toml, tiny.replace("duration_s = 10.0", "duration_s = 2.0")).unwrap();
+    let ds = tmp.path().join("ds");
+    ok(&[
+        "generate",
+        toml.to_str().unwrap(),
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    let data = ds.join("auv0/cam0/data");
+    let png = |t: u64| data.join(format!("{t}.png"));
+    let bytes = std::fs::read(png(100_000_000)).unwrap();
+    std::fs::write(png(100_000_000), &bytes[..bytes.len() / 3]).unwrap(); // truncated
+    std::fs::write(png(200_000_000), b"").unwrap(); // empty
+    std::fs::write(png(300_000_000), b"not a png at all").unwrap(); // unreadable
+    let small = image::GrayImage::new(10, 10);
+    small.save(png(400_000_000)).unwrap(); // wrong size for the camera
+    let res = tmp.path().join("res");
+    let out = nekton(&["run", ds.to_str().unwrap(), "--out", res.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("4 frames skipped"), "{stdout}");
+    assert_eq!(
+        stderr
+            .lines()
+            .filter(|l| l.starts_with("warning: auv0: skipping frame"))
+            .count(),
+        4,
+        "{stderr}"
+    );
+    let traj = std::fs::read_to_string(res.join("auv0/trajectory.tum")).unwrap();
+    assert_eq!(
+        traj.lines().filter(|l| !l.starts_with('#')).count(),
+        21,
+        "a pose for every frame"
+    );
+}

@@ -2,7 +2,7 @@
 //! finds every labelled tag of at least 40 px side where the labels say, and nothing else.
 
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::print_stdout)]
 
 use std::process::Command;
 

@@ -73,6 +73,20 @@ enum Command {
         #[command(subcommand)]
         what: BenchWhat,
     },
+    /// AprilTag detection only: RESULTS/ with each robot's detections.csv.
+    Detect {
+        /// The dataset directory (with images).
+        dataset: PathBuf,
+        /// The results directory to create.
+        #[arg(long)]
+        out: PathBuf,
+        /// Tag size in metres (default: the dataset's scenario.toml).
+        #[arg(long)]
+        tag_size: Option<f64>,
+        /// Replace existing results at --out.
+        #[arg(long)]
+        force: bool,
+    },
     /// Run the pipeline (front-end, association, back-end) on a dataset; writes RESULTS/.
     Run {
         /// The dataset directory.
@@ -164,6 +178,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let summary = crate::generate::generate(&s, &out, force, !no_images)?;
             writeln!(std::io::stdout(), "{}: {summary}", out.display())
                 .context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Detect {
+            dataset,
+            out,
+            tag_size,
+            force,
+        } => {
+            if tag_size.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--tag-size: must be a positive number of metres"
+                )));
+            }
+            let summary = crate::run::detect(&dataset, &out, tag_size, force)?;
+            let mut stdout = std::io::stdout();
+            for line in &summary.lines {
+                writeln!(stdout, "{line}").context("writing to stdout")?;
+            }
+            writeln!(stdout, "results: {}", out.display()).context("writing to stdout")?;
             Ok(())
         }
         Command::Eval {

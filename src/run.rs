@@ -382,63 +382,32 @@ fn label_frames(
     Ok(out)
 }
 
-fn run_robot(
+/// What a front-end made of one robot's frames.
+struct FrontendOutput {
+    per_frame: Vec<(u64, Vec<Detected>)>,
+    frontend_ms: Vec<f64>,
+    skipped_frames: usize,
+}
+
+/// Runs the front-end over every camera frame of `robot`.
+fn run_frontend(
     ds: &DatasetDir,
     robot: &str,
+    kind: FrontendKind,
     opts: &RunOptions,
+    rig: &CameraRig,
     tag_size: f64,
-    scenario: Option<&Scenario>,
-    progress: &dyn Fn(f64),
-) -> anyhow::Result<RobotResult> {
-    let rig = camera_rig(ds, robot)?;
-    let imu_sensor = ds.read_imu_sensor(robot).map_err(bad_input)?;
-    let imu: Vec<ImuReading> = ds
-        .read_imu(robot)
-        .map_err(bad_input)?
-        .iter()
-        .map(|r| ImuReading {
-            t_ns: r.timestamp.0,
-            gyro: r.gyro,
-            accel: r.accel,
-        })
-        .collect();
-    let Some(first_imu) = imu.first().copied() else {
-        return Err(bad_input(anyhow!("{robot}/imu0/data.csv: no IMU samples")));
-    };
-    let depth: Vec<(u64, f64)> = ds
-        .read_depth(robot)
-        .map_err(bad_input)?
-        .iter()
-        .map(|d| (d.timestamp.0, d.depth_m))
-        .collect();
-    let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
-    let depth_noise = scenario.map_or(0.05, |s| s.depth.noise_m.max(1e-3));
-    let noise = MeasurementNoise {
-        corner_px: opts.label_noise_px.max(0.1),
-        depth_m: depth_noise,
-    };
-    let imu_noise = ImuNoise {
-        gyro: imu_sensor.gyroscope_noise_density,
-        accel: imu_sensor.accelerometer_noise_density,
-        gyro_walk: imu_sensor.gyroscope_random_walk,
-        accel_walk: imu_sensor.accelerometer_random_walk,
-    };
-    let mut cfg = PipelineConfig::new(noise, imu_noise);
-    if let Some(s) = scenario {
-        cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
-        cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
-    }
-
-    // Front-end, frame by frame.
+    cam_frames: &[nekton_dataset::CameraFrameRow],
+) -> anyhow::Result<FrontendOutput> {
     let mut frontend_ms = Vec::new();
     let mut skipped_frames = 0;
     let mut per_frame: Vec<(u64, Vec<Detected>)> = Vec::new();
-    match opts.frontend {
+    match kind {
         FrontendKind::Labels => {
             let start = Instant::now();
-            let mut labels = label_frames(ds, robot, opts, &rig, tag_size)?;
+            let mut labels = label_frames(ds, robot, opts, rig, tag_size)?;
             let ms = start.elapsed().as_secs_f64() * 1e3 / cam_frames.len().max(1) as f64;
-            for f in &cam_frames {
+            for f in cam_frames {
                 per_frame.push((
                     f.timestamp.0,
                     labels.remove(&f.timestamp.0).unwrap_or_default(),
@@ -452,7 +421,7 @@ fn run_robot(
                 ..FrontendConfig::default()
             };
             let mut fe = Frontend::new(rig.camera, config)?;
-            for f in &cam_frames {
+            for f in cam_frames {
                 let start = Instant::now();
                 let path: PathBuf = ds.image_path(robot, &f.filename).map_err(bad_input)?;
                 let dets = match GrayImage::open(&path).and_then(|img| fe.process(&img)) {
@@ -492,6 +461,159 @@ fn run_robot(
             }
         }
     }
+
+    Ok(FrontendOutput {
+        per_frame,
+        frontend_ms,
+        skipped_frames,
+    })
+}
+
+/// Detection rows of one frame's detections.
+fn detection_rows(t: u64, dets: &[Detected]) -> impl Iterator<Item = DetectionRow> + '_ {
+    dets.iter().enumerate().map(move |(k, det)| DetectionRow {
+        timestamp: Nanos(t),
+        detection: k as u32,
+        tag_id: TagId(det.tag_id),
+        corners: det.corners,
+        decision_margin: det.decision_margin,
+        hamming: det.hamming,
+    })
+}
+
+/// `nekton detect`: the AprilTag front-end alone; RESULTS/ with `detections.csv` per robot.
+pub(crate) fn detect(
+    dataset: &Path,
+    out: &Path,
+    tag_size_m: Option<f64>,
+    force: bool,
+) -> anyhow::Result<RunSummary> {
+    let ds = DatasetDir::open(dataset).map_err(bad_input)?;
+    let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
+    let scenario = ds
+        .read_scenario_toml()
+        .ok()
+        .and_then(|t| Scenario::from_toml_str(&t).ok());
+    let tag_size = tag_size_m
+        .or(scenario.as_ref().map(|s| s.tags.size_m))
+        .ok_or_else(|| {
+            bad_input(anyhow!(
+                "{}: no readable scenario.toml to take the tag size from; pass --tag-size",
+                dataset.display()
+            ))
+        })?;
+    let opts = RunOptions {
+        frontend: FrontendKind::Apriltag,
+        backend: BackendKind::Seif,
+        association: AssociationKind::Id,
+        label_noise_px: 0.0,
+        seed: 0,
+        max_active: 1,
+        tag_size_m: Some(tag_size),
+    };
+    let mut lines = Vec::new();
+    let mut timing = Timing::default();
+    for robot in ds.robots() {
+        let rig = camera_rig(&ds, robot)?;
+        let frames = ds.read_camera_frames(robot).map_err(bad_input)?;
+        let bar = progress::fraction_bar(robot);
+        let f = run_frontend(
+            &ds,
+            robot,
+            FrontendKind::Apriltag,
+            &opts,
+            &rig,
+            tag_size,
+            &frames,
+        )?;
+        bar.finish_and_clear();
+        let rows: Vec<DetectionRow> = f
+            .per_frame
+            .iter()
+            .flat_map(|(t, d)| detection_rows(*t, d))
+            .collect();
+        let accepted: usize = f
+            .per_frame
+            .iter()
+            .map(|(_, d)| d.iter().filter(|x| x.pose.is_some()).count())
+            .sum();
+        lines.push(format!(
+            "{robot}: {} frames, {} detections ({accepted} accepted), {} frames skipped",
+            frames.len(),
+            rows.len(),
+            f.skipped_frames
+        ));
+        writer.write_detections(robot, &rows)?;
+        timing
+            .stages
+            .insert(format!("{robot}/frontend"), stage(&f.frontend_ms));
+    }
+    writer.write_timing(&timing)?;
+    let mut config = serde_json::Map::new();
+    config.insert("command".into(), "detect".into());
+    config.insert("frontend".into(), "apriltag".into());
+    config.insert("tag_size_m".into(), tag_size.into());
+    writer
+        .finish(&ResultsManifest {
+            dataset: ds.manifest().scenario.clone(),
+            config,
+        })
+        .with_context(|| format!("finishing {}", out.display()))?;
+    Ok(RunSummary { lines })
+}
+
+fn run_robot(
+    ds: &DatasetDir,
+    robot: &str,
+    opts: &RunOptions,
+    tag_size: f64,
+    scenario: Option<&Scenario>,
+    progress: &dyn Fn(f64),
+) -> anyhow::Result<RobotResult> {
+    let rig = camera_rig(ds, robot)?;
+    let imu_sensor = ds.read_imu_sensor(robot).map_err(bad_input)?;
+    let imu: Vec<ImuReading> = ds
+        .read_imu(robot)
+        .map_err(bad_input)?
+        .iter()
+        .map(|r| ImuReading {
+            t_ns: r.timestamp.0,
+            gyro: r.gyro,
+            accel: r.accel,
+        })
+        .collect();
+    let Some(first_imu) = imu.first().copied() else {
+        return Err(bad_input(anyhow!("{robot}/imu0/data.csv: no IMU samples")));
+    };
+    let depth: Vec<(u64, f64)> = ds
+        .read_depth(robot)
+        .map_err(bad_input)?
+        .iter()
+        .map(|d| (d.timestamp.0, d.depth_m))
+        .collect();
+    let depth_noise = scenario.map_or(0.05, |s| s.depth.noise_m.max(1e-3));
+    let noise = MeasurementNoise {
+        corner_px: opts.label_noise_px.max(0.1),
+        depth_m: depth_noise,
+    };
+    let imu_noise = ImuNoise {
+        gyro: imu_sensor.gyroscope_noise_density,
+        accel: imu_sensor.accelerometer_noise_density,
+        gyro_walk: imu_sensor.gyroscope_random_walk,
+        accel_walk: imu_sensor.accelerometer_random_walk,
+    };
+    let mut cfg = PipelineConfig::new(noise, imu_noise);
+    if let Some(s) = scenario {
+        cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
+        cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
+    }
+
+    let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
+    let FrontendOutput {
+        per_frame,
+        frontend_ms,
+        skipped_frames,
+    } = run_frontend(ds, robot, opts.frontend, opts, &rig, tag_size, &cam_frames)?;
 
     // Back-end, with association at each frame against the filter's prediction.
     let (nav, p0) = pipeline::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
@@ -563,15 +685,8 @@ fn run_robot(
                 });
             }
         }
-        for (k, (det, (landmark_key, score))) in dets.iter().zip(target).enumerate() {
-            detections.push(DetectionRow {
-                timestamp: Nanos(*t),
-                detection: k as u32,
-                tag_id: TagId(det.tag_id),
-                corners: det.corners,
-                decision_margin: det.decision_margin,
-                hamming: det.hamming,
-            });
+        detections.extend(detection_rows(*t, dets));
+        for (k, (landmark_key, score)) in target.into_iter().enumerate() {
             associations.push(AssociationRow {
                 timestamp: Nanos(*t),
                 detection: k as u32,

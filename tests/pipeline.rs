@@ -76,6 +76,16 @@ fn generate_run_eval_on_tiny_with_images() {
         "--association",
         "jcbb",
     ]);
+    // The front-end alone.
+    let det = tmp.path().join("det");
+    let printed = ok(&["detect", ds_s, "--out", det.to_str().unwrap()]);
+    assert!(printed.contains("auv0: 101 frames"), "{printed}");
+    let rows = std::fs::read_to_string(det.join("auv0/detections.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(rows >= 280, "{rows} detections (labels: 299)");
     let printed = ok(&["eval", ds_s, res_s, "--out", rep_s]);
     assert!(printed.contains("report.md"), "{printed}");
     let m = metrics(&rep);

@@ -16,9 +16,8 @@ use serde_json::{Value, json};
 
 /// Landmarks in view of the benchmark camera (a 5 × 4 grid under it).
 const IN_VIEW: u32 = 20;
-/// Steps timed per configuration, after `WARMUP` untimed ones.
-const STEPS: usize = 100;
-const WARMUP: usize = 20;
+/// Untimed steps before the timed ones, as a fraction of the timed ones.
+const WARMUP_FRACTION: usize = 5;
 /// IMU samples per step (a 10 Hz camera with a 200 Hz IMU).
 const IMU_PER_STEP: usize = 20;
 
@@ -59,7 +58,13 @@ fn map(n: u32) -> Vec<(u32, Pose, f64)> {
 }
 
 /// Times motion + one tag update + sparsification/recovery per step.
-fn time_steps(backend: &mut dyn Backend, rig: &CameraRig, truth: &[(u32, Pose, f64)]) -> Vec<f64> {
+fn time_steps(
+    backend: &mut dyn Backend,
+    rig: &CameraRig,
+    truth: &[(u32, Pose, f64)],
+    steps: usize,
+) -> Vec<f64> {
+    let warmup = steps / WARMUP_FRACTION;
     let noise = MeasurementNoise {
         corner_px: 0.5,
         depth_m: 0.02,
@@ -82,8 +87,8 @@ fn time_steps(backend: &mut dyn Backend, rig: &CameraRig, truth: &[(u32, Pose, f
         bg: Vector3::zeros(),
         ba: Vector3::zeros(),
     };
-    let mut times = Vec::with_capacity(STEPS);
-    for step in 0..WARMUP + STEPS {
+    let mut times = Vec::with_capacity(steps);
+    for step in 0..warmup + steps {
         let start = Instant::now();
         let mut nav = *backend.nav();
         let mut motion = Motion::identity();
@@ -105,7 +110,7 @@ fn time_steps(backend: &mut dyn Backend, rig: &CameraRig, truth: &[(u32, Pose, f
             .into_iter()
             .collect::<Vec<_>>();
         backend.update_frame(rig, &observations, &noise);
-        if step >= WARMUP {
+        if step >= warmup {
             times.push(start.elapsed().as_secs_f64() * 1e3);
         }
     }
@@ -115,7 +120,7 @@ fn time_steps(backend: &mut dyn Backend, rig: &CameraRig, truth: &[(u32, Pose, f
 
 /// `nekton bench seif`: SEIF and ESEIF at 100, 1 000 and 10 000 landmarks, dense EKF at 100 and
 /// 1 000, same steps.
-pub(crate) fn bench_seif(out: &Path) -> anyhow::Result<Value> {
+pub(crate) fn bench_seif(out: &Path, steps: usize) -> anyhow::Result<Value> {
     let rig = CameraRig {
         camera: PinholeRadtan::from_hfov(640, 480, 80.0, [-0.05, 0.01, 0.0, 0.0]),
         body_from_camera: body_from_camera_down(Vector3::new(0.1, 0.0, -0.05)),
@@ -166,7 +171,7 @@ pub(crate) fn bench_seif(out: &Path) -> anyhow::Result<Value> {
                 Box::new(s)
             }
         };
-        let t = time_steps(backend.as_mut(), &rig, &truth);
+        let t = time_steps(backend.as_mut(), &rig, &truth, steps.max(1));
         let name = format!("{kind}_{n}");
         median.insert(name.clone(), quantile(&t, 0.5));
         rows.push(json!({
@@ -202,4 +207,84 @@ pub(crate) fn write_json(out: &Path, value: &Value) -> anyhow::Result<()> {
     std::fs::write(&tmp, text + "\n").with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, out).with_context(|| format!("renaming to {}", out.display()))?;
     Ok(())
+}
+
+/// Frames timed by `bench render`.
+const RENDER_FRAMES: usize = 20;
+
+/// `nekton bench render SCENARIO`: render + readback + PNG encode per frame against the whole
+/// front-end (grey conversion, detection, pose, rejection) on the same frames.
+pub(crate) fn bench_render(
+    scenario: &nekton_scenario::Scenario,
+    out: &Path,
+) -> anyhow::Result<Value> {
+    let sim =
+        nekton_sim::simulate(scenario, &|_| {}).map_err(|e| anyhow::anyhow!("scenario: {e}"))?;
+    let scene = crate::render::scene(scenario, &sim);
+    let mut renderer = nekton_renderer::Renderer::new(&scene)?;
+    let robot = sim
+        .robots
+        .first()
+        .ok_or_else(|| anyhow::anyhow!("the scenario has no robot"))?;
+    let poses: Vec<Pose> = robot
+        .frames
+        .iter()
+        .take(RENDER_FRAMES)
+        .map(|f| f.world_from_body * sim.body_from_camera)
+        .collect();
+    let timings = nekton_renderer::bench::time_frames(&mut renderer, &poses)?;
+    let mut frontend = nekton_frontend::Frontend::new(
+        sim.camera,
+        nekton_frontend::FrontendConfig {
+            tag_size_m: scenario.tags.size_m,
+            ..Default::default()
+        },
+    )?;
+    let mut fe_ms = Vec::new();
+    for (k, pose) in poses.iter().enumerate() {
+        let frame = renderer.render(pose, k as u64)?;
+        let rgb =
+            image::RgbImage::from_raw(frame.rgb.width, frame.rgb.height, frame.rgb.data.clone())
+                .ok_or_else(|| anyhow::anyhow!("rendered frame has the wrong size"))?;
+        let start = Instant::now();
+        let grey = nekton_frontend::GrayImage::from_dynamic(&image::DynamicImage::ImageRgb8(rgb))?;
+        frontend.process(&grey)?;
+        fe_ms.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    let sorted = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let total = sorted(
+        timings
+            .iter()
+            .map(|t| t.render_ms + t.readback_ms + t.encode_ms)
+            .collect(),
+    );
+    let render = sorted(timings.iter().map(|t| t.render_ms).collect());
+    let readback = sorted(timings.iter().map(|t| t.readback_ms).collect());
+    let encode = sorted(timings.iter().map(|t| t.encode_ms).collect());
+    let fe = sorted(fe_ms);
+    let row = |name: &str, v: &[f64]| json!({"name": name, "frames": v.len(), "median_ms": quantile(v, 0.5), "p95_ms": quantile(v, 0.95)});
+    let mut m = machine();
+    m["adapter"] = renderer.adapter_name().into();
+    let report = json!({
+        "bench": "render",
+        "machine": m,
+        "scenario": scenario.name,
+        "resolution": [sim.camera.width, sim.camera.height],
+        "rows": [
+            row("render+readback+encode", &total),
+            row("render", &render),
+            row("readback", &readback),
+            row("encode", &encode),
+            row("frontend", &fe),
+        ],
+        "ratios": {
+            "render_over_frontend": quantile(&total, 0.5) / quantile(&fe, 0.5),
+            "fps": 1e3 / quantile(&total, 0.5),
+        },
+    });
+    write_json(out, &report)?;
+    Ok(report)
 }

@@ -128,6 +128,17 @@ enum BenchWhat {
         /// Where to write the JSON.
         #[arg(long)]
         out: PathBuf,
+        /// Timed steps per configuration (plus a fifth as many untimed warm-up steps).
+        #[arg(long, default_value_t = 100)]
+        steps: usize,
+    },
+    /// Render + readback + PNG encode per frame vs the front-end on the same frames.
+    Render {
+        /// The scenario whose first robot's frames are rendered.
+        scenario: PathBuf,
+        /// Where to write the JSON.
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -212,9 +223,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print_eval(&e)
         }
         Command::Bench {
-            what: BenchWhat::Seif { out },
+            what: BenchWhat::Render { scenario, out },
         } => {
-            let report = crate::bench::bench_seif(&out)?;
+            let s = load_scenario(&scenario)?;
+            let report = crate::bench::bench_render(&s, &out)?;
+            let text = serde_json::to_string_pretty(&report["ratios"])?;
+            writeln!(std::io::stdout(), "{}\n{text}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Bench {
+            what: BenchWhat::Seif { out, steps },
+        } => {
+            let report = crate::bench::bench_seif(&out, steps)?;
             let text = serde_json::to_string_pretty(&report["ratios"])?;
             writeln!(std::io::stdout(), "{}\n{text}", out.display())
                 .context("writing to stdout")?;

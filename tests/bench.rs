@@ -1,0 +1,57 @@
+//! The benchmarks run and write the JSON that DESIGN.md fixes (numbers are not asserted: they
+//! are measurements, reported in the issue notes).
+
+// Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
+use std::process::Command;
+
+fn bench(args: &[&str]) -> serde_json::Value {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("b.json");
+    let mut all = vec!["bench"];
+    all.extend_from_slice(args);
+    all.extend(["--out", out.to_str().unwrap()]);
+    let o = Command::new(env!("CARGO_BIN_EXE_nekton"))
+        .args(&all)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
+}
+
+fn positive(v: &serde_json::Value) -> bool {
+    v.as_f64().is_some_and(|x| x.is_finite() && x > 0.0)
+}
+
+#[test]
+fn bench_seif_writes_the_fixed_ratio_keys() {
+    let j = bench(&["seif", "--steps", "2"]);
+    assert_eq!(j["bench"], "seif");
+    for key in [
+        "seif_10000_over_100",
+        "eseif_10000_over_100",
+        "ekf_1000_over_seif_1000",
+    ] {
+        assert!(positive(&j["ratios"][key]), "{key}: {}", j["ratios"]);
+    }
+    let rows = j["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 8);
+    assert!(
+        rows.iter()
+            .all(|r| positive(&r["median_ms"]) && positive(&r["p95_ms"]))
+    );
+}
+
+#[test]
+fn bench_render_writes_the_fixed_ratio_keys() {
+    let j = bench(&["render", "datasets/tiny.toml"]);
+    assert_eq!(j["bench"], "render");
+    assert!(positive(&j["ratios"]["render_over_frontend"]) && positive(&j["ratios"]["fps"]));
+    assert!(
+        j["machine"]["adapter"]
+            .as_str()
+            .is_some_and(|a| !a.is_empty())
+    );
+}

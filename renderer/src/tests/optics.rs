@@ -196,3 +196,136 @@ fn no_lamp_no_water_gives_albedo_times_sun() {
     // Quantisation (±0.5 DN) and the f16 intermediate (±0.1%).
     assert!((got - expected).abs() <= 1.0, "{got} vs {expected}");
 }
+
+/// Sunlight only, linear tone curve, no noise, a fixed white balance: what the attenuation and
+/// backscatter tests measure through.
+fn linear_sun_scene(seabed_z: f64, water: WaterOptics, tags: Vec<crate::TagQuad>) -> Scene {
+    let mut scene = Scene::new(camera(), mesh(40.0, 10.0, |_, _| seabed_z));
+    scene.tags = tags;
+    scene.water = water;
+    scene.lamp = Lamp {
+        power_w: 0.0,
+        ..Lamp::default()
+    };
+    scene.ambient = Ambient {
+        surface_irradiance: 16.0,
+    };
+    scene.sensor = Sensor {
+        gamma: 1.0,
+        noise_std: 0.0,
+        white_balance: [1.0, 0.7, 0.5],
+        ..Sensor::default()
+    };
+    scene
+}
+
+/// Pixel of tag point (u, v) (cell coordinates) and its camera distance, in `frame`.
+fn tag_point(
+    scene: &Scene,
+    frame: &RenderedFrame,
+    tag: &crate::TagQuad,
+    u: f64,
+    v: f64,
+) -> (Vector2<f64>, f64) {
+    let camera_from_tag = frame.world_from_camera.inverse() * tag.world_from_tag;
+    let p = camera_from_tag.transform_point(&tag::tag_point_in_tag(u, v, tag.size_m));
+    (scene.camera.project(&p).expect("in front"), p.norm())
+}
+
+fn vignette(scene: &Scene, px: &Vector2<f64>) -> f64 {
+    let xn = (px - Vector2::new(scene.camera.cx, scene.camera.cy)) / scene.camera.fx;
+    (1.0 + xn.norm_squared()).powf(-1.5)
+}
+
+/// Along a range ramp (the camera rising over a white tag ring), the measured radiance decays
+/// as e^(−β·d) per channel: the fitted β agrees with the configured one within 2% (issue 4).
+#[test]
+fn attenuation_along_a_range_ramp_fits_the_model() {
+    let beta = [0.3, 0.2, 0.12];
+    let seabed_z = -3.0;
+    let mut tag = tag_on_seabed(0, 0, 0.5, 0.0, 0.0, 0.0);
+    tag.world_from_tag.translation.z = seabed_z + super::CLEARANCE_M;
+    let scene = linear_sun_scene(
+        seabed_z,
+        WaterOptics::explicit(beta, [0.1; 3], [0.0; 3]),
+        vec![tag],
+    );
+    let mut r = renderer(&scene);
+    let mut samples: Vec<(f64, [f64; 3])> = Vec::new();
+    for k in 0..8 {
+        let altitude = 0.8 + 0.25 * f64::from(k);
+        let frame = r
+            .render(&camera_down(0.0, 0.0, seabed_z + altitude), 0)
+            .unwrap_or_else(|e| panic!("{e}"));
+        // Middle of the white ring along the top side.
+        let (px, d) = tag_point(&scene, &frame, &tag, 4.0, -0.5);
+        let rgb = frame.rgb.pixel(px.x as u32, px.y as u32);
+        let v = vignette(&scene, &px);
+        samples.push((d, std::array::from_fn(|c| (f64::from(rgb[c]) / v).ln())));
+    }
+    for (c, b) in beta.iter().enumerate() {
+        let n = samples.len() as f64;
+        let (mx, my) = (
+            samples.iter().map(|s| s.0).sum::<f64>() / n,
+            samples.iter().map(|s| s.1[c]).sum::<f64>() / n,
+        );
+        let sxy: f64 = samples.iter().map(|s| (s.0 - mx) * (s.1[c] - my)).sum();
+        let sxx: f64 = samples.iter().map(|s| (s.0 - mx).powi(2)).sum();
+        let fitted = -sxy / sxx;
+        assert!(
+            (fitted / b - 1.0).abs() < 0.02,
+            "channel {c}: fitted β {fitted} vs {b}"
+        );
+    }
+}
+
+/// At ranges where e^(−β^B·d) vanishes, a black target shows the veiling light B^∞ (times the
+/// sunlight at the camera's depth) and nothing changes with more range: backscatter saturates.
+#[test]
+fn backscatter_saturates_at_the_veiling_light() {
+    // Attenuation strong enough that the seabed's own light is gone after 40 m (e^(−0.1·80)).
+    let beta_d = [0.15, 0.12, 0.1];
+    let beta_b = [0.4, 0.4, 0.4];
+    let b_inf = [0.05, 0.1, 0.15];
+    let camera_z = -1.0;
+    let measure = |seabed_z: f64| {
+        let scene = linear_sun_scene(
+            seabed_z,
+            WaterOptics::explicit(beta_d, beta_b, b_inf),
+            vec![],
+        );
+        let frame = render_from(&scene, camera_z);
+        let centre = Vector2::new(scene.camera.cx, scene.camera.cy);
+        let rgb = frame.rgb.pixel(centre.x as u32, centre.y as u32);
+        (scene, rgb.map(f64::from))
+    };
+    // 40 m and 60 m of water below the camera: e^(−0.4·40) ≈ 1e-7.
+    let (scene, near) = measure(camera_z - 40.0);
+    let (_, far) = measure(camera_z - 60.0);
+    for c in 0..3 {
+        // The seabed's own light after 40 m: sun·albedo/π·e^(−β·(41 + 40)), below 0.1 DN.
+        let sun_at_camera = scene.ambient.surface_irradiance * (-beta_d[c] * -camera_z).exp();
+        let expected = 255.0
+            * scene.sensor.exposure
+            * scene.sensor.white_balance[c]
+            * b_inf[c]
+            * sun_at_camera;
+        assert!(
+            (near[c] - expected).abs() <= 1.0,
+            "channel {c}: {} vs B∞ level {expected}",
+            near[c]
+        );
+        assert!(
+            (near[c] - far[c]).abs() <= 1.0,
+            "channel {c}: {} at 40 m vs {} at 60 m",
+            near[c],
+            far[c]
+        );
+    }
+}
+
+fn render_from(scene: &Scene, camera_z: f64) -> RenderedFrame {
+    renderer(scene)
+        .render(&camera_down(0.0, 0.0, camera_z), 0)
+        .unwrap_or_else(|e| panic!("{e}"))
+}

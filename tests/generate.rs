@@ -186,12 +186,35 @@ fn bad_scenarios_and_missing_flags_are_bad_input() {
     );
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("camera.hfov_deg = 190"));
-    let out = nekton(&["generate", "datasets/tiny.toml", "--out", o], None);
-    assert_eq!(
-        out.status.code(),
-        Some(2),
-        "images are not rendered yet: say so"
+    assert!(!Path::new(o).exists(), "nothing written on failure");
+    // A robot inside the seabed's relief: bad input (the simulator's own heightfield check is a
+    // unit test of crates/sim).
+    let toml = tmp.path().join("sunk.toml");
+    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
+        .unwrap();
+    std::fs::write(
+        &toml,
+        tiny.replace(
+            "start = [-3.0, -1.0, -5.5, 0.0]",
+            "start = [-3.0, -1.0, -7.85, 0.0]",
+        ),
+    )
+    .unwrap();
+    let out = nekton(
+        &[
+            "generate",
+            toml.to_str().unwrap(),
+            "--no-images",
+            "--out",
+            o,
+        ],
+        None,
     );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--no-images"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("robot[0].start z = -7.85: at or below the seabed"),
+        "{stderr}"
+    );
     assert!(!Path::new(o).exists(), "nothing written on failure");
 }

@@ -285,7 +285,6 @@ impl Seif {
         let n = o[b.len()];
         let nx = ROBOT_DIM;
         let n_plus = o[1 + m_plus.len()] - nx;
-        let n0 = n - nx - n_plus;
         let omega0 = self.info.dense(&b);
         // Index sets in the dense B ordering [x | m+ | m0].
         let x_idx: Vec<usize> = (0..nx).collect();
@@ -302,7 +301,6 @@ impl Seif {
                 tilde[(j, i)] = 0.0;
             }
         }
-        let _ = n0;
         self.info.set_dense(&b, &tilde);
         for &l in m0 {
             self.info.unlink(ROBOT, l);

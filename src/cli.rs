@@ -132,6 +132,14 @@ enum BenchWhat {
         #[arg(long, default_value_t = 100)]
         steps: usize,
     },
+    /// Raw apriltag detection vs the whole front-end per frame; recall and corner error vs labels.
+    Frontend {
+        /// A dataset with images.
+        dataset: PathBuf,
+        /// Where to write the JSON.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Render + readback + PNG encode per frame vs the front-end on the same frames.
     Render {
         /// The scenario whose first robot's frames are rendered.
@@ -221,6 +229,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo { out, scenario } => {
             let e = crate::eval_cmd::demo(&out, &scenario)?;
             print_eval(&e)
+        }
+        Command::Bench {
+            what: BenchWhat::Frontend { dataset, out },
+        } => {
+            let report = crate::bench::bench_frontend(&dataset, &out)?;
+            let text = serde_json::to_string_pretty(&report["ratios"])?;
+            writeln!(std::io::stdout(), "{}\n{text}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
         }
         Command::Bench {
             what: BenchWhat::Render { scenario, out },

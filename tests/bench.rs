@@ -55,3 +55,33 @@ fn bench_render_writes_the_fixed_ratio_keys() {
             .is_some_and(|a| !a.is_empty())
     );
 }
+
+#[test]
+fn bench_frontend_writes_its_ratio_and_accuracy_rows() {
+    let tmp = tempfile::tempdir().unwrap();
+    let toml = tmp.path().join("short.toml");
+    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
+        .unwrap();
+    std::fs::write(&toml, tiny.replace("duration_s = 10.0", "duration_s = 2.0")).unwrap();
+    let ds = tmp.path().join("ds");
+    let o = Command::new(env!("CARGO_BIN_EXE_nekton"))
+        .args([
+            "generate",
+            toml.to_str().unwrap(),
+            "--out",
+            ds.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let j = bench(&["frontend", ds.to_str().unwrap()]);
+    assert_eq!(j["bench"], "frontend");
+    assert!(positive(&j["ratios"]["frontend_over_raw"]));
+    let rows = j["rows"].as_array().unwrap();
+    let decimate_1 = rows.iter().find(|r| r["name"] == "decimate_1").unwrap();
+    // Every fully visible labelled tag of these frames is found at full resolution.
+    assert!(
+        decimate_1["recall"].as_f64().unwrap() > 0.95,
+        "{decimate_1}"
+    );
+}

@@ -303,28 +303,8 @@ pub(crate) fn bench_frontend(dataset: &Path, out: &Path) -> anyhow::Result<Value
         .first()
         .cloned()
         .ok_or_else(|| anyhow::anyhow!("no robot"))?;
-    let cam = ds
-        .read_camera_sensor(&robot)
-        .map_err(crate::cli::bad_input)?;
-    let [fx, fy, cx, cy] = cam.intrinsics;
-    let [k1, k2, p1, p2] = cam.distortion_coefficients;
-    let camera = PinholeRadtan {
-        width: cam.resolution[0],
-        height: cam.resolution[1],
-        fx,
-        fy,
-        cx,
-        cy,
-        k1,
-        k2,
-        p1,
-        p2,
-    };
-    let tag_size = ds
-        .read_scenario_toml()
-        .ok()
-        .and_then(|t| nekton_scenario::Scenario::from_toml_str(&t).ok())
-        .map_or(0.25, |s| s.tags.size_m);
+    let camera = crate::run::camera_rig(&ds, &robot)?.camera;
+    let tag_size = crate::run::dataset_scenario(&ds).map_or(0.25, |s| s.tags.size_m);
     let labels = ds
         .read_visible_labels(&robot)
         .map_err(crate::cli::bad_input)?;

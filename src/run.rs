@@ -212,6 +212,29 @@ fn stage(ms: &[f64]) -> StageTiming {
     }
 }
 
+/// The dataset's own scenario.toml, if it has a readable one (tag size, sensor priors).
+pub(crate) fn dataset_scenario(ds: &DatasetDir) -> Option<Scenario> {
+    ds.read_scenario_toml()
+        .ok()
+        .and_then(|t| Scenario::from_toml_str(&t).ok())
+}
+
+/// The tag size: the override, else the dataset's scenario, else a bad-input error.
+fn tag_size(
+    ds: &DatasetDir,
+    override_m: Option<f64>,
+    scenario: Option<&Scenario>,
+) -> anyhow::Result<f64> {
+    override_m
+        .or(scenario.map(|s| s.tags.size_m))
+        .ok_or_else(|| {
+            bad_input(anyhow!(
+                "{}: no readable scenario.toml to take the tag size from; pass --tag-size",
+                ds.root().display()
+            ))
+        })
+}
+
 /// Runs the pipeline on `dataset` and writes RESULTS/ to `out`.
 pub(crate) fn run(
     dataset: &Path,
@@ -221,20 +244,8 @@ pub(crate) fn run(
 ) -> anyhow::Result<RunSummary> {
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    let scenario = ds
-        .read_scenario_toml()
-        .ok()
-        .and_then(|t| Scenario::from_toml_str(&t).ok());
-    let tag_size = match (opts.tag_size_m, &scenario) {
-        (Some(s), _) => s,
-        (None, Some(s)) => s.tags.size_m,
-        (None, None) => {
-            return Err(bad_input(anyhow!(
-                "{}: no readable scenario.toml to take the tag size from; pass --tag-size",
-                dataset.display()
-            )));
-        }
-    };
+    let scenario = dataset_scenario(&ds);
+    let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
     let robots: Vec<String> = ds.robots().to_vec();
     let bars: Vec<_> = robots.iter().map(|r| progress::fraction_bar(r)).collect();
     let results: Vec<anyhow::Result<RobotResult>> = {
@@ -310,7 +321,7 @@ pub(crate) fn run(
     Ok(RunSummary { lines })
 }
 
-fn camera_rig(ds: &DatasetDir, robot: &str) -> anyhow::Result<CameraRig> {
+pub(crate) fn camera_rig(ds: &DatasetDir, robot: &str) -> anyhow::Result<CameraRig> {
     let s = ds.read_camera_sensor(robot).map_err(bad_input)?;
     let [fx, fy, cx, cy] = s.intrinsics;
     let [k1, k2, p1, p2] = s.distortion_coefficients;
@@ -490,18 +501,7 @@ pub(crate) fn detect(
 ) -> anyhow::Result<RunSummary> {
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    let scenario = ds
-        .read_scenario_toml()
-        .ok()
-        .and_then(|t| Scenario::from_toml_str(&t).ok());
-    let tag_size = tag_size_m
-        .or(scenario.as_ref().map(|s| s.tags.size_m))
-        .ok_or_else(|| {
-            bad_input(anyhow!(
-                "{}: no readable scenario.toml to take the tag size from; pass --tag-size",
-                dataset.display()
-            ))
-        })?;
+    let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds).as_ref())?;
     let opts = RunOptions {
         frontend: FrontendKind::Apriltag,
         backend: BackendKind::Seif,

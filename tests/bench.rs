@@ -4,7 +4,8 @@
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
 
-use std::process::Command;
+mod common;
+use common::{nekton, ok, short_tiny};
 
 fn bench(args: &[&str]) -> serde_json::Value {
     let tmp = tempfile::tempdir().unwrap();
@@ -12,11 +13,7 @@ fn bench(args: &[&str]) -> serde_json::Value {
     let mut all = vec!["bench"];
     all.extend_from_slice(args);
     all.extend(["--out", out.to_str().unwrap()]);
-    let o = Command::new(env!("CARGO_BIN_EXE_nekton"))
-        .args(&all)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
+    let o = nekton(&all);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
 }
@@ -59,21 +56,14 @@ fn bench_render_writes_the_fixed_ratio_keys() {
 #[test]
 fn bench_frontend_writes_its_ratio_and_accuracy_rows() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = tmp.path().join("short.toml");
-    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
-        .unwrap();
-    std::fs::write(&toml, tiny.replace("duration_s = 10.0", "duration_s = 2.0")).unwrap();
+    let toml = short_tiny(tmp.path(), 2);
     let ds = tmp.path().join("ds");
-    let o = Command::new(env!("CARGO_BIN_EXE_nekton"))
-        .args([
-            "generate",
-            toml.to_str().unwrap(),
-            "--out",
-            ds.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&[
+        "generate",
+        toml.to_str().unwrap(),
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
     let j = bench(&["frontend", ds.to_str().unwrap()]);
     assert_eq!(j["bench"], "frontend");
     assert!(positive(&j["ratios"]["frontend_over_raw"]));

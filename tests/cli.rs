@@ -1,15 +1,9 @@
 //! End-to-end tests of the `nekton` binary's argument and error handling.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn nekton(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nekton"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the nekton binary runs")
-}
+mod common;
+use common::nekton;
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)

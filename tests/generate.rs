@@ -7,6 +7,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+mod common;
+
 fn nekton(args: &[&str], threads: Option<&str>) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_nekton"));
     cmd.args(args).current_dir(env!("CARGO_MANIFEST_DIR"));
@@ -190,8 +192,7 @@ fn bad_scenarios_and_missing_flags_are_bad_input() {
     // A robot inside the seabed's relief: bad input (the simulator's own heightfield check is a
     // unit test of crates/sim).
     let toml = tmp.path().join("sunk.toml");
-    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
-        .unwrap();
+    let tiny = common::tiny_toml();
     std::fs::write(
         &toml,
         tiny.replace(

@@ -4,26 +4,9 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn nekton(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nekton"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the nekton binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = nekton(args);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+mod common;
+use common::{nekton, ok, short_tiny};
 
 fn bad(args: &[&str]) -> String {
     let out = nekton(args);
@@ -346,10 +329,7 @@ fn ekf_is_consistent_over_20_seeds_of_tiny() {
 #[test]
 fn bad_images_are_skipped_and_counted() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = tmp.path().join("short.toml");
-    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
-        .unwrap();
-    std::fs::write(&toml, tiny.replace("duration_s = 10.0", "duration_s = 2.0")).unwrap();
+    let toml = short_tiny(tmp.path(), 2);
     let ds = tmp.path().join("ds");
     ok(&[
         "generate",

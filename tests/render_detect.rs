@@ -4,7 +4,8 @@
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used, clippy::print_stdout)]
 
-use std::process::Command;
+mod common;
+use common::{ok, tiny_toml};
 
 use nalgebra::Vector2;
 use nekton_dataset::DatasetDir;
@@ -21,9 +22,7 @@ const EDGE_PX: f64 = 3.0;
 const MIN_SIDE_PX: f64 = 40.0;
 
 fn scenario(distortion: &str) -> String {
-    let tiny = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/tiny.toml"))
-        .unwrap();
-    tiny.replace("duration_s = 10.0", "duration_s = 3.0")
+    tiny_toml().replace("duration_s = 10.0", "duration_s = 3.0")
         .replace("[water]\njerlov = \"IB\"", "[water]\nattenuation_per_m = [0.001, 0.001, 0.001]\nbackscatter_per_m = [0.001, 0.001, 0.001]\nveiling_light = [0.0, 0.0, 0.0]")
         .replace("noise_std = 2.0", "noise_std = 0.0")
         // 2 m altitude: tags of about 48 px side.
@@ -50,20 +49,12 @@ fn check(distortion: &str, tol: f64) {
     );
     std::fs::write(&toml, text).unwrap();
     let ds_path = tmp.path().join("ds");
-    let out = Command::new(env!("CARGO_BIN_EXE_nekton"))
-        .args([
-            "generate",
-            toml.to_str().unwrap(),
-            "--out",
-            ds_path.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&[
+        "generate",
+        toml.to_str().unwrap(),
+        "--out",
+        ds_path.to_str().unwrap(),
+    ]);
     let ds = DatasetDir::open(&ds_path).unwrap();
     let labels = ds.read_visible_labels("auv0").unwrap();
     let mut detector = Detector::new(DetectorConfig::default()).unwrap();

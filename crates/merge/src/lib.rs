@@ -1,0 +1,12 @@
+//! Multi-robot SLAM after Kroetsch & Clark (merge maps when in acoustic range) and Dong & Luo
+//! (fusion follows the network topology A(t), D(t)).
+//!
+//! - [`topology`]: `comm/links.csv` as adjacency A(t) and link strength D(t) per slot.
+//! - [`wire`]: map summaries as bytes on the wire: quantised, self-contained packets within the
+//!   modem's byte budget, with a checksum.
+//! - [`align`]: correspondence between two maps whose tag ids repeat (RANSAC over id-matched
+//!   triples, 4-DOF Umeyama, Mahalanobis verification) and the alignment with its covariance.
+
+pub mod align;
+pub mod topology;
+pub mod wire;

@@ -7,6 +7,7 @@ mod bench;
 mod cli;
 mod eval_cmd;
 mod generate;
+mod predict;
 mod progress;
 mod render;
 mod run;

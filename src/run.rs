@@ -16,8 +16,8 @@ use nekton_dataset::{
     TumRow,
 };
 use nekton_frontend::{
-    AssociationConfig, Candidate, Frontend, FrontendConfig, GrayImage, MapPredictor, Method,
-    Observed, PoseConfig, PoseSolution, TagPose, Target, associate, estimate_tag_pose,
+    AssociationConfig, Frontend, FrontendConfig, GrayImage, Method, Observed, PoseConfig,
+    PoseSolution, TagPose, Target, associate, estimate_tag_pose,
 };
 use nekton_geom::Pose;
 use nekton_geom::camera::PinholeRadtan;
@@ -30,6 +30,7 @@ use nekton_seif::pipeline::{self, PipelineConfig};
 use nekton_seif::{Backend, Ekf, Seif, SeifConfig, Sparsification};
 
 use crate::cli::bad_input;
+use crate::predict::predict;
 use crate::progress;
 
 /// Which front-end produces the tag measurements.
@@ -75,70 +76,6 @@ impl AssociationKind {
     fn name(self) -> &'static str {
         self.method().as_str()
     }
-}
-
-/// The filter's prediction of the landmarks that may explain this frame's detections.
-struct Prediction(Vec<Candidate>);
-
-impl MapPredictor for Prediction {
-    fn candidates(&self) -> Vec<Candidate> {
-        self.0.clone()
-    }
-}
-
-/// Predicted corners and their covariance H Σ Hᵀ (robot–landmark joint marginal) of every
-/// mapped landmark that carries an id seen in this frame and is in front of the camera.
-fn predict(
-    backend: &mut dyn Backend,
-    rig: &CameraRig,
-    tag_of_key: &BTreeMap<u32, u32>,
-    observed: &[Observed],
-    tag_size: f64,
-) -> Prediction {
-    let ids: std::collections::BTreeSet<u32> = observed.iter().map(|o| o.tag_id).collect();
-    let nav = *backend.nav();
-    let mut keys = Vec::new();
-    let mut preds = Vec::new();
-    for (&key, &tag_id) in tag_of_key {
-        if !ids.contains(&tag_id) {
-            continue;
-        }
-        let Some(pose) = backend.landmark_mean(key) else {
-            continue;
-        };
-        let Some(corners) = rig.predict(&nav, &pose, tag_size) else {
-            continue;
-        };
-        let Some(lin) = rig.linearise_tag(&nav, &pose, tag_size, &corners) else {
-            continue;
-        };
-        keys.push(key);
-        preds.push((key, tag_id, corners, lin));
-    }
-    if keys.is_empty() {
-        return Prediction(Vec::new());
-    }
-    let m = backend.joint_marginals(&keys);
-    let sxx = nalgebra::SMatrix::<f64, 15, 15>::from_fn(|i, j| m.robot[(i, j)]);
-    let cands = preds
-        .into_iter()
-        .zip(m.landmarks)
-        .map(|((key, tag_id, predicted, lin), (sll, sxl))| {
-            let sxl = nalgebra::SMatrix::<f64, 15, 6>::from_fn(|i, j| sxl[(i, j)]);
-            let hx = lin.h_robot;
-            let hl = lin.h_landmark;
-            let cross = hx * sxl * hl.transpose();
-            let covariance =
-                hx * sxx * hx.transpose() + cross + cross.transpose() + hl * sll * hl.transpose();
-            Candidate {
-                key,
-                tag_id,
-                predicted,
-                covariance,
-            }
-        })
-        .collect();
-    Prediction(cands)
 }
 
 /// Settings of a run.

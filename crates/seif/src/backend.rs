@@ -1,6 +1,6 @@
 //! What every estimator offers: the frame-level interface the pipeline drives.
 
-use nalgebra::{Matrix6, Vector2};
+use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};
 use nekton_geom::Pose;
 
 use crate::imu::Motion;
@@ -61,6 +61,26 @@ pub trait Backend {
     /// `keys` (existing landmarks only), the landmark's (6 × 6) and its cross-covariance with
     /// the robot (15 × 6).
     fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals;
+    /// Adds landmark `key` at `pose` with only the weak prior (a landmark known from another
+    /// robot's map, before its information is fused); nothing when the key exists.
+    fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64);
+    /// Linear measurements of landmark positions (map merging): each adds `information` (3 × 3,
+    /// symmetric) on the position of `key` at `position`. A negative `information` takes back
+    /// what an earlier fusion added (a source's newer summary replaces its older one), so the
+    /// sum over a source is always its latest summary. Unknown keys are ignored. The means are
+    /// recovered exactly afterwards.
+    fn fuse_positions(&mut self, fusions: &[PositionFusion]);
+}
+
+/// One term of [`Backend::fuse_positions`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionFusion {
+    /// Landmark key.
+    pub key: u32,
+    /// Measured position in the map frame, metres.
+    pub position: Vector3<f64>,
+    /// Its information (negative to take an earlier term back).
+    pub information: Matrix3<f64>,
 }
 
 /// See [`Backend::joint_marginals`].

@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector, Matrix6};
 use nekton_geom::Pose;
 
 use crate::backend::{
-    Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, TagObservation,
+    Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
 use crate::imu::Motion;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
@@ -219,6 +219,38 @@ impl Backend for Ekf {
             })
             .collect();
         JointMarginals { robot, landmarks }
+    }
+
+    fn add_landmark_prior(&mut self, key: u32, pose: Pose, _size_m: f64) {
+        if !self.slot.contains_key(&key) {
+            self.add_landmark(key, pose);
+        }
+    }
+
+    fn fuse_positions(&mut self, fusions: &[PositionFusion]) {
+        // Information form Ω' = Ω + Hᵀ Λ H with H selecting the landmark position, in
+        // covariance form without inverting Λ (it may be indefinite):
+        // P' = P − P Hᵀ Λ (I + H P Hᵀ Λ)⁻¹ H P, μ' = μ + P' Hᵀ Λ (z − H μ).
+        for f in fusions {
+            let Some(&s) = self.slot.get(&f.key) else {
+                continue;
+            };
+            let o = ROBOT_DIM + LANDMARK_DIM * s;
+            let lambda = DMatrix::from_column_slice(3, 3, f.information.as_slice());
+            let pht = self.p.columns(o, 3).clone_owned();
+            let hpht = pht.rows(o, 3).clone_owned();
+            let m = DMatrix::identity(3, 3) + &hpht * &lambda;
+            let Some(m_inv) = m.try_inverse() else {
+                continue;
+            };
+            let gain = &pht * &lambda * m_inv;
+            let r = f.position - self.landmarks[s].translation;
+            let r = DVector::from_column_slice(r.as_slice());
+            let delta = &gain * &r;
+            self.p -= &gain * pht.transpose();
+            self.p = (&self.p + self.p.transpose()) * 0.5;
+            self.retract(&delta);
+        }
     }
 }
 

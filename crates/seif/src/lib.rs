@@ -19,7 +19,7 @@ pub mod seif;
 pub mod solve;
 pub mod state;
 
-pub use backend::{Backend, MeasurementNoise, TagObservation};
+pub use backend::{Backend, MeasurementNoise, PositionFusion, TagObservation};
 pub use ekf::Ekf;
 pub use seif::{Recovery, Seif, SeifConfig, Sparsification};
 pub use state::NavState;

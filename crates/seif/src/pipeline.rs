@@ -207,60 +207,131 @@ pub fn run_with(
     progress: &dyn Fn(f64),
     observe: &mut dyn FnMut(usize, &mut dyn Backend) -> Vec<TagObservation>,
 ) -> RunReport {
-    let mut report = RunReport::default();
-    let Some(first) = imu.first() else {
-        return report;
-    };
-    let nominal_ns = if imu.len() > 1 {
-        let mut d: Vec<u64> = imu
-            .windows(2)
-            .take(100)
-            .map(|w| w[1].t_ns - w[0].t_ns)
-            .collect();
-        d.sort_unstable();
-        d[d.len() / 2].max(1)
-    } else {
-        1
-    };
-    let mut prop = Propagator {
-        imu,
-        nominal_ns,
-        k: 0,
-        t_ns: first.t_ns,
-    };
-    let (mut di, mut fi) = (0, 0);
-    while fi < frame_times.len() {
-        // Depth readings up to (and at) the next frame's time come first.
-        let take_depth = di < depth.len() && depth[di].0 <= frame_times[fi];
-        let t = if take_depth {
-            depth[di].0
+    let mut stepper = Stepper::new(imu, depth, frame_times);
+    stepper.step_until(backend, rig, cfg, u64::MAX, progress, observe);
+    stepper.finish()
+}
+
+/// [`run_with`] in steps: the data is processed up to a time, then the caller may act on the
+/// filter (e.g. fuse another robot's map) before going on. Stepping to `u64::MAX` at once is
+/// exactly [`run_with`].
+#[derive(Debug)]
+pub struct Stepper<'a> {
+    imu: &'a [ImuReading],
+    depth: &'a [(u64, f64)],
+    frame_times: &'a [u64],
+    nominal_ns: u64,
+    k: usize,
+    t_ns: u64,
+    first_ns: Option<u64>,
+    di: usize,
+    fi: usize,
+    report: RunReport,
+}
+
+impl<'a> Stepper<'a> {
+    /// A stepper at the first IMU time.
+    pub fn new(imu: &'a [ImuReading], depth: &'a [(u64, f64)], frame_times: &'a [u64]) -> Self {
+        let nominal_ns = if imu.len() > 1 {
+            let mut d: Vec<u64> = imu
+                .windows(2)
+                .take(100)
+                .map(|w| w[1].t_ns - w[0].t_ns)
+                .collect();
+            d.sort_unstable();
+            d[d.len() / 2].max(1)
         } else {
-            frame_times[fi]
+            1
         };
-        let start = Instant::now();
-        if t > prop.t_ns {
-            let mut nav = *backend.nav();
-            let motion = prop.to(&mut nav, t, cfg, &mut report.imu_gaps);
-            backend.predict(nav, &motion);
+        Self {
+            imu,
+            depth,
+            frame_times,
+            nominal_ns,
+            k: 0,
+            t_ns: imu.first().map_or(0, |r| r.t_ns),
+            first_ns: imu.first().map(|r| r.t_ns),
+            di: 0,
+            fi: 0,
+            report: RunReport::default(),
         }
-        if take_depth {
-            if depth[di].0 >= first.t_ns {
-                backend.update_depth(depth[di].1, &cfg.noise);
-            }
-            di += 1;
-            continue;
-        }
-        let observations = observe(fi, backend);
-        backend.update_frame(rig, &observations, &cfg.noise);
-        let step_ms = start.elapsed().as_secs_f64() * 1e3;
-        report.frames.push(FrameOutput {
-            t_ns: frame_times[fi],
-            pose: backend.nav().pose(),
-            covariance: backend.pose_covariance(),
-            step_ms,
-        });
-        fi += 1;
-        progress(fi as f64 / frame_times.len() as f64);
     }
-    report
+
+    /// Frames processed so far.
+    pub fn frames_done(&self) -> usize {
+        self.fi
+    }
+
+    /// Whether every frame has been processed.
+    pub fn done(&self) -> bool {
+        self.fi >= self.frame_times.len() || self.first_ns.is_none()
+    }
+
+    /// Processes every depth reading and frame with a time ≤ `until_ns`.
+    pub fn step_until(
+        &mut self,
+        backend: &mut dyn Backend,
+        rig: &CameraRig,
+        cfg: &PipelineConfig,
+        until_ns: u64,
+        progress: &dyn Fn(f64),
+        observe: &mut dyn FnMut(usize, &mut dyn Backend) -> Vec<TagObservation>,
+    ) {
+        let Some(first_ns) = self.first_ns else {
+            return;
+        };
+        let (depth, frame_times) = (self.depth, self.frame_times);
+        let mut prop = Propagator {
+            imu: self.imu,
+            nominal_ns: self.nominal_ns,
+            k: self.k,
+            t_ns: self.t_ns,
+        };
+        while self.fi < frame_times.len() && frame_times[self.fi] <= until_ns {
+            let fi = self.fi;
+            // Depth readings up to (and at) the next frame's time come first.
+            let take_depth = self.di < depth.len() && depth[self.di].0 <= frame_times[fi];
+            let t = if take_depth {
+                depth[self.di].0
+            } else {
+                frame_times[fi]
+            };
+            let start = Instant::now();
+            if t > prop.t_ns {
+                let mut nav = *backend.nav();
+                let motion = prop.to(&mut nav, t, cfg, &mut self.report.imu_gaps);
+                backend.predict(nav, &motion);
+            }
+            if take_depth {
+                if depth[self.di].0 >= first_ns {
+                    backend.update_depth(depth[self.di].1, &cfg.noise);
+                }
+                self.di += 1;
+                continue;
+            }
+            let observations = observe(fi, backend);
+            backend.update_frame(rig, &observations, &cfg.noise);
+            let step_ms = start.elapsed().as_secs_f64() * 1e3;
+            self.report.frames.push(FrameOutput {
+                t_ns: frame_times[fi],
+                pose: backend.nav().pose(),
+                covariance: backend.pose_covariance(),
+                step_ms,
+            });
+            self.fi += 1;
+            progress(self.fi as f64 / frame_times.len() as f64);
+        }
+        self.k = prop.k;
+        self.t_ns = prop.t_ns;
+    }
+
+    /// The frames' estimates so far.
+    pub fn report(&self) -> &RunReport {
+        &self.report
+    }
+
+    /// What the run produced.
+    pub fn finish(self) -> RunReport {
+        self.report
+    }
 }

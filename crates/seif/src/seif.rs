@@ -8,7 +8,7 @@ use nalgebra::{DMatrix, DVector, Matrix6};
 use nekton_geom::{Pose, so3};
 
 use crate::backend::{
-    Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, TagObservation,
+    Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
 use crate::ekf::POSE_IDX;
 use crate::imu::Motion;
@@ -667,6 +667,36 @@ impl Backend for Seif {
             })
             .collect();
         JointMarginals { robot, landmarks }
+    }
+
+    fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64) {
+        if !self.block.contains_key(&key) {
+            self.add_landmark(key, pose, size_m);
+        }
+    }
+
+    fn fuse_positions(&mut self, fusions: &[PositionFusion]) {
+        // Additive in information form: Ω_ll += Hᵀ Λ H, ξ_l += Hᵀ Λ (z − μ_t) (ξ is kept
+        // relative to the means), H = [I₃ 0].
+        let mut any = false;
+        for f in fusions {
+            let Some(&b) = self.block.get(&f.key) else {
+                continue;
+            };
+            let mut omega = DMatrix::zeros(LANDMARK_DIM, LANDMARK_DIM);
+            omega
+                .view_mut((0, 0), (3, 3))
+                .copy_from(&DMatrix::from_column_slice(3, 3, f.information.as_slice()));
+            self.info.add(b, b, &omega);
+            let r = f.information * (f.position - self.landmarks[b - 1].translation);
+            for k in 0..3 {
+                self.info.xi[b][k] += r[k];
+            }
+            any = true;
+        }
+        if any {
+            self.recover_exact();
+        }
     }
 }
 

@@ -1,1 +1,844 @@
-//! (being written)
+//! Correspondence and alignment between two landmark maps whose tag ids repeat.
+//!
+//! Both maps are gravity-aligned (roll and pitch are observable from the IMU) and their z is
+//! absolute (depth sensor), so two map frames differ by a 4-DOF transform: translation
+//! `[tx, ty, tz]` and yaw ψ about +z, `p_a = Rz(ψ) p_b + t`.
+//!
+//! Tag ids are evidence, not proof. [`align`] takes every pair of points with equal ids as a
+//! candidate, and runs RANSAC over triples of candidates: the first candidate is drawn at random,
+//! the second and third among candidates whose distances to the earlier ones agree in both maps
+//! (distances are invariant under the transform; agreement is gated by their variance). Each
+//! triple gives a transform by weighted 4-DOF Umeyama (yaw by 2-D Procrustes on x, y); its
+//! inliers are the candidates with Mahalanobis
+//! `d² = rᵀ (Σ_a + R Σ_b Rᵀ + σ_extra² I)⁻¹ r < gate`, `r = p_a − T p_b`, made one-to-one
+//! greedily by `d²`. The hypothesis with most inliers (ties: lower total `d²`) is refined by
+//! Gauss–Newton on its inliers, inliers are re-selected, and the 4×4 covariance of
+//! `[tx, ty, tz, ψ]` is the inverse of the final normal matrix `Σᵢ Jᵢᵀ Sᵢ⁻¹ Jᵢ`.
+//!
+//! What is approximated: the points of one map are treated as independent (a SLAM map's
+//! landmarks are correlated through the robot's pose; `extra_sigma_m` absorbs part of that), and
+//! `Sᵢ` is evaluated at the current rotation rather than differentiated.
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Matrix3, Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
+use nekton_geom::Pose;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// One landmark of a map, as the aligner sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapPoint {
+    /// The map's landmark key.
+    pub key: u32,
+    /// Tag id (may repeat within a map).
+    pub tag_id: u32,
+    /// Position in the map's frame, metres.
+    pub position: Vector3<f64>,
+    /// Position covariance, m², SPD.
+    pub covariance: Matrix3<f64>,
+}
+
+/// Settings of [`align`] and [`match_known`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignConfig {
+    /// Fewest one-to-one inliers for an alignment.
+    pub min_inliers: usize,
+    /// RANSAC hypotheses to draw.
+    pub ransac_iterations: usize,
+    /// Gate on the Mahalanobis d² of a match (3 DOF); 11.345 = χ²₃(0.99).
+    pub chi2_gate: f64,
+    /// Seed of the RANSAC sampler.
+    pub seed: u64,
+    /// Isotropic standard deviation added to every point for unmodelled error, metres.
+    pub extra_sigma_m: f64,
+}
+
+impl Default for AlignConfig {
+    fn default() -> Self {
+        Self {
+            min_inliers: 4,
+            ransac_iterations: 300,
+            chi2_gate: 11.345,
+            seed: 0,
+            extra_sigma_m: 0.05,
+        }
+    }
+}
+
+/// An estimated alignment of map b into map a.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alignment {
+    /// The 4-DOF transform: `p_a = a_from_b * p_b`.
+    pub a_from_b: Pose,
+    /// Covariance of `[tx, ty, tz, yaw]` (m², rad²), yaw about +z of frame a.
+    pub covariance: Matrix4<f64>,
+    /// `(key in a, key in b)`, one-to-one, sorted by the key in a.
+    pub matches: Vec<(u32, u32)>,
+    /// Number of matches (`matches.len()`).
+    pub inliers: usize,
+    /// RANSAC hypotheses that passed the distance check and were scored.
+    pub hypotheses: usize,
+}
+
+/// Parameters `[tx, ty, tz, yaw]` of a 4-DOF transform.
+type Params = Vector4<f64>;
+
+fn pose_from(params: &Params) -> Pose {
+    Pose::new(
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), params[3]),
+        Vector3::new(params[0], params[1], params[2]),
+    )
+}
+
+/// Yaw of a (gravity-aligned) rotation.
+fn yaw_of(q: &UnitQuaternion<f64>) -> f64 {
+    let r = q.to_rotation_matrix();
+    r[(1, 0)].atan2(r[(0, 0)])
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+/// Weighted least-squares 4-DOF transform with `dst ≈ T · src` (yaw about +z and translation).
+///
+/// Yaw by 2-D Procrustes on the weighted, centred x, y; translation from the weighted centroids.
+/// `None` when the lengths differ, there is no point, a weight is negative or non-finite, the
+/// weights sum to zero, or the x, y spread is too small to fix the yaw (all points at one x, y).
+pub fn umeyama_4dof(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: &[f64]) -> Option<Pose> {
+    if src.len() != dst.len() || src.len() != weights.len() || src.is_empty() {
+        return None;
+    }
+    if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
+        return None;
+    }
+    let total: f64 = weights.iter().sum();
+    if total <= 0.0 {
+        return None;
+    }
+    let centroid = |pts: &[Vector3<f64>]| {
+        pts.iter()
+            .zip(weights)
+            .fold(Vector3::zeros(), |acc, (p, w)| acc + p * *w)
+            / total
+    };
+    let (cs, cd) = (centroid(src), centroid(dst));
+    let (mut sxx, mut sxy, mut spread) = (0.0, 0.0, 0.0);
+    for ((s, d), w) in src.iter().zip(dst).zip(weights) {
+        let (s, d) = (s - cs, d - cd);
+        // Σ w (s·d) and Σ w (s × d)_z over x, y.
+        sxx += w * (s.x * d.x + s.y * d.y);
+        sxy += w * (s.x * d.y - s.y * d.x);
+        spread += w * (s.x * s.x + s.y * s.y + d.x * d.x + d.y * d.y);
+    }
+    // With no x, y spread the yaw is unobservable (sxx = sxy = 0 up to rounding).
+    if spread.is_nan() || spread <= 1e-12 * total || sxx.hypot(sxy) <= 1e-9 * spread {
+        return None;
+    }
+    let yaw = sxy.atan2(sxx);
+    let rotation = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    let translation = cd - rotation * cs;
+    if !translation.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    Some(Pose::new(rotation, translation))
+}
+
+/// A candidate pair: indices into a and b.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    ia: usize,
+    ib: usize,
+}
+
+/// Mahalanobis d² of `r = p_a − T p_b` under `S = Σ_a + R Σ_b Rᵀ + extra I (+ J P Jᵀ)` when it
+/// is below the gate. A cheap exact pre-check (`d² ≥ |r|² / trace S`, as the largest eigenvalue
+/// of S is at most its trace) spares the solve for candidates far outside the gate.
+fn gated_d2(
+    pa: &MapPoint,
+    pb: &MapPoint,
+    a_from_b: &Pose,
+    r_mat: &Matrix3<f64>,
+    t_cov: Option<&Matrix4<f64>>,
+    extra_var: f64,
+    gate: f64,
+) -> Option<f64> {
+    let r = pa.position - a_from_b.transform_point(&pb.position);
+    let mut s =
+        pa.covariance + r_mat * pb.covariance * r_mat.transpose() + Matrix3::identity() * extra_var;
+    if let Some(p) = t_cov {
+        let j = jacobian(r_mat, &pb.position);
+        s += j * p * j.transpose();
+    }
+    let trace = s.trace();
+    if trace.is_nan() || trace <= 0.0 || r.norm_squared() > gate * trace {
+        return None;
+    }
+    let d2 = r.dot(&s.cholesky()?.solve(&r));
+    (d2.is_finite() && d2 < gate).then_some(d2)
+}
+
+/// `∂(p_a − T p_b)/∂[tx, ty, tz, yaw]`.
+fn jacobian(r_mat: &Matrix3<f64>, pb: &Vector3<f64>) -> Matrix3x4<f64> {
+    let rb = r_mat * pb;
+    // d(Rz(ψ) b)/dψ = ẑ × (R b) = [−(Rb)_y, (Rb)_x, 0].
+    Matrix3x4::new(
+        -1.0, 0.0, 0.0, rb.y, //
+        0.0, -1.0, 0.0, -rb.x, //
+        0.0, 0.0, -1.0, 0.0,
+    )
+}
+
+/// Gated candidates made one-to-one greedily by d²: `(index, d²)` of the kept ones.
+fn one_to_one(scored: &mut [(usize, f64)], cands: &[Candidate]) -> Vec<(usize, f64)> {
+    scored.sort_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)));
+    let mut used_a = std::collections::BTreeSet::new();
+    let mut used_b = std::collections::BTreeSet::new();
+    let mut kept = Vec::new();
+    for &(c, d2) in scored.iter() {
+        let Candidate { ia, ib } = cands[c];
+        if used_a.contains(&ia) || used_b.contains(&ib) {
+            continue;
+        }
+        used_a.insert(ia);
+        used_b.insert(ib);
+        kept.push((c, d2));
+    }
+    kept
+}
+
+fn inliers(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    cands: &[Candidate],
+    a_from_b: &Pose,
+    t_cov: Option<&Matrix4<f64>>,
+    cfg: &AlignConfig,
+) -> Vec<(usize, f64)> {
+    let extra_var = cfg.extra_sigma_m * cfg.extra_sigma_m;
+    let r_mat = a_from_b.rotation_matrix();
+    let mut scored: Vec<(usize, f64)> = cands
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            gated_d2(
+                &a[c.ia],
+                &b[c.ib],
+                a_from_b,
+                &r_mat,
+                t_cov,
+                extra_var,
+                cfg.chi2_gate,
+            )
+            .map(|d2| (i, d2))
+        })
+        .collect();
+    one_to_one(&mut scored, cands)
+}
+
+/// Whether two candidates can both be right: distinct keys and the a-side distance agreeing
+/// with the b-side distance within the gate.
+fn distances_agree(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    c1: Candidate,
+    c2: Candidate,
+    extra_var: f64,
+    gate: f64,
+) -> bool {
+    if c1.ia == c2.ia || c1.ib == c2.ib {
+        return false;
+    }
+    let da = a[c1.ia].position - a[c2.ia].position;
+    let db = b[c1.ib].position - b[c2.ib].position;
+    let (la, lb) = (da.norm(), db.norm());
+    if la == 0.0 || lb == 0.0 {
+        return false;
+    }
+    let (ua, ub) = (da / la, db / lb);
+    let var = ua.dot(&((a[c1.ia].covariance + a[c2.ia].covariance) * ua))
+        + ub.dot(&((b[c1.ib].covariance + b[c2.ib].covariance) * ub))
+        + 4.0 * extra_var;
+    let d = la - lb;
+    var > 0.0 && d * d < gate * var
+}
+
+/// Gauss–Newton on `Σ rᵢᵀ Sᵢ⁻¹ rᵢ` over the given matches; returns the parameters and the normal
+/// matrix at them.
+fn refine(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    cands: &[Candidate],
+    matched: &[(usize, f64)],
+    start: Params,
+    extra_var: f64,
+) -> Option<(Params, Matrix4<f64>)> {
+    let mut params = start;
+    let normal = |params: &Params| {
+        let r_mat = pose_from(params).rotation_matrix();
+        let t = Vector3::new(params[0], params[1], params[2]);
+        let mut h = Matrix4::zeros();
+        let mut g = Vector4::zeros();
+        for &(c, _) in matched {
+            let (pa, pb) = (&a[cands[c].ia], &b[cands[c].ib]);
+            let r = pa.position - (r_mat * pb.position + t);
+            let s = pa.covariance
+                + r_mat * pb.covariance * r_mat.transpose()
+                + Matrix3::identity() * extra_var;
+            let w = s.try_inverse()?;
+            let j = jacobian(&r_mat, &pb.position);
+            h += j.transpose() * w * j;
+            g += j.transpose() * w * r;
+        }
+        Some((h, g))
+    };
+    for _ in 0..10 {
+        let (h, g) = normal(&params)?;
+        let step = -h.cholesky()?.solve(&g);
+        params += step;
+        params[3] = wrap_angle(params[3]);
+        if step.amax() < 1e-10 {
+            break;
+        }
+    }
+    let (h, _) = normal(&params)?;
+    params.iter().all(|x| x.is_finite()).then_some((params, h))
+}
+
+/// All pairs with equal tag ids, in the order of a, then b.
+fn candidates(a: &[MapPoint], b: &[MapPoint]) -> Vec<Candidate> {
+    let mut by_id: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for (ib, p) in b.iter().enumerate() {
+        by_id.entry(p.tag_id).or_default().push(ib);
+    }
+    let mut out = Vec::new();
+    for (ia, p) in a.iter().enumerate() {
+        if let Some(bs) = by_id.get(&p.tag_id) {
+            out.extend(bs.iter().map(|&ib| Candidate { ia, ib }));
+        }
+    }
+    out
+}
+
+fn params_of(pose: &Pose) -> Params {
+    let t = pose.translation;
+    Vector4::new(t.x, t.y, t.z, yaw_of(&pose.rotation))
+}
+
+fn keys(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    cands: &[Candidate],
+    m: &[(usize, f64)],
+) -> Vec<(u32, u32)> {
+    let mut out: Vec<(u32, u32)> = m
+        .iter()
+        .map(|&(c, _)| (a[cands[c].ia].key, b[cands[c].ib].key))
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// Finds the correspondences between maps a and b and the 4-DOF transform `a_from_b`.
+///
+/// `None` when fewer than `cfg.min_inliers` one-to-one matches support any hypothesis (no
+/// overlap, too few points, only wrong id pairs). Deterministic for a given `cfg.seed` and input
+/// order.
+pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignment> {
+    let min_inliers = cfg.min_inliers.max(3);
+    let cands = candidates(a, b);
+    if cands.len() < min_inliers {
+        return None;
+    }
+    let extra_var = cfg.extra_sigma_m * cfg.extra_sigma_m;
+    let gate = cfg.chi2_gate;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut best: Option<(usize, f64, Params)> = None;
+    let mut hypotheses = 0;
+    let mut agree_1: Vec<usize> = Vec::new();
+    for _ in 0..cfg.ransac_iterations {
+        let c1 = cands[rng.random_range(0..cands.len())];
+        agree_1.clear();
+        agree_1.extend(
+            (0..cands.len()).filter(|&k| distances_agree(a, b, c1, cands[k], extra_var, gate)),
+        );
+        if agree_1.len() < 2 {
+            continue;
+        }
+        let c2 = cands[agree_1[rng.random_range(0..agree_1.len())]];
+        let agree_12: Vec<usize> = agree_1
+            .iter()
+            .copied()
+            .filter(|&k| distances_agree(a, b, c2, cands[k], extra_var, gate))
+            .collect();
+        if agree_12.is_empty() {
+            continue;
+        }
+        let c3 = cands[agree_12[rng.random_range(0..agree_12.len())]];
+        let triple = [c1, c2, c3];
+        let src: Vec<_> = triple.iter().map(|c| b[c.ib].position).collect();
+        let dst: Vec<_> = triple.iter().map(|c| a[c.ia].position).collect();
+        let weights: Vec<_> = triple
+            .iter()
+            .map(|c| 1.0 / (a[c.ia].covariance.trace() + b[c.ib].covariance.trace() + extra_var))
+            .collect();
+        let Some(pose) = umeyama_4dof(&src, &dst, &weights) else {
+            continue;
+        };
+        hypotheses += 1;
+        let params = params_of(&pose);
+        let kept = inliers(a, b, &cands, &pose, None, cfg);
+        let total: f64 = kept.iter().map(|k| k.1).sum();
+        let better = match best {
+            None => true,
+            Some((n, d2, _)) => kept.len() > n || (kept.len() == n && total < d2),
+        };
+        if better {
+            best = Some((kept.len(), total, params));
+        }
+    }
+    let (n, _, mut params) = best?;
+    if n < min_inliers {
+        return None;
+    }
+    let mut kept = inliers(a, b, &cands, &pose_from(&params), None, cfg);
+    let mut normal = Matrix4::zeros();
+    for _ in 0..4 {
+        if kept.len() < min_inliers {
+            return None;
+        }
+        let (p, h) = refine(a, b, &cands, &kept, params, extra_var)?;
+        params = p;
+        normal = h;
+        let again = inliers(a, b, &cands, &pose_from(&params), None, cfg);
+        let same = again.len() == kept.len() && again.iter().zip(&kept).all(|(x, y)| x.0 == y.0);
+        kept = again;
+        if same {
+            break;
+        }
+    }
+    if kept.len() < min_inliers {
+        return None;
+    }
+    let covariance = normal.cholesky()?.inverse();
+    let matches = keys(a, b, &cands, &kept);
+    Some(Alignment {
+        a_from_b: pose_from(&params),
+        covariance: (covariance + covariance.transpose()) * 0.5,
+        inliers: matches.len(),
+        matches,
+        hypotheses,
+    })
+}
+
+/// Matches under a known alignment (known initial poses, or landmarks arriving after
+/// [`align`]): id-equal pairs gated by Mahalanobis d² with the alignment's uncertainty
+/// `t_cov` (of `[tx, ty, tz, yaw]`) propagated, made one-to-one greedily by d², sorted by the
+/// key in a. `a_from_b`'s roll and pitch are used as given.
+pub fn match_known(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    a_from_b: &Pose,
+    t_cov: &Matrix4<f64>,
+    cfg: &AlignConfig,
+) -> Vec<(u32, u32)> {
+    let cands = candidates(a, b);
+    let kept = inliers(a, b, &cands, a_from_b, Some(t_cov), cfg);
+    keys(a, b, &cands, &kept)
+}
+
+/// The naive baseline: trust tag ids; pairs the first point of each id in a with the first
+/// point of that id in b, sorted by the key in a.
+pub fn match_by_id(a: &[MapPoint], b: &[MapPoint]) -> Vec<(u32, u32)> {
+    let mut first_b: BTreeMap<u32, u32> = BTreeMap::new();
+    for p in b {
+        first_b.entry(p.tag_id).or_insert(p.key);
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out: Vec<(u32, u32)> = a
+        .iter()
+        .filter(|p| seen.insert(p.tag_id))
+        .filter_map(|p| first_b.get(&p.tag_id).map(|&kb| (p.key, kb)))
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use std::collections::BTreeSet;
+
+    use rand_distr::{Distribution, Normal};
+
+    use super::*;
+
+    /// One synthetic pair of maps with the truth.
+    struct Scene {
+        a: Vec<MapPoint>,
+        b: Vec<MapPoint>,
+        a_from_b: Pose,
+        /// True correspondences (key in a, key in b).
+        truth: BTreeSet<(u32, u32)>,
+    }
+
+    fn yaw_pose(x: f64, y: f64, z: f64, yaw: f64) -> Pose {
+        pose_from(&Vector4::new(x, y, z, yaw))
+    }
+
+    /// Map a: `n` tags over 40 m × 40 m near the seabed, every id three times. Map b sees the
+    /// tags with x above a threshold that leaves `overlap` of a's tags, plus `extra` tags that a
+    /// never saw (ids from the same pool, in b's region), in its own frame (random 4-DOF), with
+    /// position noise σ ∈ [2, 5] cm per point in both maps, stated in the covariances.
+    fn scene(seed: u64, n: usize, overlap: f64, extra_frac: f64) -> Scene {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let ids = n / 3;
+        let mut id_list: Vec<u32> = (0..n).map(|i| (i % ids) as u32 + 100).collect();
+        // Shuffle (Fisher–Yates) so equal ids are spread over the map.
+        for i in (1..id_list.len()).rev() {
+            id_list.swap(i, rng.random_range(0..=i));
+        }
+        let truth_pts: Vec<Vector3<f64>> = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-20.0..20.0),
+                    rng.random_range(-20.0..20.0),
+                    -10.0 + rng.random_range(-0.4..0.4),
+                )
+            })
+            .collect();
+        let a_from_b = yaw_pose(
+            rng.random_range(-20.0..20.0),
+            rng.random_range(-20.0..20.0),
+            rng.random_range(-0.5..0.5),
+            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        );
+        let b_from_a = a_from_b.inverse();
+        let std_normal = Normal::new(0.0, 1.0).unwrap();
+        let noisy = |p: &Vector3<f64>, rng: &mut ChaCha8Rng| {
+            let s: f64 = rng.random_range(0.02..0.05);
+            let n = Vector3::from_fn(|_, _| std_normal.sample(rng)) * s;
+            (p + n, Matrix3::identity() * (s * s))
+        };
+        let a: Vec<MapPoint> = truth_pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let (position, covariance) = noisy(p, &mut rng);
+                MapPoint {
+                    key: i as u32,
+                    tag_id: id_list[i],
+                    position,
+                    covariance,
+                }
+            })
+            .collect();
+        let mut xs: Vec<f64> = truth_pts.iter().map(|p| p.x).collect();
+        xs.sort_by(f64::total_cmp);
+        let x_cut = xs[((1.0 - overlap) * n as f64) as usize];
+        let mut b = Vec::new();
+        let mut truth = BTreeSet::new();
+        for (i, p) in truth_pts.iter().enumerate() {
+            if p.x >= x_cut {
+                let key = 1000 + b.len() as u32;
+                let (pw, covariance) = noisy(p, &mut rng);
+                b.push(MapPoint {
+                    key,
+                    tag_id: id_list[i],
+                    position: b_from_a.transform_point(&pw),
+                    covariance,
+                });
+                truth.insert((i as u32, key));
+            }
+        }
+        let shared = b.len();
+        for _ in 0..((extra_frac * shared as f64) as usize) {
+            let p = Vector3::new(
+                rng.random_range(x_cut..25.0),
+                rng.random_range(-20.0..20.0),
+                -10.0 + rng.random_range(-0.4..0.4),
+            );
+            let (pw, covariance) = noisy(&p, &mut rng);
+            b.push(MapPoint {
+                key: 1000 + b.len() as u32,
+                tag_id: rng.random_range(0..ids as u32) + 100,
+                position: b_from_a.transform_point(&pw),
+                covariance,
+            });
+        }
+        // b's order should not follow a's.
+        for i in (1..b.len()).rev() {
+            b.swap(i, rng.random_range(0..=i));
+        }
+        Scene {
+            a,
+            b,
+            a_from_b,
+            truth,
+        }
+    }
+
+    fn precision_recall(found: &[(u32, u32)], truth: &BTreeSet<(u32, u32)>) -> (usize, usize) {
+        let correct = found.iter().filter(|m| truth.contains(m)).count();
+        (correct, found.len())
+    }
+
+    fn scene_params(seed: u64) -> (usize, f64, f64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        (
+            rng.random_range(20..=66) * 3,
+            rng.random_range(0.3..0.5),
+            rng.random_range(0.1..0.4),
+        )
+    }
+
+    /// Error of `est` against `truth` as `[tx, ty, tz, yaw]`.
+    fn param_error(est: &Pose, truth: &Pose) -> Vector4<f64> {
+        let (e, t) = (params_of(est), params_of(truth));
+        let mut d = e - t;
+        d[3] = wrap_angle(d[3]);
+        d
+    }
+
+    #[test]
+    fn umeyama_4dof_is_exact_on_noiseless_data() {
+        let t = yaw_pose(3.0, -7.5, 0.3, 2.4);
+        let src: Vec<_> = [
+            [0.0, 0.0, -10.0],
+            [5.0, 1.0, -9.5],
+            [-2.0, 4.0, -10.2],
+            [1.0, -3.0, -10.0],
+        ]
+        .iter()
+        .map(|p| Vector3::from(*p))
+        .collect();
+        let dst: Vec<_> = src.iter().map(|p| t.transform_point(p)).collect();
+        let est = umeyama_4dof(&src, &dst, &[1.0, 2.0, 0.5, 1.0]).unwrap();
+        assert!(est.approx_eq(&t, 1e-12), "{est:?}");
+        // Two points fix a 4-DOF transform.
+        let est2 = umeyama_4dof(&src[..2], &dst[..2], &[1.0, 1.0]).unwrap();
+        assert!(est2.approx_eq(&t, 1e-12));
+        // Degenerate: one point, coincident x, y, bad weights, mismatched lengths.
+        assert!(umeyama_4dof(&src[..1], &dst[..1], &[1.0]).is_none());
+        let stack = [Vector3::new(1.0, 2.0, -10.0), Vector3::new(1.0, 2.0, -9.0)];
+        assert!(umeyama_4dof(&stack, &stack, &[1.0, 1.0]).is_none());
+        assert!(umeyama_4dof(&src, &dst, &[1.0, -1.0, 1.0, 1.0]).is_none());
+        assert!(umeyama_4dof(&src, &dst, &[0.0; 4]).is_none());
+        assert!(umeyama_4dof(&src, &dst[..3], &[1.0; 4]).is_none());
+    }
+
+    #[test]
+    fn jacobian_matches_central_differences() {
+        let params = Vector4::new(1.0, -2.0, 0.3, 0.7);
+        let pb = Vector3::new(4.0, -1.5, -10.0);
+        let pa = Vector3::new(0.5, 0.5, -9.0);
+        let r = |p: &Params| pa - pose_from(p).transform_point(&pb);
+        let j = jacobian(&pose_from(&params).rotation_matrix(), &pb);
+        for k in 0..4 {
+            let mut d = Vector4::zeros();
+            d[k] = 1e-6;
+            let num = (r(&(params + d)) - r(&(params - d))) / 2e-6;
+            assert!((num - j.column(k)).norm() < 1e-8, "column {k}");
+        }
+    }
+
+    #[test]
+    fn align_beats_match_by_id_over_many_seeds() {
+        let cfg = AlignConfig::default();
+        let (mut a_ok, mut a_found, mut by_id_ok, mut by_id_found, mut true_total) =
+            (0, 0, 0, 0, 0);
+        let seeds = 40;
+        for seed in 0..seeds {
+            let (n, overlap, extra) = scene_params(seed);
+            let s = scene(seed, n, overlap, extra);
+            true_total += s.truth.len();
+            let al = align(&s.a, &s.b, &AlignConfig { seed, ..cfg })
+                .unwrap_or_else(|| panic!("seed {seed}: no alignment"));
+            let (ok, found) = precision_recall(&al.matches, &s.truth);
+            a_ok += ok;
+            a_found += found;
+            let (ok, found) = precision_recall(&match_by_id(&s.a, &s.b), &s.truth);
+            by_id_ok += ok;
+            by_id_found += found;
+            let e = param_error(&al.a_from_b, &s.a_from_b);
+            assert!(
+                e.xyz().norm() < 0.05,
+                "seed {seed}: translation error {e:?}"
+            );
+            assert!(
+                e[3].abs() < 0.3f64.to_radians(),
+                "seed {seed}: yaw error {e:?}"
+            );
+            assert_eq!(al.inliers, al.matches.len());
+            let keys_a: BTreeSet<_> = al.matches.iter().map(|m| m.0).collect();
+            let keys_b: BTreeSet<_> = al.matches.iter().map(|m| m.1).collect();
+            assert!(keys_a.len() == al.matches.len() && keys_b.len() == al.matches.len());
+        }
+        let precision = a_ok as f64 / a_found as f64;
+        let recall = a_ok as f64 / true_total as f64;
+        let id_precision = by_id_ok as f64 / by_id_found.max(1) as f64;
+        let id_recall = by_id_ok as f64 / true_total as f64;
+        assert!(precision >= 0.95, "align precision {precision}");
+        assert!(recall >= 0.9, "align recall {recall}");
+        // Ids repeat three times, so trusting them is mostly wrong.
+        assert!(id_precision < 0.6, "match_by_id precision {id_precision}");
+        assert!(id_recall < 0.5 * recall, "match_by_id recall {id_recall}");
+    }
+
+    #[test]
+    fn covariance_is_consistent() {
+        // Without the extra isotropic noise the stated covariances are the true ones, so the
+        // NEES of the 4 parameters should average 4 within the 95% χ² band of the mean.
+        let cfg = AlignConfig {
+            extra_sigma_m: 0.0,
+            ..AlignConfig::default()
+        };
+        let seeds = 60u64;
+        let mut nees = 0.0;
+        for seed in 0..seeds {
+            let (n, overlap, extra) = scene_params(seed + 1000);
+            let s = scene(seed + 1000, n, overlap, extra);
+            let al = align(&s.a, &s.b, &AlignConfig { seed, ..cfg }).unwrap();
+            let e = param_error(&al.a_from_b, &s.a_from_b);
+            nees += e.dot(&(al.covariance.try_inverse().unwrap() * e));
+        }
+        let anees = nees / seeds as f64;
+        // χ²_{240} 2.5% and 97.5% quantiles are 198.98 and 284.80; divided by 60.
+        assert!((3.316..=4.747).contains(&anees), "ANEES {anees}");
+    }
+
+    /// A map of `n` tags from the same id pool as [`scene`]'s but at other places (no tag shared
+    /// with a), in a frame of its own.
+    fn unrelated(seed: u64, n: usize, ids: u32) -> Vec<MapPoint> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xdead);
+        (0..n)
+            .map(|i| MapPoint {
+                key: 5000 + i as u32,
+                tag_id: 100 + rng.random_range(0..ids),
+                position: Vector3::new(
+                    rng.random_range(-15.0..15.0),
+                    rng.random_range(-15.0..15.0),
+                    -10.0 + rng.random_range(-0.4..0.4),
+                ),
+                covariance: Matrix3::identity() * 0.035f64.powi(2),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn no_overlap_or_wrong_ids_give_none() {
+        let cfg = AlignConfig::default();
+        let (mut none_unrelated, mut none_wrong) = (0, 0);
+        let seeds = 100;
+        for seed in 0..seeds {
+            let s = scene(seed, 120, 0.4, 0.3);
+            // No overlap: b saw other tags (same ids) elsewhere.
+            let other = unrelated(seed, 60, 40);
+            none_unrelated +=
+                usize::from(align(&s.a, &other, &AlignConfig { seed, ..cfg }).is_none());
+            // All id pairs wrong: every tag of b relabelled, so no shared tag keeps its id.
+            let wrong: Vec<MapPoint> =
+                s.b.iter()
+                    .map(|p| MapPoint {
+                        tag_id: (p.tag_id - 100 + 7) % 40 + 100,
+                        ..*p
+                    })
+                    .collect();
+            none_wrong += usize::from(align(&s.a, &wrong, &AlignConfig { seed, ..cfg }).is_none());
+        }
+        // A chance consensus of min_inliers wrong pairs is possible but must stay rare.
+        assert!(
+            none_unrelated >= seeds as usize * 95 / 100,
+            "{none_unrelated}/{seeds} unrelated maps refused"
+        );
+        assert!(
+            none_wrong >= seeds as usize * 95 / 100,
+            "{none_wrong}/{seeds} relabelled maps refused"
+        );
+    }
+
+    #[test]
+    fn too_few_points_give_none() {
+        let s = scene(3, 120, 0.4, 0.0);
+        let cfg = AlignConfig::default();
+        // Three shared points cannot reach min_inliers = 4.
+        let few: Vec<MapPoint> =
+            s.b.iter()
+                .filter(|p| s.truth.iter().any(|t| t.1 == p.key))
+                .take(3)
+                .copied()
+                .collect();
+        assert!(align(&s.a, &few, &cfg).is_none());
+        assert!(align(&s.a, &[], &cfg).is_none());
+        assert!(align(&[], &s.b, &cfg).is_none());
+        // ...while eight are enough.
+        let some: Vec<MapPoint> =
+            s.b.iter()
+                .filter(|p| s.truth.iter().any(|t| t.1 == p.key))
+                .take(8)
+                .copied()
+                .collect();
+        let al = align(&s.a, &some, &cfg).unwrap();
+        assert!(al.inliers >= 7, "{} inliers", al.inliers);
+    }
+
+    #[test]
+    fn deterministic_for_a_seed() {
+        let s = scene(11, 150, 0.4, 0.3);
+        let cfg = AlignConfig {
+            seed: 5,
+            ..AlignConfig::default()
+        };
+        let x = align(&s.a, &s.b, &cfg).unwrap();
+        let y = align(&s.a, &s.b, &cfg).unwrap();
+        assert_eq!(x, y);
+    }
+
+    #[test]
+    fn match_known_with_a_good_alignment_finds_the_truth() {
+        let cfg = AlignConfig::default();
+        let (mut ok, mut found, mut total) = (0, 0, 0);
+        for seed in 0..10 {
+            let s = scene(seed + 50, 150, 0.4, 0.3);
+            // The true transform with 5 cm / 0.2° of stated uncertainty.
+            let t_cov = Matrix4::from_diagonal(&Vector4::new(
+                0.05f64.powi(2),
+                0.05f64.powi(2),
+                0.05f64.powi(2),
+                0.2f64.to_radians().powi(2),
+            ));
+            let m = match_known(&s.a, &s.b, &s.a_from_b, &t_cov, &cfg);
+            let (c, f) = precision_recall(&m, &s.truth);
+            ok += c;
+            found += f;
+            total += s.truth.len();
+            // With a wrong transform (2 m off) nothing should pass.
+            let off = Pose::from_translation(Vector3::new(2.0, 0.0, 0.0)) * s.a_from_b;
+            let bad = match_known(&s.a, &s.b, &off, &t_cov, &cfg);
+            let (c, _) = precision_recall(&bad, &s.truth);
+            assert!(c <= 1, "seed {seed}: {c} true matches through a 2 m error");
+        }
+        assert!(ok as f64 / found as f64 >= 0.95);
+        assert!(ok as f64 / total as f64 >= 0.95);
+    }
+
+    #[test]
+    fn match_by_id_takes_the_first_point_per_id() {
+        let p = |key, tag_id| MapPoint {
+            key,
+            tag_id,
+            position: Vector3::zeros(),
+            covariance: Matrix3::identity(),
+        };
+        let a = [p(5, 1), p(2, 1), p(9, 2), p(4, 3)];
+        let b = [p(20, 2), p(21, 1), p(22, 1)];
+        assert_eq!(match_by_id(&a, &b), vec![(5, 21), (9, 20)]);
+    }
+}

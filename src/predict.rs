@@ -27,19 +27,56 @@ pub(crate) fn predict(
     tag_size: f64,
 ) -> Prediction {
     let ids: std::collections::BTreeSet<u32> = observed.iter().map(|o| o.tag_id).collect();
+    predict_where(backend, rig, tag_of_key, tag_size, |tag_id, _| {
+        ids.contains(&tag_id)
+    })
+}
+
+/// How far outside the image, as a fraction of its size on each side, a predicted corner may
+/// lie and its tag still be predicted for ROI planning: far enough to catch a tag that the
+/// pose uncertainty may bring into view, near enough that the lens model is still monotonic.
+const IN_VIEW_SLACK: f64 = 0.25;
+
+/// Predicted corners and their covariance of every mapped landmark in front of the camera
+/// whose predicted corners fall in (or near, [`IN_VIEW_SLACK`]) the image, whatever was
+/// detected: what region-of-interest detection searches around.
+pub(crate) fn predict_in_view(
+    backend: &mut dyn Backend,
+    rig: &CameraRig,
+    tag_of_key: &BTreeMap<u32, u32>,
+    tag_size: f64,
+) -> Prediction {
+    let (w, h) = (f64::from(rig.camera.width), f64::from(rig.camera.height));
+    let (sx, sy) = (IN_VIEW_SLACK * w, IN_VIEW_SLACK * h);
+    predict_where(backend, rig, tag_of_key, tag_size, |_, corners| {
+        corners
+            .iter()
+            .all(|c| c.x > -sx && c.x < w + sx && c.y > -sy && c.y < h + sy)
+    })
+}
+
+/// The prediction of every mapped landmark in front of the camera for which `keep(tag_id,
+/// predicted corners)` holds.
+fn predict_where(
+    backend: &mut dyn Backend,
+    rig: &CameraRig,
+    tag_of_key: &BTreeMap<u32, u32>,
+    tag_size: f64,
+    keep: impl Fn(u32, &[nalgebra::Vector2<f64>; 4]) -> bool,
+) -> Prediction {
     let nav = *backend.nav();
     let mut keys = Vec::new();
     let mut preds = Vec::new();
     for (&key, &tag_id) in tag_of_key {
-        if !ids.contains(&tag_id) {
-            continue;
-        }
         let Some(pose) = backend.landmark_mean(key) else {
             continue;
         };
         let Some(corners) = rig.predict(&nav, &pose, tag_size) else {
             continue;
         };
+        if !keep(tag_id, &corners) {
+            continue;
+        }
         let Some(lin) = rig.linearise_tag(&nav, &pose, tag_size, &corners) else {
             continue;
         };

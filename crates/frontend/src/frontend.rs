@@ -5,13 +5,14 @@ use nalgebra::Vector2;
 use nekton_geom::PinholeRadtan;
 use serde::{Deserialize, Serialize};
 
-use crate::association::AssociationConfig;
+use crate::association::{AssociationConfig, Candidate};
 use crate::cv::{SubPixConfig, refine_corners, undistort_corners};
 use crate::detect::{Detection, Detector, DetectorConfig};
 use crate::error::{FrontendError, Result};
 use crate::image::GrayImage;
 use crate::pose::{PoseConfig, TagPose, estimate_tag_pose};
 use crate::reject::{FrontendStats, RejectReason, RejectionConfig};
+use crate::roi::{FullFrameReason, Plan, Roi, RoiPlanner, detect_in_rois};
 
 /// Everything the front-end is configured with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,6 +68,17 @@ pub struct FrameOutput {
     pub accepted: Vec<TagMeasurement>,
     /// Rejected detections with the reason.
     pub rejected: Vec<(Detection, RejectReason)>,
+}
+
+/// What a prediction-guided frame gave ([`Frontend::process_guided`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GuidedFrame {
+    /// The measurements, as [`Frontend::process`] gives them.
+    pub output: FrameOutput,
+    /// Why the full frame was searched (first or after the ROIs); `None` when only ROIs were.
+    pub full_frame: Option<FullFrameReason>,
+    /// Pixels of the ROIs searched (0 when the plan was the full frame).
+    pub roi_area_px: u64,
 }
 
 /// The front-end of one camera: owns the detector (not `Send`: one per thread) and the stats.
@@ -129,13 +141,77 @@ impl Frontend {
         self.stats.frames_skipped += 1;
     }
 
-    /// Processes one frame.
+    /// Processes one frame: detection over the whole image.
     ///
     /// # Errors
     /// [`FrontendError::WrongImageSize`] when the image does not match the camera (the frame is
     /// counted as skipped; the caller warns and goes on), [`FrontendError::OpenCv`] or
     /// [`FrontendError::Apriltag`] when a library call fails.
     pub fn process(&mut self, image: &GrayImage) -> Result<FrameOutput> {
+        self.begin_frame(image)?;
+        let detections = self.detector.detect(image)?;
+        self.measure_all(image, detections)
+    }
+
+    /// Processes one frame searching only `rois` (see [`crate::roi`]); the output is of the
+    /// same kind as [`Frontend::process`]'s, with corners in full-image pixels.
+    ///
+    /// # Errors
+    /// As [`Frontend::process`].
+    pub fn process_rois(&mut self, image: &GrayImage, rois: &[Roi]) -> Result<FrameOutput> {
+        self.begin_frame(image)?;
+        let detections = detect_in_rois(&mut self.detector, image, rois)?;
+        self.measure_all(image, detections)
+    }
+
+    /// Processes one frame guided by the filter's `predictions` of every mapped tag in view:
+    /// `planner` chooses ROIs or the full frame, and when a tag expected in its ROI is not
+    /// found (and [`crate::RoiConfig::retry_missing`]), the frame is searched again in full.
+    /// The frame counts once in the stats.
+    ///
+    /// # Errors
+    /// As [`Frontend::process`].
+    pub fn process_guided(
+        &mut self,
+        image: &GrayImage,
+        planner: &mut RoiPlanner,
+        predictions: &[Candidate],
+    ) -> Result<GuidedFrame> {
+        self.begin_frame(image)?;
+        let (width, height) = (image.width(), image.height());
+        let plan = planner.plan(predictions, width, height);
+        let (detections, full_frame) = match &plan {
+            Plan::FullFrame(reason) => {
+                let detections = self.detector.detect(image)?;
+                planner.record(&plan, predictions, &detections, width, height);
+                (detections, Some(*reason))
+            }
+            Plan::Rois(rois) => {
+                let detections = detect_in_rois(&mut self.detector, image, rois)?;
+                let missed = planner.record(&plan, predictions, &detections, width, height);
+                if missed && planner.config().retry_missing {
+                    let retry = Plan::FullFrame(FullFrameReason::MissedTag);
+                    let detections = self.detector.detect(image)?;
+                    planner.record(&retry, predictions, &detections, width, height);
+                    (detections, Some(FullFrameReason::MissedTag))
+                } else {
+                    (detections, None)
+                }
+            }
+        };
+        let roi_area_px = match &plan {
+            Plan::Rois(rois) => rois.iter().map(Roi::area).sum(),
+            Plan::FullFrame(_) => 0,
+        };
+        Ok(GuidedFrame {
+            output: self.measure_all(image, detections)?,
+            full_frame,
+            roi_area_px,
+        })
+    }
+
+    /// Checks the size and counts the frame.
+    fn begin_frame(&mut self, image: &GrayImage) -> Result<()> {
         if (image.width(), image.height()) != (self.camera.width, self.camera.height) {
             self.skip_frame();
             return Err(FrontendError::WrongImageSize {
@@ -146,7 +222,15 @@ impl Frontend {
             });
         }
         self.stats.frames += 1;
-        let detections = self.detector.detect(image)?;
+        Ok(())
+    }
+
+    /// Every detection of a frame through the tests, counted.
+    fn measure_all(
+        &mut self,
+        image: &GrayImage,
+        detections: Vec<Detection>,
+    ) -> Result<FrameOutput> {
         self.stats.detections += detections.len() as u64;
         let mut output = FrameOutput::default();
         for detection in detections {

@@ -1,0 +1,946 @@
+//! Prediction-guided detection: the filter predicts where each mapped tag appears (corners and
+//! their covariance `H Σ Hᵀ`), and the detector searches only regions of interest (ROIs) around
+//! those predictions, plus thin strips along the image edges where new tags enter; a
+//! [`RoiPlanner`] falls back to a full-frame search every `full_frame_period` frames and
+//! whenever the prediction looks poor.
+//!
+//! Why crops give the same corners as the full frame: the apriltag library's adaptive threshold
+//! works on 4 × 4 pixel tiles counted from the image origin (of the decimated image), and every
+//! later step (clustering, quad fit, decoding) is local. A crop whose origin is a multiple of
+//! `4 · quad_decimate` therefore sees the same tiles, so a tag away from the crop's edge gives
+//! the same quad; [`RoiConfig::align_px`] keeps origins on that grid and the margins keep tags
+//! away from the crop edge. Pixels follow DESIGN.md, so shifting corners back is adding the
+//! crop's integer origin.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::association::Candidate;
+use crate::detect::{Detection, Detector};
+use crate::error::{FrontendError, Result};
+use crate::image::GrayImage;
+
+/// How ROIs are grown and when the planner searches the full frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RoiConfig {
+    /// Each predicted corner's box is grown by this many standard deviations (default 3).
+    pub sigma_k: f64,
+    /// Margin around the grown box, as a fraction of the predicted tag's longest side
+    /// (default 0.3): the white quiet zone (one cell of ten) and the threshold's tile
+    /// neighbourhood must be in the crop for the quad to be found.
+    pub margin_side_fraction: f64,
+    /// Smallest margin, pixels (default 8: two threshold tiles).
+    pub margin_min_px: f64,
+    /// Smallest ROI side, pixels (default 32); smaller crops are grown around their centre.
+    pub min_side_px: u32,
+    /// ROI origins and ends are snapped outwards to multiples of this (default 8; must be a
+    /// multiple of `4 · quad_decimate` for crop and full-frame corners to agree).
+    pub align_px: u32,
+    /// A full-frame search once every this many frames, to find new tags (default 10: once a
+    /// second at 10 Hz); 1 searches every frame in full.
+    pub full_frame_period: u32,
+    /// When the ROIs cover more than this fraction of the image, the full frame is searched
+    /// instead (default 0.5).
+    pub max_area_fraction: f64,
+    /// Search strips along the image edges where the image motion brings new tags in
+    /// (default true).
+    pub edge_strips: bool,
+    /// When a tag predicted inside its ROI is not found there, search the full frame again in
+    /// the same frame (default true); otherwise the next frame is searched in full.
+    pub retry_missing: bool,
+}
+
+impl Default for RoiConfig {
+    fn default() -> Self {
+        Self {
+            sigma_k: 3.0,
+            margin_side_fraction: 0.3,
+            margin_min_px: 8.0,
+            min_side_px: 32,
+            align_px: 8,
+            full_frame_period: 10,
+            max_area_fraction: 0.5,
+            edge_strips: true,
+            retry_missing: true,
+        }
+    }
+}
+
+impl RoiConfig {
+    /// Checks every value's range.
+    ///
+    /// # Errors
+    /// [`FrontendError::InvalidConfig`] naming the first bad value.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what: String| Err(FrontendError::InvalidConfig(what));
+        if !(self.sigma_k.is_finite() && self.sigma_k >= 0.0) {
+            return bad(format!("roi.sigma_k = {} (>= 0)", self.sigma_k));
+        }
+        if !(self.margin_side_fraction.is_finite() && self.margin_side_fraction >= 0.0) {
+            return bad(format!(
+                "roi.margin_side_fraction = {} (>= 0)",
+                self.margin_side_fraction
+            ));
+        }
+        if !(self.margin_min_px.is_finite() && self.margin_min_px >= 0.0) {
+            return bad(format!("roi.margin_min_px = {} (>= 0)", self.margin_min_px));
+        }
+        if self.align_px == 0 {
+            return bad("roi.align_px = 0 (>= 1)".to_owned());
+        }
+        if self.full_frame_period == 0 {
+            return bad("roi.full_frame_period = 0 (>= 1)".to_owned());
+        }
+        if !(self.max_area_fraction.is_finite() && self.max_area_fraction > 0.0) {
+            return bad(format!(
+                "roi.max_area_fraction = {} (> 0)",
+                self.max_area_fraction
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// An axis-aligned region of the image, whole pixels `[x, x + width) × [y, y + height)`, and
+/// the tag ids predicted to lie entirely inside it (those the planner expects to find).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Roi {
+    /// Left column.
+    pub x: u32,
+    /// Top row.
+    pub y: u32,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Tag ids predicted entirely inside, sorted.
+    pub expected: Vec<u32>,
+}
+
+impl Roi {
+    /// Pixels covered.
+    pub fn area(&self) -> u64 {
+        u64::from(self.width) * u64::from(self.height)
+    }
+
+    /// Whether the two regions share a pixel.
+    pub fn overlaps(&self, other: &Roi) -> bool {
+        self.x < other.x + other.width
+            && other.x < self.x + self.width
+            && self.y < other.y + other.height
+            && other.y < self.y + self.height
+    }
+
+    /// Whether the point (pixels) lies inside.
+    pub fn contains(&self, p: &Vector2<f64>) -> bool {
+        p.x >= f64::from(self.x)
+            && p.x < f64::from(self.x + self.width)
+            && p.y >= f64::from(self.y)
+            && p.y < f64::from(self.y + self.height)
+    }
+
+    /// The smallest region holding both; expected ids of both.
+    fn union(&self, other: &Roi) -> Roi {
+        let x = self.x.min(other.x);
+        let y = self.y.min(other.y);
+        let x1 = (self.x + self.width).max(other.x + other.width);
+        let y1 = (self.y + self.height).max(other.y + other.height);
+        let mut expected: Vec<u32> = self
+            .expected
+            .iter()
+            .chain(&other.expected)
+            .copied()
+            .collect();
+        expected.sort_unstable();
+        expected.dedup();
+        Roi {
+            x,
+            y,
+            width: x1 - x,
+            height: y1 - y,
+            expected,
+        }
+    }
+}
+
+/// A box in continuous pixel coordinates, `[x0, x1) × [y0, y1)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BoxF {
+    x0: f64,
+    y0: f64,
+    x1: f64,
+    y1: f64,
+}
+
+/// The longest side of the predicted quadrilateral, pixels.
+fn longest_side(corners: &[Vector2<f64>; 4]) -> f64 {
+    (0..4)
+        .map(|i| (corners[(i + 1) % 4] - corners[i]).norm())
+        .fold(0.0, f64::max)
+}
+
+/// The box around a prediction: each corner grown by `sigma_k` of its own standard deviation
+/// per axis (the diagonal of its 2 × 2 block of the covariance), then the margin.
+fn grown_box(prediction: &Candidate, config: &RoiConfig) -> BoxF {
+    let mut b = BoxF {
+        x0: f64::INFINITY,
+        y0: f64::INFINITY,
+        x1: f64::NEG_INFINITY,
+        y1: f64::NEG_INFINITY,
+    };
+    for (i, c) in prediction.predicted.iter().enumerate() {
+        let sx = prediction.covariance[(2 * i, 2 * i)].max(0.0).sqrt();
+        let sy = prediction.covariance[(2 * i + 1, 2 * i + 1)]
+            .max(0.0)
+            .sqrt();
+        b.x0 = b.x0.min(c.x - config.sigma_k * sx);
+        b.x1 = b.x1.max(c.x + config.sigma_k * sx);
+        b.y0 = b.y0.min(c.y - config.sigma_k * sy);
+        b.y1 = b.y1.max(c.y + config.sigma_k * sy);
+    }
+    let margin = (config.margin_side_fraction * longest_side(&prediction.predicted))
+        .max(config.margin_min_px);
+    BoxF {
+        x0: b.x0 - margin,
+        y0: b.y0 - margin,
+        x1: b.x1 + margin,
+        y1: b.y1 + margin,
+    }
+}
+
+/// `b` as whole pixels: grown to `min_side` around its centre, snapped outwards to `align`,
+/// clipped to the image; `None` when nothing of it is inside the image.
+fn pixel_box(b: BoxF, width: u32, height: u32, config: &RoiConfig) -> Option<(u32, u32, u32, u32)> {
+    if !(b.x0.is_finite() && b.y0.is_finite() && b.x1.is_finite() && b.y1.is_finite()) {
+        return None;
+    }
+    let grow = |lo: f64, hi: f64| {
+        let need = f64::from(config.min_side_px) - (hi - lo);
+        if need > 0.0 {
+            (lo - need / 2.0, hi + need / 2.0)
+        } else {
+            (lo, hi)
+        }
+    };
+    let (x0, x1) = grow(b.x0, b.x1);
+    let (y0, y1) = grow(b.y0, b.y1);
+    let (w, h) = (f64::from(width), f64::from(height));
+    if x1 <= 0.0 || y1 <= 0.0 || x0 >= w || y0 >= h {
+        return None;
+    }
+    let a = config.align_px;
+    let snap_down = |v: f64| ((v.max(0.0) as u32) / a) * a;
+    let snap_up = |v: f64, limit: u32| ((v.ceil().max(0.0) as u32).div_ceil(a) * a).min(limit);
+    let (px0, py0) = (snap_down(x0), snap_down(y0));
+    let (px1, py1) = (snap_up(x1, width), snap_up(y1, height));
+    (px1 > px0 && py1 > py0).then_some((px0, py0, px1 - px0, py1 - py0))
+}
+
+/// Merges overlapping regions until none overlap, sorted by (y, x).
+pub fn merge_rois(rois: Vec<Roi>) -> Vec<Roi> {
+    // Invariant: the regions in `out` do not overlap; each new one absorbs every region it
+    // overlaps, repeatedly, since a union can reach regions that its parts did not.
+    let mut out: Vec<Roi> = Vec::with_capacity(rois.len());
+    for mut roi in rois {
+        while let Some(k) = out.iter().position(|o| o.overlaps(&roi)) {
+            roi = out.swap_remove(k).union(&roi);
+        }
+        out.push(roi);
+    }
+    let mut rois = out;
+    rois.sort_by_key(|r| (r.y, r.x, r.height, r.width));
+    rois
+}
+
+/// ROIs around `predictions` in a `width × height` image: each tag's corners grown by
+/// `sigma_k · σ` and the margin, whole pixels, clipped, overlapping ones merged. A tag whose
+/// grown box lies entirely inside the image is listed in its ROI's `expected`.
+pub fn rois_from_predictions(
+    predictions: &[Candidate],
+    width: u32,
+    height: u32,
+    config: &RoiConfig,
+) -> Vec<Roi> {
+    let rois = predictions
+        .iter()
+        .filter_map(|p| {
+            let b = grown_box(p, config);
+            let (x, y, w, h) = pixel_box(b, width, height, config)?;
+            let inside =
+                b.x0 >= 0.0 && b.y0 >= 0.0 && b.x1 <= f64::from(width) && b.y1 <= f64::from(height);
+            Some(Roi {
+                x,
+                y,
+                width: w,
+                height: h,
+                expected: if inside { vec![p.tag_id] } else { Vec::new() },
+            })
+        })
+        .collect();
+    merge_rois(rois)
+}
+
+/// Strips along the edges through which the image motion `flow` (pixels per frame, content
+/// moving by +flow) brings new tags in, each `thickness` plus one frame of motion deep. An
+/// edge takes a strip when the motion into the image through it is above a fifth of the
+/// motion's size; with no flow known, or a flow under half a pixel per frame (hovering,
+/// turning on the spot), every edge does.
+pub fn edge_strips(
+    width: u32,
+    height: u32,
+    flow: Option<Vector2<f64>>,
+    thickness: f64,
+) -> Vec<Roi> {
+    // Inflow through left, right, top, bottom.
+    let inflow = flow.map(|f| [f.x, -f.x, f.y, -f.y]);
+    let speed = flow.map_or(0.0, |f| f.norm());
+    let mut out = Vec::new();
+    for (edge, &dim) in [width, width, height, height].iter().enumerate() {
+        let (take, depth) = match inflow {
+            Some(v) if speed >= 0.5 => (v[edge] > 0.2 * speed, thickness + v[edge].max(0.0)),
+            _ => (true, thickness + speed),
+        };
+        if !take {
+            continue;
+        }
+        let d = (depth.ceil().max(1.0) as u32).min(dim);
+        let roi = match edge {
+            0 => (0, 0, d, height),
+            1 => (width - d, 0, d, height),
+            2 => (0, 0, width, d),
+            _ => (0, height - d, width, d),
+        };
+        out.push(Roi {
+            x: roi.0,
+            y: roi.1,
+            width: roi.2,
+            height: roi.3,
+            expected: Vec::new(),
+        });
+    }
+    out
+}
+
+/// `image[x.., y..]` of `roi`'s size, as its own image (stride = width).
+fn crop(image: &GrayImage, roi: &Roi) -> Result<GrayImage> {
+    let (x0, w) = (roi.x as usize, roi.width as usize);
+    let mut data = Vec::with_capacity(w * roi.height as usize);
+    for y in roi.y..roi.y + roi.height {
+        let row = image.row(y).ok_or(FrontendError::EmptyImage {
+            width: roi.width,
+            height: roi.height,
+        })?;
+        data.extend_from_slice(row.get(x0..x0 + w).ok_or(FrontendError::EmptyImage {
+            width: roi.width,
+            height: roi.height,
+        })?);
+    }
+    GrayImage::new(roi.width, roi.height, w, data)
+}
+
+/// Detects tags in each ROI of `image` (clipped to it), with corners and centres shifted back
+/// to the full image; a tag found in two ROIs (same id, centres closer than half its shortest
+/// side) is kept once, with the larger decision margin. Sorted as [`Detector::detect`] sorts.
+///
+/// # Errors
+/// [`FrontendError::Apriltag`] when the library cannot allocate its image buffer.
+pub fn detect_in_rois(
+    detector: &mut Detector,
+    image: &GrayImage,
+    rois: &[Roi],
+) -> Result<Vec<Detection>> {
+    let mut found: Vec<Detection> = Vec::new();
+    for roi in rois {
+        let x1 = (roi.x + roi.width).min(image.width());
+        let y1 = (roi.y + roi.height).min(image.height());
+        if roi.x >= x1 || roi.y >= y1 {
+            continue;
+        }
+        let clipped = Roi {
+            width: x1 - roi.x,
+            height: y1 - roi.y,
+            ..roi.clone()
+        };
+        let offset = Vector2::new(f64::from(roi.x), f64::from(roi.y));
+        for mut d in detector.detect(&crop(image, &clipped)?)? {
+            d.corners = d.corners.map(|c| c + offset);
+            d.centre += offset;
+            found.push(d);
+        }
+    }
+    Ok(dedup(found))
+}
+
+/// One detection per (id, place): the one with the larger decision margin (the earlier on a
+/// tie), sorted by id, then centre.
+fn dedup(mut detections: Vec<Detection>) -> Vec<Detection> {
+    detections.sort_by(|a, b| {
+        a.id.cmp(&b.id)
+            .then(b.decision_margin.total_cmp(&a.decision_margin))
+    });
+    let mut kept: Vec<Detection> = Vec::with_capacity(detections.len());
+    for d in detections {
+        let duplicate = kept.iter().any(|k| {
+            k.id == d.id
+                && (k.centre - d.centre).norm() < 0.5 * k.min_side_px().min(d.min_side_px())
+        });
+        if !duplicate {
+            kept.push(d);
+        }
+    }
+    kept.sort_by(|a, b| {
+        a.id.cmp(&b.id)
+            .then(a.centre.x.total_cmp(&b.centre.x))
+            .then(a.centre.y.total_cmp(&b.centre.y))
+    });
+    kept
+}
+
+/// Why a frame is searched in full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FullFrameReason {
+    /// The first frame, or `full_frame_period` frames since the last full search.
+    Period,
+    /// No mapped tag is predicted in the image.
+    NoPredictions,
+    /// The ROIs would cover more than `max_area_fraction` of the image.
+    LargeArea,
+    /// A tag predicted inside its ROI was not found there (this frame with `retry_missing`,
+    /// else the previous one).
+    MissedTag,
+}
+
+impl FullFrameReason {
+    /// The name used in reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Period => "period",
+            Self::NoPredictions => "no_predictions",
+            Self::LargeArea => "large_area",
+            Self::MissedTag => "missed_tag",
+        }
+    }
+}
+
+/// What the planner decided for one frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Plan {
+    /// Search the whole image.
+    FullFrame(FullFrameReason),
+    /// Search these regions only.
+    Rois(Vec<Roi>),
+}
+
+/// Decides per frame between ROI and full-frame search, and remembers what it needs from the
+/// frames before: frames since the last full search, whether an expected tag was missed, where
+/// each tag was last found (for the image motion that places the edge strips), and which tags
+/// a full search did not find though predicted in view (they are not expected in ROIs either,
+/// so an undetectable tag does not force full searches).
+#[derive(Debug, Clone)]
+pub struct RoiPlanner {
+    config: RoiConfig,
+    since_full: Option<u32>,
+    missed: bool,
+    last_centres: BTreeMap<u32, Vector2<f64>>,
+    unseen_in_full: BTreeSet<u32>,
+}
+
+impl RoiPlanner {
+    /// A planner whose first frame is searched in full.
+    ///
+    /// # Errors
+    /// [`FrontendError::InvalidConfig`] for an out-of-range value.
+    pub fn new(config: RoiConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            since_full: None,
+            missed: false,
+            last_centres: BTreeMap::new(),
+            unseen_in_full: BTreeSet::new(),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &RoiConfig {
+        &self.config
+    }
+
+    /// The plan for a `width × height` frame given the filter's `predictions` of the mapped
+    /// tags (all of them, not only those seen: see the crate's caller, `predict_in_view`).
+    pub fn plan(&self, predictions: &[Candidate], width: u32, height: u32) -> Plan {
+        let due = self
+            .since_full
+            .is_none_or(|n| n + 1 >= self.config.full_frame_period);
+        if due {
+            return Plan::FullFrame(FullFrameReason::Period);
+        }
+        if self.missed {
+            return Plan::FullFrame(FullFrameReason::MissedTag);
+        }
+        let mut rois = rois_from_predictions(predictions, width, height, &self.config);
+        if rois.is_empty() {
+            return Plan::FullFrame(FullFrameReason::NoPredictions);
+        }
+        if self.config.edge_strips {
+            let sides: Vec<f64> = predictions
+                .iter()
+                .map(|p| longest_side(&p.predicted))
+                .collect();
+            let side = median(sides).unwrap_or(0.0);
+            let margin = (self.config.margin_side_fraction * side).max(self.config.margin_min_px);
+            let thickness = side + 2.0 * margin;
+            rois.extend(edge_strips(
+                width,
+                height,
+                self.flow(predictions),
+                thickness,
+            ));
+            rois = merge_rois(rois);
+        }
+        let area: u64 = rois.iter().map(Roi::area).sum();
+        let image_area = f64::from(width) * f64::from(height);
+        if area as f64 > self.config.max_area_fraction * image_area {
+            return Plan::FullFrame(FullFrameReason::LargeArea);
+        }
+        for roi in &mut rois {
+            roi.expected.retain(|id| !self.unseen_in_full.contains(id));
+        }
+        Plan::Rois(rois)
+    }
+
+    /// The image motion per frame: the median over tags found last frame and predicted now of
+    /// (predicted centre − last found centre), per axis.
+    fn flow(&self, predictions: &[Candidate]) -> Option<Vector2<f64>> {
+        let moves: Vec<Vector2<f64>> = predictions
+            .iter()
+            .filter_map(|p| {
+                let last = self.last_centres.get(&p.tag_id)?;
+                Some(centre(&p.predicted) - last)
+            })
+            .collect();
+        Some(Vector2::new(
+            median(moves.iter().map(|m| m.x).collect())?,
+            median(moves.iter().map(|m| m.y).collect())?,
+        ))
+    }
+
+    /// Records what the search under `plan` found in a `width × height` frame; returns
+    /// whether a tag expected in a ROI was missed (the caller then searches the full frame,
+    /// with `retry_missing`, and records that search too).
+    pub fn record(
+        &mut self,
+        plan: &Plan,
+        predictions: &[Candidate],
+        detections: &[Detection],
+        width: u32,
+        height: u32,
+    ) -> bool {
+        let found: BTreeSet<u32> = detections.iter().map(|d| d.id.0).collect();
+        self.last_centres = detections.iter().map(|d| (d.id.0, d.centre)).collect();
+        match plan {
+            Plan::FullFrame(_) => {
+                self.since_full = Some(0);
+                self.missed = false;
+                // Tags predicted well inside the image that a full search did not find.
+                self.unseen_in_full =
+                    rois_from_predictions(predictions, width, height, &self.config)
+                        .iter()
+                        .flat_map(|r| r.expected.iter().copied())
+                        .filter(|id| !found.contains(id))
+                        .collect();
+                false
+            }
+            Plan::Rois(rois) => {
+                self.since_full = Some(self.since_full.map_or(0, |n| n + 1));
+                let missed = rois
+                    .iter()
+                    .flat_map(|r| r.expected.iter())
+                    .any(|id| !found.contains(id));
+                self.missed = missed && !self.config.retry_missing;
+                missed
+            }
+        }
+    }
+}
+
+fn centre(corners: &[Vector2<f64>; 4]) -> Vector2<f64> {
+    corners.iter().sum::<Vector2<f64>>() / 4.0
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::SMatrix;
+
+    use super::*;
+    use crate::detect::{DetectorConfig, TagId};
+
+    /// Corner agreement between a crop and the full frame: both see the same threshold tiles,
+    /// so only floating-point noise is left (measured 0 on these images).
+    const CORNER_TOL_PX: f64 = 0.05;
+
+    fn square(x0: f64, y0: f64, side: f64) -> [Vector2<f64>; 4] {
+        [
+            Vector2::new(x0, y0 + side),
+            Vector2::new(x0 + side, y0 + side),
+            Vector2::new(x0 + side, y0),
+            Vector2::new(x0, y0),
+        ]
+    }
+
+    fn candidate(tag_id: u32, corners: [Vector2<f64>; 4], sigma: f64) -> Candidate {
+        Candidate {
+            key: tag_id,
+            tag_id,
+            predicted: corners,
+            covariance: SMatrix::<f64, 8, 8>::identity() * sigma * sigma,
+        }
+    }
+
+    fn config() -> RoiConfig {
+        RoiConfig {
+            align_px: 1,
+            min_side_px: 1,
+            margin_min_px: 0.0,
+            margin_side_fraction: 0.0,
+            ..RoiConfig::default()
+        }
+    }
+
+    #[test]
+    fn box_grows_by_k_sigma_and_the_side_margin() {
+        let p = candidate(1, square(100.0, 100.0, 40.0), 2.0);
+        // 3 σ = 6 px each way: [94, 146).
+        let [r] = rois_from_predictions(std::slice::from_ref(&p), 640, 480, &config())
+            .try_into()
+            .expect("one roi");
+        assert_eq!((r.x, r.y, r.width, r.height), (94, 94, 52, 52));
+        assert_eq!(r.expected, vec![1]);
+        // Twice the σ, twice the growth; a margin of a quarter side adds 10 px each way.
+        let wider = candidate(1, square(100.0, 100.0, 40.0), 4.0);
+        let cfg = RoiConfig {
+            margin_side_fraction: 0.25,
+            ..config()
+        };
+        let [r] = rois_from_predictions(&[wider], 640, 480, &cfg)
+            .try_into()
+            .expect("one roi");
+        assert_eq!((r.x, r.y, r.width, r.height), (78, 78, 84, 84));
+        // Alignment snaps outwards to the grid.
+        let aligned = RoiConfig {
+            align_px: 8,
+            ..config()
+        };
+        let [r] = rois_from_predictions(&[p], 640, 480, &aligned)
+            .try_into()
+            .expect("one roi");
+        assert_eq!((r.x, r.y, r.width, r.height), (88, 88, 64, 64));
+    }
+
+    #[test]
+    fn boxes_are_clipped_and_tags_cut_by_the_border_not_expected() {
+        let cut = candidate(2, square(-10.0, 460.0, 40.0), 1.0);
+        let [r] = rois_from_predictions(&[cut], 640, 480, &config())
+            .try_into()
+            .expect("one roi");
+        assert_eq!((r.x, r.y), (0, 457));
+        assert_eq!((r.x + r.width, r.y + r.height), (33, 480));
+        assert!(r.expected.is_empty(), "{r:?}");
+        let outside = candidate(3, square(700.0, 100.0, 40.0), 1.0);
+        assert!(rois_from_predictions(&[outside], 640, 480, &config()).is_empty());
+        // A tiny box is grown to the minimum side around its centre.
+        let small = RoiConfig {
+            min_side_px: 32,
+            ..config()
+        };
+        let [r] = rois_from_predictions(
+            &[candidate(4, square(300.0, 200.0, 10.0), 0.0)],
+            640,
+            480,
+            &small,
+        )
+        .try_into()
+        .expect("one roi");
+        assert_eq!((r.x, r.y, r.width, r.height), (289, 189, 32, 32));
+    }
+
+    #[test]
+    fn overlapping_boxes_merge_and_separate_ones_do_not() {
+        let a = candidate(1, square(100.0, 100.0, 40.0), 1.0);
+        let b = candidate(2, square(130.0, 120.0, 40.0), 1.0);
+        let far = candidate(3, square(400.0, 300.0, 40.0), 1.0);
+        let rois = rois_from_predictions(&[far, b, a], 640, 480, &config());
+        assert_eq!(rois.len(), 2, "{rois:?}");
+        assert_eq!((rois[0].x, rois[0].y), (97, 97));
+        assert_eq!(
+            (rois[0].x + rois[0].width, rois[0].y + rois[0].height),
+            (173, 163)
+        );
+        assert_eq!(rois[0].expected, vec![1, 2]);
+        assert_eq!(rois[1].expected, vec![3]);
+        // A chain: c overlaps the union of a and b only through b.
+        let r = |x, y, w, h| Roi {
+            x,
+            y,
+            width: w,
+            height: h,
+            expected: Vec::new(),
+        };
+        let merged = merge_rois(vec![r(0, 0, 10, 10), r(20, 0, 10, 10), r(5, 5, 20, 2)]);
+        assert_eq!(merged, vec![r(0, 0, 30, 10)]);
+    }
+
+    #[test]
+    fn edge_strips_follow_the_image_motion() {
+        // Content moving down (+y) enters through the top edge only.
+        let strips = edge_strips(640, 480, Some(Vector2::new(0.0, 8.0)), 50.0);
+        assert_eq!(strips.len(), 1);
+        assert_eq!(
+            (strips[0].x, strips[0].y, strips[0].width, strips[0].height),
+            (0, 0, 640, 58)
+        );
+        // Diagonal motion (-x, -y): right and bottom.
+        let strips = edge_strips(640, 480, Some(Vector2::new(-6.0, -6.0)), 50.0);
+        let places: Vec<(u32, u32)> = strips.iter().map(|s| (s.x, s.y)).collect();
+        assert_eq!(places, vec![(584, 0), (0, 424)]);
+        // Unknown or no motion: all four.
+        assert_eq!(edge_strips(640, 480, None, 50.0).len(), 4);
+        assert_eq!(
+            edge_strips(640, 480, Some(Vector2::new(0.1, 0.0)), 50.0).len(),
+            4
+        );
+    }
+
+    /// A tag36h11 tag 0 rendered with its black border's outer corners at `corners` (any
+    /// quadrilateral), white around: cells by inverse bilinear lookup, 4×4 supersampled.
+    fn render_tag(width: u32, height: u32, tags: &[(u32, [Vector2<f64>; 4])]) -> GrayImage {
+        let family = tag36h11_codes();
+        GrayImage::from_fn(width, height, |x, y| {
+            let mut sum = 0u32;
+            for sy in 0..4 {
+                for sx in 0..4 {
+                    let p = Vector2::new(
+                        f64::from(x) + (f64::from(sx) + 0.5) / 4.0,
+                        f64::from(y) + (f64::from(sy) + 0.5) / 4.0,
+                    );
+                    sum += u32::from(
+                        tags.iter()
+                            .find_map(|(id, c)| cell_value(family[*id as usize], c, p))
+                            .unwrap_or(255),
+                    );
+                }
+            }
+            (sum / 16) as u8
+        })
+        .expect("non-empty")
+    }
+
+    /// Cell of each code bit inside the black square (tag36h11.c of the bundled library).
+    const BIT_X: [u32; 36] = [
+        1, 2, 3, 4, 5, 2, 3, 4, 3, 6, 6, 6, 6, 6, 5, 5, 5, 4, 6, 5, 4, 3, 2, 5, 4, 3, 4, 1, 1, 1,
+        1, 1, 2, 2, 2, 3,
+    ];
+    const BIT_Y: [u32; 36] = [
+        1, 1, 1, 1, 1, 2, 2, 2, 3, 1, 2, 3, 4, 5, 2, 3, 4, 3, 6, 6, 6, 6, 6, 5, 5, 5, 4, 6, 5, 4,
+        3, 2, 5, 4, 3, 4,
+    ];
+
+    /// The first codes of tag36h11 (the library's table), enough for the tests.
+    fn tag36h11_codes() -> [u64; 4] {
+        [
+            0x0000_000d_7e00_984b,
+            0x0000_000d_da66_4ca7,
+            0x0000_000d_c4a1_c821,
+            0x0000_000e_17b4_70e9,
+        ]
+    }
+
+    /// The grey value of tag `code` at `p`, when `p` is inside the black square with axis-
+    /// aligned corners `c` (bottom-left, bottom-right, top-right, top-left; y down).
+    fn cell_value(code: u64, c: &[Vector2<f64>; 4], p: Vector2<f64>) -> Option<u8> {
+        let (x0, y0) = (c[3].x, c[3].y);
+        let side = c[1].x - c[3].x;
+        let u = (p.x - x0) / side * 8.0;
+        let v = (p.y - y0) / side * 8.0;
+        if !(0.0..8.0).contains(&u) || !(0.0..8.0).contains(&v) {
+            return None;
+        }
+        let (i, j) = (u as u32, v as u32);
+        if i == 0 || j == 0 || i == 7 || j == 7 {
+            return Some(0);
+        }
+        // The library's bit layout (tag36h11.c: bit_x, bit_y), most significant bit first.
+        let k = BIT_X
+            .iter()
+            .zip(&BIT_Y)
+            .position(|(&bx, &by)| (bx, by) == (i, j))?;
+        Some(if (code >> (35 - k)) & 1 == 1 { 255 } else { 0 })
+    }
+
+    /// Tags drawn in a test image: id and black-border corners.
+    type DrawnTags = Vec<(u32, [Vector2<f64>; 4])>;
+
+    fn frame_with_tags() -> (GrayImage, DrawnTags) {
+        let tags = vec![
+            (0, square(101.0, 83.0, 48.0)),
+            (1, square(403.0, 301.0, 40.0)),
+            (2, square(250.0, 200.0, 56.0)),
+        ];
+        (render_tag(640, 480, &tags), tags)
+    }
+
+    #[test]
+    fn rendered_tags_decode_at_full_frame() {
+        let (image, tags) = frame_with_tags();
+        let mut det = Detector::new(DetectorConfig::default()).expect("valid");
+        let found = det.detect(&image).expect("detect");
+        let ids: Vec<u32> = found.iter().map(|d| d.id.0).collect();
+        assert_eq!(ids, vec![0, 1, 2], "{found:?}");
+        for (d, (_, corners)) in found.iter().zip(&tags) {
+            for (a, b) in d.corners.iter().zip(corners) {
+                // The library's corners are within a pixel of the drawn ones (its own bias at
+                // full resolution is far smaller; this only checks the renderer's geometry).
+                assert!((a - b).norm() < 1.0, "{a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn roi_corners_equal_full_frame_corners() {
+        let (image, tags) = frame_with_tags();
+        let mut det = Detector::new(DetectorConfig::default()).expect("valid");
+        let full = det.detect(&image).expect("detect");
+        // Predictions off by a few pixels, as a filter's would be.
+        let preds: Vec<Candidate> = tags
+            .iter()
+            .map(|(id, c)| candidate(*id, c.map(|p| p + Vector2::new(2.5, -1.5)), 1.5))
+            .collect();
+        let rois = rois_from_predictions(&preds, 640, 480, &RoiConfig::default());
+        assert_eq!(rois.len(), 3);
+        let area: u64 = rois.iter().map(Roi::area).sum();
+        assert!(area < 640 * 480 / 5, "rois cover {area} px");
+        let in_rois = detect_in_rois(&mut det, &image, &rois).expect("detect");
+        assert_eq!(in_rois.len(), full.len());
+        for (a, b) in in_rois.iter().zip(&full) {
+            assert_eq!(a.id, b.id);
+            for (ca, cb) in a.corners.iter().zip(&b.corners) {
+                assert!((ca - cb).norm() < CORNER_TOL_PX, "{ca} vs {cb}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_tag_in_two_rois_is_reported_once() {
+        let (image, tags) = frame_with_tags();
+        let mut det = Detector::new(DetectorConfig::default()).expect("valid");
+        let (_, c) = tags[0];
+        let r = |x, y, w, h| Roi {
+            x,
+            y,
+            width: w,
+            height: h,
+            expected: vec![0],
+        };
+        // Two overlapping (unmerged) regions both holding tag 0 whole.
+        let rois = [r(80, 64, 96, 96), r(88, 72, 88, 88)];
+        let found = detect_in_rois(&mut det, &image, &rois).expect("detect");
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!(found[0].id, TagId(0));
+        assert!((found[0].corners[0] - c[0]).norm() < 1.0);
+        // dedup keeps distinct tags with the same id when they are apart.
+        let mut twin = found[0];
+        twin.corners = twin.corners.map(|p| p + Vector2::new(200.0, 0.0));
+        twin.centre += Vector2::new(200.0, 0.0);
+        assert_eq!(dedup(vec![found[0], twin, found[0]]).len(), 2);
+    }
+
+    #[test]
+    fn planner_searches_in_full_by_period_and_when_the_prediction_is_poor() {
+        let cfg = RoiConfig {
+            full_frame_period: 3,
+            edge_strips: false,
+            retry_missing: false,
+            ..RoiConfig::default()
+        };
+        let mut planner = RoiPlanner::new(cfg).expect("valid");
+        let (w, h) = (640, 480);
+        let preds = vec![candidate(0, square(101.0, 83.0, 48.0), 1.0)];
+        let det = |id: u32, corners: [Vector2<f64>; 4]| Detection {
+            id: TagId(id),
+            corners,
+            centre: centre(&corners),
+            decision_margin: 50.0,
+            hamming: 0,
+        };
+        let found = vec![det(0, preds[0].predicted)];
+        let mut plans = Vec::new();
+        for _ in 0..7 {
+            let plan = planner.plan(&preds, w, h);
+            assert!(!planner.record(&plan, &preds, &found, w, h));
+            plans.push(matches!(plan, Plan::FullFrame(FullFrameReason::Period)));
+        }
+        assert_eq!(plans, [true, false, false, true, false, false, true]);
+        // No predictions.
+        assert_eq!(
+            planner.plan(&[], w, h),
+            Plan::FullFrame(FullFrameReason::NoPredictions)
+        );
+        // A huge σ: the ROI covers most of the image.
+        let vague = vec![candidate(0, square(300.0, 200.0, 48.0), 80.0)];
+        assert_eq!(
+            planner.plan(&vague, w, h),
+            Plan::FullFrame(FullFrameReason::LargeArea)
+        );
+        // The expected tag not found in its ROI: the next frame is searched in full.
+        let plan = planner.plan(&preds, w, h);
+        assert!(matches!(plan, Plan::Rois(_)), "{plan:?}");
+        assert!(planner.record(&plan, &preds, &[], w, h));
+        assert_eq!(
+            planner.plan(&preds, w, h),
+            Plan::FullFrame(FullFrameReason::MissedTag)
+        );
+    }
+
+    #[test]
+    fn a_tag_a_full_search_missed_is_not_expected_in_rois() {
+        let cfg = RoiConfig {
+            edge_strips: false,
+            ..RoiConfig::default()
+        };
+        let mut planner = RoiPlanner::new(cfg).expect("valid");
+        let preds = vec![candidate(5, square(300.0, 200.0, 48.0), 1.0)];
+        let plan = planner.plan(&preds, 640, 480);
+        assert_eq!(plan, Plan::FullFrame(FullFrameReason::Period));
+        planner.record(&plan, &preds, &[], 640, 480);
+        let Plan::Rois(rois) = planner.plan(&preds, 640, 480) else {
+            panic!("rois expected")
+        };
+        assert_eq!(rois.len(), 1);
+        assert!(rois[0].expected.is_empty());
+        assert!(!planner.record(&Plan::Rois(rois), &preds, &[], 640, 480));
+    }
+
+    #[test]
+    fn bad_config_is_refused() {
+        let bad = RoiConfig {
+            full_frame_period: 0,
+            ..RoiConfig::default()
+        };
+        assert!(matches!(
+            RoiPlanner::new(bad),
+            Err(FrontendError::InvalidConfig(_))
+        ));
+    }
+}

@@ -5,7 +5,7 @@ use anyhow::Context as _;
 use nekton_dataset::DatasetWriter;
 use nekton_renderer::{
     Jerlov as J, Renderer, Scene, SeabedMesh, SeabedTexture, TagQuad, WaterOptics,
-    tag_visible_fractions,
+    default_queue_depth, tag_visible_fractions,
 };
 use nekton_scenario::{Jerlov, Scenario, Texture};
 use nekton_sim::Simulation;
@@ -101,23 +101,32 @@ pub(crate) fn render_images(
             })
             .collect();
         let frames = &mut robot.frames;
-        renderer.render_sequence(poses, |frame| -> anyhow::Result<()> {
-            let i = (frame.frame_index & 0xffff_ffff) as usize;
-            let f = &mut frames[i];
-            w.write_image(&name, &image_name(f.t_ns), &frame.rgb.encode_png()?)?;
-            let fractions = tag_visible_fractions(&scene.camera, &scene.tags, &frame);
-            f.labels.retain_mut(|l| match fractions.get(&l.landmark) {
-                Some(&v) if v >= s.camera.min_visible_fraction => {
-                    // Pixel rounding can push the ratio a hair above 1.
-                    l.visible_fraction = v.min(1.0);
-                    true
-                }
-                _ => false,
-            });
-            done += 1;
-            progress::set_fraction(&bar, done as f64 / total.max(1) as f64);
-            Ok(())
-        })?;
+        // PNG encoding and the visible fractions run on the rayon pool while the next frames
+        // render; files and labels are written here, in frame order.
+        renderer.render_pipelined(
+            poses,
+            default_queue_depth(),
+            |frame| -> anyhow::Result<_> {
+                let png = frame.rgb.encode_png()?;
+                let fractions = tag_visible_fractions(&scene.camera, &scene.tags, &frame);
+                Ok((frame.frame_index, png, fractions))
+            },
+            |(frame_index, png, fractions)| -> anyhow::Result<()> {
+                let f = &mut frames[(frame_index & 0xffff_ffff) as usize];
+                w.write_image(&name, &image_name(f.t_ns), &png)?;
+                f.labels.retain_mut(|l| match fractions.get(&l.landmark) {
+                    Some(&v) if v >= s.camera.min_visible_fraction => {
+                        // Pixel rounding can push the ratio a hair above 1.
+                        l.visible_fraction = v.min(1.0);
+                        true
+                    }
+                    _ => false,
+                });
+                done += 1;
+                progress::set_fraction(&bar, done as f64 / total.max(1) as f64);
+                Ok(())
+            },
+        )?;
     }
     bar.finish_and_clear();
     Ok(())

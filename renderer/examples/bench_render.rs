@@ -48,15 +48,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let start = std::time::Instant::now();
-    let mut frames = 0;
-    renderer.render_sequence(poses.iter().copied().zip(0..), |f| {
-        frames += 1;
-        f.rgb.encode_png().map(drop)
-    })?;
-    let streamed = start.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
+    let streamed = bench::time_pipelined(
+        &mut renderer,
+        &poses,
+        nekton_renderer::default_queue_depth(),
+    )?
+    .ms_per_frame();
     println!(
-        "{} | {triangles} triangles, supersample {supersample}, wide {:?} | median ms: render {:.1}, readback {:.1}, encode {:.1}, total {:.1} | streamed (overlapped) {streamed:.1} ms/frame",
+        "{} | {triangles} triangles, supersample {supersample}, wide {:?} | median ms: render {:.1}, readback {:.1}, encode {:.1}, total {:.1} | pipelined {streamed:.1} ms/frame",
         renderer.adapter_name(),
         renderer.wide_size(),
         median(&|t| t.render_ms),

@@ -1,5 +1,5 @@
-//! Per-frame timing of the renderer, split into render, readback and PNG encoding, for
-//! `nekton bench render`.
+//! Per-frame timing of the renderer, split into render, readback and PNG encoding, and the
+//! throughput of the overlapped loop, for `nekton bench render`.
 
 use std::time::Instant;
 
@@ -49,4 +49,51 @@ pub fn time_frames(
         });
     }
     Ok(out)
+}
+
+/// Throughput of the overlapped loop ([`Renderer::render_pipelined`]: render, double-buffered
+/// readback, PNG encoding on the rayon pool).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelinedTiming {
+    /// Frames rendered and encoded.
+    pub frames: usize,
+    /// Wall-clock time of the whole sequence, milliseconds.
+    pub total_ms: f64,
+}
+
+impl PipelinedTiming {
+    /// Wall-clock milliseconds per frame.
+    pub fn ms_per_frame(&self) -> f64 {
+        self.total_ms / self.frames.max(1) as f64
+    }
+
+    /// Frames per second.
+    pub fn fps(&self) -> f64 {
+        1e3 / self.ms_per_frame()
+    }
+}
+
+/// Renders and PNG-encodes each pose through [`Renderer::render_pipelined`] with
+/// `queue_depth` and times the whole sequence; `frame_index` of pose `k` is `k`.
+pub fn time_pipelined(
+    renderer: &mut Renderer,
+    poses: &[Pose],
+    queue_depth: usize,
+) -> Result<PipelinedTiming, RenderError> {
+    let start = Instant::now();
+    let mut frames = 0;
+    renderer.render_pipelined(
+        poses.iter().copied().zip(0..),
+        queue_depth,
+        |frame| frame.rgb.encode_png(),
+        |png| {
+            std::hint::black_box(png);
+            frames += 1;
+            Ok::<(), RenderError>(())
+        },
+    )?;
+    Ok(PipelinedTiming {
+        frames,
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    })
 }

@@ -16,11 +16,15 @@
 //!    colour averaged over the pixel footprint from bilinear taps, id nearest; then
 //!    vignetting, the tone curve, seeded shot + read noise and 8-bit quantisation.
 //!
+//! The seabed texture and the supersampling are pipeline constants, not uniforms: lavapipe
+//! runs every side of a branch, so the shaders are specialised per scene (`pipeline.rs`).
+//!
 //! Output ([`RenderedFrame`]): an RGB8 image and a `u32` id per pixel (0 = seabed, water or a
 //! tag's white ring; `landmark + 1` on a tag's black square), both at the camera resolution.
 //! Readback goes through staging buffers with rows padded to `COPY_BYTES_PER_ROW_ALIGNMENT`
 //! ([`readback`]); [`FrameStream`] keeps two frames in flight so the GPU renders frame n + 1
-//! while the caller encodes frame n.
+//! while frame n is read back, and [`Renderer::render_pipelined`] encodes finished frames on
+//! the rayon pool through a bounded queue, handing them back in order.
 //!
 //! Adapter: Vulkan or GL; on a machine without a GPU, Mesa's lavapipe (Debian package
 //! `mesa-vulkan-drivers`). `NEKTON_BACKEND=vulkan|gl` forces one ([`gpu`]). Everything is
@@ -30,6 +34,7 @@ pub mod bench;
 mod frame;
 pub mod gpu;
 mod pipeline;
+mod pipelined;
 pub mod readback;
 mod remap;
 mod renderer;
@@ -45,6 +50,7 @@ mod tests;
 pub use frame::{
     IdImage, RenderedFrame, RgbImage, projected_tag_area, tag_visible_fractions, visible_fraction,
 };
+pub use pipelined::default_queue_depth;
 pub use renderer::{FrameStream, Renderer, frame_seed};
 pub use scene::{
     Ambient, LAMP_INTENSITY_PER_W, LAMP_VEIL_PER_INTENSITY, Lamp, Scene, SeabedMesh, SeabedTexture,

@@ -1,5 +1,9 @@
-//! GPU resources made once per [`crate::Renderer`]: geometry buffers, render targets, the two
-//! pipelines (scene and remap) and their bind groups.
+//! GPU resources made once per [`crate::Renderer`]: geometry buffers, render targets, the
+//! pipelines (seabed and tags in the scene pass, remap) and their bind groups.
+//!
+//! The shaders are specialised per scene with pipeline-overridable constants (seabed texture,
+//! supersampled or not) rather than branching on uniforms: lavapipe executes both sides of a
+//! branch for every fragment, so a uniform switch costs as much as all of its cases.
 
 use bytemuck::{Pod, Zeroable};
 use nalgebra::Vector3;
@@ -7,7 +11,7 @@ use nekton_geom::tag::tag_point_in_tag;
 
 use crate::gpu::Gpu;
 use crate::remap::RemapLayout;
-use crate::scene::Scene;
+use crate::scene::{Scene, SeabedTexture};
 use crate::tag36h11::row_major_data_mask;
 
 /// Linear radiance of the undistorted image (filterable, for bilinear remap taps).
@@ -60,8 +64,9 @@ fn f32x3(v: Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// Vertices and triangle indices of the seabed (smooth normals, facing up) and the tag quads.
-pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>) {
+/// Vertices and triangle indices of the seabed (smooth normals, facing up) followed by the tag
+/// quads, and the number of seabed indices (the tags' indices start there).
+pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, u32) {
     let mesh = &scene.seabed;
     let mut normals = vec![Vector3::zeros(); mesh.vertices.len()];
     for t in &mesh.triangles {
@@ -88,6 +93,7 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>) {
         })
         .collect();
     let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+    let seabed_indices = indices.len() as u32;
     for tag in &scene.tags {
         let mask = row_major_data_mask(tag.tag_id).unwrap_or(0);
         let normal = tag.world_from_tag.transform_vector(&-Vector3::z());
@@ -106,7 +112,7 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>) {
         }
         indices.extend([0, 1, 2, 0, 2, 3].map(|k| first + k));
     }
-    (vertices, indices)
+    (vertices, indices, seabed_indices)
 }
 
 /// A 2-D texture with a default view.
@@ -242,10 +248,12 @@ pub(crate) struct Pass {
     pub bind_group: wgpu::BindGroup,
 }
 
-/// What differs between the two passes.
+/// What differs between the pipelines.
 struct PassDesc<'a> {
     label: &'a str,
     source: &'a str,
+    fragment_entry: &'a str,
+    constants: &'a [(&'a str, f64)],
     entries: &'a [wgpu::BindGroupLayoutEntry],
     resources: &'a [wgpu::BindingResource<'a>],
     buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
@@ -257,6 +265,8 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
     let PassDesc {
         label,
         source,
+        fragment_entry,
+        constants,
         entries,
         resources,
         buffers,
@@ -304,8 +314,11 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some("fs_main"),
-            compilation_options: Default::default(),
+            entry_point: Some(fragment_entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                ..Default::default()
+            },
             targets,
         }),
         multiview_mask: None,
@@ -317,8 +330,15 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
     }
 }
 
-/// The scene pass: geometry into the wide radiance + id targets.
-pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer) -> Pass {
+/// The scene pass's two pipelines (same shader module source, one fragment entry point each).
+pub(crate) struct ScenePass {
+    pub seabed: Pass,
+    pub tags: Pass,
+}
+
+/// The scene pass: the seabed (specialised on its texture) and then the tags, into the wide
+/// radiance + id targets.
+pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, texture: SeabedTexture) -> ScenePass {
     let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32x2];
     let buffers = [Some(wgpu::VertexBufferLayout {
         array_stride: size_of::<Vertex>() as u64,
@@ -333,22 +353,47 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer) -> Pass {
         bias: wgpu::DepthBiasState::default(),
     };
     let stages = wgpu::ShaderStages::VERTEX_FRAGMENT;
-    pipeline(
-        gpu,
-        PassDesc {
-            label: "scene",
-            source: include_str!("shaders/scene.wgsl"),
-            entries: &[uniform_entry(0, stages)],
-            resources: &[uniforms.as_entire_binding()],
-            buffers: &buffers,
-            targets: &colour_targets(RADIANCE_FORMAT),
-            depth: Some(depth),
+    let texture_constant = [(
+        "TEXTURE",
+        match texture {
+            SeabedTexture::Sand => 0.0,
+            SeabedTexture::Rock => 1.0,
+            SeabedTexture::Mud => 2.0,
         },
-    )
+    )];
+    let targets = colour_targets(RADIANCE_FORMAT);
+    let entries = [uniform_entry(0, stages)];
+    let resources = [uniforms.as_entire_binding()];
+    let make = |fragment_entry, constants| {
+        pipeline(
+            gpu,
+            PassDesc {
+                label: "scene",
+                source: include_str!("shaders/scene.wgsl"),
+                fragment_entry,
+                constants,
+                entries: &entries,
+                resources: &resources,
+                buffers: &buffers,
+                targets: &targets,
+                depth: Some(depth.clone()),
+            },
+        )
+    };
+    ScenePass {
+        seabed: make("fs_seabed", &texture_constant),
+        tags: make("fs_tag", &[]),
+    }
 }
 
-/// The remap pass: wide targets through the LUT into the output targets.
-pub(crate) fn remap_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, targets: &Targets) -> Pass {
+/// The remap pass: wide targets through the LUT into the output targets, specialised on
+/// whether the wide image is supersampled.
+pub(crate) fn remap_pass(
+    gpu: &Gpu,
+    uniforms: &wgpu::Buffer,
+    targets: &Targets,
+    supersample: u32,
+) -> Pass {
     let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor {
         label: Some("wide bilinear"),
         mag_filter: wgpu::FilterMode::Linear,
@@ -380,6 +425,8 @@ pub(crate) fn remap_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, targets: &Targets) 
         PassDesc {
             label: "remap",
             source: include_str!("shaders/remap.wgsl"),
+            fragment_entry: "fs_main",
+            constants: &[("SUPERSAMPLED", f64::from(u8::from(supersample > 1)))],
             entries: &entries,
             resources: &resources,
             buffers: &[],

@@ -12,10 +12,10 @@ use wgpu::util::DeviceExt as _;
 use crate::RenderError;
 use crate::frame::{IdImage, RenderedFrame, RgbImage, tag_visible_fractions};
 use crate::gpu::Gpu;
-use crate::pipeline::{self, Pass, RemapUniforms, SceneUniforms, Targets};
+use crate::pipeline::{self, Pass, RemapUniforms, ScenePass, SceneUniforms, Targets};
 use crate::readback::{padded_bytes_per_row, unpad_rows};
 use crate::remap::RemapLayout;
-use crate::scene::{LAMP_INTENSITY_PER_W, LAMP_VEIL_PER_INTENSITY, Scene, SeabedTexture};
+use crate::scene::{LAMP_INTENSITY_PER_W, LAMP_VEIL_PER_INTENSITY, Scene};
 
 /// Near plane of the wide pinhole, metres (the depth mapping has no far plane).
 const NEAR_M: f64 = 0.02;
@@ -45,13 +45,15 @@ pub struct Renderer {
     scene: Scene,
     layout: RemapLayout,
     targets: Targets,
-    scene_pass: Pass,
+    scene_pass: ScenePass,
     remap_pass: Pass,
     scene_uniforms: wgpu::Buffer,
     remap_uniforms: wgpu::Buffer,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     index_count: u32,
+    /// Indices `0..seabed_index_count` are the seabed's, the rest the tags'.
+    seabed_index_count: u32,
     slots: Vec<Slot>,
     padded_row: u32,
 }
@@ -80,7 +82,7 @@ impl Renderer {
         };
         let scene_uniforms = uniform("scene uniforms", size_of::<SceneUniforms>());
         let remap_uniforms = uniform("remap uniforms", size_of::<RemapUniforms>());
-        let (vertex_data, index_data) = pipeline::build_geometry(scene);
+        let (vertex_data, index_data, seabed_index_count) = pipeline::build_geometry(scene);
         let init = |label, contents: &[u8], usage| {
             gpu.device
                 .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -125,11 +127,12 @@ impl Renderer {
                 ids: staging("id readback"),
             })
             .collect();
-        let scene_pass = pipeline::scene_pass(&gpu, &scene_uniforms);
-        let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets);
+        let scene_pass = pipeline::scene_pass(&gpu, &scene_uniforms, scene.texture);
+        let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets, scene.supersample);
         gpu.check()?;
         Ok(Self {
             index_count: index_data.len() as u32,
+            seabed_index_count,
             gpu,
             scene: scene.clone(),
             layout,
@@ -251,11 +254,6 @@ impl Renderer {
             exposure * w.veiling_light[c] * light
         });
         let v4 = |v: [f64; 3], w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
-        let texture = match s.texture {
-            SeabedTexture::Sand => 0,
-            SeabedTexture::Rock => 1,
-            SeabedTexture::Mud => 2,
-        };
         SceneUniforms {
             clip_from_rel: columns,
             camera_pos: v4(eye.into(), 0.0),
@@ -264,7 +262,8 @@ impl Renderer {
             beta_b: v4(w.backscatter_per_m, exposure),
             veil: v4(veil, sun),
             params: [
-                texture,
+                // Unused: the seabed pipeline is specialised on the texture instead.
+                0,
                 s.texture_seed as u32,
                 (s.texture_seed >> 32) as u32,
                 pcg((s.texture_seed >> 32) as u32),
@@ -290,7 +289,12 @@ impl Renderer {
                 (1.0 / s.sensor.gamma) as f32,
                 self.layout.wide_size[1] as f32,
             ],
-            seed: [seed as u32, (seed >> 32) as u32, 0, 0],
+            seed: [
+                seed as u32,
+                (seed >> 32) as u32,
+                pcg(seed as u32 ^ pcg((seed >> 32) as u32)),
+                0,
+            ],
             gains: {
                 let [r, g, b] = s.sensor.white_balance.map(|g| g as f32);
                 [r, g, b, 1.0]
@@ -333,11 +337,24 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.scene_pass.pipeline);
-            pass.set_bind_group(0, &self.scene_pass.bind_group, &[]);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..self.index_count, 0, 0..1);
+            // Seabed first, then the tags: the same order as one draw of everything, so depth
+            // ties resolve the same way.
+            let ranges = [
+                (&self.scene_pass.seabed, 0..self.seabed_index_count),
+                (
+                    &self.scene_pass.tags,
+                    self.seabed_index_count..self.index_count,
+                ),
+            ];
+            for (p, range) in ranges {
+                if !range.is_empty() {
+                    pass.set_pipeline(&p.pipeline);
+                    pass.set_bind_group(0, &p.bind_group, &[]);
+                    pass.draw_indexed(range, 0, 0..1);
+                }
+            }
         }
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -481,7 +498,7 @@ fn attachment(
     })
 }
 
-/// The PCG hash of the shaders (`pcg` in `scene.wgsl`), to premix the texture seed.
+/// The PCG hash of the shaders (`pcg` in the `.wgsl` files), to premix the seeds.
 fn pcg(v: u32) -> u32 {
     let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);

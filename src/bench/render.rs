@@ -12,7 +12,9 @@ use super::{machine, quantile, write_json};
 const RENDER_FRAMES: usize = 20;
 
 /// `nekton bench render SCENARIO`: render + readback + PNG encode per frame against the whole
-/// front-end (grey conversion, detection, pose, rejection) on the same frames.
+/// front-end (grey conversion, detection, pose, rejection) on the same frames, and the
+/// throughput of the overlapped loop `generate` uses (double-buffered readback, PNG encoding
+/// on the rayon pool).
 pub(crate) fn bench_render(
     scenario: &nekton_scenario::Scenario,
     out: &Path,
@@ -32,6 +34,11 @@ pub(crate) fn bench_render(
         .map(|f| f.world_from_body * sim.body_from_camera)
         .collect();
     let timings = nekton_renderer::bench::time_frames(&mut renderer, &poses)?;
+    let pipelined = nekton_renderer::bench::time_pipelined(
+        &mut renderer,
+        &poses,
+        nekton_renderer::default_queue_depth(),
+    )?;
     let mut frontend = nekton_frontend::Frontend::new(
         sim.camera,
         nekton_frontend::FrontendConfig {
@@ -78,10 +85,18 @@ pub(crate) fn bench_render(
             row("readback", &readback),
             row("encode", &encode),
             row("frontend", &fe),
+            json!({
+                "name": "pipelined render→readback→encode (wall clock per frame)",
+                "frames": pipelined.frames,
+                "ms_per_frame": pipelined.ms_per_frame(),
+                "fps": pipelined.fps(),
+                "threads": rayon::current_num_threads(),
+            }),
         ],
         "ratios": {
             "render_over_frontend": quantile(&total, 0.5) / quantile(&fe, 0.5),
             "fps": 1e3 / quantile(&total, 0.5),
+            "pipelined_fps": pipelined.fps(),
         },
     });
     write_json(out, &report)?;

@@ -6,7 +6,7 @@
 struct Remap {
     size: vec4<u32>,    // x, y: output size; z: supersample; w: wide width
     noise: vec4<f32>,   // x: read std (DN); y: shot gain (DN); z: 1 / gamma; w: wide height
-    seed: vec4<u32>,    // x, y: this frame's noise seed
+    seed: vec4<u32>,    // x, y: this frame's noise seed; z: pcg(x ^ pcg(y)), mixed once on the CPU
     gains: vec4<f32>,   // rgb: white balance
 };
 
@@ -15,6 +15,11 @@ struct Remap {
 @group(0) @binding(2) var wide: texture_2d<f32>;
 @group(0) @binding(3) var wide_sampler: sampler;
 @group(0) @binding(4) var wide_ids: texture_2d<u32>;
+
+// Whether the wide image is supersampled (fixed per pipeline): at 1 texel per pixel the
+// footprint average is the single tap at the LUT position, and the footprint's two LUT loads
+// (a large share of this pass on lavapipe, which runs both sides of any branch) are skipped.
+override SUPERSAMPLED: bool = true;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -56,28 +61,32 @@ fn fs_main(@builtin(position) pos: vec4<f32>) -> FragmentOut {
         out.id = 0u;
         return out;
     }
-    let size = vec2<i32>(remap.size.xy);
     let s = f32(remap.size.z);
     let wide_size = vec2<f32>(f32(remap.size.w), remap.noise.w);
-    // Footprint of this output pixel in wide texels: the LUT's finite differences (forward,
-    // or backward at the last column / row).
-    let sx = select(1, -1, ij.x + 1 >= size.x);
-    let sy = select(1, -1, ij.y + 1 >= size.y);
-    let jx = (lut_at(ij + vec2<i32>(sx, 0), e.xy + vec2<f32>(f32(sx) * s, 0.0)) - e.xy) * f32(sx);
-    let jy = (lut_at(ij + vec2<i32>(0, sy), e.xy + vec2<f32>(0.0, f32(sy) * s)) - e.xy) * f32(sy);
-    var sum = vec3<f32>(0.0);
     let n = remap.size.z;
-    for (var b = 0u; b < n; b = b + 1u) {
-        for (var a = 0u; a < n; a = a + 1u) {
-            let o = (vec2<f32>(f32(a), f32(b)) + 0.5) / s - 0.5;
-            let q = e.xy + jx * o.x + jy * o.y;
-            sum = sum + textureSampleLevel(wide, wide_sampler, q / wide_size, 0.0).rgb;
+    var sum = vec3<f32>(0.0);
+    if (SUPERSAMPLED) {
+        let size = vec2<i32>(remap.size.xy);
+        // Footprint of this output pixel in wide texels: the LUT's finite differences (forward,
+        // or backward at the last column / row).
+        let sx = select(1, -1, ij.x + 1 >= size.x);
+        let sy = select(1, -1, ij.y + 1 >= size.y);
+        let jx = (lut_at(ij + vec2<i32>(sx, 0), e.xy + vec2<f32>(f32(sx) * s, 0.0)) - e.xy) * f32(sx);
+        let jy = (lut_at(ij + vec2<i32>(0, sy), e.xy + vec2<f32>(0.0, f32(sy) * s)) - e.xy) * f32(sy);
+        for (var b = 0u; b < n; b = b + 1u) {
+            for (var a = 0u; a < n; a = a + 1u) {
+                let o = (vec2<f32>(f32(a), f32(b)) + 0.5) / s - 0.5;
+                let q = e.xy + jx * o.x + jy * o.y;
+                sum = sum + textureSampleLevel(wide, wide_sampler, q / wide_size, 0.0).rgb;
+            }
         }
+    } else {
+        sum = textureSampleLevel(wide, wide_sampler, e.xy / wide_size, 0.0).rgb;
     }
     let linear = max(sum / f32(n * n) * e.z * remap.gains.rgb, vec3<f32>(0.0));
     let dn = 255.0 * pow(min(linear, vec3<f32>(1.0)), vec3<f32>(remap.noise.z));
     // Seeded Gaussian noise: four uniforms per pixel from (pixel, frame seed), Box-Muller.
-    let h0 = pcg(u32(ij.x) ^ pcg(u32(ij.y) ^ pcg(remap.seed.x ^ pcg(remap.seed.y))));
+    let h0 = pcg(u32(ij.x) ^ pcg(u32(ij.y) ^ remap.seed.z));
     let h1 = pcg(h0);
     let h2 = pcg(h1);
     let h3 = pcg(h2);

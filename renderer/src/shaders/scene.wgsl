@@ -9,11 +9,15 @@ struct Frame {
     beta_d: vec4<f32>,           // rgb: attenuation 1/m; w: lamp beam exponent
     beta_b: vec4<f32>,           // rgb: backscatter 1/m; w: exposure
     veil: vec4<f32>,             // rgb: veiling light at this camera depth; w: sun at the surface
-    params: vec4<u32>,           // x: texture (0 sand, 1 rock, 2 mud); y, z: texture seed; w: mixed seed
+    params: vec4<u32>,           // x: unused (see TEXTURE); y, z: texture seed; w: mixed seed
     extra: vec4<f32>,            // x: how far tags are pulled towards the camera in depth, m
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
+
+// The seabed texture (0 sand, 1 rock, 2 mud), fixed per pipeline: lavapipe runs every side of a
+// branch (masked), so a per-fragment choice would pay for all three textures.
+override TEXTURE: u32 = 0u;
 
 struct VertexIn {
     @location(0) pos: vec3<f32>,
@@ -228,31 +232,11 @@ struct FragmentOut {
     @location(1) id: u32,
 };
 
-@fragment
-fn fs_main(in: VertexOut) -> FragmentOut {
-    // Footprint of one texel on the seabed (m), before any non-uniform branch.
-    let fw = max(max(length(dpdx(in.world.xy)), length(dpdy(in.world.xy))), 1e-5);
-    var out: FragmentOut;
-    var albedo: vec3<f32>;
-    var id = 0u;
-    if (in.material == 0u) {
-        let p = in.world.xy;
-        if (frame.params.x == 1u) {
-            albedo = rock(p, fw);
-        } else if (frame.params.x == 2u) {
-            albedo = mud(p, fw);
-        } else {
-            albedo = sand(p, fw);
-        }
-    } else {
-        let cell = clamp(vec2<i32>(floor(in.uv)), vec2<i32>(-1), vec2<i32>(8));
-        albedo = vec3<f32>(tag_albedo(cell, in.bits));
-        if (all(cell >= vec2<i32>(0)) && all(cell <= vec2<i32>(7))) {
-            id = in.material;
-        }
-    }
-    let n = normalize(in.normal);
-    let rel = in.world - frame.camera_pos.xyz;
+// Lighting and water along the ray from the camera to a point of albedo `albedo` with normal
+// `normal` at `world`.
+fn shade(world: vec3<f32>, normal: vec3<f32>, albedo: vec3<f32>) -> vec4<f32> {
+    let n = normalize(normal);
+    let rel = world - frame.camera_pos.xyz;
     let d = max(length(rel), 1e-3);
     let ray = rel / d;
     let beta_d = frame.beta_d.xyz;
@@ -261,10 +245,38 @@ fn fs_main(in: VertexOut) -> FragmentOut {
     let cos_in = abs(dot(n, ray));
     let lamp = frame.axis.w * pow(cos_axis, frame.beta_d.w) * exp(-beta_d * d) / (d * d) * cos_in;
     // Sunlight from above, attenuated with the depth of the point.
-    let sun = frame.veil.w * exp(-beta_d * max(-in.world.z, 0.0)) * max(abs(n.z), 0.0);
+    let sun = frame.veil.w * exp(-beta_d * max(-world.z, 0.0)) * max(abs(n.z), 0.0);
     let j = albedo / 3.14159265 * (lamp + sun) * frame.beta_b.w;
     let radiance = j * exp(-beta_d * d) + frame.veil.xyz * (1.0 - exp(-frame.beta_b.xyz * d));
-    out.radiance = vec4<f32>(radiance, 1.0);
-    out.id = id;
+    return vec4<f32>(radiance, 1.0);
+}
+
+// The seabed (drawn first, with its own pipeline: no tag code runs on it).
+@fragment
+fn fs_seabed(in: VertexOut) -> FragmentOut {
+    // Footprint of one texel on the seabed (m).
+    let fw = max(max(length(dpdx(in.world.xy)), length(dpdy(in.world.xy))), 1e-5);
+    let p = in.world.xy;
+    var albedo: vec3<f32>;
+    if (TEXTURE == 1u) {
+        albedo = rock(p, fw);
+    } else if (TEXTURE == 2u) {
+        albedo = mud(p, fw);
+    } else {
+        albedo = sand(p, fw);
+    }
+    var out: FragmentOut;
+    out.radiance = shade(in.world, in.normal, albedo);
+    out.id = 0u;
+    return out;
+}
+
+// The tags (drawn after the seabed, with their own pipeline).
+@fragment
+fn fs_tag(in: VertexOut) -> FragmentOut {
+    let cell = clamp(vec2<i32>(floor(in.uv)), vec2<i32>(-1), vec2<i32>(8));
+    var out: FragmentOut;
+    out.radiance = shade(in.world, in.normal, vec3<f32>(tag_albedo(cell, in.bits)));
+    out.id = select(0u, in.material, all(cell >= vec2<i32>(0)) && all(cell <= vec2<i32>(7)));
     return out;
 }

@@ -3,6 +3,7 @@
 
 mod geometry;
 mod optics;
+mod pipelined;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use nekton_geom::{PinholeRadtan, Pose, body_from_camera_down};

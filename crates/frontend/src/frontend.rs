@@ -87,6 +87,8 @@ pub struct Frontend {
     camera: PinholeRadtan,
     config: FrontendConfig,
     detector: Detector,
+    /// The detector of coarse ROIs (edge strips), built when first needed.
+    coarse: Option<Detector>,
     stats: FrontendStats,
 }
 
@@ -115,6 +117,7 @@ impl Frontend {
             camera,
             config,
             detector,
+            coarse: None,
             stats: FrontendStats::default(),
         })
     }
@@ -160,7 +163,7 @@ impl Frontend {
     /// As [`Frontend::process`].
     pub fn process_rois(&mut self, image: &GrayImage, rois: &[Roi]) -> Result<FrameOutput> {
         self.begin_frame(image)?;
-        let detections = detect_in_rois(&mut self.detector, image, rois)?;
+        let detections = self.detect_rois(image, rois)?;
         self.measure_all(image, detections)
     }
 
@@ -187,7 +190,7 @@ impl Frontend {
                 (detections, Some(*reason))
             }
             Plan::Rois(rois) => {
-                let detections = detect_in_rois(&mut self.detector, image, rois)?;
+                let detections = self.detect_rois(image, rois)?;
                 let missed = planner.record(&plan, predictions, &detections, width, height);
                 if missed && planner.config().retry_missing {
                     let retry = Plan::FullFrame(FullFrameReason::MissedTag);
@@ -208,6 +211,25 @@ impl Frontend {
             full_frame,
             roi_area_px,
         })
+    }
+
+    /// [`detect_in_rois`] with this front-end's detector, and a coarse one of the regions'
+    /// decimation (the detector's settings otherwise).
+    fn detect_rois(&mut self, image: &GrayImage, rois: &[Roi]) -> Result<Vec<Detection>> {
+        if let Some(decimate) = rois.iter().map(|r| r.decimate).find(|&d| d > 1) {
+            let factor = decimate as f32;
+            if self
+                .coarse
+                .as_ref()
+                .is_none_or(|c| c.config().quad_decimate != factor)
+            {
+                self.coarse = Some(Detector::new(DetectorConfig {
+                    quad_decimate: factor,
+                    ..self.config.detector.clone()
+                })?);
+            }
+        }
+        detect_in_rois(&mut self.detector, self.coarse.as_mut(), image, rois)
     }
 
     /// Checks the size and counts the frame.

@@ -48,6 +48,9 @@ pub struct RoiConfig {
     /// Search strips along the image edges where the image motion brings new tags in
     /// (default true).
     pub edge_strips: bool,
+    /// Quad decimation of the edge strips (default 2: a quarter of the pixels for the quad
+    /// search; what is found there is located again at full resolution).
+    pub strip_decimate: u32,
     /// When a tag predicted inside its ROI is not found there, search the full frame again in
     /// the same frame (default true); otherwise the next frame is searched in full.
     pub retry_missing: bool,
@@ -64,6 +67,7 @@ impl Default for RoiConfig {
             full_frame_period: 10,
             max_area_fraction: 0.5,
             edge_strips: true,
+            strip_decimate: 2,
             retry_missing: true,
         }
     }
@@ -90,6 +94,12 @@ impl RoiConfig {
         }
         if self.align_px == 0 {
             return bad("roi.align_px = 0 (>= 1)".to_owned());
+        }
+        if !(1..=4).contains(&self.strip_decimate) {
+            return bad(format!(
+                "roi.strip_decimate = {} (1..=4)",
+                self.strip_decimate
+            ));
         }
         if self.full_frame_period == 0 {
             return bad("roi.full_frame_period = 0 (>= 1)".to_owned());
@@ -118,6 +128,10 @@ pub struct Roi {
     pub height: u32,
     /// Tag ids predicted entirely inside, sorted.
     pub expected: Vec<u32>,
+    /// Quad decimation to search it at: 1 for regions around predicted tags; the edge strips
+    /// are searched coarser ([`RoiConfig::strip_decimate`]) and what they find is located
+    /// again at full resolution.
+    pub decimate: u32,
 }
 
 impl Roi {
@@ -162,6 +176,7 @@ impl Roi {
             width: x1 - x,
             height: y1 - y,
             expected,
+            decimate: self.decimate.min(other.decimate),
         }
     }
 }
@@ -239,19 +254,23 @@ fn pixel_box(b: BoxF, width: u32, height: u32, config: &RoiConfig) -> Option<(u3
     (px1 > px0 && py1 > py0).then_some((px0, py0, px1 - px0, py1 - py0))
 }
 
-/// Merges overlapping regions until none overlap, sorted by (y, x).
+/// Merges overlapping regions of the same decimation until none overlap, sorted by (y, x).
+/// Regions of different decimations may overlap (a tag found in both is kept once).
 pub fn merge_rois(rois: Vec<Roi>) -> Vec<Roi> {
     // Invariant: the regions in `out` do not overlap; each new one absorbs every region it
     // overlaps, repeatedly, since a union can reach regions that its parts did not.
     let mut out: Vec<Roi> = Vec::with_capacity(rois.len());
     for mut roi in rois {
-        while let Some(k) = out.iter().position(|o| o.overlaps(&roi)) {
+        while let Some(k) = out
+            .iter()
+            .position(|o| o.decimate == roi.decimate && o.overlaps(&roi))
+        {
             roi = out.swap_remove(k).union(&roi);
         }
         out.push(roi);
     }
     let mut rois = out;
-    rois.sort_by_key(|r| (r.y, r.x, r.height, r.width));
+    rois.sort_by_key(|r| (r.decimate, r.y, r.x, r.height, r.width));
     rois
 }
 
@@ -277,6 +296,7 @@ pub fn rois_from_predictions(
                 width: w,
                 height: h,
                 expected: if inside { vec![p.tag_id] } else { Vec::new() },
+                decimate: 1,
             })
         })
         .collect();
@@ -293,6 +313,7 @@ pub fn edge_strips(
     height: u32,
     flow: Option<Vector2<f64>>,
     thickness: f64,
+    decimate: u32,
 ) -> Vec<Roi> {
     // Inflow through left, right, top, bottom.
     let inflow = flow.map(|f| [f.x, -f.x, f.y, -f.y]);
@@ -307,11 +328,14 @@ pub fn edge_strips(
             continue;
         }
         let d = (depth.ceil().max(1.0) as u32).min(dim);
+        // Right and bottom strips start on the tile grid too (module doc).
+        let grid = STRIP_ALIGN_PX * decimate.max(1);
+        let start = |dim: u32| ((dim - d) / grid) * grid;
         let roi = match edge {
             0 => (0, 0, d, height),
-            1 => (width - d, 0, d, height),
+            1 => (start(width), 0, width - start(width), height),
             2 => (0, 0, width, d),
-            _ => (0, height - d, width, d),
+            _ => (0, start(height), width, height - start(height)),
         };
         out.push(Roi {
             x: roi.0,
@@ -319,10 +343,14 @@ pub fn edge_strips(
             width: roi.2,
             height: roi.3,
             expected: Vec::new(),
+            decimate,
         });
     }
     out
 }
+
+/// The threshold tile of the apriltag library, pixels of the decimated image.
+const STRIP_ALIGN_PX: u32 = 4;
 
 /// `image[x.., y..]` of `roi`'s size, as its own image (stride = width).
 fn crop(image: &GrayImage, roi: &Roi) -> Result<GrayImage> {
@@ -342,36 +370,102 @@ fn crop(image: &GrayImage, roi: &Roi) -> Result<GrayImage> {
 }
 
 /// Detects tags in each ROI of `image` (clipped to it), with corners and centres shifted back
-/// to the full image; a tag found in two ROIs (same id, centres closer than half its shortest
-/// side) is kept once, with the larger decision margin. Sorted as [`Detector::detect`] sorts.
+/// to the full image. Regions with `decimate = 1` are searched with `detector`; coarser ones
+/// with `coarse` (built for their decimation), and each tag found there is located again at
+/// full resolution in a small region around it (kept coarse only if that fails). A tag found
+/// in two regions (same id, centres closer than half its shortest side) is kept once: the
+/// full-resolution one, else the one with the larger decision margin. Sorted as
+/// [`Detector::detect`] sorts.
 ///
 /// # Errors
-/// [`FrontendError::Apriltag`] when the library cannot allocate its image buffer.
+/// [`FrontendError::Apriltag`] when the library cannot allocate its image buffer,
+/// [`FrontendError::InvalidConfig`] when a coarse region comes without a coarse detector of its
+/// decimation.
 pub fn detect_in_rois(
     detector: &mut Detector,
+    mut coarse: Option<&mut Detector>,
     image: &GrayImage,
     rois: &[Roi],
 ) -> Result<Vec<Detection>> {
-    let mut found: Vec<Detection> = Vec::new();
+    let mut fine = Vec::new();
+    let mut rough = Vec::new();
     for roi in rois {
-        let x1 = (roi.x + roi.width).min(image.width());
-        let y1 = (roi.y + roi.height).min(image.height());
-        if roi.x >= x1 || roi.y >= y1 {
+        if roi.decimate <= 1 {
+            fine.extend(detect_in(detector, image, roi)?);
             continue;
         }
-        let clipped = Roi {
-            width: x1 - roi.x,
-            height: y1 - roi.y,
-            ..roi.clone()
+        let det = match coarse.as_deref_mut() {
+            Some(d) if d.config().quad_decimate == roi.decimate as f32 => d,
+            _ => {
+                return Err(FrontendError::InvalidConfig(format!(
+                    "a region at quad_decimate {} needs a detector of that decimation",
+                    roi.decimate
+                )));
+            }
         };
-        let offset = Vector2::new(f64::from(roi.x), f64::from(roi.y));
-        for mut d in detector.detect(&crop(image, &clipped)?)? {
-            d.corners = d.corners.map(|c| c + offset);
-            d.centre += offset;
-            found.push(d);
-        }
+        rough.extend(detect_in(det, image, roi)?);
     }
-    Ok(dedup(found))
+    let mut fine = dedup(fine);
+    let refine = RoiConfig::default();
+    for d in dedup(rough) {
+        if fine.iter().any(|f| same_tag(f, &d)) {
+            continue;
+        }
+        let around = Candidate {
+            key: 0,
+            tag_id: d.id.0,
+            predicted: d.corners,
+            covariance: nalgebra::SMatrix::zeros(),
+        };
+        let again = pixel_box(
+            grown_box(&around, &refine),
+            image.width(),
+            image.height(),
+            &refine,
+        )
+        .map(|(x, y, width, height)| Roi {
+            x,
+            y,
+            width,
+            height,
+            expected: Vec::new(),
+            decimate: 1,
+        });
+        let located = match again {
+            Some(r) => detect_in(detector, image, &r)?
+                .into_iter()
+                .find(|f| same_tag(f, &d)),
+            None => None,
+        };
+        fine.push(located.unwrap_or(d));
+    }
+    Ok(dedup(fine))
+}
+
+/// Detections in one region, shifted back to the full image.
+fn detect_in(detector: &mut Detector, image: &GrayImage, roi: &Roi) -> Result<Vec<Detection>> {
+    let x1 = (roi.x + roi.width).min(image.width());
+    let y1 = (roi.y + roi.height).min(image.height());
+    if roi.x >= x1 || roi.y >= y1 {
+        return Ok(Vec::new());
+    }
+    let clipped = Roi {
+        width: x1 - roi.x,
+        height: y1 - roi.y,
+        ..roi.clone()
+    };
+    let offset = Vector2::new(f64::from(roi.x), f64::from(roi.y));
+    let mut found = detector.detect(&crop(image, &clipped)?)?;
+    for d in &mut found {
+        d.corners = d.corners.map(|c| c + offset);
+        d.centre += offset;
+    }
+    Ok(found)
+}
+
+/// Same id, centres closer than half the shorter of the two shortest sides.
+fn same_tag(a: &Detection, b: &Detection) -> bool {
+    a.id == b.id && (a.centre - b.centre).norm() < 0.5 * a.min_side_px().min(b.min_side_px())
 }
 
 /// One detection per (id, place): the one with the larger decision margin (the earlier on a
@@ -383,11 +477,7 @@ fn dedup(mut detections: Vec<Detection>) -> Vec<Detection> {
     });
     let mut kept: Vec<Detection> = Vec::with_capacity(detections.len());
     for d in detections {
-        let duplicate = kept.iter().any(|k| {
-            k.id == d.id
-                && (k.centre - d.centre).norm() < 0.5 * k.min_side_px().min(d.min_side_px())
-        });
-        if !duplicate {
+        if !kept.iter().any(|k| same_tag(k, &d)) {
             kept.push(d);
         }
     }
@@ -493,18 +583,18 @@ impl RoiPlanner {
                 .collect();
             let side = median(sides).unwrap_or(0.0);
             let margin = (self.config.margin_side_fraction * side).max(self.config.margin_min_px);
-            let thickness = side + 2.0 * margin;
+            let thickness = side + margin;
             rois.extend(edge_strips(
                 width,
                 height,
                 self.flow(predictions),
                 thickness,
+                self.config.strip_decimate,
             ));
             rois = merge_rois(rois);
         }
-        let area: u64 = rois.iter().map(Roi::area).sum();
         let image_area = f64::from(width) * f64::from(height);
-        if area as f64 > self.config.max_area_fraction * image_area {
+        if search_cost(&rois) > self.config.max_area_fraction * image_area {
             return Plan::FullFrame(FullFrameReason::LargeArea);
         }
         for roi in &mut rois {
@@ -566,6 +656,13 @@ impl RoiPlanner {
             }
         }
     }
+}
+
+/// Pixels the quad search visits: each region's area over its decimation squared.
+pub fn search_cost(rois: &[Roi]) -> f64 {
+    rois.iter()
+        .map(|r| r.area() as f64 / f64::from(r.decimate.max(1).pow(2)))
+        .sum()
 }
 
 fn centre(corners: &[Vector2<f64>; 4]) -> Vector2<f64> {
@@ -697,6 +794,7 @@ mod tests {
             width: w,
             height: h,
             expected: Vec::new(),
+            decimate: 1,
         };
         let merged = merge_rois(vec![r(0, 0, 10, 10), r(20, 0, 10, 10), r(5, 5, 20, 2)]);
         assert_eq!(merged, vec![r(0, 0, 30, 10)]);
@@ -705,20 +803,20 @@ mod tests {
     #[test]
     fn edge_strips_follow_the_image_motion() {
         // Content moving down (+y) enters through the top edge only.
-        let strips = edge_strips(640, 480, Some(Vector2::new(0.0, 8.0)), 50.0);
+        let strips = edge_strips(640, 480, Some(Vector2::new(0.0, 8.0)), 50.0, 1);
         assert_eq!(strips.len(), 1);
         assert_eq!(
             (strips[0].x, strips[0].y, strips[0].width, strips[0].height),
             (0, 0, 640, 58)
         );
         // Diagonal motion (-x, -y): right and bottom.
-        let strips = edge_strips(640, 480, Some(Vector2::new(-6.0, -6.0)), 50.0);
+        let strips = edge_strips(640, 480, Some(Vector2::new(-6.0, -6.0)), 50.0, 1);
         let places: Vec<(u32, u32)> = strips.iter().map(|s| (s.x, s.y)).collect();
         assert_eq!(places, vec![(584, 0), (0, 424)]);
         // Unknown or no motion: all four.
-        assert_eq!(edge_strips(640, 480, None, 50.0).len(), 4);
+        assert_eq!(edge_strips(640, 480, None, 50.0, 1).len(), 4);
         assert_eq!(
-            edge_strips(640, 480, Some(Vector2::new(0.1, 0.0)), 50.0).len(),
+            edge_strips(640, 480, Some(Vector2::new(0.1, 0.0)), 50.0, 1).len(),
             4
         );
     }
@@ -831,7 +929,7 @@ mod tests {
         assert_eq!(rois.len(), 3);
         let area: u64 = rois.iter().map(Roi::area).sum();
         assert!(area < 640 * 480 / 5, "rois cover {area} px");
-        let in_rois = detect_in_rois(&mut det, &image, &rois).expect("detect");
+        let in_rois = detect_in_rois(&mut det, None, &image, &rois).expect("detect");
         assert_eq!(in_rois.len(), full.len());
         for (a, b) in in_rois.iter().zip(&full) {
             assert_eq!(a.id, b.id);
@@ -852,10 +950,11 @@ mod tests {
             width: w,
             height: h,
             expected: vec![0],
+            decimate: 1,
         };
         // Two overlapping (unmerged) regions both holding tag 0 whole.
         let rois = [r(80, 64, 96, 96), r(88, 72, 88, 88)];
-        let found = detect_in_rois(&mut det, &image, &rois).expect("detect");
+        let found = detect_in_rois(&mut det, None, &image, &rois).expect("detect");
         assert_eq!(found.len(), 1, "{found:?}");
         assert_eq!(found[0].id, TagId(0));
         assert!((found[0].corners[0] - c[0]).norm() < 1.0);

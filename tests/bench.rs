@@ -18,6 +18,15 @@ fn bench(args: &[&str]) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap()
 }
 
+fn rows_named<'a>(j: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    j["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["name"] == name)
+        .unwrap_or_else(|| panic!("no row {name}"))
+}
+
 fn positive(v: &serde_json::Value) -> bool {
     v.as_f64().is_some_and(|x| x.is_finite() && x > 0.0)
 }
@@ -67,6 +76,21 @@ fn bench_frontend_writes_its_ratio_and_accuracy_rows() {
     let j = bench(&["frontend", ds.to_str().unwrap()]);
     assert_eq!(j["bench"], "frontend");
     assert!(positive(&j["ratios"]["frontend_over_raw"]));
+    // The prediction-guided comparison (its recall is asserted in tests/roi.rs).
+    for key in ["roi_speedup", "roi_recall_ratio"] {
+        assert!(positive(&j["ratios"][key]), "{key}: {}", j["ratios"]);
+    }
+    for name in [
+        "full_frame_frontend",
+        "roi_guided_frontend",
+        "roi_prediction",
+    ] {
+        let row = rows_named(&j, name);
+        assert!(
+            positive(&row["mean_ms"]) && positive(&row["median_ms"]),
+            "{row}"
+        );
+    }
     let rows = j["rows"].as_array().unwrap();
     let decimate_1 = rows.iter().find(|r| r["name"] == "decimate_1").unwrap();
     // Every fully visible labelled tag of these frames is found at full resolution.

@@ -1032,6 +1032,108 @@ mod tests {
     }
 
     #[test]
+    fn a_tag_found_in_a_coarse_strip_is_located_at_full_resolution() {
+        let (image, _) = frame_with_tags();
+        let mut fine = Detector::new(DetectorConfig::default()).expect("valid");
+        let mut coarse = Detector::new(DetectorConfig {
+            quad_decimate: 2.0,
+            ..DetectorConfig::default()
+        })
+        .expect("valid");
+        let full = fine.detect(&image).expect("detect");
+        // A strip over the left part of the image holds tag 0 whole.
+        let strip = Roi {
+            x: 0,
+            y: 0,
+            width: 200,
+            height: 480,
+            expected: Vec::new(),
+            decimate: 2,
+        };
+        let found =
+            detect_in_rois(&mut fine, Some(&mut coarse), &image, &[strip.clone()]).expect("detect");
+        assert_eq!(found.len(), 1, "{found:?}");
+        for (a, b) in found[0].corners.iter().zip(&full[0].corners) {
+            assert!((a - b).norm() < CORNER_TOL_PX, "{a} vs {b}");
+        }
+        // Without a detector of the strip's decimation it is an error, not a silent skip.
+        assert!(matches!(
+            detect_in_rois(&mut fine, None, &image, &[strip]),
+            Err(FrontendError::InvalidConfig(_))
+        ));
+    }
+
+    /// Tags drifting down a 320 × 240 image by 6 px a frame, a new one entering at the top:
+    /// each frame through [`Frontend::process_guided`] with the true corners (shifted 1.5 px,
+    /// σ = 1.5 px) predicted for the tags found before, as a filter would; recall against
+    /// [`Frontend::process`] on the same frames.
+    #[test]
+    fn guided_recall_on_a_sequence_matches_full_frame() {
+        use crate::frontend::{Frontend, FrontendConfig};
+        let camera = nekton_geom::PinholeRadtan::from_hfov(320, 240, 80.0, [0.0; 4]);
+        let config = FrontendConfig {
+            tag_size_m: 0.25,
+            ..FrontendConfig::default()
+        };
+        let mut full_fe = Frontend::new(camera, config.clone()).expect("valid");
+        let mut guided_fe = Frontend::new(camera, config).expect("valid");
+        let mut planner = RoiPlanner::new(RoiConfig::default()).expect("valid");
+        let start = [(0u32, 40.0, 40.0), (1, 200.0, 90.0), (2, 120.0, -60.0)];
+        let mut seen: BTreeSet<u32> = BTreeSet::new();
+        let (mut full_found, mut guided_found, mut labels, mut roi_frames) = (0, 0, 0, 0);
+        for frame in 0..24u32 {
+            let dy = 6.0 * f64::from(frame);
+            let tags: DrawnTags = start
+                .iter()
+                .map(|&(id, x, y)| (id, square(x, y + dy, 40.0)))
+                .filter(|(_, c)| c[0].y > -40.0 && c[3].y < 280.0)
+                .collect();
+            let image = render_tag(320, 240, &tags);
+            let inside: Vec<u32> = tags
+                .iter()
+                // A quiet zone of a cell (5 px) inside the image, as the detector needs.
+                .filter(|(_, c)| c[3].y >= 5.0 && c[0].y <= 235.0)
+                .map(|(id, _)| *id)
+                .collect();
+            let preds: Vec<Candidate> = tags
+                .iter()
+                .filter(|(id, _)| seen.contains(id))
+                .map(|(id, c)| candidate(*id, c.map(|p| p + Vector2::new(1.5, 1.5)), 1.5))
+                .collect();
+            let count = |out: &crate::frontend::FrameOutput| {
+                let ids: BTreeSet<u32> = out
+                    .accepted
+                    .iter()
+                    .map(|m| m.detection.id.0)
+                    .chain(out.rejected.iter().map(|(d, _)| d.id.0))
+                    .collect();
+                inside.iter().filter(|id| ids.contains(id)).count()
+            };
+            let full = full_fe.process(&image).expect("full");
+            let guided = guided_fe
+                .process_guided(&image, &mut planner, &preds)
+                .expect("guided");
+            roi_frames += usize::from(guided.full_frame.is_none());
+            labels += inside.len();
+            full_found += count(&full);
+            guided_found += count(&guided.output);
+            seen.extend(guided.output.accepted.iter().map(|m| m.detection.id.0));
+            seen.extend(guided.output.rejected.iter().map(|(d, _)| d.id.0));
+        }
+        assert_eq!(full_found, labels, "full-frame finds every tag inside");
+        // ROIs must be used on most frames for the comparison to mean anything.
+        assert!(
+            roi_frames >= 15,
+            "only {roi_frames} frames searched in ROIs"
+        );
+        assert!(
+            guided_found as f64 >= 0.99 * full_found as f64,
+            "guided {guided_found} of full {full_found}"
+        );
+        assert_eq!(guided_fe.stats().frames, 24);
+    }
+
+    #[test]
     fn bad_config_is_refused() {
         let bad = RoiConfig {
             full_frame_period: 0,

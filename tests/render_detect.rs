@@ -1,11 +1,15 @@
 //! Renderer ↔ labels ↔ detector agreement: on clear water without noise, the AprilTag library
-//! finds every labelled tag of at least 40 px side where the labels say, and nothing else.
+//! finds every labelled tag of at least 40 px side where the labels say, and nothing else. And
+//! the overlapped render → encode loop of `generate` writes the same bytes at any thread count.
 
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used, clippy::print_stdout)]
 
 mod common;
-use common::{ok, tiny_toml};
+use common::{ok, short_tiny, tiny_toml};
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use nalgebra::Vector2;
 use nekton_dataset::DatasetDir;
@@ -132,4 +136,64 @@ fn detector_agrees_with_labels_without_distortion() {
 #[test]
 fn detector_agrees_with_labels_with_distortion() {
     check("[-0.05, 0.01, 0.0005, -0.0003]", CORNER_RMS_DISTORTED_PX);
+}
+
+/// Every file under `dir` with its bytes, by relative path.
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn rendered_datasets_are_byte_identical_at_one_and_two_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let toml = short_tiny(tmp.path(), 2);
+    let generate = |threads: &str| {
+        let out = tmp.path().join(format!("ds-{threads}"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
+            .args(["generate", toml.to_str().unwrap(), "--out"])
+            .arg(&out)
+            .env("RAYON_NUM_THREADS", threads)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(
+            status.status.success(),
+            "{threads} threads: {}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        snapshot(&out)
+    };
+    let (one, two) = (generate("1"), generate("2"));
+    let pngs = one
+        .keys()
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .count();
+    // 2 s at 10 Hz.
+    assert!(pngs >= 20, "{pngs} images");
+    assert_eq!(
+        one.keys().collect::<Vec<_>>(),
+        two.keys().collect::<Vec<_>>()
+    );
+    for (path, bytes) in &one {
+        assert!(
+            bytes == &two[path],
+            "{} differs between 1 and 2 threads",
+            path.display()
+        );
+    }
 }

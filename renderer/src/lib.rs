@@ -4,7 +4,7 @@
 //!
 //! Input is plain data ([`Scene`]: the seabed mesh, texture kind and seed, tags, water, lamp,
 //! camera model, sensor, seed), so the renderer depends only on `nekton-geom` and wgpu. A
-//! [`Renderer`] holds one device and one pair of pipelines for the whole scene:
+//! [`Renderer`] holds one device and its pipelines (seabed, tags, remap) for the whole scene:
 //! 1. the **scene pass** draws the seabed (procedural seeded albedo: [`SeabedTexture`]) and the
 //!    tags (exact tag36h11 cells, [`tag36h11`]) with an ideal pinhole that has the camera's
 //!    intrinsics but no distortion, over a margin wide enough for every output pixel's ray and

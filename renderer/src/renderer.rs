@@ -1,4 +1,4 @@
-//! The [`Renderer`]: one device and one pair of pipelines for a whole scene, frames rendered
+//! The [`Renderer`]: one device and its pipelines for a whole scene, frames rendered
 //! one at a time ([`Renderer::render`]) or streamed with double-buffered readback
 //! ([`FrameStream`], [`Renderer::render_sequence`]).
 

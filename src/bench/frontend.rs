@@ -178,6 +178,8 @@ struct Tally {
     ms: Vec<f64>,
     labels: usize,
     found: usize,
+    /// Sum of the found tags' mean squared corner errors, px².
+    sq: f64,
 }
 
 impl Tally {
@@ -188,8 +190,9 @@ impl Tally {
     ) {
         for l in labels {
             self.labels += 1;
-            if label_match(dets.iter(), l).is_some() {
+            if let Some(sq) = label_match(dets.iter(), l) {
                 self.found += 1;
+                self.sq += sq;
             }
         }
     }
@@ -217,6 +220,7 @@ impl Tally {
             "p95_ms": quantile(&v, 0.95),
             "labels": self.labels,
             "recall": self.recall(),
+            "corner_rms_px": if self.found == 0 { 0.0 } else { (self.sq / self.found as f64).sqrt() },
         })
     }
 }

@@ -115,6 +115,22 @@ enum Command {
         /// Tag size in metres (default: the dataset's scenario.toml).
         #[arg(long)]
         tag_size: Option<f64>,
+        /// Multi-robot mode: decentral (own filter per robot, map summaries over the acoustic
+        /// links, merging) or alone (no communication).
+        #[arg(long, value_enum, default_value = "decentral")]
+        mode: crate::run::ModeKind,
+        /// How a robot matches another's landmarks: geometric (ids verified by RANSAC and
+        /// Mahalanobis gating) or id (trust ids, the naive baseline).
+        #[arg(long, value_enum, default_value = "geometric")]
+        merge: crate::run::MergeKind,
+        /// Take the map frames from the scenario's start poses instead of estimating the
+        /// alignment between robots' maps.
+        #[arg(long)]
+        known_initial_poses: bool,
+        /// Fault injection: fraction of delivered packets with one corrupted byte (they fail
+        /// their checksum and are dropped and counted).
+        #[arg(long, default_value_t = 0.0)]
+        corrupt_rate: f64,
         /// Replace existing results at --out.
         #[arg(long)]
         force: bool,
@@ -268,8 +284,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             seed,
             max_active,
             tag_size,
+            mode,
+            merge,
+            known_initial_poses,
+            corrupt_rate,
             force,
         } => {
+            if !(0.0..=1.0).contains(&corrupt_rate) {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--corrupt-rate = {corrupt_rate}: must be in [0, 1]"
+                )));
+            }
             if !(label_noise_px.is_finite() && label_noise_px >= 0.0) {
                 return Err(bad_input(anyhow::anyhow!(
                     "--label-noise-px = {label_noise_px}: must be >= 0"
@@ -293,6 +318,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 seed,
                 max_active,
                 tag_size_m: tag_size,
+                mode,
+                merge,
+                known_initial_poses,
+                corrupt_rate,
             };
             let summary = crate::run::run(&dataset, &out, &opts, force)?;
             let mut stdout = std::io::stdout();

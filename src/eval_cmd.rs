@@ -105,6 +105,10 @@ pub(crate) fn demo(out: &Path, scenario: &Path) -> anyhow::Result<EvalOutput> {
         seed: 0,
         max_active: 10,
         tag_size_m: None,
+        mode: crate::run::ModeKind::Decentral,
+        merge: crate::run::MergeKind::Geometric,
+        known_initial_poses: false,
+        corrupt_rate: 0.0,
     };
     let run = crate::run::run(&dataset, &results, &opts, true)?;
     for line in &run.lines {

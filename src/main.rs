@@ -11,6 +11,7 @@ mod predict;
 mod progress;
 mod render;
 mod run;
+mod team;
 
 use std::process::ExitCode;
 

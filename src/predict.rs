@@ -27,8 +27,16 @@ pub(crate) fn predict(
     tag_size: f64,
 ) -> Prediction {
     let ids: std::collections::BTreeSet<u32> = observed.iter().map(|o| o.tag_id).collect();
-    predict_where(backend, rig, tag_of_key, tag_size, |tag_id, _| {
+    // A landmark predicted well outside the image cannot be what the camera sees, however
+    // uncertain its prediction (a landmark known from another robot's map has almost no
+    // orientation information, so its corner covariance is huge).
+    let (w, h) = (f64::from(rig.camera.width), f64::from(rig.camera.height));
+    let (sx, sy) = (IN_VIEW_SLACK * w, IN_VIEW_SLACK * h);
+    predict_where(backend, rig, tag_of_key, tag_size, |tag_id, corners| {
         ids.contains(&tag_id)
+            && corners
+                .iter()
+                .all(|c| c.x > -sx && c.x < w + sx && c.y > -sy && c.y < h + sy)
     })
 }
 

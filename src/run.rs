@@ -11,9 +11,8 @@ use std::time::Instant;
 use anyhow::{Context as _, anyhow};
 use nalgebra::{Matrix6, Vector2, Vector3};
 use nekton_dataset::{
-    AssociationRow, AssociationTarget, CovarianceRow, DatasetDir, DetectionRow, LandmarkKey,
-    MapLandmarkRow, Nanos, PerFrameMs, ResultsManifest, ResultsWriter, StageTiming, TagId, Timing,
-    TumRow,
+    AssociationRow, AssociationTarget, DatasetDir, DetectionRow, LandmarkKey, Nanos, PerFrameMs,
+    ResultsManifest, ResultsWriter, StageTiming, TagId, Timing,
 };
 use nekton_frontend::{
     AssociationConfig, Frontend, FrontendConfig, GrayImage, Method, Observed, PoseConfig,
@@ -92,30 +91,42 @@ pub(crate) struct RunOptions {
     pub max_active: usize,
     /// Tag size override, metres (default: the dataset's scenario.toml `tags.size_m`).
     pub tag_size_m: Option<f64>,
+    /// How the robots work together.
+    pub mode: ModeKind,
+    /// How a receiver matches another robot's landmarks.
+    pub merge: MergeKind,
+    /// Map frames from the scenario's start poses instead of estimated alignments.
+    pub known_initial_poses: bool,
+    /// Fault injection: fraction of delivered packets with a corrupted byte.
+    pub corrupt_rate: f64,
+}
+
+/// How the robots work together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum ModeKind {
+    /// Each robot its own filter; map summaries exchanged over the acoustic links and merged.
+    Decentral,
+    /// Each robot alone: no messages, no merges.
+    Alone,
+}
+
+/// How a receiver matches another robot's landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum MergeKind {
+    /// Id matches verified geometrically (RANSAC + Mahalanobis).
+    Geometric,
+    /// Trust tag ids (the naive baseline).
+    Id,
 }
 
 /// One detection of one frame, whichever front-end made it.
-struct Detected {
+pub(crate) struct Detected {
     tag_id: u32,
     corners: [Vector2<f64>; 4],
     decision_margin: f64,
     hamming: u32,
     /// PnP pose and covariance; `None` when the front-end rejected the detection.
     pose: Option<(Pose, Matrix6<f64>)>,
-}
-
-/// Everything one robot's run produced.
-struct RobotResult {
-    name: String,
-    trajectory: Vec<TumRow>,
-    covariance: Vec<CovarianceRow>,
-    detections: Vec<DetectionRow>,
-    associations: Vec<AssociationRow>,
-    landmarks: Vec<MapLandmarkRow>,
-    frontend_ms: Vec<f64>,
-    backend_ms: Vec<f64>,
-    skipped_frames: usize,
-    imu_gaps: usize,
 }
 
 /// Printed when the run is done.
@@ -184,52 +195,47 @@ pub(crate) fn run(
     let scenario = dataset_scenario(&ds);
     let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
     let robots: Vec<String> = ds.robots().to_vec();
-    let bars: Vec<_> = robots.iter().map(|r| progress::fraction_bar(r)).collect();
-    let results: Vec<anyhow::Result<RobotResult>> = {
+    let data: Vec<RobotData> = {
         use rayon::prelude::*;
         robots
             .par_iter()
-            .zip(bars.par_iter())
-            .map(|(r, bar)| {
-                run_robot(&ds, r, opts, tag_size, scenario.as_ref(), &|f| {
-                    progress::set_fraction(bar, f)
-                })
-            })
-            .collect()
+            .map(|r| load_robot(&ds, r, opts, tag_size, scenario.as_ref()))
+            .collect::<anyhow::Result<_>>()?
     };
-    for b in &bars {
-        b.finish_and_clear();
-    }
+    let team_input = crate::team::TeamInput::read(&ds, opts, scenario.as_ref())?;
+    let outcome = crate::team::run_team(&data, opts, tag_size, team_input)?;
     let mut timing = Timing::default();
-    let mut map = Vec::new();
     let mut lines = Vec::new();
-    for res in results {
-        let r = res?;
-        writer.write_trajectory(&r.name, &r.trajectory)?;
-        writer.write_covariance(&r.name, &r.covariance)?;
-        writer.write_detections(&r.name, &r.detections)?;
-        writer.write_associations(&r.name, &r.associations)?;
+    for (d, r) in data.iter().zip(&outcome.robots) {
+        writer.write_trajectory(&d.name, &r.trajectory)?;
+        writer.write_covariance(&d.name, &r.covariance)?;
+        writer.write_detections(&d.name, &r.detections)?;
+        writer.write_associations(&d.name, &r.associations)?;
         timing
             .stages
-            .insert(format!("{}/frontend", r.name), stage(&r.frontend_ms));
+            .insert(format!("{}/frontend", d.name), stage(&d.frontend_ms));
         timing
             .stages
-            .insert(format!("{}/backend", r.name), stage(&r.backend_ms));
+            .insert(format!("{}/backend", d.name), stage(&r.backend_ms));
         lines.push(format!(
             "{}: {} frames, {} detections, {} landmarks, {} frames skipped, {} IMU gaps bridged",
-            r.name,
+            d.name,
             r.trajectory.len(),
             r.detections.len(),
-            r.landmarks.len(),
-            r.skipped_frames,
+            r.landmarks,
+            d.skipped_frames,
             r.imu_gaps
         ));
-        map.extend(r.landmarks);
     }
-    writer.write_map_landmarks(&map)?;
-    // Each robot alone: no messages, no merges (the multi-robot stage writes them).
-    writer.write_merges(&[])?;
-    writer.write_comm(&[])?;
+    if !outcome.team_ms.is_empty() {
+        timing
+            .stages
+            .insert("merge".into(), stage(&outcome.team_ms));
+    }
+    lines.extend(outcome.lines.iter().cloned());
+    writer.write_map_landmarks(&outcome.map)?;
+    writer.write_merges(&outcome.merges)?;
+    writer.write_comm(&outcome.comm)?;
     writer.write_timing(&timing)?;
     let mut config = serde_json::Map::new();
     let backend = match opts.backend {
@@ -248,6 +254,21 @@ pub(crate) fn run(
     config.insert("seed".into(), opts.seed.into());
     config.insert("max_active".into(), opts.max_active.into());
     config.insert("tag_size_m".into(), tag_size.into());
+    let mode = match opts.mode {
+        ModeKind::Decentral => "decentral",
+        ModeKind::Alone => "alone",
+    };
+    config.insert("mode".into(), mode.into());
+    let merge = match opts.merge {
+        MergeKind::Geometric => "geometric",
+        MergeKind::Id => "id",
+    };
+    config.insert("merge".into(), merge.into());
+    config.insert(
+        "known_initial_poses".into(),
+        opts.known_initial_poses.into(),
+    );
+    config.insert("corrupt_rate".into(), opts.corrupt_rate.into());
     let manifest = ResultsManifest {
         dataset: ds.manifest().scenario.clone(),
         config,
@@ -447,6 +468,10 @@ pub(crate) fn detect(
         seed: 0,
         max_active: 1,
         tag_size_m: Some(tag_size),
+        mode: ModeKind::Alone,
+        merge: MergeKind::Geometric,
+        known_initial_poses: false,
+        corrupt_rate: 0.0,
     };
     let mut lines = Vec::new();
     let mut timing = Timing::default();
@@ -499,14 +524,28 @@ pub(crate) fn detect(
     Ok(RunSummary { lines })
 }
 
-fn run_robot(
+/// One robot's inputs, read and passed through the front-end.
+pub(crate) struct RobotData {
+    pub name: String,
+    pub rig: CameraRig,
+    pub imu: Vec<ImuReading>,
+    pub depth: Vec<(u64, f64)>,
+    pub cfg: PipelineConfig,
+    pub per_frame: Vec<(u64, Vec<Detected>)>,
+    pub times: Vec<u64>,
+    pub frontend_ms: Vec<f64>,
+    pub skipped_frames: usize,
+    pub first_imu: ImuReading,
+}
+
+/// Reads one robot's sensors and runs its front-end over every frame.
+fn load_robot(
     ds: &DatasetDir,
     robot: &str,
     opts: &RunOptions,
     tag_size: f64,
     scenario: Option<&Scenario>,
-    progress: &dyn Fn(f64),
-) -> anyhow::Result<RobotResult> {
+) -> anyhow::Result<RobotData> {
     let rig = camera_rig(ds, robot)?;
     let imu_sensor = ds.read_imu_sensor(robot).map_err(bad_input)?;
     let imu: Vec<ImuReading> = ds
@@ -544,34 +583,68 @@ fn run_robot(
         cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
         cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
     }
-
     let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
     let FrontendOutput {
         per_frame,
         frontend_ms,
         skipped_frames,
     } = run_frontend(ds, robot, opts.frontend, opts, &rig, tag_size, &cam_frames)?;
+    let times = per_frame.iter().map(|(t, _)| *t).collect();
+    Ok(RobotData {
+        name: robot.to_owned(),
+        rig,
+        imu,
+        depth,
+        cfg,
+        per_frame,
+        times,
+        frontend_ms,
+        skipped_frames,
+        first_imu,
+    })
+}
 
-    // Back-end, with association at each frame against the filter's prediction.
-    let (nav, p0) = pipeline::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
-    let seif_cfg = |sparsification| SeifConfig {
-        sparsification,
-        max_active: opts.max_active,
-        ..SeifConfig::default()
-    };
-    let mut backend: Box<dyn Backend> = match opts.backend {
-        BackendKind::Seif => Box::new(Seif::new(seif_cfg(Sparsification::Seif), nav, &p0)),
-        BackendKind::Eseif => Box::new(Seif::new(seif_cfg(Sparsification::Eseif), nav, &p0)),
-        BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
-    };
-    let method = opts.association.method();
-    let assoc_cfg = AssociationConfig::default();
-    let mut tag_of_key: BTreeMap<u32, u32> = BTreeMap::new();
-    let mut detections = Vec::new();
-    let mut associations = Vec::new();
-    let times: Vec<u64> = per_frame.iter().map(|(t, _)| *t).collect();
-    let mut observe = |i: usize, backend: &mut dyn Backend| -> Vec<TagObservation> {
-        let (t, dets) = &per_frame[i];
+/// Data association of one robot's frames against its filter, and what it decided.
+pub(crate) struct Associator {
+    robot: String,
+    method: Method,
+    cfg: AssociationConfig,
+    corner_px: f64,
+    tag_size: f64,
+    /// Tag id of every landmark key the filter has (own and imported).
+    pub tag_of_key: BTreeMap<u32, u32>,
+    pub detections: Vec<DetectionRow>,
+    pub associations: Vec<AssociationRow>,
+}
+
+impl Associator {
+    pub(crate) fn new(robot: &str, opts: &RunOptions, corner_px: f64, tag_size: f64) -> Self {
+        Self {
+            robot: robot.to_owned(),
+            method: opts.association.method(),
+            cfg: AssociationConfig::default(),
+            corner_px,
+            tag_size,
+            tag_of_key: BTreeMap::new(),
+            detections: Vec::new(),
+            associations: Vec::new(),
+        }
+    }
+
+    /// The next free landmark key.
+    pub(crate) fn next_key(&self) -> u32 {
+        self.tag_of_key.len() as u32
+    }
+
+    /// Associates frame `(t, dets)` against `backend`'s prediction; returns the observations
+    /// for the filter and records every decision.
+    pub(crate) fn observe(
+        &mut self,
+        rig: &CameraRig,
+        t: u64,
+        dets: &[Detected],
+        backend: &mut dyn Backend,
+    ) -> Vec<TagObservation> {
         let accepted: Vec<usize> = (0..dets.len())
             .filter(|&k| dets[k].pose.is_some())
             .collect();
@@ -582,8 +655,14 @@ fn run_robot(
                 corners: dets[k].corners,
             })
             .collect();
-        let predictor = predict(backend, &rig, &tag_of_key, &observed, tag_size);
-        let decisions = associate(method, &observed, &predictor, noise.corner_px, &assoc_cfg);
+        let predictor = predict(backend, rig, &self.tag_of_key, &observed, self.tag_size);
+        let decisions = associate(
+            self.method,
+            &observed,
+            &predictor,
+            self.corner_px,
+            &self.cfg,
+        );
         let mut target: Vec<(AssociationTarget, f64)> =
             vec![(AssociationTarget::Reject, 0.0); dets.len()];
         let mut observations = Vec::new();
@@ -594,7 +673,7 @@ fn run_robot(
                 Target::Existing(key) => {
                     target[k] = (
                         AssociationTarget::Existing(LandmarkKey {
-                            robot: robot.to_owned(),
+                            robot: self.robot.clone(),
                             index: key,
                         }),
                         d.score,
@@ -602,8 +681,8 @@ fn run_robot(
                     key
                 }
                 Target::New => {
-                    let key = tag_of_key.len() as u32;
-                    tag_of_key.insert(key, det.tag_id);
+                    let key = self.next_key();
+                    self.tag_of_key.insert(key, det.tag_id);
                     target[k] = (AssociationTarget::New(key), d.score);
                     key
                 }
@@ -615,82 +694,39 @@ fn run_robot(
             if let Some((pose, cov)) = det.pose {
                 observations.push(TagObservation {
                     key,
-                    size_m: tag_size,
+                    size_m: self.tag_size,
                     corners: det.corners,
                     camera_from_tag: pose,
                     camera_from_tag_cov: cov,
                 });
             }
         }
-        detections.extend(detection_rows(*t, dets));
+        self.detections.extend(detection_rows(t, dets));
         for (k, (landmark_key, score)) in target.into_iter().enumerate() {
-            associations.push(AssociationRow {
-                timestamp: Nanos(*t),
+            self.associations.push(AssociationRow {
+                timestamp: Nanos(t),
                 detection: k as u32,
                 landmark_key,
-                method: method.as_str().to_owned(),
+                method: self.method.as_str().to_owned(),
                 score,
             });
         }
         observations
-    };
-    let report = pipeline::run_with(
-        backend.as_mut(),
-        &rig,
-        &imu,
-        &depth,
-        &times,
-        &cfg,
-        progress,
-        &mut observe,
-    );
-    for (start, len) in &report.imu_gaps {
-        crate::cli::warn(&format!(
-            "{robot}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
-            *len as f64 * 1e-9,
-            *start as f64 * 1e-9
-        ));
     }
-    let trajectory = report
-        .frames
-        .iter()
-        .map(|f| TumRow {
-            timestamp: Nanos(f.t_ns),
-            world_from_body: f.pose.to_isometry(),
-        })
-        .collect();
-    let covariance = report
-        .frames
-        .iter()
-        .map(|f| CovarianceRow {
-            timestamp: Nanos(f.t_ns),
-            covariance: f.covariance,
-        })
-        .collect();
-    let backend_ms = report.frames.iter().map(|f| f.step_ms).collect();
-    let landmarks = backend
-        .landmarks()
-        .into_iter()
-        .map(|(key, pose, cov)| MapLandmarkRow {
-            landmark_key: LandmarkKey {
-                robot: robot.to_owned(),
-                index: key,
-            },
-            tag_id: TagId(tag_of_key.get(&key).copied().unwrap_or(0)),
-            world_from_tag: pose.to_isometry(),
-            position_variance: Vector3::new(cov[(0, 0)], cov[(1, 1)], cov[(2, 2)]),
-        })
-        .collect();
-    Ok(RobotResult {
-        name: robot.to_owned(),
-        trajectory,
-        covariance,
-        detections,
-        associations,
-        landmarks,
-        frontend_ms,
-        backend_ms,
-        skipped_frames,
-        imu_gaps: report.imu_gaps.len(),
-    })
+}
+
+/// A filter for one robot, as the options say.
+pub(crate) fn make_backend(opts: &RunOptions, data: &RobotData) -> Box<dyn Backend + Send> {
+    let (nav, p0) =
+        pipeline::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
+    let seif_cfg = |sparsification| SeifConfig {
+        sparsification,
+        max_active: opts.max_active,
+        ..SeifConfig::default()
+    };
+    match opts.backend {
+        BackendKind::Seif => Box::new(Seif::new(seif_cfg(Sparsification::Seif), nav, &p0)),
+        BackendKind::Eseif => Box::new(Seif::new(seif_cfg(Sparsification::Eseif), nav, &p0)),
+        BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
+    }
 }

@@ -6,7 +6,10 @@
 //!   modem's byte budget, with a checksum.
 //! - [`align`]: correspondence between two maps whose tag ids repeat (RANSAC over id-matched
 //!   triples, 4-DOF Umeyama, Mahalanobis verification) and the alignment with its covariance.
+//! - [`team`]: the decentral team: who sends what on which slot, and how a receiver aligns,
+//!   matches and fuses without counting any information twice.
 
 pub mod align;
+pub mod team;
 pub mod topology;
 pub mod wire;

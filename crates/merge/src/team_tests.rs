@@ -1,0 +1,436 @@
+//! The team against linear-Gaussian robots whose fused information can be checked exactly.
+
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nekton_geom::Pose;
+use nekton_seif::PositionFusion;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::*;
+use crate::topology::{LinkRow, Topology};
+
+/// A robot whose own map is fixed noisy measurements of true landmarks in its frame, and whose
+/// navigation map is own information plus what was fused (information form, exact).
+struct Fake {
+    own: Vec<MapEntry>,
+    nav: BTreeMap<u32, (u32, Matrix3<f64>, Vector3<f64>)>,
+    next: u32,
+    /// Whether the robot still answers (a robot that stops reporting has no map to send).
+    alive: bool,
+}
+
+impl Fake {
+    fn estimate(&self, key: u32) -> (Vector3<f64>, Matrix3<f64>) {
+        let (_, l, eta) = self.nav[&key];
+        let c = l.try_inverse().unwrap();
+        (c * eta, l)
+    }
+}
+
+impl Member for Fake {
+    fn own_map(&mut self) -> Vec<MapEntry> {
+        if self.alive {
+            self.own.clone()
+        } else {
+            Vec::new()
+        }
+    }
+    fn nav_map(&mut self) -> Vec<MapEntry> {
+        self.nav
+            .iter()
+            .map(|(&key, &(tag_id, l, eta))| {
+                let c = l.try_inverse().unwrap();
+                MapEntry {
+                    key,
+                    tag_id,
+                    pose: Pose::new(UnitQuaternion::identity(), c * eta),
+                    position_cov: c,
+                }
+            })
+            .collect()
+    }
+    fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
+        let key = self.next;
+        self.next += 1;
+        let l = Matrix3::identity() * 1e-6;
+        self.nav.insert(key, (tag_id, l, l * pose.translation));
+        key
+    }
+    fn fuse(&mut self, fusions: &[PositionFusion]) {
+        for f in fusions {
+            if let Some(e) = self.nav.get_mut(&f.key) {
+                e.1 += f.information;
+                e.2 += f.information * f.position;
+            }
+        }
+    }
+}
+
+const SIGMA: f64 = 0.03;
+
+/// A world of `n` tags (ids repeated 3×) on a 40 m square; robot r sees the tags within
+/// `radius` of `centres[r]`, in its own frame `frames[r]`.
+fn world(
+    seed: u64,
+    n: usize,
+    centres: &[[f64; 2]],
+    radius: f64,
+    frames: &[Pose],
+) -> (Vec<Fake>, Vec<Vector3<f64>>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let truth: Vec<Vector3<f64>> = (0..n)
+        .map(|_| {
+            Vector3::new(
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                -10.0 + rng.random_range(-0.3..0.3),
+            )
+        })
+        .collect();
+    let fakes = centres
+        .iter()
+        .zip(frames)
+        .map(|(c, world_from_map)| {
+            let mut own = Vec::new();
+            let mut nav = BTreeMap::new();
+            for (t, p) in truth.iter().enumerate() {
+                if (p.x - c[0]).hypot(p.y - c[1]) > radius {
+                    continue;
+                }
+                let noise = Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                ) * SIGMA;
+                let z = world_from_map.inverse().transform_point(p) + noise;
+                let key = own.len() as u32;
+                let cov = Matrix3::identity() * SIGMA * SIGMA;
+                own.push(MapEntry {
+                    key,
+                    tag_id: (t % (n / 3)) as u32,
+                    pose: Pose::new(UnitQuaternion::identity(), z),
+                    position_cov: cov,
+                });
+                let l = cov.try_inverse().unwrap();
+                nav.insert(key, ((t % (n / 3)) as u32, l, l * z));
+            }
+            let next = own.len() as u32;
+            Fake {
+                own,
+                nav,
+                next,
+                alive: true,
+            }
+        })
+        .collect();
+    (fakes, truth)
+}
+
+fn frame(x: f64, y: f64, yaw_deg: f64) -> Pose {
+    Pose::new(
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()),
+        Vector3::new(x, y, 0.0),
+    )
+}
+
+/// Slots every second; `delivered(slot, from, to)`.
+fn topology(
+    n: usize,
+    slots: usize,
+    delivered: &dyn Fn(usize, usize, usize) -> Option<bool>,
+) -> Topology {
+    let names: Vec<String> = (0..n).map(|i| format!("auv{i}")).collect();
+    let mut rows = Vec::new();
+    for k in 0..slots {
+        for a in 0..n {
+            for b in 0..n {
+                if a == b {
+                    continue;
+                }
+                if let Some(d) = delivered(k, a, b) {
+                    rows.push(LinkRow {
+                        t_ns: k as u64 * 1_000_000_000,
+                        from: names[a].clone(),
+                        to: names[b].clone(),
+                        range_m: 10.0,
+                        strength: 0.9,
+                        delivered: d,
+                    });
+                }
+            }
+        }
+    }
+    Topology::new(names, &rows).unwrap()
+}
+
+fn run(team: &mut Team, topo: &Topology, fakes: &mut [Fake], stop: Option<(usize, usize)>) {
+    for (k, slot) in topo.slots.iter().enumerate() {
+        if let Some((robot, at)) = stop
+            && k == at
+        {
+            fakes[robot].alive = false;
+        }
+        let mut members: Vec<&mut dyn Member> =
+            fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
+        team.slot(slot, &mut members);
+    }
+}
+
+fn cfg() -> TeamConfig {
+    TeamConfig {
+        summary_period_ns: 5_000_000_000,
+        ..TeamConfig::default()
+    }
+}
+
+/// Known frames, every packet delivered, a large budget: each shared landmark's fused estimate
+/// is exactly the central (information-weighted) combination of both robots' measurements, and
+/// 100 slots of repeated exchanges add nothing beyond it.
+#[test]
+fn decentral_equals_central_and_nothing_is_counted_twice() {
+    let frames = [frame(-5.0, 0.0, 0.0), frame(5.0, 2.0, 30.0)];
+    let (mut fakes, _) = world(1, 120, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
+    let topo = topology(2, 100, &|_, _, _| Some(true));
+    let mut team = Team::new(
+        2,
+        TeamConfig {
+            known_frames: Some(frames.to_vec()),
+            bandwidth_bps: 64_000.0,
+            max_message_bytes: 1500,
+            fusion_sigma_m: 0.0,
+            ..cfg()
+        },
+    );
+    let before: Vec<Fake> = fakes
+        .iter()
+        .map(|f| Fake {
+            own: f.own.clone(),
+            nav: f.nav.clone(),
+            next: f.next,
+            alive: true,
+        })
+        .collect();
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(team.aligned(0, 1) && team.aligned(1, 0));
+    let b_from_a = frames[1].inverse() * frames[0];
+    let mut shared = 0;
+    for (src_key, local, _) in team.fused_terms(1, 0) {
+        let a = &before[0].own[src_key as usize];
+        let za = b_from_a.transform_point(&a.pose.translation);
+        let la = a.position_cov.try_inverse().unwrap();
+        let (est, info) = fakes[1].estimate(local);
+        let (l0, eta0) = before[1].nav.get(&local).map_or(
+            (Matrix3::identity() * 1e-6, Matrix3::identity() * 1e-6 * za),
+            |e| (e.1, e.2),
+        );
+        let central_info = l0 + la;
+        let central = central_info.try_inverse().unwrap() * (eta0 + la * za);
+        // Within the wire's quantisation (covariance 0.6%, position 1 mm).
+        assert!(
+            (info - central_info).norm() <= 1e-2 * central_info.norm(),
+            "landmark {local}: information {info} vs central {central_info}"
+        );
+        assert!(
+            (est - central).norm() < 1e-3,
+            "landmark {local}: {est} vs central {central}"
+        );
+        if before[1].nav.contains_key(&local) {
+            shared += 1;
+        }
+    }
+    assert!(shared >= 5, "{shared} shared landmarks");
+    assert!(
+        team.stats.fused > team.fused_terms(1, 0).len(),
+        "summaries were re-sent and re-fused"
+    );
+}
+
+/// Unknown frames, repeated ids: the geometric merge finds the alignment and correct matches;
+/// trusting ids gives wrong ones.
+#[test]
+fn geometric_merge_beats_trusting_ids() {
+    let frames = [frame(-3.0, -1.0, 0.0), frame(4.0, 3.0, 70.0)];
+    let mut precision = [0.0; 2];
+    for (m, method) in [MergeMethod::Geometric, MergeMethod::Id]
+        .into_iter()
+        .enumerate()
+    {
+        let (mut fakes, _) = world(2, 180, &[[-4.0, 0.0], [4.0, 0.0]], 10.0, &frames);
+        let truth_a: Vec<Vector3<f64>> = fakes[0]
+            .own
+            .iter()
+            .map(|e| frames[0].transform_point(&e.pose.translation))
+            .collect();
+        let truth_b: Vec<Vector3<f64>> = fakes[1]
+            .own
+            .iter()
+            .map(|e| frames[1].transform_point(&e.pose.translation))
+            .collect();
+        let topo = topology(2, 200, &|_, _, _| Some(true));
+        let mut team = Team::new(2, TeamConfig { method, ..cfg() });
+        run(&mut team, &topo, &mut fakes, None);
+        let (mut pairs, mut good) = (0, 0);
+        for rec in team.merge_records() {
+            for ((ra, ka), (rb, kb)) in rec.matched {
+                let pa = if ra == 0 {
+                    truth_a[ka as usize]
+                } else {
+                    truth_b[ka as usize]
+                };
+                let pb = if rb == 0 {
+                    truth_a[kb as usize]
+                } else {
+                    truth_b[kb as usize]
+                };
+                pairs += 1;
+                if (pa - pb).norm() < 0.3 {
+                    good += 1;
+                }
+            }
+        }
+        assert!(pairs > 0, "{method:?}: no matches");
+        precision[m] = f64::from(good) / f64::from(pairs);
+    }
+    assert!(precision[0] >= 0.95, "geometric precision {}", precision[0]);
+    assert!(
+        precision[1] < precision[0] - 0.1,
+        "id precision {} vs geometric {}",
+        precision[1],
+        precision[0]
+    );
+}
+
+/// No delivered packet: no merge, nothing fused, each robot alone.
+#[test]
+fn zero_delivery_means_no_merge() {
+    let frames = [frame(0.0, 0.0, 0.0), frame(2.0, 0.0, 10.0)];
+    let (mut fakes, _) = world(3, 120, &[[-2.0, 0.0], [2.0, 0.0]], 9.0, &frames);
+    let nav0 = fakes[0].nav.clone();
+    let topo = topology(2, 60, &|_, _, _| Some(false));
+    let mut team = Team::new(2, cfg());
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(team.stats.sent > 0);
+    assert_eq!(team.stats.delivered, 0);
+    assert!(team.merges.is_empty());
+    assert_eq!(team.stats.fused, 0);
+    assert_eq!(fakes[0].nav, nav0);
+    assert!(team.comm.iter().all(|c| !c.delivered));
+}
+
+/// Half the packets lost: merges still happen, later than without loss; corrupted packets are
+/// dropped and counted, and change nothing.
+#[test]
+fn loss_delays_and_corruption_is_dropped() {
+    let frames = [frame(0.0, 0.0, 0.0), frame(3.0, 1.0, -40.0)];
+    // The slot at which robot 1 first holds 90% of robot 0's map, and the counters.
+    let exchange = |loss: bool, corruption: f64| {
+        let (mut fakes, _) = world(4, 150, &[[-3.0, 0.0], [3.0, 0.0]], 10.0, &frames);
+        let want = fakes[0].own.len() * 9 / 10;
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let pattern: Vec<bool> = (0..400).map(|_| !loss || rng.random_bool(0.5)).collect();
+        let topo = topology(2, 200, &|k, a, _| Some(pattern[2 * k + a]));
+        let mut team = Team::new(
+            2,
+            TeamConfig {
+                corruption_rate: corruption,
+                seed: 5,
+                ..cfg()
+            },
+        );
+        let mut done = None;
+        for (k, slot) in topo.slots.iter().enumerate() {
+            let mut members: Vec<&mut dyn Member> =
+                fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
+            team.slot(slot, &mut members);
+            if done.is_none() && team.held(1, 0) >= want {
+                done = Some(k);
+            }
+        }
+        (done, team.merges.len(), team.stats)
+    };
+    let (lossless, m0, s0) = exchange(false, 0.0);
+    let (lossy, m1, s1) = exchange(true, 0.0);
+    let (_, m2, s2) = exchange(false, 0.3);
+    let (lossless, lossy) = (lossless.unwrap(), lossy.unwrap());
+    assert!(m0 > 0 && m1 > 0 && m2 > 0, "merges {m0} {m1} {m2}");
+    assert!(
+        lossy > lossless,
+        "90% of the map after {lossy} slots with loss vs {lossless}"
+    );
+    assert_eq!(s0.corrupt, 0);
+    assert_eq!(s1.corrupt, 0);
+    assert!(s1.delivered < s1.sent);
+    assert!(
+        s2.corrupt > s2.delivered / 5 && s2.corrupt < s2.delivered / 2,
+        "{s2:?}"
+    );
+}
+
+/// A meets B early, B meets C late, A and C never: C gets A's map through B (relayed, still
+/// named by A) and aligns it; and when B stops reporting, A and C go on.
+#[test]
+fn information_travels_over_several_hops() {
+    let frames = [
+        frame(-6.0, 0.0, 0.0),
+        frame(0.0, 0.0, 20.0),
+        frame(6.0, 0.0, -30.0),
+    ];
+    let (mut fakes, _) = world(5, 210, &[[-5.0, 0.0], [0.0, 0.0], [5.0, 0.0]], 8.0, &frames);
+    let topo = topology(3, 240, &|k, a, b| {
+        let ab = (a.min(b), a.max(b));
+        match ab {
+            (0, 1) if k < 120 => Some(true),
+            (1, 2) if k >= 120 => Some(true),
+            _ => None,
+        }
+    });
+    let mut team = Team::new(
+        3,
+        TeamConfig {
+            known_frames: Some(frames.to_vec()),
+            ..cfg()
+        },
+    );
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(
+        team.comm
+            .iter()
+            .all(|c| (c.from, c.to) != (0, 2) && (c.from, c.to) != (2, 0))
+    );
+    assert!(
+        team.held(2, 0) >= fakes[0].own.len() / 2,
+        "C holds {} of A's {}",
+        team.held(2, 0),
+        fakes[0].own.len()
+    );
+    assert!(team.aligned(2, 0));
+    assert!(
+        team.comm
+            .iter()
+            .any(|c| c.kind == "relay" && c.from == 1 && c.to == 2)
+    );
+    // One team, in A's frame.
+    let f = team.frames();
+    assert!(f.iter().all(|(root, _)| *root == 0), "{f:?}");
+    let c_in_a = f[2].1;
+    let expect = frames[0].inverse() * frames[2];
+    assert!((c_in_a.translation - expect.translation).norm() < 1e-6);
+
+    // B stops reporting after slot 30 (no new summaries): A and C go on and merge.
+    let (mut fakes, _) = world(5, 210, &[[-5.0, 0.0], [0.0, 0.0], [5.0, 0.0]], 8.0, &frames);
+    let all = topology(3, 120, &|_, _, _| Some(true));
+    let mut team = Team::new(
+        3,
+        TeamConfig {
+            known_frames: Some(frames.to_vec()),
+            ..cfg()
+        },
+    );
+    run(&mut team, &all, &mut fakes, Some((1, 30)));
+    assert!(team.aligned(0, 2) && team.aligned(2, 0));
+    assert!(team.fused_terms(0, 2).iter().all(|t| t.2.is_some()));
+}

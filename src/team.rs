@@ -1,0 +1,445 @@
+//! The robots of a run, together: each robot's filter stepped slot by slot through the link
+//! log, and (in decentral mode) the team exchanging and merging map summaries between slots
+//! (`crates/merge`). Results are expressed in each team's frame at the end.
+//!
+//! Determinism: between two slots the robots advance in parallel, each on its own data; the
+//! exchange runs in robot order. RESULTS/ is the same at any thread count.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Instant;
+
+use anyhow::anyhow;
+use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3};
+use nekton_dataset::{
+    AssociationRow, CommRecord, CovarianceRow, DatasetDir, DetectionRow, LandmarkKey,
+    MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
+};
+use nekton_geom::Pose;
+use nekton_merge::team::{MapEntry, Member, MergeMethod, Team, TeamConfig};
+use nekton_merge::topology::{LinkRow, Topology};
+use nekton_scenario::Scenario;
+use nekton_seif::backend::TagObservation;
+use nekton_seif::pipeline::Stepper;
+use nekton_seif::{Backend, PositionFusion};
+use rayon::prelude::*;
+
+use crate::cli::bad_input;
+use crate::progress;
+use crate::run::{Associator, MergeKind, ModeKind, RobotData, RunOptions, make_backend};
+
+/// What the team needs from the dataset besides each robot's data.
+pub(crate) struct TeamInput {
+    /// The link log, when there is a team to run.
+    topology: Option<Topology>,
+    config: TeamConfig,
+}
+
+impl TeamInput {
+    /// Reads `comm/links.csv` and the comm settings (decentral mode with two or more robots).
+    pub(crate) fn read(
+        ds: &DatasetDir,
+        opts: &RunOptions,
+        scenario: Option<&Scenario>,
+    ) -> anyhow::Result<Self> {
+        let mut config = TeamConfig {
+            method: match opts.merge {
+                MergeKind::Geometric => MergeMethod::Geometric,
+                MergeKind::Id => MergeMethod::Id,
+            },
+            corruption_rate: opts.corrupt_rate,
+            seed: opts.seed,
+            ..TeamConfig::default()
+        };
+        let robots = ds.robots().to_vec();
+        if opts.mode == ModeKind::Alone || robots.len() < 2 {
+            return Ok(Self {
+                topology: None,
+                config,
+            });
+        }
+        if let Some(s) = scenario {
+            config.max_message_bytes = s.comm.max_message_bytes as usize;
+            config.bandwidth_bps = s.comm.bandwidth_bps;
+        }
+        if opts.known_initial_poses {
+            let s = scenario.ok_or_else(|| {
+                bad_input(anyhow!(
+                    "{}: --known-initial-poses needs the dataset's scenario.toml (robot starts)",
+                    ds.root().display()
+                ))
+            })?;
+            let frames = robots
+                .iter()
+                .map(|name| {
+                    let r = s.robots.iter().find(|r| &r.name == name).ok_or_else(|| {
+                        bad_input(anyhow!(
+                            "{}: scenario.toml has no [[robot]] named {name}",
+                            ds.root().display()
+                        ))
+                    })?;
+                    let [x, y, _, yaw_deg] = r.start;
+                    Ok(Pose::new(
+                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()),
+                        Vector3::new(x, y, 0.0),
+                    ))
+                })
+                .collect::<anyhow::Result<Vec<Pose>>>()?;
+            config.known_frames = Some(frames);
+        }
+        let rows: Vec<LinkRow> = ds
+            .read_links()
+            .map_err(bad_input)?
+            .into_iter()
+            .map(|r| LinkRow {
+                t_ns: r.timestamp.0,
+                from: r.from,
+                to: r.to,
+                range_m: r.range_m,
+                strength: r.strength,
+                delivered: r.delivered,
+            })
+            .collect();
+        let topology = Topology::new(robots, &rows)
+            .map_err(|e| bad_input(anyhow!("{}: comm/links.csv: {e}", ds.root().display())))?;
+        Ok(Self {
+            topology: Some(topology),
+            config,
+        })
+    }
+}
+
+/// One robot's filters and association while the run goes.
+struct RobotRun<'a> {
+    data: &'a RobotData,
+    /// The filter it navigates with: own measurements plus fused summaries.
+    nav: Box<dyn Backend + Send>,
+    nav_step: Stepper<'a>,
+    /// Its own map: the same measurements, nothing received (what it may send).
+    own: Option<(Box<dyn Backend + Send>, Stepper<'a>)>,
+    assoc: Associator,
+    observations: Vec<Vec<TagObservation>>,
+    imported: BTreeSet<u32>,
+    tag_size: f64,
+    bar: indicatif::ProgressBar,
+}
+
+impl RobotRun<'_> {
+    fn advance(&mut self, until_ns: u64) {
+        let Self {
+            data,
+            nav,
+            nav_step,
+            own,
+            assoc,
+            observations,
+            bar,
+            ..
+        } = self;
+        let mut observe = |i: usize, b: &mut dyn Backend| {
+            let (t, dets) = &data.per_frame[i];
+            let o = assoc.observe(&data.rig, *t, dets, b);
+            observations.push(o.clone());
+            o
+        };
+        nav_step.step_until(
+            nav.as_mut(),
+            &data.rig,
+            &data.cfg,
+            until_ns,
+            &|f| progress::set_fraction(bar, f),
+            &mut observe,
+        );
+        if let Some((filter, step)) = own {
+            let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
+            step.step_until(
+                filter.as_mut(),
+                &data.rig,
+                &data.cfg,
+                until_ns,
+                &|_| {},
+                &mut replay,
+            );
+        }
+    }
+
+    fn entries(&self, landmarks: Vec<(u32, Pose, Matrix6<f64>)>) -> Vec<MapEntry> {
+        landmarks
+            .into_iter()
+            .filter_map(|(key, pose, cov)| {
+                Some(MapEntry {
+                    key,
+                    tag_id: *self.assoc.tag_of_key.get(&key)?,
+                    pose,
+                    position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
+                })
+            })
+            .collect()
+    }
+}
+
+impl Member for RobotRun<'_> {
+    fn own_map(&mut self) -> Vec<MapEntry> {
+        let landmarks = match &mut self.own {
+            Some((filter, _)) => filter.landmarks(),
+            None => Vec::new(),
+        };
+        self.entries(landmarks)
+    }
+
+    fn nav_map(&mut self) -> Vec<MapEntry> {
+        let landmarks = self.nav.landmarks();
+        self.entries(landmarks)
+    }
+
+    fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
+        let key = self.assoc.next_key();
+        self.assoc.tag_of_key.insert(key, tag_id);
+        self.nav.add_landmark_prior(key, pose, self.tag_size);
+        self.imported.insert(key);
+        key
+    }
+
+    fn fuse(&mut self, fusions: &[PositionFusion]) {
+        self.nav.fuse_positions(fusions);
+    }
+}
+
+/// One robot's results, in its team's frame.
+pub(crate) struct RobotOutcome {
+    pub trajectory: Vec<TumRow>,
+    pub covariance: Vec<CovarianceRow>,
+    pub detections: Vec<DetectionRow>,
+    pub associations: Vec<AssociationRow>,
+    pub backend_ms: Vec<f64>,
+    pub landmarks: usize,
+    pub imu_gaps: usize,
+}
+
+/// Everything the run writes besides per-robot inputs.
+pub(crate) struct TeamOutcome {
+    pub robots: Vec<RobotOutcome>,
+    pub map: Vec<MapLandmarkRow>,
+    pub merges: Vec<MergeRecord>,
+    pub comm: Vec<CommRecord>,
+    /// Wall time of each slot's exchange, ms.
+    pub team_ms: Vec<f64>,
+    pub lines: Vec<String>,
+}
+
+/// A simple union–find over team-wide landmark names.
+#[derive(Default)]
+struct Classes {
+    parent: BTreeMap<(usize, u32), (usize, u32)>,
+}
+
+impl Classes {
+    fn find(&mut self, x: (usize, u32)) -> (usize, u32) {
+        let mut r = x;
+        while let Some(&p) = self.parent.get(&r) {
+            if p == r {
+                break;
+            }
+            r = p;
+        }
+        // Path compression.
+        let mut y = x;
+        while let Some(&p) = self.parent.get(&y) {
+            if p == y {
+                break;
+            }
+            self.parent.insert(y, r);
+            y = p;
+        }
+        r
+    }
+
+    fn union(&mut self, a: (usize, u32), b: (usize, u32)) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            // The smaller name is the representative (deterministic).
+            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
+            self.parent.insert(hi, lo);
+            self.parent.entry(lo).or_insert(lo);
+        }
+    }
+}
+
+/// Runs every robot (and the team) over the data.
+pub(crate) fn run_team(
+    data: &[RobotData],
+    opts: &RunOptions,
+    tag_size: f64,
+    input: TeamInput,
+) -> anyhow::Result<TeamOutcome> {
+    let teamwork = input.topology.is_some();
+    let mut runs: Vec<RobotRun<'_>> = data
+        .iter()
+        .map(|d| RobotRun {
+            data: d,
+            nav: make_backend(opts, d),
+            nav_step: Stepper::new(&d.imu, &d.depth, &d.times),
+            own: teamwork.then(|| {
+                (
+                    make_backend(opts, d),
+                    Stepper::new(&d.imu, &d.depth, &d.times),
+                )
+            }),
+            assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
+            observations: Vec::new(),
+            imported: BTreeSet::new(),
+            tag_size,
+            bar: progress::fraction_bar(&d.name),
+        })
+        .collect();
+    let names: Vec<String> = data.iter().map(|d| d.name.clone()).collect();
+    let mut team = Team::new(data.len(), input.config);
+    let mut team_ms = Vec::new();
+    if let Some(topology) = &input.topology {
+        for slot in &topology.slots {
+            runs.par_iter_mut().for_each(|r| r.advance(slot.t_ns));
+            let start = Instant::now();
+            let mut members: Vec<&mut dyn Member> =
+                runs.iter_mut().map(|r| r as &mut dyn Member).collect();
+            team.slot(slot, &mut members);
+            team_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    runs.par_iter_mut().for_each(|r| r.advance(u64::MAX));
+    for r in &runs {
+        r.bar.finish_and_clear();
+    }
+
+    // Each robot's team frame.
+    let frames = team.frames();
+    // Landmark classes across the team (matches and imports), for one row per physical tag.
+    let mut classes = Classes::default();
+    for (a, b) in team.equivalences() {
+        classes.union(a, b);
+    }
+    let mut map = Vec::new();
+    let mut written: BTreeSet<(usize, (usize, u32))> = BTreeSet::new();
+    let mut outcomes = Vec::new();
+    for (i, mut r) in runs.into_iter().enumerate() {
+        let (root, root_from_me) = frames[i];
+        let rot = root_from_me.rotation.to_rotation_matrix();
+        let own_keys: BTreeSet<u32> = match &mut r.own {
+            Some((filter, _)) => filter.landmarks().into_iter().map(|l| l.0).collect(),
+            None => r.assoc.tag_of_key.keys().copied().collect(),
+        };
+        let landmarks = r.nav.landmarks();
+        let mut count = 0;
+        for (key, pose, cov) in landmarks {
+            if !own_keys.contains(&key) && r.imported.contains(&key) {
+                continue;
+            }
+            let class = classes.find((i, key));
+            if !written.insert((root, class)) {
+                continue;
+            }
+            count += 1;
+            let p = root_from_me * pose;
+            let c: Matrix3<f64> =
+                rot.matrix() * cov.fixed_view::<3, 3>(0, 0) * rot.matrix().transpose();
+            map.push(MapLandmarkRow {
+                landmark_key: LandmarkKey {
+                    robot: names[i].clone(),
+                    index: key,
+                },
+                tag_id: TagId(r.assoc.tag_of_key.get(&key).copied().unwrap_or(0)),
+                world_from_tag: p.to_isometry(),
+                position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
+            });
+        }
+        let report = r.nav_step.finish();
+        for (start, len) in &report.imu_gaps {
+            crate::cli::warn(&format!(
+                "{}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
+                names[i],
+                *len as f64 * 1e-9,
+                *start as f64 * 1e-9
+            ));
+        }
+        let mut spin = Matrix6::identity();
+        spin.fixed_view_mut::<3, 3>(0, 0).copy_from(rot.matrix());
+        outcomes.push(RobotOutcome {
+            trajectory: report
+                .frames
+                .iter()
+                .map(|f| TumRow {
+                    timestamp: Nanos(f.t_ns),
+                    world_from_body: (root_from_me * f.pose).to_isometry(),
+                })
+                .collect(),
+            covariance: report
+                .frames
+                .iter()
+                .map(|f| CovarianceRow {
+                    timestamp: Nanos(f.t_ns),
+                    covariance: spin * f.covariance * spin.transpose(),
+                })
+                .collect(),
+            detections: std::mem::take(&mut r.assoc.detections),
+            associations: std::mem::take(&mut r.assoc.associations),
+            backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
+            landmarks: count,
+            imu_gaps: report.imu_gaps.len(),
+        });
+    }
+
+    let key = |(r, k): (usize, u32)| LandmarkKey {
+        robot: names[r].clone(),
+        index: k,
+    };
+    let merges: Vec<MergeRecord> = team
+        .merge_records()
+        .into_iter()
+        .map(|m| MergeRecord {
+            timestamp: Nanos(m.t_ns),
+            robots: [names[m.a].clone(), names[m.b].clone()],
+            matched: m.matched.iter().map(|(x, y)| [key(*x), key(*y)]).collect(),
+            a_from_b: m.a_from_b.to_isometry(),
+            bytes: m.bytes as u64,
+        })
+        .collect();
+    let comm: Vec<CommRecord> = team
+        .comm
+        .iter()
+        .map(|c| CommRecord {
+            timestamp: Nanos(c.t_ns),
+            from: names[c.from].clone(),
+            to: names[c.to].clone(),
+            bytes: c.bytes as u64,
+            kind: c.kind.to_owned(),
+            delivered: c.delivered,
+        })
+        .collect();
+    let mut lines = Vec::new();
+    if teamwork {
+        let st = team.stats;
+        let mut teams: BTreeMap<usize, Vec<&str>> = BTreeMap::new();
+        for (i, (root, _)) in frames.iter().enumerate() {
+            teams.entry(*root).or_default().push(&names[i]);
+        }
+        let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
+        lines.push(format!(
+            "team: {} packets sent ({} delivered, {} dropped as corrupt), {} bytes; {} merges; \
+             {} landmark terms fused, {} imported; teams: {}",
+            st.sent,
+            st.delivered,
+            st.corrupt,
+            st.bytes,
+            merges.len(),
+            st.fused,
+            st.imported,
+            teams.join(", ")
+        ));
+    }
+    Ok(TeamOutcome {
+        robots: outcomes,
+        map,
+        merges,
+        comm,
+        team_ms,
+        lines,
+    })
+}

@@ -131,6 +131,11 @@ enum Command {
         /// their checksum and are dropped and counted).
         #[arg(long, default_value_t = 0.0)]
         corrupt_rate: f64,
+        /// Prediction-guided detection (apriltag front-end): search regions of interest around
+        /// the filter's predicted corners, the full frame every 10 frames and when the
+        /// prediction is poor.
+        #[arg(long)]
+        roi: bool,
         /// Replace existing results at --out.
         #[arg(long)]
         force: bool,
@@ -288,6 +293,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             merge,
             known_initial_poses,
             corrupt_rate,
+            roi,
             force,
         } => {
             if !(0.0..=1.0).contains(&corrupt_rate) {
@@ -322,6 +328,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 merge,
                 known_initial_poses,
                 corrupt_rate,
+                roi,
             };
             let summary = crate::run::run(&dataset, &out, &opts, force)?;
             let mut stdout = std::io::stdout();

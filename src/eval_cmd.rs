@@ -109,6 +109,7 @@ pub(crate) fn demo(out: &Path, scenario: &Path) -> anyhow::Result<EvalOutput> {
         merge: crate::run::MergeKind::Geometric,
         known_initial_poses: false,
         corrupt_rate: 0.0,
+        roi: false,
     };
     let run = crate::run::run(&dataset, &results, &opts, true)?;
     for line in &run.lines {

@@ -99,6 +99,9 @@ pub(crate) struct RunOptions {
     pub known_initial_poses: bool,
     /// Fault injection: fraction of delivered packets with a corrupted byte.
     pub corrupt_rate: f64,
+    /// Prediction-guided AprilTag detection (regions of interest around the filter's predicted
+    /// corners; full frame periodically and when the prediction is poor).
+    pub roi: bool,
 }
 
 /// How the robots work together.
@@ -207,13 +210,25 @@ pub(crate) fn run(
     let mut timing = Timing::default();
     let mut lines = Vec::new();
     for (d, r) in data.iter().zip(&outcome.robots) {
+        let (frontend_ms, skipped_frames) = match &r.guided {
+            Some((ms, skipped, full)) => {
+                lines.push(format!(
+                    "{}: prediction-guided detection, {} of {} frames searched in full",
+                    d.name,
+                    full,
+                    ms.len()
+                ));
+                (ms.as_slice(), *skipped)
+            }
+            None => (d.frontend_ms.as_slice(), d.skipped_frames),
+        };
         writer.write_trajectory(&d.name, &r.trajectory)?;
         writer.write_covariance(&d.name, &r.covariance)?;
         writer.write_detections(&d.name, &r.detections)?;
         writer.write_associations(&d.name, &r.associations)?;
         timing
             .stages
-            .insert(format!("{}/frontend", d.name), stage(&d.frontend_ms));
+            .insert(format!("{}/frontend", d.name), stage(frontend_ms));
         timing
             .stages
             .insert(format!("{}/backend", d.name), stage(&r.backend_ms));
@@ -223,7 +238,7 @@ pub(crate) fn run(
             r.trajectory.len(),
             r.detections.len(),
             r.landmarks,
-            d.skipped_frames,
+            skipped_frames,
             r.imu_gaps
         ));
     }
@@ -269,6 +284,7 @@ pub(crate) fn run(
         opts.known_initial_poses.into(),
     );
     config.insert("corrupt_rate".into(), opts.corrupt_rate.into());
+    config.insert("roi".into(), opts.roi.into());
     let manifest = ResultsManifest {
         dataset: ds.manifest().scenario.clone(),
         config,
@@ -351,6 +367,30 @@ fn label_frames(
     Ok(out)
 }
 
+/// The front-end's accepted (with the downward IPPE solution) and rejected detections.
+pub(crate) fn detected(out: &nekton_frontend::FrameOutput) -> Vec<Detected> {
+    out.accepted
+        .iter()
+        .map(|m| Detected {
+            tag_id: m.detection.id.0,
+            corners: m.corners,
+            decision_margin: m.detection.decision_margin,
+            hamming: m.detection.hamming,
+            pose: {
+                let s = downward_solution(&m.pose);
+                Some((s.camera_from_tag, s.covariance))
+            },
+        })
+        .chain(out.rejected.iter().map(|(d, _)| Detected {
+            tag_id: d.id.0,
+            corners: d.corners,
+            decision_margin: d.decision_margin,
+            hamming: d.hamming,
+            pose: None,
+        }))
+        .collect()
+}
+
 /// What a front-end made of one robot's frames.
 struct FrontendOutput {
     per_frame: Vec<(u64, Vec<Detected>)>,
@@ -394,27 +434,7 @@ fn run_frontend(
                 let start = Instant::now();
                 let path: PathBuf = ds.image_path(robot, &f.filename).map_err(bad_input)?;
                 let dets = match GrayImage::open(&path).and_then(|img| fe.process(&img)) {
-                    Ok(out) => out
-                        .accepted
-                        .iter()
-                        .map(|m| Detected {
-                            tag_id: m.detection.id.0,
-                            corners: m.corners,
-                            decision_margin: m.detection.decision_margin,
-                            hamming: m.detection.hamming,
-                            pose: {
-                                let s = downward_solution(&m.pose);
-                                Some((s.camera_from_tag, s.covariance))
-                            },
-                        })
-                        .chain(out.rejected.iter().map(|(d, _)| Detected {
-                            tag_id: d.id.0,
-                            corners: d.corners,
-                            decision_margin: d.decision_margin,
-                            hamming: d.hamming,
-                            pose: None,
-                        }))
-                        .collect(),
+                    Ok(out) => detected(&out),
                     Err(e) => {
                         crate::cli::warn(&format!(
                             "{robot}: skipping frame {}: {e}",
@@ -472,6 +492,7 @@ pub(crate) fn detect(
         merge: MergeKind::Geometric,
         known_initial_poses: false,
         corrupt_rate: 0.0,
+        roi: false,
     };
     let mut lines = Vec::new();
     let mut timing = Timing::default();
@@ -536,6 +557,9 @@ pub(crate) struct RobotData {
     pub frontend_ms: Vec<f64>,
     pub skipped_frames: usize,
     pub first_imu: ImuReading,
+    /// Image of each frame, for prediction-guided detection during the run (else empty: the
+    /// front-end ran before).
+    pub images: Vec<PathBuf>,
 }
 
 /// Reads one robot's sensors and runs its front-end over every frame.
@@ -584,11 +608,37 @@ fn load_robot(
         cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
     }
     let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
-    let FrontendOutput {
-        per_frame,
-        frontend_ms,
-        skipped_frames,
-    } = run_frontend(ds, robot, opts.frontend, opts, &rig, tag_size, &cam_frames)?;
+    let guided = opts.roi && opts.frontend == FrontendKind::Apriltag;
+    let (
+        FrontendOutput {
+            per_frame,
+            frontend_ms,
+            skipped_frames,
+        },
+        images,
+    ) = if guided {
+        let images = cam_frames
+            .iter()
+            .map(|f| ds.image_path(robot, &f.filename).map_err(bad_input))
+            .collect::<anyhow::Result<Vec<PathBuf>>>()?;
+        let per_frame = cam_frames
+            .iter()
+            .map(|f| (f.timestamp.0, Vec::new()))
+            .collect();
+        (
+            FrontendOutput {
+                per_frame,
+                frontend_ms: Vec::new(),
+                skipped_frames: 0,
+            },
+            images,
+        )
+    } else {
+        (
+            run_frontend(ds, robot, opts.frontend, opts, &rig, tag_size, &cam_frames)?,
+            Vec::new(),
+        )
+    };
     let times = per_frame.iter().map(|(t, _)| *t).collect();
     Ok(RobotData {
         name: robot.to_owned(),
@@ -601,6 +651,7 @@ fn load_robot(
         frontend_ms,
         skipped_frames,
         first_imu,
+        images,
     })
 }
 

@@ -25,7 +25,9 @@ use rayon::prelude::*;
 
 use crate::cli::bad_input;
 use crate::progress;
-use crate::run::{Associator, MergeKind, ModeKind, RobotData, RunOptions, make_backend};
+use crate::run::{
+    Associator, Detected, MergeKind, ModeKind, RobotData, RunOptions, detected, make_backend,
+};
 
 /// What the team needs from the dataset besides each robot's data.
 pub(crate) struct TeamInput {
@@ -108,6 +110,68 @@ impl TeamInput {
     }
 }
 
+/// Prediction-guided detection of one robot during the run (the detector is not `Send`, so
+/// these stay on the thread that drives the robots).
+struct Guided {
+    frontend: nekton_frontend::Frontend,
+    planner: nekton_frontend::RoiPlanner,
+    ms: Vec<f64>,
+    skipped: usize,
+    full_frames: usize,
+}
+
+impl Guided {
+    fn new(data: &RobotData, tag_size: f64) -> anyhow::Result<Self> {
+        let config = nekton_frontend::FrontendConfig {
+            tag_size_m: tag_size,
+            ..nekton_frontend::FrontendConfig::default()
+        };
+        Ok(Self {
+            frontend: nekton_frontend::Frontend::new(data.rig.camera, config)?,
+            planner: nekton_frontend::RoiPlanner::new(nekton_frontend::RoiConfig::default())?,
+            ms: Vec::new(),
+            skipped: 0,
+            full_frames: 0,
+        })
+    }
+
+    /// Detects frame `i` around the filter's predictions.
+    fn detect(&mut self, run: &RunCtx<'_>, i: usize, backend: &mut dyn Backend) -> Vec<Detected> {
+        let start = Instant::now();
+        let predictions =
+            crate::predict::predict_in_view(backend, &run.data.rig, run.tag_of_key, run.tag_size);
+        let path = &run.data.images[i];
+        let result = nekton_frontend::GrayImage::open(path).and_then(|img| {
+            self.frontend
+                .process_guided(&img, &mut self.planner, &predictions.0)
+        });
+        let dets = match result {
+            Ok(g) => {
+                self.full_frames += usize::from(g.full_frame.is_some());
+                detected(&g.output)
+            }
+            Err(e) => {
+                crate::cli::warn(&format!(
+                    "{}: skipping frame {}: {e}",
+                    run.data.name, run.data.per_frame[i].0
+                ));
+                self.frontend.skip_frame();
+                self.skipped += 1;
+                Vec::new()
+            }
+        };
+        self.ms.push(start.elapsed().as_secs_f64() * 1e3);
+        dets
+    }
+}
+
+/// What guided detection reads of a robot's run.
+struct RunCtx<'a> {
+    data: &'a RobotData,
+    tag_of_key: &'a BTreeMap<u32, u32>,
+    tag_size: f64,
+}
+
 /// One robot's filters and association while the run goes.
 struct RobotRun<'a> {
     data: &'a RobotData,
@@ -124,7 +188,7 @@ struct RobotRun<'a> {
 }
 
 impl RobotRun<'_> {
-    fn advance(&mut self, until_ns: u64) {
+    fn advance(&mut self, until_ns: u64, mut guided: Option<&mut Guided>) {
         let Self {
             data,
             nav,
@@ -133,11 +197,23 @@ impl RobotRun<'_> {
             assoc,
             observations,
             bar,
+            tag_size,
             ..
         } = self;
         let mut observe = |i: usize, b: &mut dyn Backend| {
             let (t, dets) = &data.per_frame[i];
-            let o = assoc.observe(&data.rig, *t, dets, b);
+            let o = match guided.as_deref_mut() {
+                Some(g) => {
+                    let ctx = RunCtx {
+                        data,
+                        tag_of_key: &assoc.tag_of_key,
+                        tag_size: *tag_size,
+                    };
+                    let found = g.detect(&ctx, i, b);
+                    assoc.observe(&data.rig, *t, &found, b)
+                }
+                None => assoc.observe(&data.rig, *t, dets, b),
+            };
             observations.push(o.clone());
             o
         };
@@ -211,6 +287,8 @@ pub(crate) struct RobotOutcome {
     pub detections: Vec<DetectionRow>,
     pub associations: Vec<AssociationRow>,
     pub backend_ms: Vec<f64>,
+    /// With guided detection: its time per frame, frames skipped and searched in full.
+    pub guided: Option<(Vec<f64>, usize, usize)>,
     pub landmarks: usize,
     pub imu_gaps: usize,
 }
@@ -291,12 +369,30 @@ pub(crate) fn run_team(
             bar: progress::fraction_bar(&d.name),
         })
         .collect();
+    let mut guided: Vec<Guided> = if opts.roi && !data.iter().any(|d| d.images.is_empty()) {
+        data.iter()
+            .map(|d| Guided::new(d, tag_size))
+            .collect::<anyhow::Result<_>>()?
+    } else {
+        Vec::new()
+    };
+    // Robots advance in parallel, except with guided detection (one detector per robot, on this
+    // thread).
+    let advance = |runs: &mut Vec<RobotRun<'_>>, guided: &mut Vec<Guided>, t: u64| {
+        if guided.is_empty() {
+            runs.par_iter_mut().for_each(|r| r.advance(t, None));
+        } else {
+            for (r, g) in runs.iter_mut().zip(guided.iter_mut()) {
+                r.advance(t, Some(g));
+            }
+        }
+    };
     let names: Vec<String> = data.iter().map(|d| d.name.clone()).collect();
     let mut team = Team::new(data.len(), input.config);
     let mut team_ms = Vec::new();
     if let Some(topology) = &input.topology {
         for slot in &topology.slots {
-            runs.par_iter_mut().for_each(|r| r.advance(slot.t_ns));
+            advance(&mut runs, &mut guided, slot.t_ns);
             let start = Instant::now();
             let mut members: Vec<&mut dyn Member> =
                 runs.iter_mut().map(|r| r as &mut dyn Member).collect();
@@ -304,7 +400,7 @@ pub(crate) fn run_team(
             team_ms.push(start.elapsed().as_secs_f64() * 1e3);
         }
     }
-    runs.par_iter_mut().for_each(|r| r.advance(u64::MAX));
+    advance(&mut runs, &mut guided, u64::MAX);
     for r in &runs {
         r.bar.finish_and_clear();
     }
@@ -381,6 +477,9 @@ pub(crate) fn run_team(
             detections: std::mem::take(&mut r.assoc.detections),
             associations: std::mem::take(&mut r.assoc.associations),
             backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
+            guided: guided
+                .get_mut(i)
+                .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames)),
             landmarks: count,
             imu_gaps: report.imu_gaps.len(),
         });

@@ -97,6 +97,44 @@ fn generate_run_eval_on_tiny_with_images() {
     for png in ["trajectory_res_auv0.png", "ate_auv0.png", "nees_auv0.png"] {
         assert!(rep.join(png).is_file(), "{png} written");
     }
+
+    // Prediction-guided detection inside the run: most frames searched in ROIs only, the same
+    // accuracy and association quality (measured: 11 of 101 frames in full, 300 detections
+    // against 301, ATE 0.022 m both ways).
+    let roi = tmp.path().join("roi");
+    let printed = ok(&[
+        "run",
+        ds_s,
+        "--out",
+        roi.to_str().unwrap(),
+        "--association",
+        "jcbb",
+        "--roi",
+    ]);
+    let full: usize = printed
+        .split("prediction-guided detection, ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{printed}"));
+    assert!(full <= 30, "{full} of 101 frames searched in full");
+    let rep_roi = tmp.path().join("rep-roi");
+    ok(&[
+        "eval",
+        ds_s,
+        roi.to_str().unwrap(),
+        "--out",
+        rep_roi.to_str().unwrap(),
+    ]);
+    let m = metrics(&rep_roi);
+    let run = &m["runs"]["roi"];
+    let ate = run["robots"]["auv0"]["ate_known_start"]["rmse"]
+        .as_f64()
+        .unwrap();
+    assert!(ate < 0.06, "ROI run ATE {ate} m");
+    let da = &run["joint"]["data_association"];
+    assert!(da["f1"].as_f64().unwrap() > 0.97, "{da}");
+    assert!(da["detections"].as_u64().unwrap() >= 280, "{da}");
 }
 
 /// `--frontend labels` needs no images; the three back-ends give comparable trajectories.

@@ -218,6 +218,8 @@ struct RobotState {
     /// Per destination: what was sent.
     sent: Vec<BTreeMap<(usize, u32), Sent>>,
     bytes_from: Vec<usize>,
+    /// Per source: matches listed in the last merge record.
+    recorded: Vec<Option<usize>>,
     seq: u32,
     version: u32,
     credit: f64,
@@ -280,6 +282,7 @@ impl Team {
                 fused: vec![BTreeMap::new(); n],
                 sent: vec![BTreeMap::new(); n],
                 bytes_from: vec![0; n],
+                recorded: vec![None; n],
                 ..RobotState::default()
             })
             .collect();
@@ -759,13 +762,20 @@ impl Team {
         if !fusions.is_empty() {
             member.fuse(&fusions);
         }
-        if need_align
-            && (realigned
-                || self
-                    .merges
-                    .iter()
-                    .all(|m| !(m.receiver == j && m.source == s)))
-        {
+        // A merge record at the first alignment, at each re-alignment, and when the matched
+        // landmarks have grown by half since the last record (each lists all matches so far).
+        let matched_now = self.robots[j].fused[s]
+            .values()
+            .filter(|f| !f.imported)
+            .count();
+        let last = self.robots[j].recorded[s];
+        let first = self
+            .merges
+            .iter()
+            .all(|m| !(m.receiver == j && m.source == s));
+        let grew = last.is_some_and(|n| matched_now >= n + 2 && 2 * matched_now >= 3 * n);
+        if (need_align && (realigned || first)) || grew {
+            self.robots[j].recorded[s] = Some(matched_now);
             let matched = self.robots[j].fused[s]
                 .iter()
                 .filter(|(_, f)| !f.imported)

@@ -325,7 +325,7 @@ pub(crate) fn camera_rig(ds: &DatasetDir, robot: &str) -> anyhow::Result<CameraR
 /// solution is tilted by about twice the viewing angle. Measured on tiny's labels with 0.5 px
 /// noise: mean initial rotation error 5.8° → 4.0°, worst 68° → 44°, and the rotation NEES of the
 /// PnP covariance 22 → 4.7 (3 expected).
-fn downward_solution(pose: &TagPose) -> PoseSolution {
+pub(crate) fn downward_solution(pose: &TagPose) -> PoseSolution {
     let facing = |s: &PoseSolution| (s.camera_from_tag.rotation * Vector3::z()).z;
     match pose.alternative {
         Some(alt) if facing(&alt) > facing(&pose.best) => alt,
@@ -562,14 +562,23 @@ pub(crate) struct RobotData {
     pub images: Vec<PathBuf>,
 }
 
-/// Reads one robot's sensors and runs its front-end over every frame.
-fn load_robot(
+/// One robot's camera rig, IMU and depth readings, and the pipeline settings from its sensor
+/// files and the scenario's priors.
+pub(crate) struct RobotSensors {
+    pub rig: CameraRig,
+    pub imu: Vec<ImuReading>,
+    pub depth: Vec<(u64, f64)>,
+    pub cfg: PipelineConfig,
+    pub first_imu: ImuReading,
+}
+
+/// Reads [`RobotSensors`]; `corner_noise_px` is the corner noise the filter assumes.
+pub(crate) fn robot_sensors(
     ds: &DatasetDir,
     robot: &str,
-    opts: &RunOptions,
-    tag_size: f64,
+    corner_noise_px: f64,
     scenario: Option<&Scenario>,
-) -> anyhow::Result<RobotData> {
+) -> anyhow::Result<RobotSensors> {
     let rig = camera_rig(ds, robot)?;
     let imu_sensor = ds.read_imu_sensor(robot).map_err(bad_input)?;
     let imu: Vec<ImuReading> = ds
@@ -593,7 +602,7 @@ fn load_robot(
         .collect();
     let depth_noise = scenario.map_or(0.05, |s| s.depth.noise_m.max(1e-3));
     let noise = MeasurementNoise {
-        corner_px: opts.label_noise_px.max(0.1),
+        corner_px: corner_noise_px.max(0.1),
         depth_m: depth_noise,
     };
     let imu_noise = ImuNoise {
@@ -607,6 +616,30 @@ fn load_robot(
         cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
         cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
     }
+    Ok(RobotSensors {
+        rig,
+        imu,
+        depth,
+        cfg,
+        first_imu,
+    })
+}
+
+/// Reads one robot's sensors and runs its front-end over every frame.
+fn load_robot(
+    ds: &DatasetDir,
+    robot: &str,
+    opts: &RunOptions,
+    tag_size: f64,
+    scenario: Option<&Scenario>,
+) -> anyhow::Result<RobotData> {
+    let RobotSensors {
+        rig,
+        imu,
+        depth,
+        cfg,
+        first_imu,
+    } = robot_sensors(ds, robot, opts.label_noise_px, scenario)?;
     let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
     let guided = opts.roi && opts.frontend == FrontendKind::Apriltag;
     let (

@@ -234,17 +234,6 @@ fn all_detections(out: &nekton_frontend::FrameOutput) -> Vec<nekton_frontend::De
         .collect()
 }
 
-/// The IPPE solution a landmark is initialised from: as `run`'s `downward_solution` (the
-/// solution whose tag plane is closer to parallel to the image, for a downward camera).
-fn downward(pose: &nekton_frontend::TagPose) -> nekton_frontend::PoseSolution {
-    let facing =
-        |s: &nekton_frontend::PoseSolution| (s.camera_from_tag.rotation * nalgebra::Vector3::z()).z;
-    match pose.alternative {
-        Some(alt) if facing(&alt) > facing(&pose.best) => alt,
-        _ => pose.best,
-    }
-}
-
 /// Prediction-guided against full-frame detection on every frame of `robot`: the SEIF runs
 /// over the robot's IMU, depth and frames (id association, as `nekton run --association id`),
 /// and at each frame, once the filter is propagated to it, the same image goes through
@@ -262,53 +251,20 @@ fn bench_roi(
         AssociationConfig, Frontend, FrontendConfig, GrayImage, Method, Observed, RoiConfig,
         RoiPlanner, Target, associate,
     };
-    use nekton_seif::backend::{MeasurementNoise, TagObservation};
-    use nekton_seif::imu::{ImuNoise, ImuReading};
-    use nekton_seif::pipeline::{self, PipelineConfig};
+    use nekton_seif::backend::TagObservation;
+
+    use nekton_seif::pipeline;
     use nekton_seif::{Backend, Seif, SeifConfig};
 
-    let rig = crate::run::camera_rig(ds, robot)?;
     let scenario = crate::run::dataset_scenario(ds);
-    let imu: Vec<ImuReading> = ds
-        .read_imu(robot)
-        .map_err(crate::cli::bad_input)?
-        .iter()
-        .map(|r| ImuReading {
-            t_ns: r.timestamp.0,
-            gyro: r.gyro,
-            accel: r.accel,
-        })
-        .collect();
-    let first_imu = *imu
-        .first()
-        .ok_or_else(|| anyhow::anyhow!("{robot}: no IMU samples"))?;
-    let depth: Vec<(u64, f64)> = ds
-        .read_depth(robot)
-        .map_err(crate::cli::bad_input)?
-        .iter()
-        .map(|d| (d.timestamp.0, d.depth_m))
-        .collect();
-    let imu_sensor = ds.read_imu_sensor(robot).map_err(crate::cli::bad_input)?;
     // `nekton run`'s defaults: 0.5 px corner noise, the scenario's depth noise and bias priors.
-    let noise = MeasurementNoise {
-        corner_px: 0.5,
-        depth_m: scenario
-            .as_ref()
-            .map_or(0.05, |s| s.depth.noise_m.max(1e-3)),
-    };
-    let mut cfg = PipelineConfig::new(
-        noise,
-        ImuNoise {
-            gyro: imu_sensor.gyroscope_noise_density,
-            accel: imu_sensor.accelerometer_noise_density,
-            gyro_walk: imu_sensor.gyroscope_random_walk,
-            accel_walk: imu_sensor.accelerometer_random_walk,
-        },
-    );
-    if let Some(s) = &scenario {
-        cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
-        cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
-    }
+    let crate::run::RobotSensors {
+        rig,
+        imu,
+        depth,
+        cfg,
+        first_imu,
+    } = crate::run::robot_sensors(ds, robot, 0.5, scenario.as_ref())?;
     let labels = ds
         .read_visible_labels(robot)
         .map_err(crate::cli::bad_input)?;
@@ -379,7 +335,7 @@ fn bench_roi(
             Method::Id,
             &observed,
             &predictor,
-            noise.corner_px,
+            cfg.noise.corner_px,
             &assoc_cfg,
         );
         let mut observations = Vec::new();
@@ -394,7 +350,7 @@ fn bench_roi(
                 }
                 Target::Reject => continue,
             };
-            let s = downward(&m.pose);
+            let s = crate::run::downward_solution(&m.pose);
             observations.push(TagObservation {
                 key,
                 size_m: tag_size,

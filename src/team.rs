@@ -267,6 +267,10 @@ impl Member for RobotRun<'_> {
         self.entries(landmarks)
     }
 
+    fn nav_size(&self) -> usize {
+        self.nav.landmark_count()
+    }
+
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
         let key = self.assoc.next_key();
         self.assoc.tag_of_key.insert(key, tag_id);

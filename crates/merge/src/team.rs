@@ -95,6 +95,8 @@ pub trait Member {
     fn own_map(&mut self) -> Vec<MapEntry>;
     /// The map it navigates with (own and fused landmarks), for correspondence.
     fn nav_map(&mut self) -> Vec<MapEntry>;
+    /// How many landmarks that map has (cheap: decides whether to try an alignment again).
+    fn nav_size(&self) -> usize;
     /// Adds a landmark known only from another robot at `pose`; returns its new key.
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32;
     /// Fuses position information into the navigation filter.
@@ -220,6 +222,8 @@ struct RobotState {
     bytes_from: Vec<usize>,
     /// Per source: matches listed in the last merge record.
     recorded: Vec<Option<usize>>,
+    /// Per source: (its landmarks held, own map size) at the last alignment attempt.
+    tried: Vec<Option<(usize, usize)>>,
     seq: u32,
     version: u32,
     credit: f64,
@@ -283,6 +287,7 @@ impl Team {
                 sent: vec![BTreeMap::new(); n],
                 bytes_from: vec![0; n],
                 recorded: vec![None; n],
+                tried: vec![None; n],
                 ..RobotState::default()
             })
             .collect();
@@ -572,8 +577,10 @@ impl Team {
                 })
             })
             .collect();
+        // Without an alignment, try again only when either map has grown since the last try.
+        let sizes = (source_points.len(), member.nav_size());
         let need_align = match self.robots[j].link[s] {
-            None => true,
+            None => self.robots[j].tried[s] != Some(sizes),
             Some(l) => {
                 self.cfg.method == MergeMethod::Geometric
                     && self.cfg.known_frames.is_none()
@@ -582,6 +589,7 @@ impl Team {
         };
         let mut realigned = false;
         if need_align {
+            self.robots[j].tried[s] = Some(sizes);
             let nav = member.nav_map();
             // Landmarks imported from this source are not evidence about it.
             let mine: Vec<MapPoint> = nav

@@ -53,6 +53,9 @@ impl Member for Fake {
             })
             .collect()
     }
+    fn nav_size(&self) -> usize {
+        self.nav.len()
+    }
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
         let key = self.next;
         self.next += 1;

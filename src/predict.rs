@@ -30,13 +30,8 @@ pub(crate) fn predict(
     // A landmark predicted well outside the image cannot be what the camera sees, however
     // uncertain its prediction (a landmark known from another robot's map has almost no
     // orientation information, so its corner covariance is huge).
-    let (w, h) = (f64::from(rig.camera.width), f64::from(rig.camera.height));
-    let (sx, sy) = (IN_VIEW_SLACK * w, IN_VIEW_SLACK * h);
     predict_where(backend, rig, tag_of_key, tag_size, |tag_id, corners| {
-        ids.contains(&tag_id)
-            && corners
-                .iter()
-                .all(|c| c.x > -sx && c.x < w + sx && c.y > -sy && c.y < h + sy)
+        ids.contains(&tag_id) && near_image(rig, corners)
     })
 }
 
@@ -54,17 +49,22 @@ pub(crate) fn predict_in_view(
     tag_of_key: &BTreeMap<u32, u32>,
     tag_size: f64,
 ) -> Prediction {
-    let (w, h) = (f64::from(rig.camera.width), f64::from(rig.camera.height));
-    let (sx, sy) = (IN_VIEW_SLACK * w, IN_VIEW_SLACK * h);
     predict_where(backend, rig, tag_of_key, tag_size, |_, corners| {
-        corners
-            .iter()
-            .all(|c| c.x > -sx && c.x < w + sx && c.y > -sy && c.y < h + sy)
+        near_image(rig, corners)
     })
 }
 
 /// The prediction of every mapped landmark in front of the camera for which `keep(tag_id,
 /// predicted corners)` holds.
+/// Whether every corner lies inside the image grown by [`IN_VIEW_SLACK`] on each side.
+fn near_image(rig: &CameraRig, corners: &[nalgebra::Vector2<f64>; 4]) -> bool {
+    let (w, h) = (f64::from(rig.camera.width), f64::from(rig.camera.height));
+    let (sx, sy) = (IN_VIEW_SLACK * w, IN_VIEW_SLACK * h);
+    corners
+        .iter()
+        .all(|c| c.x > -sx && c.x < w + sx && c.y > -sy && c.y < h + sy)
+}
+
 fn predict_where(
     backend: &mut dyn Backend,
     rig: &CameraRig,

@@ -715,6 +715,11 @@ impl Associator {
         }
     }
 
+    /// Side of the tags, metres.
+    pub(crate) fn tag_size(&self) -> f64 {
+        self.tag_size
+    }
+
     /// The next free landmark key.
     pub(crate) fn next_key(&self) -> u32 {
         self.tag_of_key.len() as u32

@@ -135,13 +135,22 @@ impl Guided {
         })
     }
 
-    /// Detects frame `i` around the filter's predictions.
-    fn detect(&mut self, run: &RunCtx<'_>, i: usize, backend: &mut dyn Backend) -> Vec<Detected> {
+    /// Detects frame `i` of `data` around the filter's predictions of `assoc`'s landmarks.
+    fn detect(
+        &mut self,
+        data: &RobotData,
+        assoc: &Associator,
+        i: usize,
+        backend: &mut dyn Backend,
+    ) -> Vec<Detected> {
         let start = Instant::now();
-        let predictions =
-            crate::predict::predict_in_view(backend, &run.data.rig, run.tag_of_key, run.tag_size);
-        let path = &run.data.images[i];
-        let result = nekton_frontend::GrayImage::open(path).and_then(|img| {
+        let predictions = crate::predict::predict_in_view(
+            backend,
+            &data.rig,
+            &assoc.tag_of_key,
+            assoc.tag_size(),
+        );
+        let result = nekton_frontend::GrayImage::open(&data.images[i]).and_then(|img| {
             self.frontend
                 .process_guided(&img, &mut self.planner, &predictions.0)
         });
@@ -153,7 +162,7 @@ impl Guided {
             Err(e) => {
                 crate::cli::warn(&format!(
                     "{}: skipping frame {}: {e}",
-                    run.data.name, run.data.per_frame[i].0
+                    data.name, data.per_frame[i].0
                 ));
                 self.frontend.skip_frame();
                 self.skipped += 1;
@@ -163,13 +172,6 @@ impl Guided {
         self.ms.push(start.elapsed().as_secs_f64() * 1e3);
         dets
     }
-}
-
-/// What guided detection reads of a robot's run.
-struct RunCtx<'a> {
-    data: &'a RobotData,
-    tag_of_key: &'a BTreeMap<u32, u32>,
-    tag_size: f64,
 }
 
 /// One robot's filters and association while the run goes.
@@ -183,7 +185,6 @@ struct RobotRun<'a> {
     assoc: Associator,
     observations: Vec<Vec<TagObservation>>,
     imported: BTreeSet<u32>,
-    tag_size: f64,
     bar: indicatif::ProgressBar,
 }
 
@@ -197,19 +198,13 @@ impl RobotRun<'_> {
             assoc,
             observations,
             bar,
-            tag_size,
             ..
         } = self;
         let mut observe = |i: usize, b: &mut dyn Backend| {
             let (t, dets) = &data.per_frame[i];
             let o = match guided.as_deref_mut() {
                 Some(g) => {
-                    let ctx = RunCtx {
-                        data,
-                        tag_of_key: &assoc.tag_of_key,
-                        tag_size: *tag_size,
-                    };
-                    let found = g.detect(&ctx, i, b);
+                    let found = g.detect(data, assoc, i, b);
                     assoc.observe(&data.rig, *t, &found, b)
                 }
                 None => assoc.observe(&data.rig, *t, dets, b),
@@ -274,7 +269,8 @@ impl Member for RobotRun<'_> {
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
         let key = self.assoc.next_key();
         self.assoc.tag_of_key.insert(key, tag_id);
-        self.nav.add_landmark_prior(key, pose, self.tag_size);
+        self.nav
+            .add_landmark_prior(key, pose, self.assoc.tag_size());
         self.imported.insert(key);
         key
     }
@@ -369,7 +365,6 @@ pub(crate) fn run_team(
             assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
             observations: Vec::new(),
             imported: BTreeSet::new(),
-            tag_size,
             bar: progress::fraction_bar(&d.name),
         })
         .collect();
@@ -422,10 +417,8 @@ pub(crate) fn run_team(
     for (i, mut r) in runs.into_iter().enumerate() {
         let (root, root_from_me) = frames[i];
         let rot = root_from_me.rotation.to_rotation_matrix();
-        let own_keys: BTreeSet<u32> = match &mut r.own {
-            Some((filter, _)) => filter.landmarks().into_iter().map(|l| l.0).collect(),
-            None => r.assoc.tag_of_key.keys().copied().collect(),
-        };
+        // The robot's own landmarks: those it observed (exactly the own-map filter's keys).
+        let own_keys: BTreeSet<u32> = r.observations.iter().flatten().map(|o| o.key).collect();
         let landmarks = r.nav.landmarks();
         let mut count = 0;
         for (key, pose, cov) in landmarks {

@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{nekton, ok, short_tiny};
+use common::{nekton, rendered_short_tiny};
 
 fn bench(args: &[&str]) -> serde_json::Value {
     let tmp = tempfile::tempdir().unwrap();
@@ -65,14 +65,7 @@ fn bench_render_writes_the_fixed_ratio_keys() {
 #[test]
 fn bench_frontend_writes_its_ratio_and_accuracy_rows() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = short_tiny(tmp.path(), 2);
-    let ds = tmp.path().join("ds");
-    ok(&[
-        "generate",
-        toml.to_str().unwrap(),
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
+    let ds = rendered_short_tiny(tmp.path(), 2);
     let j = bench(&["frontend", ds.to_str().unwrap()]);
     assert_eq!(j["bench"], "frontend");
     assert!(positive(&j["ratios"]["frontend_over_raw"]));

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 mod common;
-use common::{nekton, ok, short_tiny};
+use common::{nekton, ok, rendered_short_tiny};
 
 fn bad(args: &[&str]) -> String {
     let out = nekton(args);
@@ -367,14 +367,7 @@ fn ekf_is_consistent_over_20_seeds_of_tiny() {
 #[test]
 fn bad_images_are_skipped_and_counted() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = short_tiny(tmp.path(), 2);
-    let ds = tmp.path().join("ds");
-    ok(&[
-        "generate",
-        toml.to_str().unwrap(),
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
+    let ds = rendered_short_tiny(tmp.path(), 2);
     let data = ds.join("auv0/cam0/data");
     let png = |t: u64| data.join(format!("{t}.png"));
     let bytes = std::fs::read(png(100_000_000)).unwrap();

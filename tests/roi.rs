@@ -7,19 +7,12 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-use common::{ok, short_tiny};
+use common::{ok, rendered_short_tiny};
 
 #[test]
 fn guided_detection_keeps_the_full_frame_recall_on_tiny() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = short_tiny(tmp.path(), 4);
-    let ds = tmp.path().join("ds");
-    ok(&[
-        "generate",
-        toml.to_str().unwrap(),
-        "--out",
-        ds.to_str().unwrap(),
-    ]);
+    let ds = rendered_short_tiny(tmp.path(), 4);
     let out = tmp.path().join("b.json");
     ok(&[
         "bench",

@@ -45,8 +45,9 @@ fn dataset(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
     out
 }
 
-fn run(ds: &Path, out: &Path, extra: &[&str]) -> String {
-    let mut args = vec![
+/// `nekton run DS --out OUT --frontend labels --association jcbb EXTRA...`.
+fn run_args(ds: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = [
         "run",
         ds.to_str().unwrap(),
         "--out",
@@ -55,9 +56,16 @@ fn run(ds: &Path, out: &Path, extra: &[&str]) -> String {
         "labels",
         "--association",
         "jcbb",
-    ];
-    args.extend_from_slice(extra);
-    ok(&args)
+    ]
+    .map(str::to_owned)
+    .to_vec();
+    args.extend(extra.iter().map(|a| (*a).to_owned()));
+    args
+}
+
+fn run(ds: &Path, out: &Path, extra: &[&str]) -> String {
+    let args = run_args(ds, out, extra);
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 fn eval(ds: &Path, results: &Path, report: &Path) -> serde_json::Value {
@@ -185,16 +193,7 @@ fn team_runs_are_deterministic() {
     for threads in ["1", "2"] {
         let out = tmp.path().join(format!("t{threads}"));
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
-            .args([
-                "run",
-                ds.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--frontend",
-                "labels",
-                "--association",
-                "jcbb",
-            ])
+            .args(run_args(&ds, &out, &[]))
             .env("RAYON_NUM_THREADS", threads)
             .output()
             .unwrap();

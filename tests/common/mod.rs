@@ -43,3 +43,16 @@ pub fn short_tiny(dir: &Path, seconds: u32) -> PathBuf {
     std::fs::write(&path, text).unwrap();
     path
 }
+
+/// Generates tiny shortened to `seconds`, with images, into `dir/ds` and returns its path.
+pub fn rendered_short_tiny(dir: &Path, seconds: u32) -> PathBuf {
+    let toml = short_tiny(dir, seconds);
+    let ds = dir.join("ds");
+    ok(&[
+        "generate",
+        toml.to_str().unwrap(),
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    ds
+}

@@ -89,6 +89,18 @@ pub struct MapEntry {
     pub position_cov: Matrix3<f64>,
 }
 
+impl MapEntry {
+    /// As a point for correspondence.
+    fn point(&self) -> MapPoint {
+        MapPoint {
+            key: self.key,
+            tag_id: self.tag_id,
+            position: self.pose.translation,
+            covariance: self.position_cov,
+        }
+    }
+}
+
 /// What the team needs from each robot's estimator.
 pub trait Member {
     /// The robot's own map: from its own sensors only, never from received summaries.
@@ -588,19 +600,18 @@ impl Team {
             }
         };
         let mut realigned = false;
+        // The receiver's map, read once (an exact solve) for the alignment and the gating below;
+        // nothing changes the filter until the fusion at the end.
+        let mut nav_points: Option<Vec<MapPoint>> = None;
         if need_align {
             self.robots[j].tried[s] = Some(sizes);
-            let nav = member.nav_map();
+            let nav = nav_points
+                .get_or_insert_with(|| member.nav_map().iter().map(MapEntry::point).collect());
             // Landmarks imported from this source are not evidence about it.
             let mine: Vec<MapPoint> = nav
                 .iter()
                 .filter(|e| self.robots[j].origin.get(&e.key).is_none_or(|o| o.0 != s))
-                .map(|e| MapPoint {
-                    key: e.key,
-                    tag_id: e.tag_id,
-                    position: e.pose.translation,
-                    covariance: e.position_cov,
-                })
+                .copied()
                 .collect();
             if let Some(link) = self.align_to(j, s, &mine, &source_points) {
                 let better = self.robots[j].link[s].is_none_or(|l| link.inliers > l.inliers);
@@ -649,7 +660,6 @@ impl Team {
                 .collect()
         };
         self.robots[j].dirty[s].clear();
-        let mut nav_points: Option<Vec<MapPoint>> = None;
         let mut fusions = Vec::new();
         let mut imported = 0;
         for key in keys {
@@ -675,16 +685,7 @@ impl Team {
                 None => {
                     // A landmark arriving after the alignment: gate it against the map.
                     let pts = nav_points.get_or_insert_with(|| {
-                        member
-                            .nav_map()
-                            .iter()
-                            .map(|m| MapPoint {
-                                key: m.key,
-                                tag_id: m.tag_id,
-                                position: m.pose.translation,
-                                covariance: m.position_cov,
-                            })
-                            .collect()
+                        member.nav_map().iter().map(MapEntry::point).collect()
                     });
                     let taken: BTreeSet<u32> =
                         self.robots[j].fused[s].values().map(|f| f.local).collect();

@@ -1,6 +1,13 @@
 //! The dense EKF baseline: the same state, models and linearisation points as the SEIF, with a
 //! full covariance. All measurements of a frame are stacked and applied at one linearisation
 //! point, as the information filter does, so the two agree exactly without sparsification.
+//!
+//! The same filter holds several robots for the central reference (`nekton run --mode
+//! central`): the state is `[x_0, …, x_{M−1}, l_0, l_1, …]`, every robot's 15-dimensional block
+//! first, then the shared map. [`Backend`] acts on the robot chosen with [`Ekf::select`]; a
+//! robot's motion and measurements touch only its block and the landmarks, so the order in
+//! which robots are processed does not change the posterior. [`Ekf::relative_position`] couples
+//! two robots (the formation factor, docs/merge.md).
 
 use std::collections::BTreeMap;
 
@@ -17,7 +24,9 @@ use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, idx, retract_landmark};
 /// Dense extended Kalman filter.
 #[derive(Debug, Clone)]
 pub struct Ekf {
-    nav: NavState,
+    /// Every robot's mean; `active` is the one [`Backend`] acts on.
+    navs: Vec<NavState>,
+    active: usize,
     landmarks: Vec<Pose>,
     slot: BTreeMap<u32, usize>,
     keys: Vec<u32>,
@@ -34,17 +43,100 @@ struct Stack {
 impl Ekf {
     /// A filter at `nav` with robot covariance `p0` (15 × 15) and an empty map.
     pub fn new(nav: NavState, p0: &DMatrix<f64>) -> Self {
+        Self::joint(&[(nav, p0.clone())])
+    }
+
+    /// One filter over several robots, each at its mean with its covariance (15 × 15, no
+    /// cross-covariance between robots), and an empty map. Robot 0 is selected.
+    ///
+    /// # Panics
+    /// When `robots` is empty or a covariance is not 15 × 15 (a caller's bug).
+    pub fn joint(robots: &[(NavState, DMatrix<f64>)]) -> Self {
+        assert!(!robots.is_empty(), "a filter needs a robot");
+        let n = ROBOT_DIM * robots.len();
+        let mut p = DMatrix::zeros(n, n);
+        for (k, (_, p0)) in robots.iter().enumerate() {
+            assert_eq!(p0.shape(), (ROBOT_DIM, ROBOT_DIM), "robot covariance");
+            p.view_mut((ROBOT_DIM * k, ROBOT_DIM * k), (ROBOT_DIM, ROBOT_DIM))
+                .copy_from(p0);
+        }
         Self {
-            nav,
+            navs: robots.iter().map(|r| r.0).collect(),
+            active: 0,
             landmarks: Vec::new(),
             slot: BTreeMap::new(),
             keys: Vec::new(),
-            p: p0.clone(),
+            p,
         }
     }
 
+    /// Number of robots in the state.
+    pub fn robot_count(&self) -> usize {
+        self.navs.len()
+    }
+
+    /// Makes robot `k` the one [`Backend`] acts on.
+    ///
+    /// # Panics
+    /// When `k` is not a robot of the filter (a caller's bug).
+    pub fn select(&mut self, k: usize) {
+        assert!(k < self.navs.len(), "robot {k} of {}", self.navs.len());
+        self.active = k;
+    }
+
+    /// Robot `k`'s mean.
+    pub fn nav_of(&self, k: usize) -> Option<&NavState> {
+        self.navs.get(k)
+    }
+
+    /// Offset of the active robot's block.
+    fn robot_offset(&self) -> usize {
+        ROBOT_DIM * self.active
+    }
+
+    /// Offset of landmark slot `s`.
+    fn landmark_offset(&self, s: usize) -> usize {
+        ROBOT_DIM * self.navs.len() + LANDMARK_DIM * s
+    }
+
     fn dim(&self) -> usize {
-        ROBOT_DIM + LANDMARK_DIM * self.landmarks.len()
+        self.landmark_offset(self.landmarks.len())
+    }
+
+    /// The formation factor between robots `a` and `b`: the horizontal offset p_b − p_a is
+    /// `offset` with information `information` (2 × 2, positive definite), applied as one EKF
+    /// update. Nothing happens for an unknown robot or for `a == b`.
+    pub fn relative_position(
+        &mut self,
+        a: usize,
+        b: usize,
+        offset: nalgebra::Vector2<f64>,
+        information: &nalgebra::Matrix2<f64>,
+    ) {
+        if a == b || a >= self.navs.len() || b >= self.navs.len() {
+            return;
+        }
+        // Whiten: with Λ = Lᵀ L (L upper), the rows L h have unit variance.
+        let Some(chol) = information.cholesky() else {
+            return;
+        };
+        let l = chol.l().transpose();
+        let d = (self.navs[b].p - self.navs[a].p).xy();
+        let r = l * (offset - d);
+        let mut st = Stack {
+            h: DMatrix::zeros(2, self.dim()),
+            r: DVector::from_column_slice(r.as_slice()),
+            var: DVector::from_element(2, 1.0),
+        };
+        for (robot, sign) in [(a, -1.0), (b, 1.0)] {
+            let o = ROBOT_DIM * robot + idx::P;
+            for i in 0..2 {
+                for j in 0..2 {
+                    st.h[(i, o + j)] = sign * l[(i, j)];
+                }
+            }
+        }
+        self.apply(&st);
     }
 
     fn add_landmark(&mut self, key: u32, pose: Pose) -> usize {
@@ -80,9 +172,12 @@ impl Ekf {
     }
 
     fn retract(&mut self, delta: &DVector<f64>) {
-        self.nav.retract(delta.rows(0, ROBOT_DIM));
+        for (k, nav) in self.navs.iter_mut().enumerate() {
+            nav.retract(delta.rows(ROBOT_DIM * k, ROBOT_DIM));
+        }
+        let base = ROBOT_DIM * self.navs.len();
         for (i, l) in self.landmarks.iter_mut().enumerate() {
-            retract_landmark(l, delta.rows(ROBOT_DIM + LANDMARK_DIM * i, LANDMARK_DIM));
+            retract_landmark(l, delta.rows(base + LANDMARK_DIM * i, LANDMARK_DIM));
         }
     }
 }
@@ -103,32 +198,35 @@ impl Backend for Ekf {
     }
 
     fn nav(&self) -> &NavState {
-        &self.nav
+        &self.navs[self.active]
     }
 
     fn predict(&mut self, nav_next: NavState, motion: &Motion) {
         let n = self.dim();
+        let o = self.robot_offset();
         let phi = DMatrix::from_column_slice(ROBOT_DIM, ROBOT_DIM, motion.phi.as_slice());
         let q = DMatrix::from_column_slice(ROBOT_DIM, ROBOT_DIM, motion.q.as_slice());
-        let pxx = self.p.view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let pxx = self.p.view((o, o), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
         let new_xx = &phi * pxx * phi.transpose() + q;
         self.p
-            .view_mut((0, 0), (ROBOT_DIM, ROBOT_DIM))
+            .view_mut((o, o), (ROBOT_DIM, ROBOT_DIM))
             .copy_from(&new_xx);
-        if n > ROBOT_DIM {
-            let pxl = self
-                .p
-                .view((0, ROBOT_DIM), (ROBOT_DIM, n - ROBOT_DIM))
-                .clone_owned();
-            let new_xl = &phi * pxl;
+        // Cross-covariances with everything else (other robots before, landmarks and later
+        // robots after the block): P_xy ← Φ P_xy.
+        for (start, len) in [(0, o), (o + ROBOT_DIM, n - o - ROBOT_DIM)] {
+            if len == 0 {
+                continue;
+            }
+            let pxy = self.p.view((o, start), (ROBOT_DIM, len)).clone_owned();
+            let new_xy = &phi * pxy;
             self.p
-                .view_mut((ROBOT_DIM, 0), (n - ROBOT_DIM, ROBOT_DIM))
-                .copy_from(&new_xl.transpose());
+                .view_mut((start, o), (len, ROBOT_DIM))
+                .copy_from(&new_xy.transpose());
             self.p
-                .view_mut((0, ROBOT_DIM), (ROBOT_DIM, n - ROBOT_DIM))
-                .copy_from(&new_xl);
+                .view_mut((o, start), (ROBOT_DIM, len))
+                .copy_from(&new_xy);
         }
-        self.nav = nav_next;
+        self.navs[self.active] = nav_next;
     }
 
     fn update_frame(
@@ -139,20 +237,20 @@ impl Backend for Ekf {
     ) {
         let mut rows = Vec::new();
         for o in observations {
+            let nav = self.navs[self.active];
             let s = match self.slot.get(&o.key) {
                 Some(&s) => s,
                 None => {
-                    let pose = tag_pose_from_observation(rig, &self.nav, &o.camera_from_tag);
+                    let pose = tag_pose_from_observation(rig, &nav, &o.camera_from_tag);
                     self.add_landmark(o.key, pose)
                 }
             };
-            if let Some(lin) =
-                rig.linearise_tag(&self.nav, &self.landmarks[s], o.size_m, &o.corners)
-            {
+            if let Some(lin) = rig.linearise_tag(&nav, &self.landmarks[s], o.size_m, &o.corners) {
                 rows.push((s, lin));
             }
         }
         let n = self.dim();
+        let ro = self.robot_offset();
         let m = 8 * rows.len();
         let mut st = Stack {
             h: DMatrix::zeros(m, n),
@@ -160,9 +258,9 @@ impl Backend for Ekf {
             var: DVector::from_element(m, noise.corner_px.powi(2)),
         };
         for (k, (s, lin)) in rows.iter().enumerate() {
-            st.h.view_mut((8 * k, 0), (8, ROBOT_DIM))
+            st.h.view_mut((8 * k, ro), (8, ROBOT_DIM))
                 .copy_from(&lin.h_robot);
-            st.h.view_mut((8 * k, ROBOT_DIM + LANDMARK_DIM * s), (8, LANDMARK_DIM))
+            st.h.view_mut((8 * k, self.landmark_offset(*s)), (8, LANDMARK_DIM))
                 .copy_from(&lin.h_landmark);
             st.r.rows_mut(8 * k, 8).copy_from(&lin.residual);
         }
@@ -170,24 +268,26 @@ impl Backend for Ekf {
     }
 
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise) {
-        let (r, h) = linearise_depth(&self.nav, depth_m);
+        let (r, h) = linearise_depth(&self.navs[self.active], depth_m);
         let mut st = Stack {
             h: DMatrix::zeros(1, self.dim()),
             r: DVector::from_element(1, r),
             var: DVector::from_element(1, noise.depth_m.powi(2)),
         };
-        st.h.view_mut((0, 0), (1, ROBOT_DIM)).copy_from(&h);
+        st.h.view_mut((0, self.robot_offset()), (1, ROBOT_DIM))
+            .copy_from(&h);
         self.apply(&st);
     }
 
     fn pose_covariance(&mut self) -> Matrix6<f64> {
-        Matrix6::from_fn(|i, j| self.p[(POSE_IDX[i], POSE_IDX[j])])
+        let o = self.robot_offset();
+        Matrix6::from_fn(|i, j| self.p[(o + POSE_IDX[i], o + POSE_IDX[j])])
     }
 
     fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
         (0..self.landmarks.len())
             .map(|s| {
-                let o = ROBOT_DIM + LANDMARK_DIM * s;
+                let o = self.landmark_offset(s);
                 (
                     self.keys[s],
                     self.landmarks[s],
@@ -206,15 +306,18 @@ impl Backend for Ekf {
     }
 
     fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
-        let robot = self.p.view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let ro = self.robot_offset();
+        let robot = self.p.view((ro, ro), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
         let landmarks = keys
             .iter()
             .filter_map(|k| self.slot.get(k))
             .map(|&s| {
-                let o = ROBOT_DIM + LANDMARK_DIM * s;
+                let o = self.landmark_offset(s);
                 (
                     Matrix6::from_fn(|i, j| self.p[(o + i, o + j)]),
-                    self.p.view((0, o), (ROBOT_DIM, LANDMARK_DIM)).clone_owned(),
+                    self.p
+                        .view((ro, o), (ROBOT_DIM, LANDMARK_DIM))
+                        .clone_owned(),
                 )
             })
             .collect();
@@ -235,7 +338,7 @@ impl Backend for Ekf {
             let Some(&s) = self.slot.get(&f.key) else {
                 continue;
             };
-            let o = ROBOT_DIM + LANDMARK_DIM * s;
+            let o = self.landmark_offset(s);
             let lambda = DMatrix::from_column_slice(3, 3, f.information.as_slice());
             let pht = self.p.columns(o, 3).clone_owned();
             let hpht = pht.rows(o, 3).clone_owned();

@@ -116,7 +116,8 @@ enum Command {
         #[arg(long)]
         tag_size: Option<f64>,
         /// Multi-robot mode: decentral (own filter per robot, map summaries over the acoustic
-        /// links, merging) or alone (no communication).
+        /// links, merging), alone (no communication) or central (the reference: one joint EKF
+        /// over all robots from their known starts, formation-coupled where the scenario is).
         #[arg(long, value_enum, default_value = "decentral")]
         mode: crate::run::ModeKind,
         /// How a robot matches another's landmarks: geometric (ids verified by RANSAC and
@@ -136,6 +137,12 @@ enum Command {
         /// prediction is poor.
         #[arg(long)]
         roi: bool,
+        /// Central mode: ignore the formation coupling (the uncoupled baseline).
+        #[arg(long)]
+        no_coupling: bool,
+        /// Central mode: spread of the formation error the coupling factor assumes, metres.
+        #[arg(long, default_value_t = 0.3)]
+        coupling_sigma: f64,
         /// Replace existing results at --out.
         #[arg(long)]
         force: bool,
@@ -294,8 +301,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             known_initial_poses,
             corrupt_rate,
             roi,
+            no_coupling,
+            coupling_sigma,
             force,
         } => {
+            if !(coupling_sigma.is_finite() && coupling_sigma > 0.0) {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--coupling-sigma = {coupling_sigma}: must be a positive number of metres"
+                )));
+            }
             if !(0.0..=1.0).contains(&corrupt_rate) {
                 return Err(bad_input(anyhow::anyhow!(
                     "--corrupt-rate = {corrupt_rate}: must be in [0, 1]"
@@ -329,6 +343,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 known_initial_poses,
                 corrupt_rate,
                 roi,
+                coupling: !no_coupling,
+                coupling_sigma_m: coupling_sigma,
             };
             let summary = crate::run::run(&dataset, &out, &opts, force)?;
             let mut stdout = std::io::stdout();

@@ -110,6 +110,8 @@ pub(crate) fn demo(out: &Path, scenario: &Path) -> anyhow::Result<EvalOutput> {
         known_initial_poses: false,
         corrupt_rate: 0.0,
         roi: false,
+        coupling: true,
+        coupling_sigma_m: 0.3,
     };
     let run = crate::run::run(&dataset, &results, &opts, true)?;
     for line in &run.lines {

@@ -4,6 +4,7 @@
 //! dataset or results file that is missing or malformed, or bad arguments), 1 anything else.
 
 mod bench;
+mod central;
 mod cli;
 mod eval_cmd;
 mod generate;

@@ -102,6 +102,10 @@ pub(crate) struct RunOptions {
     /// Prediction-guided AprilTag detection (regions of interest around the filter's predicted
     /// corners; full frame periodically and when the prediction is poor).
     pub roi: bool,
+    /// Central mode: apply the formation coupling (where the scenario flies a formation).
+    pub coupling: bool,
+    /// Central mode: spread of the formation error, metres.
+    pub coupling_sigma_m: f64,
 }
 
 /// How the robots work together.
@@ -111,6 +115,9 @@ pub(crate) enum ModeKind {
     Decentral,
     /// Each robot alone: no messages, no merges.
     Alone,
+    /// The reference: one joint EKF over all robots and one map, every measurement at once
+    /// (known initial poses), with the formation coupling where the scenario flies one.
+    Central,
 }
 
 /// How a receiver matches another robot's landmarks.
@@ -205,8 +212,13 @@ pub(crate) fn run(
             .map(|r| load_robot(&ds, r, opts, tag_size, scenario.as_ref()))
             .collect::<anyhow::Result<_>>()?
     };
-    let team_input = crate::team::TeamInput::read(&ds, opts, scenario.as_ref())?;
-    let outcome = crate::team::run_team(&data, opts, tag_size, team_input)?;
+    let outcome = if opts.mode == ModeKind::Central {
+        let input = crate::central::CentralInput::read(&ds, scenario.as_ref())?;
+        crate::central::run_central(&data, opts, tag_size, &input)?
+    } else {
+        let team_input = crate::team::TeamInput::read(&ds, opts, scenario.as_ref())?;
+        crate::team::run_team(&data, opts, tag_size, team_input)?
+    };
     let mut timing = Timing::default();
     let mut lines = Vec::new();
     for (d, r) in data.iter().zip(&outcome.robots) {
@@ -254,6 +266,8 @@ pub(crate) fn run(
     writer.write_timing(&timing)?;
     let mut config = serde_json::Map::new();
     let backend = match opts.backend {
+        // The central reference is always the joint EKF.
+        _ if opts.mode == ModeKind::Central => "ekf",
         BackendKind::Seif => "seif",
         BackendKind::Eseif => "eseif",
         BackendKind::Ekf => "ekf",
@@ -272,6 +286,7 @@ pub(crate) fn run(
     let mode = match opts.mode {
         ModeKind::Decentral => "decentral",
         ModeKind::Alone => "alone",
+        ModeKind::Central => "central",
     };
     config.insert("mode".into(), mode.into());
     let merge = match opts.merge {
@@ -285,6 +300,10 @@ pub(crate) fn run(
     );
     config.insert("corrupt_rate".into(), opts.corrupt_rate.into());
     config.insert("roi".into(), opts.roi.into());
+    if opts.mode == ModeKind::Central {
+        config.insert("coupling".into(), opts.coupling.into());
+        config.insert("coupling_sigma_m".into(), opts.coupling_sigma_m.into());
+    }
     let manifest = ResultsManifest {
         dataset: ds.manifest().scenario.clone(),
         config,
@@ -493,6 +512,8 @@ pub(crate) fn detect(
         known_initial_poses: false,
         corrupt_rate: 0.0,
         roi: false,
+        coupling: true,
+        coupling_sigma_m: 0.3,
     };
     let mut lines = Vec::new();
     let mut timing = Timing::default();
@@ -697,6 +718,9 @@ pub(crate) struct Associator {
     tag_size: f64,
     /// Tag id of every landmark key the filter has (own and imported).
     pub tag_of_key: BTreeMap<u32, u32>,
+    /// The robot that created a key, where it is not this one (a joint map shared by several
+    /// robots' associators in central mode); names the key in associations.csv.
+    pub owner_of_key: BTreeMap<u32, String>,
     pub detections: Vec<DetectionRow>,
     pub associations: Vec<AssociationRow>,
 }
@@ -710,6 +734,7 @@ impl Associator {
             corner_px,
             tag_size,
             tag_of_key: BTreeMap::new(),
+            owner_of_key: BTreeMap::new(),
             detections: Vec::new(),
             associations: Vec::new(),
         }
@@ -760,9 +785,10 @@ impl Associator {
             let det = &dets[k];
             let key = match d.target {
                 Target::Existing(key) => {
+                    let robot = self.owner_of_key.get(&key).unwrap_or(&self.robot);
                     target[k] = (
                         AssociationTarget::Existing(LandmarkKey {
-                            robot: self.robot.clone(),
+                            robot: robot.clone(),
                             index: key,
                         }),
                         d.score,
@@ -772,6 +798,7 @@ impl Associator {
                 Target::New => {
                     let key = self.next_key();
                     self.tag_of_key.insert(key, det.tag_id);
+                    self.owner_of_key.insert(key, self.robot.clone());
                     target[k] = (AssociationTarget::New(key), d.score);
                     key
                 }

@@ -64,50 +64,63 @@ impl TeamInput {
             config.bandwidth_bps = s.comm.bandwidth_bps;
         }
         if opts.known_initial_poses {
-            let s = scenario.ok_or_else(|| {
-                bad_input(anyhow!(
-                    "{}: --known-initial-poses needs the dataset's scenario.toml (robot starts)",
-                    ds.root().display()
-                ))
-            })?;
-            let frames = robots
-                .iter()
-                .map(|name| {
-                    let r = s.robots.iter().find(|r| &r.name == name).ok_or_else(|| {
-                        bad_input(anyhow!(
-                            "{}: scenario.toml has no [[robot]] named {name}",
-                            ds.root().display()
-                        ))
-                    })?;
-                    let [x, y, _, yaw_deg] = r.start;
-                    Ok(Pose::new(
-                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()),
-                        Vector3::new(x, y, 0.0),
-                    ))
-                })
-                .collect::<anyhow::Result<Vec<Pose>>>()?;
-            config.known_frames = Some(frames);
+            config.known_frames = Some(known_frames(ds, scenario)?);
         }
-        let rows: Vec<LinkRow> = ds
-            .read_links()
-            .map_err(bad_input)?
-            .into_iter()
-            .map(|r| LinkRow {
-                t_ns: r.timestamp.0,
-                from: r.from,
-                to: r.to,
-                range_m: r.range_m,
-                strength: r.strength,
-                delivered: r.delivered,
-            })
-            .collect();
-        let topology = Topology::new(robots, &rows)
-            .map_err(|e| bad_input(anyhow!("{}: comm/links.csv: {e}", ds.root().display())))?;
+        let topology = read_topology(ds)?;
         Ok(Self {
             topology: Some(topology),
             config,
         })
     }
+}
+
+/// T_W_M of every robot's map frame from the scenario's starts (x, y, yaw; the map frame's z is
+/// the surface), in the dataset's robot order.
+pub(crate) fn known_frames(
+    ds: &DatasetDir,
+    scenario: Option<&Scenario>,
+) -> anyhow::Result<Vec<Pose>> {
+    let s = scenario.ok_or_else(|| {
+        bad_input(anyhow!(
+            "{}: known initial poses need the dataset's scenario.toml (robot starts)",
+            ds.root().display()
+        ))
+    })?;
+    ds.robots()
+        .iter()
+        .map(|name| {
+            let r = s.robots.iter().find(|r| &r.name == name).ok_or_else(|| {
+                bad_input(anyhow!(
+                    "{}: scenario.toml has no [[robot]] named {name}",
+                    ds.root().display()
+                ))
+            })?;
+            let [x, y, _, yaw_deg] = r.start;
+            Ok(Pose::new(
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians()),
+                Vector3::new(x, y, 0.0),
+            ))
+        })
+        .collect()
+}
+
+/// `comm/links.csv` as the network topology.
+pub(crate) fn read_topology(ds: &DatasetDir) -> anyhow::Result<Topology> {
+    let rows: Vec<LinkRow> = ds
+        .read_links()
+        .map_err(bad_input)?
+        .into_iter()
+        .map(|r| LinkRow {
+            t_ns: r.timestamp.0,
+            from: r.from,
+            to: r.to,
+            range_m: r.range_m,
+            strength: r.strength,
+            delivered: r.delivered,
+        })
+        .collect();
+    Topology::new(ds.robots().to_vec(), &rows)
+        .map_err(|e| bad_input(anyhow!("{}: comm/links.csv: {e}", ds.root().display())))
 }
 
 /// Prediction-guided detection of one robot during the run (the detector is not `Send`, so

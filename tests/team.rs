@@ -240,3 +240,62 @@ fn a_bad_link_log_is_one_line() {
     assert!(err.contains("links") && err.contains("auv7"), "{err}");
     assert!(!tmp.path().join("r").exists());
 }
+
+/// Known-start ATE RMSE of `robot` in `run` of a metrics.json.
+fn known_ate(m: &serde_json::Value, run: &str, robot: &str) -> f64 {
+    m["runs"][run]["robots"][robot]["ate_known_start"]["rmse"]
+        .as_f64()
+        .unwrap()
+}
+
+/// Central mode on `formation` (three AUVs line abreast, coupled through the network, sparse
+/// tags): the joint filter with the coupled motion model tracks every robot far better than the
+/// same filter that ignores the coupling, and stays consistent; the coupling is not applied
+/// where the scenario flies no formation.
+#[test]
+fn central_formation_coupling_beats_the_uncoupled_filter() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(tmp.path(), "formation", &[]);
+    let coupled = tmp.path().join("coupled");
+    let free = tmp.path().join("free");
+    let text = run(&ds, &coupled, &["--mode", "central"]);
+    assert!(text.contains("formation factors"), "{text}");
+    let text = run(&ds, &free, &["--mode", "central", "--no-coupling"]);
+    assert!(text.contains("coupling ignored"), "{text}");
+    assert!(lines(&coupled.join("merges.jsonl")).is_empty());
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(coupled.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(config["config"]["mode"], "central", "{config}");
+    assert_eq!(config["config"]["backend"], "ekf", "{config}");
+    let mc = eval(&ds, &coupled, &tmp.path().join("rc"));
+    let mf = eval(&ds, &free, &tmp.path().join("rf"));
+    for robot in ["lead", "port", "starboard"] {
+        let (c, f) = (
+            known_ate(&mc, "coupled", robot),
+            known_ate(&mf, "free", robot),
+        );
+        assert!(c < 0.5 * f, "{robot}: coupled ATE {c} m, uncoupled {f} m");
+        assert!(c < 1.5, "{robot}: coupled ATE {c} m");
+        let anees = mc["runs"]["coupled"]["robots"][robot]["pose_nees"]["anees"]
+            .as_f64()
+            .unwrap();
+        assert!(anees < 15.0, "{robot}: pose ANEES {anees}");
+    }
+    let (mc_map, mf_map) = (
+        mc["runs"]["coupled"]["map"]["rmse_se3_m"].as_f64().unwrap(),
+        mf["runs"]["free"]["map"]["rmse_se3_m"].as_f64().unwrap(),
+    );
+    assert!(mc_map < 0.5 * mf_map, "map {mc_map} m vs {mf_map} m");
+
+    // No formation flown: nothing to couple.
+    let loose = tmp.path().join("loose");
+    std::fs::create_dir(&loose).unwrap();
+    let ds = dataset(
+        &loose,
+        "formation",
+        &[("enabled = true", "enabled = false")],
+    );
+    let text = run(&ds, &loose.join("r"), &["--mode", "central"]);
+    assert!(text.contains("no formation in the scenario"), "{text}");
+}

@@ -395,7 +395,10 @@ fn map_metrics(
         let p_true_m = w_m.inverse().transform_point(p_true_w);
         let e = p_true_m - p_est;
         known_errors.push(e.norm());
-        est_matched.push(p_est);
+        // The fit starts from the known-start world position, so that rows in different
+        // robots' frames (robots alone, or teams that never merged) form one map; for rows in
+        // one frame this is a rigid motion of all of them, which the fit absorbs.
+        est_matched.push(w_m.transform_point(&p_est));
         truth_matched.push(*p_true_w);
         match nees(&e, &Matrix3::from_diagonal(&row.position_variance)) {
             Some(v) => nees_values.push(v),
@@ -441,8 +444,9 @@ fn map_metrics(
     let (frame, estimated_positions): (&str, Vec<Vector3<f64>>) = match &fit {
         Some(f) => (
             "se3",
-            map.iter()
-                .map(|r| f.transform_point(&r.world_from_tag.translation.vector))
+            all_known_start_world
+                .iter()
+                .map(|p| f.transform_point(p))
                 .collect(),
         ),
         None => ("known_start", all_known_start_world),

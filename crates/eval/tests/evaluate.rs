@@ -249,6 +249,31 @@ fn generated_tiny_dataset_with_fake_results() {
     );
 }
 
+/// Robots that never merged write their maps in their own frames; the map's SE(3) fit starts
+/// from the known-start world positions, so it measures the landmarks' error and not the
+/// distance between the frames.
+#[test]
+fn maps_in_separate_frames_are_fitted_from_their_known_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dataset = generate("datasets/two-auvs.toml", &tmp.path().join("two-auvs"));
+    let run = FakeRun {
+        merge: false,
+        ..FakeRun::default()
+    };
+    let results = fake_results(&dataset, &tmp.path().join("RESULTS"), &run);
+    let m = evaluate(&dataset, &results).unwrap();
+    let second = &dataset.robots()[1];
+    assert_eq!(&m.robots[second].frame_of, second);
+    assert_eq!(m.merges.merges, 0);
+    // The two starts are 11.7 m and 90° apart; the landmarks' own error is centimetres.
+    let fit = m.map.rmse_se3_m.unwrap();
+    let known = m.map.rmse_known_start_m.unwrap();
+    assert!(fit < 0.2, "map fit {fit} m");
+    assert!(fit <= known + 0.05, "fit {fit} m, known start {known} m");
+    // Unmerged, a tag both robots saw is written twice: only the localisation part is small.
+    assert!(m.map.ospa.localisation_m < 0.1, "{:?}", m.map.ospa);
+}
+
 #[test]
 fn generated_two_robot_dataset_with_merges_and_messages() {
     let tmp = tempfile::tempdir().unwrap();

@@ -172,6 +172,8 @@ pub struct FakeRun {
     pub p_false_detection: f64,
     /// Method name written in associations.csv.
     pub method: String,
+    /// Whether the other robots merge into the first (else each stays in its own frame).
+    pub merge: bool,
 }
 
 impl Default for FakeRun {
@@ -187,6 +189,7 @@ impl Default for FakeRun {
             p_false_new: 0.005,
             p_false_detection: 0.02,
             method: "id".into(),
+            merge: true,
         }
     }
 }
@@ -208,7 +211,7 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
     // of the run (when both have mapped something).
     let half = links.last().map_or(0, |l| l.timestamp.0 / 2);
     let mut merge_times: Vec<(Nanos, String)> = Vec::new();
-    for r in robots.iter().skip(1) {
+    for r in robots.iter().skip(1).filter(|_| run.merge) {
         let first = links.iter().find(|l| {
             l.delivered
                 && l.timestamp.0 >= half

@@ -1,0 +1,300 @@
+//! The central reference (`nekton run --mode central`): one joint EKF over every robot and one
+//! shared map, fed every robot's measurements as if all data reached one computer at once. The
+//! robots start in a common frame (known initial poses; robot 0's map frame), so the map needs
+//! no alignment and each landmark exists once, whichever robot saw it first. Results are
+//! written in each robot's own map frame (a landmark in its creator's), as a robot alone would
+//! write them.
+//!
+//! With a `formation.enabled` scenario the robots' motions are coupled through the network as in
+//! Dong & Luo (eqs. 2, 7, 8): robot k's velocity command carries γ Σ_j A_kj D_kj (p_j − p_k −
+//! o_kj). The IMU already measures the motion that results, so the coupling adds what the
+//! controller implies about the robots' relative positions: the formation error e_kj = p_j − p_k
+//! − o_kj is driven back to zero at rate γ D_kj, so after each slot with a delivered link j → k,
+//! p_j − p_k = o_kj holds up to a spread σ (`--coupling-sigma`). It enters the joint filter as a
+//! relative-position factor with information A_kj D_kj / (σ² · max(1, 1/(γ Δt))) on the
+//! horizontal positions (Δt the slot period; the second factor stops slots shorter than the
+//! controller's time constant 1/γ from counting one formation error many times). Neighbours'
+//! means and covariances thereby enter each robot's estimate through A·D, as in eqs. 7–8.
+//! `--no-coupling` runs the same filter without the factor (the uncoupled baseline).
+//!
+//! Robots are stepped one after another between slots: a robot's motion and measurements touch
+//! only its own block and the map, so the order does not change the posterior (tested in
+//! `crates/seif/tests/joint.rs`). Data association runs per robot against the joint map.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use anyhow::anyhow;
+use nalgebra::{Matrix2, Matrix3, Matrix6, Vector2};
+use nekton_dataset::{CovarianceRow, TumRow};
+use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, Nanos, TagId};
+use nekton_geom::Pose;
+use nekton_merge::topology::Topology;
+use nekton_scenario::Scenario;
+use nekton_seif::pipeline::{self, Stepper};
+use nekton_seif::{Backend, Ekf};
+
+use crate::cli::bad_input;
+use crate::progress;
+use crate::run::{Associator, RobotData, RunOptions};
+use crate::team::{RobotOutcome, TeamOutcome, known_frames, read_topology};
+
+/// The formation coupling the scenario flies.
+#[derive(Debug, Clone, PartialEq)]
+struct Coupling {
+    /// Each robot's formation offset, horizontal, in the common frame.
+    offsets: Vec<Vector2<f64>>,
+    /// Controller gain γ, 1/s.
+    gain: f64,
+}
+
+/// What central mode needs from the dataset besides each robot's data.
+pub(crate) struct CentralInput {
+    /// T_C_M of each robot's map frame in the common frame C (robot 0's map frame).
+    common_from_map: Vec<Pose>,
+    topology: Option<Topology>,
+    coupling: Option<Coupling>,
+}
+
+impl CentralInput {
+    /// Reads the robots' starts, `comm/links.csv` (with two or more robots) and the formation.
+    pub(crate) fn read(ds: &DatasetDir, scenario: Option<&Scenario>) -> anyhow::Result<Self> {
+        let world_from_map = known_frames(ds, scenario)?;
+        let common_from_world = world_from_map[0].inverse();
+        let common_from_map: Vec<Pose> = world_from_map
+            .iter()
+            .map(|w| common_from_world * *w)
+            .collect();
+        let topology = if ds.robots().len() > 1 {
+            Some(read_topology(ds)?)
+        } else {
+            None
+        };
+        let coupling = scenario.filter(|s| s.formation.enabled).map(|s| {
+            let rot = common_from_world.rotation.to_rotation_matrix();
+            let offsets = ds
+                .robots()
+                .iter()
+                .map(|name| {
+                    let o = s
+                        .robots
+                        .iter()
+                        .find(|r| &r.name == name)
+                        .and_then(|r| r.formation_offset_m)
+                        .unwrap_or([0.0; 3]);
+                    (rot * nalgebra::Vector3::new(o[0], o[1], 0.0)).xy()
+                })
+                .collect();
+            Coupling {
+                offsets,
+                gain: s.formation.gain,
+            }
+        });
+        Ok(Self {
+            common_from_map,
+            topology,
+            coupling,
+        })
+    }
+}
+
+/// The landmark keys of the joint map: tag id and creating robot of each.
+#[derive(Default)]
+struct KeyBook {
+    tag_of_key: BTreeMap<u32, u32>,
+    owner_of_key: BTreeMap<u32, String>,
+}
+
+impl KeyBook {
+    /// Lends the book to `assoc` (which then creates keys in the joint key space), or takes it
+    /// back.
+    fn swap(&mut self, assoc: &mut Associator) {
+        std::mem::swap(&mut self.tag_of_key, &mut assoc.tag_of_key);
+        std::mem::swap(&mut self.owner_of_key, &mut assoc.owner_of_key);
+    }
+}
+
+/// Runs every robot in one joint filter over the data.
+pub(crate) fn run_central(
+    data: &[RobotData],
+    opts: &RunOptions,
+    tag_size: f64,
+    input: &CentralInput,
+) -> anyhow::Result<TeamOutcome> {
+    if opts.roi {
+        return Err(bad_input(anyhow!(
+            "--roi is not available with --mode central (use decentral or alone)"
+        )));
+    }
+    let robots: Vec<_> = data
+        .iter()
+        .zip(&input.common_from_map)
+        .map(|(d, c)| {
+            let (mut nav, p0) =
+                pipeline::initial_state(&d.first_imu, d.depth.first().map(|x| x.1), &d.cfg);
+            nav.p = c.rotation * nav.p + c.translation;
+            nav.v = c.rotation * nav.v;
+            nav.q = c.rotation * nav.q;
+            (nav, p0)
+        })
+        .collect();
+    let mut joint = Ekf::joint(&robots);
+    let mut steppers: Vec<Stepper<'_>> = data
+        .iter()
+        .map(|d| Stepper::new(&d.imu, &d.depth, &d.times))
+        .collect();
+    let mut assocs: Vec<Associator> = data
+        .iter()
+        .map(|d| Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size))
+        .collect();
+    let bars: Vec<_> = data
+        .iter()
+        .map(|d| progress::fraction_bar(&d.name))
+        .collect();
+    let mut book = KeyBook::default();
+    let mut advance = |joint: &mut Ekf, book: &mut KeyBook, until: u64| {
+        for (k, d) in data.iter().enumerate() {
+            joint.select(k);
+            let assoc = &mut assocs[k];
+            book.swap(assoc);
+            let mut observe = |i: usize, b: &mut dyn Backend| {
+                let (t, dets) = &d.per_frame[i];
+                assoc.observe(&d.rig, *t, dets, b)
+            };
+            steppers[k].step_until(
+                joint,
+                &d.rig,
+                &d.cfg,
+                until,
+                &|f| progress::set_fraction(&bars[k], f),
+                &mut observe,
+            );
+            book.swap(assoc);
+        }
+    };
+    let mut team_ms = Vec::new();
+    let mut factors = 0usize;
+    let coupling = input.coupling.as_ref().filter(|_| opts.coupling);
+    if let Some(topology) = &input.topology {
+        let slot_s = topology.slot_period_ns().map_or(1.0, |p| p as f64 * 1e-9);
+        for slot in &topology.slots {
+            advance(&mut joint, &mut book, slot.t_ns);
+            let Some(c) = coupling else { continue };
+            let start = Instant::now();
+            let inflation = (1.0 / (c.gain * slot_s)).max(1.0);
+            let var = opts.coupling_sigma_m.powi(2) * inflation;
+            for to in 0..data.len() {
+                for from in 0..data.len() {
+                    let Some(l) = slot.link(from, to) else {
+                        continue;
+                    };
+                    if from == to || !l.delivered || l.strength <= 0.0 {
+                        continue;
+                    }
+                    // A_kj D_kj with k = to (the robot that heard) and j = from.
+                    let info = Matrix2::identity() * (l.strength / var);
+                    let offset = c.offsets[from] - c.offsets[to];
+                    joint.relative_position(to, from, offset, &info);
+                    factors += 1;
+                }
+            }
+            team_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    advance(&mut joint, &mut book, u64::MAX);
+    for b in &bars {
+        b.finish_and_clear();
+    }
+
+    let names: Vec<&str> = data.iter().map(|d| d.name.as_str()).collect();
+    let mut map = Vec::new();
+    let mut owned = vec![0usize; data.len()];
+    // Results go out in each robot's own map frame M_k (T_Mk_C = T_C_Mk⁻¹), as a robot alone
+    // would write them: no merges are recorded, so a reader takes every robot's poses and the
+    // landmarks it created in its own frame.
+    let map_from_common: Vec<Pose> = input.common_from_map.iter().map(Pose::inverse).collect();
+    for (key, pose, cov) in joint.landmarks() {
+        let owner = book
+            .owner_of_key
+            .get(&key)
+            .cloned()
+            .unwrap_or_else(|| names[0].to_owned());
+        let i = names.iter().position(|n| *n == owner).unwrap_or(0);
+        owned[i] += 1;
+        let to_map = map_from_common[i];
+        let pose = to_map * pose;
+        let rot = to_map.rotation.to_rotation_matrix();
+        let c: Matrix3<f64> =
+            rot.matrix() * cov.fixed_view::<3, 3>(0, 0) * rot.matrix().transpose();
+        map.push(MapLandmarkRow {
+            landmark_key: LandmarkKey {
+                robot: owner,
+                index: key,
+            },
+            tag_id: TagId(book.tag_of_key.get(&key).copied().unwrap_or(0)),
+            world_from_tag: pose.to_isometry(),
+            position_variance: nalgebra::Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
+        });
+    }
+    let mut outcomes = Vec::new();
+    for (i, (step, mut assoc)) in steppers.into_iter().zip(assocs).enumerate() {
+        let report = step.finish();
+        for (start, len) in &report.imu_gaps {
+            crate::cli::warn(&format!(
+                "{}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
+                names[i],
+                *len as f64 * 1e-9,
+                *start as f64 * 1e-9
+            ));
+        }
+        let to_map = map_from_common[i];
+        let mut spin = Matrix6::identity();
+        spin.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(to_map.rotation.to_rotation_matrix().matrix());
+        outcomes.push(RobotOutcome {
+            trajectory: report
+                .frames
+                .iter()
+                .map(|f| TumRow {
+                    timestamp: Nanos(f.t_ns),
+                    world_from_body: (to_map * f.pose).to_isometry(),
+                })
+                .collect(),
+            covariance: report
+                .frames
+                .iter()
+                .map(|f| CovarianceRow {
+                    timestamp: Nanos(f.t_ns),
+                    covariance: spin * f.covariance * spin.transpose(),
+                })
+                .collect(),
+            detections: std::mem::take(&mut assoc.detections),
+            associations: std::mem::take(&mut assoc.associations),
+            backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
+            guided: None,
+            landmarks: owned[i],
+            imu_gaps: report.imu_gaps.len(),
+        });
+    }
+    let coupling_line = match (&input.coupling, opts.coupling) {
+        (None, _) => "no formation in the scenario".to_owned(),
+        (Some(_), false) => "formation coupling ignored (--no-coupling)".to_owned(),
+        (Some(c), true) => format!(
+            "{factors} formation factors (σ {} m, γ {} 1/s)",
+            opts.coupling_sigma_m, c.gain
+        ),
+    };
+    let lines = vec![format!(
+        "central: one joint EKF over {} robots, {} landmarks; {coupling_line}",
+        data.len(),
+        map.len()
+    )];
+    Ok(TeamOutcome {
+        robots: outcomes,
+        map,
+        merges: Vec::new(),
+        comm: Vec::new(),
+        team_ms,
+        lines,
+    })
+}

@@ -1,5 +1,7 @@
 //! Times render, readback and PNG encoding per 640x480 frame on this machine's adapter:
-//! `cargo run --release -p nekton-renderer --example bench_render [mesh_step_m] [supersample]`.
+//! `cargo run --release -p nekton-renderer --example bench_render [mesh_step_m] [supersample]
+//! [seabed_side_m]` (defaults 0.25, 1, 40), with the minimum as well as the median (the minimum
+//! is the steadier number on a loaded machine).
 #![allow(clippy::print_stdout)]
 
 use nalgebra::Vector3;
@@ -9,8 +11,8 @@ use nekton_renderer::{Renderer, Scene, SeabedMesh, bench};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let step: f64 = args.get(1).map_or(Ok(0.25), |s| s.parse())?;
-    let supersample: u32 = args.get(2).map_or(Ok(2), |s| s.parse())?;
-    let half = 20.0;
+    let supersample: u32 = args.get(2).map_or(Ok(1), |s| s.parse())?;
+    let half = args.get(3).map_or(Ok(40.0), |s| s.parse::<f64>())? / 2.0;
     let n = (2.0 * half / step).ceil() as u32;
     let coord = |k: u32| -half + 2.0 * half * f64::from(k) / f64::from(n);
     let mut mesh = SeabedMesh::default();
@@ -34,10 +36,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let camera = PinholeRadtan::from_hfov(640, 480, 80.0, [-0.1, 0.01, 0.0, 0.0]);
     let mut scene = Scene::new(camera, mesh);
     scene.supersample = supersample;
+    let start = std::time::Instant::now();
     let mut renderer = Renderer::new(&scene)?;
+    let setup_ms = start.elapsed().as_secs_f64() * 1e3;
+    let albedo = *renderer.albedo_layout();
     let poses: Vec<Pose> = (0..30)
         .map(|k| {
-            let t = Vector3::new(-5.0 + 0.3 * f64::from(k), 0.0, -7.5);
+            let t = Vector3::new(-0.4 * half + 0.02 * half * f64::from(k), 0.0, -7.5);
             Pose::from_translation(t) * body_from_camera_down(Vector3::zeros())
         })
         .collect();
@@ -46,7 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let median = |f: &dyn Fn(&bench::FrameTiming) -> f64| {
         let mut v: Vec<f64> = timings.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        format!("{:.1} (min {:.1})", v[v.len() / 2], v[0])
     };
     let streamed = bench::time_pipelined(
         &mut renderer,
@@ -55,9 +60,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?
     .ms_per_frame();
     println!(
-        "{} | {triangles} triangles, supersample {supersample}, wide {:?} | median ms: render {:.1}, readback {:.1}, encode {:.1}, total {:.1} | pipelined {streamed:.1} ms/frame",
+        "{} | {triangles} triangles, supersample {supersample}, wide {:?}, albedo {:?} texels of {:.1} mm ({:.0} MB), setup {setup_ms:.0} ms | median ms: render {}, readback {}, encode {}, total {} | pipelined {streamed:.1} ms/frame",
         renderer.adapter_name(),
         renderer.wide_size(),
+        albedo.size,
+        albedo.texel_m * 1e3,
+        albedo.bytes() as f64 / 1e6,
         median(&|t| t.render_ms),
         median(&|t| t.readback_ms),
         median(&|t| t.encode_ms),

@@ -5,7 +5,10 @@
 //! Input is plain data ([`Scene`]: the seabed mesh, texture kind and seed, tags, water, lamp,
 //! camera model, sensor, seed), so the renderer depends only on `nekton-geom` and wgpu. A
 //! [`Renderer`] holds one device and its pipelines (seabed, tags, remap) for the whole scene:
-//! 1. the **scene pass** draws the seabed (procedural seeded albedo: [`SeabedTexture`]) and the
+//! 0. once per renderer, the **albedo bake** evaluates the procedural seeded seabed albedo
+//!    ([`SeabedTexture`]) at every texel of a mipmapped texture over the seabed
+//!    ([`AlbedoLayout`]: about 5 mm texels, at most [`ALBEDO_MAX_SIDE`] a side);
+//! 1. the **scene pass** draws the seabed (that texture, sampled trilinearly) and the
 //!    tags (exact tag36h11 cells, [`tag36h11`]) with an ideal pinhole that has the camera's
 //!    intrinsics but no distortion, over a margin wide enough for every output pixel's ray and
 //!    `supersample` times finer; it shades with sunlight falling off with depth and the lamp at
@@ -17,7 +20,8 @@
 //!    vignetting, the tone curve, seeded shot + read noise and 8-bit quantisation.
 //!
 //! The seabed texture and the supersampling are pipeline constants, not uniforms: lavapipe
-//! runs every side of a branch, so the shaders are specialised per scene (`pipeline.rs`).
+//! runs every side of a branch, so the shaders are specialised per scene (`pipeline.rs`,
+//! `albedo.rs`).
 //!
 //! Output ([`RenderedFrame`]): an RGB8 image and a `u32` id per pixel (0 = seabed, water or a
 //! tag's white ring; `landmark + 1` on a tag's black square), both at the camera resolution.
@@ -30,6 +34,7 @@
 //! `mesa-vulkan-drivers`). `NEKTON_BACKEND=vulkan|gl` forces one ([`gpu`]). Everything is
 //! deterministic for a given adapter: the same scene, seed and frame index give the same bytes.
 
+mod albedo;
 pub mod bench;
 mod frame;
 pub mod gpu;
@@ -47,6 +52,7 @@ mod testdata;
 #[cfg(test)]
 mod tests;
 
+pub use albedo::{ALBEDO_ALTITUDE_M, ALBEDO_MAX_SIDE, AlbedoLayout};
 pub use frame::{
     IdImage, RenderedFrame, RgbImage, projected_tag_area, tag_visible_fractions, visible_fraction,
 };

@@ -1,17 +1,19 @@
 //! GPU resources made once per [`crate::Renderer`]: geometry buffers, render targets, the
 //! pipelines (seabed and tags in the scene pass, remap) and their bind groups.
 //!
-//! The shaders are specialised per scene with pipeline-overridable constants (seabed texture,
-//! supersampled or not) rather than branching on uniforms: lavapipe executes both sides of a
-//! branch for every fragment, so a uniform switch costs as much as all of its cases.
+//! The shaders are specialised per scene with pipeline-overridable constants (supersampled or
+//! not here, the seabed texture in the albedo bake) rather than branching on uniforms: lavapipe
+//! executes both sides of a branch for every fragment, so a uniform switch costs as much as all
+//! of its cases.
 
 use bytemuck::{Pod, Zeroable};
 use nalgebra::Vector3;
 use nekton_geom::tag::tag_point_in_tag;
 
+use crate::albedo::Albedo;
 use crate::gpu::Gpu;
 use crate::remap::RemapLayout;
-use crate::scene::{Scene, SeabedTexture};
+use crate::scene::Scene;
 use crate::tag36h11::row_major_data_mask;
 
 /// Linear radiance of the undistorted image (filterable, for bilinear remap taps).
@@ -46,7 +48,7 @@ pub(crate) struct SceneUniforms {
     pub beta_d: [f32; 4],
     pub beta_b: [f32; 4],
     pub veil: [f32; 4],
-    pub params: [u32; 4],
+    pub albedo: [f32; 4],
     pub extra: [f32; 4],
 }
 
@@ -336,9 +338,9 @@ pub(crate) struct ScenePass {
     pub tags: Pass,
 }
 
-/// The scene pass: the seabed (specialised on its texture) and then the tags, into the wide
-/// radiance + id targets.
-pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, texture: SeabedTexture) -> ScenePass {
+/// The scene pass: the seabed (its albedo sampled from the baked texture) and then the tags,
+/// into the wide radiance + id targets.
+pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) -> ScenePass {
     let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32x2];
     let buffers = [Some(wgpu::VertexBufferLayout {
         array_stride: size_of::<Vertex>() as u64,
@@ -353,25 +355,30 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, texture: SeabedText
         bias: wgpu::DepthBiasState::default(),
     };
     let stages = wgpu::ShaderStages::VERTEX_FRAGMENT;
-    let texture_constant = [(
-        "TEXTURE",
-        match texture {
-            SeabedTexture::Sand => 0.0,
-            SeabedTexture::Rock => 1.0,
-            SeabedTexture::Mud => 2.0,
-        },
-    )];
     let targets = colour_targets(RADIANCE_FORMAT);
-    let entries = [uniform_entry(0, stages)];
-    let resources = [uniforms.as_entire_binding()];
-    let make = |fragment_entry, constants| {
+    let entries = [
+        uniform_entry(0, stages),
+        texture_entry(1, wgpu::TextureSampleType::Float { filterable: true }),
+        wgpu::BindGroupLayoutEntry {
+            binding: 2,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+            count: None,
+        },
+    ];
+    let resources = [
+        uniforms.as_entire_binding(),
+        wgpu::BindingResource::TextureView(&albedo.view),
+        wgpu::BindingResource::Sampler(&albedo.sampler),
+    ];
+    let make = |fragment_entry| {
         pipeline(
             gpu,
             PassDesc {
                 label: "scene",
                 source: include_str!("shaders/scene.wgsl"),
                 fragment_entry,
-                constants,
+                constants: &[],
                 entries: &entries,
                 resources: &resources,
                 buffers: &buffers,
@@ -381,8 +388,8 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, texture: SeabedText
         )
     };
     ScenePass {
-        seabed: make("fs_seabed", &texture_constant),
-        tags: make("fs_tag", &[]),
+        seabed: make("fs_seabed"),
+        tags: make("fs_tag"),
     }
 }
 

@@ -10,6 +10,7 @@ use nekton_geom::Pose;
 use wgpu::util::DeviceExt as _;
 
 use crate::RenderError;
+use crate::albedo::{Albedo, AlbedoLayout};
 use crate::frame::{IdImage, RenderedFrame, RgbImage, tag_visible_fractions};
 use crate::gpu::Gpu;
 use crate::pipeline::{self, Pass, RemapUniforms, ScenePass, SceneUniforms, Targets};
@@ -44,6 +45,7 @@ pub struct Renderer {
     gpu: Gpu,
     scene: Scene,
     layout: RemapLayout,
+    albedo: Albedo,
     targets: Targets,
     scene_pass: ScenePass,
     remap_pass: Pass,
@@ -127,7 +129,8 @@ impl Renderer {
                 ids: staging("id readback"),
             })
             .collect();
-        let scene_pass = pipeline::scene_pass(&gpu, &scene_uniforms, scene.texture);
+        let albedo = Albedo::bake(&gpu, scene);
+        let scene_pass = pipeline::scene_pass(&gpu, &scene_uniforms, &albedo);
         let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets, scene.supersample);
         gpu.check()?;
         Ok(Self {
@@ -136,6 +139,7 @@ impl Renderer {
             gpu,
             scene: scene.clone(),
             layout,
+            albedo,
             targets,
             scene_pass,
             remap_pass,
@@ -161,6 +165,18 @@ impl Renderer {
     /// Size of the undistorted intermediate image, texels (for benchmarks and diagnostics).
     pub fn wide_size(&self) -> [u32; 2] {
         self.layout.wide_size
+    }
+
+    /// Where the baked seabed albedo lies and how fine it is ([`AlbedoLayout::bytes`]: its
+    /// memory).
+    pub fn albedo_layout(&self) -> &AlbedoLayout {
+        &self.albedo.layout
+    }
+
+    /// The device and the baked albedo, for tests that read the texture back.
+    #[cfg(test)]
+    pub(crate) fn albedo_parts(&self) -> (&Gpu, &Albedo) {
+        (&self.gpu, &self.albedo)
     }
 
     /// Renders one frame from `world_from_camera` (T_W_C, OpenCV camera frame) and reads it
@@ -261,13 +277,7 @@ impl Renderer {
             beta_d: v4(w.attenuation_per_m, s.lamp.beam_exponent),
             beta_b: v4(w.backscatter_per_m, exposure),
             veil: v4(veil, sun),
-            params: [
-                // Unused: the seabed pipeline is specialised on the texture instead.
-                0,
-                s.texture_seed as u32,
-                (s.texture_seed >> 32) as u32,
-                pcg((s.texture_seed >> 32) as u32),
-            ],
+            albedo: self.albedo.mapping(),
             extra: [TAG_DEPTH_PULL_M as f32, 0.0, 0.0, 0.0],
         }
     }
@@ -499,7 +509,7 @@ fn attachment(
 }
 
 /// The PCG hash of the shaders (`pcg` in the `.wgsl` files), to premix the seeds.
-fn pcg(v: u32) -> u32 {
+pub(crate) fn pcg(v: u32) -> u32 {
     let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
     (word >> 22) ^ word

@@ -26,7 +26,7 @@ pub struct SeabedMesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
-/// The procedural albedo of the seabed.
+/// The procedural albedo of the seabed (baked once per renderer: [`crate::AlbedoLayout`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SeabedTexture {
     /// Pale sand: patches, ripple bands of darker detritus, millimetre grain, shell fragments.
@@ -134,6 +134,10 @@ pub struct Scene {
     pub texture: SeabedTexture,
     /// Seed of the procedural texture (independent of the noise seed).
     pub texture_seed: u64,
+    /// Texel of the baked albedo texture, metres; `None`: one wide-image texel seen straight
+    /// down from [`crate::ALBEDO_ALTITUDE_M`] (see [`crate::AlbedoLayout`]). Coarser texels save
+    /// memory and baking time where no camera comes close.
+    pub albedo_texel_m: Option<f64>,
     /// The tags.
     pub tags: Vec<TagQuad>,
     /// Water optics.
@@ -162,6 +166,7 @@ impl Scene {
             seabed,
             texture: SeabedTexture::Sand,
             texture_seed: 0,
+            albedo_texel_m: None,
             tags: Vec::new(),
             water: WaterOptics::jerlov(crate::water::Jerlov::II),
             ambient: Ambient::default(),
@@ -189,6 +194,11 @@ impl Scene {
                 "supersample = {}: must be in 1..=4",
                 self.supersample
             ));
+        }
+        if let Some(t) = self.albedo_texel_m
+            && !(t.is_finite() && t > 0.0)
+        {
+            return bad(format!("albedo_texel_m = {t}: must be finite and > 0"));
         }
         let n = self.seabed.vertices.len();
         if n > u32::MAX as usize / 2 {

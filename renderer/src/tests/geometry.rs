@@ -37,6 +37,8 @@ fn check_pattern_parity(ids: &[u32]) {
         })
         .collect();
     let mut scene = clear_scene(camera, tags);
+    // The seabed only frames the tags here: coarse albedo texels bake 16 times faster.
+    scene.albedo_texel_m = Some(0.02);
     // Half a metre from a dim lamp: white cells well below saturation.
     scene.lamp.power_w = 1.0;
     let mut r = renderer(&scene);

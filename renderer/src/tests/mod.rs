@@ -4,6 +4,7 @@
 mod geometry;
 mod optics;
 mod pipelined;
+mod texture;
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 use nekton_geom::{PinholeRadtan, Pose, body_from_camera_down};
@@ -70,9 +71,13 @@ pub(super) fn tag_on_seabed(
     }
 }
 
+/// Half the side of the flat seabed of [`clear_scene`], metres: room for the parity test's
+/// 25 x 24 tag grid at 1 m pitch, and for every test camera's view.
+pub(super) const CLEAR_SCENE_HALF_M: f64 = 13.0;
+
 /// A noiseless scene in clear water with the given camera and tags over a flat seabed.
 pub(super) fn clear_scene(camera: PinholeRadtan, tags: Vec<TagQuad>) -> Scene {
-    let mut scene = Scene::new(camera, flat_seabed(40.0));
+    let mut scene = Scene::new(camera, flat_seabed(CLEAR_SCENE_HALF_M));
     scene.tags = tags;
     scene.water = WaterOptics::clear();
     scene.sensor = Sensor {

@@ -115,7 +115,7 @@ fn same_scene_seed_and_frame_give_identical_bytes() {
 
 /// A sand seabed with ripples and relief, like `nekton_sim::Terrain` makes.
 fn rippled_seabed() -> crate::SeabedMesh {
-    mesh(12.0, 0.05, |x, y| {
+    mesh(4.0, 0.05, |x, y| {
         SEABED_Z
             + 0.15 * (0.4 * x).sin() * (0.3 * y).cos()
             + 0.02 * (std::f64::consts::TAU * (0.8 * x + 0.6 * y) / 0.7).sin()
@@ -201,6 +201,8 @@ fn no_lamp_no_water_gives_albedo_times_sun() {
 /// backscatter tests measure through.
 fn linear_sun_scene(seabed_z: f64, water: WaterOptics, tags: Vec<crate::TagQuad>) -> Scene {
     let mut scene = Scene::new(camera(), mesh(40.0, 10.0, |_, _| seabed_z));
+    // Seen from up to 60 m, or only a white tag ring measured: coarse albedo texels suffice.
+    scene.albedo_texel_m = Some(0.05);
     scene.tags = tags;
     scene.water = water;
     scene.lamp = Lamp {

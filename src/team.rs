@@ -197,6 +197,8 @@ struct RobotRun<'a> {
     own: Option<(Box<dyn Backend + Send>, Stepper<'a>)>,
     assoc: Associator,
     observations: Vec<Vec<TagObservation>>,
+    /// Every landmark key its own measurements touched.
+    observed: BTreeSet<u32>,
     imported: BTreeSet<u32>,
     bar: indicatif::ProgressBar,
 }
@@ -210,6 +212,7 @@ impl RobotRun<'_> {
             own,
             assoc,
             observations,
+            observed,
             bar,
             ..
         } = self;
@@ -222,6 +225,7 @@ impl RobotRun<'_> {
                 }
                 None => assoc.observe(&data.rig, *t, dets, b),
             };
+            observed.extend(o.iter().map(|x| x.key));
             observations.push(o.clone());
             o
         };
@@ -290,6 +294,10 @@ impl Member for RobotRun<'_> {
 
     fn fuse(&mut self, fusions: &[PositionFusion]) {
         self.nav.fuse_positions(fusions);
+    }
+
+    fn observed(&self, key: u32) -> bool {
+        self.observed.contains(&key)
     }
 }
 
@@ -377,6 +385,7 @@ pub(crate) fn run_team(
             }),
             assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
             observations: Vec::new(),
+            observed: BTreeSet::new(),
             imported: BTreeSet::new(),
             bar: progress::fraction_bar(&d.name),
         })
@@ -431,7 +440,7 @@ pub(crate) fn run_team(
         let (root, root_from_me) = frames[i];
         let rot = root_from_me.rotation.to_rotation_matrix();
         // The robot's own landmarks: those it observed (exactly the own-map filter's keys).
-        let own_keys: BTreeSet<u32> = r.observations.iter().flatten().map(|o| o.key).collect();
+        let own_keys = &r.observed;
         let landmarks = r.nav.landmarks();
         let mut count = 0;
         for (key, pose, cov) in landmarks {

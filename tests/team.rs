@@ -299,3 +299,96 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
     let text = run(&ds, &loose.join("r"), &["--mode", "central"]);
     assert!(text.contains("no formation in the scenario"), "{text}");
 }
+
+/// `map/landmarks.csv` by tag id: (key's robot, position, variance trace).
+fn map_by_tag(results: &Path) -> std::collections::BTreeMap<u32, (String, [f64; 3], f64)> {
+    std::fs::read_to_string(results.join("map/landmarks.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let num = |i: usize| f[i].parse::<f64>().unwrap();
+            let robot = f[0].split(':').next().unwrap().to_owned();
+            (
+                f[1].parse().unwrap(),
+                (robot, [num(2), num(3), num(4)], num(9) + num(10) + num(11)),
+            )
+        })
+        .collect()
+}
+
+/// Two robots, known starts, every packet delivered, a large budget, 100 s (100 slots of
+/// repeated exchanges): the decentral merged map — each robot its own EKF, the estimator the
+/// central reference uses — equals the central joint filter's within millimetres; no landmark's
+/// covariance shrinks below the central one, and the map NEES stays where the central filter's
+/// is (nothing is counted twice, and the summaries' missing cross-covariances are not taken for
+/// independence).
+#[test]
+fn decentral_matches_central_and_counts_nothing_twice() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(
+        tmp.path(),
+        "two-auvs",
+        &[
+            ("duration_s = 60.0", "duration_s = 100.0"),
+            ("range_m = 25.0", "range_m = 10000.0"),
+            ("packet_loss = 0.1", "packet_loss = 0.0"),
+            ("bandwidth_bps = 1200.0", "bandwidth_bps = 100000.0"),
+        ],
+    );
+    let (central, dec) = (tmp.path().join("central"), tmp.path().join("dec"));
+    run(&ds, &central, &["--mode", "central"]);
+    run(
+        &ds,
+        &dec,
+        &[
+            "--known-initial-poses",
+            "--backend",
+            "ekf",
+            "--max-active",
+            "10",
+        ],
+    );
+    let comm = lines(&dec.join("comm.jsonl"));
+    assert!(comm.len() >= 50 && comm.iter().all(|c| c["delivered"] == true));
+    let (mc, md) = (map_by_tag(&central), map_by_tag(&dec));
+    assert_eq!(
+        mc.keys().collect::<Vec<_>>(),
+        md.keys().collect::<Vec<_>>(),
+        "the same tags, each once"
+    );
+    // Central rows are in their creator's frame, decentral ones in auv0's: auv1's map frame is
+    // auv0's turned by +90° and moved by (10, −6) (the starts in two-auvs.toml).
+    let in_auv0 = |robot: &str, p: [f64; 3]| match robot {
+        "auv0" => p,
+        _ => [10.0 - p[1], p[0] - 6.0, p[2]],
+    };
+    let mut sq = 0.0;
+    for (tag, (robot, p, var)) in &mc {
+        let c = in_auv0(robot, *p);
+        let (_, d, var_d) = &md[tag];
+        let e = ((c[0] - d[0]).powi(2) + (c[1] - d[1]).powi(2) + (c[2] - d[2]).powi(2)).sqrt();
+        assert!(e < 0.02, "tag {tag}: decentral {d:?} vs central {c:?}");
+        sq += e * e;
+        assert!(
+            *var_d >= 0.95 * var,
+            "tag {tag}: decentral variance {var_d} below the central {var}"
+        );
+    }
+    let rms = (sq / mc.len() as f64).sqrt();
+    assert!(rms < 0.01, "map difference RMS {rms} m");
+    let nees = |m: &serde_json::Value, run: &str| {
+        let n = &m["runs"][run]["map"]["landmark_nees"];
+        (
+            n["anees"].as_f64().unwrap(),
+            n["anees_bounds_95"][1].as_f64().unwrap(),
+        )
+    };
+    let (c_nees, upper) = nees(&eval(&ds, &central, &tmp.path().join("rc")), "central");
+    let (d_nees, _) = nees(&eval(&ds, &dec, &tmp.path().join("rd")), "dec");
+    assert!(
+        d_nees <= 1.2 * c_nees.max(upper),
+        "decentral landmark ANEES {d_nees}, central {c_nees}, bound {upper}"
+    );
+}

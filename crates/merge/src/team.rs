@@ -52,6 +52,11 @@ pub struct TeamConfig {
     /// are overconfident (SEIF) and a source's landmarks share its drift, which the per-landmark
     /// marginals do not carry. 0 fuses the summaries as they are.
     pub fusion_sigma_m: f64,
+    /// Fuse a source's terms on landmarks the receiver measured itself with information Λ/m,
+    /// m the number of such terms (see [`Team`]'s fusion): the summary does not carry the
+    /// cross-covariances between a source's landmarks, and this bound holds for any. `false`
+    /// fuses the marginals as if independent (exact when they are).
+    pub conservative: bool,
     /// Fault injection: the fraction of packets with one corrupted byte (0 = none).
     pub corruption_rate: f64,
     /// Seed of the fault injection.
@@ -70,6 +75,7 @@ impl Default for TeamConfig {
             min_strength: 0.05,
             max_sigma_m: 1.0,
             fusion_sigma_m: 0.05,
+            conservative: true,
             corruption_rate: 0.0,
             seed: 0,
         }
@@ -113,6 +119,8 @@ pub trait Member {
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32;
     /// Fuses position information into the navigation filter.
     fn fuse(&mut self, fusions: &[PositionFusion]);
+    /// Whether the robot has measured landmark `key` (of its navigation map) itself.
+    fn observed(&self, key: u32) -> bool;
 }
 
 /// A landmark named across the team: (robot index, that robot's key).
@@ -227,6 +235,9 @@ struct RobotState {
     dirty: Vec<BTreeSet<u32>>,
     link: Vec<Option<Link>>,
     fused: Vec<BTreeMap<u32, Fused>>,
+    /// Per source: how many of its terms are on landmarks this robot has measured itself (the
+    /// terms that share the conservative weight, see [`Team::process`]).
+    coupled: Vec<usize>,
     /// Local keys imported: local → origin.
     origin: BTreeMap<u32, LandmarkRef>,
     /// Per destination: what was sent.
@@ -296,6 +307,7 @@ impl Team {
                 dirty: vec![BTreeSet::new(); n],
                 link: vec![None; n],
                 fused: vec![BTreeMap::new(); n],
+                coupled: vec![0; n],
                 sent: vec![BTreeMap::new(); n],
                 bytes_from: vec![0; n],
                 recorded: vec![None; n],
@@ -660,103 +672,138 @@ impl Team {
                 .collect()
         };
         self.robots[j].dirty[s].clear();
-        let mut fusions = Vec::new();
         let mut imported = 0;
-        for key in keys {
-            let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
-                continue;
-            };
+        // The information a term adds, as the receiver sees it (aligned into its frame, with
+        // the alignment's uncertainty).
+        let term_of = |e: &LandmarkEntry| -> Option<(Vector3<f64>, Matrix3<f64>, Matrix3<f64>)> {
             let t = link.me_from_source;
             let z = t.transform_point(&e.position);
-            let Some(cov_s) = e.information.try_inverse() else {
-                continue;
-            };
+            let cov_s = e.information.try_inverse()?;
             let jt = transform_jacobian(&t, &e.position);
             let r = t.rotation.to_rotation_matrix();
             let cov = symmetric(
                 &(r.matrix() * cov_s * r.matrix().transpose()
                     + jt * link.covariance * jt.transpose()),
             );
-            let Some(info) = cov.try_inverse().map(|m| symmetric(&m)) else {
+            let info = cov.try_inverse().map(|m| symmetric(&m))?;
+            Some((z, cov, info))
+        };
+        // First pass: every new source landmark gets its local landmark (a match or an import).
+        for &key in &keys {
+            let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
                 continue;
             };
-            let local = match self.robots[j].fused[s].get(&key) {
-                Some(f) => f.local,
-                None => {
-                    // A landmark arriving after the alignment: gate it against the map.
-                    let pts = nav_points.get_or_insert_with(|| {
-                        member.nav_map().iter().map(MapEntry::point).collect()
-                    });
-                    let taken: BTreeSet<u32> =
-                        self.robots[j].fused[s].values().map(|f| f.local).collect();
-                    let candidates: Vec<MapPoint> = pts
-                        .iter()
-                        .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
-                        .filter(|p| self.robots[j].origin.get(&p.key).is_none_or(|o| o.0 != s))
-                        .copied()
-                        .collect();
-                    let single = [MapPoint {
-                        key,
-                        tag_id: e.tag_id,
-                        position: e.position,
-                        covariance: cov_s,
-                    }];
-                    let m = match self.cfg.method {
-                        MergeMethod::Id => align::match_by_id(&candidates, &single),
-                        MergeMethod::Geometric => align::match_known(
-                            &candidates,
-                            &single,
-                            &t,
-                            &link.covariance,
-                            &self.cfg.align,
-                        ),
-                    };
-                    if let Some(&(mine_key, _)) = m.first() {
-                        self.robots[j].fused[s].insert(
-                            key,
-                            Fused {
-                                local: mine_key,
-                                term: None,
-                                imported: false,
-                            },
-                        );
-                        mine_key
-                    } else {
-                        let pose = t * Pose::new(e.rotation, e.position);
-                        let local = member.import(e.tag_id, pose);
-                        self.robots[j].origin.insert(local, (s, key));
-                        self.robots[j].fused[s].insert(
-                            key,
-                            Fused {
-                                local,
-                                term: None,
-                                imported: true,
-                            },
-                        );
-                        if let Some(p) = nav_points.as_mut() {
-                            p.push(MapPoint {
-                                key: local,
-                                tag_id: e.tag_id,
-                                position: z,
-                                covariance: cov,
-                            });
-                        }
-                        imported += 1;
-                        local
-                    }
-                }
+            let t = link.me_from_source;
+            let Some((z, cov, _)) = term_of(&e) else {
+                continue;
             };
-            let f = self.robots[j].fused[s].get_mut(&key);
-            if let Some(f) = f {
+            let cov_s = e.information.try_inverse().unwrap_or(cov);
+            if !self.robots[j].fused[s].contains_key(&key) {
+                // A landmark arriving after the alignment: gate it against the map.
+                let pts = nav_points
+                    .get_or_insert_with(|| member.nav_map().iter().map(MapEntry::point).collect());
+                let taken: BTreeSet<u32> =
+                    self.robots[j].fused[s].values().map(|f| f.local).collect();
+                let candidates: Vec<MapPoint> = pts
+                    .iter()
+                    .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
+                    .filter(|p| self.robots[j].origin.get(&p.key).is_none_or(|o| o.0 != s))
+                    .copied()
+                    .collect();
+                let single = [MapPoint {
+                    key,
+                    tag_id: e.tag_id,
+                    position: e.position,
+                    covariance: cov_s,
+                }];
+                let m = match self.cfg.method {
+                    MergeMethod::Id => align::match_by_id(&candidates, &single),
+                    MergeMethod::Geometric => align::match_known(
+                        &candidates,
+                        &single,
+                        &t,
+                        &link.covariance,
+                        &self.cfg.align,
+                    ),
+                };
+                if let Some(&(mine_key, _)) = m.first() {
+                    self.robots[j].fused[s].insert(
+                        key,
+                        Fused {
+                            local: mine_key,
+                            term: None,
+                            imported: false,
+                        },
+                    );
+                } else {
+                    let pose = t * Pose::new(e.rotation, e.position);
+                    let local = member.import(e.tag_id, pose);
+                    self.robots[j].origin.insert(local, (s, key));
+                    self.robots[j].fused[s].insert(
+                        key,
+                        Fused {
+                            local,
+                            term: None,
+                            imported: true,
+                        },
+                    );
+                    if let Some(p) = nav_points.as_mut() {
+                        p.push(MapPoint {
+                            key: local,
+                            tag_id: e.tag_id,
+                            position: z,
+                            covariance: cov,
+                        });
+                    }
+                    imported += 1;
+                }
+            }
+        }
+        // Second pass: the terms. A summary carries per-landmark marginals, not the
+        // cross-covariances between a source's landmarks (they share its drift and the
+        // alignment). For m such estimates with any correlation, P ⪯ m·blockdiag(P_i)
+        // (Cauchy–Schwarz), so each term on a landmark this robot has measured itself — those
+        // couple to its pose and to each other — is fused with information Λ_i / m: never more
+        // than the source knows. A landmark known only from the source couples to nothing else
+        // here and keeps its full marginal. When m changes, every coupled term is re-weighted.
+        let coupled: BTreeSet<u32> = self.robots[j].fused[s]
+            .iter()
+            .filter(|(_, f)| member.observed(f.local))
+            .map(|(k, _)| *k)
+            .collect();
+        let m = if self.cfg.conservative {
+            coupled.len().max(1)
+        } else {
+            1
+        };
+        let mut keys: BTreeSet<u32> = keys.into_iter().collect();
+        if coupled.len() != self.robots[j].coupled[s] {
+            self.robots[j].coupled[s] = coupled.len();
+            keys.extend(coupled.iter().copied());
+        }
+        let mut fusions = Vec::new();
+        for key in keys {
+            let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
+                continue;
+            };
+            let Some((z, _, info)) = term_of(&e) else {
+                continue;
+            };
+            let info = if coupled.contains(&key) {
+                info / m as f64
+            } else {
+                info
+            };
+            if let Some(f) = self.robots[j].fused[s].get_mut(&key) {
                 if let Some((z0, l0)) = f.term {
                     fusions.push(PositionFusion {
-                        key: local,
+                        key: f.local,
                         position: z0,
                         information: -l0,
                     });
                 }
                 fusions.push(PositionFusion {
-                    key: local,
+                    key: f.local,
                     position: z,
                     information: info,
                 });

@@ -71,6 +71,9 @@ impl Member for Fake {
             }
         }
     }
+    fn observed(&self, key: u32) -> bool {
+        (key as usize) < self.own.len()
+    }
 }
 
 const SIGMA: f64 = 0.03;
@@ -205,6 +208,8 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
             bandwidth_bps: 64_000.0,
             max_message_bytes: 1500,
             fusion_sigma_m: 0.0,
+            // The fakes' landmarks are independent: the marginals are the whole story.
+            conservative: false,
             ..cfg()
         },
     );
@@ -436,4 +441,40 @@ fn information_travels_over_several_hops() {
     run(&mut team, &all, &mut fakes, Some((1, 30)));
     assert!(team.aligned(0, 2) && team.aligned(2, 0));
     assert!(team.fused_terms(0, 2).iter().all(|t| t.2.is_some()));
+}
+
+/// Conservative fusion: a source's terms on landmarks the receiver measured itself share the
+/// weight 1/m (m of them), whatever order they arrived in; landmarks known only from the source
+/// keep their full marginal.
+#[test]
+fn coupled_terms_share_one_weight_and_imports_keep_theirs() {
+    let frames = [frame(-5.0, 0.0, 0.0), frame(5.0, 2.0, 30.0)];
+    let (mut fakes, _) = world(1, 120, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
+    let topo = topology(2, 60, &|_, _, _| Some(true));
+    let mut team = Team::new(
+        2,
+        TeamConfig {
+            known_frames: Some(frames.to_vec()),
+            fusion_sigma_m: 0.0,
+            ..cfg()
+        },
+    );
+    let own_b = fakes[1].own.len() as u32;
+    let sent = fakes[0].own.clone();
+    run(&mut team, &topo, &mut fakes, None);
+    let terms = team.fused_terms(1, 0);
+    let m = terms.iter().filter(|t| t.1 < own_b).count();
+    assert!(m >= 5, "{m} shared landmarks");
+    assert!(terms.len() > m, "some landmarks imported");
+    for (src_key, local, info) in terms {
+        let la = sent[src_key as usize].position_cov.try_inverse().unwrap();
+        let want = if local < own_b { la / m as f64 } else { la };
+        let info = info.unwrap();
+        assert!(
+            (info.trace() - want.trace()).abs() <= 1e-2 * want.trace(),
+            "landmark {local}: trace {} vs {}",
+            info.trace(),
+            want.trace()
+        );
+    }
 }

@@ -288,6 +288,44 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
     );
     assert!(mc_map < 0.5 * mf_map, "map {mc_map} m vs {mf_map} m");
 
+    // The same central run on one thread writes the same files.
+    let again = tmp.path().join("again");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
+        .args(run_args(&ds, &again, &["--mode", "central"]))
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    for f in [
+        "map/landmarks.csv",
+        "port/trajectory.tum",
+        "starboard/covariance.csv",
+        "lead/associations.csv",
+    ] {
+        assert_eq!(
+            std::fs::read(coupled.join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // Bad settings are one line and exit 2, with nothing written.
+    for (extra, want) in [
+        (
+            &["--mode", "central", "--coupling-sigma", "0"][..],
+            "--coupling-sigma",
+        ),
+        (&["--mode", "central", "--roi"][..], "--roi"),
+    ] {
+        let bad = tmp.path().join("bad");
+        let args = run_args(&ds, &bad, extra);
+        let out = nekton(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(want), "{err}");
+        assert!(!bad.exists());
+    }
+
     // No formation flown: nothing to couple.
     let loose = tmp.path().join("loose");
     std::fs::create_dir(&loose).unwrap();

@@ -2,8 +2,8 @@
 //! shared map, fed every robot's measurements as if all data reached one computer at once. The
 //! robots start in a common frame (known initial poses; robot 0's map frame), so the map needs
 //! no alignment and each landmark exists once, whichever robot saw it first. Results are
-//! written in each robot's own map frame (a landmark in its creator's), as a robot alone would
-//! write them.
+//! written in that common frame, with one merges.jsonl record per other robot at its first
+//! frame (the known T, no matched pairs) so that readers put every robot in robot 0's frame.
 //!
 //! With a `formation.enabled` scenario the robots' motions are coupled through the network as in
 //! Dong & Luo (eqs. 2, 7, 8): robot k's velocity command carries γ Σ_j A_kj D_kj (p_j − p_k −
@@ -25,9 +25,9 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::anyhow;
-use nalgebra::{Matrix2, Matrix3, Matrix6, Vector2};
+use nalgebra::{Matrix2, Matrix3, Vector2};
 use nekton_dataset::{CovarianceRow, TumRow};
-use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, Nanos, TagId};
+use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, MergeRecord, Nanos, TagId};
 use nekton_geom::Pose;
 use nekton_merge::topology::Topology;
 use nekton_scenario::Scenario;
@@ -209,10 +209,6 @@ pub(crate) fn run_central(
     let names: Vec<&str> = data.iter().map(|d| d.name.as_str()).collect();
     let mut map = Vec::new();
     let mut owned = vec![0usize; data.len()];
-    // Results go out in each robot's own map frame M_k (T_Mk_C = T_C_Mk⁻¹), as a robot alone
-    // would write them: no merges are recorded, so a reader takes every robot's poses and the
-    // landmarks it created in its own frame.
-    let map_from_common: Vec<Pose> = input.common_from_map.iter().map(Pose::inverse).collect();
     for (key, pose, cov) in joint.landmarks() {
         let owner = book
             .owner_of_key
@@ -221,11 +217,7 @@ pub(crate) fn run_central(
             .unwrap_or_else(|| names[0].to_owned());
         let i = names.iter().position(|n| *n == owner).unwrap_or(0);
         owned[i] += 1;
-        let to_map = map_from_common[i];
-        let pose = to_map * pose;
-        let rot = to_map.rotation.to_rotation_matrix();
-        let c: Matrix3<f64> =
-            rot.matrix() * cov.fixed_view::<3, 3>(0, 0) * rot.matrix().transpose();
+        let c: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
         map.push(MapLandmarkRow {
             landmark_key: LandmarkKey {
                 robot: owner,
@@ -247,17 +239,13 @@ pub(crate) fn run_central(
                 *start as f64 * 1e-9
             ));
         }
-        let to_map = map_from_common[i];
-        let mut spin = Matrix6::identity();
-        spin.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(to_map.rotation.to_rotation_matrix().matrix());
         outcomes.push(RobotOutcome {
             trajectory: report
                 .frames
                 .iter()
                 .map(|f| TumRow {
                     timestamp: Nanos(f.t_ns),
-                    world_from_body: (to_map * f.pose).to_isometry(),
+                    world_from_body: f.pose.to_isometry(),
                 })
                 .collect(),
             covariance: report
@@ -265,7 +253,7 @@ pub(crate) fn run_central(
                 .iter()
                 .map(|f| CovarianceRow {
                     timestamp: Nanos(f.t_ns),
-                    covariance: spin * f.covariance * spin.transpose(),
+                    covariance: f.covariance,
                 })
                 .collect(),
             detections: std::mem::take(&mut assoc.detections),
@@ -289,10 +277,24 @@ pub(crate) fn run_central(
         data.len(),
         map.len()
     )];
+    // Every robot is in robot 0's frame from the start: one frame-join record per other robot
+    // at its first frame, with the known T and no matched pairs (nothing was matched or sent).
+    let merges = data
+        .iter()
+        .enumerate()
+        .skip(1)
+        .map(|(k, d)| MergeRecord {
+            timestamp: Nanos(d.times.first().copied().unwrap_or(0)),
+            robots: [names[0].to_owned(), names[k].to_owned()],
+            matched: Vec::new(),
+            a_from_b: input.common_from_map[k].to_isometry(),
+            bytes: 0,
+        })
+        .collect();
     Ok(TeamOutcome {
         robots: outcomes,
         map,
-        merges: Vec::new(),
+        merges,
         comm: Vec::new(),
         team_ms,
         lines,

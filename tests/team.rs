@@ -262,7 +262,13 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
     assert!(text.contains("formation factors"), "{text}");
     let text = run(&ds, &free, &["--mode", "central", "--no-coupling"]);
     assert!(text.contains("coupling ignored"), "{text}");
-    assert!(lines(&coupled.join("merges.jsonl")).is_empty());
+    // One frame-join record per other robot at its first frame: nothing matched, nothing sent.
+    let joins = lines(&coupled.join("merges.jsonl"));
+    assert_eq!(joins.len(), 2);
+    assert!(joins.iter().all(|j| j["robots"][0] == "lead"
+        && j["matched"].as_array().unwrap().is_empty()
+        && j["bytes"] == 0));
+    assert!(lines(&coupled.join("comm.jsonl")).is_empty());
     let config: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(coupled.join("manifest.json")).unwrap())
             .unwrap();
@@ -396,15 +402,9 @@ fn decentral_matches_central_and_counts_nothing_twice() {
         md.keys().collect::<Vec<_>>(),
         "the same tags, each once"
     );
-    // Central rows are in their creator's frame, decentral ones in auv0's: auv1's map frame is
-    // auv0's turned by +90° and moved by (10, −6) (the starts in two-auvs.toml).
-    let in_auv0 = |robot: &str, p: [f64; 3]| match robot {
-        "auv0" => p,
-        _ => [10.0 - p[1], p[0] - 6.0, p[2]],
-    };
+    // Both maps are in auv0's frame.
     let mut sq = 0.0;
-    for (tag, (robot, p, var)) in &mc {
-        let c = in_auv0(robot, *p);
+    for (tag, (_, c, var)) in &mc {
         let (_, d, var_d) = &md[tag];
         let e = ((c[0] - d[0]).powi(2) + (c[1] - d[1]).powi(2) + (c[2] - d[2]).powi(2)).sqrt();
         assert!(e < 0.02, "tag {tag}: decentral {d:?} vs central {c:?}");

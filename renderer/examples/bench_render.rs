@@ -47,7 +47,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
         .collect();
     bench::time_frames(&mut renderer, &poses[..3])?; // warm-up
+    let cpu_start = process_cpu_s();
     let timings = bench::time_frames(&mut renderer, &poses)?;
+    let cpu_ms = process_cpu_s()
+        .zip(cpu_start)
+        .map(|(b, a)| 1e3 * (b - a) / poses.len() as f64);
     let median = |f: &dyn Fn(&bench::FrameTiming) -> f64| {
         let mut v: Vec<f64> = timings.iter().map(f).collect();
         v.sort_by(f64::total_cmp);
@@ -60,7 +64,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?
     .ms_per_frame();
     println!(
-        "{} | {triangles} triangles, supersample {supersample}, wide {:?}, albedo {:?} texels of {:.1} mm ({:.0} MB), setup {setup_ms:.0} ms | median ms: render {}, readback {}, encode {}, total {} | pipelined {streamed:.1} ms/frame",
+        "{} | {triangles} triangles, supersample {supersample}, wide {:?}, albedo {:?} texels of {:.1} mm ({:.0} MB), setup {setup_ms:.0} ms | median ms: render {}, readback {}, encode {}, total {} | CPU {:.1} ms/frame (all threads) | pipelined {streamed:.1} ms/frame",
         renderer.adapter_name(),
         renderer.wide_size(),
         albedo.size,
@@ -70,6 +74,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         median(&|t| t.readback_ms),
         median(&|t| t.encode_ms),
         median(&|t| t.total_ms()),
+        cpu_ms.unwrap_or(f64::NAN),
     );
     Ok(())
+}
+
+/// CPU time of this process, all threads, seconds (Linux `/proc/self/stat`; 10 ms ticks): a
+/// per-frame cost that other processes' load inflates far less than wall-clock time.
+fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }

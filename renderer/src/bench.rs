@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use nekton_geom::Pose;
 
-use crate::{RenderError, Renderer};
+use crate::{RenderError, RenderedFrame, Renderer};
 
 /// Milliseconds spent on each stage of one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,30 +25,40 @@ impl FrameTiming {
     }
 }
 
-/// Renders each pose in turn without overlapping frames (so the stages can be told apart) and
-/// times every stage; `frame_index` of pose `k` is `k`. The PNG bytes are discarded.
+/// Renders one frame without overlapping it with another (so the stages can be told apart)
+/// and times every stage; returns the frame too (the PNG bytes are discarded).
+pub fn time_frame(
+    renderer: &mut Renderer,
+    pose: &Pose,
+    frame_index: u64,
+) -> Result<(FrameTiming, RenderedFrame), RenderError> {
+    let start = Instant::now();
+    let in_flight = renderer.submit_and_wait(pose, frame_index)?;
+    let rendered = Instant::now();
+    let frame = renderer.read_back(&in_flight)?;
+    let read = Instant::now();
+    let png = frame.rgb.encode_png()?;
+    let encoded = Instant::now();
+    std::hint::black_box(png);
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    let timing = FrameTiming {
+        render_ms: ms(start, rendered),
+        readback_ms: ms(rendered, read),
+        encode_ms: ms(read, encoded),
+    };
+    Ok((timing, frame))
+}
+
+/// [`time_frame`] for each pose in turn; `frame_index` of pose `k` is `k`.
 pub fn time_frames(
     renderer: &mut Renderer,
     poses: &[Pose],
 ) -> Result<Vec<FrameTiming>, RenderError> {
-    let mut out = Vec::with_capacity(poses.len());
-    for (k, pose) in poses.iter().enumerate() {
-        let start = Instant::now();
-        let in_flight = renderer.submit_and_wait(pose, k as u64)?;
-        let rendered = Instant::now();
-        let frame = renderer.read_back(&in_flight)?;
-        let read = Instant::now();
-        let png = frame.rgb.encode_png()?;
-        let encoded = Instant::now();
-        std::hint::black_box(png);
-        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-        out.push(FrameTiming {
-            render_ms: ms(start, rendered),
-            readback_ms: ms(rendered, read),
-            encode_ms: ms(read, encoded),
-        });
-    }
-    Ok(out)
+    poses
+        .iter()
+        .zip(0..)
+        .map(|(pose, k)| time_frame(renderer, pose, k).map(|(t, _)| t))
+        .collect()
 }
 
 /// Throughput of the overlapped loop ([`Renderer::render_pipelined`]: render, double-buffered

@@ -8,7 +8,8 @@
 //! 0. once per renderer, the **albedo bake** evaluates the procedural seeded seabed albedo
 //!    ([`SeabedTexture`]) at every texel of a mipmapped texture over the seabed
 //!    ([`AlbedoLayout`]: about 5 mm texels, at most [`ALBEDO_MAX_SIDE`] a side);
-//! 1. the **scene pass** draws the seabed (that texture, sampled trilinearly) and the
+//! 1. the **scene pass** draws the seabed (the tiles of it in view, `cull.rs`; that texture,
+//!    sampled trilinearly) and the
 //!    tags (exact tag36h11 cells, [`tag36h11`]) with an ideal pinhole that has the camera's
 //!    intrinsics but no distortion, over a margin wide enough for every output pixel's ray and
 //!    `supersample` times finer; it shades with sunlight falling off with depth and the lamp at
@@ -36,6 +37,7 @@
 
 mod albedo;
 pub mod bench;
+mod cull;
 mod frame;
 pub mod gpu;
 mod pipeline;

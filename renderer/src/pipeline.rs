@@ -11,6 +11,7 @@ use nalgebra::Vector3;
 use nekton_geom::tag::tag_point_in_tag;
 
 use crate::albedo::Albedo;
+use crate::cull::{Tile, tile_triangles};
 use crate::gpu::Gpu;
 use crate::remap::RemapLayout;
 use crate::scene::Scene;
@@ -66,9 +67,10 @@ fn f32x3(v: Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// Vertices and triangle indices of the seabed (smooth normals, facing up) followed by the tag
-/// quads, and the number of seabed indices (the tags' indices start there).
-pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, u32) {
+/// Vertices and triangle indices of the seabed (smooth normals, facing up; triangles in culling
+/// tiles, [`crate::cull`]) followed by the tag quads, the seabed's tiles, and the number of
+/// seabed indices (the tags' indices start there).
+pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>, u32) {
     let mesh = &scene.seabed;
     let mut normals = vec![Vector3::zeros(); mesh.vertices.len()];
     for t in &mesh.triangles {
@@ -94,7 +96,8 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, u32) {
             bits: [0; 2],
         })
         .collect();
-    let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+    let (triangles, tiles) = tile_triangles(mesh);
+    let mut indices: Vec<u32> = triangles.iter().flatten().copied().collect();
     let seabed_indices = indices.len() as u32;
     for tag in &scene.tags {
         let mask = row_major_data_mask(tag.tag_id).unwrap_or(0);
@@ -114,7 +117,7 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, u32) {
         }
         indices.extend([0, 1, 2, 0, 2, 3].map(|k| first + k));
     }
-    (vertices, indices, seabed_indices)
+    (vertices, indices, tiles, seabed_indices)
 }
 
 /// A 2-D texture with a default view.

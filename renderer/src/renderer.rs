@@ -11,6 +11,7 @@ use wgpu::util::DeviceExt as _;
 
 use crate::RenderError;
 use crate::albedo::{Albedo, AlbedoLayout};
+use crate::cull::{Frustum, Tile, visible_ranges};
 use crate::frame::{IdImage, RenderedFrame, RgbImage, tag_visible_fractions};
 use crate::gpu::Gpu;
 use crate::pipeline::{self, Pass, RemapUniforms, ScenePass, SceneUniforms, Targets};
@@ -56,6 +57,8 @@ pub struct Renderer {
     index_count: u32,
     /// Indices `0..seabed_index_count` are the seabed's, the rest the tags'.
     seabed_index_count: u32,
+    /// The seabed's culling tiles.
+    tiles: Vec<Tile>,
     slots: Vec<Slot>,
     padded_row: u32,
 }
@@ -84,7 +87,7 @@ impl Renderer {
         };
         let scene_uniforms = uniform("scene uniforms", size_of::<SceneUniforms>());
         let remap_uniforms = uniform("remap uniforms", size_of::<RemapUniforms>());
-        let (vertex_data, index_data, seabed_index_count) = pipeline::build_geometry(scene);
+        let (vertex_data, index_data, tiles, seabed_index_count) = pipeline::build_geometry(scene);
         let init = |label, contents: &[u8], usage| {
             gpu.device
                 .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -136,6 +139,7 @@ impl Renderer {
         Ok(Self {
             index_count: index_data.len() as u32,
             seabed_index_count,
+            tiles,
             gpu,
             scene: scene.clone(),
             layout,
@@ -349,20 +353,28 @@ impl Renderer {
             });
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            // Seabed first, then the tags: the same order as one draw of everything, so depth
-            // ties resolve the same way.
-            let ranges = [
-                (&self.scene_pass.seabed, 0..self.seabed_index_count),
-                (
-                    &self.scene_pass.tags,
-                    self.seabed_index_count..self.index_count,
-                ),
+            // Seabed first (the tiles in view), then the tags: the same order as one draw of
+            // everything, so depth ties resolve the same way.
+            let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
+            let frustum = Frustum::new(
+                world_from_camera,
+                [fx, fy, cx, cy],
+                self.layout.wide_size.map(f64::from),
+                NEAR_M,
+            );
+            let seabed = visible_ranges(&self.tiles, &frustum);
+            let tags = self.seabed_index_count..self.index_count;
+            let draws = [
+                (&self.scene_pass.seabed, seabed),
+                (&self.scene_pass.tags, vec![tags]),
             ];
-            for (p, range) in ranges {
-                if !range.is_empty() {
+            for (p, ranges) in draws {
+                if ranges.iter().any(|r| !r.is_empty()) {
                     pass.set_pipeline(&p.pipeline);
                     pass.set_bind_group(0, &p.bind_group, &[]);
-                    pass.draw_indexed(range, 0, 0..1);
+                    for range in ranges.into_iter().filter(|r| !r.is_empty()) {
+                        pass.draw_indexed(range, 0, 0..1);
+                    }
                 }
             }
         }

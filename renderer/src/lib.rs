@@ -43,6 +43,7 @@ pub mod gpu;
 mod pipeline;
 mod pipelined;
 pub mod readback;
+mod refine;
 mod remap;
 mod renderer;
 mod scene;

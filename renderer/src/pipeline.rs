@@ -13,8 +13,9 @@ use nekton_geom::tag::tag_point_in_tag;
 use crate::albedo::Albedo;
 use crate::cull::{Tile, tile_triangles};
 use crate::gpu::Gpu;
+use crate::refine::refine;
 use crate::remap::RemapLayout;
-use crate::scene::Scene;
+use crate::scene::{Scene, SeabedMesh};
 use crate::tag36h11::row_major_data_mask;
 
 /// Linear radiance of the undistorted image (filterable, for bilinear remap taps).
@@ -67,8 +68,8 @@ fn f32x3(v: Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
-/// Vertices and triangle indices of the seabed (smooth normals, facing up; triangles in culling
-/// tiles, [`crate::cull`]) followed by the tag quads, the seabed's tiles, and the number of
+/// Vertices and triangle indices of the seabed (smooth normals, facing up; refined to short
+/// edges, `refine.rs`; triangles in culling tiles, `cull.rs`) followed by the tag quads, the seabed's tiles, and the number of
 /// seabed indices (the tags' indices start there).
 pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>, u32) {
     let mesh = &scene.seabed;
@@ -84,19 +85,27 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>
             normals[i as usize] += n;
         }
     }
-    let mut vertices: Vec<Vertex> = mesh
-        .vertices
+    let (positions, normals, triangles) = refine(
+        mesh.vertices.iter().map(|p| Vector3::from(*p)).collect(),
+        normals,
+        mesh.triangles.clone(),
+    );
+    let mut vertices: Vec<Vertex> = positions
         .iter()
         .zip(&normals)
         .map(|(p, n)| Vertex {
-            pos: f32x3(Vector3::from(*p)),
+            pos: f32x3(*p),
             normal: f32x3(n.try_normalize(0.0).unwrap_or_else(Vector3::z)),
             uv: [0.0; 2],
             material: 0,
             bits: [0; 2],
         })
         .collect();
-    let (triangles, tiles) = tile_triangles(mesh);
+    let refined = SeabedMesh {
+        vertices: positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        triangles,
+    };
+    let (triangles, tiles) = tile_triangles(&refined);
     let mut indices: Vec<u32> = triangles.iter().flatten().copied().collect();
     let seabed_indices = indices.len() as u32;
     for tag in &scene.tags {
@@ -257,6 +266,7 @@ pub(crate) struct Pass {
 struct PassDesc<'a> {
     label: &'a str,
     source: &'a str,
+    vertex_entry: &'a str,
     fragment_entry: &'a str,
     constants: &'a [(&'a str, f64)],
     entries: &'a [wgpu::BindGroupLayoutEntry],
@@ -270,6 +280,7 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
     let PassDesc {
         label,
         source,
+        vertex_entry,
         fragment_entry,
         constants,
         entries,
@@ -310,7 +321,7 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
         layout: Some(&layout),
         vertex: wgpu::VertexState {
             module: &module,
-            entry_point: Some("vs_main"),
+            entry_point: Some(vertex_entry),
             compilation_options: Default::default(),
             buffers,
         },
@@ -374,25 +385,35 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) ->
         wgpu::BindingResource::TextureView(&albedo.view),
         wgpu::BindingResource::Sampler(&albedo.sampler),
     ];
-    let make = |fragment_entry| {
+    // The seabed leaves the ids alone: they are cleared to 0 and it is drawn first.
+    let seabed_targets = [
+        targets[0].clone(),
+        Some(wgpu::ColorTargetState {
+            format: ID_FORMAT,
+            blend: None,
+            write_mask: wgpu::ColorWrites::empty(),
+        }),
+    ];
+    let make = |vertex_entry, fragment_entry, targets: &[Option<wgpu::ColorTargetState>]| {
         pipeline(
             gpu,
             PassDesc {
                 label: "scene",
                 source: include_str!("shaders/scene.wgsl"),
+                vertex_entry,
                 fragment_entry,
                 constants: &[],
                 entries: &entries,
                 resources: &resources,
                 buffers: &buffers,
-                targets: &targets,
+                targets,
                 depth: Some(depth.clone()),
             },
         )
     };
     ScenePass {
-        seabed: make("fs_seabed"),
-        tags: make("fs_tag"),
+        seabed: make("vs_seabed", "fs_seabed", &seabed_targets),
+        tags: make("vs_main", "fs_tag", &targets),
     }
 }
 
@@ -435,6 +456,7 @@ pub(crate) fn remap_pass(
         PassDesc {
             label: "remap",
             source: include_str!("shaders/remap.wgsl"),
+            vertex_entry: "vs_main",
             fragment_entry: "fs_main",
             constants: &[("SUPERSAMPLED", f64::from(u8::from(supersample > 1)))],
             entries: &entries,

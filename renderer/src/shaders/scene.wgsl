@@ -103,13 +103,34 @@ fn shade(world: vec3<f32>, normal: vec3<f32>, albedo: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(radiance, 1.0);
 }
 
+struct SeabedOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) light: vec3<f32>,  // radiance per unit albedo (sun, lamp, attenuation)
+    @location(2) haze: vec3<f32>,   // backscatter added along the ray
+};
+
+// The seabed is lit per vertex: every term of `shade` is smooth in position, and the mesh's
+// edges are short (`refine.rs`), so interpolating the light costs nothing visible and saves
+// the transcendentals per fragment.
+@vertex
+fn vs_seabed(v: VertexIn) -> SeabedOut {
+    var out: SeabedOut;
+    out.clip = frame.clip_from_rel * vec4<f32>(v.pos - frame.camera_pos.xyz, 1.0);
+    out.world = v.pos;
+    let haze = shade(v.pos, v.normal, vec3<f32>(0.0));
+    out.light = shade(v.pos, v.normal, vec3<f32>(1.0)).rgb - haze.rgb;
+    out.haze = haze.rgb;
+    return out;
+}
+
 // The seabed (drawn first, with its own pipeline: no tag code runs on it).
 @fragment
-fn fs_seabed(in: VertexOut) -> FragmentOut {
+fn fs_seabed(in: SeabedOut) -> FragmentOut {
     let uv = (in.world.xy - frame.albedo.xy) * frame.albedo.zw;
     let albedo = textureSampleBias(albedo_map, albedo_sampler, uv, -0.5).rgb;
     var out: FragmentOut;
-    out.radiance = shade(in.world, in.normal, albedo);
+    out.radiance = vec4<f32>(albedo * in.light + in.haze, 1.0);
     out.id = 0u;
     return out;
 }

@@ -14,7 +14,8 @@
 //!    intrinsics but no distortion, over a margin wide enough for every output pixel's ray and
 //!    `supersample` times finer; it shades with sunlight falling off with depth and the lamp at
 //!    the camera, and applies the water model of Akkaynak & Treibitz ([`water`]) along each
-//!    ray; it also writes the landmark id;
+//!    ray (per vertex on the seabed, whose edges are kept short by `refine.rs`; per fragment on
+//!    the tags); it also writes the landmark id;
 //! 2. the **remap pass** gives each output (distorted) pixel the ray that nekton-geom's
 //!    `PinholeRadtan::undistort_pixel` assigns to its centre (a lookup table made on the CPU):
 //!    colour averaged over the pixel footprint from bilinear taps, id nearest; then

@@ -161,6 +161,14 @@ enum BenchWhat {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Map merging: bytes, merge latency, map error at 0/30/60% packet loss, geometric vs id.
+    Merge {
+        /// The multi-robot scenario (generated without images at each loss level).
+        scenario: PathBuf,
+        /// Where to write the JSON.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Render + readback + PNG encode per frame vs the front-end on the same frames.
     Render {
         /// The scenario whose first robot's frames are rendered.
@@ -265,6 +273,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let s = load_scenario(&scenario)?;
             let report = crate::bench::bench_render(&s, &out)?;
+            let text = serde_json::to_string_pretty(&report["ratios"])?;
+            writeln!(std::io::stdout(), "{}\n{text}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Bench {
+            what: BenchWhat::Merge { scenario, out },
+        } => {
+            let s = load_scenario(&scenario)?;
+            let report = crate::bench::bench_merge(&s, &out)?;
             let text = serde_json::to_string_pretty(&report["ratios"])?;
             writeln!(std::io::stdout(), "{}\n{text}", out.display())
                 .context("writing to stdout")?;

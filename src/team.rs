@@ -495,6 +495,7 @@ pub(crate) fn run_team(
             matched: m.matched.iter().map(|(x, y)| [key(*x), key(*y)]).collect(),
             a_from_b: m.a_from_b.to_isometry(),
             bytes: m.bytes as u64,
+            received: m.received.iter().map(|x| key(*x)).collect(),
         })
         .collect();
     let comm: Vec<CommRecord> = team

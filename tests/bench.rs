@@ -92,3 +92,57 @@ fn bench_frontend_writes_its_ratio_and_accuracy_rows() {
         "{decimate_1}"
     );
 }
+
+/// `bench merge` on two-auvs shortened to 35 s (the robots align at about 25 s), its own loss
+/// set to 30% so the three loss levels need three datasets.
+#[test]
+fn bench_merge_writes_loss_ratios_and_both_methods() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/datasets/two-auvs.toml"
+    ))
+    .unwrap();
+    let edited = text
+        .replace("duration_s = 60.0", "duration_s = 35.0")
+        .replace("packet_loss = 0.1", "packet_loss = 0.3");
+    assert!(edited.contains("duration_s = 35.0") && edited.contains("packet_loss = 0.3"));
+    let toml = tmp.path().join("two-short.toml");
+    std::fs::write(&toml, edited).unwrap();
+    let j = bench(&["merge", toml.to_str().unwrap()]);
+    assert_eq!(j["bench"], "merge");
+    for key in [
+        "map_rmse_30_over_0",
+        "map_rmse_60_over_0",
+        "id_over_geometric_map_rmse",
+    ] {
+        assert!(positive(&j["ratios"][key]), "{key}: {}", j["ratios"]);
+    }
+    for name in [
+        "geometric_loss_0",
+        "geometric_loss_30",
+        "geometric_loss_60",
+        "id_loss_30",
+    ] {
+        let row = rows_named(&j, name);
+        assert!(positive(&row["bytes_per_robot_per_s"]), "{row}");
+        assert!(positive(&row["map_rmse_m"]), "{row}");
+        assert!(row["merges"].as_u64().unwrap() >= 1, "{row}");
+    }
+    // Both robots meet in range and merge; the latency is from the first delivered packet.
+    let row = rows_named(&j, "geometric_loss_0");
+    assert!(
+        row["latency_median_s"].as_f64().is_some_and(|l| l >= 0.0),
+        "{row}"
+    );
+    assert_eq!(j["rows"].as_array().unwrap().len(), 4);
+    for m in ["geometric", "id"] {
+        let p = j["merge"][m]["precision"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{m}: {p}");
+    }
+    // Ids are unique in two-auvs (id_pool = count), so trusting them is no better than checking.
+    assert!(
+        j["merge"]["geometric"]["precision"].as_f64().unwrap()
+            >= j["merge"]["id"]["precision"].as_f64().unwrap() - 1e-12
+    );
+}

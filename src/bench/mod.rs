@@ -15,9 +15,11 @@ use nekton_seif::{Backend, Ekf, NavState, Seif, SeifConfig, Sparsification};
 use serde_json::{Value, json};
 
 mod frontend;
+mod merge;
 mod render;
 
 pub(crate) use frontend::bench_frontend;
+pub(crate) use merge::bench_merge;
 pub(crate) use render::bench_render;
 
 /// Landmarks in view of the benchmark camera (a 5 × 4 grid under it).

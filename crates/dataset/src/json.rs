@@ -30,6 +30,10 @@ pub struct MergeRecord {
     pub a_from_b: Isometry3<f64>,
     /// Bytes exchanged for the merge.
     pub bytes: u64,
+    /// The other robot's own landmarks whose summaries the receiver (the robot that made this
+    /// record) had received by then, named by that robot (`received`; empty in files written
+    /// before the field existed).
+    pub received: Vec<LandmarkKey>,
 }
 
 /// One line of `comm.jsonl`: a message between two robots.
@@ -90,6 +94,8 @@ struct MergeWire {
     #[serde(rename = "T_a_b")]
     t_a_b: TransformWire,
     bytes: u64,
+    #[serde(default)]
+    received: Vec<LandmarkKey>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -116,6 +122,7 @@ pub fn read_merges(path: impl AsRef<Path>) -> Result<Vec<MergeRecord>> {
             matched: wire.matched,
             a_from_b: Isometry3::from_parts(translation, rotation),
             bytes: wire.bytes,
+            received: wire.received,
         })
     })
 }
@@ -134,6 +141,7 @@ pub fn write_merges(path: impl AsRef<Path>, records: &[MergeRecord]) -> Result<(
                 rotation_wxyz: [q.w, q.i, q.j, q.k],
             },
             bytes: r.bytes,
+            received: r.received.clone(),
         };
         check_finite("T_a_b.translation", &wire.t_a_b.translation)?;
         check_finite("T_a_b.rotation_wxyz", &wire.t_a_b.rotation_wxyz)?;
@@ -270,6 +278,7 @@ mod tests {
                 ],
                 a_from_b: pose(0.7),
                 bytes: 188,
+                received: vec![key("auv1", 0), key("auv1", 2), key("auv1", 4)],
             },
             MergeRecord {
                 timestamp: Nanos(31_000_000_000),
@@ -277,6 +286,7 @@ mod tests {
                 matched: vec![],
                 a_from_b: Isometry3::identity(),
                 bytes: 0,
+                received: vec![],
             },
         ]
     }

@@ -317,6 +317,7 @@ mod tests {
             matched: vec![[key("auv0", 0), key("auv1", 0)]],
             a_from_b: pose(0.5),
             bytes: 150,
+            received: vec![key("auv1", 0)],
         }])
         .unwrap();
         w.write_comm(&[CommRecord {

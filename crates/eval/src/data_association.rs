@@ -345,6 +345,14 @@ pub struct MergeMetrics {
     pub matched_shared_landmarks: usize,
     /// `matched_shared_landmarks / shared_landmarks`; `null` when no tag was shared.
     pub recall: Option<f64>,
+    /// Shared tags whose summary the receiver had received by the merge time (merges.jsonl's
+    /// `received`), summed over merges: the correspondences it could have found.
+    pub received_shared_landmarks: usize,
+    /// Received shared tags that some correct pair of the merge matched, summed over merges.
+    pub matched_received_shared_landmarks: usize,
+    /// `matched_received_shared_landmarks / received_shared_landmarks`; `null` when no shared tag
+    /// had been received (or the file predates `received`).
+    pub recall_received: Option<f64>,
     /// Bytes the merges report.
     pub bytes: u64,
     /// One entry per merge, in file order.
@@ -366,6 +374,10 @@ pub struct MergeEntry {
     pub shared_landmarks: usize,
     /// Of those, matched by a correct pair.
     pub matched_shared_landmarks: usize,
+    /// Shared tags whose summary the receiver had received.
+    pub received_shared_landmarks: usize,
+    /// Of those, matched by a correct pair.
+    pub matched_received_shared_landmarks: usize,
 }
 
 /// Scores merges.jsonl's correspondences; `detections` are every robot's, `key_map` from
@@ -402,10 +414,16 @@ pub fn score_merges(
             .copied()
             .collect();
         let recalled = shared.intersection(&matched).count();
+        let received: BTreeSet<LandmarkId> = merge.received.iter().filter_map(physical).collect();
+        let received_shared: BTreeSet<LandmarkId> =
+            shared.intersection(&received).copied().collect();
+        let received_recalled = received_shared.intersection(&matched).count();
         m.pairs += merge.matched.len();
         m.correct_pairs += correct;
         m.shared_landmarks += shared.len();
         m.matched_shared_landmarks += recalled;
+        m.received_shared_landmarks += received_shared.len();
+        m.matched_received_shared_landmarks += received_recalled;
         m.bytes += merge.bytes;
         m.per_merge.push(MergeEntry {
             t_s: merge.timestamp.as_secs_f64(),
@@ -414,10 +432,16 @@ pub fn score_merges(
             correct_pairs: correct,
             shared_landmarks: shared.len(),
             matched_shared_landmarks: recalled,
+            received_shared_landmarks: received_shared.len(),
+            matched_received_shared_landmarks: received_recalled,
         });
     }
     m.precision = ratio(m.correct_pairs, m.pairs);
     m.recall = ratio(m.matched_shared_landmarks, m.shared_landmarks);
+    m.recall_received = ratio(
+        m.matched_received_shared_landmarks,
+        m.received_shared_landmarks,
+    );
     m
 }
 
@@ -588,6 +612,7 @@ mod tests {
             matched,
             a_from_b: Isometry3::identity(),
             bytes: 100,
+            received: vec![key("auv1:0")],
         };
         // One right pair (auv0:0 is landmark 1 = auv1:1), one wrong pair.
         let merges = [merge(vec![
@@ -599,8 +624,18 @@ mod tests {
         assert_eq!(m.precision, Some(0.5));
         assert_eq!((m.shared_landmarks, m.matched_shared_landmarks), (2, 1));
         assert_eq!(m.recall, Some(0.5));
+        // The receiver had received auv1:0 (landmark 0) only, which no pair matched.
+        assert_eq!(
+            (
+                m.received_shared_landmarks,
+                m.matched_received_shared_landmarks
+            ),
+            (1, 0)
+        );
+        assert_eq!(m.recall_received, Some(0.0));
         assert_eq!(m.bytes, 100);
         let none = score_merges(&[], &ld, &keys);
         assert_eq!((none.precision, none.recall), (None, None));
+        assert_eq!(none.recall_received, None);
     }
 }

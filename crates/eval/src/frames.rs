@@ -133,6 +133,7 @@ mod tests {
             matched: vec![],
             a_from_b: Isometry3::identity(),
             bytes: 0,
+            received: vec![],
         };
         let f = team_frames(&robots, &[merge("b", "c"), merge("a", "b")]);
         assert_eq!(f["a"], "a");

@@ -39,7 +39,9 @@
 //!   saw; precision = correct / associated, recall = correct / true detections, F1; counts of
 //!   false new landmarks, missed re-observations, wrong associations, rejects; per robot and
 //!   per `method`. Merges: a matched pair is correct when both keys stand for the same tag;
-//!   recall over the tags both robots had keys for at the merge.
+//!   `recall` over the tags both robots had keys for at the merge (end to end: a tag not yet
+//!   sent counts as missed), and `recall_received` over those of them whose summary the receiver
+//!   had received by then (merges.jsonl's `received`: what the matcher could have found).
 //! - **Map**: landmark RMSE after an SE(3) fit of the matched landmarks, and in the known-start
 //!   frames; OSPA (c = 1 m, p = 2; [`assignment::ospa`] with the Hungarian algorithm
 //!   [`assignment::hungarian`]) between all map landmarks (after the fit) and all tags some robot
@@ -69,7 +71,8 @@
 //!       "ospa": {"c_m", "p", "frame", "estimated", "truth", "distance_m", "localisation_m",
 //!                "cardinality_m"} },
 //!   "merges": { "merges", "pairs", "correct_pairs", "precision", "shared_landmarks",
-//!       "matched_shared_landmarks", "recall", "bytes", "per_merge": [...] },
+//!       "matched_shared_landmarks", "recall", "received_shared_landmarks",
+//!       "matched_received_shared_landmarks", "recall_received", "bytes", "per_merge": [...] },
 //!   "comm": { "messages", "delivered", "bytes_sent", "bytes_delivered", "duration_s",
 //!       "bytes_per_second", "bytes_per_kind": {...},
 //!       "per_robot": { "<robot>": {"messages", "bytes_sent", "bytes_delivered",

@@ -406,7 +406,8 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
          - **Map**: landmark RMSE after an SE(3) fit of the matched landmarks; OSPA (c = 1 m, p = 2) between all map \
          landmarks and all tags some robot saw, with an optimal (Hungarian) assignment.\n\
          - **Merges**: a matched pair is correct when both keys stand for the same tag; recall is over the tags both \
-         robots had keys for at the merge.\n",
+         robots had keys for at the merge; recall over received also requires that the receiver had received the \
+         other robot's summary of the tag.\n",
     );
     let warnings: Vec<String> = runs
         .iter()

@@ -155,6 +155,8 @@ pub struct MergeEvent {
     pub imported: usize,
     /// Bytes of this source's summaries the receiver had decoded since the previous event.
     pub bytes: usize,
+    /// The source's landmarks the receiver held (had received) at the event, by key.
+    pub held: Vec<u32>,
 }
 
 /// A merge as merges.jsonl states it (see [`Team::merge_records`]).
@@ -172,6 +174,8 @@ pub struct MergeRecordOut {
     pub matched: Vec<(LandmarkRef, LandmarkRef)>,
     /// Bytes decoded for the merge.
     pub bytes: usize,
+    /// The source's landmarks the receiver had received by then (named by the source).
+    pub received: Vec<LandmarkRef>,
 }
 
 /// Counters for the run summary and tests.
@@ -269,6 +273,31 @@ fn transform_jacobian(t: &Pose, p: &Vector3<f64>) -> nalgebra::Matrix3x4<f64> {
     j[(0, 3)] = -rp.y;
     j[(1, 3)] = rp.x;
     j
+}
+
+/// Covariance of an unweighted least-squares 4-DOF fit `dst ≈ T src` from its residuals:
+/// `σ² (Σ Jᵢᵀ Jᵢ)⁻¹` with `σ² = Σ |rᵢ|² / (3n − 4)`, plus a floor of 1 cm and 0.06°. The naive
+/// id-trusting merge states this (what its own fit says about itself) rather than a fixed
+/// small covariance: with wrong id pairs the residuals are metres, so its fused terms are
+/// weak instead of dragging the receiver's filter (and its data association) metres away.
+fn fit_covariance(t: &Pose, src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4<f64>> {
+    let n = src.len();
+    if n < 2 || dst.len() != n {
+        return None;
+    }
+    let mut h = Matrix4::zeros();
+    let mut rss = 0.0;
+    for (s, d) in src.iter().zip(dst) {
+        let j = transform_jacobian(t, s);
+        h += j.transpose() * j;
+        rss += (d - t.transform_point(s)).norm_squared();
+    }
+    let dof = (3 * n).saturating_sub(4).max(1) as f64;
+    let floor = Matrix4::from_diagonal(&nalgebra::Vector4::new(1e-4, 1e-4, 1e-4, 1e-6));
+    let cov = h.try_inverse()? * (rss / dof) + floor;
+    cov.iter()
+        .all(|x| x.is_finite())
+        .then_some((cov + cov.transpose()) * 0.5)
 }
 
 fn symmetric(m: &Matrix3<f64>) -> Matrix3<f64> {
@@ -773,10 +802,8 @@ impl Team {
         }
         // A merge record at the first alignment, at each re-alignment, and when the matched
         // landmarks have grown by half since the last record (each lists all matches so far).
-        let matched_now = self.robots[j].fused[s]
-            .values()
-            .filter(|f| !f.imported)
-            .count();
+        let matched = self.recorded_pairs(j, s);
+        let matched_now = matched.len();
         let last = self.robots[j].recorded[s];
         let first = self
             .merges
@@ -785,11 +812,6 @@ impl Team {
         let grew = last.is_some_and(|n| matched_now >= n + 2 && 2 * matched_now >= 3 * n);
         if (need_align && (realigned || first)) || grew {
             self.robots[j].recorded[s] = Some(matched_now);
-            let matched = self.robots[j].fused[s]
-                .iter()
-                .filter(|(_, f)| !f.imported)
-                .map(|(&k, f)| (self.name(j, f.local), (s, k)))
-                .collect();
             let bytes = std::mem::take(&mut self.robots[j].bytes_from[s]);
             self.merges.push(MergeEvent {
                 t_ns,
@@ -803,8 +825,29 @@ impl Team {
                     .filter(|f| f.imported)
                     .count(),
                 bytes,
+                held: self.robots[j].store[s].keys().copied().collect(),
             });
         }
+    }
+
+    /// The correspondences robot `j` has established with source `s`, for a merge record: its
+    /// matches (receiver side named by the robot that mapped the landmark), and the imports it
+    /// has since observed itself (its detections associated to the imported landmark, so the
+    /// landmark is in its own map under that key: the receiver side is `(j, local)`).
+    fn recorded_pairs(&self, j: usize, s: usize) -> Vec<(LandmarkRef, LandmarkRef)> {
+        let r = &self.robots[j];
+        r.fused[s]
+            .iter()
+            .filter_map(|(&k, f)| {
+                if !f.imported {
+                    Some((self.name(j, f.local), (s, k)))
+                } else if r.store[j].contains_key(&f.local) {
+                    Some(((j, f.local), (s, k)))
+                } else {
+                    None
+                }
+            })
+            .collect()
     }
 
     fn align_to(&self, j: usize, s: usize, mine: &[MapPoint], source: &[MapPoint]) -> Option<Link> {
@@ -844,9 +887,7 @@ impl Team {
                 let t = align::umeyama_4dof(&src, &dst, &vec![1.0; src.len()])?;
                 Some(Link {
                     me_from_source: t,
-                    covariance: Matrix4::from_diagonal(&nalgebra::Vector4::new(
-                        1e-4, 1e-4, 1e-4, 1e-6,
-                    )),
+                    covariance: fit_covariance(&t, &src, &dst)?,
                     inliers: pairs.len(),
                     source_size: source.len(),
                 })
@@ -911,6 +952,7 @@ impl Team {
                     a_from_b: m.receiver_from_source,
                     matched: m.matched.clone(),
                     bytes: m.bytes,
+                    received: m.held.iter().map(|&k| (s, k)).collect(),
                 }
             } else {
                 MergeRecordOut {
@@ -920,6 +962,7 @@ impl Team {
                     a_from_b: m.receiver_from_source.inverse(),
                     matched: m.matched.iter().map(|(x, y)| (*y, *x)).collect(),
                     bytes: m.bytes,
+                    received: m.held.iter().map(|&k| (s, k)).collect(),
                 }
             });
         }

@@ -227,6 +227,7 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
             matched: vec![],
             a_from_b: Isometry3::identity(),
             bytes: 0,
+            received: vec![],
         })
         .collect();
     let frame_of = team_frames(&robots, &stub_merges);
@@ -438,6 +439,7 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
                 bytes: 24 * matched.len() as u64,
                 matched,
                 a_from_b: Isometry3::identity(),
+                received: vec![],
             }
         })
         .collect();

@@ -289,6 +289,7 @@ pub(crate) fn run_central(
             matched: Vec::new(),
             a_from_b: input.common_from_map[k].to_isometry(),
             bytes: 0,
+            received: Vec::new(),
         })
         .collect();
     Ok(TeamOutcome {

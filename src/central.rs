@@ -26,7 +26,6 @@ use std::time::Instant;
 
 use anyhow::anyhow;
 use nalgebra::{Matrix2, Matrix3, Vector2};
-use nekton_dataset::{CovarianceRow, TumRow};
 use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, MergeRecord, Nanos, TagId};
 use nekton_geom::Pose;
 use nekton_merge::topology::Topology;
@@ -37,7 +36,7 @@ use nekton_seif::{Backend, Ekf};
 use crate::cli::bad_input;
 use crate::progress;
 use crate::run::{Associator, RobotData, RunOptions};
-use crate::team::{RobotOutcome, TeamOutcome, known_frames, read_topology};
+use crate::team::{TeamOutcome, known_frames, read_topology, robot_outcome};
 
 /// The formation coupling the scenario flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -231,38 +230,14 @@ pub(crate) fn run_central(
     let mut outcomes = Vec::new();
     for (i, (step, mut assoc)) in steppers.into_iter().zip(assocs).enumerate() {
         let report = step.finish();
-        for (start, len) in &report.imu_gaps {
-            crate::cli::warn(&format!(
-                "{}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
-                names[i],
-                *len as f64 * 1e-9,
-                *start as f64 * 1e-9
-            ));
-        }
-        outcomes.push(RobotOutcome {
-            trajectory: report
-                .frames
-                .iter()
-                .map(|f| TumRow {
-                    timestamp: Nanos(f.t_ns),
-                    world_from_body: f.pose.to_isometry(),
-                })
-                .collect(),
-            covariance: report
-                .frames
-                .iter()
-                .map(|f| CovarianceRow {
-                    timestamp: Nanos(f.t_ns),
-                    covariance: f.covariance,
-                })
-                .collect(),
-            detections: std::mem::take(&mut assoc.detections),
-            associations: std::mem::take(&mut assoc.associations),
-            backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
-            guided: None,
-            landmarks: owned[i],
-            imu_gaps: report.imu_gaps.len(),
-        });
+        outcomes.push(robot_outcome(
+            names[i],
+            &report,
+            &Pose::identity(),
+            &mut assoc,
+            None,
+            owned[i],
+        ));
     }
     let coupling_line = match (&input.coupling, opts.coupling) {
         (None, _) => "no formation in the scenario".to_owned(),

@@ -325,6 +325,52 @@ pub(crate) struct TeamOutcome {
     pub lines: Vec<String>,
 }
 
+/// One robot's outcome from its run report, its poses expressed by `frame_from_map` (warning
+/// about every IMU gap bridged).
+pub(crate) fn robot_outcome(
+    name: &str,
+    report: &nekton_seif::pipeline::RunReport,
+    frame_from_map: &Pose,
+    assoc: &mut Associator,
+    guided: Option<(Vec<f64>, usize, usize)>,
+    landmarks: usize,
+) -> RobotOutcome {
+    for (start, len) in &report.imu_gaps {
+        crate::cli::warn(&format!(
+            "{name}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
+            *len as f64 * 1e-9,
+            *start as f64 * 1e-9
+        ));
+    }
+    let mut spin = Matrix6::identity();
+    spin.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(frame_from_map.rotation.to_rotation_matrix().matrix());
+    RobotOutcome {
+        trajectory: report
+            .frames
+            .iter()
+            .map(|f| TumRow {
+                timestamp: Nanos(f.t_ns),
+                world_from_body: (*frame_from_map * f.pose).to_isometry(),
+            })
+            .collect(),
+        covariance: report
+            .frames
+            .iter()
+            .map(|f| CovarianceRow {
+                timestamp: Nanos(f.t_ns),
+                covariance: spin * f.covariance * spin.transpose(),
+            })
+            .collect(),
+        detections: std::mem::take(&mut assoc.detections),
+        associations: std::mem::take(&mut assoc.associations),
+        backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
+        guided,
+        landmarks,
+        imu_gaps: report.imu_gaps.len(),
+    }
+}
+
 /// A simple union–find over team-wide landmark names.
 #[derive(Default)]
 struct Classes {
@@ -466,42 +512,17 @@ pub(crate) fn run_team(
             });
         }
         let report = r.nav_step.finish();
-        for (start, len) in &report.imu_gaps {
-            crate::cli::warn(&format!(
-                "{}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
-                names[i],
-                *len as f64 * 1e-9,
-                *start as f64 * 1e-9
-            ));
-        }
-        let mut spin = Matrix6::identity();
-        spin.fixed_view_mut::<3, 3>(0, 0).copy_from(rot.matrix());
-        outcomes.push(RobotOutcome {
-            trajectory: report
-                .frames
-                .iter()
-                .map(|f| TumRow {
-                    timestamp: Nanos(f.t_ns),
-                    world_from_body: (root_from_me * f.pose).to_isometry(),
-                })
-                .collect(),
-            covariance: report
-                .frames
-                .iter()
-                .map(|f| CovarianceRow {
-                    timestamp: Nanos(f.t_ns),
-                    covariance: spin * f.covariance * spin.transpose(),
-                })
-                .collect(),
-            detections: std::mem::take(&mut r.assoc.detections),
-            associations: std::mem::take(&mut r.assoc.associations),
-            backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
-            guided: guided
-                .get_mut(i)
-                .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames)),
-            landmarks: count,
-            imu_gaps: report.imu_gaps.len(),
-        });
+        let guided = guided
+            .get_mut(i)
+            .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames));
+        outcomes.push(robot_outcome(
+            &names[i],
+            &report,
+            &root_from_me,
+            &mut r.assoc,
+            guided,
+            count,
+        ));
     }
 
     let key = |(r, k): (usize, u32)| LandmarkKey {

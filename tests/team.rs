@@ -430,3 +430,45 @@ fn decentral_matches_central_and_counts_nothing_twice() {
         "decentral landmark ANEES {d_nees}, central {c_nees}, bound {upper}"
     );
 }
+
+/// Ambiguous ids (`four-auvs-reuse`, every id on three tags), 60 s: the geometric merge's
+/// correspondences are right (precision ≥ 0.95) and complete for what was received (recall
+/// over received summaries ≥ 0.9); trusting ids, measured beside it, is worse on both and wrecks
+/// the map.
+#[test]
+fn ambiguous_ids_geometric_merge_against_trusting_ids() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(
+        tmp.path(),
+        "four-auvs-reuse",
+        &[("duration_s = 100.0", "duration_s = 60.0")],
+    );
+    let (geo, id) = (tmp.path().join("geo"), tmp.path().join("id"));
+    run(&ds, &geo, &[]);
+    run(&ds, &id, &["--merge", "id"]);
+    let m = eval(&ds, &geo, &tmp.path().join("rg"));
+    let g = &m["runs"]["geo"];
+    let m = eval(&ds, &id, &tmp.path().join("ri"));
+    let n = &m["runs"]["id"];
+    let f = |r: &serde_json::Value, k: &str| r["merges"][k].as_f64().unwrap();
+    assert!(
+        g["merges"]["pairs"].as_u64().unwrap() >= 40,
+        "{}",
+        g["merges"]
+    );
+    assert!(f(g, "precision") >= 0.95, "{}", g["merges"]);
+    assert!(f(g, "recall_received") >= 0.9, "{}", g["merges"]);
+    assert!(
+        f(n, "precision") < f(g, "precision") - 0.1,
+        "{}",
+        n["merges"]
+    );
+    assert!(
+        f(n, "recall_received") < f(g, "recall_received"),
+        "{}",
+        n["merges"]
+    );
+    let map = |r: &serde_json::Value| r["map"]["rmse_se3_m"].as_f64().unwrap();
+    assert!(map(g) < 0.05, "geometric map {}", map(g));
+    assert!(map(n) > 10.0 * map(g), "id map {} vs {}", map(n), map(g));
+}

@@ -64,9 +64,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?
     .ms_per_frame();
     println!(
-        "{} | {triangles} triangles, supersample {supersample}, wide {:?}, albedo {:?} texels of {:.1} mm ({:.0} MB), setup {setup_ms:.0} ms | median ms: render {}, readback {}, encode {}, total {} | CPU {:.1} ms/frame (all threads) | pipelined {streamed:.1} ms/frame",
+        "{} | {triangles} triangles, supersample {supersample}, scene {:?}, albedo {:?} texels of {:.1} mm ({:.0} MB), setup {setup_ms:.0} ms | median ms: render {}, readback {}, encode {}, total {} | CPU {:.1} ms/frame (all threads) | pipelined {streamed:.1} ms/frame",
         renderer.adapter_name(),
-        renderer.wide_size(),
+        renderer.scene_size(),
         albedo.size,
         albedo.texel_m * 1e3,
         albedo.bytes() as f64 / 1e6,

@@ -8,18 +8,22 @@
 //! 0. once per renderer, the **albedo bake** evaluates the procedural seeded seabed albedo
 //!    ([`SeabedTexture`]) at every texel of a mipmapped texture over the seabed
 //!    ([`AlbedoLayout`]: about 5 mm texels, at most [`ALBEDO_MAX_SIDE`] a side);
-//! 1. the **scene pass** draws the seabed (the tiles of it in view, `cull.rs`; that texture,
-//!    sampled trilinearly) and the
-//!    tags (exact tag36h11 cells, [`tag36h11`]) with an ideal pinhole that has the camera's
-//!    intrinsics but no distortion, over a margin wide enough for every output pixel's ray and
-//!    `supersample` times finer; it shades with sunlight falling off with depth and the lamp at
-//!    the camera, and applies the water model of Akkaynak & Treibitz ([`water`]) along each
-//!    ray (per vertex on the seabed, whose edges are kept short by `refine.rs`; per fragment on
-//!    the tags); it also writes the landmark id;
-//! 2. the **remap pass** gives each output (distorted) pixel the ray that nekton-geom's
-//!    `PinholeRadtan::undistort_pixel` assigns to its centre (a lookup table made on the CPU):
-//!    colour averaged over the pixel footprint from bilinear taps, id nearest; then
-//!    vignetting, the tone curve, seeded shot + read noise and 8-bit quantisation.
+//! 1. the **scene pass** draws the seabed (the tiles of it in view, `cull.rs`, against the
+//!    undistorted pinhole image that bounds every output pixel's ray; that texture, sampled
+//!    trilinearly) and the tags (exact tag36h11 cells, [`tag36h11`], one quad per cell) straight
+//!    into the distorted image, `supersample` times finer than the output: each vertex is
+//!    projected through the camera's radtan distortion (the formula of nekton-geom's
+//!    `PinholeRadtan::project`, which the labels use too), and the meshes are fine enough that
+//!    straight edges between distorted vertices stay within a small fraction of a pixel; it
+//!    shades with sunlight falling off with depth and the lamp at the camera, and applies the
+//!    water model of Akkaynak & Treibitz ([`water`]) along each ray (per vertex on the seabed,
+//!    whose edges are kept short by `refine.rs`; per fragment on the tags); it also writes the
+//!    landmark id;
+//! 2. the **remap pass** (the sensor) gives each output pixel the mean of its `supersample²` texels and the
+//!    id at its centre; then vignetting (per pixel from the ray nekton-geom's
+//!    `PinholeRadtan::undistort_pixel` assigns to its centre, a table made on the CPU; pixels
+//!    whose centre does not undistort are black), the tone curve, seeded shot + read noise and
+//!    8-bit quantisation.
 //!
 //! The seabed texture and the supersampling are pipeline constants, not uniforms: lavapipe
 //! runs every side of a branch, so the shaders are specialised per scene (`pipeline.rs`,

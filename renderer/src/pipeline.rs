@@ -18,13 +18,16 @@ use crate::remap::RemapLayout;
 use crate::scene::{Scene, SeabedMesh};
 use crate::tag36h11::row_major_data_mask;
 
-/// Linear radiance of the undistorted image (filterable, for bilinear remap taps).
+/// Linear radiance of the scene image (read texel by texel by the sensor pass).
 pub(crate) const RADIANCE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 /// Landmark ids.
 pub(crate) const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 /// The 8-bit output image.
 pub(crate) const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Cells a side of a tag quad: the 8 of the tag and the white ring's two.
+const TAG_GRID: u32 = 10;
 
 /// One vertex of the seabed or of a tag quad.
 #[repr(C)]
@@ -52,6 +55,11 @@ pub(crate) struct SceneUniforms {
     pub veil: [f32; 4],
     pub albedo: [f32; 4],
     pub extra: [f32; 4],
+    /// Rows of the rotation camera from world.
+    pub camera_rows: [[f32; 4]; 3],
+    pub intrinsics: [f32; 4],
+    pub distortion: [f32; 4],
+    pub target: [f32; 4],
 }
 
 /// Per-frame uniforms of the remap pass (layout of `Remap` in `remap.wgsl`).
@@ -111,20 +119,31 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>
     for tag in &scene.tags {
         let mask = row_major_data_mask(tag.tag_id).unwrap_or(0);
         let normal = tag.world_from_tag.transform_vector(&-Vector3::z());
+        // One quad per cell (the white ring's too): edges are straight between distorted
+        // vertices, so short edges keep the cells where the camera model puts them.
         let first = vertices.len() as u32;
-        for (u, v) in [(-1.0, -1.0), (9.0, -1.0), (9.0, 9.0), (-1.0, 9.0)] {
-            let p = tag
-                .world_from_tag
-                .transform_point(&tag_point_in_tag(u, v, tag.size_m));
-            vertices.push(Vertex {
-                pos: f32x3(p),
-                normal: f32x3(normal),
-                uv: [u as f32, v as f32],
-                material: tag.landmark + 1,
-                bits: [mask as u32, (mask >> 32) as u32],
-            });
+        for k in 0..=TAG_GRID {
+            for i in 0..=TAG_GRID {
+                let (u, v) = (f64::from(i) - 1.0, f64::from(k) - 1.0);
+                let p = tag
+                    .world_from_tag
+                    .transform_point(&tag_point_in_tag(u, v, tag.size_m));
+                vertices.push(Vertex {
+                    pos: f32x3(p),
+                    normal: f32x3(normal),
+                    uv: [u as f32, v as f32],
+                    material: tag.landmark + 1,
+                    bits: [mask as u32, (mask >> 32) as u32],
+                });
+            }
         }
-        indices.extend([0, 1, 2, 0, 2, 3].map(|k| first + k));
+        let at = |i: u32, k: u32| first + k * (TAG_GRID + 1) + i;
+        for k in 0..TAG_GRID {
+            for i in 0..TAG_GRID {
+                let [a, b, c, d] = [at(i, k), at(i + 1, k), at(i + 1, k + 1), at(i, k + 1)];
+                indices.extend([a, b, c, a, c, d]);
+            }
+        }
     }
     (vertices, indices, tiles, seabed_indices)
 }
@@ -160,10 +179,10 @@ pub(crate) fn target(
     Target { texture, view }
 }
 
-/// The wide and output render targets.
+/// The scene (output size times the supersampling) and output render targets.
 pub(crate) struct Targets {
-    pub wide_radiance: Target,
-    pub wide_ids: Target,
+    pub scene_radiance: Target,
+    pub scene_ids: Target,
     pub depth: Target,
     pub lut: Target,
     pub output: Target,
@@ -171,7 +190,8 @@ pub(crate) struct Targets {
 }
 
 impl Targets {
-    pub fn new(gpu: &Gpu, layout: &RemapLayout, out_size: [u32; 2]) -> Self {
+    pub fn new(gpu: &Gpu, layout: &RemapLayout, out_size: [u32; 2], supersample: u32) -> Self {
+        let scene_size = out_size.map(|n| n * supersample);
         use wgpu::TextureUsages as U;
         let sampled = U::RENDER_ATTACHMENT | U::TEXTURE_BINDING;
         let lut = target(
@@ -192,21 +212,9 @@ impl Targets {
             lut.texture.size(),
         );
         Self {
-            wide_radiance: target(
-                gpu,
-                "wide radiance",
-                layout.wide_size,
-                RADIANCE_FORMAT,
-                sampled,
-            ),
-            wide_ids: target(gpu, "wide ids", layout.wide_size, ID_FORMAT, sampled),
-            depth: target(
-                gpu,
-                "depth",
-                layout.wide_size,
-                DEPTH_FORMAT,
-                U::RENDER_ATTACHMENT,
-            ),
+            scene_radiance: target(gpu, "scene radiance", scene_size, RADIANCE_FORMAT, sampled),
+            scene_ids: target(gpu, "scene ids", scene_size, ID_FORMAT, sampled),
+            depth: target(gpu, "depth", scene_size, DEPTH_FORMAT, U::RENDER_ATTACHMENT),
             lut,
             output: target(
                 gpu,
@@ -417,39 +425,26 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) ->
     }
 }
 
-/// The remap pass: wide targets through the LUT into the output targets, specialised on
-/// whether the wide image is supersampled.
+/// The remap pass (the sensor): scene targets (box-averaged when supersampled, vignetting from the LUT)
+/// into the output targets, specialised on whether the scene is supersampled.
 pub(crate) fn remap_pass(
     gpu: &Gpu,
     uniforms: &wgpu::Buffer,
     targets: &Targets,
     supersample: u32,
 ) -> Pass {
-    let sampler = gpu.device.create_sampler(&wgpu::SamplerDescriptor {
-        label: Some("wide bilinear"),
-        mag_filter: wgpu::FilterMode::Linear,
-        min_filter: wgpu::FilterMode::Linear,
-        ..Default::default()
-    });
     use wgpu::TextureSampleType as T;
     let entries = [
         uniform_entry(0, wgpu::ShaderStages::FRAGMENT),
         texture_entry(1, T::Float { filterable: false }),
-        texture_entry(2, T::Float { filterable: true }),
-        wgpu::BindGroupLayoutEntry {
-            binding: 3,
-            visibility: wgpu::ShaderStages::FRAGMENT,
-            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-            count: None,
-        },
-        texture_entry(4, T::Uint),
+        texture_entry(2, T::Float { filterable: false }),
+        texture_entry(3, T::Uint),
     ];
     let resources = [
         uniforms.as_entire_binding(),
         wgpu::BindingResource::TextureView(&targets.lut.view),
-        wgpu::BindingResource::TextureView(&targets.wide_radiance.view),
-        wgpu::BindingResource::Sampler(&sampler),
-        wgpu::BindingResource::TextureView(&targets.wide_ids.view),
+        wgpu::BindingResource::TextureView(&targets.scene_radiance.view),
+        wgpu::BindingResource::TextureView(&targets.scene_ids.view),
     ];
     pipeline(
         gpu,

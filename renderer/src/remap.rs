@@ -1,7 +1,9 @@
-//! The distortion remap: the scene is drawn by an ideal pinhole (same `fx, fy, cx, cy`, no
-//! distortion) over a wider area than the output image, `supersample` times finer; each output
-//! (distorted) pixel centre is then looked up through `PinholeRadtan::undistort_pixel`, the very
-//! model the labels are projected with, so labels and pixels agree.
+//! The camera model's share of the renderer: the scene pass projects vertices through the radtan
+//! distortion itself (`scene.wgsl`, the formula of `PinholeRadtan::distort`); this module gives
+//! it where the radial term stops being monotonic, and computes on the CPU, per output pixel,
+//! the ray that `PinholeRadtan::undistort_pixel` assigns to its centre: its vignetting factor,
+//! whether it undistorts at all, and the undistorted ("wide") pinhole image bounding every ray,
+//! which the seabed tiles are culled against.
 
 use nalgebra::Vector2;
 use nekton_geom::PinholeRadtan;
@@ -19,7 +21,11 @@ pub(crate) struct RemapLayout {
     pub wide_size: [u32; 2],
     /// Intrinsics of the wide pinhole `[fx, fy, cx, cy]`, in wide texels.
     pub wide_intrinsics: [f64; 4],
-    /// Per output pixel (row-major): `[x, y]` in wide texels (continuous convention: texel
+    /// Largest `r²` (normalised) up to which the radial term `1 + k1 r² + k2 r⁴` stays positive
+    /// and increasing in `r` (capped at [`R2_CAP`]); the scene pass holds it there beyond.
+    pub radial_r2_max: f64,
+    /// Per output pixel (row-major): `[x, y]` in wide texels (for checks; the shaders read
+    /// only the last two) (continuous convention: texel
     /// `(i, j)` covers `[i, i+1) x [j, j+1)`), the vignetting factor `cos^k θ`, and `1` where
     /// undistortion succeeded (`0`: the pixel is drawn black with id 0).
     pub lut: Vec<[f32; 4]>,
@@ -84,12 +90,38 @@ impl RemapLayout {
                 None => [0.0, 0.0, 0.0, 0.0],
             })
             .collect();
+        let radial_r2_max = first_positive_root(1.0, camera.k1, camera.k2)
+            .min(first_positive_root(1.0, 3.0 * camera.k1, 5.0 * camera.k2))
+            .min(R2_CAP);
         Ok(Self {
             wide_size,
             wide_intrinsics,
+            radial_r2_max,
             lut,
         })
     }
+}
+
+/// Cap of [`RemapLayout::radial_r2_max`]: `r = 10`, 84° off axis.
+pub(crate) const R2_CAP: f64 = 100.0;
+
+/// Smallest root `q > 0` of `c0 + c1 q + c2 q²` (`c0 > 0`), or infinity.
+fn first_positive_root(c0: f64, c1: f64, c2: f64) -> f64 {
+    let roots = if c2 == 0.0 {
+        vec![-c0 / c1]
+    } else {
+        let disc = c1 * c1 - 4.0 * c2 * c0;
+        if disc < 0.0 {
+            vec![]
+        } else {
+            let s = disc.sqrt();
+            vec![(-c1 - s) / (2.0 * c2), (-c1 + s) / (2.0 * c2)]
+        }
+    };
+    roots
+        .into_iter()
+        .filter(|q| q.is_finite() && *q > 0.0)
+        .fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]
@@ -114,6 +146,26 @@ mod tests {
             assert!(f64::from(e[1]) < f64::from(layout.wide_size[1]));
             assert!(e[2] > 0.0 && e[2] <= 1.0);
         }
+    }
+
+    #[test]
+    fn radial_limit_is_where_the_distortion_stops_unfolding() {
+        // Barrel with no k2: 1 + 3 k1 r² reaches 0 first, at r² = -1 / (3 k1).
+        let camera = PinholeRadtan::from_hfov(64, 48, 80.0, [-0.2, 0.0, 0.0, 0.0]);
+        let layout = RemapLayout::new(&camera, 1, 3.0, 8192).expect("layout");
+        assert!((layout.radial_r2_max - 1.0 / 0.6).abs() < 1e-12);
+        // k1 < 0 < k2 with 9 k1² < 20 k2: never folds, so the cap.
+        let camera = PinholeRadtan::from_hfov(64, 48, 80.0, [-0.05, 0.01, 0.0, 0.0]);
+        let layout = RemapLayout::new(&camera, 1, 3.0, 8192).expect("layout");
+        assert_eq!(layout.radial_r2_max, R2_CAP);
+        // At the limit found, the derivative term is 0 (a root, not a stray value).
+        let (k1, k2) = (-0.3, 0.02);
+        let camera = PinholeRadtan::from_hfov(64, 48, 60.0, [k1, k2, 0.0, 0.0]);
+        let q = RemapLayout::new(&camera, 1, 3.0, 8192)
+            .expect("layout")
+            .radial_r2_max;
+        assert!((1.0 + 3.0 * k1 * q + 5.0 * k2 * q * q).abs() < 1e-9);
+        assert!(1.0 + k1 * q + k2 * q * q > 0.0);
     }
 
     #[test]

@@ -76,7 +76,15 @@ impl Renderer {
             gpu.max_texture_side(),
         )?;
         let out_size = [camera.width, camera.height];
-        let targets = Targets::new(&gpu, &layout, out_size);
+        let scene_size = out_size.map(|n| n * scene.supersample);
+        let max_side = gpu.max_texture_side();
+        if scene_size.iter().any(|&n| n > max_side) {
+            return Err(RenderError::Scene(format!(
+                "camera: supersample {} needs {}x{} texels, more than the adapter's {max_side}",
+                scene.supersample, scene_size[0], scene_size[1]
+            )));
+        }
+        let targets = Targets::new(&gpu, &layout, out_size, scene.supersample);
         let uniform = |label, size: usize| {
             gpu.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -166,9 +174,11 @@ impl Renderer {
         &self.scene
     }
 
-    /// Size of the undistorted intermediate image, texels (for benchmarks and diagnostics).
-    pub fn wide_size(&self) -> [u32; 2] {
-        self.layout.wide_size
+    /// Size of the scene pass's image (the output size times the supersampling), texels (for
+    /// benchmarks and diagnostics).
+    pub fn scene_size(&self) -> [u32; 2] {
+        let c = &self.scene.camera;
+        [c.width, c.height].map(|n| n * self.scene.supersample)
     }
 
     /// Where the baked seabed albedo lies and how fine it is ([`AlbedoLayout::bytes`]: its
@@ -283,6 +293,22 @@ impl Renderer {
             veil: v4(veil, sun),
             albedo: self.albedo.mapping(),
             extra: [TAG_DEPTH_PULL_M as f32, 0.0, 0.0, 0.0],
+            camera_rows: std::array::from_fn(|r| {
+                let row = camera_from_world_rotation.row(r);
+                [row[0] as f32, row[1] as f32, row[2] as f32, 0.0]
+            }),
+            intrinsics: {
+                let c = &s.camera;
+                [c.fx, c.fy, c.cx, c.cy].map(|v| (v * f64::from(s.supersample)) as f32)
+            },
+            distortion: {
+                let c = &s.camera;
+                [c.k1, c.k2, c.p1, c.p2].map(|v| v as f32)
+            },
+            target: {
+                let [tw, th] = self.scene_size().map(|n| n as f32);
+                [tw, th, self.layout.radial_r2_max as f32, NEAR_M as f32]
+            },
         }
     }
 
@@ -291,18 +317,8 @@ impl Renderer {
         let (read, gain) = s.sensor.noise_model();
         let seed = frame_seed(s.seed, frame_index);
         RemapUniforms {
-            size: [
-                s.camera.width,
-                s.camera.height,
-                s.supersample,
-                self.layout.wide_size[0],
-            ],
-            noise: [
-                read as f32,
-                gain as f32,
-                (1.0 / s.sensor.gamma) as f32,
-                self.layout.wide_size[1] as f32,
-            ],
+            size: [s.camera.width, s.camera.height, s.supersample, 0],
+            noise: [read as f32, gain as f32, (1.0 / s.sensor.gamma) as f32, 0.0],
             seed: [
                 seed as u32,
                 (seed >> 32) as u32,
@@ -336,8 +352,8 @@ impl Renderer {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
                 color_attachments: &[
-                    attachment(&t.wide_radiance.view, veil),
-                    attachment(&t.wide_ids.view, wgpu::Color::TRANSPARENT),
+                    attachment(&t.scene_radiance.view, veil),
+                    attachment(&t.scene_ids.view, wgpu::Color::TRANSPARENT),
                 ],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &t.depth.view,

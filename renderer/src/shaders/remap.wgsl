@@ -1,24 +1,22 @@
-// Remap pass: for each output (distorted) pixel, look up where its ray lands in the wide
-// undistorted image (a CPU-made table from nekton-geom's model), average supersample² bilinear
-// samples over the pixel's footprint, take the id nearest, then vignetting, tone curve, seeded
-// shot + read noise and 8-bit quantisation.
+// Remap pass (the sensor): for each output pixel, the mean of its supersample² scene texels (the scene pass
+// drew them already distorted) and the id at its centre, then vignetting (from a
+// CPU-made table of nekton-geom's model), tone curve, seeded shot + read noise and 8-bit
+// quantisation.
 
 struct Remap {
-    size: vec4<u32>,    // x, y: output size; z: supersample; w: wide width
-    noise: vec4<f32>,   // x: read std (DN); y: shot gain (DN); z: 1 / gamma; w: wide height
+    size: vec4<u32>,    // x, y: output size; z: supersample
+    noise: vec4<f32>,   // x: read std (DN); y: shot gain (DN); z: 1 / gamma
     seed: vec4<u32>,    // x, y: this frame's noise seed; z: pcg(x ^ pcg(y)), mixed once on the CPU
     gains: vec4<f32>,   // rgb: white balance
 };
 
 @group(0) @binding(0) var<uniform> remap: Remap;
 @group(0) @binding(1) var lut: texture_2d<f32>;
-@group(0) @binding(2) var wide: texture_2d<f32>;
-@group(0) @binding(3) var wide_sampler: sampler;
-@group(0) @binding(4) var wide_ids: texture_2d<u32>;
+@group(0) @binding(2) var scene_radiance: texture_2d<f32>;
+@group(0) @binding(3) var scene_ids: texture_2d<u32>;
 
-// Whether the wide image is supersampled (fixed per pipeline): at 1 texel per pixel the
-// footprint average is the single tap at the LUT position, and the footprint's two LUT loads
-// (a large share of this pass on lavapipe, which runs both sides of any branch) are skipped.
+// Whether the scene is supersampled (fixed per pipeline: lavapipe runs both sides of any
+// branch, so the loop is compiled out at 1 texel per pixel).
 override SUPERSAMPLED: bool = true;
 
 @vertex
@@ -40,12 +38,6 @@ fn unit_open(h: u32) -> f32 {
     return (f32(h >> 8u) + 1.0) / 16777216.0;
 }
 
-// The wide-image position of output pixel `p`'s LUT entry, or `fallback` if invalid.
-fn lut_at(p: vec2<i32>, fallback: vec2<f32>) -> vec2<f32> {
-    let e = textureLoad(lut, p, 0);
-    return select(fallback, e.xy, e.w > 0.5);
-}
-
 struct FragmentOut {
     @location(0) colour: vec4<f32>,
     @location(1) id: u32,
@@ -61,27 +53,17 @@ fn fs_main(@builtin(position) pos: vec4<f32>) -> FragmentOut {
         out.id = 0u;
         return out;
     }
-    let s = f32(remap.size.z);
-    let wide_size = vec2<f32>(f32(remap.size.w), remap.noise.w);
     let n = remap.size.z;
+    let corner = ij * i32(n);
     var sum = vec3<f32>(0.0);
     if (SUPERSAMPLED) {
-        let size = vec2<i32>(remap.size.xy);
-        // Footprint of this output pixel in wide texels: the LUT's finite differences (forward,
-        // or backward at the last column / row).
-        let sx = select(1, -1, ij.x + 1 >= size.x);
-        let sy = select(1, -1, ij.y + 1 >= size.y);
-        let jx = (lut_at(ij + vec2<i32>(sx, 0), e.xy + vec2<f32>(f32(sx) * s, 0.0)) - e.xy) * f32(sx);
-        let jy = (lut_at(ij + vec2<i32>(0, sy), e.xy + vec2<f32>(0.0, f32(sy) * s)) - e.xy) * f32(sy);
-        for (var b = 0u; b < n; b = b + 1u) {
-            for (var a = 0u; a < n; a = a + 1u) {
-                let o = (vec2<f32>(f32(a), f32(b)) + 0.5) / s - 0.5;
-                let q = e.xy + jx * o.x + jy * o.y;
-                sum = sum + textureSampleLevel(wide, wide_sampler, q / wide_size, 0.0).rgb;
+        for (var b = 0; b < i32(n); b = b + 1) {
+            for (var a = 0; a < i32(n); a = a + 1) {
+                sum = sum + textureLoad(scene_radiance, corner + vec2<i32>(a, b), 0).rgb;
             }
         }
     } else {
-        sum = textureSampleLevel(wide, wide_sampler, e.xy / wide_size, 0.0).rgb;
+        sum = textureLoad(scene_radiance, ij, 0).rgb;
     }
     let linear = max(sum / f32(n * n) * e.z * remap.gains.rgb, vec3<f32>(0.0));
     let dn = 255.0 * pow(min(linear, vec3<f32>(1.0)), vec3<f32>(remap.noise.z));
@@ -98,6 +80,9 @@ fn fs_main(@builtin(position) pos: vec4<f32>) -> FragmentOut {
     let sigma = sqrt(remap.noise.x * remap.noise.x + remap.noise.y * dn);
     let q = clamp(round(dn + sigma * gauss), vec3<f32>(0.0), vec3<f32>(255.0));
     out.colour = vec4<f32>(q / 255.0, 1.0);
-    out.id = textureLoad(wide_ids, vec2<i32>(floor(e.xy)), 0).x;
+    // The id of the texel at the pixel centre; with an even supersampling no texel is centred,
+    // so alternate between the two diagonal neighbours of the centre (unbiased on average).
+    let odd = select(0, (ij.x + ij.y) & 1, (n & 1u) == 0u);
+    out.id = textureLoad(scene_ids, corner + vec2<i32>(i32(n / 2u) - odd), 0).x;
     return out;
 }

@@ -1,6 +1,12 @@
-// Scene pass: the seabed and the tags seen by the undistorted ("wide") pinhole, lit by the sun
-// and the lamp, seen through the water (Akkaynak & Treibitz 2018). Writes linear radiance
-// (already times the exposure) and the landmark id (0, or landmark + 1 on a tag's black square).
+// Scene pass: the seabed and the tags seen by the camera, lit by the sun and the lamp, seen
+// through the water (Akkaynak & Treibitz 2018). Writes linear radiance (already times the
+// exposure) and the landmark id (0, or landmark + 1 on a tag's black square), `supersample`
+// texels per output pixel.
+//
+// Vertices are projected with the camera's radtan distortion (the model of nekton-geom's
+// `PinholeRadtan::project`) straight into the output image; edges are straight between
+// distorted vertices, so meshes are kept fine (seabed edges <= 0.25 m, `refine.rs`; tags split
+// into their cells, `pipeline.rs`).
 
 struct Frame {
     clip_from_rel: mat4x4<f32>,  // clip coordinates from (world point - camera centre)
@@ -11,7 +17,35 @@ struct Frame {
     veil: vec4<f32>,             // rgb: veiling light at this camera depth; w: sun at the surface
     albedo: vec4<f32>,           // xy: world xy of the albedo texture's corner; zw: 1 / its extent, 1/m
     extra: vec4<f32>,            // x: how far tags are pulled towards the camera in depth, m
+    camera_x: vec4<f32>,         // xyz: rows of the rotation camera from world
+    camera_y: vec4<f32>,
+    camera_z: vec4<f32>,
+    intrinsics: vec4<f32>,       // fx, fy, cx, cy of the target, texels
+    distortion: vec4<f32>,       // k1, k2, p1, p2
+    view: vec4<f32>,             // xy: target size, texels; z: largest r^2 of the radial term; w: near plane, m
 };
+
+// Clip coordinates of (world point - camera centre) `rel`: depth and w of the undistorted
+// pinhole (`clip_from_rel`), x and y through the distortion. Points nearer than the near plane
+// are projected as if on it (they are clipped), and the radial term stops growing at
+// `view.z` (beyond the image, where a fitted polynomial may fold back).
+fn project(rel: vec3<f32>) -> vec4<f32> {
+    let pinhole = frame.clip_from_rel * vec4<f32>(rel, 1.0);
+    let p = vec3<f32>(dot(frame.camera_x.xyz, rel), dot(frame.camera_y.xyz, rel), dot(frame.camera_z.xyz, rel));
+    let xn = p.xy / max(p.z, frame.view.w);
+    let rr = dot(xn, xn);
+    let r2 = min(rr, frame.view.z);
+    let k = frame.distortion;
+    let radial = 1.0 + r2 * (k.x + k.y * r2);
+    let xy = xn.x * xn.y;
+    let xd = xn * radial + vec2<f32>(
+        2.0 * k.z * xy + k.w * (rr + 2.0 * xn.x * xn.x),
+        k.z * (rr + 2.0 * xn.y * xn.y) + 2.0 * k.w * xy,
+    );
+    let pixel = frame.intrinsics.xy * xd + frame.intrinsics.zw;
+    let ndc = vec2<f32>(2.0 * pixel.x / frame.view.x - 1.0, 1.0 - 2.0 * pixel.y / frame.view.y);
+    return vec4<f32>(ndc * pinhole.w, pinhole.z, pinhole.w);
+}
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 // The seabed albedo, baked once per scene (`albedo.wgsl`), mipmapped, sampled trilinearly.
@@ -39,7 +73,7 @@ struct VertexOut {
 fn vs_main(v: VertexIn) -> VertexOut {
     var out: VertexOut;
     let rel = v.pos - frame.camera_pos.xyz;
-    let clip = frame.clip_from_rel * vec4<f32>(rel, 1.0);
+    let clip = project(rel);
     out.clip = clip;
     if (v.material != 0u) {
         // Pull the tag towards the camera in depth only (x, y and w unchanged, so the
@@ -116,7 +150,7 @@ struct SeabedOut {
 @vertex
 fn vs_seabed(v: VertexIn) -> SeabedOut {
     var out: SeabedOut;
-    out.clip = frame.clip_from_rel * vec4<f32>(v.pos - frame.camera_pos.xyz, 1.0);
+    out.clip = project(v.pos - frame.camera_pos.xyz);
     out.world = v.pos;
     let haze = shade(v.pos, v.normal, vec3<f32>(0.0));
     out.light = shade(v.pos, v.normal, vec3<f32>(1.0)).rgb - haze.rgb;

@@ -194,19 +194,21 @@ impl Targets {
         let scene_size = out_size.map(|n| n * supersample);
         use wgpu::TextureUsages as U;
         let sampled = U::RENDER_ATTACHMENT | U::TEXTURE_BINDING;
+        // One channel is all the shader reads (the vignetting factor, -1 where the pixel centre
+        // does not undistort): a quarter of the texture fetches of the whole entry.
         let lut = target(
             gpu,
-            "lut",
+            "vignetting",
             out_size,
-            wgpu::TextureFormat::Rgba32Float,
+            wgpu::TextureFormat::R32Float,
             U::TEXTURE_BINDING | U::COPY_DST,
         );
         gpu.queue.write_texture(
             lut.texture.as_image_copy(),
-            bytemuck::cast_slice(&layout.lut),
+            bytemuck::cast_slice(&layout.vignetting()),
             wgpu::TexelCopyBufferLayout {
                 offset: 0,
-                bytes_per_row: Some(16 * out_size[0]),
+                bytes_per_row: Some(4 * out_size[0]),
                 rows_per_image: Some(out_size[1]),
             },
             lut.texture.size(),

@@ -102,6 +102,17 @@ impl RemapLayout {
     }
 }
 
+impl RemapLayout {
+    /// Per output pixel, what the remap shader reads: the vignetting factor, or -1 where the
+    /// pixel centre does not undistort.
+    pub fn vignetting(&self) -> Vec<f32> {
+        self.lut
+            .iter()
+            .map(|e| if e[3] > 0.5 { e[2] } else { -1.0 })
+            .collect()
+    }
+}
+
 /// Cap of [`RemapLayout::radial_r2_max`]: `r = 10`, 84° off axis.
 pub(crate) const R2_CAP: f64 = 100.0;
 
@@ -145,6 +156,24 @@ mod tests {
             assert!(f64::from(e[0]) < f64::from(layout.wide_size[0]));
             assert!(f64::from(e[1]) < f64::from(layout.wide_size[1]));
             assert!(e[2] > 0.0 && e[2] <= 1.0);
+        }
+        assert_eq!(
+            layout.vignetting(),
+            layout.lut.iter().map(|e| e[2]).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn pixels_that_do_not_undistort_read_minus_one() {
+        // Strong barrel: past r² = 1 / 0.6 the radial term folds, and the corners do not
+        // undistort.
+        let camera = PinholeRadtan::from_hfov(64, 48, 110.0, [-0.2, 0.0, 0.0, 0.0]);
+        let layout = RemapLayout::new(&camera, 1, 3.0, 8192).expect("layout");
+        let v = layout.vignetting();
+        assert_eq!(v[0], -1.0, "corner");
+        assert!(v[24 * 64 + 32] > 0.99, "centre");
+        for (e, v) in layout.lut.iter().zip(&v) {
+            assert_eq!(e[3] > 0.5, *v >= 0.0);
         }
     }
 

@@ -11,7 +11,7 @@ struct Remap {
 };
 
 @group(0) @binding(0) var<uniform> remap: Remap;
-@group(0) @binding(1) var lut: texture_2d<f32>;
+@group(0) @binding(1) var vignetting: texture_2d<f32>;  // -1 where the pixel centre does not undistort
 @group(0) @binding(2) var scene_radiance: texture_2d<f32>;
 @group(0) @binding(3) var scene_ids: texture_2d<u32>;
 
@@ -47,8 +47,8 @@ struct FragmentOut {
 fn fs_main(@builtin(position) pos: vec4<f32>) -> FragmentOut {
     var out: FragmentOut;
     let ij = vec2<i32>(floor(pos.xy));
-    let e = textureLoad(lut, ij, 0);
-    if (e.w < 0.5) {
+    let vignette = textureLoad(vignetting, ij, 0).x;
+    if (vignette < 0.0) {
         out.colour = vec4<f32>(0.0, 0.0, 0.0, 1.0);
         out.id = 0u;
         return out;
@@ -65,7 +65,7 @@ fn fs_main(@builtin(position) pos: vec4<f32>) -> FragmentOut {
     } else {
         sum = textureLoad(scene_radiance, ij, 0).rgb;
     }
-    let linear = max(sum / f32(n * n) * e.z * remap.gains.rgb, vec3<f32>(0.0));
+    let linear = max(sum / f32(n * n) * vignette * remap.gains.rgb, vec3<f32>(0.0));
     let dn = 255.0 * pow(min(linear, vec3<f32>(1.0)), vec3<f32>(remap.noise.z));
     // Seeded Gaussian noise: four uniforms per pixel from (pixel, frame seed), Box-Muller.
     let h0 = pcg(u32(ij.x) ^ pcg(u32(ij.y) ^ remap.seed.z));

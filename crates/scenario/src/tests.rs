@@ -55,6 +55,7 @@ fn shipped_scenarios_are_valid() {
     assert_eq!(
         names,
         [
+            ("formation".to_owned(), 3),
             ("four-auvs-reuse".to_owned(), 4),
             ("tiny".to_owned(), 1),
             ("two-auvs".to_owned(), 2)

@@ -76,10 +76,29 @@ fn f32x3(v: Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
 
+/// What [`build_geometry`] makes.
+pub(crate) struct Geometry {
+    pub vertices: Vec<Vertex>,
+    /// The seabed's triangles, then the tags'.
+    pub indices: Vec<u32>,
+    /// The seabed's culling tiles.
+    pub seabed_tiles: Vec<Tile>,
+    /// One culling box per tag, in index order after the seabed's.
+    pub tag_tiles: Vec<Tile>,
+}
+
+impl Geometry {
+    /// World position of vertex `i`.
+    #[cfg(test)]
+    pub fn vertex_position(&self, i: u32) -> [f64; 3] {
+        self.vertices[i as usize].pos.map(f64::from)
+    }
+}
+
 /// Vertices and triangle indices of the seabed (smooth normals, facing up; refined to short
 /// edges, `refine.rs`; triangles in culling tiles, `cull.rs`) followed by the tag quads, the seabed's tiles, and the number of
 /// seabed indices (the tags' indices start there).
-pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>, u32) {
+pub(crate) fn build_geometry(scene: &Scene) -> Geometry {
     let mesh = &scene.seabed;
     let mut normals = vec![Vector3::zeros(); mesh.vertices.len()];
     for t in &mesh.triangles {
@@ -115,19 +134,26 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>
     };
     let (triangles, tiles) = tile_triangles(&refined);
     let mut indices: Vec<u32> = triangles.iter().flatten().copied().collect();
-    let seabed_indices = indices.len() as u32;
+    let mut tag_tiles = Vec::with_capacity(scene.tags.len());
     for tag in &scene.tags {
         let mask = row_major_data_mask(tag.tag_id).unwrap_or(0);
         let normal = tag.world_from_tag.transform_vector(&-Vector3::z());
         // One quad per cell (the white ring's too): edges are straight between distorted
         // vertices, so short edges keep the cells where the camera model puts them.
         let first = vertices.len() as u32;
+        let first_index = indices.len() as u32;
+        let (mut min, mut max) = ([f64::MAX; 3], [f64::MIN; 3]);
         for k in 0..=TAG_GRID {
             for i in 0..=TAG_GRID {
-                let (u, v) = (f64::from(i) - 1.0, f64::from(k) - 1.0);
+                let s = 10.0 / f64::from(TAG_GRID);
+                let (u, v) = (s * f64::from(i) - 1.0, s * f64::from(k) - 1.0);
                 let p = tag
                     .world_from_tag
                     .transform_point(&tag_point_in_tag(u, v, tag.size_m));
+                for a in 0..3 {
+                    min[a] = min[a].min(p[a]);
+                    max[a] = max[a].max(p[a]);
+                }
                 vertices.push(Vertex {
                     pos: f32x3(p),
                     normal: f32x3(normal),
@@ -144,8 +170,18 @@ pub(crate) fn build_geometry(scene: &Scene) -> (Vec<Vertex>, Vec<u32>, Vec<Tile>
                 indices.extend([a, b, c, a, c, d]);
             }
         }
+        tag_tiles.push(Tile {
+            indices: first_index..indices.len() as u32,
+            min,
+            max,
+        });
     }
-    (vertices, indices, tiles, seabed_indices)
+    Geometry {
+        vertices,
+        indices,
+        seabed_tiles: tiles,
+        tag_tiles,
+    }
 }
 
 /// A 2-D texture with a default view.

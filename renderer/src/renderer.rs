@@ -54,11 +54,10 @@ pub struct Renderer {
     remap_uniforms: wgpu::Buffer,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
-    index_count: u32,
-    /// Indices `0..seabed_index_count` are the seabed's, the rest the tags'.
-    seabed_index_count: u32,
     /// The seabed's culling tiles.
     tiles: Vec<Tile>,
+    /// One culling box per tag.
+    tag_tiles: Vec<Tile>,
     slots: Vec<Slot>,
     padded_row: u32,
 }
@@ -95,7 +94,12 @@ impl Renderer {
         };
         let scene_uniforms = uniform("scene uniforms", size_of::<SceneUniforms>());
         let remap_uniforms = uniform("remap uniforms", size_of::<RemapUniforms>());
-        let (vertex_data, index_data, tiles, seabed_index_count) = pipeline::build_geometry(scene);
+        let pipeline::Geometry {
+            vertices: vertex_data,
+            indices: index_data,
+            seabed_tiles: tiles,
+            tag_tiles,
+        } = pipeline::build_geometry(scene);
         let init = |label, contents: &[u8], usage| {
             gpu.device
                 .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -145,9 +149,8 @@ impl Renderer {
         let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets, scene.supersample);
         gpu.check()?;
         Ok(Self {
-            index_count: index_data.len() as u32,
-            seabed_index_count,
             tiles,
+            tag_tiles,
             gpu,
             scene: scene.clone(),
             layout,
@@ -369,7 +372,7 @@ impl Renderer {
             });
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            // Seabed first (the tiles in view), then the tags: the same order as one draw of
+            // Seabed first (the tiles in view), then the tags in view: the same order as one draw of
             // everything, so depth ties resolve the same way.
             let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
             let frustum = Frustum::new(
@@ -379,10 +382,10 @@ impl Renderer {
                 NEAR_M,
             );
             let seabed = visible_ranges(&self.tiles, &frustum);
-            let tags = self.seabed_index_count..self.index_count;
+            let tags = visible_ranges(&self.tag_tiles, &frustum);
             let draws = [
                 (&self.scene_pass.seabed, seabed),
-                (&self.scene_pass.tags, vec![tags]),
+                (&self.scene_pass.tags, tags),
             ];
             for (p, ranges) in draws {
                 if ranges.iter().any(|r| !r.is_empty()) {

@@ -1,6 +1,6 @@
 //! Tag pattern parity, label/pixel corner agreement and visible fractions.
 
-use nalgebra::Vector2;
+use nalgebra::{Vector2, Vector3};
 use nekton_geom::{PinholeRadtan, Pose, tag};
 
 use super::{CLEARANCE_M, SEABED_Z, camera_down, clear_scene, grey_at, renderer, tag_on_seabed};
@@ -221,4 +221,36 @@ fn visible_fraction_is_one_inside_and_a_half_at_the_image_edge() {
     // Pixel quantisation of a ~57 px square's outline: well under 3%.
     assert!((f0 - 1.0).abs() < 0.03, "fully visible tag: {f0}");
     assert!((f1 - 0.5).abs() < 0.03, "tag cut by the image edge: {f1}");
+}
+
+#[test]
+fn each_tag_has_a_culling_box_over_its_own_cells() {
+    let tags = vec![
+        tag_on_seabed(0, 1, 0.25, 0.0, 0.0, 0.3),
+        tag_on_seabed(1, 2, 0.4, 2.0, -1.0, 1.0),
+        tag_on_seabed(2, 3, 0.25, -3.0, 4.0, -0.5),
+    ];
+    let camera = PinholeRadtan::from_hfov(640, 480, 80.0, [0.0; 4]);
+    let scene = clear_scene(camera, tags.clone());
+    let g = crate::pipeline::build_geometry(&scene);
+    let seabed_end = g.seabed_tiles.last().map_or(0, |t| t.indices.end);
+    assert_eq!(g.tag_tiles.len(), tags.len());
+    let mut next = seabed_end;
+    for (tile, tag) in g.tag_tiles.iter().zip(&tags) {
+        assert_eq!(tile.indices.start, next, "tags follow each other");
+        // 10 x 10 cells (the tag's 8 and the white ring), two triangles each.
+        assert_eq!(tile.indices.len(), 600);
+        next = tile.indices.end;
+        let centre = tag.world_from_tag.translation;
+        for &i in &g.indices[tile.indices.start as usize..tile.indices.end as usize] {
+            let p = g.vertex_position(i);
+            for ((lo, hi), v) in tile.min.iter().zip(&tile.max).zip(&p) {
+                assert!(lo - 1e-6 <= *v && *v <= hi + 1e-6);
+            }
+            // Within the quad's half-diagonal (10 / 8 of the tag's half-side, times sqrt 2).
+            let d = (Vector3::new(p[0], p[1], p[2]) - centre).norm();
+            assert!(d <= 1.25 * tag.size_m / 2.0 * 2f64.sqrt() + 1e-5);
+        }
+    }
+    assert_eq!(next as usize, g.indices.len());
 }

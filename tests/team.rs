@@ -472,3 +472,31 @@ fn ambiguous_ids_geometric_merge_against_trusting_ids() {
     assert!(map(g) < 0.05, "geometric map {}", map(g));
     assert!(map(n) > 10.0 * map(g), "id map {} vs {}", map(n), map(g));
 }
+
+/// ESEIF relocalisation keeps the old state's (inflated) marginal as a prior: on
+/// `four-auvs-reuse` (40 s, alone) one tag's PnP once moved auv2 by 0.54 m sideways, after which
+/// every detection became a new landmark (235 for 14 tags, ATE 5.8 m, 100 s of dense solves).
+#[test]
+fn eseif_relocalisation_does_not_teleport_the_robot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = dataset(
+        tmp.path(),
+        "four-auvs-reuse",
+        &[("duration_s = 100.0", "duration_s = 40.0")],
+    );
+    let out = tmp.path().join("eseif");
+    let text = run(&ds, &out, &["--mode", "alone", "--backend", "eseif"]);
+    let m = eval(&ds, &out, &tmp.path().join("r"));
+    for robot in ["auv0", "auv1", "auv2", "auv3"] {
+        let landmarks: usize = text
+            .lines()
+            .find(|l| l.starts_with(&format!("{robot}:")))
+            .and_then(|l| l.split(", ").nth(2))
+            .and_then(|s| s.split(' ').next())
+            .and_then(|s| s.parse().ok())
+            .unwrap();
+        assert!(landmarks <= 25, "{robot}: {landmarks} landmarks\n{text}");
+        let ate = known_ate(&m, "eseif", robot);
+        assert!(ate < 0.5, "{robot}: ATE {ate} m");
+    }
+}

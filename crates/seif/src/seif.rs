@@ -309,6 +309,42 @@ impl Seif {
         self.stats.deactivated += m0.len() as u64;
     }
 
+    /// ESEIF: the observation to relocalise from — the best-known landmark seen in this frame
+    /// whose PnP-implied robot pose agrees with the current estimate (Mahalanobis distance
+    /// under the PnP's and the robot's local pose covariance within χ²₆ 99.9%). A tag whose PnP
+    /// is off (its tilt is poorly determined) would otherwise teleport the robot: relocalising
+    /// replaces the robot's pose by that one observation. None: no relocalisation this frame
+    /// (the active set stays over its bound until a consistent observation comes).
+    fn relocalisation_source<'o>(
+        &self,
+        rig: &CameraRig,
+        observations: &'o [TagObservation],
+    ) -> Option<(usize, &'o TagObservation)> {
+        let mut candidates: Vec<(usize, &TagObservation)> = observations
+            .iter()
+            .filter_map(|o| self.block.get(&o.key).map(|&b| (b, o)))
+            .collect();
+        // Best-known first (stable: ties keep the frame's order).
+        candidates.sort_by(|a, b| {
+            self.info
+                .diag(b.0)
+                .trace()
+                .total_cmp(&self.info.diag(a.0).trace())
+        });
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        let local = self.info.dense(&blocks).cholesky()?.inverse();
+        let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
+        let current = self.nav.pose();
+        candidates.into_iter().find(|&(lb, o)| {
+            let f = relocalisation_factor(rig, &self.landmarks[lb - 1], o);
+            let e = pose_error(&f.pose, &current);
+            let r = f.jz * o.camera_from_tag_cov * f.jz.transpose() + sigma;
+            r.try_inverse()
+                .is_some_and(|w| (e.transpose() * w * e)[(0, 0)] <= RELOCALISATION_GATE)
+        })
+    }
+
     /// ESEIF: marginalises the robot, then relocalises it from observation `beta` of landmark
     /// block `lb` (its information was not applied).
     fn relocalise(&mut self, rig: &CameraRig, lb: usize, beta: &TagObservation) {
@@ -336,42 +372,8 @@ impl Seif {
         }
         self.note_passive(&active);
         // New pose from the landmark and the PnP pose.
-        let lm = self.landmarks[lb - 1];
-        let reloc = |l: &Pose, z: &Pose| *l * z.inverse() * rig.body_from_camera.inverse();
-        let pose = reloc(&lm, &beta.camera_from_tag);
-        let err = |p: &Pose| {
-            let mut e = nalgebra::SVector::<f64, 6>::zeros();
-            e.fixed_rows_mut::<3>(0)
-                .copy_from(&(p.translation - pose.translation));
-            e.fixed_rows_mut::<3>(3)
-                .copy_from(&so3::log(&(pose.rotation.inverse() * p.rotation)));
-            e
-        };
-        let h = 1e-6;
-        let mut jl = Matrix6::zeros();
-        let mut jz = Matrix6::zeros();
-        for k in 0..6 {
-            let mut d = DVector::zeros(6);
-            d[k] = h;
-            let (mut lp, mut lmn) = (lm, lm);
-            retract_landmark(&mut lp, d.as_view());
-            d[k] = -h;
-            retract_landmark(&mut lmn, d.as_view());
-            jl.set_column(
-                k,
-                &((err(&reloc(&lp, &beta.camera_from_tag))
-                    - err(&reloc(&lmn, &beta.camera_from_tag)))
-                    / (2.0 * h)),
-            );
-            let mut e = nalgebra::Vector6::zeros();
-            e[k] = h;
-            let zp = beta.camera_from_tag.retract(&e);
-            let zm = beta.camera_from_tag.retract(&(-e));
-            jz.set_column(
-                k,
-                &((err(&reloc(&lm, &zp)) - err(&reloc(&lm, &zm))) / (2.0 * h)),
-            );
-        }
+        let RelocalisationFactor { pose, jl, jz } =
+            relocalisation_factor(rig, &self.landmarks[lb - 1], beta);
         let r = jz * beta.camera_from_tag_cov * jz.transpose();
         let w = r.try_inverse().unwrap_or_else(Matrix6::identity);
         // Robot info: pose rows from the factor, [v, bg, ba] from the inflated marginal.
@@ -381,16 +383,20 @@ impl Seif {
                 omega_x[(POSE_IDX[i], POSE_IDX[j])] = w[(i, j)];
             }
         }
-        let rest: Vec<usize> = (0..ROBOT_DIM).filter(|i| !POSE_IDX.contains(i)).collect();
-        let sub = DMatrix::from_fn(rest.len(), rest.len(), |i, j| {
-            cov[(rest[i], rest[j])] * self.config.eseif_inflation
-        });
+        // The old state's local marginal, inflated, is kept as a prior on the whole new state
+        // (pose included): one tag's PnP constrains the pose poorly along the tilt–translation
+        // ambiguity, and without the prior the pose would jump to it.
+        let old = self.nav.pose();
+        let mut prior_xi = DVector::zeros(ROBOT_DIM);
+        let sub = &cov * self.config.eseif_inflation;
         if let Some(inv) = sub.try_inverse() {
-            for (a, &i) in rest.iter().enumerate() {
-                for (c, &j) in rest.iter().enumerate() {
-                    omega_x[(i, j)] += inv[(a, c)];
-                }
+            omega_x += &inv;
+            let e = pose_error(&old, &pose);
+            let mut d = DVector::zeros(ROBOT_DIM);
+            for (k, &i) in POSE_IDX.iter().enumerate() {
+                d[i] = e[k];
             }
+            prior_xi = inv * d;
         }
         let mut link = DMatrix::zeros(ROBOT_DIM, LANDMARK_DIM);
         let wjl = -(w * jl);
@@ -401,7 +407,7 @@ impl Seif {
         }
         let ll = jl.transpose() * w * jl;
         self.info.set_dense(&[ROBOT], &omega_x);
-        self.info.xi[ROBOT].fill(0.0);
+        self.info.xi[ROBOT].copy_from(&prior_xi);
         self.info.add(ROBOT, lb, &link);
         self.info
             .add(lb, lb, &DMatrix::from_column_slice(6, 6, ll.as_slice()));
@@ -433,6 +439,63 @@ impl Seif {
         self.info.xi[ROBOT] += hx.transpose() * &r * w;
         self.info.xi[lb] += hl.transpose() * &r * w;
     }
+}
+
+/// χ²₆ at 99.9%: the gate of a relocalisation source.
+const RELOCALISATION_GATE: f64 = 22.46;
+
+/// The robot pose one tag observation implies, with its Jacobians with respect to the
+/// landmark `[δt, δφ]` and the PnP pose (right perturbations), in the `[δp, δθ]` of
+/// [`pose_error`].
+struct RelocalisationFactor {
+    pose: Pose,
+    jl: Matrix6<f64>,
+    jz: Matrix6<f64>,
+}
+
+/// `[p − p₀; log(R₀ᵀ R)]` of `p` against `p0`.
+fn pose_error(p: &Pose, p0: &Pose) -> nalgebra::Vector6<f64> {
+    let mut e = nalgebra::Vector6::zeros();
+    e.fixed_rows_mut::<3>(0)
+        .copy_from(&(p.translation - p0.translation));
+    e.fixed_rows_mut::<3>(3)
+        .copy_from(&so3::log(&(p0.rotation.inverse() * p.rotation)));
+    e
+}
+
+fn relocalisation_factor(
+    rig: &CameraRig,
+    lm: &Pose,
+    beta: &TagObservation,
+) -> RelocalisationFactor {
+    let reloc = |l: &Pose, z: &Pose| *l * z.inverse() * rig.body_from_camera.inverse();
+    let pose = reloc(lm, &beta.camera_from_tag);
+    let err = |p: &Pose| pose_error(p, &pose);
+    let h = 1e-6;
+    let mut jl = Matrix6::zeros();
+    let mut jz = Matrix6::zeros();
+    for k in 0..6 {
+        let mut d = DVector::zeros(6);
+        d[k] = h;
+        let (mut lp, mut lmn) = (*lm, *lm);
+        retract_landmark(&mut lp, d.as_view());
+        d[k] = -h;
+        retract_landmark(&mut lmn, d.as_view());
+        jl.set_column(
+            k,
+            &((err(&reloc(&lp, &beta.camera_from_tag)) - err(&reloc(&lmn, &beta.camera_from_tag)))
+                / (2.0 * h)),
+        );
+        let mut e = nalgebra::Vector6::zeros();
+        e[k] = h;
+        let zp = beta.camera_from_tag.retract(&e);
+        let zm = beta.camera_from_tag.retract(&(-e));
+        jz.set_column(
+            k,
+            &((err(&reloc(lm, &zp)) - err(&reloc(lm, &zm))) / (2.0 * h)),
+        );
+    }
+    RelocalisationFactor { pose, jl, jz }
 }
 
 /// Marginalises the indices `out` of a dense information matrix (Schur complement), leaving
@@ -539,16 +602,7 @@ impl Backend for Seif {
                 );
             }
             if touched.len() > self.config.max_active {
-                // Relocalise from the best-known landmark seen in this frame.
-                reserved = observations
-                    .iter()
-                    .filter_map(|o| self.block.get(&o.key).map(|&b| (b, o)))
-                    .max_by(|a, b| {
-                        self.info
-                            .diag(a.0)
-                            .trace()
-                            .total_cmp(&self.info.diag(b.0).trace())
-                    });
+                reserved = self.relocalisation_source(rig, observations);
             }
         }
         for o in observations {

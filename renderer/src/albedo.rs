@@ -152,7 +152,13 @@ fn pipeline(
     let device = &gpu.device;
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("albedo"),
-        source: wgpu::ShaderSource::Wgsl(include_str!("shaders/albedo.wgsl").into()),
+        source: wgpu::ShaderSource::Wgsl(
+            concat!(
+                include_str!("shaders/fullscreen.wgsl"),
+                include_str!("shaders/albedo.wgsl")
+            )
+            .into(),
+        ),
     });
     let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some(entry),

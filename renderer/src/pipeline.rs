@@ -488,7 +488,10 @@ pub(crate) fn remap_pass(
         gpu,
         PassDesc {
             label: "remap",
-            source: include_str!("shaders/remap.wgsl"),
+            source: concat!(
+                include_str!("shaders/fullscreen.wgsl"),
+                include_str!("shaders/remap.wgsl")
+            ),
             vertex_entry: "vs_main",
             fragment_entry: "fs_main",
             constants: &[("SUPERSAMPLED", f64::from(u8::from(supersample > 1)))],

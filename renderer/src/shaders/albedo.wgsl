@@ -19,21 +19,7 @@ struct Bake {
 // The seabed texture (0 sand, 1 rock, 2 mud), fixed per pipeline.
 override TEXTURE: u32 = 0u;
 
-@vertex
-fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
-    // One triangle covering the viewport.
-    let x = f32((i << 1u) & 2u);
-    let y = f32(i & 2u);
-    return vec4<f32>(2.0 * x - 1.0, 1.0 - 2.0 * y, 0.0, 1.0);
-}
-
 // ---- seeded procedural noise -------------------------------------------------------------
-
-fn pcg(v: u32) -> u32 {
-    let state = v * 747796405u + 2891336453u;
-    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
-    return (word >> 22u) ^ word;
-}
 
 fn hash_cell(i: vec2<i32>, layer: u32) -> u32 {
     // bake.seed.y is pcg(seed high word), mixed once on the CPU.

@@ -87,6 +87,22 @@ pub(super) fn clear_scene(camera: PinholeRadtan, tags: Vec<TagQuad>) -> Scene {
     scene
 }
 
+/// Lights `scene` by the sun alone (`surface_irradiance`, lamp off) and makes its sensor linear
+/// and noiseless with white balance `white_balance`: pixel values are then exposure · radiance.
+pub(super) fn sun_only_linear(scene: &mut Scene, surface_irradiance: f64, white_balance: [f64; 3]) {
+    scene.lamp = crate::Lamp {
+        power_w: 0.0,
+        ..crate::Lamp::default()
+    };
+    scene.ambient = crate::Ambient { surface_irradiance };
+    scene.sensor = Sensor {
+        gamma: 1.0,
+        noise_std: 0.0,
+        white_balance,
+        ..Sensor::default()
+    };
+}
+
 /// The renderer, or a failed test that says what to install.
 pub(super) fn renderer(scene: &Scene) -> Renderer {
     Renderer::new(scene).unwrap_or_else(|e| panic!("{e}"))

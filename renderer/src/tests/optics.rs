@@ -4,9 +4,10 @@ use nalgebra::Vector2;
 use nekton_geom::{PinholeRadtan, tag};
 
 use super::{
-    SEABED_Z, camera_down, clear_scene, grey_at, mean_channel, mesh, renderer, tag_on_seabed,
+    SEABED_Z, camera_down, clear_scene, grey_at, mean_channel, mesh, renderer, sun_only_linear,
+    tag_on_seabed,
 };
-use crate::{Ambient, Jerlov, Lamp, RenderedFrame, Scene, SeabedTexture, Sensor, WaterOptics};
+use crate::{Jerlov, RenderedFrame, Scene, SeabedTexture, WaterOptics};
 
 fn camera() -> PinholeRadtan {
     PinholeRadtan::from_hfov(320, 240, 80.0, [0.0; 4])
@@ -169,19 +170,7 @@ fn no_lamp_no_water_gives_albedo_times_sun() {
     // value = exposure · albedo/π · sun · vignetting (≈ 1 at the centre).
     let tag = tag_on_seabed(0, 0, 0.5, 0.0, 0.0, 0.0);
     let mut scene = clear_scene(camera(), vec![tag]);
-    scene.lamp = Lamp {
-        power_w: 0.0,
-        ..Lamp::default()
-    };
-    scene.ambient = Ambient {
-        surface_irradiance: 3.0,
-    };
-    scene.sensor = Sensor {
-        gamma: 1.0,
-        noise_std: 0.0,
-        white_balance: [1.0; 3],
-        ..Sensor::default()
-    };
+    sun_only_linear(&mut scene, 3.0, [1.0; 3]);
     let frame = render(&scene, 1.0);
     let camera_from_tag = frame.world_from_camera.inverse() * tag.world_from_tag;
     let p = tag::tag_point_in_tag(4.0, -0.5, tag.size_m);
@@ -205,19 +194,7 @@ fn linear_sun_scene(seabed_z: f64, water: WaterOptics, tags: Vec<crate::TagQuad>
     scene.albedo_texel_m = Some(0.05);
     scene.tags = tags;
     scene.water = water;
-    scene.lamp = Lamp {
-        power_w: 0.0,
-        ..Lamp::default()
-    };
-    scene.ambient = Ambient {
-        surface_irradiance: 16.0,
-    };
-    scene.sensor = Sensor {
-        gamma: 1.0,
-        noise_std: 0.0,
-        white_balance: [1.0, 0.7, 0.5],
-        ..Sensor::default()
-    };
+    sun_only_linear(&mut scene, 16.0, [1.0, 0.7, 0.5]);
     scene
 }
 

@@ -4,9 +4,9 @@
 use nalgebra::Vector2;
 use nekton_geom::PinholeRadtan;
 
-use super::{SEABED_Z, camera_down, flat_seabed, renderer};
+use super::{SEABED_Z, camera_down, flat_seabed, renderer, sun_only_linear};
 use crate::albedo::probe::{albedo_at, read_texture};
-use crate::{Ambient, Lamp, RenderedFrame, Scene, SeabedTexture, Sensor, WaterOptics};
+use crate::{RenderedFrame, Scene, SeabedTexture, Sensor, WaterOptics};
 
 const TEXTURES: [SeabedTexture; 3] = [SeabedTexture::Sand, SeabedTexture::Rock, SeabedTexture::Mud];
 
@@ -231,19 +231,7 @@ fn flat_seabed_without_lamp_or_water_is_the_baked_albedo_times_sun() {
     scene.texture = SeabedTexture::Rock;
     scene.texture_seed = 9;
     scene.water = WaterOptics::clear();
-    scene.lamp = Lamp {
-        power_w: 0.0,
-        ..Lamp::default()
-    };
-    scene.ambient = Ambient {
-        surface_irradiance: 4.0,
-    };
-    scene.sensor = Sensor {
-        gamma: 1.0,
-        noise_std: 0.0,
-        white_balance: [1.0; 3],
-        ..Sensor::default()
-    };
+    sun_only_linear(&mut scene, 4.0, [1.0; 3]);
     let mut r = renderer(&scene);
     let pose = camera_down(0.2, 0.1, SEABED_Z + 1.0);
     let frame = r.render(&pose, 0).unwrap_or_else(|e| panic!("{e}"));

@@ -141,7 +141,7 @@ enum Command {
         #[arg(long)]
         no_coupling: bool,
         /// Central mode: spread of the formation error the coupling factor assumes, metres.
-        #[arg(long, default_value_t = 0.3)]
+        #[arg(long, default_value_t = crate::run::DEFAULT_COUPLING_SIGMA_M)]
         coupling_sigma: f64,
         /// Replace existing results at --out.
         #[arg(long)]

@@ -97,22 +97,7 @@ pub(crate) fn demo(out: &Path, scenario: &Path) -> anyhow::Result<EvalOutput> {
     let report = out.join("report");
     let summary = crate::generate::generate(&s, &dataset, true, true)?;
     crate::cli::note(&format!("dataset: {} ({summary})", dataset.display()));
-    let opts = crate::run::RunOptions {
-        frontend: crate::run::FrontendKind::Apriltag,
-        backend: crate::run::BackendKind::Seif,
-        association: crate::run::AssociationKind::Id,
-        label_noise_px: 0.5,
-        seed: 0,
-        max_active: 10,
-        tag_size_m: None,
-        mode: crate::run::ModeKind::Decentral,
-        merge: crate::run::MergeKind::Geometric,
-        known_initial_poses: false,
-        corrupt_rate: 0.0,
-        roi: false,
-        coupling: true,
-        coupling_sigma_m: 0.3,
-    };
+    let opts = crate::run::RunOptions::default();
     let run = crate::run::run(&dataset, &results, &opts, true)?;
     for line in &run.lines {
         crate::cli::note(line);

@@ -108,6 +108,31 @@ pub(crate) struct RunOptions {
     pub coupling_sigma_m: f64,
 }
 
+/// The spread of the formation error central mode assumes by default, metres.
+pub(crate) const DEFAULT_COUPLING_SIGMA_M: f64 = 0.3;
+
+/// The `nekton run` defaults.
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            frontend: FrontendKind::Apriltag,
+            backend: BackendKind::Seif,
+            association: AssociationKind::Id,
+            label_noise_px: 0.5,
+            seed: 0,
+            max_active: 10,
+            tag_size_m: None,
+            mode: ModeKind::Decentral,
+            merge: MergeKind::Geometric,
+            known_initial_poses: false,
+            corrupt_rate: 0.0,
+            roi: false,
+            coupling: true,
+            coupling_sigma_m: DEFAULT_COUPLING_SIGMA_M,
+        }
+    }
+}
+
 /// How the robots work together.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum ModeKind {
@@ -500,20 +525,11 @@ pub(crate) fn detect(
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
     let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds).as_ref())?;
     let opts = RunOptions {
-        frontend: FrontendKind::Apriltag,
-        backend: BackendKind::Seif,
-        association: AssociationKind::Id,
         label_noise_px: 0.0,
-        seed: 0,
         max_active: 1,
         tag_size_m: Some(tag_size),
         mode: ModeKind::Alone,
-        merge: MergeKind::Geometric,
-        known_initial_poses: false,
-        corrupt_rate: 0.0,
-        roi: false,
-        coupling: true,
-        coupling_sigma_m: 0.3,
+        ..RunOptions::default()
     };
     let mut lines = Vec::new();
     let mut timing = Timing::default();

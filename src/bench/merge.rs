@@ -16,7 +16,7 @@ use nekton_scenario::Scenario;
 use serde_json::{Value, json};
 
 use super::{machine, write_json};
-use crate::run::{AssociationKind, BackendKind, FrontendKind, MergeKind, ModeKind, RunOptions};
+use crate::run::{AssociationKind, FrontendKind, MergeKind, RunOptions};
 
 /// The loss levels whose map errors are compared (the ratio keys name them in percent).
 const LOSSES: [f64; 3] = [0.0, 0.3, 0.6];
@@ -24,19 +24,9 @@ const LOSSES: [f64; 3] = [0.0, 0.3, 0.6];
 fn options(merge: MergeKind) -> RunOptions {
     RunOptions {
         frontend: FrontendKind::Labels,
-        backend: BackendKind::Seif,
         association: AssociationKind::Jcbb,
-        label_noise_px: 0.5,
-        seed: 0,
-        max_active: 10,
-        tag_size_m: None,
-        mode: ModeKind::Decentral,
         merge,
-        known_initial_poses: false,
-        corrupt_rate: 0.0,
-        roi: false,
-        coupling: true,
-        coupling_sigma_m: 0.3,
+        ..RunOptions::default()
     }
 }
 

@@ -184,36 +184,47 @@ fn no_delivery_and_corruption() {
     assert!(!lines(&bad.join("merges.jsonl")).is_empty(), "{text}");
 }
 
+/// `run` with `RAYON_NUM_THREADS=threads`.
+fn run_on_threads(ds: &Path, out: &Path, extra: &[&str], threads: &str) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
+        .args(run_args(ds, out, extra))
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Each of `files` is byte-identical under `a` and `b`.
+fn assert_same_files(a: &Path, b: &Path, files: &[&str]) {
+    for f in files {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
 /// The same run at 1 and 2 threads writes the same files.
 #[test]
 fn team_runs_are_deterministic() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = dataset(tmp.path(), "two-auvs", &[]);
-    let mut outs = Vec::new();
-    for threads in ["1", "2"] {
-        let out = tmp.path().join(format!("t{threads}"));
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
-            .args(run_args(&ds, &out, &[]))
-            .env("RAYON_NUM_THREADS", threads)
-            .output()
-            .unwrap();
-        assert!(o.status.success());
-        outs.push(out);
-    }
-    for f in [
-        "comm.jsonl",
-        "merges.jsonl",
-        "map/landmarks.csv",
-        "auv0/trajectory.tum",
-        "auv1/trajectory.tum",
-        "auv1/covariance.csv",
-    ] {
-        assert_eq!(
-            std::fs::read(outs[0].join(f)).unwrap(),
-            std::fs::read(outs[1].join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    let (one, two) = (tmp.path().join("t1"), tmp.path().join("t2"));
+    run_on_threads(&ds, &one, &[], "1");
+    run_on_threads(&ds, &two, &[], "2");
+    assert_same_files(
+        &one,
+        &two,
+        &[
+            "comm.jsonl",
+            "merges.jsonl",
+            "map/landmarks.csv",
+            "auv0/trajectory.tum",
+            "auv1/trajectory.tum",
+            "auv1/covariance.csv",
+        ],
+    );
 }
 
 /// A broken link log is bad input: one line naming the file and row, exit 2.
@@ -296,24 +307,17 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
 
     // The same central run on one thread writes the same files.
     let again = tmp.path().join("again");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
-        .args(run_args(&ds, &again, &["--mode", "central"]))
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    for f in [
-        "map/landmarks.csv",
-        "port/trajectory.tum",
-        "starboard/covariance.csv",
-        "lead/associations.csv",
-    ] {
-        assert_eq!(
-            std::fs::read(coupled.join(f)).unwrap(),
-            std::fs::read(again.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    run_on_threads(&ds, &again, &["--mode", "central"], "1");
+    assert_same_files(
+        &coupled,
+        &again,
+        &[
+            "map/landmarks.csv",
+            "port/trajectory.tum",
+            "starboard/covariance.csv",
+            "lead/associations.csv",
+        ],
+    );
     // Bad settings are one line and exit 2, with nothing written.
     for (extra, want) in [
         (

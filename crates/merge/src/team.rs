@@ -213,6 +213,18 @@ struct Fused {
     imported: bool,
 }
 
+/// A source landmark's term as the receiver fuses it.
+struct Term {
+    /// Position in the receiver's frame.
+    z: Vector3<f64>,
+    /// Position covariance in the source's frame.
+    cov_s: Matrix3<f64>,
+    /// Position covariance in the receiver's frame, with the alignment's uncertainty.
+    cov: Matrix3<f64>,
+    /// Its inverse.
+    info: Matrix3<f64>,
+}
+
 /// The receiver's alignment to a source.
 #[derive(Debug, Clone, Copy)]
 struct Link {
@@ -704,7 +716,8 @@ impl Team {
         let mut imported = 0;
         // The information a term adds, as the receiver sees it (aligned into its frame, with
         // the alignment's uncertainty).
-        let term_of = |e: &LandmarkEntry| -> Option<(Vector3<f64>, Matrix3<f64>, Matrix3<f64>)> {
+        // (position z, covariance in the source's frame, covariance and information here).
+        let term_of = |e: &LandmarkEntry| -> Option<Term> {
             let t = link.me_from_source;
             let z = t.transform_point(&e.position);
             let cov_s = e.information.try_inverse()?;
@@ -715,77 +728,77 @@ impl Team {
                     + jt * link.covariance * jt.transpose()),
             );
             let info = cov.try_inverse().map(|m| symmetric(&m))?;
-            Some((z, cov, info))
+            Some(Term {
+                z,
+                cov_s,
+                cov,
+                info,
+            })
         };
         // First pass: every new source landmark gets its local landmark (a match or an import).
         for &key in &keys {
+            if self.robots[j].fused[s].contains_key(&key) {
+                continue;
+            }
             let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
                 continue;
             };
             let t = link.me_from_source;
-            let Some((z, cov, _)) = term_of(&e) else {
+            let Some(Term { z, cov_s, cov, .. }) = term_of(&e) else {
                 continue;
             };
-            let cov_s = e.information.try_inverse().unwrap_or(cov);
-            if !self.robots[j].fused[s].contains_key(&key) {
-                // A landmark arriving after the alignment: gate it against the map.
-                let pts = nav_points
-                    .get_or_insert_with(|| member.nav_map().iter().map(MapEntry::point).collect());
-                let taken: BTreeSet<u32> =
-                    self.robots[j].fused[s].values().map(|f| f.local).collect();
-                let candidates: Vec<MapPoint> = pts
-                    .iter()
-                    .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
-                    .filter(|p| self.robots[j].origin.get(&p.key).is_none_or(|o| o.0 != s))
-                    .copied()
-                    .collect();
-                let single = [MapPoint {
-                    key,
-                    tag_id: e.tag_id,
-                    position: e.position,
-                    covariance: cov_s,
-                }];
-                let m = match self.cfg.method {
-                    MergeMethod::Id => align::match_by_id(&candidates, &single),
-                    MergeMethod::Geometric => align::match_known(
-                        &candidates,
-                        &single,
-                        &t,
-                        &link.covariance,
-                        &self.cfg.align,
-                    ),
-                };
-                if let Some(&(mine_key, _)) = m.first() {
-                    self.robots[j].fused[s].insert(
-                        key,
-                        Fused {
-                            local: mine_key,
-                            term: None,
-                            imported: false,
-                        },
-                    );
-                } else {
-                    let pose = t * Pose::new(e.rotation, e.position);
-                    let local = member.import(e.tag_id, pose);
-                    self.robots[j].origin.insert(local, (s, key));
-                    self.robots[j].fused[s].insert(
-                        key,
-                        Fused {
-                            local,
-                            term: None,
-                            imported: true,
-                        },
-                    );
-                    if let Some(p) = nav_points.as_mut() {
-                        p.push(MapPoint {
-                            key: local,
-                            tag_id: e.tag_id,
-                            position: z,
-                            covariance: cov,
-                        });
-                    }
-                    imported += 1;
+            // A landmark arriving after the alignment: gate it against the map.
+            let pts = nav_points
+                .get_or_insert_with(|| member.nav_map().iter().map(MapEntry::point).collect());
+            let taken: BTreeSet<u32> = self.robots[j].fused[s].values().map(|f| f.local).collect();
+            let candidates: Vec<MapPoint> = pts
+                .iter()
+                .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
+                .filter(|p| self.robots[j].origin.get(&p.key).is_none_or(|o| o.0 != s))
+                .copied()
+                .collect();
+            let single = [MapPoint {
+                key,
+                tag_id: e.tag_id,
+                position: e.position,
+                covariance: cov_s,
+            }];
+            let m = match self.cfg.method {
+                MergeMethod::Id => align::match_by_id(&candidates, &single),
+                MergeMethod::Geometric => {
+                    align::match_known(&candidates, &single, &t, &link.covariance, &self.cfg.align)
                 }
+            };
+            if let Some(&(mine_key, _)) = m.first() {
+                self.robots[j].fused[s].insert(
+                    key,
+                    Fused {
+                        local: mine_key,
+                        term: None,
+                        imported: false,
+                    },
+                );
+            } else {
+                let pose = t * Pose::new(e.rotation, e.position);
+                let local = member.import(e.tag_id, pose);
+                self.robots[j].origin.insert(local, (s, key));
+                self.robots[j].fused[s].insert(
+                    key,
+                    Fused {
+                        local,
+                        term: None,
+                        imported: true,
+                    },
+                );
+                if let Some(p) = nav_points.as_mut() {
+                    p.push(MapPoint {
+                        key: local,
+                        tag_id: e.tag_id,
+                        position: z,
+                        covariance: cov,
+                    });
+                }
+                imported += 1;
             }
         }
         // Second pass: the terms. A summary carries per-landmark marginals, not the
@@ -815,7 +828,7 @@ impl Team {
             let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
                 continue;
             };
-            let Some((z, _, info)) = term_of(&e) else {
+            let Some(Term { z, info, .. }) = term_of(&e) else {
                 continue;
             };
             let info = if coupled.contains(&key) {

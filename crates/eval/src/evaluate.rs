@@ -384,7 +384,8 @@ fn map_metrics(
     for row in &map {
         let w_m = world_from_map_of(&row.landmark_key.robot);
         let p_est = row.world_from_tag.translation.vector;
-        all_known_start_world.push(w_m.transform_point(&p_est));
+        let p_world = w_m.transform_point(&p_est);
+        all_known_start_world.push(p_world);
         let Some(id) = key_map.get(&row.landmark_key).copied().flatten() else {
             continue;
         };
@@ -398,7 +399,7 @@ fn map_metrics(
         // The fit starts from the known-start world position, so that rows in different
         // robots' frames (robots alone, or teams that never merged) form one map; for rows in
         // one frame this is a rigid motion of all of them, which the fit absorbs.
-        est_matched.push(w_m.transform_point(&p_est));
+        est_matched.push(p_world);
         truth_matched.push(*p_true_w);
         match nees(&e, &Matrix3::from_diagonal(&row.position_variance)) {
             Some(v) => nees_values.push(v),

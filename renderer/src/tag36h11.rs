@@ -3,7 +3,7 @@
 //! Neither the `apriltag` nor the `apriltag-sys` crate exposes the code table without `unsafe`,
 //! so [`codes`] is a generated copy of `tag36h11.c` (see its header for provenance and licence;
 //! `renderer/scripts/gen_tag36h11.py` regenerates it). The tests check every code against the
-//! reference bitmaps in `shared/external/apriltag-imgs-tag36h11`.
+//! reference bitmaps in `tests/data/external/apriltag-imgs-tag36h11`.
 //!
 //! Cell coordinates are those of `nekton_geom::tag`: `(u, v)` in `[-1, 9)²`, the white ring at
 //! `u` or `v` in `{-1, 8}`, the black ring at `{0, 7}`, and bit `k` of the code (most significant

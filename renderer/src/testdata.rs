@@ -1,11 +1,11 @@
-//! Test-only access to the reference data in `shared/external` (fails loudly when missing).
+//! Test-only access to the reference data in `tests/data/external` (fails loudly when missing).
 
 use std::path::PathBuf;
 
-/// `shared/external/apriltag-imgs-tag36h11/tag36h11`, next to the repository.
+/// `tests/data/external/apriltag-imgs-tag36h11/tag36h11`, vendored in the repository.
 const TAG_BITMAP_DIR: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/external/apriltag-imgs-tag36h11/tag36h11"
+    "/../tests/data/external/apriltag-imgs-tag36h11/tag36h11"
 );
 
 /// The 10 x 10 reference bitmap of `tag_id` (`true` = white), one pixel per cell.
@@ -14,7 +14,7 @@ pub(crate) fn reference_bitmap(tag_id: u32) -> [[bool; 10]; 10] {
     let img = image::open(&path)
         .unwrap_or_else(|e| {
             panic!(
-                "reference bitmap {} is missing or unreadable ({e}): the tests need shared/external",
+                "reference bitmap {} is missing or unreadable ({e}): the tests need tests/data/external",
                 path.display()
             )
         })

@@ -115,7 +115,7 @@
 //! Conventions of the trajectory tools: poses are `world_from_body` ([`nekton_geom::Pose`]),
 //! timestamps are seconds as `f64` (as in evo), positions are metres; the alignment is
 //! `reference_from_estimate` ([`Sim3`]), applied on the left of every estimated pose. Parity
-//! target: evo 1.38 (the version that computed `shared/external/evo-reference`). It differs from
+//! target: evo 1.38 (the version that computed `tests/data/external/evo-reference`). It differs from
 //! evo 1.36 in two places this crate follows: association searches sorted stamps by bisection
 //! (equal stamps resolve to the last, not the first), and RPE pairs in metres start at pose 0.
 //! Where evo has a quirk (a pose of the longer trajectory may be matched twice), this crate

@@ -1,4 +1,4 @@
-//! Parity with evo 1.38.1 on evo's own test data (`shared/external/evo-reference`, see its
+//! Parity with evo 1.38.1 on evo's own test data (`tests/data/external/evo-reference`, see its
 //! README_DATA.md for the commands and the expected values copied below).
 
 use std::path::PathBuf;
@@ -18,11 +18,11 @@ const EVO_TOL_M: f64 = 1e-6;
 fn data_dir() -> PathBuf {
     let dir = PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/external/evo-reference"
+        "/../../tests/data/external/evo-reference"
     ));
     assert!(
         dir.join("README_DATA.md").is_file(),
-        "evo reference data missing at {} (the repository must sit next to `shared/`)",
+        "evo reference data missing at {} (vendored in tests/data/external)",
         dir.display()
     );
     dir

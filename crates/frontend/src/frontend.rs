@@ -311,7 +311,7 @@ mod tests {
     fn synthetic() -> GrayImage {
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/external/apriltag-c-test/synth_tag0_x20_400x400.pgm"
+            "/../../tests/data/external/apriltag-c-test/synth_tag0_x20_400x400.pgm"
         );
         GrayImage::open(std::path::Path::new(path)).expect("regression data present")
     }

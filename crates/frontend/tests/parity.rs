@@ -1,4 +1,4 @@
-//! Parity with the apriltag C library on its own regression data (`shared/external/
+//! Parity with the apriltag C library on its own regression data (`tests/data/external/
 //! apriltag-c-test`, see its README_DATA.md): same detections, same ids, corners within the
 //! named tolerances. Runs in CI; fails loudly when the data is missing.
 
@@ -11,7 +11,7 @@ use nekton_frontend::{Detection, Detector, DetectorConfig, GrayImage, TagId};
 /// Where the regression data lives, relative to this crate.
 const DATA_DIR: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/external/apriltag-c-test"
+    "/../../tests/data/external/apriltag-c-test"
 );
 
 /// Median corner distance allowed. All but two strongly foreshortened tags agree to < 1e-4 px
@@ -61,7 +61,7 @@ fn data_dir() -> PathBuf {
     let dir = PathBuf::from(DATA_DIR);
     assert!(
         dir.join("README_DATA.md").is_file(),
-        "apriltag regression data missing: expected it in {} (shared/external/apriltag-c-test)",
+        "apriltag regression data missing: expected it in {} (tests/data/external/apriltag-c-test)",
         dir.display()
     );
     dir

@@ -4,7 +4,7 @@
 // Copyright (C) 2013-2016, The Regents of The University of Michigan. All rights reserved.
 // BSD 2-Clause License: redistribution and use in source and binary forms, with or without
 // modification, are permitted provided that the copyright notice, this list of conditions and the
-// disclaimer are retained; see shared/external/apriltag-imgs-tag36h11/LICENSE for the full text.
+// disclaimer are retained; see tests/data/external/apriltag-imgs-tag36h11/LICENSE for the full text.
 // THIS SOFTWARE IS PROVIDED BY THE COPYRIGHT HOLDERS AND CONTRIBUTORS "AS IS" AND ANY EXPRESS OR
 // IMPLIED WARRANTIES ARE DISCLAIMED.
 

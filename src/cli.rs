@@ -59,13 +59,14 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Generate datasets/tiny.toml with images, run the pipeline, evaluate; prints the report.
+    /// Generate datasets/demo.toml with images (three AUVs, ids reused, 30% packet loss), run
+    /// the pipeline (AprilTag, JCBB, SEIF, geometric merging), evaluate; prints the report.
     Demo {
         /// Where the dataset, results and report go.
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
         /// The scenario to demo.
-        #[arg(long, default_value = "datasets/tiny.toml")]
+        #[arg(long, default_value = "datasets/demo.toml")]
         scenario: PathBuf,
     },
     /// Benchmarks: each candidate against its baseline in the same run, as JSON.
@@ -88,65 +89,120 @@ enum Command {
         force: bool,
     },
     /// Run the pipeline (front-end, association, back-end) on a dataset; writes RESULTS/.
-    Run {
-        /// The dataset directory.
-        dataset: PathBuf,
-        /// The results directory to create.
-        #[arg(long)]
-        out: PathBuf,
-        /// Estimator.
-        #[arg(long, value_enum, default_value = "seif")]
-        backend: crate::run::BackendKind,
-        /// Data association.
-        #[arg(long, value_enum, default_value = "id")]
-        association: crate::run::AssociationKind,
-        /// Front-end: AprilTag on the images, or the dataset's labels plus pixel noise.
-        #[arg(long, value_enum, default_value = "apriltag")]
-        frontend: crate::run::FrontendKind,
-        /// Corner noise the labels front-end adds (and the filter assumes), pixels.
-        #[arg(long, default_value_t = 0.5)]
-        label_noise_px: f64,
-        /// Seed of the labels front-end's noise.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Most landmarks linked to the robot (SEIF, ESEIF).
-        #[arg(long, default_value_t = 10)]
-        max_active: usize,
-        /// Tag size in metres (default: the dataset's scenario.toml).
-        #[arg(long)]
-        tag_size: Option<f64>,
-        /// Multi-robot mode: decentral (own filter per robot, map summaries over the acoustic
-        /// links, merging), alone (no communication) or central (the reference: one joint EKF
-        /// over all robots from their known starts, formation-coupled where the scenario is).
-        #[arg(long, value_enum, default_value = "decentral")]
-        mode: crate::run::ModeKind,
-        /// How a robot matches another's landmarks: geometric (ids verified by RANSAC and
-        /// Mahalanobis gating) or id (trust ids, the naive baseline).
-        #[arg(long, value_enum, default_value = "geometric")]
-        merge: crate::run::MergeKind,
-        /// Take the map frames from the scenario's start poses instead of estimating the
-        /// alignment between robots' maps.
-        #[arg(long)]
-        known_initial_poses: bool,
-        /// Fault injection: fraction of delivered packets with one corrupted byte (they fail
-        /// their checksum and are dropped and counted).
-        #[arg(long, default_value_t = 0.0)]
-        corrupt_rate: f64,
-        /// Prediction-guided detection (apriltag front-end): search regions of interest around
-        /// the filter's predicted corners, the full frame every 10 frames and when the
-        /// prediction is poor.
-        #[arg(long)]
-        roi: bool,
-        /// Central mode: ignore the formation coupling (the uncoupled baseline).
-        #[arg(long)]
-        no_coupling: bool,
-        /// Central mode: spread of the formation error the coupling factor assumes, metres.
-        #[arg(long, default_value_t = crate::run::DEFAULT_COUPLING_SIGMA_M)]
-        coupling_sigma: f64,
-        /// Replace existing results at --out.
-        #[arg(long)]
-        force: bool,
-    },
+    Run(RunArgs),
+}
+
+/// `nekton run`'s arguments.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The dataset directory.
+    dataset: PathBuf,
+    /// The results directory to create.
+    #[arg(long)]
+    out: PathBuf,
+    /// Estimator.
+    #[arg(long, value_enum, default_value = "seif")]
+    backend: crate::run::BackendKind,
+    /// Data association: jcbb (ids as evidence, one frame's detections matched jointly),
+    /// nn (gated nearest neighbour) or id (trust ids: the naive baseline, wrong when ids repeat).
+    #[arg(long, value_enum, default_value = "jcbb")]
+    association: crate::run::AssociationKind,
+    /// Front-end: AprilTag on the images, or the dataset's labels plus pixel noise.
+    #[arg(long, value_enum, default_value = "apriltag")]
+    frontend: crate::run::FrontendKind,
+    /// Corner noise the labels front-end adds (and the filter assumes), pixels.
+    #[arg(long, default_value_t = 0.5)]
+    label_noise_px: f64,
+    /// Seed of the labels front-end's noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Most landmarks linked to the robot (SEIF, ESEIF).
+    #[arg(long, default_value_t = 10)]
+    max_active: usize,
+    /// Tag size in metres (default: the dataset's scenario.toml).
+    #[arg(long)]
+    tag_size: Option<f64>,
+    /// Multi-robot mode: decentral (own filter per robot, map summaries over the acoustic
+    /// links, merging), alone (no communication) or central (the reference: one joint EKF
+    /// over all robots from their known starts, formation-coupled where the scenario is).
+    #[arg(long, value_enum, default_value = "decentral")]
+    mode: crate::run::ModeKind,
+    /// How a robot matches another's landmarks: geometric (ids verified by RANSAC and
+    /// Mahalanobis gating) or id (trust ids, the naive baseline).
+    #[arg(long, value_enum, default_value = "geometric")]
+    merge: crate::run::MergeKind,
+    /// Take the map frames from the scenario's start poses instead of estimating the
+    /// alignment between robots' maps.
+    #[arg(long)]
+    known_initial_poses: bool,
+    /// Fault injection: fraction of delivered packets with one corrupted byte (they fail
+    /// their checksum and are dropped and counted).
+    #[arg(long, default_value_t = 0.0)]
+    corrupt_rate: f64,
+    /// Prediction-guided detection (apriltag front-end): search regions of interest around
+    /// the filter's predicted corners, the full frame every 10 frames and when the
+    /// prediction is poor.
+    #[arg(long)]
+    roi: bool,
+    /// Central mode: ignore the formation coupling (the uncoupled baseline).
+    #[arg(long)]
+    no_coupling: bool,
+    /// Central mode: spread of the formation error the coupling factor assumes, metres.
+    #[arg(long, default_value_t = crate::run::DEFAULT_COUPLING_SIGMA_M)]
+    coupling_sigma: f64,
+    /// Replace existing results at --out.
+    #[arg(long)]
+    force: bool,
+}
+
+impl RunArgs {
+    /// The checked run settings (a bad value is the user's input's fault).
+    fn options(&self) -> anyhow::Result<crate::run::RunOptions> {
+        if !(self.coupling_sigma.is_finite() && self.coupling_sigma > 0.0) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--coupling-sigma = {}: must be a positive number of metres",
+                self.coupling_sigma
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.corrupt_rate) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--corrupt-rate = {}: must be in [0, 1]",
+                self.corrupt_rate
+            )));
+        }
+        if !(self.label_noise_px.is_finite() && self.label_noise_px >= 0.0) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--label-noise-px = {}: must be >= 0",
+                self.label_noise_px
+            )));
+        }
+        if self.max_active == 0 {
+            return Err(bad_input(anyhow::anyhow!(
+                "--max-active = 0: must be at least 1"
+            )));
+        }
+        if self.tag_size.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+            return Err(bad_input(anyhow::anyhow!(
+                "--tag-size: must be a positive number of metres"
+            )));
+        }
+        Ok(crate::run::RunOptions {
+            frontend: self.frontend,
+            backend: self.backend,
+            association: self.association,
+            label_noise_px: self.label_noise_px,
+            seed: self.seed,
+            max_active: self.max_active,
+            tag_size_m: self.tag_size,
+            mode: self.mode,
+            merge: self.merge,
+            known_initial_poses: self.known_initial_poses,
+            corrupt_rate: self.corrupt_rate,
+            roi: self.roi,
+            coupling: !self.no_coupling,
+            coupling_sigma_m: self.coupling_sigma,
+        })
+    }
 }
 
 #[derive(Subcommand)]
@@ -304,72 +360,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .context("writing to stdout")?;
             Ok(())
         }
-        Command::Run {
-            dataset,
-            out,
-            backend,
-            association,
-            frontend,
-            label_noise_px,
-            seed,
-            max_active,
-            tag_size,
-            mode,
-            merge,
-            known_initial_poses,
-            corrupt_rate,
-            roi,
-            no_coupling,
-            coupling_sigma,
-            force,
-        } => {
-            if !(coupling_sigma.is_finite() && coupling_sigma > 0.0) {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--coupling-sigma = {coupling_sigma}: must be a positive number of metres"
-                )));
-            }
-            if !(0.0..=1.0).contains(&corrupt_rate) {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--corrupt-rate = {corrupt_rate}: must be in [0, 1]"
-                )));
-            }
-            if !(label_noise_px.is_finite() && label_noise_px >= 0.0) {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--label-noise-px = {label_noise_px}: must be >= 0"
-                )));
-            }
-            if max_active == 0 {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--max-active = 0: must be at least 1"
-                )));
-            }
-            if tag_size.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--tag-size: must be a positive number of metres"
-                )));
-            }
-            let opts = crate::run::RunOptions {
-                frontend,
-                backend,
-                association,
-                label_noise_px,
-                seed,
-                max_active,
-                tag_size_m: tag_size,
-                mode,
-                merge,
-                known_initial_poses,
-                corrupt_rate,
-                roi,
-                coupling: !no_coupling,
-                coupling_sigma_m: coupling_sigma,
-            };
-            let summary = crate::run::run(&dataset, &out, &opts, force)?;
+        Command::Run(args) => {
+            let opts = args.options()?;
+            let summary = crate::run::run(&args.dataset, &args.out, &opts, args.force)?;
             let mut stdout = std::io::stdout();
             for line in &summary.lines {
                 writeln!(stdout, "{line}").context("writing to stdout")?;
             }
-            writeln!(stdout, "results: {}", out.display()).context("writing to stdout")?;
+            writeln!(stdout, "results: {}", args.out.display()).context("writing to stdout")?;
             Ok(())
         }
     }
@@ -433,4 +431,22 @@ pub(crate) fn install_panic_hook() {
             location.unwrap_or_default()
         );
     }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `nekton run`'s flag defaults are `RunOptions::default()`, the settings the demo and the
+    /// benches start from: a default changed in one place and not the other fails here.
+    #[test]
+    fn run_flag_defaults_are_the_run_options_defaults() {
+        let cli = Cli::try_parse_from(["nekton", "run", "ds", "--out", "res"]).expect("parses");
+        let Command::Run(args) = cli.command else {
+            panic!("not the run command");
+        };
+        let opts = args.options().expect("defaults are valid");
+        assert_eq!(opts, crate::run::RunOptions::default());
+        assert_eq!(opts.association, crate::run::AssociationKind::Jcbb);
+    }
 }

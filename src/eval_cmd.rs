@@ -21,7 +21,7 @@ fn num(v: &Value) -> String {
         .map_or_else(|| "n/a".to_owned(), |x| format!("{x:.4}"))
 }
 
-/// Five lines: ATE per robot, DA F1, ANEES, bytes.
+/// A few lines: ATE per robot, ANEES, joint ATE and merges (teams), DA, map, bytes.
 fn summarise(metrics: &Value) -> Vec<String> {
     let mut lines = Vec::new();
     if let Some(robots) = metrics["robots"].as_object() {
@@ -44,12 +44,31 @@ fn summarise(metrics: &Value) -> Vec<String> {
             .collect();
         lines.push(format!("pose ANEES: {}", anees.join(", ")));
     }
-    let da = &metrics["joint"]["data_association"];
+    let joint = &metrics["joint"];
+    if joint["robots"].as_array().is_some_and(|r| r.len() > 1) {
+        lines.push(format!(
+            "joint ATE (all robots, one SE(3) fit): {} m; known starts: {} m",
+            num(&joint["ate_se3"]["stats"]["rmse"]),
+            num(&joint["ate_known_start"]["rmse"])
+        ));
+        let merges = &metrics["merges"];
+        lines.push(format!(
+            "merges: {} records, {} matched landmark pairs, precision {}, recall {} (of received {})",
+            merges["merges"].as_u64().unwrap_or(0),
+            merges["pairs"].as_u64().unwrap_or(0),
+            num(&merges["precision"]),
+            num(&merges["recall"]),
+            num(&merges["recall_received"])
+        ));
+    }
+    let da = &joint["data_association"];
     lines.push(format!(
-        "data association: F1 {} (precision {}, recall {})",
+        "data association: F1 {} (precision {}, recall {}; {} detections, {} false)",
         num(&da["f1"]),
         num(&da["precision"]),
-        num(&da["recall"])
+        num(&da["recall"]),
+        da["detections"].as_u64().unwrap_or(0),
+        da["false_detections"].as_u64().unwrap_or(0)
     ));
     lines.push(format!(
         "map: landmark RMSE {} m, OSPA {} m",
@@ -89,7 +108,8 @@ pub(crate) fn eval(dataset: &Path, results: &[PathBuf], out: &Path) -> anyhow::R
     })
 }
 
-/// `nekton demo`: generate `datasets/tiny.toml` with images, run, evaluate.
+/// `nekton demo`: generate the scenario (`datasets/demo.toml` by default) with images, run the
+/// pipeline with `nekton run`'s defaults, evaluate.
 pub(crate) fn demo(out: &Path, scenario: &Path) -> anyhow::Result<EvalOutput> {
     let s = crate::cli::load_scenario(scenario)?;
     let dataset = out.join("dataset");

@@ -219,6 +219,7 @@ fn write_robot(
                 corners: l.corners,
                 distance_m: l.distance_m,
                 visible_fraction: l.visible_fraction,
+                in_image_fraction: l.in_image_fraction,
             })
         })
         .collect();

@@ -75,7 +75,8 @@ pub(crate) fn image_name(t_ns: u64) -> String {
 }
 
 /// Renders every robot's frames into the dataset and replaces each label's visible fraction
-/// with the id buffer's, dropping tags below `camera.min_visible_fraction`.
+/// with the id buffer's, dropping tags of which the seabed hides more of the in-image part than
+/// `camera.min_visible_fraction` allows.
 pub(crate) fn render_images(
     w: &mut DatasetWriter,
     s: &Scenario,
@@ -115,9 +116,10 @@ pub(crate) fn render_images(
                 let f = &mut frames[(frame_index & 0xffff_ffff) as usize];
                 w.write_image(&name, &image_name(f.t_ns), &png)?;
                 f.labels.retain_mut(|l| match fractions.get(&l.landmark) {
-                    Some(&v) if v >= s.camera.min_visible_fraction => {
-                        // Pixel rounding can push the ratio a hair above 1.
-                        l.visible_fraction = v.min(1.0);
+                    // The seabed hides at most what the scenario allows of the in-image part.
+                    Some(&v) if v >= s.camera.min_visible_fraction * l.in_image_fraction => {
+                        // Pixel rounding can push the ratio a hair above what is in the image.
+                        l.visible_fraction = v.min(l.in_image_fraction);
                         true
                     }
                     _ => false,

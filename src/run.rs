@@ -12,7 +12,7 @@ use anyhow::{Context as _, anyhow};
 use nalgebra::{Matrix6, Vector2, Vector3};
 use nekton_dataset::{
     AssociationRow, AssociationTarget, DatasetDir, DetectionRow, LandmarkKey, Nanos, PerFrameMs,
-    ResultsManifest, ResultsWriter, StageTiming, TagId, Timing,
+    ResultsManifest, ResultsWriter, StageTiming, TagId, Timing, VisibleRow,
 };
 use nekton_frontend::{
     AssociationConfig, Frontend, FrontendConfig, GrayImage, Method, Observed, PoseConfig,
@@ -55,11 +55,12 @@ pub(crate) enum BackendKind {
 /// How detections are associated with landmarks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum AssociationKind {
-    /// Trust tag ids (wrong when ids repeat): the naive baseline.
+    /// Trust tag ids (wrong when ids repeat): the naive baseline, not the default.
     Id,
     /// Id plus χ² 99% gating of the predicted corners, nearest compatible.
     Nn,
-    /// Joint compatibility branch and bound over each frame's detections.
+    /// Joint compatibility branch and bound over each frame's detections (the default: ids are
+    /// evidence, not proof, and one frame's detections are matched jointly).
     Jcbb,
 }
 
@@ -117,7 +118,7 @@ impl Default for RunOptions {
         Self {
             frontend: FrontendKind::Apriltag,
             backend: BackendKind::Seif,
-            association: AssociationKind::Id,
+            association: AssociationKind::Jcbb,
             label_noise_px: 0.5,
             seed: 0,
             max_active: 10,
@@ -377,7 +378,8 @@ pub(crate) fn downward_solution(pose: &TagPose) -> PoseSolution {
     }
 }
 
-/// The labels front-end: the dataset's exact corners plus seeded Gaussian noise.
+/// The labels front-end: the dataset's exact corners of the tags whole in the image, plus
+/// seeded Gaussian noise.
 fn label_frames(
     ds: &DatasetDir,
     robot: &str,
@@ -392,7 +394,9 @@ fn label_frames(
         ..PoseConfig::default()
     };
     let mut out: BTreeMap<u64, Vec<Detected>> = BTreeMap::new();
-    for l in labels {
+    // Only tags whole in the image: a label cut by the edge has corners outside it, which no
+    // detector reports (and skipping them before drawing keeps the noise of the others).
+    for l in labels.into_iter().filter(VisibleRow::is_whole_in_image) {
         let corners = l.corners.map(|c| {
             c + Vector2::new(gaussian(&mut rng), gaussian(&mut rng)) * opts.label_noise_px
         });

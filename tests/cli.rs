@@ -71,7 +71,7 @@ fn bad_arguments_exit_2() {
 
 #[test]
 fn validate_prints_the_resolved_scenario() {
-    for name in ["tiny", "two-auvs", "four-auvs-reuse", "formation"] {
+    for name in ["tiny", "two-auvs", "four-auvs-reuse", "formation", "demo"] {
         let path = format!("datasets/{name}.toml");
         let out = nekton(&["validate", &path]);
         assert_eq!(

@@ -235,7 +235,7 @@ fn all_detections(out: &nekton_frontend::FrameOutput) -> Vec<nekton_frontend::De
 }
 
 /// Prediction-guided against full-frame detection on every frame of `robot`: the SEIF runs
-/// over the robot's IMU, depth and frames (id association, as `nekton run --association id`),
+/// over the robot's IMU, depth and frames (JCBB association, as `nekton run`'s default),
 /// and at each frame, once the filter is propagated to it, the same image goes through
 /// `Frontend::process` (full frame) and `Frontend::process_guided` (ROIs around the filter's
 /// prediction of every mapped tag in view, full frame every `full_frame_period` frames or when
@@ -327,12 +327,12 @@ fn bench_roi(
         if guided_out.full_frame.is_none() {
             roi_area.push(guided_out.roi_area_px as f64 / image_area);
         }
-        // Id association of the guided detections, as `nekton run --association id`.
+        // JCBB association of the guided detections, as `nekton run`'s default.
         let accepted = &guided_out.output.accepted;
         let observed: Vec<Observed> = accepted.iter().map(Observed::from).collect();
         let predictor = crate::predict::predict(backend, &rig, &tag_of_key, &observed, tag_size);
         let decisions = associate(
-            Method::Id,
+            Method::Jcbb,
             &observed,
             &predictor,
             cfg.noise.corner_px,
@@ -396,7 +396,7 @@ fn bench_roi(
     let mean_area = roi_area.iter().sum::<f64>() / roi_area.len().max(1) as f64;
     let detail = json!({
         "frames": times.len(),
-        "filter": "seif, id association, fed the guided detections",
+        "filter": "seif, jcbb association, fed the guided detections",
         "timed": "whole front-end per frame (detection, pose, rejection); roi_speedup is the ratio of mean times, the filter's prediction (roi_prediction row) not included; roi_speedup_with_prediction includes it",
         "config": serde_json::to_value(&roi_config)?,
         "frames_by_search": reasons,

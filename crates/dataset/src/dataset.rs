@@ -7,9 +7,10 @@ use crate::csv::{TableRow, read_rows, write_rows};
 use crate::error::{Error, Result};
 use crate::fsutil::{read_text, write_file};
 use crate::layout::*;
-use crate::manifest::{DatasetManifest, read_dataset_manifest, write_dataset_manifest};
+use crate::manifest::{DatasetManifest, read_dataset_manifest_version, write_dataset_manifest};
 use crate::rows::{
     CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, TumRow, VisibleRow,
+    VisibleRowV1,
 };
 use crate::staging::Staging;
 use crate::types::validate_robot_name;
@@ -23,14 +24,25 @@ use crate::yaml::{
 pub struct DatasetDir {
     root: PathBuf,
     manifest: DatasetManifest,
+    /// The format version its manifest declares (files are read in that version's layout).
+    version: u64,
 }
 
 impl DatasetDir {
     /// Opens a dataset: reads `manifest.json` and checks its format, version and robot names.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let root = path.as_ref().to_path_buf();
-        let manifest = read_dataset_manifest(root.join(MANIFEST))?;
-        Ok(Self { root, manifest })
+        let (manifest, version) = read_dataset_manifest_version(root.join(MANIFEST))?;
+        Ok(Self {
+            root,
+            manifest,
+            version,
+        })
+    }
+
+    /// The format version the dataset was written in (1 or 2).
+    pub fn format_version(&self) -> u64 {
+        self.version
     }
 
     /// The directory.
@@ -123,8 +135,12 @@ impl DatasetDir {
         self.robot_rows(robot, GROUNDTRUTH_TUM)
     }
 
-    /// `<robot>/labels/visible.csv`.
+    /// `<robot>/labels/visible.csv` (a version-1 file reads with `in_image_fraction` = 1).
     pub fn read_visible_labels(&self, robot: &str) -> Result<Vec<VisibleRow>> {
+        if self.version == 1 {
+            let rows: Vec<VisibleRowV1> = self.robot_rows(robot, LABELS_VISIBLE)?;
+            return Ok(rows.into_iter().map(|r| r.0).collect());
+        }
         self.robot_rows(robot, LABELS_VISIBLE)
     }
 }
@@ -393,7 +409,8 @@ mod tests {
                     tag_id: TagId(4),
                     corners: [Vector2::new(1.0, 2.0); 4],
                     distance_m: 2.5,
-                    visible_fraction: 1.0,
+                    visible_fraction: 0.4,
+                    in_image_fraction: 0.5,
                 }],
             )
             .unwrap();
@@ -427,7 +444,45 @@ mod tests {
             &ds.read_groundtruth_tum("auv1").unwrap()[0].world_from_body,
             &pose(3.0),
         );
-        assert_eq!(ds.read_visible_labels("auv1").unwrap().len(), 1);
+        let labels = ds.read_visible_labels("auv1").unwrap();
+        assert_eq!(labels.len(), 1);
+        assert_eq!(labels[0].in_image_fraction, 0.5);
+        assert_eq!(ds.format_version(), 2);
+    }
+
+    /// A version-1 dataset (no `in_image_fraction` column) still opens, and its labels read as
+    /// wholly inside the image, which is what version 1 listed.
+    #[test]
+    fn reads_version_1_labels() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("DATASET");
+        let ds = write_full(&dest);
+        let mut row = ds.read_visible_labels("auv0").unwrap()[0].clone();
+        let manifest = fs::read_to_string(dest.join(MANIFEST)).unwrap();
+        fs::write(
+            dest.join(MANIFEST),
+            manifest.replace("\"version\": 2", "\"version\": 1"),
+        )
+        .unwrap();
+        let labels = dest.join("auv0").join(LABELS_VISIBLE);
+        write_rows(&labels, &[VisibleRowV1(row.clone())]).unwrap();
+        let text = fs::read_to_string(&labels).unwrap();
+        assert!(
+            text.starts_with(&format!("{}\n", VisibleRowV1::header())),
+            "{text}"
+        );
+        let ds = DatasetDir::open(&dest).unwrap();
+        assert_eq!(ds.format_version(), 1);
+        row.in_image_fraction = 1.0;
+        assert_eq!(ds.read_visible_labels("auv0").unwrap(), [row]);
+        // A version-2 reader would refuse the 13-column file: the version decides the layout.
+        fs::write(dest.join(MANIFEST), manifest).unwrap();
+        let msg = DatasetDir::open(&dest)
+            .unwrap()
+            .read_visible_labels("auv0")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("visible.csv:1"), "{msg}");
     }
 
     #[test]

@@ -108,8 +108,8 @@ pub enum ErrorKind {
     /// `version` in manifest.json is not one this build reads.
     #[error("unsupported format version {found} (this build reads version {supported})")]
     UnknownVersion {
-        /// The version this build reads.
-        supported: u64,
+        /// The versions this build reads, e.g. `1 or 2`.
+        supported: &'static str,
         /// The `version` value found, as JSON (or `<missing>`).
         found: String,
     },

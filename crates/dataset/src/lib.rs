@@ -1,4 +1,5 @@
-//! Readers and writers for Nekton's DATASET/ and RESULTS/ directories, format version 1.
+//! Readers and writers for Nekton's DATASET/ (format version 2; version 1 is read too) and
+//! RESULTS/ (version 1) directories.
 //!
 //! This crate owns the on-disk formats of `shared/DESIGN.md` — a contract with outside tools
 //! (EuRoC CSV headers, TUM trajectories, Kalibr/EuRoC `sensor.yaml`) — and nothing else: it
@@ -40,7 +41,7 @@
 //! `<path>: <message>`, e.g.
 //! ```text
 //! DATASET/auv0/imu0/data.csv:12:5: field `a_RS_S_x [m s^-2]`: value "NaN" is not finite
-//! DATASET/manifest.json: unsupported format version 2 (this build reads version 1)
+//! DATASET/manifest.json: unsupported format version 3 (this build reads version 1 or 2)
 //! ```
 
 pub mod csv;
@@ -64,8 +65,8 @@ pub use json::{
     write_comm, write_merges, write_timing,
 };
 pub use manifest::{
-    DATASET_FORMAT, DatasetManifest, FORMAT_VERSION, RESULTS_FORMAT, ResultsManifest,
-    check_results_match_dataset, read_dataset_manifest, read_results_manifest,
+    DATASET_FORMAT, DATASET_VERSION, DatasetManifest, RESULTS_FORMAT, RESULTS_VERSION,
+    ResultsManifest, check_results_match_dataset, read_dataset_manifest, read_results_manifest,
     write_dataset_manifest, write_results_manifest,
 };
 pub use results::{ResultsDir, ResultsWriter};

@@ -9,14 +9,22 @@ use crate::error::{Error, ErrorKind, Result, one_line_message};
 use crate::fsutil::{read_text, write_file};
 use crate::types::validate_robot_name;
 
-/// The file format version this build reads and writes.
-pub const FORMAT_VERSION: u64 = 1;
+/// The DATASET/ format version this build writes. Version 2 added `in_image_fraction` to
+/// `labels/visible.csv` and rows for tags cut by the image edge; version 1 is still read.
+pub const DATASET_VERSION: u64 = 2;
+/// The DATASET/ versions this build reads.
+const DATASET_VERSIONS_READ: (&[u64], &str) = (&[1, 2], "1 or 2");
+/// The RESULTS/ format version this build reads and writes.
+pub const RESULTS_VERSION: u64 = 1;
+/// The RESULTS/ versions this build reads.
+const RESULTS_VERSIONS_READ: (&[u64], &str) = (&[1], "1");
 /// `format` of a DATASET/ manifest.
 pub const DATASET_FORMAT: &str = "nekton-dataset";
 /// `format` of a RESULTS/ manifest.
 pub const RESULTS_FORMAT: &str = "nekton-results";
 
-/// DATASET/`manifest.json` (format and version are implied: [`DATASET_FORMAT`], version 1).
+/// DATASET/`manifest.json` (the format is implied: [`DATASET_FORMAT`]; written as
+/// [`DATASET_VERSION`]).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct DatasetManifest {
     /// The scenario's `name`.
@@ -27,7 +35,8 @@ pub struct DatasetManifest {
     pub generator: String,
 }
 
-/// RESULTS/`manifest.json` (format and version are implied: [`RESULTS_FORMAT`], version 1).
+/// RESULTS/`manifest.json` (format and version are implied: [`RESULTS_FORMAT`],
+/// [`RESULTS_VERSION`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ResultsManifest {
     /// The `scenario` of the dataset the results were computed on.
@@ -55,15 +64,23 @@ struct ResultsWire {
 
 /// Reads DATASET/`manifest.json`: checks format, version and robot names.
 pub fn read_dataset_manifest(path: impl AsRef<Path>) -> Result<DatasetManifest> {
+    read_dataset_manifest_version(path).map(|(m, _)| m)
+}
+
+/// [`read_dataset_manifest`], with the format version the file declares.
+pub(crate) fn read_dataset_manifest_version(
+    path: impl AsRef<Path>,
+) -> Result<(DatasetManifest, u64)> {
     let path = path.as_ref();
-    let wire: DatasetWire = read_manifest(path, DATASET_FORMAT)?;
+    let wire: DatasetWire = read_manifest(path, DATASET_FORMAT, DATASET_VERSIONS_READ)?;
+    let version = wire.version;
     let manifest = DatasetManifest {
         scenario: wire.scenario,
         robots: wire.robots,
         generator: wire.generator,
     };
     check_robots(&manifest.robots).map_err(|m| Error::invalid(path, m))?;
-    Ok(manifest)
+    Ok((manifest, version))
 }
 
 /// Writes DATASET/`manifest.json` (pretty-printed, keys in a fixed order).
@@ -72,7 +89,7 @@ pub fn write_dataset_manifest(path: impl AsRef<Path>, manifest: &DatasetManifest
     check_robots(&manifest.robots).map_err(|m| Error::invalid(path, m))?;
     let wire = DatasetWire {
         format: DATASET_FORMAT.to_string(),
-        version: FORMAT_VERSION,
+        version: DATASET_VERSION,
         scenario: manifest.scenario.clone(),
         robots: manifest.robots.clone(),
         generator: manifest.generator.clone(),
@@ -82,7 +99,7 @@ pub fn write_dataset_manifest(path: impl AsRef<Path>, manifest: &DatasetManifest
 
 /// Reads RESULTS/`manifest.json`: checks format and version.
 pub fn read_results_manifest(path: impl AsRef<Path>) -> Result<ResultsManifest> {
-    let wire: ResultsWire = read_manifest(path.as_ref(), RESULTS_FORMAT)?;
+    let wire: ResultsWire = read_manifest(path.as_ref(), RESULTS_FORMAT, RESULTS_VERSIONS_READ)?;
     Ok(ResultsManifest {
         dataset: wire.dataset,
         config: wire.config,
@@ -93,7 +110,7 @@ pub fn read_results_manifest(path: impl AsRef<Path>) -> Result<ResultsManifest> 
 pub fn write_results_manifest(path: impl AsRef<Path>, manifest: &ResultsManifest) -> Result<()> {
     let wire = ResultsWire {
         format: RESULTS_FORMAT.to_string(),
-        version: FORMAT_VERSION,
+        version: RESULTS_VERSION,
         dataset: manifest.dataset.clone(),
         config: manifest.config.clone(),
     };
@@ -131,7 +148,11 @@ fn check_robots(robots: &[String]) -> std::result::Result<(), String> {
 
 /// Parses a manifest: `format` first, then `version`, then the rest (so that a file of another
 /// format or version is reported as such, not as a missing key).
-fn read_manifest<T: serde::de::DeserializeOwned>(path: &Path, format: &'static str) -> Result<T> {
+fn read_manifest<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    format: &'static str,
+    (versions, versions_text): (&[u64], &'static str),
+) -> Result<T> {
     let text = read_text(path)?;
     let value: Value = parse_json(path, &text)?;
     let found = |key: &str| {
@@ -146,9 +167,13 @@ fn read_manifest<T: serde::de::DeserializeOwned>(path: &Path, format: &'static s
         };
         return Err(Error::file(path, kind));
     }
-    if value.get("version").and_then(Value::as_u64) != Some(FORMAT_VERSION) {
+    if !value
+        .get("version")
+        .and_then(Value::as_u64)
+        .is_some_and(|v| versions.contains(&v))
+    {
         let kind = ErrorKind::UnknownVersion {
-            supported: FORMAT_VERSION,
+            supported: versions_text,
             found: found("version"),
         };
         return Err(Error::file(path, kind));
@@ -201,7 +226,7 @@ mod tests {
         assert_eq!(read_dataset_manifest(&path).unwrap(), dataset());
         let value: Value = serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(value["format"], "nekton-dataset");
-        assert_eq!(value["version"], 1);
+        assert_eq!(value["version"], 2);
         assert_eq!(value["robots"][1], "auv1");
     }
 
@@ -230,13 +255,13 @@ mod tests {
     #[test]
     fn rejects_unknown_version() {
         let msg = manifest_error(
-            r#"{"format": "nekton-dataset", "version": 2, "scenario": "s", "robots": [], "generator": "g"}"#,
+            r#"{"format": "nekton-dataset", "version": 3, "scenario": "s", "robots": [], "generator": "g"}"#,
         );
         assert!(
-            msg.contains("manifest.json: unsupported format version 2"),
+            msg.contains("manifest.json: unsupported format version 3"),
             "{msg}"
         );
-        assert!(msg.contains("reads version 1"), "{msg}");
+        assert!(msg.contains("reads version 1 or 2"), "{msg}");
         let msg = manifest_error(r#"{"format": "nekton-dataset"}"#);
         assert!(
             msg.contains("unsupported format version <missing>"),

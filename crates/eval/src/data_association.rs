@@ -12,8 +12,11 @@
 //!    robots; a false detection votes for "none"; ties go to the smaller landmark id, with "none"
 //!    last).
 //! 4. A detection is *correct* when it was associated (not rejected) and its key's physical tag is
-//!    its own label. Precision = correct / associated, recall = correct / true detections (those
-//!    with a label), F1 their harmonic mean.
+//!    its own label. Precision = correct / associated. Recall = correct / true detections, both
+//!    counted over detections of tags *whole* in the image and unoccluded (`in_image_fraction`
+//!    1 and `visible_fraction` ≥ [`WHOLE_MIN_VISIBLE`]): a tag cut by the image edge that the
+//!    detector finds is a true detection (precision counts it like any other), but one it
+//!    misses is not a miss. F1 is the harmonic mean of the two.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -28,6 +31,13 @@ use serde::{Deserialize, Serialize};
 /// the same id in the same frame is at least a tag's width (tens of pixels) away.
 pub const LABEL_MATCH_TOL_PX: f64 = 4.0;
 
+/// The least `visible_fraction` of a whole-in-image label counted as unoccluded for recall. A
+/// rendered label's fraction is the id buffer's pixel count over the projected area, which pixel
+/// rounding moves by a few percent either way; the geometric labels' 5 × 5 occlusion grid moves
+/// in steps of 4%. 0.95 keeps one hidden grid point and the rounding, and drops tags the seabed
+/// really hides.
+pub const WHOLE_MIN_VISIBLE: f64 = 0.95;
+
 /// One detection with its truth label and association.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LabelledDetection {
@@ -39,6 +49,8 @@ pub struct LabelledDetection {
     pub detection: u32,
     /// The physical tag it saw; `None` for a false detection.
     pub label: Option<LandmarkId>,
+    /// Its label is whole in the image and unoccluded (it counts for recall).
+    pub whole: bool,
     /// The key it was associated with; `None` when rejected (or not associated at all).
     pub key: Option<LandmarkKey>,
     /// Whether the association created the key (`new:<k>`).
@@ -72,7 +84,7 @@ pub fn label_detections(
             .push(d);
     }
     // Per (frame, tag id): nearest pairs first, each label once.
-    let mut label_of: BTreeMap<(Nanos, u32), LandmarkId> = BTreeMap::new();
+    let mut label_of: BTreeMap<(Nanos, u32), &VisibleRow> = BTreeMap::new();
     for (frame_tag, dets) in &detections_by_frame {
         let Some(cands) = labels_by_frame.get(frame_tag) else {
             continue;
@@ -102,7 +114,7 @@ pub fn label_detections(
             }
             used_d.insert(i);
             used_l.insert(j);
-            label_of.insert((dets[i].timestamp, dets[i].detection), cands[j].landmark);
+            label_of.insert((dets[i].timestamp, dets[i].detection), cands[j]);
         }
     }
     let mut assoc_of: BTreeMap<(Nanos, u32), &AssociationRow> = BTreeMap::new();
@@ -130,7 +142,10 @@ pub fn label_detections(
             robot: robot.to_string(),
             timestamp: d.timestamp,
             detection: d.detection,
-            label: label_of.get(&id).copied(),
+            label: label_of.get(&id).map(|l| l.landmark),
+            whole: label_of
+                .get(&id)
+                .is_some_and(|l| l.is_whole_in_image() && l.visible_fraction >= WHOLE_MIN_VISIBLE),
             key,
             is_new,
             has_association: assoc.is_some(),
@@ -198,8 +213,14 @@ pub struct DaEvent {
 pub struct DaMetrics {
     /// Detections (rows of detections.csv with this method).
     pub detections: usize,
-    /// Detections that match a truth label (real tags).
+    /// Detections that match a truth label (real tags, whole in the image or cut by its edge).
     pub true_detections: usize,
+    /// True detections of tags whole in the image and unoccluded (recall's denominator).
+    #[serde(default)]
+    pub whole_detections: usize,
+    /// Correct associations among `whole_detections` (recall's numerator).
+    #[serde(default)]
+    pub whole_correct: usize,
     /// Detections that match no truth label.
     pub false_detections: usize,
     /// Detections associated with a key (existing or new).
@@ -219,7 +240,7 @@ pub struct DaMetrics {
     pub missed_reobservations: usize,
     /// `correct / associated`; `null` when nothing was associated.
     pub precision: Option<f64>,
-    /// `correct / true_detections`; `null` when there were none.
+    /// `whole_correct / whole_detections`; `null` when there were none.
     pub recall: Option<f64>,
     /// Harmonic mean of precision and recall; `null` when either is.
     pub f1: Option<f64>,
@@ -262,6 +283,7 @@ pub fn score_robot(
                 Some(_) => m.true_detections += 1,
                 None => m.false_detections += 1,
             }
+            m.whole_detections += usize::from(d.whole);
             match &d.key {
                 Some(key) => {
                     m.associated += 1;
@@ -269,6 +291,7 @@ pub fn score_robot(
                     let correct = d.label.is_some() && phys == d.label;
                     if correct {
                         m.correct += 1;
+                        m.whole_correct += usize::from(d.whole);
                     } else {
                         m.wrong_associations += 1;
                         event(DaErrorKind::Wrong);
@@ -305,6 +328,8 @@ impl DaMetrics {
     pub fn add_counts(&mut self, other: &Self) {
         self.detections += other.detections;
         self.true_detections += other.true_detections;
+        self.whole_detections += other.whole_detections;
+        self.whole_correct += other.whole_correct;
         self.false_detections += other.false_detections;
         self.associated += other.associated;
         self.rejects += other.rejects;
@@ -318,7 +343,7 @@ impl DaMetrics {
     /// Computes precision, recall and F1 from the counts.
     pub fn finish(&mut self) {
         self.precision = ratio(self.correct, self.associated);
-        self.recall = ratio(self.correct, self.true_detections);
+        self.recall = ratio(self.whole_correct, self.whole_detections);
         self.f1 = match (self.precision, self.recall) {
             (Some(p), Some(r)) if p + r > 0.0 => Some(2.0 * p * r / (p + r)),
             (Some(_), Some(_)) => Some(0.0),
@@ -469,6 +494,7 @@ mod tests {
             corners: corners(x),
             distance_m: 2.0,
             visible_fraction: 1.0,
+            in_image_fraction: 1.0,
         }
     }
 
@@ -583,6 +609,40 @@ mod tests {
         assert_eq!((m.associated, m.correct, m.wrong_associations), (20, 19, 1));
         assert!((m.precision.unwrap() - 19.0 / 20.0).abs() < 1e-12);
         assert!((m.recall.unwrap() - 19.0 / 20.0).abs() < 1e-12);
+    }
+
+    /// A tag cut by the image edge that the detector finds is a true detection (before version-2
+    /// labels it was a false one); it counts for precision but not for recall, and neither does
+    /// a whole tag the seabed half hides.
+    #[test]
+    fn edge_and_occluded_tags_are_true_detections_outside_recall() {
+        let (mut labels, mut dets, mut assocs) = two_tags();
+        // Frames 0..10: a third tag (landmark 2, id 7) cut by the left edge, found and mapped.
+        for f in 0..10u64 {
+            let t = f * 100;
+            let mut l = label(t, 2, 7, -4.0);
+            l.in_image_fraction = 0.8;
+            l.visible_fraction = 0.8;
+            labels.push(l);
+            dets.push(det(t, 2, 7, -3.5));
+            assocs.push(assoc(t, 2, if f == 0 { "new:2" } else { "auv0:2" }));
+        }
+        // Frame 5: the left tag is half hidden and rejected; frame 6: the edge tag rejected.
+        labels[10].visible_fraction = 0.5;
+        assocs[11] = assoc(500, 1, "reject");
+        assocs[26] = assoc(600, 2, "reject");
+        let m = score(&labels, &dets, &assocs);
+        assert_eq!((m.true_detections, m.false_detections), (30, 0));
+        assert_eq!((m.associated, m.correct), (28, 28));
+        assert_eq!(m.precision, Some(1.0));
+        // Recall over the 19 whole, unoccluded detections, all correct.
+        assert_eq!((m.whole_detections, m.whole_correct), (19, 19));
+        assert_eq!(m.recall, Some(1.0));
+        // Without the edge label the same detections are false detections.
+        labels.retain(|l| l.landmark != LandmarkId(2));
+        let m = score(&labels, &dets, &assocs);
+        assert_eq!((m.true_detections, m.false_detections), (20, 10));
+        assert!((m.precision.unwrap() - 19.0 / 28.0).abs() < 1e-12);
     }
 
     #[test]

@@ -79,7 +79,14 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
     let mut labels_seen: BTreeSet<LandmarkId> = BTreeSet::new();
     for robot in &robots {
         let labels = dataset.read_visible_labels(robot)?;
-        labels_seen.extend(labels.iter().map(|l| l.landmark));
+        // The tags the team could have mapped: seen whole at least once (a tag only ever cut by
+        // the image edge gives no corners to map it from).
+        labels_seen.extend(
+            labels
+                .iter()
+                .filter(|l| l.is_whole_in_image())
+                .map(|l| l.landmark),
+        );
         let detections = results.read_detections(robot)?;
         let associations = results.read_associations(robot)?;
         let (labelled, orphans) = label_detections(robot, &labels, &detections, &associations);

@@ -95,6 +95,9 @@ pub(crate) fn write_plots(
         .map(|l| (l.landmark, l.world_from_tag.translation.vector))
         .collect();
     let mut plots = Vec::new();
+    if dataset.robots().len() > 1 {
+        team_maps(runs, dataset, results, &truth_tags, dir, &mut plots)?;
+    }
     for robot in dataset.robots() {
         let truth: Vec<(f64, f64)> = dataset
             .read_groundtruth_tum(robot)?
@@ -109,6 +112,7 @@ pub(crate) fn write_plots(
         let seen: BTreeSet<_> = dataset
             .read_visible_labels(robot)?
             .iter()
+            .filter(|l| l.is_whole_in_image())
             .map(|l| l.landmark)
             .collect();
         let seen_tags: Vec<(f64, f64)> = truth_tags
@@ -147,10 +151,13 @@ pub(crate) fn write_plots(
                 &dir.join(&file),
                 &title,
                 &TopDown {
-                    truth: &truth,
-                    estimate: &estimate,
+                    layers: vec![Layer {
+                        robot,
+                        truth: truth.clone(),
+                        estimate,
+                        landmarks,
+                    }],
                     seen_tags: &seen_tags,
-                    landmarks: &landmarks,
                     how,
                 },
             )
@@ -225,12 +232,119 @@ pub(crate) fn write_plots(
     Ok(plots)
 }
 
+/// One robot's layer of a top-down plot, world x/y.
+struct Layer<'a> {
+    robot: &'a str,
+    truth: Vec<(f64, f64)>,
+    estimate: Vec<(f64, f64)>,
+    landmarks: Vec<(f64, f64)>,
+}
+
+/// The first plots of a multi-robot report: per run, every robot's path and landmarks from
+/// map/landmarks.csv (the merged map) over the truth, each placed by its robot's known start
+/// (robots that merged share their team's frame, so this is the team map as one robot holds it).
+fn team_maps(
+    runs: &[(String, Metrics)],
+    dataset: &DatasetDir,
+    results: &[ResultsDir],
+    truth_tags: &[(nekton_dataset::LandmarkId, Vector3<f64>)],
+    dir: &Path,
+    plots: &mut Vec<Plot>,
+) -> Result<(), EvalError> {
+    let mut truths = Vec::new();
+    let mut seen = BTreeSet::new();
+    for robot in dataset.robots() {
+        let truth: Vec<(f64, f64)> = dataset
+            .read_groundtruth_tum(robot)?
+            .iter()
+            .map(|r| {
+                (
+                    r.world_from_body.translation.x,
+                    r.world_from_body.translation.y,
+                )
+            })
+            .collect();
+        truths.push(truth);
+        seen.extend(
+            dataset
+                .read_visible_labels(robot)?
+                .iter()
+                .filter(|l| l.is_whole_in_image())
+                .map(|l| l.landmark),
+        );
+    }
+    let seen_tags: Vec<(f64, f64)> = truth_tags
+        .iter()
+        .filter(|(id, _)| seen.contains(id))
+        .map(|(_, p)| (p.x, p.y))
+        .collect();
+    for ((label, m), res) in runs.iter().zip(results) {
+        let map = res.read_map_landmarks()?;
+        let mut layers = Vec::new();
+        for (robot, truth) in dataset.robots().iter().zip(&truths) {
+            let Some(rm) = m.robots.get(robot) else {
+                continue;
+            };
+            let to_world = rm.world_from_map.to_pose();
+            let xy = |p: &Vector3<f64>| {
+                let w = to_world.transform_point(p);
+                (w.x, w.y)
+            };
+            layers.push(Layer {
+                robot,
+                truth: truth.clone(),
+                estimate: res
+                    .read_trajectory(robot)?
+                    .iter()
+                    .map(|r| xy(&r.world_from_body.translation.vector))
+                    .collect(),
+                landmarks: map
+                    .iter()
+                    .filter(|l| &l.landmark_key.robot == robot)
+                    .map(|l| xy(&l.world_from_tag.translation.vector))
+                    .collect(),
+            });
+        }
+        let file = format!("team_map_{}.png", slug(label));
+        let title = format!("{label}: team map and paths from above");
+        top_down(
+            &dir.join(&file),
+            &title,
+            &TopDown {
+                layers,
+                seen_tags: &seen_tags,
+                how: "known start",
+            },
+        )
+        .map_err(|e| EvalError::Report {
+            path: dir.join(&file),
+            message: format!("cannot draw: {e}"),
+        })?;
+        plots.push(Plot {
+            file,
+            title,
+            caption: "The merged map (map/landmarks.csv) and every robot's path, top-down in world \
+                      coordinates (x east, y north, metres; equal scale). Black: true paths from the green \
+                      starts, and circles for the true tags any robot saw whole; colours: each robot's \
+                      estimated path and the landmarks it created (a landmark merged from another robot \
+                      keeps its creator's colour), placed by the first robot of its team's true start pose (no \
+                      fitting). Robots that merged share one frame, so a team whose crosses sit on the \
+                      circles has a consistent joint map; a robot that never merged is placed by its own start."
+                .into(),
+        });
+    }
+    Ok(())
+}
+
 struct TopDown<'a> {
-    truth: &'a [(f64, f64)],
-    estimate: &'a [(f64, f64)],
+    layers: Vec<Layer<'a>>,
     seen_tags: &'a [(f64, f64)],
-    landmarks: &'a [(f64, f64)],
     how: &'a str,
+}
+
+/// A robot's colour in top-down plots: the palette without green, which marks starts.
+fn robot_colour(i: usize) -> RGBColor {
+    colour(if i >= 2 { i + 1 } else { i })
 }
 
 const W: u32 = 1000;
@@ -255,11 +369,10 @@ fn legend_line(c: RGBColor, dashed: bool) -> impl Fn((i32, i32)) -> PathElement<
 fn top_down(path: &Path, title: &str, d: &TopDown<'_>) -> Result<(), String> {
     let size = (900, 900);
     let all: Vec<&(f64, f64)> = d
-        .truth
+        .layers
         .iter()
-        .chain(d.estimate)
+        .flat_map(|l| l.truth.iter().chain(&l.estimate).chain(&l.landmarks))
         .chain(d.seen_tags)
-        .chain(d.landmarks)
         .collect();
     let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
         (
@@ -301,7 +414,6 @@ fn top_down(path: &Path, title: &str, d: &TopDown<'_>) -> Result<(), String> {
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(pe)?;
-    let blue = colour(0);
     chart
         .draw_series(
             d.seen_tags
@@ -311,34 +423,58 @@ fn top_down(path: &Path, title: &str, d: &TopDown<'_>) -> Result<(), String> {
         .map_err(pe)?
         .label("true tags seen")
         .legend(|(x, y)| Circle::new((x + 10, y), 6, BLACK.stroke_width(1)));
-    chart
-        .draw_series(
-            d.landmarks
-                .iter()
-                .map(|&p| Cross::new(p, 5, blue.stroke_width(2))),
-        )
-        .map_err(pe)?
-        .label(format!("estimated tags ({})", d.how))
-        .legend(move |(x, y)| Cross::new((x + 10, y), 5, blue.stroke_width(2)));
-    chart
-        .draw_series(LineSeries::new(
-            d.truth.iter().copied(),
-            BLACK.stroke_width(2),
-        ))
-        .map_err(pe)?
-        .label("true path")
-        .legend(legend_line(BLACK, false));
-    chart
-        .draw_series(LineSeries::new(
-            d.estimate.iter().copied(),
-            blue.stroke_width(2),
-        ))
-        .map_err(pe)?
-        .label(format!("estimated path ({})", d.how))
-        .legend(legend_line(blue, false));
+    let team = d.layers.len() > 1;
+    for (i, l) in d.layers.iter().enumerate() {
+        let c = robot_colour(i);
+        chart
+            .draw_series(
+                l.landmarks
+                    .iter()
+                    .map(|&p| Cross::new(p, 5, c.stroke_width(2))),
+            )
+            .map_err(pe)?
+            .label(if team {
+                format!("{}'s landmarks", l.robot)
+            } else {
+                format!("estimated tags ({})", d.how)
+            })
+            .legend(move |(x, y)| Cross::new((x + 10, y), 5, c.stroke_width(2)));
+    }
+    for (i, l) in d.layers.iter().enumerate() {
+        let series = chart
+            .draw_series(LineSeries::new(
+                l.truth.iter().copied(),
+                BLACK.stroke_width(2),
+            ))
+            .map_err(pe)?;
+        if i == 0 {
+            series
+                .label(if team { "true paths" } else { "true path" })
+                .legend(legend_line(BLACK, false));
+        }
+    }
+    for (i, l) in d.layers.iter().enumerate() {
+        let c = robot_colour(i);
+        chart
+            .draw_series(LineSeries::new(
+                l.estimate.iter().copied(),
+                c.stroke_width(2),
+            ))
+            .map_err(pe)?
+            .label(if team {
+                format!("{} estimated path", l.robot)
+            } else {
+                format!("estimated path ({})", d.how)
+            })
+            .legend(legend_line(c, false));
+    }
     let green = colour(2);
     chart
-        .draw_series(d.truth.first().map(|&p| Circle::new(p, 7, green.filled())))
+        .draw_series(
+            d.layers
+                .iter()
+                .filter_map(|l| l.truth.first().map(|&p| Circle::new(p, 7, green.filled()))),
+        )
         .map_err(pe)?
         .label("start")
         .legend(move |(x, y)| Circle::new((x + 10, y), 7, green.filled()));

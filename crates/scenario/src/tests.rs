@@ -55,6 +55,7 @@ fn shipped_scenarios_are_valid() {
     assert_eq!(
         names,
         [
+            ("demo".to_owned(), 3),
             ("formation".to_owned(), 3),
             ("four-auvs-reuse".to_owned(), 4),
             ("tiny".to_owned(), 1),
@@ -64,12 +65,22 @@ fn shipped_scenarios_are_valid() {
     let reuse = Scenario::load(&dir.join("four-auvs-reuse.toml")).unwrap();
     assert_eq!(reuse.tags.count, 3 * reuse.tags.id_pool, "ids reused 3x");
     assert_eq!(reuse.comm.packet_loss, 0.25);
+    // The demo shows what the product is for: a team, ambiguous ids, a lossy network.
+    let demo = Scenario::load(&dir.join("demo.toml")).unwrap();
+    assert!(demo.robots.len() >= 2);
+    assert_eq!(demo.tags.count, 3 * demo.tags.id_pool, "ids reused 3x");
+    assert_eq!(demo.comm.packet_loss, 0.3);
 }
 
 #[test]
 fn resolved_toml_round_trips() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
-    for name in ["tiny.toml", "two-auvs.toml", "four-auvs-reuse.toml"] {
+    for name in [
+        "tiny.toml",
+        "two-auvs.toml",
+        "four-auvs-reuse.toml",
+        "demo.toml",
+    ] {
         let s = Scenario::load(&dir.join(name)).unwrap();
         let text = s.to_toml_string().unwrap();
         let back = Scenario::from_toml_str(&text).unwrap();

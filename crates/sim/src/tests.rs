@@ -142,32 +142,82 @@ fn labels_back_project_onto_the_true_corners() {
                 );
                 checked += 1;
             }
-            assert!(l.visible_fraction >= s.camera.min_visible_fraction);
+            // Not hidden by the seabed: at least the scenario's share of the in-image part.
+            assert!(
+                l.visible_fraction / l.in_image_fraction >= s.camera.min_visible_fraction - 1e-12
+            );
         }
     }
     assert!(checked > 100, "tiny sees tags: {checked} corners checked");
 }
 
+/// Whole tags have every corner in the image and `in_image_fraction` 1; tags cut by the image
+/// edge are labelled too, with some corner outside and a fraction in (0, 1) that matches the
+/// share of a fine grid of points on the tag that lands in the image.
 #[test]
-fn labels_are_inside_the_image_and_tags_outside_are_not_labelled() {
+fn whole_and_edge_tags_are_labelled_with_their_in_image_fraction() {
     let s = Scenario::from_toml_str(TINY).unwrap();
     let out = sim(&s);
     let frames = &out.robots[0].frames;
-    let total: usize = frames.iter().map(|f| f.labels.len()).sum();
-    let mean = total as f64 / frames.len() as f64;
-    assert!(mean > 0.5, "tiny sees tags in most frames: mean {mean}");
+    let whole: usize = frames
+        .iter()
+        .flat_map(|f| &f.labels)
+        .filter(|l| l.in_image_fraction == 1.0)
+        .count();
+    let mean = whole as f64 / frames.len() as f64;
+    assert!(
+        mean > 0.5,
+        "tiny sees whole tags in most frames: mean {mean}"
+    );
+    let mut cut = 0;
     for f in frames {
+        let world_from_camera = f.world_from_body * out.body_from_camera;
+        let camera_from_world = world_from_camera.inverse();
         for l in &f.labels {
-            for c in &l.corners {
-                assert!(out.camera.in_image(c, 0.0));
-            }
+            let in_image = l
+                .corners
+                .iter()
+                .filter(|c| out.camera.in_image(c, 0.0))
+                .count();
             assert!(l.distance_m > 1.5 && l.distance_m < 6.0, "{}", l.distance_m);
+            if l.in_image_fraction == 1.0 {
+                assert_eq!(in_image, 4, "a whole tag has its corners in the image");
+                continue;
+            }
+            assert!(in_image < 4 && l.in_image_fraction > 0.0 && l.in_image_fraction < 1.0);
+            assert!(l.visible_fraction <= l.in_image_fraction);
+            // The clipped outline against a 40 × 40 grid of the tag's points.
+            let tag = &out.tags[l.landmark as usize];
+            let camera_from_tag = camera_from_world * tag.world_from_tag;
+            let n = 40;
+            let half = tag.size_m / 2.0;
+            let inside = (0..n * n)
+                .filter(|i| {
+                    let u = ((i % n) as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+                    let v = ((i / n) as f64 + 0.5) / n as f64 * 2.0 - 1.0;
+                    let p = camera_from_tag.transform_point(&Vector3::new(u * half, v * half, 0.0));
+                    out.camera
+                        .project(&p)
+                        .is_some_and(|px| out.camera.in_image(&px, 0.0))
+                })
+                .count();
+            let grid = inside as f64 / (n * n) as f64;
+            // The grid's cells straddling the image edge: one cell row's worth, 1/40 per side.
+            assert!(
+                (grid - l.in_image_fraction).abs() < 0.05,
+                "landmark {} at {}: grid {grid} vs clipped {}",
+                l.landmark,
+                f.t_ns,
+                l.in_image_fraction
+            );
+            cut += 1;
         }
         assert!(
             f.labels.len() < out.tags.len() / 2,
             "not every tag is seen at once"
         );
     }
+    assert!(cut > 10, "tiny's edges cut tags: {cut} labels");
 }
 
 #[test]

@@ -117,7 +117,7 @@ fn rejects_non_monotonic_timestamps() {
 fn equal_timestamps_ok_where_non_decreasing() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("labels").join("visible.csv");
-    let row = |t: u64, landmark: u32| format!("{t},{landmark},7,1,2,3,4,5,6,7,8,2.5,1\n");
+    let row = |t: u64, landmark: u32| format!("{t},{landmark},7,1,2,3,4,5,6,7,8,2.5,1,1\n");
     let header = VisibleRow::header();
     fs::create_dir_all(path.parent().unwrap()).unwrap();
     fs::write(

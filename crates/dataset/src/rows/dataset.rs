@@ -257,9 +257,68 @@ pub struct VisibleRow {
     pub distance_m: f64,
     /// Fraction of the tag's area unoccluded and inside the image, in [0, 1].
     pub visible_fraction: f64,
+    /// Fraction of the tag's projected area inside the image, in (0, 1]; exactly 1 when all of
+    /// its outline is (then all four corners are in `corners`' image). Format version 2; a
+    /// version-1 dataset reads as 1 (it listed only such tags).
+    pub in_image_fraction: f64,
+}
+
+impl VisibleRow {
+    /// The whole black square is inside the image (all four corners seen).
+    pub fn is_whole_in_image(&self) -> bool {
+        self.in_image_fraction >= 1.0
+    }
+
+    fn parse_v1(f: &mut Fields<'_>) -> Result<Self> {
+        Ok(Self {
+            timestamp: f.nanos()?,
+            landmark: LandmarkId(f.u32()?),
+            tag_id: f.tag_id()?,
+            corners: f.corners()?,
+            distance_m: f.f64()?,
+            visible_fraction: f.f64()?,
+            in_image_fraction: 1.0,
+        })
+    }
 }
 
 impl TableRow for VisibleRow {
+    const ORDER: TimeOrder = TimeOrder::NonDecreasing;
+
+    fn header() -> &'static str {
+        "#timestamp [ns],landmark,tag_id,c0x,c0y,c1x,c1y,c2x,c2y,c3x,c3y,distance_m,\
+         visible_fraction,in_image_fraction"
+    }
+
+    fn timestamp(&self) -> Option<Nanos> {
+        Some(self.timestamp)
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        let mut row = Self::parse_v1(f)?;
+        row.in_image_fraction = f64_where(f, "in (0, 1]", |v| v > 0.0 && v <= 1.0)?;
+        Ok(row)
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.nanos(self.timestamp);
+        out.u64(self.landmark.0.into());
+        out.u64(self.tag_id.0.into());
+        out.corners(&self.corners)?;
+        out.f64s([
+            self.distance_m,
+            self.visible_fraction,
+            self.in_image_fraction,
+        ])
+    }
+}
+
+/// `labels/visible.csv` of a format-version-1 dataset (no `in_image_fraction`; only tags wholly
+/// inside the image were listed). Written only by tests that make an old dataset.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct VisibleRowV1(pub VisibleRow);
+
+impl TableRow for VisibleRowV1 {
     const ORDER: TimeOrder = TimeOrder::NonDecreasing;
 
     fn header() -> &'static str {
@@ -268,26 +327,20 @@ impl TableRow for VisibleRow {
     }
 
     fn timestamp(&self) -> Option<Nanos> {
-        Some(self.timestamp)
+        Some(self.0.timestamp)
     }
 
     fn parse(f: &mut Fields<'_>) -> Result<Self> {
-        Ok(Self {
-            timestamp: f.nanos()?,
-            landmark: LandmarkId(f.u32()?),
-            tag_id: f.tag_id()?,
-            corners: f.corners()?,
-            distance_m: f.f64()?,
-            visible_fraction: f.f64()?,
-        })
+        VisibleRow::parse_v1(f).map(Self)
     }
 
     fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
-        out.nanos(self.timestamp);
-        out.u64(self.landmark.0.into());
-        out.u64(self.tag_id.0.into());
-        out.corners(&self.corners)?;
-        out.f64s([self.distance_m, self.visible_fraction])
+        let r = &self.0;
+        out.nanos(r.timestamp);
+        out.u64(r.landmark.0.into());
+        out.u64(r.tag_id.0.into());
+        out.corners(&r.corners)?;
+        out.f64s([r.distance_m, r.visible_fraction])
     }
 }
 
@@ -467,9 +520,29 @@ mod tests {
                 corners,
                 distance_m: 2.5,
                 visible_fraction: 0.75,
+                in_image_fraction: 0.8 + f64::from(l) * 0.2,
             })
             .collect();
         round_trip(dir.path(), "labels/visible.csv", &rows);
+    }
+
+    #[test]
+    fn rejects_in_image_fraction_outside_0_1() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("visible.csv");
+        let header = VisibleRow::header();
+        for bad in ["0", "1.5", "-0.1"] {
+            fs::write(
+                &path,
+                format!("{header}\n7,0,3,1,1,2,1,2,2,1,2,2.5,0.5,{bad}\n"),
+            )
+            .unwrap();
+            let msg = read_rows::<VisibleRow>(&path).unwrap_err().to_string();
+            assert!(
+                msg.contains("visible.csv:2:14: field `in_image_fraction`"),
+                "{bad}: {msg}"
+            );
+        }
     }
 
     proptest! {

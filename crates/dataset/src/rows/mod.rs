@@ -4,6 +4,7 @@ mod dataset;
 mod results;
 mod tum;
 
+pub(crate) use dataset::VisibleRowV1;
 pub use dataset::{
     CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, VisibleRow,
 };

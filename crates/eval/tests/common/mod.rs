@@ -134,6 +134,7 @@ pub fn handmade_dataset(dest: &Path, scenario: &str) -> DatasetDir {
                     corners: square(c),
                     distance_m: d.norm(),
                     visible_fraction: 1.0,
+                    in_image_fraction: 1.0,
                 });
             }
         }

@@ -8,6 +8,29 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector2};
 use crate::error::{Error, ErrorKind, Result};
 use crate::types::Nanos;
 
+/// Magnitudes from this one up to [`PLAIN_BELOW`] are written without an exponent. Display never
+/// uses one, so a tiny value became `0.` and dozens of zeros (a pose's -9.7e-22 m came out as 40
+/// characters); the bounds are those of Rust's `{:?}` and Python's `repr` for floats, so a file
+/// reads like what those print (datasets/FORMAT.md, Floats).
+const PLAIN_FROM: f64 = 1e-4;
+/// See [`PLAIN_FROM`]; from 1e16 on, Display pads with zeros that carry no digits.
+const PLAIN_BELOW: f64 = 1e16;
+
+/// Appends `value` in the shortest form that reads back as the identical f64: zero and
+/// magnitudes in [1e-4, 1e16) as Rust's Display writes them (`0.1`, `-0`, `1`, `123456.789`),
+/// others as Rust's `{:e}` does (`-9.708447863759129e-22`, `1e16`; mantissa digits as few as
+/// round-trip needs, no `+`, no padding of the exponent). Both forms parse with Rust's
+/// `str::parse::<f64>`, numpy's `loadtxt`, pandas and evo.
+fn push_f64(buf: &mut String, value: f64) {
+    let magnitude = value.abs();
+    // Writing to a String cannot fail.
+    let _ = if magnitude == 0.0 || (PLAIN_FROM..PLAIN_BELOW).contains(&magnitude) {
+        write!(buf, "{value}")
+    } else {
+        write!(buf, "{value:e}")
+    };
+}
+
 /// Writes the fields of one row, in header order, with the separator between them.
 pub struct RowWriter<'a> {
     path: &'a Path,
@@ -98,7 +121,8 @@ impl<'a> RowWriter<'a> {
         self.u64(u64::from(value));
     }
 
-    /// A finite f64 in Rust's shortest round-trip form; NaN and infinities are errors.
+    /// A finite f64 in shortest round-trip form (see [`push_f64`]); NaN and infinities are
+    /// errors.
     pub fn f64(&mut self, value: f64) -> Result<()> {
         let column = self.start_field();
         if !value.is_finite() {
@@ -108,7 +132,7 @@ impl<'a> RowWriter<'a> {
             };
             return Err(Error::at(self.path, self.line, column, kind));
         }
-        let _ = write!(self.buf, "{value}");
+        push_f64(self.buf, value);
         Ok(())
     }
 
@@ -147,5 +171,53 @@ impl<'a> RowWriter<'a> {
             value.0 / 1_000_000_000,
             value.0 % 1_000_000_000
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn written(value: f64) -> String {
+        let mut buf = String::new();
+        push_f64(&mut buf, value);
+        buf
+    }
+
+    #[test]
+    fn tiny_and_huge_floats_get_an_exponent_and_round_trip() {
+        let cases = [
+            (-9.708447863759129e-22, "-9.708447863759129e-22"),
+            (1e-300, "1e-300"),
+            (5e-324, "5e-324"),
+            (9.999999999999999e-5, "9.999999999999999e-5"),
+            (1e16, "1e16"),
+            (-1.7976931348623157e308, "-1.7976931348623157e308"),
+        ];
+        for (value, text) in cases {
+            assert_eq!(written(value), text);
+            let back: f64 = text.parse().unwrap();
+            assert_eq!(back.to_bits(), value.to_bits(), "{text}");
+        }
+    }
+
+    #[test]
+    fn ordinary_floats_are_written_as_display_writes_them() {
+        let cases = [
+            (0.0, "0"),
+            (-0.0, "-0"),
+            (1.0, "1"),
+            (0.1, "0.1"),
+            (1e-4, "0.0001"),
+            (-0.3333333333333333, "-0.3333333333333333"),
+            (123456.789, "123456.789"),
+            (9999999999999998.0, "9999999999999998"),
+        ];
+        for (value, text) in cases {
+            assert_eq!(written(value), text);
+            assert_eq!(written(value), value.to_string());
+            let back: f64 = text.parse().unwrap();
+            assert_eq!(back.to_bits(), value.to_bits(), "{text}");
+        }
     }
 }

@@ -68,8 +68,9 @@ mod tests {
             .collect();
         round_trip(dir.path(), "trajectory.tum", &rows);
         let text = fs::read_to_string(dir.path().join("trajectory.tum")).unwrap();
+        // z is 1e-300: with an exponent, not as 300 zeros (FORMAT.md, CSV).
         assert!(
-            text.starts_with("# t x y z qx qy qz qw\n1.000000001 0.1 -0 "),
+            text.starts_with("# t x y z qx qy qz qw\n1.000000001 0.1 -0 1e-300 "),
             "{text}"
         );
     }

@@ -129,7 +129,7 @@ fn fr1_xyz_rpe_one_frame() {
         ..RpeOptions::default()
     };
     let r = rpe(&pairs.reference, &pairs.estimate, &options).unwrap();
-    assert_eq!(r.pairs.len(), 784);
+    assert_eq!(r.pairs.len(), 784, "evo: compared 784 relative pose pairs");
     check(
         "RPE 1 f",
         &[
@@ -149,8 +149,8 @@ fn fr1_xyz_rpe_one_metre() {
     };
     let r = rpe(&pairs.reference, &pairs.estimate, &options).unwrap();
     // evo 1.38 starts the consecutive pairs at pose 0 (evo 1.36 found 7, starting at pose 78).
-    assert_eq!(r.pairs.len(), 8);
-    assert_eq!(r.pairs[0].0, 0);
+    assert_eq!(r.pairs.len(), 8, "evo: compared 8 relative pose pairs");
+    assert_eq!(r.pairs[0], (0, 78));
     check(
         "RPE 1 m",
         &[
@@ -160,10 +160,43 @@ fn fr1_xyz_rpe_one_metre() {
     );
 }
 
+/// fr1/xyz's matched reference path is 8.0 m long, so 5 m gives one pair (a second would need
+/// 10 m): a check of the pair selection and of one relative error, not an error statistic.
+#[test]
+fn fr1_xyz_rpe_five_metres() {
+    let pairs = fr1_xyz();
+    let options = RpeOptions {
+        delta: Delta::Metres(5.0),
+        alignment: Alignment::Se3,
+        ..RpeOptions::default()
+    };
+    let r = rpe(&pairs.reference, &pairs.estimate, &options).unwrap();
+    assert_eq!(r.pairs, [(0, 387)], "evo: compared 1 relative pose pair");
+    check(
+        "RPE 5 m",
+        &full(
+            &r.stats,
+            [0.015896, 0.015896, 0.015896, 0.015896, 0.015896, 0.0],
+        ),
+    );
+}
+
+#[test]
+fn v102_association_matches_evo() {
+    let pairs = v102();
+    assert_eq!(
+        pairs.len(),
+        798,
+        "evo: found 798 of 807 possible matching timestamps"
+    );
+    assert_eq!(pairs.max_pairs, 807);
+}
+
 #[test]
 fn v102_ape_unaligned() {
     let pairs = v102();
     let r = ate(&pairs.reference, &pairs.estimate, Alignment::None).unwrap();
+    assert_eq!(r.stats.count, 798);
     check("V102 APE none", &[("rmse", r.stats.rmse, 2.554174)]);
 }
 
@@ -171,11 +204,52 @@ fn v102_ape_unaligned() {
 fn v102_ape_se3() {
     let pairs = v102();
     let r = ate(&pairs.reference, &pairs.estimate, Alignment::Se3).unwrap();
+    assert_eq!(r.stats.count, 798);
     check(
         "V102 APE -a",
         &full(
             &r.stats,
             [0.091727, 0.081522, 0.077912, 0.255817, 0.002620, 0.042049],
+        ),
+    );
+}
+
+#[test]
+fn v102_rpe_one_metre() {
+    let pairs = v102();
+    let options = RpeOptions {
+        delta: Delta::Metres(1.0),
+        alignment: Alignment::Se3,
+        ..RpeOptions::default()
+    };
+    let r = rpe(&pairs.reference, &pairs.estimate, &options).unwrap();
+    assert_eq!(r.pairs.len(), 72, "evo: compared 72 relative pose pairs");
+    assert_eq!(r.pairs[0], (0, 17));
+    check(
+        "V102 RPE 1 m",
+        &full(
+            &r.stats,
+            [0.060284, 0.047426, 0.035773, 0.245870, 0.009379, 0.037215],
+        ),
+    );
+}
+
+#[test]
+fn v102_rpe_five_metres() {
+    let pairs = v102();
+    let options = RpeOptions {
+        delta: Delta::Metres(5.0),
+        alignment: Alignment::Se3,
+        ..RpeOptions::default()
+    };
+    let r = rpe(&pairs.reference, &pairs.estimate, &options).unwrap();
+    assert_eq!(r.pairs.len(), 15, "evo: compared 15 relative pose pairs");
+    assert_eq!(r.pairs[0], (0, 62));
+    check(
+        "V102 RPE 5 m",
+        &full(
+            &r.stats,
+            [0.099949, 0.090095, 0.091907, 0.163951, 0.021001, 0.043275],
         ),
     );
 }

@@ -33,7 +33,7 @@ use nekton_scenario::Scenario;
 use nekton_seif::pipeline::{self, Stepper};
 use nekton_seif::{Backend, Ekf};
 
-use crate::cli::bad_input;
+use crate::cli::{bad_input, count};
 use crate::progress;
 use crate::run::{Associator, RobotData, RunOptions};
 use crate::team::{TeamOutcome, known_frames, read_topology, robot_outcome};
@@ -243,14 +243,16 @@ pub(crate) fn run_central(
         (None, _) => "no formation in the scenario".to_owned(),
         (Some(_), false) => "formation coupling ignored (--no-coupling)".to_owned(),
         (Some(c), true) => format!(
-            "{factors} formation factors (σ {} m, γ {} 1/s)",
-            opts.coupling_sigma_m, c.gain
+            "{} (σ {} m, γ {} 1/s)",
+            count(factors, "formation factor"),
+            opts.coupling_sigma_m,
+            c.gain
         ),
     };
     let lines = vec![format!(
-        "central: one joint EKF over {} robots, {} landmarks; {coupling_line}",
-        data.len(),
-        map.len()
+        "central: one joint EKF over {}, {}; {coupling_line}",
+        count(data.len(), "robot"),
+        count(map.len(), "landmark")
     )];
     // Every robot is in robot 0's frame from the start: one frame-join record per other robot
     // at its first frame, with the known T and no matched pairs (nothing was matched or sent).

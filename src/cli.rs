@@ -375,6 +375,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// `n` and a regular noun (plural: noun + "s", as every count the CLI prints is), singular
+/// only for exactly 1: `1 robot`, `0 robots`, `2 robots`.
+pub(crate) fn count<N>(n: N, noun: &str) -> String
+where
+    N: Copy + std::fmt::Display + PartialEq + From<u8>,
+{
+    let plural = if n == N::from(1) { "" } else { "s" };
+    format!("{n} {noun}{plural}")
+}
+
 /// A progress note on stderr (stdout stays for results).
 pub(crate) fn note(message: &str) {
     let _ = writeln!(std::io::stderr(), "{message}");
@@ -433,4 +443,16 @@ pub(crate) fn install_panic_hook() {
             location.unwrap_or_default()
         );
     }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count;
+
+    #[test]
+    fn counts_are_singular_only_for_one() {
+        assert_eq!(count(1_usize, "robot"), "1 robot");
+        assert_eq!(count(0_usize, "robot"), "0 robots");
+        assert_eq!(count(2_u64, "link slot"), "2 link slots");
+    }
 }

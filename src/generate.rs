@@ -10,6 +10,7 @@ use nekton_dataset::{
 use nekton_scenario::Scenario;
 use nekton_sim::{RobotSim, Simulation};
 
+use crate::cli::count;
 use crate::progress;
 use crate::render::image_name;
 
@@ -28,13 +29,13 @@ impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} robots, {} frames, {} tags, {:.2} tags per frame, {}/{} link slots delivered",
-            self.robots,
-            self.frames,
-            self.tags,
+            "{}, {}, {}, {:.2} tags per frame, {}/{} delivered",
+            count(self.robots, "robot"),
+            count(self.frames, "frame"),
+            count(self.tags, "tag"),
             self.mean_tags_per_frame,
             self.links_delivered,
-            self.links_total
+            count(self.links_total, "link slot")
         )
     }
 }

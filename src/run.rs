@@ -28,7 +28,7 @@ use nekton_seif::measure::CameraRig;
 use nekton_seif::pipeline::{self, PipelineConfig};
 use nekton_seif::{Backend, Ekf, Seif, SeifConfig, Sparsification};
 
-use crate::cli::bad_input;
+use crate::cli::{bad_input, count};
 use crate::predict::predict;
 use crate::progress;
 
@@ -250,10 +250,10 @@ pub(crate) fn run(
         let (frontend_ms, skipped_frames) = match &r.guided {
             Some((ms, skipped, full)) => {
                 lines.push(format!(
-                    "{}: prediction-guided detection, {} of {} frames searched in full",
+                    "{}: prediction-guided detection, {} of {} searched in full",
                     d.name,
                     full,
-                    ms.len()
+                    count(ms.len(), "frame")
                 ));
                 (ms.as_slice(), *skipped)
             }
@@ -270,13 +270,13 @@ pub(crate) fn run(
             .stages
             .insert(format!("{}/backend", d.name), stage(&r.backend_ms));
         lines.push(format!(
-            "{}: {} frames, {} detections, {} landmarks, {} frames skipped, {} IMU gaps bridged",
+            "{}: {}, {}, {}, {} skipped, {} bridged",
             d.name,
-            r.trajectory.len(),
-            r.detections.len(),
-            r.landmarks,
-            skipped_frames,
-            r.imu_gaps
+            count(r.trajectory.len(), "frame"),
+            count(r.detections.len(), "detection"),
+            count(r.landmarks, "landmark"),
+            count(skipped_frames, "frame"),
+            count(r.imu_gaps, "IMU gap")
         ));
     }
     if !outcome.team_ms.is_empty() {
@@ -558,10 +558,10 @@ pub(crate) fn detect(
             .map(|(_, d)| d.iter().filter(|x| x.pose.is_some()).count())
             .sum();
         lines.push(format!(
-            "{robot}: {} frames, {} detections ({accepted} accepted), {} frames skipped",
-            frames.len(),
-            rows.len(),
-            f.skipped_frames
+            "{robot}: {}, {} ({accepted} accepted), {} skipped",
+            count(frames.len(), "frame"),
+            count(rows.len(), "detection"),
+            count(f.skipped_frames, "frame")
         ));
         writer.write_detections(robot, &rows)?;
         timing

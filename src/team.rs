@@ -23,7 +23,7 @@ use nekton_seif::pipeline::Stepper;
 use nekton_seif::{Backend, PositionFusion};
 use rayon::prelude::*;
 
-use crate::cli::bad_input;
+use crate::cli::{bad_input, count};
 use crate::progress;
 use crate::run::{
     Associator, Detected, MergeKind, ModeKind, RobotData, RunOptions, detected, make_backend,
@@ -562,14 +562,14 @@ pub(crate) fn run_team(
         }
         let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
         lines.push(format!(
-            "team: {} packets sent ({} delivered, {} dropped as corrupt), {} bytes; {} merges; \
-             {} landmark terms fused, {} imported; teams: {}",
-            st.sent,
+            "team: {} sent ({} delivered, {} dropped as corrupt), {}; {}; {} fused, {} \
+             imported; teams: {}",
+            count(st.sent, "packet"),
             st.delivered,
             st.corrupt,
-            st.bytes,
-            merges.len(),
-            st.fused,
+            count(st.bytes, "byte"),
+            count(merges.len(), "merge"),
+            count(st.fused, "landmark term"),
             st.imported,
             teams.join(", ")
         ));

@@ -89,7 +89,7 @@ fn same_scenario_gives_byte_identical_datasets_at_any_thread_count() {
 fn generated_dataset_reads_back() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("tiny");
-    ok(&nekton(
+    let summary = ok(&nekton(
         &[
             "generate",
             "datasets/tiny.toml",
@@ -99,6 +99,8 @@ fn generated_dataset_reads_back() {
         ],
         None,
     ));
+    // tiny has one robot: the summary says "1 robot", not "1 robots".
+    assert!(summary.contains(": 1 robot, 101 frames, "), "{summary}");
     let ds = nekton_dataset::DatasetDir::open(&out).unwrap();
     assert_eq!(ds.robots(), ["auv0"]);
     let imu = ds.read_imu("auv0").unwrap();

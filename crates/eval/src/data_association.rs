@@ -13,10 +13,12 @@
 //!    last).
 //! 4. A detection is *correct* when it was associated (not rejected) and its key's physical tag is
 //!    its own label. Precision = correct / associated. Recall = correct / true detections, both
-//!    counted over detections of tags *whole* in the image and unoccluded (`in_image_fraction`
-//!    1 and `visible_fraction` ≥ [`WHOLE_MIN_VISIBLE`]): a tag cut by the image edge that the
-//!    detector finds is a true detection (precision counts it like any other), but one it
-//!    misses is not a miss. F1 is the harmonic mean of the two.
+//!    counted over detections of tags *wholly visible*: the tag with its white ring inside the
+//!    image (every corner of the black square at least one cell, a side over 8, from the
+//!    border) and unoccluded (`visible_fraction` ≥ [`WHOLE_MIN_VISIBLE`]). A tag cut by the
+//!    image edge that the detector finds is a true detection (precision counts it like any
+//!    other), but one it misses, or the front-end rejects, is not a miss. F1 is the harmonic
+//!    mean of the two.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -49,7 +51,7 @@ pub struct LabelledDetection {
     pub detection: u32,
     /// The physical tag it saw; `None` for a false detection.
     pub label: Option<LandmarkId>,
-    /// Its label is whole in the image and unoccluded (it counts for recall).
+    /// Its tag is wholly visible, [`wholly_visible`] (it counts for recall).
     pub whole: bool,
     /// The key it was associated with; `None` when rejected (or not associated at all).
     pub key: Option<LandmarkKey>,
@@ -61,10 +63,26 @@ pub struct LabelledDetection {
     pub method: String,
 }
 
-/// The detections of one robot joined with labels and associations, in time order; also returns
-/// the number of association rows that name no detection.
+/// Whether a label's tag is wholly visible in a `width` × `height` image (see the module doc).
+pub fn wholly_visible(label: &VisibleRow, (width, height): (u32, u32)) -> bool {
+    let c = &label.corners;
+    let side = (0..4)
+        .map(|i| (c[(i + 1) % 4] - c[i]).norm())
+        .fold(f64::INFINITY, f64::min);
+    let cell = side / 8.0;
+    let (w, h) = (f64::from(width), f64::from(height));
+    label.is_whole_in_image()
+        && label.visible_fraction >= WHOLE_MIN_VISIBLE
+        && c.iter()
+            .all(|p| p.x >= cell && p.y >= cell && p.x <= w - cell && p.y <= h - cell)
+}
+
+/// The detections of one robot (whose images are `image` = width × height) joined with labels
+/// and associations, in time order; also returns the number of association rows that name no
+/// detection.
 pub fn label_detections(
     robot: &str,
+    image: (u32, u32),
     labels: &[VisibleRow],
     detections: &[DetectionRow],
     associations: &[AssociationRow],
@@ -143,9 +161,7 @@ pub fn label_detections(
             timestamp: d.timestamp,
             detection: d.detection,
             label: label_of.get(&id).map(|l| l.landmark),
-            whole: label_of
-                .get(&id)
-                .is_some_and(|l| l.is_whole_in_image() && l.visible_fraction >= WHOLE_MIN_VISIBLE),
+            whole: label_of.get(&id).is_some_and(|l| wholly_visible(l, image)),
             key,
             is_new,
             has_association: assoc.is_some(),
@@ -215,7 +231,7 @@ pub struct DaMetrics {
     pub detections: usize,
     /// Detections that match a truth label (real tags, whole in the image or cut by its edge).
     pub true_detections: usize,
-    /// True detections of tags whole in the image and unoccluded (recall's denominator).
+    /// True detections of wholly visible tags (recall's denominator).
     #[serde(default)]
     pub whole_detections: usize,
     /// Correct associations among `whole_detections` (recall's numerator).
@@ -477,6 +493,8 @@ mod tests {
 
     use super::*;
 
+    const IMAGE: (u32, u32) = (640, 480);
+
     fn corners(x: f64) -> [Vector2<f64>; 4] {
         [
             Vector2::new(x, 10.0),
@@ -544,7 +562,7 @@ mod tests {
     }
 
     fn score(labels: &[VisibleRow], dets: &[DetectionRow], assocs: &[AssociationRow]) -> DaMetrics {
-        let (ld, orphans) = label_detections("auv0", labels, dets, assocs);
+        let (ld, orphans) = label_detections("auv0", IMAGE, labels, dets, assocs);
         assert_eq!(orphans, 0);
         let keys = map_keys(&ld);
         let (m, _) = score_robot(&ld, &keys);
@@ -554,7 +572,7 @@ mod tests {
     #[test]
     fn perfect_associations_score_one() {
         let (labels, dets, assocs) = two_tags();
-        let (ld, _) = label_detections("auv0", &labels, &dets, &assocs);
+        let (ld, _) = label_detections("auv0", IMAGE, &labels, &dets, &assocs);
         assert_eq!(ld[0].label, Some(LandmarkId(1)), "right tag is landmark 1");
         assert_eq!(ld[1].label, Some(LandmarkId(0)));
         let keys = map_keys(&ld);
@@ -628,6 +646,15 @@ mod tests {
             assocs.push(assoc(t, 2, if f == 0 { "new:2" } else { "auv0:2" }));
         }
         // Frame 5: the left tag is half hidden and rejected; frame 6: the edge tag rejected.
+        // Frame 9: the right tag's white ring is cut by the top border (its black square is
+        // whole, 2 px from the edge, less than a 2.5 px cell): detected, not counted for recall.
+        for c in labels[19]
+            .corners
+            .iter_mut()
+            .chain(dets[18].corners.iter_mut())
+        {
+            c.y -= 8.0;
+        }
         labels[10].visible_fraction = 0.5;
         assocs[11] = assoc(500, 1, "reject");
         assocs[26] = assoc(600, 2, "reject");
@@ -635,8 +662,8 @@ mod tests {
         assert_eq!((m.true_detections, m.false_detections), (30, 0));
         assert_eq!((m.associated, m.correct), (28, 28));
         assert_eq!(m.precision, Some(1.0));
-        // Recall over the 19 whole, unoccluded detections, all correct.
-        assert_eq!((m.whole_detections, m.whole_correct), (19, 19));
+        // Recall over the 18 wholly visible detections, all correct.
+        assert_eq!((m.whole_detections, m.whole_correct), (18, 18));
         assert_eq!(m.recall, Some(1.0));
         // Without the edge label the same detections are false detections.
         labels.retain(|l| l.landmark != LandmarkId(2));
@@ -648,7 +675,7 @@ mod tests {
     #[test]
     fn merges_score_pairs_and_shared_landmarks() {
         let (labels, dets, assocs) = two_tags();
-        let (mut ld, _) = label_detections("auv0", &labels, &dets, &assocs);
+        let (mut ld, _) = label_detections("auv0", IMAGE, &labels, &dets, &assocs);
         // auv1 sees both tags too, with its own keys: auv1:0 is landmark 0, auv1:1 landmark 1.
         let assocs1: Vec<_> = assocs
             .iter()
@@ -662,7 +689,7 @@ mod tests {
                 assoc(a.timestamp.0, a.detection, &text)
             })
             .collect();
-        let (ld1, _) = label_detections("auv1", &labels, &dets, &assocs1);
+        let (ld1, _) = label_detections("auv1", IMAGE, &labels, &dets, &assocs1);
         ld.extend(ld1);
         let keys = map_keys(&ld);
         let key = |s: &str| s.parse::<LandmarkKey>().unwrap();

@@ -89,7 +89,14 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
         );
         let detections = results.read_detections(robot)?;
         let associations = results.read_associations(robot)?;
-        let (labelled, orphans) = label_detections(robot, &labels, &detections, &associations);
+        let image = dataset.read_camera_sensor(robot)?.resolution;
+        let (labelled, orphans) = label_detections(
+            robot,
+            (image[0], image[1]),
+            &labels,
+            &detections,
+            &associations,
+        );
         if orphans > 0 {
             warnings.push(format!(
                 "{robot}: {orphans} rows of associations.csv name no detection of detections.csv: ignored"

@@ -277,7 +277,8 @@ impl Frontend {
         detection: &Detection,
     ) -> Result<std::result::Result<TagMeasurement, RejectReason>> {
         let rejection = &self.config.rejection;
-        if let Some(reason) = rejection.check_detection(detection) {
+        let edge = || rejection.check_edge(detection, self.camera.width, self.camera.height);
+        if let Some(reason) = rejection.check_detection(detection).or_else(edge) {
             return Ok(Err(reason));
         }
         let corners = refine_corners(image, &detection.corners, &self.config.subpix)?;

@@ -21,6 +21,13 @@ pub struct RejectionConfig {
     /// Largest RMS reprojection error of the best pose, pixels (default 2.0, i.e. 4 σ at the
     /// default corner σ of 0.5 px: a quad that is not a planar square, or a bad camera model).
     pub max_reprojection_rms_px: f64,
+    /// Least distance of every corner from the image border, in tag cells (the shortest side
+    /// over 8, the black square's width in cells); default 1: the white ring must be inside the
+    /// image. A tag whose ring the border cuts is still decoded (its black square is whole), but
+    /// the border replaces the white-to-black edge the corners are fitted to: on the demo every
+    /// such detection that opened a landmark left a one-observation duplicate in the map (8 of
+    /// 60 landmarks).
+    pub min_edge_cells: f64,
 }
 
 impl Default for RejectionConfig {
@@ -30,6 +37,7 @@ impl Default for RejectionConfig {
             min_decision_margin: 15.0,
             min_side_px: 10.0,
             max_reprojection_rms_px: 2.0,
+            min_edge_cells: 1.0,
         }
     }
 }
@@ -47,6 +55,8 @@ pub enum RejectReason {
     NoPose,
     /// Best pose's reprojection error above [`RejectionConfig::max_reprojection_rms_px`].
     Reprojection,
+    /// A corner closer to the image border than [`RejectionConfig::min_edge_cells`].
+    ImageEdge,
 }
 
 impl RejectionConfig {
@@ -64,6 +74,23 @@ impl RejectionConfig {
         } else {
             None
         }
+    }
+
+    /// The image-edge test in a `width` × `height` image (the whole image, also when the
+    /// detection came from a region of interest).
+    pub fn check_edge(
+        &self,
+        detection: &Detection,
+        width: u32,
+        height: u32,
+    ) -> Option<RejectReason> {
+        let margin = self.min_edge_cells * detection.min_side_px() / 8.0;
+        let (w, h) = (f64::from(width), f64::from(height));
+        let inside = detection
+            .corners
+            .iter()
+            .all(|c| c.x >= margin && c.y >= margin && c.x <= w - margin && c.y <= h - margin);
+        (!inside).then_some(RejectReason::ImageEdge)
     }
 
     /// The reprojection test on the best pose's RMS error (pixels).
@@ -94,6 +121,9 @@ pub struct FrontendStats {
     pub rejected_no_pose: u64,
     /// Rejected for [`RejectReason::Reprojection`].
     pub rejected_reprojection: u64,
+    /// Rejected for [`RejectReason::ImageEdge`].
+    #[serde(default)]
+    pub rejected_image_edge: u64,
 }
 
 impl FrontendStats {
@@ -110,6 +140,7 @@ impl FrontendStats {
             RejectReason::TooSmall => self.rejected_too_small,
             RejectReason::NoPose => self.rejected_no_pose,
             RejectReason::Reprojection => self.rejected_reprojection,
+            RejectReason::ImageEdge => self.rejected_image_edge,
         }
     }
 
@@ -120,6 +151,7 @@ impl FrontendStats {
             + self.rejected_too_small
             + self.rejected_no_pose
             + self.rejected_reprojection
+            + self.rejected_image_edge
     }
 
     fn counter(&mut self, reason: RejectReason) -> &mut u64 {
@@ -129,6 +161,7 @@ impl FrontendStats {
             RejectReason::TooSmall => &mut self.rejected_too_small,
             RejectReason::NoPose => &mut self.rejected_no_pose,
             RejectReason::Reprojection => &mut self.rejected_reprojection,
+            RejectReason::ImageEdge => &mut self.rejected_image_edge,
         }
     }
 }
@@ -185,6 +218,32 @@ mod tests {
             config.check_reprojection(f64::NAN),
             Some(RejectReason::Reprojection)
         );
+    }
+
+    /// One cell of a 40 px tag is 5 px: a corner 5 px from any border passes, 4.9 px does not.
+    #[test]
+    fn the_white_ring_must_be_inside_the_image() {
+        let config = RejectionConfig::default();
+        let at = |dx: f64, dy: f64| {
+            let mut d = square(40.0, 0, 80.0);
+            for c in &mut d.corners {
+                *c += Vector2::new(dx, dy);
+            }
+            config.check_edge(&d, 640, 480)
+        };
+        assert_eq!(at(5.0, 5.0), None);
+        assert_eq!(at(4.9, 100.0), Some(RejectReason::ImageEdge));
+        assert_eq!(at(100.0, 4.9), Some(RejectReason::ImageEdge));
+        assert_eq!(at(595.0, 435.0), None, "right and bottom: 640 - 5, 480 - 5");
+        assert_eq!(at(595.1, 100.0), Some(RejectReason::ImageEdge));
+        assert_eq!(at(100.0, 435.1), Some(RejectReason::ImageEdge));
+        let off = RejectionConfig {
+            min_edge_cells: 0.0,
+            ..RejectionConfig::default()
+        };
+        let mut d = square(40.0, 0, 80.0);
+        d.corners[0].x = 0.0;
+        assert_eq!(off.check_edge(&d, 640, 480), None);
     }
 
     #[test]

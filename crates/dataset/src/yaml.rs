@@ -238,8 +238,10 @@ fn write_transform(path: &Path, out: &mut String, m: &Matrix4<f64>) -> Result<()
     Ok(())
 }
 
-/// Rust's shortest round-trip digits, which `{}` never writes with an exponent; a `.0` is added
-/// to integers so that every YAML reader (PyYAML's 1.1 rules too) sees a float.
+/// Rust's shortest round-trip digits in the CSV writer's form (datasets/FORMAT.md, Floats):
+/// Display for zero and magnitudes in [1e-4, 1e16), else an exponent. Spelled so that every YAML
+/// reader sees a float, PyYAML's 1.1 rules too (a `.` always, and a signed exponent):
+/// `1.0`, `0.5`, `-2.220446049250313e-16`, `1.0e+16`.
 fn yaml_float(path: &Path, name: &str, value: f64) -> Result<String> {
     if !value.is_finite() {
         let kind = ErrorKind::NonFinite {
@@ -248,12 +250,20 @@ fn yaml_float(path: &Path, name: &str, value: f64) -> Result<String> {
         };
         return Err(Error::file(path, kind));
     }
-    let text = value.to_string();
-    Ok(if text.contains('.') {
-        text
-    } else {
-        text + ".0"
-    })
+    let magnitude = value.abs();
+    if magnitude == 0.0 || (1e-4..1e16).contains(&magnitude) {
+        let text = value.to_string();
+        return Ok(if text.contains('.') {
+            text
+        } else {
+            text + ".0"
+        });
+    }
+    let text = format!("{value:e}");
+    let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
+    let dot = if mantissa.contains('.') { "" } else { ".0" };
+    let sign = if exponent.starts_with('-') { "" } else { "+" };
+    Ok(format!("{mantissa}{dot}e{sign}{exponent}"))
 }
 
 fn yaml_list(path: &Path, name: &str, values: &[f64]) -> Result<String> {
@@ -376,6 +386,29 @@ mod tests {
         }
     }
 
+    /// Floats a YAML 1.1 reader (PyYAML) takes as floats: a `.` and, with an exponent, a sign;
+    /// every spelling parses back to the identical f64.
+    #[test]
+    fn floats_are_yaml_1_1_floats_and_round_trip() {
+        let p = Path::new("sensor.yaml");
+        for (value, text) in [
+            (1.0, "1.0"),
+            (-0.0, "-0.0"),
+            (0.5, "0.5"),
+            (1.9e-5, "1.9e-5"),
+            (-2.220446049250313e-16, "-2.220446049250313e-16"),
+            (1e-20, "1.0e-20"),
+            (1e16, "1.0e+16"),
+            (2.5e300, "2.5e+300"),
+        ] {
+            let got = yaml_float(p, "x", value).unwrap();
+            assert_eq!(got, text);
+            assert_eq!(got.parse::<f64>().unwrap().to_bits(), value.to_bits());
+            let back: f64 = serde_yaml::from_str(&got).unwrap();
+            assert_eq!(back.to_bits(), value.to_bits(), "{got}");
+        }
+    }
+
     fn imu() -> ImuSensor {
         ImuSensor {
             comment: String::new(),
@@ -397,10 +430,9 @@ mod tests {
         let text = fs::read_to_string(&path).unwrap();
         assert!(text.contains("\nrate_hz: 10.0\n"), "{text}");
         assert!(text.contains("\nresolution: [640, 480]\n"), "{text}");
-        assert!(
-            text.contains("0.0000176187114]"),
-            "no exponent for PyYAML: {text}"
-        );
+        // With a `.` and a signed exponent, which PyYAML 6 (YAML 1.1) reads as a float; it
+        // would read `1e-5` (no dot) as a string.
+        assert!(text.contains(" 1.76187114e-5]"), "a YAML 1.1 float: {text}");
         assert!(
             text.contains("T_BS:\n  cols: 4\n  rows: 4\n  data: ["),
             "{text}"
@@ -416,10 +448,7 @@ mod tests {
         write_imu_sensor(&path, &imu()).unwrap();
         assert_bit_identical(&read_imu_sensor(&path).unwrap(), &imu());
         let text = fs::read_to_string(&path).unwrap();
-        assert!(
-            text.contains("\ngyroscope_random_walk: 0.000019\n"),
-            "{text}"
-        );
+        assert!(text.contains("\ngyroscope_random_walk: 1.9e-5\n"), "{text}");
     }
 
     #[test]

@@ -1,0 +1,80 @@
+//! `nekton demo`, the flagship: three AUVs with rendered images, ids reused, packet loss,
+//! the real front-end, robust association, geometric merging, a report that opens on the team
+//! map. Run on `datasets/demo.toml` shortened to 24 s (the robots meet at 20 s), so it stays a
+//! couple of minutes in a debug build on 2 cores.
+
+// Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+use common::ok;
+
+/// The number after `key` in the printed summary.
+fn after(printed: &str, key: &str) -> f64 {
+    printed
+        .split(key)
+        .nth(1)
+        .and_then(|s| s.split([' ', ',', ')', ';']).next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no number after {key:?} in:\n{printed}"))
+}
+
+#[test]
+fn demo_merges_a_team_with_the_real_front_end_and_opens_on_the_team_map() {
+    let tmp = tempfile::tempdir().unwrap();
+    let toml = tmp.path().join("demo.toml");
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/demo.toml"))
+        .unwrap();
+    let short = text.replace("duration_s = 40.0", "duration_s = 24.0");
+    assert_ne!(short, text, "demo.toml's duration line changed");
+    std::fs::write(&toml, short).unwrap();
+    let out = tmp.path().join("demo");
+    let printed = ok(&[
+        "demo",
+        "--scenario",
+        toml.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // Measured on the full 40 s demo: 15 merge records, all 124 pairs right; 0 false
+    // detections, precision 1.0, recall 0.97; map RMSE 6.8 mm, no tag mapped twice.
+    assert!(
+        after(&printed, "merges: ") >= 2.0,
+        "the robots merge:\n{printed}"
+    );
+    assert!(
+        after(&printed, "matched landmark pairs, precision ") >= 0.99,
+        "{printed}"
+    );
+    assert!(
+        after(&printed, "data association: F1 ") >= 0.95,
+        "{printed}"
+    );
+    assert!(after(&printed, "(precision ") >= 0.99, "{printed}");
+    assert_eq!(after(&printed, "detections, "), 0.0, "no false detections");
+    let joint = after(&printed, "joint ATE (all robots, one SE(3) fit): ");
+    assert!(joint < 0.05, "joint ATE {joint} m");
+
+    let report = out.join("report");
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    let first_plot = md
+        .split("![")
+        .nth(1)
+        .and_then(|s| s.split("](").nth(1))
+        .and_then(|s| s.split(')').next())
+        .unwrap_or_else(|| panic!("no plot in report.md"));
+    assert!(
+        first_plot.starts_with("team_map_"),
+        "first plot {first_plot}"
+    );
+    assert!(report.join(first_plot).is_file());
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap())
+            .unwrap();
+    let run = &metrics["runs"]["results"];
+    assert_eq!(run["map"]["duplicated_tags"], 0, "{}", run["map"]);
+    assert_eq!(
+        run["config"]["association"], "jcbb",
+        "the demo runs the robust default"
+    );
+}

@@ -278,6 +278,12 @@ pub(crate) fn run(
             skipped_frames,
             r.imu_gaps
         ));
+        if r.unconverged_solves > 0 {
+            lines.push(format!(
+                "{}: {} exact solves did not converge (last iterate used)",
+                d.name, r.unconverged_solves
+            ));
+        }
     }
     if !outcome.team_ms.is_empty() {
         timing

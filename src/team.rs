@@ -312,6 +312,8 @@ pub(crate) struct RobotOutcome {
     pub guided: Option<(Vec<f64>, usize, usize)>,
     pub landmarks: usize,
     pub imu_gaps: usize,
+    /// Exact solves of its filters that stopped at the conjugate-gradient cap (each warned).
+    pub unconverged_solves: u64,
 }
 
 /// Everything the run writes besides per-robot inputs.
@@ -326,7 +328,8 @@ pub(crate) struct TeamOutcome {
 }
 
 /// One robot's outcome from its run report, its poses expressed by `frame_from_map` (warning
-/// about every IMU gap bridged).
+/// about every IMU gap bridged, and about exact solves of its filters that did not converge:
+/// `unconverged_solves`, see [`Backend::unconverged_solves`]).
 pub(crate) fn robot_outcome(
     name: &str,
     report: &nekton_seif::pipeline::RunReport,
@@ -334,12 +337,20 @@ pub(crate) fn robot_outcome(
     assoc: &mut Associator,
     guided: Option<(Vec<f64>, usize, usize)>,
     landmarks: usize,
+    unconverged_solves: u64,
 ) -> RobotOutcome {
     for (start, len) in &report.imu_gaps {
         crate::cli::warn(&format!(
             "{name}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
             *len as f64 * 1e-9,
             *start as f64 * 1e-9
+        ));
+    }
+    if unconverged_solves > 0 {
+        crate::cli::warn(&format!(
+            "{name}: {unconverged_solves} exact solves stopped at the conjugate-gradient cap \
+             ({} iterations) above the tolerance; the filter went on with their last iterate",
+            nekton_seif::solve::CG_MAX_ITER
         ));
     }
     let mut spin = Matrix6::identity();
@@ -368,6 +379,7 @@ pub(crate) fn robot_outcome(
         guided,
         landmarks,
         imu_gaps: report.imu_gaps.len(),
+        unconverged_solves,
     }
 }
 
@@ -515,6 +527,10 @@ pub(crate) fn run_team(
         let guided = guided
             .get_mut(i)
             .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames));
+        let unconverged = r.nav.unconverged_solves()
+            + r.own
+                .as_ref()
+                .map_or(0, |(own, _)| own.unconverged_solves());
         outcomes.push(robot_outcome(
             &names[i],
             &report,
@@ -522,6 +538,7 @@ pub(crate) fn run_team(
             &mut r.assoc,
             guided,
             count,
+            unconverged,
         ));
     }
 

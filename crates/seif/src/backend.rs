@@ -55,6 +55,10 @@ pub trait Backend {
     fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)>;
     /// Number of landmarks in the map.
     fn landmark_count(&self) -> usize;
+    /// Exact solves since the filter was made that stopped at the conjugate-gradient cap
+    /// ([`crate::solve::CG_MAX_ITER`]) above the tolerance: each went on with its last iterate,
+    /// and a run reports the count (a warning and the run summary), never silently.
+    fn unconverged_solves(&self) -> u64;
     /// The mean of one landmark.
     fn landmark_mean(&self, key: u32) -> Option<Pose>;
     /// Joint marginal covariances for data association: the robot's (15 × 15) and, per key in

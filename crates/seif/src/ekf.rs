@@ -301,6 +301,11 @@ impl Backend for Ekf {
         self.landmarks.len()
     }
 
+    /// Dense solves only: never.
+    fn unconverged_solves(&self) -> u64 {
+        0
+    }
+
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
         self.slot.get(&key).map(|&s| self.landmarks[s])
     }

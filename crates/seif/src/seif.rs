@@ -221,7 +221,8 @@ impl Seif {
             .iter()
             .map(|v| DMatrix::from_column_slice(v.len(), 1, v.as_slice()))
             .collect();
-        let Some(x) = solve::solve(&self.info, &xi, None) else {
+        let Some(x) = solve::solve_counted(&self.info, &xi, None, &mut self.cache.unconverged)
+        else {
             return;
         };
         let deltas: Vec<(usize, DVector<f64>)> = blocks
@@ -660,7 +661,7 @@ impl Backend for Seif {
 
     fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
         self.recover_exact();
-        let covs = solve::all_marginals(&self.info);
+        let covs = solve::all_marginals(&self.info, &mut self.cache);
         (0..self.landmarks.len())
             .map(|i| {
                 let c = &covs[i + 1];
@@ -675,6 +676,10 @@ impl Backend for Seif {
 
     fn landmark_count(&self) -> usize {
         self.landmarks.len()
+    }
+
+    fn unconverged_solves(&self) -> u64 {
+        self.cache.unconverged
     }
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
@@ -699,7 +704,8 @@ impl Backend for Seif {
                 rhs[b][(k, ROBOT_DIM + LANDMARK_DIM * a + k)] = 1.0;
             }
         }
-        let Some(x) = solve::solve(&self.info, &rhs, None) else {
+        let Some(x) = solve::solve_counted(&self.info, &rhs, None, &mut self.cache.unconverged)
+        else {
             return JointMarginals {
                 robot: DMatrix::identity(ROBOT_DIM, ROBOT_DIM) * 1e6,
                 landmarks: Vec::new(),

@@ -13,11 +13,16 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::topology::{LinkRow, Topology};
 
+/// A navigation map in information form: key → (tag id, Λ, η).
+type NavMap = BTreeMap<u32, (u32, Matrix3<f64>, Vector3<f64>)>;
+
 /// A robot whose own map is fixed noisy measurements of true landmarks in its frame, and whose
 /// navigation map is own information plus what was fused (information form, exact).
 struct Fake {
     own: Vec<MapEntry>,
-    nav: BTreeMap<u32, (u32, Matrix3<f64>, Vector3<f64>)>,
+    /// The true landmark (index into the world's) of each own entry.
+    truth: Vec<usize>,
+    nav: NavMap,
     next: u32,
     /// Whether the robot still answers (a robot that stops reporting has no map to send).
     alive: bool,
@@ -102,6 +107,7 @@ fn world(
         .zip(frames)
         .map(|(c, world_from_map)| {
             let mut own = Vec::new();
+            let mut seen = Vec::new();
             let mut nav = BTreeMap::new();
             for (t, p) in truth.iter().enumerate() {
                 if (p.x - c[0]).hypot(p.y - c[1]) > radius {
@@ -123,10 +129,12 @@ fn world(
                 });
                 let l = cov.try_inverse().unwrap();
                 nav.insert(key, ((t % (n / 3)) as u32, l, l * z));
+                seen.push(t);
             }
             let next = own.len() as u32;
             Fake {
                 own,
+                truth: seen,
                 nav,
                 next,
                 alive: true,
@@ -217,6 +225,7 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
         .iter()
         .map(|f| Fake {
             own: f.own.clone(),
+            truth: f.truth.clone(),
             nav: f.nav.clone(),
             next: f.next,
             alive: true,
@@ -254,6 +263,152 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
     assert!(
         team.stats.fused > team.fused_terms(1, 0).len(),
         "summaries were re-sent and re-fused"
+    );
+}
+
+/// Three robots in a line, A–B–C: B hears A and C in every slot, A and C are never in contact
+/// (no link between them), so each end gets the other's information only relayed by B. Known
+/// frames, every packet delivered, a large budget, independent landmarks: at every robot, each
+/// landmark's fused estimate is exactly the central (information-weighted) combination of all
+/// three robots' measurements of that physical landmark, each counted once — A's reaching C
+/// over B, B's own directly — and 100 slots of repeated and relayed exchanges add nothing
+/// beyond it. Every physical landmark is one local landmark (none split, none merged wrongly).
+#[test]
+fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
+    let frames = [
+        frame(-6.0, 0.0, 0.0),
+        frame(0.0, 1.0, 25.0),
+        frame(6.0, -1.0, -35.0),
+    ];
+    let (mut fakes, _) = world(6, 210, &[[-4.0, 0.0], [0.0, 0.0], [4.0, 0.0]], 8.0, &frames);
+    let topo = topology(3, 100, &|_, a, b| (a.abs_diff(b) == 1).then_some(true));
+    let mut team = Team::new(
+        3,
+        TeamConfig {
+            known_frames: Some(frames.to_vec()),
+            bandwidth_bps: 64_000.0,
+            max_message_bytes: 1500,
+            fusion_sigma_m: 0.0,
+            // The fakes' landmarks are independent: the marginals are the whole story.
+            conservative: false,
+            ..cfg()
+        },
+    );
+    let before: Vec<NavMap> = fakes.iter().map(|f| f.nav.clone()).collect();
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(
+        team.comm.iter().all(|c| c.from.abs_diff(c.to) == 1),
+        "A and C never exchange a packet"
+    );
+    assert!(
+        team.comm
+            .iter()
+            .any(|c| c.kind == "relay" && c.from == 1 && c.to == 2)
+            && team
+                .comm
+                .iter()
+                .any(|c| c.kind == "relay" && c.from == 1 && c.to == 0),
+        "B relays both ways"
+    );
+    // Within the wire's quantisation (covariance 0.6%, position 1 mm), as in the two-robot test.
+    const INFO_REL: f64 = 1e-2;
+    const POS_M: f64 = 1e-3;
+    let mut by_three = 0;
+    for j in 0..3 {
+        // Per local landmark: the sources' terms fused on it (source, its key).
+        let mut terms: BTreeMap<u32, Vec<(usize, u32)>> = BTreeMap::new();
+        for s in (0..3).filter(|&s| s != j) {
+            for (src_key, local, info) in team.fused_terms(j, s) {
+                assert!(
+                    info.is_some(),
+                    "robot {j}: source {s} key {src_key} not fused"
+                );
+                terms.entry(local).or_default().push((s, src_key));
+            }
+        }
+        let far = 2 - j;
+        if j != 1 {
+            assert!(
+                team.fused_terms(j, far).len() >= fakes[far].own.len() * 9 / 10,
+                "robot {j} fused {} of the far end's {} landmarks (relayed)",
+                team.fused_terms(j, far).len(),
+                fakes[far].own.len()
+            );
+        }
+        let mut local_of_truth: BTreeMap<usize, u32> = BTreeMap::new();
+        for (&local, sources) in &terms {
+            // Which physical landmark each term and the local landmark are.
+            let truths: Vec<usize> = sources
+                .iter()
+                .map(|&(s, k)| fakes[s].truth[k as usize])
+                .chain(
+                    ((local as usize) < fakes[j].own.len()).then(|| fakes[j].truth[local as usize]),
+                )
+                .collect();
+            assert!(
+                truths.iter().all(|t| *t == truths[0]),
+                "robot {j}, landmark {local}: terms of different landmarks {truths:?}"
+            );
+            assert!(
+                local_of_truth.insert(truths[0], local).is_none(),
+                "robot {j}: landmark {} split into two local landmarks",
+                truths[0]
+            );
+            for own_local in 0..fakes[j].own.len() as u32 {
+                if fakes[j].truth[own_local as usize] == truths[0] {
+                    assert_eq!(own_local, local, "robot {j}: its own landmark duplicated");
+                }
+            }
+            // The central combination: the receiver's own information (or the import's weak
+            // prior) plus each source's measurement, once.
+            let measured: Vec<(Vector3<f64>, Matrix3<f64>)> = sources
+                .iter()
+                .map(|&(s, k)| {
+                    let e = &fakes[s].own[k as usize];
+                    let z = (frames[j].inverse() * frames[s]).transform_point(&e.pose.translation);
+                    (z, e.position_cov.try_inverse().unwrap())
+                })
+                .collect();
+            // An import's weak prior sits at the importing source's position; 1e-6 against
+            // ~1e3 of each measurement, it moves the mean by nanometres whichever it was.
+            let (mut central_info, mut eta) = before[j].get(&local).map_or_else(
+                || {
+                    let l0 = Matrix3::identity() * 1e-6;
+                    (l0, l0 * measured[0].0)
+                },
+                |e| (e.1, e.2),
+            );
+            for (z, l) in &measured {
+                central_info += l;
+                eta += l * z;
+            }
+            let central = central_info.try_inverse().unwrap() * eta;
+            let (est, info) = fakes[j].estimate(local);
+            assert!(
+                (info - central_info).norm() <= INFO_REL * central_info.norm(),
+                "robot {j}, landmark {local} ({} sources): information {info} vs central \
+                 {central_info}",
+                sources.len()
+            );
+            assert!(
+                (est - central).norm() < POS_M,
+                "robot {j}, landmark {local}: {est} vs central {central}"
+            );
+            if sources.len() == 2 && before[j].contains_key(&local) {
+                by_three += 1;
+            }
+        }
+    }
+    // Landmarks all three measured, checked at each robot: the relayed case is exercised.
+    assert!(by_three >= 15, "{by_three} landmarks measured by all three");
+    let terms: usize = (0..3)
+        .flat_map(|j| (0..3).filter(move |&s| s != j).map(move |s| (j, s)))
+        .map(|(j, s)| team.fused_terms(j, s).len())
+        .sum();
+    assert!(
+        team.stats.fused > terms,
+        "summaries were re-sent (and relayed) and re-fused: {} fusions for {terms} terms",
+        team.stats.fused
     );
 }
 

@@ -1,5 +1,6 @@
-//! The benchmarks run and write the JSON that DESIGN.md fixes (numbers are not asserted: they
-//! are measurements, reported in the issue notes).
+//! The benchmarks run and write the JSON that DESIGN.md fixes. Timings are not asserted (they
+//! are measurements, reported in the issue notes); the deterministic quantities behind them
+//! (recall, the ROI search's area and pixels) are.
 
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -69,10 +70,44 @@ fn bench_frontend_writes_its_ratio_and_accuracy_rows() {
     let j = bench(&["frontend", ds.to_str().unwrap()]);
     assert_eq!(j["bench"], "frontend");
     assert!(positive(&j["ratios"]["frontend_over_raw"]));
-    // The prediction-guided comparison (its recall is asserted in tests/roi.rs).
+    // The prediction-guided comparison (its recall is asserted in tests/roi.rs). Its speed-up
+    // is a timing, not asserted beyond being a number; what makes it is, deterministically:
+    // how much of the image the ROIs cover and how many pixels the guided search reads.
     for key in ["roi_speedup", "roi_recall_ratio"] {
         assert!(positive(&j["ratios"][key]), "{key}: {}", j["ratios"]);
     }
+    let roi = &j["roi"];
+    let frames = roi["frames"].as_u64().unwrap();
+    assert_eq!(frames, 21, "2 s at 10 Hz: {roi}");
+    let frame_px = 640 * 480;
+    assert_eq!(
+        roi["full_frame_pixels_searched"].as_u64(),
+        Some(frames * frame_px),
+        "the full-frame search reads every pixel of every frame: {roi}"
+    );
+    let in_full = frames - roi["frames_by_search"]["rois"].as_u64().unwrap_or(0);
+    let guided = roi["roi_pixels_searched"].as_u64().unwrap();
+    assert!(
+        guided >= in_full * frame_px,
+        "{in_full} frames searched in full are in the guided count: {roi}"
+    );
+    // Measured 0.202 (mean over the 18 of 21 frames searched in ROIs only); the planner's own
+    // cap is 0.5 of the (decimation-weighted) area, which ROIs grown too wide would still pass.
+    const ROI_AREA_FRACTION_MAX: f64 = 0.26;
+    let area = roi["mean_roi_area_fraction"].as_f64().unwrap();
+    assert!(
+        area > 0.0 && area < ROI_AREA_FRACTION_MAX,
+        "mean ROI area fraction {area} (bound {ROI_AREA_FRACTION_MAX}): {roi}"
+    );
+    // Measured 0.316 of the full-frame search's pixels (3 full frames, 18 in ROIs): the
+    // saving the speed-up comes from, bounded at measured × 1.3.
+    const ROI_PIXELS_FRACTION_MAX: f64 = 0.41;
+    let fraction = roi["roi_pixels_searched_fraction"].as_f64().unwrap();
+    assert!(
+        fraction < ROI_PIXELS_FRACTION_MAX,
+        "guided search read {fraction} of the full-frame pixels (bound \
+         {ROI_PIXELS_FRACTION_MAX}): {roi}"
+    );
     for name in [
         "full_frame_frontend",
         "roi_guided_frontend",

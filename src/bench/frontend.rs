@@ -296,8 +296,13 @@ fn bench_roi(
     let (mut full, mut guided, mut predict_ms) = (Tally::default(), Tally::default(), Vec::new());
     let mut reasons: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut roi_area = Vec::new();
+    // Pixels each way searched, over all frames: the full-frame search reads every pixel of
+    // every frame; the guided one its ROIs, plus the whole frame where it searched in full
+    // (planned, or again after a missed tag).
+    let (mut full_pixels, mut guided_pixels) = (0u64, 0u64);
     let mut failure: Option<anyhow::Error> = None;
-    let image_area = f64::from(rig.camera.width) * f64::from(rig.camera.height);
+    let frame_pixels = u64::from(rig.camera.width) * u64::from(rig.camera.height);
+    let image_area = frame_pixels as f64;
     let mut observe = |i: usize, backend: &mut dyn Backend| -> Vec<TagObservation> {
         let (t, grey) = &frames[i];
         let visible: Vec<&nekton_dataset::VisibleRow> = labels
@@ -324,6 +329,13 @@ fn bench_roi(
         guided.count(&all_detections(&guided_out.output), &visible);
         let name = guided_out.full_frame.map_or("rois", |r| r.as_str());
         *reasons.entry(name).or_default() += 1;
+        full_pixels += frame_pixels;
+        guided_pixels += guided_out.roi_area_px
+            + if guided_out.full_frame.is_some() {
+                frame_pixels
+            } else {
+                0
+            };
         if guided_out.full_frame.is_none() {
             roi_area.push(guided_out.roi_area_px as f64 / image_area);
         }
@@ -401,6 +413,9 @@ fn bench_roi(
         "config": serde_json::to_value(&roi_config)?,
         "frames_by_search": reasons,
         "mean_roi_area_fraction": mean_area,
+        "full_frame_pixels_searched": full_pixels,
+        "roi_pixels_searched": guided_pixels,
+        "roi_pixels_searched_fraction": guided_pixels as f64 / full_pixels.max(1) as f64,
         "full_frame_recall": full.recall(),
         "roi_recall": guided.recall(),
     });

@@ -29,8 +29,9 @@ fn metrics(report: &Path) -> serde_json::Value {
 }
 
 /// The whole pipeline on tiny with rendered images and the AprilTag front-end. Bounds are the
-/// measured values (ATE 0.022 m, DA F1 0.997, precision 0.993) with margin: a regression in the
-/// renderer, detector, association or filter breaks them.
+/// measured values (at db4234f: ATE 0.0066 m, DA F1 0.998, precision 0.997, 301 detections,
+/// SEIF pose ANEES 9.58) with margin: a regression in the renderer, detector, association or
+/// filter breaks them.
 #[test]
 fn generate_run_eval_on_tiny_with_images() {
     let tmp = tempfile::tempdir().unwrap();
@@ -75,7 +76,12 @@ fn generate_run_eval_on_tiny_with_images() {
     let run = &m["runs"]["res"];
     let robot = &run["robots"]["auv0"];
     let ate = robot["ate_known_start"]["rmse"].as_f64().unwrap();
-    assert!(ate < 0.06, "ATE {ate} m (measured 0.02)");
+    // Measured 0.0066 m; 1.5× that.
+    const ATE_MAX_M: f64 = 0.01;
+    assert!(
+        ate < ATE_MAX_M,
+        "ATE {ate} m (measured 0.0066, bound {ATE_MAX_M})"
+    );
     // Sim(3) has one more degree of freedom than SE(3): never a larger residual.
     if let (Some(se3), Some(sim3)) = (
         robot["ate_se3"]["stats"]["rmse"].as_f64(),
@@ -86,21 +92,32 @@ fn generate_run_eval_on_tiny_with_images() {
     let da = &run["joint"]["data_association"];
     let f1 = da["f1"].as_f64().unwrap();
     assert!(f1 > 0.97, "DA F1 {f1}");
+    let detections = da["detections"].as_u64().unwrap();
     assert!(
-        da["detections"].as_u64().unwrap() >= 280,
+        detections >= 280,
         "the detector finds the labelled tags: {da}"
     );
+    let full_frame_run = (ate, f1, detections);
     let anees = robot["pose_nees"]["anees"].as_f64().unwrap();
-    // Known overconfidence from single-view landmark initialisation (issue note): bounded, not
-    // yet consistent; a filter that diverges breaks this.
-    assert!(anees.is_finite() && anees < 200.0, "ANEES {anees}");
+    // SEIF's sparsification is overconfident: measured 9.58 at db4234f against the 95% bounds
+    // [5.34, 6.69] of one run (once 58, when this bound was 200). Bounded at measured × 1.3, so
+    // that a filter growing more overconfident breaks this, not only one that diverges.
+    const SEIF_ANEES_MAX: f64 = 12.5;
+    assert!(
+        anees.is_finite() && anees < SEIF_ANEES_MAX,
+        "ANEES {anees} (measured 9.58, bound {SEIF_ANEES_MAX})"
+    );
     for png in ["trajectory_res_auv0.png", "ate_auv0.png", "nees_auv0.png"] {
         assert!(rep.join(png).is_file(), "{png} written");
     }
 
     // Prediction-guided detection inside the run: most frames searched in ROIs only, the same
-    // accuracy and association quality (measured: 11 of 101 frames in full, 300 detections
-    // against 301, ATE 0.022 m both ways).
+    // accuracy and association quality as the full-frame run above (measured at db4234f: 11 of
+    // 101 frames in full, 300 detections against 301, ATE 0.0066 m both ways (ratio 0.994), F1
+    // 0.9983 both ways). The tolerances allow a tag or two found one way and not the other.
+    const ROI_ATE_FACTOR: f64 = 1.2;
+    const ROI_F1_DIFF: f64 = 0.005;
+    const ROI_DETECTIONS_DIFF: u64 = 3;
     let roi = tmp.path().join("roi");
     let printed = ok(&[
         "run",
@@ -131,10 +148,25 @@ fn generate_run_eval_on_tiny_with_images() {
     let ate = run["robots"]["auv0"]["ate_known_start"]["rmse"]
         .as_f64()
         .unwrap();
-    assert!(ate < 0.06, "ROI run ATE {ate} m");
     let da = &run["joint"]["data_association"];
-    assert!(da["f1"].as_f64().unwrap() > 0.97, "{da}");
-    assert!(da["detections"].as_u64().unwrap() >= 280, "{da}");
+    let (f1, detections) = (
+        da["f1"].as_f64().unwrap(),
+        da["detections"].as_u64().unwrap(),
+    );
+    // The same accuracy as the full-frame run above, not only the same absolute bounds.
+    let (full_ate, full_f1, full_detections) = full_frame_run;
+    assert!(
+        ate <= ROI_ATE_FACTOR * full_ate,
+        "ROI run ATE {ate} m vs full frame {full_ate} m (factor {ROI_ATE_FACTOR})"
+    );
+    assert!(
+        (f1 - full_f1).abs() <= ROI_F1_DIFF,
+        "ROI run DA F1 {f1} vs full frame {full_f1}: {da}"
+    );
+    assert!(
+        detections.abs_diff(full_detections) <= ROI_DETECTIONS_DIFF,
+        "ROI run {detections} detections vs full frame {full_detections}: {da}"
+    );
 }
 
 /// `--frontend labels` needs no images; the three back-ends give comparable trajectories.

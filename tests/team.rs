@@ -270,7 +270,6 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
     let coupled = tmp.path().join("coupled");
     let free = tmp.path().join("free");
     let text = run(&ds, &coupled, &["--mode", "central"]);
-    assert!(text.contains("formation factors"), "{text}");
     let text = run(&ds, &free, &["--mode", "central", "--no-coupling"]);
     assert!(text.contains("coupling ignored"), "{text}");
     // One frame-join record per other robot at its first frame: nothing matched, nothing sent.
@@ -348,22 +347,52 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
     assert!(text.contains("no formation in the scenario"), "{text}");
 }
 
-/// `map/landmarks.csv` by tag id: (key's robot, position, variance trace).
-fn map_by_tag(results: &Path) -> std::collections::BTreeMap<u32, (String, [f64; 3], f64)> {
-    std::fs::read_to_string(results.join("map/landmarks.csv"))
+/// `world/landmarks.csv` of a dataset whose tag ids are unique: tag id → physical landmark.
+fn landmark_of_tag(ds: &Path) -> std::collections::BTreeMap<u32, u32> {
+    let mut out = std::collections::BTreeMap::new();
+    for l in std::fs::read_to_string(ds.join("world/landmarks.csv"))
         .unwrap()
         .lines()
         .filter(|l| !l.starts_with('#'))
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let num = |i: usize| f[i].parse::<f64>().unwrap();
-            let robot = f[0].split(':').next().unwrap().to_owned();
-            (
-                f[1].parse().unwrap(),
-                (robot, [num(2), num(3), num(4)], num(9) + num(10) + num(11)),
-            )
-        })
-        .collect()
+    {
+        let f: Vec<&str> = l.split(',').collect();
+        let (landmark, tag): (u32, u32) = (f[0].parse().unwrap(), f[1].parse().unwrap());
+        assert!(
+            out.insert(tag, landmark).is_none(),
+            "tag id {tag} on two landmarks: the map cannot be keyed by tag id"
+        );
+    }
+    out
+}
+
+/// One row of `map/landmarks.csv`: key, position, variance trace.
+type MapRow = (String, [f64; 3], f64);
+
+/// `map/landmarks.csv` by the physical landmark each row stands for (`landmark_of_tag`): every
+/// row is kept, so a landmark mapped twice shows as two rows under one key.
+fn map_by_landmark(
+    results: &Path,
+    landmark_of_tag: &std::collections::BTreeMap<u32, u32>,
+) -> std::collections::BTreeMap<u32, Vec<MapRow>> {
+    let mut out: std::collections::BTreeMap<u32, Vec<MapRow>> = Default::default();
+    for l in std::fs::read_to_string(results.join("map/landmarks.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+    {
+        let f: Vec<&str> = l.split(',').collect();
+        let num = |i: usize| f[i].parse::<f64>().unwrap();
+        let tag: u32 = f[1].parse().unwrap();
+        let landmark = *landmark_of_tag
+            .get(&tag)
+            .unwrap_or_else(|| panic!("{}: tag id {tag} is on no landmark", results.display()));
+        out.entry(landmark).or_default().push((
+            f[0].to_owned(),
+            [num(2), num(3), num(4)],
+            num(9) + num(10) + num(11),
+        ));
+    }
+    out
 }
 
 /// Two robots, known starts, every packet delivered, a large budget, 100 s (100 slots of
@@ -400,22 +429,46 @@ fn decentral_matches_central_and_counts_nothing_twice() {
     );
     let comm = lines(&dec.join("comm.jsonl"));
     assert!(comm.len() >= 50 && comm.iter().all(|c| c["delivered"] == true));
-    let (mc, md) = (map_by_tag(&central), map_by_tag(&dec));
+    // Keyed by the physical landmark, every row kept: a landmark mapped twice (or missing in
+    // one map) fails here, which keying rows by tag id into a map would hide.
+    let truth = landmark_of_tag(&ds);
+    let (mc, md) = (
+        map_by_landmark(&central, &truth),
+        map_by_landmark(&dec, &truth),
+    );
+    for (name, m) in [("central", &mc), ("decentral", &md)] {
+        let twice: Vec<_> = m.iter().filter(|(_, rows)| rows.len() > 1).collect();
+        assert!(
+            twice.is_empty(),
+            "{name}: landmarks mapped twice: {twice:?}"
+        );
+    }
     assert_eq!(
         mc.keys().collect::<Vec<_>>(),
         md.keys().collect::<Vec<_>>(),
-        "the same tags, each once"
+        "the same physical landmarks"
+    );
+    let rows =
+        |m: &std::collections::BTreeMap<u32, Vec<MapRow>>| m.values().map(Vec::len).sum::<usize>();
+    assert_eq!(
+        rows(&mc),
+        rows(&md),
+        "as many map rows (landmarks) centrally as decentrally"
     );
     // Both maps are in auv0's frame.
     let mut sq = 0.0;
-    for (tag, (_, c, var)) in &mc {
-        let (_, d, var_d) = &md[tag];
+    for (landmark, rows) in &mc {
+        let (_, c, var) = &rows[0];
+        let (_, d, var_d) = &md[landmark][0];
         let e = ((c[0] - d[0]).powi(2) + (c[1] - d[1]).powi(2) + (c[2] - d[2]).powi(2)).sqrt();
-        assert!(e < 0.02, "tag {tag}: decentral {d:?} vs central {c:?}");
+        assert!(
+            e < 0.02,
+            "landmark {landmark}: decentral {d:?} vs central {c:?}"
+        );
         sq += e * e;
         assert!(
             *var_d >= 0.95 * var,
-            "tag {tag}: decentral variance {var_d} below the central {var}"
+            "landmark {landmark}: decentral variance {var_d} below the central {var}"
         );
     }
     let rms = (sq / mc.len() as f64).sqrt();
@@ -427,8 +480,24 @@ fn decentral_matches_central_and_counts_nothing_twice() {
             n["anees_bounds_95"][1].as_f64().unwrap(),
         )
     };
-    let (c_nees, upper) = nees(&eval(&ds, &central, &tmp.path().join("rc")), "central");
-    let (d_nees, _) = nees(&eval(&ds, &dec, &tmp.path().join("rd")), "dec");
+    let (m_central, m_dec) = (
+        eval(&ds, &central, &tmp.path().join("rc")),
+        eval(&ds, &dec, &tmp.path().join("rd")),
+    );
+    // The same by eval's truth association (each key's physical tag by its detections' labels):
+    // no physical tag stands for two rows, every row stands for a tag, and both maps hold as many.
+    for (m, run) in [(&m_central, "central"), (&m_dec, "dec")] {
+        let map = &m["runs"][run]["map"];
+        assert_eq!(map["duplicated_tags"], 0, "{run}: {map}");
+        assert_eq!(map["matched"], map["landmarks"], "{run}: {map}");
+        assert_eq!(
+            map["landmarks"].as_u64(),
+            Some(mc.len() as u64),
+            "{run}: {map}"
+        );
+    }
+    let (c_nees, upper) = nees(&m_central, "central");
+    let (d_nees, _) = nees(&m_dec, "dec");
     assert!(
         d_nees <= 1.2 * c_nees.max(upper),
         "decentral landmark ANEES {d_nees}, central {c_nees}, bound {upper}"

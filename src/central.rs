@@ -11,10 +11,12 @@
 //! controller implies about the robots' relative positions: the formation error e_kj = p_j − p_k
 //! − o_kj is driven back to zero at rate γ D_kj, so after each slot with a delivered link j → k,
 //! p_j − p_k = o_kj holds up to a spread σ (`--coupling-sigma`). It enters the joint filter as a
-//! relative-position factor with information A_kj D_kj / (σ² · max(1, 1/(γ Δt))) on the
-//! horizontal positions (Δt the slot period; the second factor stops slots shorter than the
-//! controller's time constant 1/γ from counting one formation error many times). Neighbours'
-//! means and covariances thereby enter each robot's estimate through A·D, as in eqs. 7–8.
+//! relative-position factor with information D / (σ² · max(1, 1/(γ Δt))) on the horizontal
+//! positions, once per pair and slot whichever directions were delivered, D the strongest
+//! delivered link's strength ([`pair_strengths`]; Δt the slot period; the second factor stops
+//! slots shorter than the controller's time constant 1/γ from counting one formation error many
+//! times). Neighbours' means and covariances thereby enter each robot's estimate through A·D,
+//! as in eqs. 7–8.
 //! `--no-coupling` runs the same filter without the factor (the uncoupled baseline).
 //!
 //! Robots are stepped one after another between slots: a robot's motion and measurements touch
@@ -28,7 +30,7 @@ use anyhow::anyhow;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, MergeRecord, Nanos, TagId};
 use nekton_geom::Pose;
-use nekton_merge::topology::Topology;
+use nekton_merge::topology::{Slot, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::pipeline::{self, Stepper};
 use nekton_seif::{Backend, Ekf};
@@ -95,6 +97,39 @@ impl CentralInput {
             coupling,
         })
     }
+}
+
+/// The formation factors of one slot: one per unordered pair `(k, j)`, `k < j`, with a packet
+/// delivered in either direction, weighted by the strongest delivered link, max(A_kj D_kj,
+/// A_jk D_jk).
+///
+/// Once per pair: a delivery j → k (k's controller hears j) and k → j (j's hears k) both say the
+/// same thing, that after the slot p_j − p_k = o_kj up to the formation's spread σ. That spread
+/// is how tightly the controllers hold the pair, not a noise that two packets average down, so
+/// the second delivery is not a second measurement of the relative position (adding the factor
+/// per direction counted it twice: twice the information on ~80% of pairs at 10% loss).
+///
+/// Weighted by the max: with one direction delivered, the factor is that link's, as before;
+/// with both, the pair is held at least as tightly as by its stronger link alone, and no more
+/// than one link's worth of information enters. D is a function of range and so usually the
+/// same both ways, where max, mean and either one agree; the mean over both directions
+/// (counting an undelivered one as 0) would instead halve a one-way pair's weight.
+fn pair_strengths(slot: &Slot, n: usize) -> Vec<(usize, usize, f64)> {
+    let mut out = Vec::new();
+    for k in 0..n {
+        for j in k + 1..n {
+            let strength = [(j, k), (k, j)]
+                .iter()
+                .filter_map(|&(from, to)| slot.link(from, to))
+                .filter(|l| l.delivered)
+                .map(|l| l.strength)
+                .fold(0.0, f64::max);
+            if strength > 0.0 {
+                out.push((k, j, strength));
+            }
+        }
+    }
+    out
 }
 
 /// The landmark keys of the joint map: tag id and creating robot of each.
@@ -182,20 +217,10 @@ pub(crate) fn run_central(
             let start = Instant::now();
             let inflation = (1.0 / (c.gain * slot_s)).max(1.0);
             let var = opts.coupling_sigma_m.powi(2) * inflation;
-            for to in 0..data.len() {
-                for from in 0..data.len() {
-                    let Some(l) = slot.link(from, to) else {
-                        continue;
-                    };
-                    if from == to || !l.delivered || l.strength <= 0.0 {
-                        continue;
-                    }
-                    // A_kj D_kj with k = to (the robot that heard) and j = from.
-                    let info = Matrix2::identity() * (l.strength / var);
-                    let offset = c.offsets[from] - c.offsets[to];
-                    joint.relative_position(to, from, offset, &info);
-                    factors += 1;
-                }
+            for (k, j, strength) in pair_strengths(slot, data.len()) {
+                let info = Matrix2::identity() * (strength / var);
+                joint.relative_position(k, j, c.offsets[j] - c.offsets[k], &info);
+                factors += 1;
             }
             team_ms.push(start.elapsed().as_secs_f64() * 1e3);
         }
@@ -278,4 +303,50 @@ pub(crate) fn run_central(
         team_ms,
         lines,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use nekton_merge::topology::LinkState;
+
+    use super::*;
+
+    /// A slot of `n` robots with `links` (from, to, strength, delivered).
+    fn slot(n: usize, links: &[(usize, usize, f64, bool)]) -> Slot {
+        let mut m = vec![vec![None; n]; n];
+        for &(from, to, strength, delivered) in links {
+            m[from][to] = Some(LinkState {
+                range_m: 10.0,
+                strength,
+                delivered,
+            });
+        }
+        Slot { t_ns: 0, links: m }
+    }
+
+    /// Both directions delivered: one factor for the pair, at the stronger link's weight; one
+    /// direction: that link's; none delivered, or no strength: none.
+    #[test]
+    fn one_formation_factor_per_pair_and_slot() {
+        let s = slot(
+            4,
+            &[
+                (0, 1, 0.6, true),
+                (1, 0, 0.8, true),
+                (2, 1, 0.5, true),
+                (1, 2, 0.9, false),
+                (0, 2, 0.7, false),
+                (2, 0, 0.7, false),
+                (3, 0, 0.0, true),
+                (2, 3, 0.4, true),
+            ],
+        );
+        assert_eq!(
+            pair_strengths(&s, 4),
+            vec![(0, 1, 0.8), (1, 2, 0.5), (2, 3, 0.4)]
+        );
+        // Symmetric strength, both delivered: the weight of one link, not two.
+        let s = slot(2, &[(0, 1, 0.9, true), (1, 0, 0.9, true)]);
+        assert_eq!(pair_strengths(&s, 2), vec![(0, 1, 0.9)]);
+    }
 }

@@ -270,6 +270,33 @@ fn central_formation_coupling_beats_the_uncoupled_filter() {
     let coupled = tmp.path().join("coupled");
     let free = tmp.path().join("free");
     let text = run(&ds, &coupled, &["--mode", "central"]);
+    // One factor per robot pair and slot with a packet delivered either way (both directions
+    // delivered state one relative position, not two): counted from comm/links.csv.
+    let factors: usize = text
+        .split(" formation factors")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{text}"));
+    let mut pairs = std::collections::BTreeSet::new();
+    let mut directed = 0;
+    for l in std::fs::read_to_string(ds.join("comm/links.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+    {
+        let f: Vec<&str> = l.split(',').collect();
+        if f[5] == "1" && f[4].parse::<f64>().unwrap() > 0.0 {
+            let (a, b) = (f[1].min(f[2]), f[1].max(f[2]));
+            pairs.insert((f[0].to_owned(), a.to_owned(), b.to_owned()));
+            directed += 1;
+        }
+    }
+    assert_eq!(factors, pairs.len(), "{text}");
+    assert!(
+        directed > pairs.len(),
+        "some slots deliver both ways: {directed} links"
+    );
     let text = run(&ds, &free, &["--mode", "central", "--no-coupling"]);
     assert!(text.contains("coupling ignored"), "{text}");
     // One frame-join record per other robot at its first frame: nothing matched, nothing sent.

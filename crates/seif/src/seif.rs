@@ -59,7 +59,8 @@ pub struct SeifConfig {
     /// Default 10 (1 s at 10 Hz): a tag that just left the image is often seen again a few
     /// frames later; cutting its link at once throws away the correlation that re-observation
     /// uses. Measured on two-auvs (mean ATE over 3 seeds, auv0): SEIF/EKF 1.52 at 0, 1.21 at
-    /// 10, 0.90 at 20; SEIF's ANEES on tiny: 17.4 at 0, 8.8 at 10 (bound 7.6).
+    /// 10, 0.90 at 20; SEIF's ANEES on tiny (20 seeds): 17.4 at 0, 8.8 at 10, 7.0 at 20 (bound
+    /// 7.6). Re-measured at db4234f.
     pub out_of_view_frames: u64,
 }
 

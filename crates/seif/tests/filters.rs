@@ -111,7 +111,8 @@ fn consistency_over_20_seeds() {
         eseif_anees > lo && eseif_anees < hi,
         "ESEIF ANEES {eseif_anees} outside [{lo}, {hi}]"
     );
-    // SEIF sparsification is overconfident (measured 17.4 against the upper bound 7.61).
+    // SEIF sparsification is overconfident: measured 8.80 against the upper bound 7.61 at the
+    // default out_of_view_frames = 10 (17.4 was the value at 0, before that default).
     assert!(
         seif_anees > ekf_anees,
         "SEIF {seif_anees} vs EKF {ekf_anees}"

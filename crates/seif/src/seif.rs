@@ -222,8 +222,7 @@ impl Seif {
             .iter()
             .map(|v| DMatrix::from_column_slice(v.len(), 1, v.as_slice()))
             .collect();
-        let Some(x) = solve::solve_counted(&self.info, &xi, None, &mut self.cache.unconverged)
-        else {
+        let Some(x) = solve::solve_counted(&self.info, &xi, None, &mut self.cache) else {
             return;
         };
         let deltas: Vec<(usize, DVector<f64>)> = blocks
@@ -705,8 +704,7 @@ impl Backend for Seif {
                 rhs[b][(k, ROBOT_DIM + LANDMARK_DIM * a + k)] = 1.0;
             }
         }
-        let Some(x) = solve::solve_counted(&self.info, &rhs, None, &mut self.cache.unconverged)
-        else {
+        let Some(x) = solve::solve_counted(&self.info, &rhs, None, &mut self.cache) else {
             return JointMarginals {
                 robot: DMatrix::identity(ROBOT_DIM, ROBOT_DIM) * 1e6,
                 landmarks: Vec::new(),
@@ -801,6 +799,54 @@ mod tests {
         }
         info.set_dense(&blocks, &m);
         info
+    }
+
+    /// Exact solves that stop short are counted by the filter and reported through
+    /// [`Backend::unconverged_solves`], never silent: a SEIF over a 1 815-dimension Ω (conjugate
+    /// gradients, not the dense solve) with the iteration cap at 3; mean recovery, the robot's
+    /// marginal and the association's joint marginals each count once. At the real cap the same
+    /// system converges and nothing is counted.
+    #[test]
+    fn unconverged_exact_solves_are_counted_by_the_filter() {
+        let nav = NavState {
+            p: nalgebra::Vector3::zeros(),
+            v: nalgebra::Vector3::zeros(),
+            q: nalgebra::UnitQuaternion::identity(),
+            bg: nalgebra::Vector3::zeros(),
+            ba: nalgebra::Vector3::zeros(),
+        };
+        let make = |cache: SolveCache| {
+            let mut f = Seif::new(
+                SeifConfig::default(),
+                nav,
+                &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
+            );
+            f.info = solve::tests::seif_shaped(300, 10, 5);
+            f.info.xi = solve::tests::random_rhs(&f.info, 1, 6)
+                .into_iter()
+                .map(|x| x.column(0).clone_owned())
+                .collect();
+            f.landmarks = vec![Pose::identity(); 300];
+            f.cache = cache;
+            f
+        };
+        let mut f = make(SolveCache::with_max_iter(3));
+        assert!(f.info.total_dim() > solve::DENSE_MAX_DIM);
+        assert_eq!(f.unconverged_solves(), 0);
+        f.recover_exact();
+        assert_eq!(f.unconverged_solves(), 1, "mean recovery");
+        let _ = f.pose_covariance();
+        assert_eq!(f.unconverged_solves(), 2, "robot marginal");
+        let _ = f.joint_marginals(&[]);
+        assert_eq!(f.unconverged_solves(), 3, "joint marginals");
+        let mut f = make(SolveCache::default());
+        f.recover_exact();
+        let _ = f.pose_covariance();
+        assert_eq!(
+            f.unconverged_solves(),
+            0,
+            "at CG_MAX_ITER the system converges"
+        );
     }
 
     #[test]

@@ -40,12 +40,32 @@ pub enum SolveError {
 
 /// The last solution of a repeated solve, to warm-start the next, and how many of the solves
 /// made through it did not converge.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SolveCache {
     last: Option<Vec<DMatrix<f64>>>,
-    /// Solves through [`marginal`] or [`all_marginals`] with this cache that stopped at
-    /// [`CG_MAX_ITER`] above the tolerance (their last iterate was used).
+    /// Solves through [`solve_counted`], [`marginal`] or [`all_marginals`] with this cache
+    /// that stopped at the iteration cap above the tolerance (their last iterate was used).
     pub unconverged: u64,
+    /// Conjugate-gradient iteration cap of those solves.
+    max_iter: usize,
+}
+
+impl Default for SolveCache {
+    fn default() -> Self {
+        Self::with_max_iter(CG_MAX_ITER)
+    }
+}
+
+impl SolveCache {
+    /// A cache whose solves stop conjugate gradients after `max_iter` iterations (the default
+    /// is [`CG_MAX_ITER`]; a small cap lets tests reach the unconverged path).
+    pub fn with_max_iter(max_iter: usize) -> Self {
+        Self {
+            last: None,
+            unconverged: 0,
+            max_iter,
+        }
+    }
 }
 
 fn dense_solve(info: &BlockInfo, rhs: &[DMatrix<f64>]) -> Option<Vec<DMatrix<f64>>> {
@@ -159,22 +179,35 @@ pub fn solve(
     rhs: &[DMatrix<f64>],
     warm: Option<&[DMatrix<f64>]>,
 ) -> Result<Vec<DMatrix<f64>>, SolveError> {
+    solve_capped(info, rhs, warm, CG_MAX_ITER)
+}
+
+fn solve_capped(
+    info: &BlockInfo,
+    rhs: &[DMatrix<f64>],
+    warm: Option<&[DMatrix<f64>]>,
+    max_iter: usize,
+) -> Result<Vec<DMatrix<f64>>, SolveError> {
     if info.total_dim() <= DENSE_MAX_DIM {
         dense_solve(info, rhs).ok_or(SolveError::NotPositiveDefinite)
     } else {
-        pcg(info, rhs, warm, CG_MAX_ITER)
+        pcg(info, rhs, warm, max_iter)
     }
 }
 
-/// [`solve`], going on with the last iterate of an unconverged solve and counting it in
-/// `unconverged`; `None` only when Ω is not positive definite.
+/// [`solve`] with `cache`'s iteration cap, going on with the last iterate of an unconverged
+/// solve and counting it in `cache`; `None` only when Ω is not positive definite. (`warm` is
+/// the caller's: `cache`'s own warm start is [`marginal`]'s.)
 pub fn solve_counted(
     info: &BlockInfo,
     rhs: &[DMatrix<f64>],
     warm: Option<&[DMatrix<f64>]>,
-    unconverged: &mut u64,
+    cache: &mut SolveCache,
 ) -> Option<Vec<DMatrix<f64>>> {
-    go_on(solve(info, rhs, warm), unconverged)
+    go_on(
+        solve_capped(info, rhs, warm, cache.max_iter),
+        &mut cache.unconverged,
+    )
 }
 
 /// A solve's answer, or an unconverged solve's last iterate (counted in `unconverged`).
@@ -206,7 +239,7 @@ pub fn marginal(info: &BlockInfo, b: usize, cache: &mut SolveCache) -> DMatrix<f
         })
         .collect();
     let warm = cache.last.take();
-    match solve_counted(info, &rhs, warm.as_deref(), &mut cache.unconverged) {
+    match solve_counted(info, &rhs, warm.as_deref(), cache) {
         Some(x) => {
             let m = x[b].clone();
             cache.last = Some(x);
@@ -235,7 +268,7 @@ pub fn all_marginals(info: &BlockInfo, counts: &mut SolveCache) -> Vec<DMatrix<f
                 .collect();
         }
     }
-    let mut cache = SolveCache::default();
+    let mut cache = SolveCache::with_max_iter(counts.max_iter);
     let out = blocks
         .iter()
         .map(|&i| marginal(info, i, &mut cache))
@@ -245,7 +278,7 @@ pub fn all_marginals(info: &BlockInfo, counts: &mut SolveCache) -> Vec<DMatrix<f
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Linear-Gaussian toy: prior N(m, P) on two blocks, z = H x + v, v ~ N(0, R). The
@@ -324,7 +357,7 @@ mod tests {
     /// line), and a tag observation (σ 1–10 cm) to the robot for the last `active` landmarks
     /// (the active set); a robot prior (σ 0.1). Entries of each Jacobian block are uniform in
     /// [−1, 1] so that no two blocks share a scale or an eigenvalue.
-    fn seif_shaped(n: usize, active: usize, seed: u64) -> BlockInfo {
+    pub(crate) fn seif_shaped(n: usize, active: usize, seed: u64) -> BlockInfo {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut info = BlockInfo::default();
@@ -356,7 +389,7 @@ mod tests {
     }
 
     /// Right-hand sides of `k` columns, one block per block of `info`, uniform in [−1, 1].
-    fn random_rhs(info: &BlockInfo, k: usize, seed: u64) -> Vec<DMatrix<f64>> {
+    pub(crate) fn random_rhs(info: &BlockInfo, k: usize, seed: u64) -> Vec<DMatrix<f64>> {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         (0..info.len())

@@ -279,6 +279,12 @@ pub(crate) fn run(
             count(skipped_frames, "frame"),
             count(r.imu_gaps, "IMU gap")
         ));
+        if r.unconverged_solves > 0 {
+            lines.push(format!(
+                "{}: {} exact solves did not converge (last iterate used)",
+                d.name, r.unconverged_solves
+            ));
+        }
     }
     if !outcome.team_ms.is_empty() {
         timing

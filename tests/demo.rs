@@ -1,7 +1,8 @@
 //! `nekton demo`, the flagship: three AUVs with rendered images, ids reused, packet loss,
 //! the real front-end, robust association, geometric merging, a report that opens on the team
-//! map. Run on `datasets/demo.toml` shortened to 24 s (the robots meet at 20 s), so it stays a
-//! couple of minutes in a debug build on 2 cores.
+//! map. Run on `datasets/demo.toml` shortened to 28 s (the robots meet at 20 s; by 28 s the
+//! merges have matched what each robot mapped of the others' tags), about a minute in a debug
+//! build on 2 cores.
 
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -25,7 +26,7 @@ fn demo_merges_a_team_with_the_real_front_end_and_opens_on_the_team_map() {
     let toml = tmp.path().join("demo.toml");
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/demo.toml"))
         .unwrap();
-    let short = text.replace("duration_s = 40.0", "duration_s = 24.0");
+    let short = text.replace("duration_s = 40.0", "duration_s = 28.0");
     assert_ne!(short, text, "demo.toml's duration line changed");
     std::fs::write(&toml, short).unwrap();
     let out = tmp.path().join("demo");
@@ -36,8 +37,10 @@ fn demo_merges_a_team_with_the_real_front_end_and_opens_on_the_team_map() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    // Measured on the full 40 s demo: 15 merge records, all 124 pairs right; 0 false
-    // detections, precision 1.0, recall 0.97; map RMSE 6.8 mm, no tag mapped twice.
+    // Measured at 28 s (release build, commit 974c826): 9 merge records, all 49 pairs right;
+    // 0 false detections, DA precision 1.0, recall 0.999; map RMSE 3.4 mm, no tag mapped
+    // twice (at 24 s one tag still is: auv0 mapped a tag it had imported from auv1 before a
+    // merge could match the two).
     assert!(
         after(&printed, "merges: ") >= 2.0,
         "the robots merge:\n{printed}"

@@ -11,10 +11,10 @@ use std::process::Command;
 
 use nalgebra::{Isometry3, Matrix6, Translation3, UnitQuaternion, Vector2, Vector3, Vector6};
 use nekton_dataset::{
-    AssociationRow, AssociationTarget, CommRecord, CovarianceRow, DatasetDir, DatasetManifest,
-    DatasetWriter, DetectionRow, GroundTruthRow, LandmarkId, LandmarkKey, LandmarkRow,
-    MapLandmarkRow, MergeRecord, Nanos, ResultsDir, ResultsManifest, ResultsWriter, TagId, Timing,
-    TumRow, VisibleRow,
+    AssociationRow, AssociationTarget, CameraSensor, CommRecord, CovarianceRow, DatasetDir,
+    DatasetManifest, DatasetWriter, DetectionRow, GroundTruthRow, LandmarkId, LandmarkKey,
+    LandmarkRow, MapLandmarkRow, MergeRecord, Nanos, ResultsDir, ResultsManifest, ResultsWriter,
+    TagId, Timing, TumRow, VisibleRow,
 };
 use nekton_eval::frames::{team_frames, world_from_map};
 use nekton_geom::{Pose, so3};
@@ -141,6 +141,19 @@ pub fn handmade_dataset(dest: &Path, scenario: &str) -> DatasetDir {
     }
     w.write_groundtruth("auv0", &gt).unwrap();
     w.write_groundtruth_tum("auv0", &tum).unwrap();
+    // The image the fake pixels are in (eval reads its size for the recall rule).
+    w.write_camera_sensor(
+        "auv0",
+        &CameraSensor {
+            comment: String::new(),
+            body_from_sensor: nalgebra::Matrix4::identity(),
+            rate_hz: 10.0,
+            resolution: [640, 480],
+            intrinsics: [400.0, 400.0, 320.0, 240.0],
+            distortion_coefficients: [0.0; 4],
+        },
+    )
+    .unwrap();
     w.write_visible_labels("auv0", &labels).unwrap();
     w.finish(&DatasetManifest {
         scenario: scenario.into(),

@@ -94,32 +94,21 @@ pub(crate) fn write_plots(
         .into_iter()
         .map(|l| (l.landmark, l.world_from_tag.translation.vector))
         .collect();
+    // Each robot's true path and the tags it saw whole, read once for the team and own plots.
+    let mut truths = Vec::new();
+    let mut seen_by = Vec::new();
+    for robot in dataset.robots() {
+        truths.push(true_path(dataset, robot)?);
+        seen_by.push(seen_whole(dataset, robot)?);
+    }
     let mut plots = Vec::new();
     if dataset.robots().len() > 1 {
-        team_maps(runs, dataset, results, &truth_tags, dir, &mut plots)?;
+        let seen: BTreeSet<_> = seen_by.iter().flatten().copied().collect();
+        let seen_tags = tags_xy(&truth_tags, &seen);
+        team_maps(runs, dataset, results, &truths, &seen_tags, dir, &mut plots)?;
     }
-    for robot in dataset.robots() {
-        let truth: Vec<(f64, f64)> = dataset
-            .read_groundtruth_tum(robot)?
-            .iter()
-            .map(|r| {
-                (
-                    r.world_from_body.translation.x,
-                    r.world_from_body.translation.y,
-                )
-            })
-            .collect();
-        let seen: BTreeSet<_> = dataset
-            .read_visible_labels(robot)?
-            .iter()
-            .filter(|l| l.is_whole_in_image())
-            .map(|l| l.landmark)
-            .collect();
-        let seen_tags: Vec<(f64, f64)> = truth_tags
-            .iter()
-            .filter(|(id, _)| seen.contains(id))
-            .map(|(_, p)| (p.x, p.y))
-            .collect();
+    for ((robot, truth), seen) in dataset.robots().iter().zip(&truths).zip(&seen_by) {
+        let seen_tags = tags_xy(&truth_tags, seen);
         for ((label, m), res) in runs.iter().zip(results) {
             let Some(rm) = m.robots.get(robot) else {
                 continue;
@@ -153,7 +142,7 @@ pub(crate) fn write_plots(
                 &TopDown {
                     layers: vec![Layer {
                         robot,
-                        truth: truth.clone(),
+                        truth,
                         estimate,
                         landmarks,
                     }],
@@ -235,9 +224,48 @@ pub(crate) fn write_plots(
 /// One robot's layer of a top-down plot, world x/y.
 struct Layer<'a> {
     robot: &'a str,
-    truth: Vec<(f64, f64)>,
+    truth: &'a [(f64, f64)],
     estimate: Vec<(f64, f64)>,
     landmarks: Vec<(f64, f64)>,
+}
+
+/// A robot's true path, world x/y.
+fn true_path(dataset: &DatasetDir, robot: &str) -> Result<Vec<(f64, f64)>, EvalError> {
+    Ok(dataset
+        .read_groundtruth_tum(robot)?
+        .iter()
+        .map(|r| {
+            (
+                r.world_from_body.translation.x,
+                r.world_from_body.translation.y,
+            )
+        })
+        .collect())
+}
+
+/// The tags a robot saw whole in some frame (the ones it could map).
+fn seen_whole(
+    dataset: &DatasetDir,
+    robot: &str,
+) -> Result<BTreeSet<nekton_dataset::LandmarkId>, EvalError> {
+    Ok(dataset
+        .read_visible_labels(robot)?
+        .iter()
+        .filter(|l| l.is_whole_in_image())
+        .map(|l| l.landmark)
+        .collect())
+}
+
+/// World x/y of the true tags in `seen`.
+fn tags_xy(
+    truth_tags: &[(nekton_dataset::LandmarkId, Vector3<f64>)],
+    seen: &BTreeSet<nekton_dataset::LandmarkId>,
+) -> Vec<(f64, f64)> {
+    truth_tags
+        .iter()
+        .filter(|(id, _)| seen.contains(id))
+        .map(|(_, p)| (p.x, p.y))
+        .collect()
 }
 
 /// The first plots of a multi-robot report: per run, every robot's path and landmarks from
@@ -247,41 +275,15 @@ fn team_maps(
     runs: &[(String, Metrics)],
     dataset: &DatasetDir,
     results: &[ResultsDir],
-    truth_tags: &[(nekton_dataset::LandmarkId, Vector3<f64>)],
+    truths: &[Vec<(f64, f64)>],
+    seen_tags: &[(f64, f64)],
     dir: &Path,
     plots: &mut Vec<Plot>,
 ) -> Result<(), EvalError> {
-    let mut truths = Vec::new();
-    let mut seen = BTreeSet::new();
-    for robot in dataset.robots() {
-        let truth: Vec<(f64, f64)> = dataset
-            .read_groundtruth_tum(robot)?
-            .iter()
-            .map(|r| {
-                (
-                    r.world_from_body.translation.x,
-                    r.world_from_body.translation.y,
-                )
-            })
-            .collect();
-        truths.push(truth);
-        seen.extend(
-            dataset
-                .read_visible_labels(robot)?
-                .iter()
-                .filter(|l| l.is_whole_in_image())
-                .map(|l| l.landmark),
-        );
-    }
-    let seen_tags: Vec<(f64, f64)> = truth_tags
-        .iter()
-        .filter(|(id, _)| seen.contains(id))
-        .map(|(_, p)| (p.x, p.y))
-        .collect();
     for ((label, m), res) in runs.iter().zip(results) {
         let map = res.read_map_landmarks()?;
         let mut layers = Vec::new();
-        for (robot, truth) in dataset.robots().iter().zip(&truths) {
+        for (robot, truth) in dataset.robots().iter().zip(truths) {
             let Some(rm) = m.robots.get(robot) else {
                 continue;
             };
@@ -292,7 +294,7 @@ fn team_maps(
             };
             layers.push(Layer {
                 robot,
-                truth: truth.clone(),
+                truth,
                 estimate: res
                     .read_trajectory(robot)?
                     .iter()
@@ -312,7 +314,7 @@ fn team_maps(
             &title,
             &TopDown {
                 layers,
-                seen_tags: &seen_tags,
+                seen_tags,
                 how: "known start",
             },
         )

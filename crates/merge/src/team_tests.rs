@@ -201,6 +201,20 @@ fn cfg() -> TeamConfig {
     }
 }
 
+/// The settings of the information-exact checks: known frames, every summary fits, no fusion
+/// noise, and plain fusion (the fakes' landmarks are independent: the marginals are the whole
+/// story).
+fn exact_cfg(frames: &[Pose]) -> TeamConfig {
+    TeamConfig {
+        known_frames: Some(frames.to_vec()),
+        bandwidth_bps: 64_000.0,
+        max_message_bytes: 1500,
+        fusion_sigma_m: 0.0,
+        conservative: false,
+        ..cfg()
+    }
+}
+
 /// Known frames, every packet delivered, a large budget: each shared landmark's fused estimate
 /// is exactly the central (information-weighted) combination of both robots' measurements, and
 /// 100 slots of repeated exchanges add nothing beyond it.
@@ -209,18 +223,7 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
     let frames = [frame(-5.0, 0.0, 0.0), frame(5.0, 2.0, 30.0)];
     let (mut fakes, _) = world(1, 120, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
     let topo = topology(2, 100, &|_, _, _| Some(true));
-    let mut team = Team::new(
-        2,
-        TeamConfig {
-            known_frames: Some(frames.to_vec()),
-            bandwidth_bps: 64_000.0,
-            max_message_bytes: 1500,
-            fusion_sigma_m: 0.0,
-            // The fakes' landmarks are independent: the marginals are the whole story.
-            conservative: false,
-            ..cfg()
-        },
-    );
+    let mut team = Team::new(2, exact_cfg(&frames));
     let before: Vec<Fake> = fakes
         .iter()
         .map(|f| Fake {
@@ -282,18 +285,7 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
     ];
     let (mut fakes, _) = world(6, 210, &[[-4.0, 0.0], [0.0, 0.0], [4.0, 0.0]], 8.0, &frames);
     let topo = topology(3, 100, &|_, a, b| (a.abs_diff(b) == 1).then_some(true));
-    let mut team = Team::new(
-        3,
-        TeamConfig {
-            known_frames: Some(frames.to_vec()),
-            bandwidth_bps: 64_000.0,
-            max_message_bytes: 1500,
-            fusion_sigma_m: 0.0,
-            // The fakes' landmarks are independent: the marginals are the whole story.
-            conservative: false,
-            ..cfg()
-        },
-    );
+    let mut team = Team::new(3, exact_cfg(&frames));
     let before: Vec<NavMap> = fakes.iter().map(|f| f.nav.clone()).collect();
     run(&mut team, &topo, &mut fakes, None);
     assert!(

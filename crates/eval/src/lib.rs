@@ -36,7 +36,10 @@
 //! - **Data association** ([`data_association`]): detections matched to truth labels (same
 //!   frame and tag id, nearest corners within [`data_association::LABEL_MATCH_TOL_PX`]); `new:<k>`
 //!   in robot r's file is key `r:k`; each key stands for the physical tag most of its detections
-//!   saw; precision = correct / associated, recall = correct / true detections, F1; counts of
+//!   saw (labels list tags cut by the image edge too, so a detection of one is a true
+//!   detection); precision = correct / associated, recall = correct / true detections over the
+//!   wholly visible tags only ([`data_association::wholly_visible`]: white ring inside the
+//!   image, unoccluded), F1; counts of
 //!   false new landmarks, missed re-observations, wrong associations, rejects; per robot and
 //!   per `method`. Merges: a matched pair is correct when both keys stand for the same tag;
 //!   `recall` over the tags both robots had keys for at the merge (end to end: a tag not yet
@@ -84,9 +87,10 @@
 //! Stats = { "count", "rmse", "mean", "median", "std", "min", "max", "sse" }   (metres)
 //! Nees  = { "dof", "count", "anees", "anees_bounds_95", "anees_in_bounds", "single_bounds_95",
 //!           "fraction_in_single_bounds", "median", "bounds_method" }
-//! Da    = { "detections", "true_detections", "false_detections", "associated", "rejects",
-//!           "correct", "wrong_associations", "new_landmarks", "false_new_landmarks",
-//!           "missed_reobservations", "precision", "recall", "f1" }
+//! Da    = { "detections", "true_detections", "whole_detections", "whole_correct",
+//!           "false_detections", "associated", "rejects", "correct", "wrong_associations",
+//!           "new_landmarks", "false_new_landmarks", "missed_reobservations", "precision",
+//!           "recall", "f1" }
 //! ```
 //!
 //! # Plots (in the report directory, each captioned in report.md)

@@ -260,6 +260,7 @@ pub(crate) fn run_central(
         outcomes.push(robot_outcome(
             names[i],
             &report,
+            None,
             &Pose::identity(),
             &mut assoc,
             None,

@@ -11,8 +11,8 @@ use std::time::Instant;
 use anyhow::{Context as _, anyhow};
 use nalgebra::{Matrix6, Vector2, Vector3};
 use nekton_dataset::{
-    AssociationRow, AssociationTarget, DatasetDir, DetectionRow, LandmarkKey, Nanos, PerFrameMs,
-    ResultsManifest, ResultsWriter, StageTiming, TagId, Timing, VisibleRow,
+    AssociationRow, AssociationTarget, DatasetDir, DetectionRow, FrameTimingRow, LandmarkKey,
+    Nanos, PerFrameMs, ResultsManifest, ResultsWriter, StageTiming, TagId, Timing, VisibleRow,
 };
 use nekton_frontend::{
     AssociationConfig, Frontend, FrontendConfig, GrayImage, Method, Observed, PoseConfig,
@@ -262,6 +262,7 @@ pub(crate) fn run(
         };
         writer.write_trajectory(&d.name, &r.trajectory)?;
         writer.write_covariance(&d.name, &r.covariance)?;
+        writer.write_frame_timing(&d.name, &frame_timing(r, frontend_ms, r.guided.is_some()))?;
         writer.write_detections(&d.name, &r.detections)?;
         writer.write_associations(&d.name, &r.associations)?;
         timing
@@ -450,6 +451,38 @@ struct FrontendOutput {
     per_frame: Vec<(u64, Vec<Detected>)>,
     frontend_ms: Vec<f64>,
     skipped_frames: usize,
+}
+
+/// `<robot>/timing.csv` rows: per frame, the front-end's time (`frontend_ms`, one per frame),
+/// the association's (the observe callback's time, less the detection when it ran inside it:
+/// `guided`), the filter's, and the map's size.
+fn frame_timing(
+    r: &crate::team::RobotOutcome,
+    frontend_ms: &[f64],
+    guided: bool,
+) -> Vec<FrameTimingRow> {
+    // One entry per camera frame in each (the same report, and the front-end's per frame).
+    r.trajectory
+        .iter()
+        .zip(frontend_ms)
+        .zip(&r.observe_ms)
+        .zip(&r.backend_ms)
+        .zip(&r.map_size)
+        .map(
+            |((((row, &frontend), &observe), &backend), &(landmarks, active))| FrameTimingRow {
+                timestamp: row.timestamp,
+                frontend_ms: frontend,
+                association_ms: if guided {
+                    (observe - frontend).max(0.0)
+                } else {
+                    observe
+                },
+                backend_ms: backend,
+                landmarks: landmarks as u64,
+                active: active as u64,
+            },
+        )
+        .collect()
 }
 
 /// Runs the front-end over every camera frame of `robot`.

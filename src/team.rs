@@ -307,7 +307,12 @@ pub(crate) struct RobotOutcome {
     pub covariance: Vec<CovarianceRow>,
     pub detections: Vec<DetectionRow>,
     pub associations: Vec<AssociationRow>,
+    /// Per frame: the filter's time (with the own-map filter's in a team), ms.
     pub backend_ms: Vec<f64>,
+    /// Per frame: the observe callback's time (association, and guided detection), ms.
+    pub observe_ms: Vec<f64>,
+    /// Per frame: landmarks in the navigation filter's map and its active set.
+    pub map_size: Vec<(usize, usize)>,
     /// With guided detection: its time per frame, frames skipped and searched in full.
     pub guided: Option<(Vec<f64>, usize, usize)>,
     pub landmarks: usize,
@@ -327,12 +332,15 @@ pub(crate) struct TeamOutcome {
     pub lines: Vec<String>,
 }
 
-/// One robot's outcome from its run report, its poses expressed by `frame_from_map` (warning
-/// about every IMU gap bridged, and about exact solves of its filters that did not converge:
-/// `unconverged_solves`, see [`Backend::unconverged_solves`]).
+/// One robot's outcome from its run report (and its own-map filter's, `own`, in a team), its
+/// poses expressed by `frame_from_map` (warning about every IMU gap bridged, and about exact
+/// solves of its filters that did not converge: `unconverged_solves`, see
+/// [`Backend::unconverged_solves`]).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn robot_outcome(
     name: &str,
     report: &nekton_seif::pipeline::RunReport,
+    own: Option<&nekton_seif::pipeline::RunReport>,
     frame_from_map: &Pose,
     assoc: &mut Associator,
     guided: Option<(Vec<f64>, usize, usize)>,
@@ -375,7 +383,23 @@ pub(crate) fn robot_outcome(
             .collect(),
         detections: std::mem::take(&mut assoc.detections),
         associations: std::mem::take(&mut assoc.associations),
-        backend_ms: report.frames.iter().map(|f| f.step_ms).collect(),
+        backend_ms: report
+            .frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                f.backend_ms
+                    + own
+                        .and_then(|o| o.frames.get(i))
+                        .map_or(0.0, |o| o.backend_ms)
+            })
+            .collect(),
+        observe_ms: report.frames.iter().map(|f| f.observe_ms).collect(),
+        map_size: report
+            .frames
+            .iter()
+            .map(|f| (f.landmarks, f.active))
+            .collect(),
         guided,
         landmarks,
         imu_gaps: report.imu_gaps.len(),
@@ -524,6 +548,7 @@ pub(crate) fn run_team(
             });
         }
         let report = r.nav_step.finish();
+        let own_report = r.own.as_ref().map(|(_, step)| step.report());
         let guided = guided
             .get_mut(i)
             .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames));
@@ -534,6 +559,7 @@ pub(crate) fn run_team(
         outcomes.push(robot_outcome(
             &names[i],
             &report,
+            own_report,
             &root_from_me,
             &mut r.assoc,
             guided,

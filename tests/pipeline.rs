@@ -197,6 +197,67 @@ fn labels_frontend_runs_every_backend() {
         ]);
         dirs.push(res);
     }
+    // timing.csv: a row per frame; SEIF and ESEIF keep at most --max-active landmarks linked to
+    // the robot on every frame, the EKF links all of them; the map only grows. At the default
+    // 10, tiny peaks at 6 active; at 3 the bound is reached.
+    let tight = tmp.path().join("seif-3");
+    ok(&[
+        "run",
+        ds_s,
+        "--out",
+        tight.to_str().unwrap(),
+        "--frontend",
+        "labels",
+        "--max-active",
+        "3",
+    ]);
+    let runs = [
+        ("seif", 10.0),
+        ("eseif", 10.0),
+        ("ekf", f64::INFINITY),
+        ("seif", 3.0),
+    ];
+    for ((backend, max_active), res) in runs.iter().zip(dirs.iter().chain([&tight])) {
+        let text = std::fs::read_to_string(res.join("auv0/timing.csv")).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(
+            lines.next(),
+            Some("#timestamp [ns],frontend_ms,association_ms,backend_ms,landmarks,active")
+        );
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 101, "{backend}: one row per frame");
+        let mut peak_active = 0.0f64;
+        for (prev, row) in rows.iter().zip(rows.iter().skip(1)) {
+            assert!(row[4] >= prev[4], "{backend}: the map never shrinks");
+        }
+        for row in &rows {
+            assert!(row[1..4].iter().all(|&ms| ms >= 0.0), "{backend}: {row:?}");
+            peak_active = peak_active.max(row[5]);
+            if *backend == "ekf" {
+                assert_eq!(
+                    row[5], row[4],
+                    "the EKF's robot is linked to every landmark"
+                );
+            } else {
+                assert!(row[5] <= *max_active, "{backend}: {} active", row[5]);
+            }
+        }
+        let map_rows = std::fs::read_to_string(res.join("map/landmarks.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            - 1;
+        assert_eq!(
+            rows[100][4] as usize, map_rows,
+            "{backend}: the last frame's map"
+        );
+        assert!(peak_active >= 1.0, "{backend}: landmarks are linked");
+        if *max_active == 3.0 {
+            assert_eq!(peak_active, 3.0, "tiny fills an active set of 3");
+        }
+    }
     let rep = tmp.path().join("rep");
     let mut args = vec!["eval", ds_s];
     args.extend(dirs.iter().map(|d| d.to_str().unwrap()));

@@ -45,3 +45,5 @@ pub const MERGES: &str = "merges.jsonl";
 pub const COMM: &str = "comm.jsonl";
 /// RESULTS: per-stage timing.
 pub const TIMING: &str = "timing.json";
+/// RESULTS, per robot: per-frame wall times and map size.
+pub const FRAME_TIMING: &str = "timing.csv";

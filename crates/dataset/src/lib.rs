@@ -71,8 +71,8 @@ pub use manifest::{
 };
 pub use results::{ResultsDir, ResultsWriter};
 pub use rows::{
-    AssociationRow, CameraFrameRow, CovarianceRow, DepthRow, DetectionRow, GroundTruthRow, ImuRow,
-    LandmarkRow, LinkRow, MapLandmarkRow, TumRow, VisibleRow,
+    AssociationRow, CameraFrameRow, CovarianceRow, DepthRow, DetectionRow, FrameTimingRow,
+    GroundTruthRow, ImuRow, LandmarkRow, LinkRow, MapLandmarkRow, TumRow, VisibleRow,
 };
 pub use types::{
     AssociationTarget, LandmarkId, LandmarkKey, Nanos, ParseKeyError, QUATERNION_NORM_TOL,

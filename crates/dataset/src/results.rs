@@ -14,7 +14,9 @@ use crate::layout::*;
 use crate::manifest::{
     ResultsManifest, check_results_match_dataset, read_results_manifest, write_results_manifest,
 };
-use crate::rows::{AssociationRow, CovarianceRow, DetectionRow, MapLandmarkRow, TumRow};
+use crate::rows::{
+    AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow, TumRow,
+};
 use crate::staging::Staging;
 use crate::types::validate_robot_name;
 
@@ -97,6 +99,11 @@ impl ResultsDir {
         self.robot_rows(robot, TRAJECTORY)
     }
 
+    /// `<robot>/timing.csv` (per-frame wall times and map size).
+    pub fn read_frame_timing(&self, robot: &str) -> Result<Vec<FrameTimingRow>> {
+        self.robot_rows(robot, FRAME_TIMING)
+    }
+
     /// `<robot>/covariance.csv`.
     pub fn read_covariance(&self, robot: &str) -> Result<Vec<CovarianceRow>> {
         self.robot_rows(robot, COVARIANCE)
@@ -174,6 +181,11 @@ impl ResultsWriter {
     /// `<robot>/covariance.csv`.
     pub fn write_covariance(&mut self, robot: &str, rows: &[CovarianceRow]) -> Result<()> {
         write_rows(self.robot_path(robot, COVARIANCE)?, rows)
+    }
+
+    /// `<robot>/timing.csv`.
+    pub fn write_frame_timing(&mut self, robot: &str, rows: &[FrameTimingRow]) -> Result<()> {
+        write_rows(self.robot_path(robot, FRAME_TIMING)?, rows)
     }
 
     /// `<robot>/detections.csv`.

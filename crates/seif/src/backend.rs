@@ -55,6 +55,10 @@ pub trait Backend {
     fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)>;
     /// Number of landmarks in the map.
     fn landmark_count(&self) -> usize;
+    /// Landmarks linked to the robot in the information matrix: the active set, at most
+    /// `max_active` for the SEIF and ESEIF; every landmark for the dense EKF, whose robot is
+    /// correlated with the whole map.
+    fn active_count(&self) -> usize;
     /// Exact solves since the filter was made that stopped at the conjugate-gradient cap
     /// ([`crate::solve::CG_MAX_ITER`]) above the tolerance: each went on with its last iterate,
     /// and a run reports the count (a warning and the run summary), never silently.

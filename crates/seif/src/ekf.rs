@@ -301,6 +301,10 @@ impl Backend for Ekf {
         self.landmarks.len()
     }
 
+    fn active_count(&self) -> usize {
+        self.landmarks.len()
+    }
+
     /// Dense solves only: never.
     fn unconverged_solves(&self) -> u64 {
         0

@@ -69,9 +69,17 @@ pub struct FrameOutput {
     pub pose: Pose,
     /// Covariance of `[δp, δθ]`.
     pub covariance: Matrix6<f64>,
-    /// Wall time of this frame's motion + measurement update, ms (not part of any result file
-    /// that must be deterministic).
-    pub step_ms: f64,
+    /// Wall time of the frame's `observe` callback (association, and detection where the
+    /// caller detects inside it), ms. Wall times are not part of any result file that must be
+    /// deterministic.
+    pub observe_ms: f64,
+    /// Wall time of the filter's own work for the frame, ms: the motion and depth updates since
+    /// the previous frame, the tag update, and the pose covariance written with the frame.
+    pub backend_ms: f64,
+    /// Landmarks in the filter's map after the frame.
+    pub landmarks: usize,
+    /// Of those, the ones linked to the robot ([`Backend::active_count`]).
+    pub active: usize,
 }
 
 /// What a run produced.
@@ -287,6 +295,8 @@ impl<'a> Stepper<'a> {
             k: self.k,
             t_ns: self.t_ns,
         };
+        // The filter's time since the last frame (depth updates come in steps of their own).
+        let mut backend_ms = 0.0;
         while self.fi < frame_times.len() && frame_times[self.fi] <= until_ns {
             let fi = self.fi;
             // Depth readings up to (and at) the next frame's time come first.
@@ -307,17 +317,28 @@ impl<'a> Stepper<'a> {
                     backend.update_depth(depth[self.di].1, &cfg.noise);
                 }
                 self.di += 1;
+                backend_ms += start.elapsed().as_secs_f64() * 1e3;
                 continue;
             }
+            backend_ms += start.elapsed().as_secs_f64() * 1e3;
+            let start = Instant::now();
             let observations = observe(fi, backend);
+            let observe_ms = start.elapsed().as_secs_f64() * 1e3;
+            let start = Instant::now();
             backend.update_frame(rig, &observations, &cfg.noise);
-            let step_ms = start.elapsed().as_secs_f64() * 1e3;
+            let pose = backend.nav().pose();
+            let covariance = backend.pose_covariance();
+            backend_ms += start.elapsed().as_secs_f64() * 1e3;
             self.report.frames.push(FrameOutput {
                 t_ns: frame_times[fi],
-                pose: backend.nav().pose(),
-                covariance: backend.pose_covariance(),
-                step_ms,
+                pose,
+                covariance,
+                observe_ms,
+                backend_ms,
+                landmarks: backend.landmark_count(),
+                active: backend.active_count(),
             });
+            backend_ms = 0.0;
             self.fi += 1;
             progress(self.fi as f64 / frame_times.len() as f64);
         }

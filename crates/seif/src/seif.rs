@@ -678,6 +678,10 @@ impl Backend for Seif {
         self.landmarks.len()
     }
 
+    fn active_count(&self) -> usize {
+        self.info.neighbours(ROBOT).count()
+    }
+
     fn unconverged_solves(&self) -> u64 {
         self.cache.unconverged
     }

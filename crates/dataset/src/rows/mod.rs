@@ -8,7 +8,7 @@ pub(crate) use dataset::VisibleRowV1;
 pub use dataset::{
     CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, VisibleRow,
 };
-pub use results::{AssociationRow, CovarianceRow, DetectionRow, MapLandmarkRow};
+pub use results::{AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow};
 pub use tum::TumRow;
 
 use crate::csv::Fields;

@@ -7,6 +7,58 @@ use crate::csv::{Fields, RowWriter, TableRow, TimeOrder};
 use crate::error::Result;
 use crate::types::{AssociationTarget, LandmarkKey, Nanos, TagId};
 
+/// `<robot>/timing.csv`: one camera frame's wall times and the map's size after it. Wall times
+/// differ from run to run (the only RESULTS/ file besides `timing.json` that does).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameTimingRow {
+    /// Frame time.
+    pub timestamp: Nanos,
+    /// Front-end (detection, pose, rejection; the labels front-end's mean per frame), ms.
+    pub frontend_ms: f64,
+    /// Data association (prediction, marginals, gating, JCBB), ms.
+    pub association_ms: f64,
+    /// The filter: motion and depth updates since the previous frame, the tag update,
+    /// sparsification, mean recovery and the pose covariance, ms (with the robot's own-map
+    /// filter in a decentral team).
+    pub backend_ms: f64,
+    /// Landmarks in the robot's map after the frame.
+    pub landmarks: u64,
+    /// Of those, the ones linked to the robot (SEIF/ESEIF active set; all of them for the EKF).
+    pub active: u64,
+}
+
+impl TableRow for FrameTimingRow {
+    const ORDER: TimeOrder = TimeOrder::StrictlyIncreasing;
+
+    fn header() -> &'static str {
+        "#timestamp [ns],frontend_ms,association_ms,backend_ms,landmarks,active"
+    }
+
+    fn timestamp(&self) -> Option<Nanos> {
+        Some(self.timestamp)
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        let ms = |f: &mut Fields<'_>| f64_where(f, ">= 0", |v| v >= 0.0);
+        Ok(Self {
+            timestamp: f.nanos()?,
+            frontend_ms: ms(f)?,
+            association_ms: ms(f)?,
+            backend_ms: ms(f)?,
+            landmarks: f.u64()?,
+            active: f.u64()?,
+        })
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.nanos(self.timestamp);
+        out.f64s([self.frontend_ms, self.association_ms, self.backend_ms])?;
+        out.u64(self.landmarks);
+        out.u64(self.active);
+        Ok(())
+    }
+}
+
 /// `<robot>/covariance.csv`: the pose covariance at one camera frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CovarianceRow {
@@ -197,6 +249,40 @@ mod tests {
     use super::*;
     use crate::csv::read_rows;
     use crate::rows::test_util::{pose, round_trip, vector};
+
+    #[test]
+    fn frame_timing_round_trips_and_rejects_negative_times() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows: Vec<FrameTimingRow> = (0..3u64)
+            .map(|i| FrameTimingRow {
+                timestamp: Nanos(100_000_000 * i),
+                frontend_ms: 23.5 + i as f64,
+                association_ms: 0.25,
+                backend_ms: 1.0 / 3.0,
+                landmarks: 10 * i,
+                active: i,
+            })
+            .collect();
+        round_trip(dir.path(), "auv0/timing.csv", &rows);
+        let path = dir.path().join("auv0/timing.csv");
+        let text = fs::read_to_string(&path).unwrap();
+        assert!(
+            text.starts_with(
+                "#timestamp [ns],frontend_ms,association_ms,backend_ms,landmarks,active\n"
+            ),
+            "{text}"
+        );
+        fs::write(
+            &path,
+            format!("{}\n5,1,-0.5,2,3,1\n", FrameTimingRow::header()),
+        )
+        .unwrap();
+        let msg = read_rows::<FrameTimingRow>(&path).unwrap_err().to_string();
+        assert!(
+            msg.contains("timing.csv:2:3: field `association_ms` = -0.5"),
+            "{msg}"
+        );
+    }
 
     #[test]
     fn covariance_round_trip_row_major() {

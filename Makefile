@@ -15,7 +15,7 @@ deps:
 build: deps
 	$(CARGO) build --release --locked
 
-# Generates datasets/tiny.toml with images, runs the pipeline, evaluates, prints the report path.
+# Generates datasets/demo.toml (three AUVs) with images, runs the pipeline, evaluates, prints the report path.
 demo: build
 	./target/release/nekton demo --out $(DEMO_OUT)
 

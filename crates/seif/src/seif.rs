@@ -767,6 +767,17 @@ impl Backend for Seif {
 mod tests {
     use super::*;
 
+    /// A robot at the origin, at rest, without biases.
+    fn at_rest() -> NavState {
+        NavState {
+            p: nalgebra::Vector3::zeros(),
+            v: nalgebra::Vector3::zeros(),
+            q: nalgebra::UnitQuaternion::identity(),
+            bg: nalgebra::Vector3::zeros(),
+            ba: nalgebra::Vector3::zeros(),
+        }
+    }
+
     /// A random SPD matrix over `dims` blocks, fully linked.
     fn random_info(dims: &[usize], seed: u64) -> BlockInfo {
         let n: usize = dims.iter().sum();
@@ -812,13 +823,7 @@ mod tests {
     /// system converges and nothing is counted.
     #[test]
     fn unconverged_exact_solves_are_counted_by_the_filter() {
-        let nav = NavState {
-            p: nalgebra::Vector3::zeros(),
-            v: nalgebra::Vector3::zeros(),
-            q: nalgebra::UnitQuaternion::identity(),
-            bg: nalgebra::Vector3::zeros(),
-            ba: nalgebra::Vector3::zeros(),
-        };
+        let nav = at_rest();
         let make = |cache: SolveCache| {
             let mut f = Seif::new(
                 SeifConfig::default(),
@@ -857,13 +862,7 @@ mod tests {
     fn sparsification_cuts_the_link_and_keeps_the_map_marginal() {
         let dims = [ROBOT_DIM, 6, 6, 6, 6];
         let info = random_info(&dims, 3);
-        let nav = NavState {
-            p: nalgebra::Vector3::zeros(),
-            v: nalgebra::Vector3::zeros(),
-            q: nalgebra::UnitQuaternion::identity(),
-            bg: nalgebra::Vector3::zeros(),
-            ba: nalgebra::Vector3::zeros(),
-        };
+        let nav = at_rest();
         let mut f = Seif::new(
             SeifConfig::default(),
             nav,

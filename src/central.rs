@@ -253,8 +253,8 @@ pub(crate) fn run_central(
         });
     }
     let mut outcomes = Vec::new();
-    // One filter for every robot: its unconverged solves are reported once, with robot 0.
-    let unconverged = joint.unconverged_solves();
+    // One filter for every robot: its failed factorisations are reported once, with robot 0.
+    let failures = joint.solver_failures();
     for (i, (step, mut assoc)) in steppers.into_iter().zip(assocs).enumerate() {
         let report = step.finish();
         outcomes.push(robot_outcome(
@@ -265,7 +265,7 @@ pub(crate) fn run_central(
             &mut assoc,
             None,
             owned[i],
-            if i == 0 { unconverged } else { 0 },
+            if i == 0 { failures } else { 0 },
         ));
     }
     let coupling_line = match (&input.coupling, opts.coupling) {

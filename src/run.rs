@@ -280,10 +280,10 @@ pub(crate) fn run(
             count(skipped_frames, "frame"),
             count(r.imu_gaps, "IMU gap")
         ));
-        if r.unconverged_solves > 0 {
+        if r.solver_failures > 0 {
             lines.push(format!(
-                "{}: {} exact solves did not converge (last iterate used)",
-                d.name, r.unconverged_solves
+                "{}: {} failed factorisations (estimate left as it was each time)",
+                d.name, r.solver_failures
             ));
         }
     }

@@ -165,7 +165,7 @@ impl Guided {
         );
         let result = nekton_frontend::GrayImage::open(&data.images[i]).and_then(|img| {
             self.frontend
-                .process_guided(&img, &mut self.planner, &predictions.0)
+                .process_guided(&img, &mut self.planner, &predictions.candidates)
         });
         let dets = match result {
             Ok(g) => {
@@ -317,8 +317,8 @@ pub(crate) struct RobotOutcome {
     pub guided: Option<(Vec<f64>, usize, usize)>,
     pub landmarks: usize,
     pub imu_gaps: usize,
-    /// Exact solves of its filters that stopped at the conjugate-gradient cap (each warned).
-    pub unconverged_solves: u64,
+    /// Failed factorisations of its filters ([`Backend::solver_failures`], warned).
+    pub solver_failures: u64,
 }
 
 /// Everything the run writes besides per-robot inputs.
@@ -333,9 +333,8 @@ pub(crate) struct TeamOutcome {
 }
 
 /// One robot's outcome from its run report (and its own-map filter's, `own`, in a team), its
-/// poses expressed by `frame_from_map` (warning about every IMU gap bridged, and about exact
-/// solves of its filters that did not converge: `unconverged_solves`, see
-/// [`Backend::unconverged_solves`]).
+/// poses expressed by `frame_from_map` (warning about every IMU gap bridged, and about failed
+/// factorisations of its filters: `solver_failures`, see [`Backend::solver_failures`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn robot_outcome(
     name: &str,
@@ -345,7 +344,7 @@ pub(crate) fn robot_outcome(
     assoc: &mut Associator,
     guided: Option<(Vec<f64>, usize, usize)>,
     landmarks: usize,
-    unconverged_solves: u64,
+    solver_failures: u64,
 ) -> RobotOutcome {
     for (start, len) in &report.imu_gaps {
         crate::cli::warn(&format!(
@@ -354,11 +353,10 @@ pub(crate) fn robot_outcome(
             *start as f64 * 1e-9
         ));
     }
-    if unconverged_solves > 0 {
+    if solver_failures > 0 {
         crate::cli::warn(&format!(
-            "{name}: {unconverged_solves} exact solves stopped at the conjugate-gradient cap \
-             ({} iterations) above the tolerance; the filter went on with their last iterate",
-            nekton_seif::solve::CG_MAX_ITER
+            "{name}: {solver_failures} factorisations failed (information matrix not positive \
+             definite); each left the estimate as it was"
         ));
     }
     let mut spin = Matrix6::identity();
@@ -403,7 +401,7 @@ pub(crate) fn robot_outcome(
         guided,
         landmarks,
         imu_gaps: report.imu_gaps.len(),
-        unconverged_solves,
+        solver_failures,
     }
 }
 
@@ -552,10 +550,8 @@ pub(crate) fn run_team(
         let guided = guided
             .get_mut(i)
             .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames));
-        let unconverged = r.nav.unconverged_solves()
-            + r.own
-                .as_ref()
-                .map_or(0, |(own, _)| own.unconverged_solves());
+        let failures =
+            r.nav.solver_failures() + r.own.as_ref().map_or(0, |(own, _)| own.solver_failures());
         outcomes.push(robot_outcome(
             &names[i],
             &report,
@@ -564,7 +560,7 @@ pub(crate) fn run_team(
             &mut r.assoc,
             guided,
             count,
-            unconverged,
+            failures,
         ));
     }
 

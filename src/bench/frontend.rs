@@ -316,7 +316,7 @@ fn bench_roi(
         let prediction = crate::predict::predict_in_view(backend, &rig, &tag_of_key, tag_size);
         predict_ms.push(start.elapsed().as_secs_f64() * 1e3);
         let start = Instant::now();
-        let guided_out = guided_fe.process_guided(grey, &mut planner, &prediction.0);
+        let guided_out = guided_fe.process_guided(grey, &mut planner, &prediction.candidates);
         guided.ms.push(start.elapsed().as_secs_f64() * 1e3);
         let (full_out, guided_out) = match (full_out, guided_out) {
             (Ok(a), Ok(b)) => (a, b),

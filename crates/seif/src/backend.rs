@@ -59,12 +59,20 @@ pub trait Backend {
     /// `max_active` for the SEIF and ESEIF; every landmark for the dense EKF, whose robot is
     /// correlated with the whole map.
     fn active_count(&self) -> usize;
-    /// Exact solves since the filter was made that stopped at the conjugate-gradient cap
-    /// ([`crate::solve::CG_MAX_ITER`]) above the tolerance: each went on with its last iterate,
-    /// and a run reports the count (a warning and the run summary), never silently.
-    fn unconverged_solves(&self) -> u64;
+    /// Factorisations that failed since the filter was made (Ω, or the local block of it a
+    /// step needed, not positive definite): each left the estimate as it was (a motion update
+    /// not applied, a mean not recovered, a marginal not available) and a run reports the
+    /// count (a warning, the run summary and timing.json), never silently.
+    fn solver_failures(&self) -> u64;
     /// The mean of one landmark.
     fn landmark_mean(&self, key: u32) -> Option<Pose>;
+    /// Keys of (at least) the landmarks whose mean lies in the map-frame x–y box `[lo, hi]`,
+    /// ascending: the association's spatial query. The SEIF answers from a grid over its
+    /// means ([`crate::grid::LandmarkGrid`], cost of the cells met); the EKF, whose every
+    /// step is O(map²) anyway, by a scan.
+    fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<u32>;
+    /// The z range of the landmark means (None without landmarks; it may only widen).
+    fn landmark_z_range(&self) -> Option<(f64, f64)>;
     /// Joint marginal covariances for data association: the robot's (15 × 15) and, per key in
     /// `keys` (existing landmarks only), the landmark's (6 × 6) and its cross-covariance with
     /// the robot (15 × 6).

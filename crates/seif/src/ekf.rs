@@ -31,6 +31,8 @@ pub struct Ekf {
     slot: BTreeMap<u32, usize>,
     keys: Vec<u32>,
     p: DMatrix<f64>,
+    /// Updates not applied because a factorisation failed ([`Backend::solver_failures`]).
+    failures: u64,
 }
 
 /// Rows of a stacked measurement: dense H over the whole state, residual, noise variances.
@@ -67,6 +69,7 @@ impl Ekf {
             slot: BTreeMap::new(),
             keys: Vec::new(),
             p,
+            failures: 0,
         }
     }
 
@@ -118,6 +121,7 @@ impl Ekf {
         }
         // Whiten: with Λ = Lᵀ L (L upper), the rows L h have unit variance.
         let Some(chol) = information.cholesky() else {
+            self.failures += 1;
             return;
         };
         let l = chol.l().transpose();
@@ -163,7 +167,10 @@ impl Ekf {
         for i in 0..st.var.len() {
             s[(i, i)] += st.var[i];
         }
-        let Some(chol) = s.cholesky() else { return };
+        let Some(chol) = s.cholesky() else {
+            self.failures += 1;
+            return;
+        };
         let k = chol.solve(&pht.transpose()).transpose();
         let delta = &k * &st.r;
         self.p -= &k * pht.transpose();
@@ -305,13 +312,35 @@ impl Backend for Ekf {
         self.landmarks.len()
     }
 
-    /// Dense solves only: never.
-    fn unconverged_solves(&self) -> u64 {
-        0
+    fn solver_failures(&self) -> u64 {
+        self.failures
     }
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
         self.slot.get(&key).map(|&s| self.landmarks[s])
+    }
+
+    /// A scan of the map (the EKF's steps are O(map²) anyway).
+    fn keys_in_box(&self, lo: nalgebra::Vector2<f64>, hi: nalgebra::Vector2<f64>) -> Vec<u32> {
+        let mut keys: Vec<u32> = self
+            .keys
+            .iter()
+            .zip(&self.landmarks)
+            .filter(|(_, l)| {
+                let t = l.translation;
+                t.x >= lo.x && t.x <= hi.x && t.y >= lo.y && t.y <= hi.y
+            })
+            .map(|(k, _)| *k)
+            .collect();
+        keys.sort_unstable();
+        keys
+    }
+
+    fn landmark_z_range(&self) -> Option<(f64, f64)> {
+        self.landmarks.iter().fold(None, |acc, l| {
+            let z = l.translation.z;
+            Some(acc.map_or((z, z), |(lo, hi): (f64, f64)| (lo.min(z), hi.max(z))))
+        })
     }
 
     fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
@@ -353,6 +382,7 @@ impl Backend for Ekf {
             let hpht = pht.rows(o, 3).clone_owned();
             let m = DMatrix::identity(3, 3) + &hpht * &lambda;
             let Some(m_inv) = m.try_inverse() else {
+                self.failures += 1;
                 continue;
             };
             let gain = &pht * &lambda * m_inv;

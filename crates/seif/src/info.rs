@@ -2,6 +2,7 @@
 //! block index (block 0: the robot; then one block per landmark). Only non-zero links are
 //! stored, in ordered maps, so every traversal is deterministic.
 
+use std::cell::Cell;
 use std::collections::BTreeMap;
 
 use nalgebra::{DMatrix, DVector};
@@ -14,6 +15,9 @@ pub struct BlockInfo {
     off: Vec<BTreeMap<usize, DMatrix<f64>>>,
     /// ξ, one vector per block.
     pub xi: Vec<DVector<f64>>,
+    /// Blocks read or written by the sub-matrix operations since the matrix was made: the
+    /// cost counter the scale tests pin without a clock ([`BlockInfo::blocks_touched`]).
+    touched: Cell<u64>,
 }
 
 impl BlockInfo {
@@ -24,6 +28,18 @@ impl BlockInfo {
         self.diag.push(diag);
         self.off.push(BTreeMap::new());
         self.dims.len() - 1
+    }
+
+    /// Blocks read or written so far by [`BlockInfo::dense`], [`BlockInfo::set_dense`],
+    /// [`BlockInfo::dense_xi`], [`BlockInfo::set_dense_xi`], [`BlockInfo::mul`] (every block)
+    /// and the exact solves (every block, [`crate::solve::SparseFactor`]).
+    pub fn blocks_touched(&self) -> u64 {
+        self.touched.get()
+    }
+
+    /// Counts `n` blocks read or written.
+    pub fn touch(&self, n: usize) {
+        self.touched.set(self.touched.get() + n as u64);
     }
 
     /// Number of blocks.
@@ -96,6 +112,7 @@ impl BlockInfo {
 
     /// The dense sub-matrix Ω over `blocks`.
     pub fn dense(&self, blocks: &[usize]) -> DMatrix<f64> {
+        self.touch(blocks.len());
         let o = self.offsets(blocks);
         let n = o[blocks.len()];
         let mut m = DMatrix::zeros(n, n);
@@ -115,6 +132,7 @@ impl BlockInfo {
     /// Writes a dense matrix over `blocks` back, replacing those blocks and the links among
     /// them (links that are exactly zero are dropped).
     pub fn set_dense(&mut self, blocks: &[usize], m: &DMatrix<f64>) {
+        self.touch(blocks.len());
         let o = self.offsets(blocks);
         for (a, &i) in blocks.iter().enumerate() {
             let di = self.dims[i];
@@ -136,6 +154,7 @@ impl BlockInfo {
 
     /// The stacked ξ over `blocks`.
     pub fn dense_xi(&self, blocks: &[usize]) -> DVector<f64> {
+        self.touch(blocks.len());
         let o = self.offsets(blocks);
         let mut v = DVector::zeros(o[blocks.len()]);
         for (a, &i) in blocks.iter().enumerate() {
@@ -146,6 +165,7 @@ impl BlockInfo {
 
     /// Writes a stacked ξ over `blocks` back.
     pub fn set_dense_xi(&mut self, blocks: &[usize], v: &DVector<f64>) {
+        self.touch(blocks.len());
         let o = self.offsets(blocks);
         for (a, &i) in blocks.iter().enumerate() {
             self.xi[i] = v.rows(o[a], self.dims[i]).clone_owned();
@@ -154,6 +174,7 @@ impl BlockInfo {
 
     /// Y = Ω X for X given per block (each block a matrix with the same column count).
     pub fn mul(&self, x: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
+        self.touch(self.len());
         (0..self.len())
             .map(|i| {
                 let mut y = &self.diag[i] * &x[i];

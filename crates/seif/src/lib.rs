@@ -11,6 +11,7 @@
 
 pub mod backend;
 pub mod ekf;
+pub mod grid;
 pub mod imu;
 pub mod info;
 pub mod measure;

@@ -4,17 +4,18 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use nalgebra::{DMatrix, DVector, Matrix6};
+use nalgebra::{DMatrix, DVector, Matrix6, Vector2};
 use nekton_geom::{Pose, so3};
 
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
 use crate::ekf::POSE_IDX;
+use crate::grid::LandmarkGrid;
 use crate::imu::Motion;
 use crate::info::BlockInfo;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
-use crate::solve::{self, SolveCache};
+use crate::solve::{SparseFactor, solve};
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, retract_landmark};
 
 /// Which sparsification keeps Ω sparse.
@@ -31,12 +32,15 @@ pub enum Sparsification {
 /// How the mean is recovered after each frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Recovery {
-    /// Block Gauss–Seidel sweeps over the robot, the active landmarks and a rotating window of
-    /// others (constant time).
+    /// Block relaxation in bounded sweeps (constant time, docs/seif.md "Mean recovery"): odd
+    /// sweeps solve over the robot, the active landmarks and those just made passive; even
+    /// sweeps over the `extra` other landmarks with the largest pending correction (the ξ the
+    /// previous sweeps pushed onto their neighbours), so each sweep carries the update one
+    /// link further into the map.
     Relaxation {
         /// Sweeps per frame.
         sweeps: usize,
-        /// Extra (passive) landmarks refreshed per frame, round robin.
+        /// Landmarks solved in each propagating sweep.
         extra: usize,
     },
     /// An exact solve after every frame (equals the EKF; O(n) or worse).
@@ -62,6 +66,11 @@ pub struct SeifConfig {
     /// 10, 0.90 at 20; SEIF's ANEES on tiny (20 seeds): 17.4 at 0, 8.8 at 10, 7.0 at 20 (bound
     /// 7.6). Re-measured at db4234f.
     pub out_of_view_frames: u64,
+    /// Every this many frames (0: never) an exact refresh: a sparse Cholesky of the whole Ω
+    /// recovers the mean exactly and every landmark's marginal covariance (the selected
+    /// inverse), which the local marginals then start from. The one per-frame step that is
+    /// O(map) (docs/seif.md, "Cost per frame").
+    pub refresh_frames: u64,
 }
 
 impl Default for SeifConfig {
@@ -75,6 +84,7 @@ impl Default for SeifConfig {
             },
             eseif_inflation: 2.0,
             out_of_view_frames: 10,
+            refresh_frames: 0,
         }
     }
 }
@@ -91,11 +101,20 @@ pub struct Seif {
     info: BlockInfo,
     last_seen: Vec<u64>,
     frame: u64,
-    round_robin: usize,
     /// Blocks most recently unlinked from the robot, newest first (at most `extra` kept): they
     /// carry most of the pending ξ after sparsification.
     recently_passive: std::collections::VecDeque<usize>,
-    cache: SolveCache,
+    /// Landmark blocks whose ξ a relaxation sweep changed from outside (candidates of the next
+    /// propagating sweep), at most [`PENDING_CAP`] × `extra` kept.
+    pending: BTreeSet<usize>,
+    /// Latest estimate of each landmark's marginal covariance (block b at b − 1): from the last
+    /// local computation that included it, or an exact refresh.
+    marginal: Vec<Option<DMatrix<f64>>>,
+    /// The last local joint covariance (its blocks, robot first, and the matrix).
+    last_joint: Option<(Vec<usize>, DMatrix<f64>)>,
+    grid: LandmarkGrid,
+    /// Factorisations that failed (see [`Backend::solver_failures`]).
+    failures: u64,
     /// Counters for reports.
     pub stats: SeifStats,
 }
@@ -107,7 +126,16 @@ pub struct SeifStats {
     pub deactivated: u64,
     /// ESEIF marginalise-and-relocalise steps.
     pub relocalisations: u64,
+    /// Exact refreshes ([`SeifConfig::refresh_frames`]) and other whole-state solves (merges,
+    /// map requests).
+    pub exact_solves: u64,
 }
+
+/// The pending set of the propagating sweeps keeps at most this many times `extra` blocks (the
+/// largest corrections): a bound on the per-frame scan.
+const PENDING_CAP: usize = 4;
+/// A pending correction below this (metres or radians) is dropped.
+const PENDING_MIN_STEP: f64 = 1e-9;
 
 const ROBOT: usize = 0;
 
@@ -130,9 +158,12 @@ impl Seif {
             info,
             last_seen: Vec::new(),
             frame: 0,
-            round_robin: 0,
             recently_passive: std::collections::VecDeque::new(),
-            cache: SolveCache::default(),
+            pending: BTreeSet::new(),
+            marginal: Vec::new(),
+            last_joint: None,
+            grid: LandmarkGrid::default(),
+            failures: 0,
             stats: SeifStats::default(),
         }
     }
@@ -164,8 +195,16 @@ impl Seif {
         self.keys.push(key);
         self.sizes.push(size_m);
         self.last_seen.push(self.frame);
+        self.marginal.push(None);
+        self.grid.set(key, &pose.translation);
         self.block.insert(key, b);
         b
+    }
+
+    /// Blocks read or written by the filter's sub-matrix operations and solves since it was
+    /// made ([`BlockInfo::blocks_touched`]): the per-frame cost, counted without a clock.
+    pub fn blocks_touched(&self) -> u64 {
+        self.info.blocks_touched()
     }
 
     /// Retracts block `b` by δ.
@@ -174,6 +213,8 @@ impl Seif {
             self.nav.retract(d.rows(0, ROBOT_DIM));
         } else {
             retract_landmark(&mut self.landmarks[b - 1], d.rows(0, LANDMARK_DIM));
+            self.grid
+                .set(self.keys[b - 1], &self.landmarks[b - 1].translation);
         }
     }
 
@@ -195,70 +236,262 @@ impl Seif {
         }
     }
 
-    /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean, `sweeps` times
-    /// (each solve is exact for S; repeating propagates through links to the rest).
-    fn relax(&mut self, blocks: &[usize], sweeps: usize) {
-        for _ in 0..sweeps {
-            let dense = self.info.dense(blocks);
-            let xi = self.info.dense_xi(blocks);
-            let Some(chol) = dense.cholesky() else { return };
-            let d = chol.solve(&xi);
-            let o = self.info.offsets(blocks);
-            let deltas: Vec<(usize, DVector<f64>)> = blocks
-                .iter()
-                .enumerate()
-                .map(|(a, &b)| (b, d.rows(o[a], self.info.dim(b)).clone_owned()))
-                .collect();
-            self.apply_delta(&deltas);
+    /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean and applies δ_S;
+    /// the ξ this pushes onto S's neighbours marks them pending. False (counted) when Ω_SS is
+    /// not positive definite.
+    fn solve_over(&mut self, blocks: &[usize]) -> bool {
+        let dense = self.info.dense(blocks);
+        let xi = self.info.dense_xi(blocks);
+        let Some(chol) = dense.cholesky() else {
+            self.failures += 1;
+            return false;
+        };
+        let d = chol.solve(&xi);
+        let o = self.info.offsets(blocks);
+        let deltas: Vec<(usize, DVector<f64>)> = blocks
+            .iter()
+            .enumerate()
+            .map(|(a, &b)| (b, d.rows(o[a], self.info.dim(b)).clone_owned()))
+            .collect();
+        self.apply_delta(&deltas);
+        let inside: BTreeSet<usize> = blocks.iter().copied().collect();
+        for &b in blocks {
+            self.pending.remove(&b);
+            for j in self.info.neighbours(b) {
+                if j != ROBOT && !inside.contains(&j) {
+                    self.pending.insert(j);
+                }
+            }
         }
+        true
     }
 
-    /// Exact mean recovery over the whole state.
-    pub fn recover_exact(&mut self) {
-        let blocks: Vec<usize> = (0..self.info.len()).collect();
+    /// The pending blocks with the largest own correction ‖Ω_jj⁻¹ ξ_j‖, at most `extra`,
+    /// largest first (ties by block); prunes the pending set to [`PENDING_CAP`] × `extra`.
+    fn frontier(&mut self, extra: usize) -> Vec<usize> {
+        let mut scored: Vec<(f64, usize)> = self
+            .pending
+            .iter()
+            .filter_map(|&j| {
+                let step = self
+                    .info
+                    .diag(j)
+                    .clone()
+                    .cholesky()?
+                    .solve(&self.info.xi[j]);
+                Some((step.norm(), j))
+            })
+            .filter(|(n, _)| *n > PENDING_MIN_STEP)
+            .collect();
+        self.info.touch(scored.len());
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        scored.truncate(PENDING_CAP * extra.max(1));
+        self.pending = scored.iter().map(|&(_, j)| j).collect();
+        scored.into_iter().take(extra).map(|(_, j)| j).collect()
+    }
+
+    /// Exact mean recovery over the whole state by a sparse Cholesky; the factor is returned
+    /// for marginals (Ω does not change with the mean). None (counted) when Ω cannot be
+    /// factorised: the means stay where relaxation left them.
+    pub fn recover_exact(&mut self) -> Option<SparseFactor> {
+        self.stats.exact_solves += 1;
+        let factor = match SparseFactor::new(&self.info) {
+            Ok(f) => f,
+            Err(_) => {
+                self.failures += 1;
+                return None;
+            }
+        };
         let xi: Vec<DMatrix<f64>> = self
             .info
             .xi
             .iter()
             .map(|v| DMatrix::from_column_slice(v.len(), 1, v.as_slice()))
             .collect();
-        let Some(x) = solve::solve_counted(&self.info, &xi, None, &mut self.cache) else {
-            return;
-        };
-        let deltas: Vec<(usize, DVector<f64>)> = blocks
-            .iter()
-            .map(|&b| (b, DVector::from_column_slice(x[b].as_slice())))
-            .collect();
-        for (b, d) in &deltas {
-            self.retract_block(*b, d);
+        let x = factor.solve(&xi);
+        for (b, d) in x.iter().enumerate() {
+            self.retract_block(b, &DVector::from_column_slice(d.as_slice()));
         }
         for v in &mut self.info.xi {
             v.fill(0.0);
         }
+        self.pending.clear();
+        Some(factor)
+    }
+
+    /// An exact solve of the mean and every landmark's marginal (kept for the local
+    /// marginals); the marginals, by block.
+    fn refresh(&mut self) -> Option<Vec<DMatrix<f64>>> {
+        let factor = self.recover_exact()?;
+        let covs = factor.block_marginals();
+        for (b, c) in covs.iter().enumerate().skip(1) {
+            self.marginal[b - 1] = Some(c.clone());
+        }
+        // The last local joint is older than these marginals: start from them.
+        self.last_joint = None;
+        Some(covs)
     }
 
     fn recover(&mut self) {
         match self.config.recovery {
-            Recovery::Exact => self.recover_exact(),
+            Recovery::Exact => {
+                let _ = self.recover_exact();
+            }
             Recovery::Relaxation { sweeps, extra } => {
                 let mut blocks = vec![ROBOT];
                 blocks.extend(self.active());
-                let n = self.landmarks.len();
                 for &b in &self.recently_passive {
                     if !blocks.contains(&b) {
                         blocks.push(b);
                     }
                 }
-                for _ in 0..extra.min(n) {
-                    self.round_robin = (self.round_robin + 1) % n;
-                    let b = self.round_robin + 1;
-                    if !blocks.contains(&b) {
-                        blocks.push(b);
+                for sweep in 0..sweeps {
+                    if sweep % 2 == 0 {
+                        if !self.solve_over(&blocks) {
+                            return;
+                        }
+                    } else {
+                        let front = self.frontier(extra);
+                        if !front.is_empty() && !self.solve_over(&front) {
+                            return;
+                        }
                     }
                 }
-                self.relax(&blocks, sweeps);
             }
         }
+    }
+
+    /// The joint covariance over `blocks` (robot first) from a bounded local computation
+    /// (docs/seif.md, "Local marginals"): with ∂ the blocks linked to B outside it (B's Markov
+    /// blanket), Σ_BB = Ω_BB⁻¹ + G Σ_∂∂ Gᵀ, G = Ω_BB⁻¹ Ω_B∂, exactly. The approximation is in
+    /// Σ_∂∂: the last local joint where both blocks were in it, block-diagonal from each
+    /// block's latest marginal otherwise (Ω_jj⁻¹ for one never estimated). Cost: |B|³ +
+    /// |B|² |∂|, whatever the map. Exact when the blanket is empty (nothing sparsified).
+    /// None (counted) when Ω_BB is not positive definite.
+    pub fn local_joint(&mut self, blocks: &[usize]) -> Option<DMatrix<f64>> {
+        let Some(chol) = self.info.dense(blocks).cholesky() else {
+            self.failures += 1;
+            return None;
+        };
+        let mut sigma = chol.inverse();
+        let inside: BTreeSet<usize> = blocks.iter().copied().collect();
+        let blanket: Vec<usize> = blocks
+            .iter()
+            .flat_map(|&b| self.info.neighbours(b))
+            .filter(|j| !inside.contains(j))
+            .collect::<BTreeSet<usize>>()
+            .into_iter()
+            .collect();
+        let o = self.info.offsets(blocks);
+        if !blanket.is_empty() {
+            self.info.touch(blanket.len());
+            let ob = self.info.offsets(&blanket);
+            let (n, m) = (o[blocks.len()], ob[blanket.len()]);
+            let mut omega_bd = DMatrix::zeros(n, m);
+            for (a, &b) in blocks.iter().enumerate() {
+                for (c, &j) in blanket.iter().enumerate() {
+                    if let Some(l) = self.info.link(b, j) {
+                        omega_bd
+                            .view_mut((o[a], ob[c]), (self.info.dim(b), self.info.dim(j)))
+                            .copy_from(l);
+                    }
+                }
+            }
+            let g = &sigma * omega_bd;
+            let s_dd = self.blanket_covariance(&blanket, &ob);
+            sigma += &g * s_dd * g.transpose();
+        }
+        let sigma = (&sigma + sigma.transpose()) * 0.5;
+        for (a, &b) in blocks.iter().enumerate() {
+            if b != ROBOT {
+                self.marginal[b - 1] = Some(
+                    sigma
+                        .view((o[a], o[a]), (LANDMARK_DIM, LANDMARK_DIM))
+                        .clone_owned(),
+                );
+            }
+        }
+        self.last_joint = Some((blocks.to_vec(), sigma.clone()));
+        Some(sigma)
+    }
+
+    /// Σ_∂∂ of [`Seif::local_joint`]: positive semi-definite by construction (a principal block
+    /// of the last joint, and a block diagonal of marginals beside it).
+    fn blanket_covariance(&self, blanket: &[usize], ob: &[usize]) -> DMatrix<f64> {
+        let m = ob[blanket.len()];
+        let mut s = DMatrix::zeros(m, m);
+        let mut from_last = vec![false; blanket.len()];
+        if let Some((lb, lj)) = &self.last_joint {
+            let lo = self.info.offsets(lb);
+            let pos: BTreeMap<usize, usize> =
+                lb.iter().enumerate().map(|(a, &b)| (b, lo[a])).collect();
+            let idx: Vec<(usize, usize)> = blanket
+                .iter()
+                .enumerate()
+                .filter_map(|(c, j)| pos.get(j).map(|&p| (c, p)))
+                .collect();
+            for &(c1, p1) in &idx {
+                from_last[c1] = true;
+                for &(c2, p2) in &idx {
+                    s.view_mut((ob[c1], ob[c2]), (LANDMARK_DIM, LANDMARK_DIM))
+                        .copy_from(&lj.view((p1, p2), (LANDMARK_DIM, LANDMARK_DIM)));
+                }
+            }
+        }
+        for (c, &j) in blanket.iter().enumerate() {
+            if from_last[c] {
+                continue;
+            }
+            let d = match &self.marginal[j - 1] {
+                Some(m) => m.clone(),
+                None => self.info.diag(j).clone().cholesky().map_or_else(
+                    || DMatrix::zeros(LANDMARK_DIM, LANDMARK_DIM),
+                    |c| c.inverse(),
+                ),
+            };
+            s.view_mut((ob[c], ob[c]), (LANDMARK_DIM, LANDMARK_DIM))
+                .copy_from(&d);
+        }
+        s
+    }
+
+    /// The exact joint marginals of the robot and `keys` by a sparse solve of the whole state
+    /// (tests and the approximation's measurement in docs/seif.md; the filter uses
+    /// [`Backend::joint_marginals`], which is local).
+    pub fn exact_joint_marginals(&mut self, keys: &[u32]) -> Option<JointMarginals> {
+        let blocks: Vec<usize> = keys
+            .iter()
+            .filter_map(|k| self.block.get(k).copied())
+            .collect();
+        let cols = ROBOT_DIM + LANDMARK_DIM * blocks.len();
+        let mut rhs: Vec<DMatrix<f64>> = (0..self.info.len())
+            .map(|i| DMatrix::zeros(self.info.dim(i), cols))
+            .collect();
+        for k in 0..ROBOT_DIM {
+            rhs[ROBOT][(k, k)] = 1.0;
+        }
+        for (a, &b) in blocks.iter().enumerate() {
+            for k in 0..LANDMARK_DIM {
+                rhs[b][(k, ROBOT_DIM + LANDMARK_DIM * a + k)] = 1.0;
+            }
+        }
+        let x = solve(&self.info, &rhs).ok()?;
+        let robot = x[ROBOT].view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let landmarks = blocks
+            .iter()
+            .enumerate()
+            .map(|(a, &b)| {
+                let c = ROBOT_DIM + LANDMARK_DIM * a;
+                let ll = x[b].view((0, c), (LANDMARK_DIM, LANDMARK_DIM));
+                (
+                    Matrix6::from_fn(|i, j| ll[(i, j)]),
+                    x[ROBOT]
+                        .view((0, c), (ROBOT_DIM, LANDMARK_DIM))
+                        .clone_owned(),
+                )
+            })
+            .collect();
+        Some(JointMarginals { robot, landmarks })
     }
 
     /// Remembers blocks that just became passive for the next mean recoveries.
@@ -555,7 +788,12 @@ impl Backend for Seif {
         let oxx = dense.view((0, 0), (nx, nx)).clone_owned();
         let oxa = dense.view((0, nx), (nx, na)).clone_owned();
         let oaa = dense.view((nx, nx), (na, na)).clone_owned();
-        let Some(chol) = oxx.cholesky() else { return };
+        // A failed factorisation leaves the filter where it was (the interval's motion is not
+        // applied); it is counted and reported, never silent.
+        let Some(chol) = oxx.cholesky() else {
+            self.failures += 1;
+            return;
+        };
         let sigma_c = chol.inverse();
         let phi = DMatrix::from_column_slice(nx, nx, motion.phi.as_slice());
         let q = DMatrix::from_column_slice(nx, nx, motion.q.as_slice());
@@ -565,6 +803,7 @@ impl Backend for Seif {
         let l = -(&phi * &sigma_c * &oxa);
         let p_new = &phi * &sigma_c * phi.transpose() + q;
         let Some(w) = p_new.cholesky().map(|c| c.inverse()) else {
+            self.failures += 1;
             return;
         };
         let mut out = DMatrix::zeros(nx + na, nx + na);
@@ -639,7 +878,12 @@ impl Backend for Seif {
             }
             self.sparsify(&drop, &keep);
         }
-        self.recover();
+        let refresh = self.config.refresh_frames;
+        if refresh > 0 && self.frame.is_multiple_of(refresh) {
+            let _ = self.refresh();
+        } else {
+            self.recover();
+        }
     }
 
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise) {
@@ -649,19 +893,33 @@ impl Backend for Seif {
         self.info.add(ROBOT, ROBOT, &(h.transpose() * &h * w));
         self.info.xi[ROBOT] += h.transpose() * r * w;
         match self.config.recovery {
-            Recovery::Exact => self.recover_exact(),
-            Recovery::Relaxation { sweeps, .. } => self.relax(&[ROBOT], sweeps),
+            Recovery::Exact => {
+                let _ = self.recover_exact();
+            }
+            Recovery::Relaxation { .. } => {
+                let _ = self.solve_over(&[ROBOT]);
+            }
         }
     }
 
+    /// The robot's marginal from its Markov blanket (the active landmarks) and theirs
+    /// ([`Seif::local_joint`]): bounded by the active set.
     fn pose_covariance(&mut self) -> Matrix6<f64> {
-        let cov = solve::marginal(&self.info, ROBOT, &mut self.cache);
-        Matrix6::from_fn(|i, j| cov[(POSE_IDX[i], POSE_IDX[j])])
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        match self.local_joint(&blocks) {
+            Some(cov) => Matrix6::from_fn(|i, j| cov[(POSE_IDX[i], POSE_IDX[j])]),
+            None => Matrix6::identity() * f64::INFINITY,
+        }
     }
 
+    /// An exact solve of the whole state (O(map): the final map and map requests).
     fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        self.recover_exact();
-        let covs = solve::all_marginals(&self.info, &mut self.cache);
+        let covs = self.refresh().unwrap_or_else(|| {
+            (0..self.info.len())
+                .map(|b| DMatrix::identity(self.info.dim(b), self.info.dim(b)) * f64::INFINITY)
+                .collect()
+        });
         (0..self.landmarks.len())
             .map(|i| {
                 let c = &covs[i + 1];
@@ -682,50 +940,52 @@ impl Backend for Seif {
         self.info.neighbours(ROBOT).count()
     }
 
-    fn unconverged_solves(&self) -> u64 {
-        self.cache.unconverged
+    fn solver_failures(&self) -> u64 {
+        self.failures
     }
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
         self.block.get(&key).map(|&b| self.landmarks[b - 1])
     }
 
+    fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<u32> {
+        self.grid.keys_in_box(lo, hi)
+    }
+
+    fn landmark_z_range(&self) -> Option<(f64, f64)> {
+        self.grid.z_range()
+    }
+
+    /// From the local joint over the robot, the active set and the requested landmarks
+    /// ([`Seif::local_joint`]): bounded by the active set and the request, not the map.
     fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
-        let blocks: Vec<usize> = keys
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        let requested: Vec<usize> = keys
             .iter()
             .filter_map(|k| self.block.get(k).copied())
             .collect();
-        // One solve with the robot's and each landmark's unit columns: Ω X = E.
-        let cols = ROBOT_DIM + LANDMARK_DIM * blocks.len();
-        let mut rhs: Vec<DMatrix<f64>> = (0..self.info.len())
-            .map(|i| DMatrix::zeros(self.info.dim(i), cols))
-            .collect();
-        for k in 0..ROBOT_DIM {
-            rhs[ROBOT][(k, k)] = 1.0;
-        }
-        for (a, &b) in blocks.iter().enumerate() {
-            for k in 0..LANDMARK_DIM {
-                rhs[b][(k, ROBOT_DIM + LANDMARK_DIM * a + k)] = 1.0;
+        for &b in &requested {
+            if !blocks.contains(&b) {
+                blocks.push(b);
             }
         }
-        let Some(x) = solve::solve_counted(&self.info, &rhs, None, &mut self.cache) else {
+        let Some(sigma) = self.local_joint(&blocks) else {
             return JointMarginals {
                 robot: DMatrix::identity(ROBOT_DIM, ROBOT_DIM) * 1e6,
                 landmarks: Vec::new(),
             };
         };
-        let robot = x[ROBOT].view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
-        let landmarks = blocks
+        let o = self.info.offsets(&blocks);
+        let robot = sigma.view((0, 0), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let landmarks = requested
             .iter()
-            .enumerate()
-            .map(|(a, &b)| {
-                let c = ROBOT_DIM + LANDMARK_DIM * a;
-                let ll = x[b].view((0, c), (LANDMARK_DIM, LANDMARK_DIM));
+            .map(|b| {
+                let a = blocks.iter().position(|x| x == b).unwrap_or(0);
+                let c = o[a];
                 (
-                    Matrix6::from_fn(|i, j| ll[(i, j)]),
-                    x[ROBOT]
-                        .view((0, c), (ROBOT_DIM, LANDMARK_DIM))
-                        .clone_owned(),
+                    Matrix6::from_fn(|i, j| sigma[(c + i, c + j)]),
+                    sigma.view((0, c), (ROBOT_DIM, LANDMARK_DIM)).clone_owned(),
                 )
             })
             .collect();
@@ -758,7 +1018,7 @@ impl Backend for Seif {
             any = true;
         }
         if any {
-            self.recover_exact();
+            let _ = self.recover_exact();
         }
     }
 }
@@ -816,46 +1076,45 @@ mod tests {
         info
     }
 
-    /// Exact solves that stop short are counted by the filter and reported through
-    /// [`Backend::unconverged_solves`], never silent: a SEIF over a 1 815-dimension Ω (conjugate
-    /// gradients, not the dense solve) with the iteration cap at 3; mean recovery, the robot's
-    /// marginal and the association's joint marginals each count once. At the real cap the same
-    /// system converges and nothing is counted.
+    /// Factorisations that fail are counted by the filter and reported through
+    /// [`Backend::solver_failures`], never silent: an Ω made indefinite in one landmark block
+    /// fails the exact mean recovery and the map request (whole state), and the local marginals
+    /// of a request that includes that landmark; the robot's own local marginal, which does not
+    /// include it, still succeeds.
     #[test]
-    fn unconverged_exact_solves_are_counted_by_the_filter() {
+    fn failed_factorisations_are_counted_by_the_filter() {
         let nav = at_rest();
-        let make = |cache: SolveCache| {
-            let mut f = Seif::new(
-                SeifConfig::default(),
-                nav,
-                &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
-            );
-            f.info = solve::tests::seif_shaped(300, 10, 5);
-            f.info.xi = solve::tests::random_rhs(&f.info, 1, 6)
-                .into_iter()
-                .map(|x| x.column(0).clone_owned())
-                .collect();
-            f.landmarks = vec![Pose::identity(); 300];
-            f.cache = cache;
-            f
-        };
-        let mut f = make(SolveCache::with_max_iter(3));
-        assert!(f.info.total_dim() > solve::DENSE_MAX_DIM);
-        assert_eq!(f.unconverged_solves(), 0);
-        f.recover_exact();
-        assert_eq!(f.unconverged_solves(), 1, "mean recovery");
-        let _ = f.pose_covariance();
-        assert_eq!(f.unconverged_solves(), 2, "robot marginal");
-        let _ = f.joint_marginals(&[]);
-        assert_eq!(f.unconverged_solves(), 3, "joint marginals");
-        let mut f = make(SolveCache::default());
-        f.recover_exact();
-        let _ = f.pose_covariance();
-        assert_eq!(
-            f.unconverged_solves(),
-            0,
-            "at CG_MAX_ITER the system converges"
+        let mut f = Seif::new(
+            SeifConfig::default(),
+            nav,
+            &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
         );
+        f.info = crate::solve::tests::seif_shaped(300, 10, 5);
+        f.landmarks = vec![Pose::identity(); 300];
+        f.keys = (0..300).collect();
+        f.sizes = vec![0.2; 300];
+        f.last_seen = vec![0; 300];
+        f.marginal = vec![None; 300];
+        f.block = (0..300u32).map(|k| (k, k as usize + 1)).collect();
+        assert!(f.recover_exact().is_some());
+        let _ = f.pose_covariance();
+        assert_eq!(f.solver_failures(), 0);
+        // Landmark 100 (block 101) is passive (not linked to the robot).
+        assert!(f.info.link(ROBOT, 101).is_none());
+        f.info.add(101, 101, &(DMatrix::identity(6, 6) * -1e12));
+        assert!(f.recover_exact().is_none());
+        assert_eq!(f.solver_failures(), 1, "mean recovery");
+        let _ = f.landmarks();
+        assert_eq!(f.solver_failures(), 2, "map request");
+        let _ = f.joint_marginals(&[100]);
+        assert_eq!(
+            f.solver_failures(),
+            3,
+            "local joint marginals with the bad block"
+        );
+        let cov = f.pose_covariance();
+        assert!(cov.iter().all(|v| v.is_finite()));
+        assert_eq!(f.solver_failures(), 3, "the robot's blanket is fine");
     }
 
     #[test]

@@ -1,233 +1,293 @@
-//! Exact solves with the block-sparse Ω: dense Cholesky while the state is small, block-Jacobi
-//! preconditioned conjugate gradients (warm-started) beyond. A conjugate-gradient solve that
-//! reaches [`CG_MAX_ITER`] without the tolerance is an error ([`SolveError::NotConverged`],
-//! carrying its last iterate); the marginals count such solves in their [`SolveCache`], and the
-//! filter reports the count ([`crate::Backend::unconverged_solves`]).
+//! Exact solves with the block-sparse Ω by a sparse Cholesky factorisation (faer's simplicial
+//! LLᵀ), with a fill-reducing order of the blocks (faer's approximate minimum degree on the
+//! block graph), and every block's marginal covariance from the factor by the Takahashi
+//! recursion (the selected inverse: the entries of Ω⁻¹ on the pattern of L, never the dense
+//! inverse). A factorisation that fails (Ω not positive definite) is an error the caller counts
+//! ([`crate::Backend::solver_failures`]); nothing is skipped silently.
+//!
+//! Cost: the factorisation is O(Σ_j |L_{:,j}|²) and the selected inverse the same order, both
+//! linear in the map for the banded Ω a survey leaves; these are the filter's O(map) steps
+//! (docs/seif.md, "Cost per frame"), run only where documented.
 
-use nalgebra::{DMatrix, DVector};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::cholesky::simplicial;
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Par};
+use nalgebra::DMatrix;
 
 use crate::info::BlockInfo;
 
-/// Largest state dimension solved densely.
-pub const DENSE_MAX_DIM: usize = 1500;
-/// Relative residual at which conjugate gradients stop.
-pub const CG_TOL: f64 = 1e-11;
-/// Iteration cap of conjugate gradients.
-pub const CG_MAX_ITER: usize = 5000;
-
-/// Why [`solve`] gave no exact solution.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// Why a solve gave no solution.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum SolveError {
-    /// Ω, or one of its diagonal blocks (the preconditioner), is not positive definite.
+    /// Ω is not positive definite (a non-positive pivot in the factorisation).
     #[error("the information matrix is not positive definite")]
     NotPositiveDefinite,
-    /// Conjugate gradients stopped at the iteration cap with the relative residual (worst
-    /// right-hand-side column) still above [`CG_TOL`].
-    #[error(
-        "conjugate gradients did not converge: relative residual {relative_residual:.3e} after \
-         {iterations} iterations (tolerance {CG_TOL:e})"
-    )]
-    NotConverged {
-        /// Iterations run.
-        iterations: usize,
-        /// `|b − Ω x| / |b|` of the last iterate, worst column.
-        relative_residual: f64,
-        /// The last iterate, per block as a solution would be: the caller may go on with it,
-        /// after counting the failure.
-        best: Vec<DMatrix<f64>>,
-    },
+    /// The sparse factorisation could not be set up (its message; out of memory, say).
+    #[error("sparse factorisation failed: {0}")]
+    Factorisation(String),
 }
 
-/// The last solution of a repeated solve, to warm-start the next, and how many of the solves
-/// made through it did not converge.
-#[derive(Debug, Clone)]
-pub struct SolveCache {
-    last: Option<Vec<DMatrix<f64>>>,
-    /// Solves through [`solve_counted`], [`marginal`] or [`all_marginals`] with this cache
-    /// that stopped at the iteration cap above the tolerance (their last iterate was used).
-    pub unconverged: u64,
-    /// Conjugate-gradient iteration cap of those solves.
-    max_iter: usize,
+/// The sparse Cholesky factor L Lᵀ = P Ω Pᵀ of a [`BlockInfo`], P a block permutation.
+#[derive(Debug)]
+pub struct SparseFactor {
+    /// Scalar offset of each block (by block index) in the permuted order.
+    offset: Vec<usize>,
+    dims: Vec<usize>,
+    n: usize,
+    symbolic: simplicial::SymbolicSimplicialCholesky<usize>,
+    values: Vec<f64>,
 }
 
-impl Default for SolveCache {
-    fn default() -> Self {
-        Self::with_max_iter(CG_MAX_ITER)
+fn faer_err(e: impl std::fmt::Display) -> SolveError {
+    SolveError::Factorisation(e.to_string())
+}
+
+/// A fill-reducing order of the blocks: position → block (approximate minimum degree on the
+/// block graph, deterministic).
+fn block_order(info: &BlockInfo) -> Result<Vec<usize>, SolveError> {
+    let nb = info.len();
+    // The block graph's upper triangle (rows ≤ column, diagonal included), rows sorted.
+    let mut col_ptr = Vec::with_capacity(nb + 1);
+    let mut rows = Vec::new();
+    col_ptr.push(0usize);
+    for j in 0..nb {
+        rows.extend(info.neighbours(j).filter(|&i| i < j));
+        rows.push(j);
+        col_ptr.push(rows.len());
     }
-}
-
-impl SolveCache {
-    /// A cache whose solves stop conjugate gradients after `max_iter` iterations (the default
-    /// is [`CG_MAX_ITER`]; a small cap lets tests reach the unconverged path).
-    pub fn with_max_iter(max_iter: usize) -> Self {
-        Self {
-            last: None,
-            unconverged: 0,
-            max_iter,
-        }
-    }
-}
-
-fn dense_solve(info: &BlockInfo, rhs: &[DMatrix<f64>]) -> Option<Vec<DMatrix<f64>>> {
-    let blocks: Vec<usize> = (0..info.len()).collect();
-    let o = info.offsets(&blocks);
-    let k = rhs.first()?.ncols();
-    let mut b = DMatrix::zeros(o[blocks.len()], k);
-    for (i, r) in rhs.iter().enumerate() {
-        b.view_mut((o[i], 0), (r.nrows(), k)).copy_from(r);
-    }
-    let x = info.dense(&blocks).cholesky()?.solve(&b);
-    Some(
-        blocks
-            .iter()
-            .map(|&i| x.view((o[i], 0), (info.dim(i), k)).clone_owned())
-            .collect(),
+    let nnz = rows.len();
+    let graph = SymbolicSparseColMat::<usize>::new_checked(nb, nb, col_ptr, None, rows);
+    let mut perm = vec![0usize; nb];
+    let mut perm_inv = vec![0usize; nb];
+    let mut mem = MemBuffer::new(amd::order_scratch::<usize>(nb, nnz));
+    amd::order(
+        &mut perm,
+        &mut perm_inv,
+        graph.as_ref(),
+        amd::Control::default(),
+        MemStack::new(&mut mem),
     )
+    .map_err(faer_err)?;
+    Ok(perm)
 }
 
-fn dot_cols(a: &[DMatrix<f64>], b: &[DMatrix<f64>], k: usize) -> DVector<f64> {
-    let mut d = DVector::zeros(k);
-    for (x, y) in a.iter().zip(b) {
-        for c in 0..k {
-            d[c] += x.column(c).dot(&y.column(c));
+impl SparseFactor {
+    /// Factorises Ω.
+    ///
+    /// # Errors
+    /// [`SolveError::NotPositiveDefinite`], or [`SolveError::Factorisation`].
+    pub fn new(info: &BlockInfo) -> Result<Self, SolveError> {
+        info.touch(info.len());
+        let order = block_order(info)?;
+        let nb = info.len();
+        let mut pos = vec![0usize; nb];
+        for (p, &b) in order.iter().enumerate() {
+            pos[b] = p;
         }
-    }
-    d
-}
-
-/// Block-Jacobi preconditioned conjugate gradients, every column of `rhs` at once, stopping
-/// when every column's relative residual is at most [`CG_TOL`] or after `max_iter` iterations
-/// ([`SolveError::NotConverged`]).
-fn pcg(
-    info: &BlockInfo,
-    rhs: &[DMatrix<f64>],
-    warm: Option<&[DMatrix<f64>]>,
-    max_iter: usize,
-) -> Result<Vec<DMatrix<f64>>, SolveError> {
-    let k = rhs.first().ok_or(SolveError::NotPositiveDefinite)?.ncols();
-    let precond: Vec<DMatrix<f64>> = (0..info.len())
-        .map(|i| info.diag(i).clone().cholesky().map(|c| c.inverse()))
-        .collect::<Option<_>>()
-        .ok_or(SolveError::NotPositiveDefinite)?;
-    let mut x: Vec<DMatrix<f64>> = match warm {
-        Some(w)
-            if w.len() == rhs.len() && w.iter().zip(rhs).all(|(a, b)| a.shape() == b.shape()) =>
-        {
-            w.to_vec()
+        let dims: Vec<usize> = (0..nb).map(|b| info.dim(b)).collect();
+        let mut offset = vec![0usize; nb];
+        let mut acc = 0;
+        for &b in &order {
+            offset[b] = acc;
+            acc += dims[b];
         }
-        _ => rhs.iter().map(|r| DMatrix::zeros(r.nrows(), k)).collect(),
-    };
-    let ax = info.mul(&x);
-    let mut r: Vec<DMatrix<f64>> = rhs.iter().zip(&ax).map(|(b, a)| b - a).collect();
-    let mut z: Vec<DMatrix<f64>> = precond.iter().zip(&r).map(|(m, v)| m * v).collect();
-    let mut p = z.clone();
-    let mut rz = dot_cols(&r, &z, k);
-    let bnorm = dot_cols(rhs, rhs, k).map(|b| b.sqrt().max(1e-300));
-    // The worst column's relative residual.
-    let relative = |r: &[DMatrix<f64>]| {
-        let rn = dot_cols(r, r, k);
-        (0..k).map(|c| rn[c].sqrt() / bnorm[c]).fold(0.0, f64::max)
-    };
-    for _ in 0..max_iter {
-        if relative(&r) <= CG_TOL {
-            return Ok(x);
-        }
-        let ap = info.mul(&p);
-        let pap = dot_cols(&p, &ap, k);
-        let alpha = DVector::from_fn(k, |c, _| if pap[c] > 0.0 { rz[c] / pap[c] } else { 0.0 });
-        for i in 0..x.len() {
-            for c in 0..k {
-                let (pc, apc) = (p[i].column(c).clone_owned(), ap[i].column(c).clone_owned());
-                let mut xc = x[i].column_mut(c);
-                xc.axpy(alpha[c], &pc, 1.0);
-                let mut rc = r[i].column_mut(c);
-                rc.axpy(-alpha[c], &apc, 1.0);
+        let n = acc;
+        // P Ω Pᵀ's upper triangle, column by column, rows sorted.
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut rows = Vec::new();
+        let mut vals = Vec::new();
+        col_ptr.push(0usize);
+        for &bj in &order {
+            let mut earlier: Vec<usize> =
+                info.neighbours(bj).filter(|&i| pos[i] < pos[bj]).collect();
+            earlier.sort_unstable_by_key(|&i| pos[i]);
+            for c in 0..dims[bj] {
+                for &bi in &earlier {
+                    let l = info.link(bi, bj).ok_or(SolveError::NotPositiveDefinite)?;
+                    for r in 0..dims[bi] {
+                        rows.push(offset[bi] + r);
+                        vals.push(l[(r, c)]);
+                    }
+                }
+                let d = info.diag(bj);
+                for r in 0..=c {
+                    rows.push(offset[bj] + r);
+                    vals.push(d[(r, c)]);
+                }
+                col_ptr.push(rows.len());
             }
         }
-        z = precond.iter().zip(&r).map(|(m, v)| m * v).collect();
-        let rz_new = dot_cols(&r, &z, k);
-        let beta = DVector::from_fn(k, |c, _| if rz[c] > 0.0 { rz_new[c] / rz[c] } else { 0.0 });
-        for i in 0..p.len() {
+        let nnz = rows.len();
+        let upper = SparseColMat::<usize, f64>::new(
+            SymbolicSparseColMat::<usize>::new_checked(n, n, col_ptr, None, rows),
+            vals,
+        );
+        let mut mem = MemBuffer::new(StackReq::any_of(&[
+            simplicial::prefactorize_symbolic_cholesky_scratch::<usize>(n, nnz),
+            simplicial::factorize_simplicial_symbolic_cholesky_scratch::<usize>(n),
+            simplicial::factorize_simplicial_numeric_llt_scratch::<usize, f64>(n),
+        ]));
+        let stack = MemStack::new(&mut mem);
+        let mut etree = vec![0isize; n];
+        let mut col_counts = vec![0usize; n];
+        let etree_ref = simplicial::prefactorize_symbolic_cholesky(
+            &mut etree,
+            &mut col_counts,
+            upper.symbolic(),
+            stack,
+        );
+        let symbolic = simplicial::factorize_simplicial_symbolic_cholesky(
+            upper.symbolic(),
+            etree_ref,
+            &col_counts,
+            stack,
+        )
+        .map_err(faer_err)?;
+        let mut values = vec![0.0; symbolic.len_val()];
+        simplicial::factorize_simplicial_numeric_llt::<usize, f64>(
+            &mut values,
+            upper.as_ref(),
+            LltRegularization {
+                dynamic_regularization_delta: 0.0,
+                dynamic_regularization_epsilon: 0.0,
+            },
+            &symbolic,
+            stack,
+        )
+        .map_err(|_| SolveError::NotPositiveDefinite)?;
+        // The Takahashi recursion reads each column's diagonal first.
+        let (cp, ri) = (symbolic.col_ptr(), symbolic.row_idx());
+        let ok = (0..n).all(|j| {
+            cp[j] < cp[j + 1]
+                && ri[cp[j]] == j
+                && values[cp[j]] > 0.0
+                && values[cp[j]].is_finite()
+                && ri[cp[j]..cp[j + 1]].windows(2).all(|w| w[0] < w[1])
+        });
+        if !ok {
+            return Err(SolveError::NotPositiveDefinite);
+        }
+        Ok(Self {
+            offset,
+            dims,
+            n,
+            symbolic,
+            values,
+        })
+    }
+
+    /// Non-zeros of L.
+    pub fn factor_nnz(&self) -> usize {
+        self.values.len()
+    }
+
+    /// Solves Ω X = B, B given per block (every block the same column count).
+    pub fn solve(&self, rhs: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
+        let k = rhs.first().map_or(0, DMatrix::ncols);
+        let mut buf = vec![0.0; self.n * k];
+        for (b, r) in rhs.iter().enumerate() {
             for c in 0..k {
-                let zc = z[i].column(c).clone_owned();
-                let mut pc = p[i].column_mut(c);
-                pc *= beta[c];
-                pc += zc;
+                for i in 0..self.dims[b] {
+                    buf[c * self.n + self.offset[b] + i] = r[(i, c)];
+                }
             }
         }
-        rz = rz_new;
+        if k > 0 && self.n > 0 {
+            let llt =
+                simplicial::SimplicialLltRef::<'_, usize, f64>::new(&self.symbolic, &self.values);
+            let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k));
+            llt.solve_in_place_with_conj(
+                Conj::No,
+                MatMut::from_column_major_slice_mut(&mut buf, self.n, k),
+                Par::Seq,
+                MemStack::new(&mut mem),
+            );
+        }
+        (0..self.dims.len())
+            .map(|b| DMatrix::from_fn(self.dims[b], k, |i, c| buf[c * self.n + self.offset[b] + i]))
+            .collect()
     }
-    let relative_residual = relative(&r);
-    if relative_residual <= CG_TOL {
-        return Ok(x);
+
+    /// The selected inverse Z = (P Ω Pᵀ)⁻¹ on the pattern of L (Takahashi, Fagan & Chen 1973):
+    /// for j from the last column down, with S_j the rows of column j below the diagonal,
+    /// Z_ij = −(1/L_jj) Σ_{k∈S_j} L_kj Z_ik (i ∈ S_j) and
+    /// Z_jj = 1/L_jj² − (1/L_jj) Σ_{k∈S_j} L_kj Z_kj; every Z_ik it reads lies on the pattern.
+    fn selected_inverse(&self) -> Vec<f64> {
+        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
+        let l = &self.values;
+        let mut z = vec![0.0; l.len()];
+        // Position of entry (row, col), row ≥ col, on the pattern.
+        let at = |row: usize, col: usize| -> usize {
+            let s = &ri[cp[col]..cp[col + 1]];
+            cp[col]
+                + s.binary_search(&row)
+                    .unwrap_or_else(|_| unreachable_pattern())
+        };
+        for j in (0..self.n).rev() {
+            let (start, end) = (cp[j], cp[j + 1]);
+            let ljj = l[start];
+            for p in start + 1..end {
+                let i = ri[p];
+                let mut s = 0.0;
+                for q in start + 1..end {
+                    let k = ri[q];
+                    let zik = if i >= k { z[at(i, k)] } else { z[at(k, i)] };
+                    s += l[q] * zik;
+                }
+                z[p] = -s / ljj;
+            }
+            let mut s = 0.0;
+            for q in start + 1..end {
+                s += l[q] * z[q];
+            }
+            z[start] = 1.0 / (ljj * ljj) - s / ljj;
+        }
+        z
     }
-    Err(SolveError::NotConverged {
-        iterations: max_iter,
-        relative_residual,
-        best: x,
-    })
+
+    /// Every block's marginal covariance (the diagonal blocks of Ω⁻¹), from the selected
+    /// inverse.
+    pub fn block_marginals(&self) -> Vec<DMatrix<f64>> {
+        let z = self.selected_inverse();
+        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
+        let at = |row: usize, col: usize| -> f64 {
+            let s = &ri[cp[col]..cp[col + 1]];
+            s.binary_search(&row).map_or(0.0, |p| z[cp[col] + p])
+        };
+        (0..self.dims.len())
+            .map(|b| {
+                let o = self.offset[b];
+                DMatrix::from_fn(self.dims[b], self.dims[b], |r, c| {
+                    let (hi, lo) = if r >= c { (r, c) } else { (c, r) };
+                    at(o + hi, o + lo)
+                })
+            })
+            .collect()
+    }
 }
 
-/// Solves Ω X = B (B given per block): densely up to [`DENSE_MAX_DIM`], else by conjugate
-/// gradients from `warm`.
+/// The Takahashi recursion only reads entries on L's pattern (the pattern is closed under it):
+/// a miss is a bug in the factor's structure, not a data condition.
+fn unreachable_pattern() -> usize {
+    unreachable!("selected inverse read an entry off the Cholesky pattern")
+}
+
+/// Solves Ω X = B (B given per block).
 ///
 /// # Errors
-/// [`SolveError::NotPositiveDefinite`]; [`SolveError::NotConverged`] (with the last iterate)
-/// when conjugate gradients reach [`CG_MAX_ITER`].
-pub fn solve(
-    info: &BlockInfo,
-    rhs: &[DMatrix<f64>],
-    warm: Option<&[DMatrix<f64>]>,
-) -> Result<Vec<DMatrix<f64>>, SolveError> {
-    solve_capped(info, rhs, warm, CG_MAX_ITER)
+/// [`SolveError`] when Ω cannot be factorised.
+pub fn solve(info: &BlockInfo, rhs: &[DMatrix<f64>]) -> Result<Vec<DMatrix<f64>>, SolveError> {
+    Ok(SparseFactor::new(info)?.solve(rhs))
 }
 
-fn solve_capped(
-    info: &BlockInfo,
-    rhs: &[DMatrix<f64>],
-    warm: Option<&[DMatrix<f64>]>,
-    max_iter: usize,
-) -> Result<Vec<DMatrix<f64>>, SolveError> {
-    if info.total_dim() <= DENSE_MAX_DIM {
-        dense_solve(info, rhs).ok_or(SolveError::NotPositiveDefinite)
-    } else {
-        pcg(info, rhs, warm, max_iter)
-    }
-}
-
-/// [`solve`] with `cache`'s iteration cap, going on with the last iterate of an unconverged
-/// solve and counting it in `cache`; `None` only when Ω is not positive definite. (`warm` is
-/// the caller's: `cache`'s own warm start is [`marginal`]'s.)
-pub fn solve_counted(
-    info: &BlockInfo,
-    rhs: &[DMatrix<f64>],
-    warm: Option<&[DMatrix<f64>]>,
-    cache: &mut SolveCache,
-) -> Option<Vec<DMatrix<f64>>> {
-    go_on(
-        solve_capped(info, rhs, warm, cache.max_iter),
-        &mut cache.unconverged,
-    )
-}
-
-/// A solve's answer, or an unconverged solve's last iterate (counted in `unconverged`).
-fn go_on(
-    solved: Result<Vec<DMatrix<f64>>, SolveError>,
-    unconverged: &mut u64,
-) -> Option<Vec<DMatrix<f64>>> {
-    match solved {
-        Ok(x) => Some(x),
-        Err(SolveError::NotConverged { best, .. }) => {
-            *unconverged += 1;
-            Some(best)
-        }
-        Err(SolveError::NotPositiveDefinite) => None,
-    }
-}
-
-/// Marginal covariance of block `b`: the `b` block of Ω⁻¹ (infinite when Ω is not positive
-/// definite; an unconverged solve is counted in `cache`).
-pub fn marginal(info: &BlockInfo, b: usize, cache: &mut SolveCache) -> DMatrix<f64> {
+/// Marginal covariance of block `b`: the `b` block of Ω⁻¹.
+///
+/// # Errors
+/// [`SolveError`] when Ω cannot be factorised.
+pub fn marginal(info: &BlockInfo, b: usize) -> Result<DMatrix<f64>, SolveError> {
     let d = info.dim(b);
     let rhs: Vec<DMatrix<f64>> = (0..info.len())
         .map(|i| {
@@ -238,52 +298,26 @@ pub fn marginal(info: &BlockInfo, b: usize, cache: &mut SolveCache) -> DMatrix<f
             }
         })
         .collect();
-    let warm = cache.last.take();
-    match solve_counted(info, &rhs, warm.as_deref(), cache) {
-        Some(x) => {
-            let m = x[b].clone();
-            cache.last = Some(x);
-            (&m + m.transpose()) * 0.5
-        }
-        None => {
-            cache.last = warm;
-            DMatrix::identity(d, d) * f64::INFINITY
-        }
-    }
+    let x = solve(info, &rhs)?;
+    Ok((&x[b] + x[b].transpose()) * 0.5)
 }
 
-/// The diagonal blocks of Ω⁻¹ (every block's marginal covariance); unconverged solves are
-/// counted in `counts` (whose warm start is left alone: these solves warm-start each other).
-pub fn all_marginals(info: &BlockInfo, counts: &mut SolveCache) -> Vec<DMatrix<f64>> {
-    let blocks: Vec<usize> = (0..info.len()).collect();
-    if info.total_dim() <= DENSE_MAX_DIM {
-        let o = info.offsets(&blocks);
-        if let Some(inv) = info.dense(&blocks).cholesky().map(|c| c.inverse()) {
-            return blocks
-                .iter()
-                .map(|&i| {
-                    inv.view((o[i], o[i]), (info.dim(i), info.dim(i)))
-                        .clone_owned()
-                })
-                .collect();
-        }
-    }
-    let mut cache = SolveCache::with_max_iter(counts.max_iter);
-    let out = blocks
-        .iter()
-        .map(|&i| marginal(info, i, &mut cache))
-        .collect();
-    counts.unconverged += cache.unconverged;
-    out
+/// The diagonal blocks of Ω⁻¹ (every block's marginal covariance), by the selected inverse.
+///
+/// # Errors
+/// [`SolveError`] when Ω cannot be factorised.
+pub fn all_marginals(info: &BlockInfo) -> Result<Vec<DMatrix<f64>>, SolveError> {
+    Ok(SparseFactor::new(info)?.block_marginals())
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use nalgebra::DVector;
 
     /// Linear-Gaussian toy: prior N(m, P) on two blocks, z = H x + v, v ~ N(0, R). The
-    /// information-form update (Ω += HᵀR⁻¹H, ξ += HᵀR⁻¹(z − Hm)) and a solve give the
-    /// closed-form Kalman posterior, whether solved densely or by conjugate gradients.
+    /// information-form update (Ω += HᵀR⁻¹H, ξ += HᵀR⁻¹(z − Hm)) and a sparse solve give the
+    /// closed-form Kalman posterior, mean and covariance.
     #[test]
     fn information_update_equals_the_closed_form_posterior() {
         let p = DMatrix::from_row_slice(
@@ -320,19 +354,16 @@ pub(crate) mod tests {
             DMatrix::from_column_slice(2, 1, info.xi[0].as_slice()),
             DMatrix::from_column_slice(2, 1, info.xi[1].as_slice()),
         ];
-        for x in [
-            dense_solve(&info, &rhs).unwrap(),
-            pcg(&info, &rhs, None, CG_MAX_ITER).unwrap(),
-        ] {
-            let got = &m + DVector::from_iterator(4, x.iter().flat_map(|b| b.iter().copied()));
-            assert!((got - &mean).norm() < 1e-10, "posterior mean");
-        }
-        let marg = all_marginals(&info, &mut SolveCache::default());
+        let x = solve(&info, &rhs).unwrap();
+        let got = &m + DVector::from_iterator(4, x.iter().flat_map(|b| b.iter().copied()));
+        assert!((got - &mean).norm() < 1e-10, "posterior mean");
+        let marg = all_marginals(&info).unwrap();
         assert!(
             (&marg[0] - cov.view((0, 0), (2, 2))).norm() < 1e-10,
             "posterior covariance"
         );
         assert!((&marg[1] - cov.view((2, 2), (2, 2))).norm() < 1e-10);
+        assert!((marginal(&info, 1).unwrap() - cov.view((2, 2), (2, 2))).norm() < 1e-10);
     }
 
     /// Block dimensions of [`seif_shaped`]: the robot's 15, then 6 per landmark.
@@ -409,77 +440,51 @@ pub(crate) mod tests {
         m
     }
 
-    /// 300 landmarks (1 815 dimensions, above [`DENSE_MAX_DIM`], so [`solve`] takes conjugate
-    /// gradients): the solution agrees with a dense Cholesky solve of the same system, for a
-    /// mean recovery (one column) and a robot marginal (15 columns, warm-started as
-    /// [`marginal`] does).
+    /// The sparse solver equals a dense Cholesky on a 3 015-dimension Ω of the SEIF's shape
+    /// (500 landmarks): a mean recovery (one column), a robot marginal (15 columns) and the
+    /// selected inverse's marginal blocks of the robot and of landmarks along the chain, to a
+    /// relative 1e-9; and the factor is sparse (L holds a few percent of a dense triangle).
     #[test]
-    fn conjugate_gradients_match_the_dense_solve_at_a_realistic_size() {
-        let info = seif_shaped(300, 10, 11);
-        assert!(info.total_dim() > DENSE_MAX_DIM, "{}", info.total_dim());
-        // Measured 1.3e-11 (one column) and 8.4e-12 (15 columns): a relative residual of
-        // CG_TOL = 1e-11 bounds the relative error by CG_TOL · cond(Ω). 1e-8 leaves a
-        // thousandfold margin and still fails an iterate stopped early (3 iterations leave a
-        // relative residual of order 0.1, see the next test).
-        const REL_ERR: f64 = 1e-8;
+    fn sparse_solver_matches_the_dense_one_at_3000_dimensions() {
+        let info = seif_shaped(500, 10, 11);
+        let n = info.total_dim();
+        assert!(n >= 3000, "{n}");
         let dense = info.dense(&(0..info.len()).collect::<Vec<_>>());
         let chol = dense.cholesky().expect("SPD by construction");
-        let mut cache = SolveCache::default();
+        let factor = SparseFactor::new(&info).expect("SPD");
+        let fill = factor.factor_nnz() as f64 / (n * (n + 1) / 2) as f64;
+        assert!(fill < 0.05, "L fill {fill}");
         for (k, seed) in [(1, 21), (ROBOT, 22)] {
             let rhs = random_rhs(&info, k, seed);
             let want = chol.solve(&stacked(&rhs));
-            let got = solve(&info, &rhs, cache.last.as_deref()).expect("converges");
-            let err = (stacked(&got) - &want).norm() / want.norm();
-            println!("{k} columns: relative error {err:e}");
-            assert!(err < REL_ERR, "{k} columns: relative error {err:e}");
-            cache.last = Some(got);
+            let got = stacked(&factor.solve(&rhs));
+            let err = (&got - &want).norm() / want.norm();
+            assert!(err < 1e-9, "{k} columns: relative error {err:e}");
         }
-        // And through marginal(), which counts nothing here.
-        let m = marginal(&info, 0, &mut cache);
-        let inv_rows = chol.solve(&DMatrix::identity(info.total_dim(), ROBOT));
-        let want = inv_rows.view((0, 0), (ROBOT, ROBOT)).clone_owned();
-        let err = (&m - &want).norm() / want.norm();
-        assert!(err < REL_ERR, "robot marginal: relative error {err:e}");
-        assert_eq!(cache.unconverged, 0);
+        let marg = factor.block_marginals();
+        let o = info.offsets(&(0..info.len()).collect::<Vec<_>>());
+        for b in [0usize, 1, 250, 495, 500] {
+            let d = info.dim(b);
+            let mut e = DMatrix::zeros(n, d);
+            for i in 0..d {
+                e[(o[b] + i, i)] = 1.0;
+            }
+            let want = chol.solve(&e).view((o[b], 0), (d, d)).clone_owned();
+            let err = (&marg[b] - &want).norm() / want.norm();
+            assert!(err < 1e-9, "block {b}: relative error {err:e}");
+        }
     }
 
-    /// Stopped short of the tolerance, conjugate gradients say so (with the residual of the
-    /// iterate they return), and the solves that go on with that iterate count it.
+    /// A matrix that is not positive definite is an error, not a wrong answer.
     #[test]
-    fn an_unconverged_solve_is_an_error_and_is_counted() {
-        let info = seif_shaped(300, 10, 12);
-        let rhs = random_rhs(&info, 2, 23);
-        let cap = 3;
-        let Err(SolveError::NotConverged {
-            iterations,
-            relative_residual,
-            best,
-        }) = pcg(&info, &rhs, None, cap)
-        else {
-            panic!(
-                "3 iterations cannot reach a relative residual of {CG_TOL:e} on 1 815 dimensions"
-            );
-        };
-        assert_eq!(iterations, cap);
-        assert!(relative_residual > CG_TOL, "{relative_residual:e}");
-        // The stated residual is the returned iterate's (worst column).
-        let r = stacked(&rhs) - stacked(&info.mul(&best));
-        let b = stacked(&rhs);
-        let worst = (0..2)
-            .map(|c| r.column(c).norm() / b.column(c).norm())
-            .fold(0.0, f64::max);
-        assert!(
-            (worst - relative_residual).abs() <= 1e-9 * worst,
-            "{worst:e} vs {relative_residual:e}"
+    fn an_indefinite_matrix_is_an_error() {
+        let mut info = seif_shaped(20, 5, 3);
+        info.add(7, 7, &(DMatrix::identity(6, 6) * -1e9));
+        assert_eq!(
+            SparseFactor::new(&info).err(),
+            Some(SolveError::NotPositiveDefinite)
         );
-        let mut unconverged = 0;
-        let x = go_on(pcg(&info, &rhs, None, cap), &mut unconverged);
-        assert_eq!(unconverged, 1);
-        assert_eq!(x.map(|x| stacked(&x)), Some(stacked(&best)));
-        // A converged solve counts nothing; a singular one is no solution.
-        assert!(go_on(pcg(&info, &rhs, None, CG_MAX_ITER), &mut unconverged).is_some());
-        assert_eq!(unconverged, 1);
-        assert!(go_on(Err(SolveError::NotPositiveDefinite), &mut unconverged).is_none());
-        assert_eq!(unconverged, 1);
+        assert!(all_marginals(&info).is_err());
+        assert!(marginal(&info, 0).is_err());
     }
 }

@@ -1,0 +1,262 @@
+//! Bounded per-frame work: the local marginals against the exact ones, the cost counter of the
+//! filter as the map grows, and the sparsification at work on real data.
+
+// Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use common::*;
+use nalgebra::{DMatrix, Matrix6, UnitQuaternion, Vector3};
+use nekton_geom::camera::PinholeRadtan;
+use nekton_geom::{Pose, body_from_camera_down};
+use nekton_seif::backend::{MeasurementNoise, TagObservation};
+use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
+use nekton_seif::measure::CameraRig;
+use nekton_seif::pipeline::Stepper;
+use nekton_seif::{Backend, NavState, Seif, SeifConfig, Sparsification};
+
+fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    (a - b).norm() / b.norm()
+}
+
+/// Steps `seif` through tiny in chunks of `chunk` frames; after each chunk, `check` sees the
+/// filter, the keys observed so far and the index of the last frame processed.
+fn stepped(
+    seif: &mut Seif,
+    i: &Inputs,
+    chunk: usize,
+    check: &mut dyn FnMut(&mut Seif, &[u32], usize),
+) {
+    let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
+    let mut step = Stepper::new(&i.imu, &i.depth, &times);
+    let mut seen = BTreeSet::new();
+    let mut k = 0;
+    while !step.done() {
+        k = (k + chunk).min(times.len());
+        let until = times[k - 1];
+        let mut observe = |f: usize, _: &mut dyn Backend| {
+            let obs = i.frames[f].observations.clone();
+            seen.extend(obs.iter().map(|o| o.key));
+            obs
+        };
+        step.step_until(seif, &i.rig, &i.cfg, until, &|_| {}, &mut observe);
+        let keys: Vec<u32> = seen.iter().copied().collect();
+        check(seif, &keys, k - 1);
+    }
+}
+
+/// Without sparsification every landmark is linked to the robot, the local problem is the
+/// whole state and the local marginals are the exact ones (relative 1e-9): the robot's, every
+/// landmark's and every robot–landmark cross-covariance, and the pose covariance.
+#[test]
+fn local_marginals_equal_the_exact_ones_when_nothing_was_sparsified() {
+    let s = scenario("tiny", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    let mut f = seif(
+        &i,
+        SeifConfig {
+            sparsification: Sparsification::Off,
+            ..SeifConfig::default()
+        },
+    );
+    let mut checks = 0;
+    stepped(&mut f, &i, 40, &mut |f, keys, _| {
+        let local = f.joint_marginals(keys);
+        let exact = f.exact_joint_marginals(keys).unwrap();
+        assert!(rel(&local.robot, &exact.robot) < 1e-9, "robot");
+        assert_eq!(local.landmarks.len(), keys.len());
+        for ((ll, xl), (el, exl)) in local.landmarks.iter().zip(&exact.landmarks) {
+            let (a, b) = (
+                DMatrix::from_column_slice(6, 6, ll.as_slice()),
+                DMatrix::from_column_slice(6, 6, el.as_slice()),
+            );
+            assert!(rel(&a, &b) < 1e-9, "landmark");
+            assert!(rel(xl, exl) < 1e-9, "cross-covariance");
+        }
+        let pose = f.pose_covariance();
+        let idx = [0usize, 1, 2, 6, 7, 8];
+        let want = Matrix6::from_fn(|a, b| exact.robot[(idx[a], idx[b])]);
+        assert!((pose - want).norm() < 1e-9 * want.norm(), "pose covariance");
+        checks += 1;
+    });
+    assert!(checks >= 3, "{checks} checks");
+}
+
+/// With SEIF sparsification the local marginals are an approximation (docs/seif.md, "Local
+/// marginals"). Against the exact marginal of the same sparsified Ω, every 20 frames of
+/// two-auvs' auv0: the local pose covariance is never smaller (trace ratio ≥ 0.9; it is larger
+/// where the robot's blanket carries the map's uncertainty that sparsification dropped from
+/// the exact marginal), and the NEES of the true pose error under it averages no more than
+/// 1.1× that under the exact one (measured: 20.6 against 28.7). The dense EKF on the same data
+/// is printed for reference.
+#[test]
+fn seif_local_marginals_track_the_exact_ones() {
+    let s = scenario("two-auvs", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let r = &sim.robots[0];
+    let i = inputs(&s, &sim, r);
+    let mut f = seif(&i, SeifConfig::default());
+    let (mut nees_local, mut nees_exact, mut n) = (0.0, 0.0, 0.0);
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    stepped(&mut f, &i, 20, &mut |f, _, last| {
+        let idx = [0usize, 1, 2, 6, 7, 8];
+        let exact = f.exact_joint_marginals(&[]).unwrap();
+        let exact = Matrix6::from_fn(|a, b| exact.robot[(idx[a], idx[b])]);
+        let local = f.pose_covariance();
+        let ratio = local.trace() / exact.trace();
+        lo = lo.min(ratio);
+        hi = hi.max(ratio);
+        let e = pose_error(&i, &f.nav().pose(), &r.frames[last].world_from_body);
+        nees_local += (e.transpose() * local.try_inverse().unwrap() * e)[(0, 0)];
+        nees_exact += (e.transpose() * exact.try_inverse().unwrap() * e)[(0, 0)];
+        n += 1.0;
+    });
+    let (al, ae) = (nees_local / n, nees_exact / n);
+    println!("pose ANEES local {al:.2}, exact {ae:.2}");
+    println!("pose trace ratio local/exact in [{lo:.3}, {hi:.3}] over {n} checks");
+    assert!(lo >= 0.9, "trace ratio in [{lo}, {hi}]");
+    assert!(al <= 1.1 * ae, "ANEES local {al} against exact {ae}");
+    let mut e = ekf(&i);
+    let (ekf_anees, ekf_rmse) = score(&i, r, &run(&mut e, &i));
+    let mut f = seif(&i, SeifConfig::default());
+    let (seif_anees, seif_rmse) = score(&i, r, &run(&mut f, &i));
+    println!(
+        "every frame: SEIF (local covariance) ANEES {seif_anees:.2}, RMSE {seif_rmse:.3} m; \
+         EKF ANEES {ekf_anees:.2}, RMSE {ekf_rmse:.3} m"
+    );
+}
+
+/// A straight survey over a line of tags three abreast, 1 m apart, at 10 m/s (1 m a frame),
+/// 2.5 m above them: every frame sees about 15 tags, 3 of them new, and the map grows by 3
+/// landmarks a frame to 5 000. Each frame does what the pipeline does (the association's
+/// joint marginals of the tags in view and its spatial query, the motion and tag updates with
+/// sparsification and mean recovery, the pose covariance). The filter's cost counter (blocks
+/// read or written, [`Seif::blocks_touched`]) per frame is the same at 5 000 landmarks as at
+/// 100 (within 1.5×, worst frame against worst frame), and the active set never exceeds its
+/// bound.
+#[test]
+fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
+    let rig = CameraRig {
+        camera: PinholeRadtan::from_hfov(640, 480, 80.0, [-0.05, 0.01, 0.0, 0.0]),
+        body_from_camera: body_from_camera_down(Vector3::new(0.1, 0.0, -0.05)),
+    };
+    let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let tag = |key: u32| {
+        let (x, y) = (f64::from(key / 3), f64::from(key % 3) - 1.0);
+        Pose::new(down, Vector3::new(x, y, -12.0))
+    };
+    let truth = |frame: usize| NavState {
+        p: Vector3::new(frame as f64, 0.0, -9.5),
+        v: Vector3::new(10.0, 0.0, 0.0),
+        q: UnitQuaternion::identity(),
+        bg: Vector3::zeros(),
+        ba: Vector3::zeros(),
+    };
+    let noise = MeasurementNoise {
+        corner_px: 0.5,
+        depth_m: 0.02,
+    };
+    let imu = ImuNoise {
+        gyro: 1.7e-4,
+        accel: 2e-3,
+        gyro_walk: 1.9e-5,
+        accel_walk: 3e-3,
+    };
+    let level = ImuReading {
+        t_ns: 0,
+        gyro: Vector3::zeros(),
+        accel: Vector3::new(0.0, 0.0, 9.81),
+    };
+    let max_active = 10;
+    let mut f = Seif::new(
+        SeifConfig {
+            max_active,
+            ..SeifConfig::default()
+        },
+        truth(0),
+        &DMatrix::from_diagonal_element(15, 15, 1e-6),
+    );
+    let (mut small, mut large) = (0u64, 0u64);
+    let mut frame = 0;
+    while f.landmark_count() < 5000 {
+        frame += 1;
+        let mut nav = *f.nav();
+        let mut motion = Motion::identity();
+        for _ in 0..20 {
+            integrate(&mut nav, &mut motion, &level, 0.005, &imu, 1.0);
+        }
+        let before = f.blocks_touched();
+        f.predict(nav, &motion);
+        let now = truth(frame);
+        let camera_from_world = (now.pose() * rig.body_from_camera).inverse();
+        let first = (frame.saturating_sub(5) * 3) as u32;
+        let observations: Vec<TagObservation> = (first..first + 33)
+            .filter_map(|key| {
+                let t = tag(key);
+                let corners = rig.predict(&now, &t, 0.25)?;
+                corners
+                    .iter()
+                    .all(|c| rig.camera.in_image(c, 0.0))
+                    .then(|| TagObservation {
+                        key,
+                        size_m: 0.25,
+                        corners,
+                        camera_from_tag: camera_from_world * t,
+                        camera_from_tag_cov: Matrix6::identity() * 1e-4,
+                    })
+            })
+            .collect();
+        assert!(observations.len() >= 9, "{} in view", observations.len());
+        let keys: Vec<u32> = observations.iter().map(|o| o.key).collect();
+        let _ = f.keys_in_box(
+            nalgebra::Vector2::new(now.p.x - 5.0, -5.0),
+            nalgebra::Vector2::new(now.p.x + 5.0, 5.0),
+        );
+        let _ = f.joint_marginals(&keys);
+        f.update_frame(&rig, &observations, &noise);
+        let _ = f.pose_covariance();
+        let touched = f.blocks_touched() - before;
+        assert!(f.active_count() <= max_active, "frame {frame}: active set");
+        match f.landmark_count() {
+            100..=200 => small = small.max(touched),
+            4900.. => large = large.max(touched),
+            _ => {}
+        }
+    }
+    println!("blocks touched per frame: worst {small} at 100-200 landmarks, {large} at 4 900+");
+    assert!(small > 0);
+    assert!(
+        large as f64 <= 1.5 * small as f64,
+        "worst frame touched {large} blocks at 4 900+ landmarks against {small} at 100-200"
+    );
+    // The estimate is still a survey, not a divergence: the robot is within 2 m of the truth.
+    let err = (f.nav().p - truth(frame).p).norm();
+    assert!(err < 2.0, "robot {err} m off after {frame} frames");
+}
+
+/// On two-auvs both schemes act: SEIF deactivates landmarks and ESEIF relocalises, and both
+/// keep the robot linked to at most `max_active` landmarks after every frame.
+#[test]
+fn seif_deactivates_and_eseif_relocalises_on_two_auvs() {
+    let s = scenario("two-auvs", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    for sparsification in [Sparsification::Seif, Sparsification::Eseif] {
+        let cfg = SeifConfig {
+            sparsification,
+            ..SeifConfig::default()
+        };
+        let mut f = seif(&i, cfg);
+        let report = run(&mut f, &i);
+        assert!(report.frames.iter().all(|o| o.active <= cfg.max_active));
+        match sparsification {
+            Sparsification::Seif => assert!(f.stats.deactivated > 0, "{:?}", f.stats),
+            _ => assert!(f.stats.relocalisations > 0, "{:?}", f.stats),
+        }
+        assert_eq!(f.solver_failures(), 0);
+    }
+}

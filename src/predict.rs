@@ -12,7 +12,8 @@ use nekton_seif::measure::CameraRig;
 pub(crate) struct Prediction {
     pub candidates: Vec<Candidate>,
     /// Landmarks whose corners were projected to decide (the cost the spatial index bounds:
-    /// those under the camera's footprint, not the map).
+    /// those under the camera's footprint, not the map). Read by the tests that pin it.
+    #[cfg_attr(not(test), allow(dead_code))]
     pub projected: usize,
 }
 

@@ -129,6 +129,8 @@ pub struct SeifStats {
     /// Exact refreshes ([`SeifConfig::refresh_frames`]) and other whole-state solves (merges,
     /// map requests).
     pub exact_solves: u64,
+    /// Landmark blocks solved by the propagating sweeps of mean recovery.
+    pub propagated: u64,
 }
 
 /// The pending set of the propagating sweeps keeps at most this many times `extra` blocks (the
@@ -352,6 +354,7 @@ impl Seif {
                         }
                     } else {
                         let front = self.frontier(extra);
+                        self.stats.propagated += front.len() as u64;
                         if !front.is_empty() && !self.solve_over(&front) {
                             return;
                         }

@@ -132,14 +132,16 @@ fn seif_local_marginals_track_the_exact_ones() {
 
 /// A straight survey over a line of tags three abreast, 1 m apart, at 10 m/s (1 m a frame),
 /// 2.5 m above them: every frame sees about 15 tags, 3 of them new, and the map grows by 3
-/// landmarks a frame to 5 000. Each frame does what the pipeline does (the association's
-/// joint marginals of the tags in view and its spatial query, the motion and tag updates with
-/// sparsification and mean recovery, the pose covariance). The filter's cost counter (blocks
-/// read or written, [`Seif::blocks_touched`]) per frame is the same at 5 000 landmarks as at
-/// 100 (within 1.5×, worst frame against worst frame), and the active set never exceeds its
-/// bound.
-#[test]
-fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
+/// landmarks a frame until it holds `until` landmarks. Each frame does what the pipeline does
+/// (the association's joint marginals of the tags in view and its spatial query, the motion
+/// and tag updates with sparsification and mean recovery, the pose covariance). Returns the
+/// filter, per frame (landmarks after it, blocks touched by it) and the final position error.
+/// Corners carry Gaussian noise of 0.5 px (the filter's model), from a fixed seed.
+fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let gauss = rand_distr::Normal::new(0.0, 0.5).unwrap();
     let rig = CameraRig {
         camera: PinholeRadtan::from_hfov(640, 480, 80.0, [-0.05, 0.01, 0.0, 0.0]),
         body_from_camera: body_from_camera_down(Vector3::new(0.1, 0.0, -0.05)),
@@ -171,18 +173,10 @@ fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
         gyro: Vector3::zeros(),
         accel: Vector3::new(0.0, 0.0, 9.81),
     };
-    let max_active = 10;
-    let mut f = Seif::new(
-        SeifConfig {
-            max_active,
-            ..SeifConfig::default()
-        },
-        truth(0),
-        &DMatrix::from_diagonal_element(15, 15, 1e-6),
-    );
-    let (mut small, mut large) = (0u64, 0u64);
+    let mut f = Seif::new(cfg, truth(0), &DMatrix::from_diagonal_element(15, 15, 1e-6));
+    let mut frames = Vec::new();
     let mut frame = 0;
-    while f.landmark_count() < 5000 {
+    while f.landmark_count() < until {
         frame += 1;
         let mut nav = *f.nav();
         let mut motion = Motion::identity();
@@ -197,7 +191,11 @@ fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
         let observations: Vec<TagObservation> = (first..first + 33)
             .filter_map(|key| {
                 let t = tag(key);
-                let corners = rig.predict(&now, &t, 0.25)?;
+                let mut corners = rig.predict(&now, &t, 0.25)?;
+                for c in &mut corners {
+                    c.x += gauss.sample(&mut rng);
+                    c.y += gauss.sample(&mut rng);
+                }
                 corners
                     .iter()
                     .all(|c| rig.camera.in_image(c, 0.0))
@@ -219,23 +217,44 @@ fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
         let _ = f.joint_marginals(&keys);
         f.update_frame(&rig, &observations, &noise);
         let _ = f.pose_covariance();
-        let touched = f.blocks_touched() - before;
-        assert!(f.active_count() <= max_active, "frame {frame}: active set");
-        match f.landmark_count() {
-            100..=200 => small = small.max(touched),
-            4900.. => large = large.max(touched),
-            _ => {}
-        }
+        assert!(
+            cfg.sparsification == Sparsification::Off || f.active_count() <= cfg.max_active,
+            "frame {frame}: active set"
+        );
+        frames.push((f.landmark_count(), f.blocks_touched() - before));
     }
+    let err = (f.nav().p - truth(frame).p).norm();
+    (f, frames, err)
+}
+
+/// [`line_survey`] to 5 000 landmarks: the filter's cost counter (blocks read or written,
+/// [`Seif::blocks_touched`]) per frame is the same at 5 000 landmarks as at 100 (within 1.5×,
+/// worst frame against worst frame), and the active set never exceeds its bound.
+#[test]
+fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
+    let (_, frames, err) = line_survey(SeifConfig::default(), 5000);
+    let worst = |lo: usize, hi: usize| {
+        frames
+            .iter()
+            .filter(|(n, _)| (lo..=hi).contains(n))
+            .map(|&(_, t)| t)
+            .max()
+            .unwrap_or(0)
+    };
+    let (small, large) = (worst(100, 200), worst(4900, usize::MAX));
     println!("blocks touched per frame: worst {small} at 100-200 landmarks, {large} at 4 900+");
     assert!(small > 0);
     assert!(
         large as f64 <= 1.5 * small as f64,
         "worst frame touched {large} blocks at 4 900+ landmarks against {small} at 100-200"
     );
-    // The estimate is still a survey, not a divergence: the robot is within 2 m of the truth.
-    let err = (f.nav().p - truth(frame).p).norm();
-    assert!(err < 2.0, "robot {err} m off after {frame} frames");
+    // The estimate is still a survey, not a divergence: visual odometry along a line with no
+    // loop drifts (measured 24.7 m over the 1 666 m), but stays within 3% of the distance.
+    let distance = frames.len() as f64;
+    assert!(
+        err < 0.03 * distance,
+        "robot {err} m off after {distance} m"
+    );
 }
 
 /// On two-auvs both schemes act: SEIF deactivates landmarks and ESEIF relocalises, and both
@@ -259,4 +278,31 @@ fn seif_deactivates_and_eseif_relocalises_on_two_auvs() {
         }
         assert_eq!(f.solver_failures(), 0);
     }
+}
+
+/// Mean recovery propagates: on [`line_survey`] to 1 000 landmarks the default two sweeps
+/// solve landmarks beyond the active set (the second sweep takes those the first pushed the most
+/// ξ onto) and one sweep solves none; the final position error is printed for 1, 2 and 4 sweeps
+/// (docs/seif.md, "Mean recovery") and is no worse with propagation.
+#[test]
+fn propagating_sweeps_reach_beyond_the_active_set() {
+    let mut errs = Vec::new();
+    for sweeps in [1, 2, 4] {
+        let cfg = SeifConfig {
+            recovery: nekton_seif::Recovery::Relaxation { sweeps, extra: 10 },
+            ..SeifConfig::default()
+        };
+        let (f, _, err) = line_survey(cfg, 1000);
+        println!(
+            "{sweeps} sweeps: final error {err:.4} m, {} blocks propagated",
+            f.stats.propagated
+        );
+        if sweeps == 1 {
+            assert_eq!(f.stats.propagated, 0);
+        } else {
+            assert!(f.stats.propagated > 0);
+        }
+        errs.push(err);
+    }
+    assert!(errs[1] <= errs[0] * 1.05 + 1e-3, "errors {errs:?}");
 }

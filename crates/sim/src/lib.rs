@@ -23,7 +23,7 @@ use nekton_scenario::Scenario;
 use rayon::prelude::*;
 
 pub use imu::ImuSample;
-pub use labels::Label;
+pub use labels::{Label, Labeller};
 pub use links::LinkSample;
 pub use tags::Tag;
 pub use terrain::Terrain;
@@ -132,6 +132,7 @@ pub fn simulate(
     let camera = camera_model(scenario);
     let c = &scenario.camera;
     let body_from_camera = body_from_camera_down(Vector3::from(c.offset_m));
+    let labeller = Labeller::new(&camera, &tags, &terrain);
     let robots = scenario
         .robots
         .iter()
@@ -143,13 +144,7 @@ pub fn simulate(
                 .map(|t_ns| {
                     let world_from_body = trajectory.state_at(t_ns).world_from_body;
                     let world_from_camera = world_from_body * body_from_camera;
-                    let labels = labels::frame_labels(
-                        &camera,
-                        &world_from_camera,
-                        &tags,
-                        &terrain,
-                        c.min_visible_fraction,
-                    );
+                    let labels = labeller.frame(&world_from_camera, c.min_visible_fraction);
                     Frame {
                         t_ns,
                         world_from_body,

@@ -119,6 +119,14 @@ impl Terrain {
         z
     }
 
+    /// A height no point of the seabed reaches: −depth_m plus the relief's and the ripples'
+    /// amplitudes (the fractal and the ripple are each within ±1 of their amplitude), plus a
+    /// margin over the rounding of [`Terrain::height`].
+    pub fn max_height(&self) -> f64 {
+        const ROUNDING_MARGIN_M: f64 = 1e-9;
+        -self.depth_m + (self.relief_m + self.ripple_m) * (1.0 + 1e-12) + ROUNDING_MARGIN_M
+    }
+
     /// Upward unit normal at (x, y), from central differences of the height.
     pub fn normal(&self, x: f64, y: f64) -> Vector3<f64> {
         self.normal_over(x, y, 1e-3)

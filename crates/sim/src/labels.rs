@@ -17,18 +17,20 @@
 //! Cost: a frame tests only the tags a grid over their centres ([`Labeller`]) cannot rule out
 //! (a tag whose centre is farther from the camera, horizontally, than the valid cone reaches
 //! down to the lowest tag has a corner outside it, so it never had a label), and a ray's march
-//! samples the seabed only below its highest possible point ([`Terrain::max_height`]). Both
+//! samples the seabed only below a ceiling it cannot reach there ([`Terrain::ceiling`]). Both
 //! skip only work whose outcome is known, so the labels are the same as testing every tag and
-//! every step (`labeller_equals_testing_every_tag`). On long-survey (3 600 s, 4 000 tags,
-//! `--no-images`, 2 cores) they took generation from 44 s to 17 s, byte-identical; the labels
-//! had been 94% of its CPU time (83% marching rays, 11% testing every tag in every frame).
+//! every step (`labeller_equals_testing_every_tag`). With `--no-images` on 2 cores they took
+//! generation of long-survey (3 600 s, 4 000 tags) from 44 s to 6.6 s and of team-8 (8 robots,
+//! 1 800 s, 8 000 tags) from 109 s to 34 s, byte-identical; the labels had been 94% of the CPU
+//! time (83% marching rays, 11% testing every tag in every frame), and writing the CSVs is now
+//! about 40% of it.
 
 use nalgebra::{Vector2, Vector3};
 use nekton_geom::camera::PinholeRadtan;
 use nekton_geom::{Pose, tag};
 
 use crate::tags::Tag;
-use crate::terrain::Terrain;
+use crate::terrain::{Ceiling, Terrain};
 
 /// Ray-marching step, metres.
 const MARCH_STEP_M: f64 = 0.05;
@@ -70,16 +72,16 @@ pub fn valid_radius(camera: &PinholeRadtan) -> f64 {
 }
 
 /// Whether the seabed hides `to` from `from`: the ray is sampled every [`MARCH_STEP_M`], and
-/// the seabed's height is asked only at samples below `seabed_top` (no higher point of the
-/// seabed exists, so a sample above it is not hidden).
-fn occluded(terrain: &Terrain, seabed_top: f64, from: Vector3<f64>, to: Vector3<f64>) -> bool {
+/// the seabed's height is asked only at samples below the `ceiling` (the seabed does not reach
+/// it there, so a sample above it is not hidden).
+fn occluded(terrain: &Terrain, ceiling: &Ceiling, from: Vector3<f64>, to: Vector3<f64>) -> bool {
     let d = to - from;
     let len = d.norm();
     let dir = d / len;
     let mut s = MARCH_STEP_M;
     while s < len - MARCH_END_CLEARANCE_M {
         let p = from + dir * s;
-        if p.z < seabed_top && p.z < terrain.height(p.x, p.y) {
+        if p.z < ceiling.top(p.x, p.y) && p.z < terrain.height(p.x, p.y) {
             return true;
         }
         s += MARCH_STEP_M;
@@ -87,6 +89,9 @@ fn occluded(terrain: &Terrain, seabed_top: f64, from: Vector3<f64>, to: Vector3<
     false
 }
 
+/// Side of a cell of the seabed's ceiling the rays are marched against, metres: a tenth of the
+/// coarsest relief octave, twice the finest lattice square of sand.
+const CEILING_CELL_M: f64 = 0.5;
 /// Side of a cell of the tag grid, metres (at least; coarser on seabeds wider than
 /// `GRID_MAX_CELLS` cells a side).
 const GRID_CELL_M: f64 = 2.0;
@@ -96,8 +101,8 @@ const GRID_MAX_CELLS: usize = 512;
 /// its valid cone, from straight down, up to which the cone's reach on the seabed is bounded
 /// by a radius; beyond it every tag is tested.
 const CULL_MAX_ANGLE_RAD: f64 = 85.0 * std::f64::consts::PI / 180.0;
-/// Slack on the culling radius and the seabed's top, metres: far above the rounding of the
-/// computations whose outcome they predict.
+/// Slack on the culling radius, metres: far above the rounding of the computations whose
+/// outcome it predicts.
 const BOUND_SLACK_M: f64 = 1e-6;
 
 /// The labels of a scene's frames: the tags, the seabed, and a grid over the tag centres.
@@ -108,7 +113,7 @@ pub struct Labeller<'a> {
     terrain: &'a Terrain,
     /// Tan of the valid cone's half-angle (the largest normalised radius projected).
     r_valid: f64,
-    seabed_top: f64,
+    ceiling: Ceiling,
     /// The lowest z of any tag corner, metres.
     lowest_corner_z: f64,
     /// Half the diagonal of the largest tag's black square, metres.
@@ -210,7 +215,7 @@ impl<'a> Labeller<'a> {
             tags,
             terrain,
             r_valid: valid_radius(camera),
-            seabed_top: terrain.max_height() + BOUND_SLACK_M,
+            ceiling: terrain.ceiling(CEILING_CELL_M),
             lowest_corner_z,
             max_half_diagonal,
             grid: TagGrid::new(tags, terrain.half_size()),
@@ -297,7 +302,7 @@ impl<'a> Labeller<'a> {
                     let p =
                         t.world_from_tag
                             .transform_point(&Vector3::new(u * half, v * half, 0.0));
-                    !occluded(terrain, self.seabed_top, eye, p)
+                    !occluded(terrain, &self.ceiling, eye, p)
                 })
                 .count();
             let unoccluded = visible as f64 / (n * n) as f64;
@@ -491,22 +496,6 @@ mod tests {
         // a frame's tags and the lowest one, and tilts away from the worst direction), so the
         // bound is not so loose that the grid saves nothing.
         assert!(tightest > 0.6 && tightest <= 1.0, "tightest {tightest}");
-    }
-
-    #[test]
-    fn the_seabed_stays_below_its_top() {
-        let (_, terrain, _, _) = scene();
-        let top = terrain.max_height();
-        let mut highest = f64::NEG_INFINITY;
-        for i in 0..300 {
-            for j in 0..200 {
-                let h = terrain.height(f64::from(i) * 0.1 - 15.0, f64::from(j) * 0.1 - 10.0);
-                highest = highest.max(h);
-            }
-        }
-        assert!(highest < top, "{highest} >= {top}");
-        // And it is a useful bound: within the relief of the real top.
-        assert!(top - highest < 1.5, "{top} vs {highest}");
     }
 
     fn square(x0: f64, y0: f64, side: f64) -> Vec<Vector2<f64>> {

@@ -16,6 +16,40 @@ const RIPPLE_WAVELENGTH_M: f64 = 0.7;
 /// Sand ripple amplitude: at most this, and at most 10% of the relief.
 const RIPPLE_AMPLITUDE_M: f64 = 0.025;
 
+/// Most cells of a [`Ceiling`] along a side.
+pub const CEILING_MAX_CELLS: usize = 1024;
+/// Most lattice lines crossing a side of a ceiling cell whose octave is bounded by its values
+/// there (beyond, the octave is bounded by its amplitude).
+const CEILING_MAX_LATTICE: i64 = 16;
+
+/// Heights the seabed stays below, cell by cell ([`Terrain::ceiling`]).
+#[derive(Debug, Clone)]
+pub struct Ceiling {
+    origin: [f64; 2],
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    tops: Vec<f64>,
+    /// [`Terrain::max_height`], for points off the grid.
+    global: f64,
+}
+
+impl Ceiling {
+    /// A height the seabed does not reach at (x, y).
+    pub fn top(&self, x: f64, y: f64) -> f64 {
+        let fx = (x - self.origin[0]) / self.cell;
+        let fy = (y - self.origin[1]) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0) {
+            return self.global;
+        }
+        let (i, j) = (fx as usize, fy as usize);
+        if i >= self.nx || j >= self.ny {
+            return self.global;
+        }
+        self.tops[j * self.nx + i]
+    }
+}
+
 /// The seabed heightfield of a scenario.
 #[derive(Debug, Clone)]
 pub struct Terrain {
@@ -45,6 +79,21 @@ fn lattice(seed: u64, layer: u32, i: i64, j: i64) -> f64 {
 
 fn fade(t: f64) -> f64 {
     t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+}
+
+/// The ends of [a, b] (lattice units) and the lattice lines between them: inside one lattice
+/// square value noise is bilinear in the faded coordinates, which grow with the position, so
+/// over a rectangle cut at the lattice lines it is largest at a corner of a piece. `None` when
+/// more than [`CEILING_MAX_LATTICE`] lines cross it.
+fn lattice_stops(a: f64, b: f64) -> Option<Vec<f64>> {
+    let (first, last) = (a.floor() as i64 + 1, b.ceil() as i64 - 1);
+    if last - first >= CEILING_MAX_LATTICE {
+        return None;
+    }
+    let mut stops = vec![a];
+    stops.extend((first..=last).map(|k| k as f64).filter(|&k| k > a && k < b));
+    stops.push(b);
+    Some(stops)
 }
 
 /// Value noise in [−1, 1], C² thanks to the quintic fade.
@@ -127,6 +176,71 @@ impl Terrain {
         -self.depth_m + (self.relief_m + self.ripple_m) * (1.0 + 1e-12) + ROUNDING_MARGIN_M
     }
 
+    /// [`Terrain::max_height`] cell by cell: a grid of cells at least `cell_m` a side (coarser
+    /// on seabeds wider than [`CEILING_MAX_CELLS`] cells) with, for each, a height the seabed
+    /// does not reach anywhere in it.
+    ///
+    /// Each octave of the relief is value noise, bilinear in its faded coordinates inside a
+    /// lattice square, so over a cell it is largest at a corner of the cell or where a lattice
+    /// line cuts the cell's edge ([`lattice_stops`]); a cell's octave is bounded by its largest
+    /// value there (by 1 where more than [`CEILING_MAX_LATTICE`] lattice lines cross the cell),
+    /// the relief by the sum of its octaves' bounds, the ripples by their amplitude. Where
+    /// rounding puts a point in the next cell, the noise is continuous across the edge: the
+    /// slack of 1e-9 m covers it.
+    pub fn ceiling(&self, cell_m: f64) -> Ceiling {
+        let cell = cell_m
+            .max(2.0 * self.half_size[0] / CEILING_MAX_CELLS as f64)
+            .max(2.0 * self.half_size[1] / CEILING_MAX_CELLS as f64);
+        let n = |half: f64| ((2.0 * half / cell).ceil() as usize).clamp(1, CEILING_MAX_CELLS);
+        let (nx, ny) = (n(self.half_size[0]), n(self.half_size[1]));
+        let origin = [-self.half_size[0], -self.half_size[1]];
+        let mut tops = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let x0 = origin[0] + i as f64 * cell;
+                let y0 = origin[1] + j as f64 * cell;
+                let top = self.relief_top(x0, y0, x0 + cell, y0 + cell);
+                tops.push(top.min(self.max_height()));
+            }
+        }
+        Ceiling {
+            origin,
+            cell,
+            nx,
+            ny,
+            tops,
+            global: self.max_height(),
+        }
+    }
+
+    /// A height the seabed does not reach over [x0, x1] × [y0, y1] (see [`Terrain::ceiling`]).
+    fn relief_top(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> f64 {
+        let (mut sum, mut norm, mut amp, mut freq) = (0.0, 0.0, 1.0, 1.0 / BASE_WAVELENGTH_M);
+        for layer in 0..self.octaves {
+            let top = match (
+                lattice_stops(x0 * freq, x1 * freq),
+                lattice_stops(y0 * freq, y1 * freq),
+            ) {
+                (Some(us), Some(vs)) => vs
+                    .iter()
+                    .flat_map(|&v| us.iter().map(move |&u| (u, v)))
+                    .map(|(u, v)| value_noise(self.lattice_seed, layer, u, v))
+                    .fold(f64::NEG_INFINITY, f64::max),
+                _ => 1.0,
+            };
+            sum += amp * top;
+            norm += amp;
+            amp *= self.gain;
+            freq *= 2.0;
+        }
+        // The same rounding allowance as max_height, relative to the relief and absolute.
+        -self.depth_m
+            + self.relief_m * (sum / norm) * (1.0 + 1e-12)
+            + self.relief_m * 1e-12
+            + self.ripple_m * (1.0 + 1e-12)
+            + 1e-9
+    }
+
     /// Upward unit normal at (x, y), from central differences of the height.
     pub fn normal(&self, x: f64, y: f64) -> Vector3<f64> {
         self.normal_over(x, y, 1e-3)
@@ -206,6 +320,35 @@ mod tests {
             assert!(
                 hi - lo > 0.3,
                 "{texture}: the relief is visible ({lo}..{hi})"
+            );
+        }
+    }
+
+    /// The ceiling holds everywhere (densely sampled, cell edges included) and is much lower
+    /// than the global top, which is what makes it worth having.
+    #[test]
+    fn the_seabed_stays_below_its_ceiling() {
+        for texture in ["sand", "rock", "mud"] {
+            let t = Terrain::new(&scenario(texture));
+            let ceiling = t.ceiling(0.5);
+            let (mut gap, mut n) = (0.0, 0.0);
+            for i in 0..=800 {
+                for j in 0..=800 {
+                    // Steps of 0.05 m land on every cell edge and between them.
+                    let (x, y) = (-20.0 + 0.05 * f64::from(i), -20.0 + 0.05 * f64::from(j));
+                    let (z, top) = (t.height(x, y), ceiling.top(x, y));
+                    assert!(z < top && top <= t.max_height(), "{texture} at ({x}, {y})");
+                    gap += top - z;
+                    n += 1.0;
+                }
+            }
+            // Measured mean gaps 0.072 (sand), 0.072 (rock), 0.031 (mud) m with 0.5 m of
+            // relief; under the global top the mean gap is about the relief itself.
+            let mean = gap / n;
+            assert!(mean < 0.1, "{texture}: mean gap to the ceiling {mean} m");
+            assert!(
+                ceiling.top(-30.0, 0.0) == t.max_height(),
+                "off the grid: the global top"
             );
         }
     }

@@ -71,7 +71,15 @@ fn bad_arguments_exit_2() {
 
 #[test]
 fn validate_prints_the_resolved_scenario() {
-    for name in ["tiny", "two-auvs", "four-auvs-reuse", "formation", "demo"] {
+    for name in [
+        "tiny",
+        "two-auvs",
+        "four-auvs-reuse",
+        "formation",
+        "demo",
+        "long-survey",
+        "team-8",
+    ] {
         let path = format!("datasets/{name}.toml");
         let out = nekton(&["validate", &path]);
         assert_eq!(

@@ -154,6 +154,7 @@ pub(crate) fn run_central(
     opts: &RunOptions,
     tag_size: f64,
     input: &CentralInput,
+    deadline: Option<Instant>,
 ) -> anyhow::Result<TeamOutcome> {
     if opts.roi {
         return Err(bad_input(anyhow!(
@@ -175,7 +176,13 @@ pub(crate) fn run_central(
     let mut joint = Ekf::joint(&robots);
     let mut steppers: Vec<Stepper<'_>> = data
         .iter()
-        .map(|d| Stepper::new(&d.imu, &d.depth, &d.times))
+        .map(|d| {
+            let mut s = Stepper::new(&d.imu, &d.depth, &d.times);
+            if let Some(deadline) = deadline {
+                s.set_deadline(deadline);
+            }
+            s
+        })
         .collect();
     let mut assocs: Vec<Associator> = data
         .iter()
@@ -213,6 +220,9 @@ pub(crate) fn run_central(
         let slot_s = topology.slot_period_ns().map_or(1.0, |p| p as f64 * 1e-9);
         for slot in &topology.slots {
             advance(&mut joint, &mut book, slot.t_ns);
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                break;
+            }
             let Some(c) = coupling else { continue };
             let start = Instant::now();
             let inflation = (1.0 / (c.gain * slot_s)).max(1.0);

@@ -150,6 +150,11 @@ struct RunArgs {
     /// Central mode: spread of the formation error the coupling factor assumes, metres.
     #[arg(long, default_value_t = crate::run::DEFAULT_COUPLING_SIGMA_M)]
     coupling_sigma: f64,
+    /// Benchmarking: a wall-time budget for the run, seconds from its start; once spent, the
+    /// filters process no more frames, and the summary and timing.json say how many were
+    /// processed (where it stops depends on the machine: such results are not reproducible).
+    #[arg(long, value_name = "S")]
+    time_budget_s: Option<f64>,
     /// Replace existing results at --out.
     #[arg(long)]
     force: bool,
@@ -186,6 +191,9 @@ impl RunArgs {
                 "--tag-size: must be a positive number of metres"
             )));
         }
+        if let Some(b) = self.time_budget_s {
+            check_budget("--time-budget-s", b)?;
+        }
         Ok(crate::run::RunOptions {
             frontend: self.frontend,
             backend: self.backend,
@@ -201,6 +209,7 @@ impl RunArgs {
             roi: self.roi,
             coupling: !self.no_coupling,
             coupling_sigma_m: self.coupling_sigma,
+            time_budget_s: self.time_budget_s,
         })
     }
 }
@@ -241,6 +250,21 @@ enum BenchWhat {
         out: PathBuf,
     },
 }
+
+/// A wall-time budget in seconds must be a finite number ≥ 0 (0: stop before the first frame).
+pub(crate) fn check_budget(flag: &str, seconds: f64) -> anyhow::Result<()> {
+    if (0.0..=MAX_BUDGET_S).contains(&seconds) {
+        Ok(())
+    } else {
+        Err(bad_input(anyhow::anyhow!(
+            "{flag} = {seconds}: must be a number of seconds in [0, {MAX_BUDGET_S}]"
+        )))
+    }
+}
+
+/// The largest time budget accepted, seconds: a week, longer than any run (and far from where
+/// adding it to an `Instant` could overflow).
+const MAX_BUDGET_S: f64 = 604_800.0;
 
 /// An error that is the user's input's fault: reported with exit code 2.
 #[derive(Debug, thiserror::Error)]

@@ -6,13 +6,14 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, anyhow};
 use nalgebra::{Matrix6, Vector2, Vector3};
 use nekton_dataset::{
     AssociationRow, AssociationTarget, DatasetDir, DetectionRow, FrameTimingRow, LandmarkKey,
-    Nanos, PerFrameMs, ResultsManifest, ResultsWriter, StageTiming, TagId, Timing, VisibleRow,
+    Nanos, PerFrameMs, ResultsManifest, ResultsWriter, RobotFrames, RunTiming, StageTiming, TagId,
+    Timing, VisibleRow,
 };
 use nekton_frontend::{
     AssociationConfig, Frontend, FrontendConfig, GrayImage, Method, Observed, PoseConfig,
@@ -107,6 +108,9 @@ pub(crate) struct RunOptions {
     pub coupling: bool,
     /// Central mode: spread of the formation error, metres.
     pub coupling_sigma_m: f64,
+    /// Benchmarking: wall-time budget of the run from its start, seconds; once spent, the
+    /// filters process no more frames and the results cover the frames processed.
+    pub time_budget_s: Option<f64>,
 }
 
 /// The spread of the formation error central mode assumes by default, metres.
@@ -130,6 +134,7 @@ impl Default for RunOptions {
             roi: false,
             coupling: true,
             coupling_sigma_m: DEFAULT_COUPLING_SIGMA_M,
+            time_budget_s: None,
         }
     }
 }
@@ -226,6 +231,10 @@ pub(crate) fn run(
     opts: &RunOptions,
     force: bool,
 ) -> anyhow::Result<RunSummary> {
+    let started = Instant::now();
+    let deadline = opts
+        .time_budget_s
+        .map(|s| started + Duration::from_secs_f64(s));
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
     let scenario = dataset_scenario(&ds);
@@ -238,15 +247,17 @@ pub(crate) fn run(
             .map(|r| load_robot(&ds, r, opts, tag_size, scenario.as_ref()))
             .collect::<anyhow::Result<_>>()?
     };
+    let rss_at_filter_start_bytes = proc_status_bytes("VmRSS");
     let outcome = if opts.mode == ModeKind::Central {
         let input = crate::central::CentralInput::read(&ds, scenario.as_ref())?;
-        crate::central::run_central(&data, opts, tag_size, &input)?
+        crate::central::run_central(&data, opts, tag_size, &input, deadline)?
     } else {
         let team_input = crate::team::TeamInput::read(&ds, opts, scenario.as_ref())?;
-        crate::team::run_team(&data, opts, tag_size, team_input)?
+        crate::team::run_team(&data, opts, tag_size, team_input, deadline)?
     };
     let mut timing = Timing::default();
     let mut lines = Vec::new();
+    let mut robot_frames = BTreeMap::new();
     for (d, r) in data.iter().zip(&outcome.robots) {
         let (frontend_ms, skipped_frames) = match &r.guided {
             Some((ms, skipped, full)) => {
@@ -271,10 +282,26 @@ pub(crate) fn run(
         timing
             .stages
             .insert(format!("{}/backend", d.name), stage(&r.backend_ms));
+        let frames = if r.stopped_early {
+            format!(
+                "{} of {} frames (stopped by the time budget)",
+                r.trajectory.len(),
+                r.frames_total
+            )
+        } else {
+            count(r.trajectory.len(), "frame")
+        };
+        robot_frames.insert(
+            d.name.clone(),
+            RobotFrames {
+                frames_processed: r.trajectory.len() as u64,
+                frames_total: r.frames_total as u64,
+            },
+        );
         lines.push(format!(
             "{}: {}, {}, {}, {} skipped, {} bridged",
             d.name,
-            count(r.trajectory.len(), "frame"),
+            frames,
             count(r.detections.len(), "detection"),
             count(r.landmarks, "landmark"),
             count(skipped_frames, "frame"),
@@ -296,6 +323,24 @@ pub(crate) fn run(
     writer.write_map_landmarks(&outcome.map)?;
     writer.write_merges(&outcome.merges)?;
     writer.write_comm(&outcome.comm)?;
+    let run = run_timing(
+        started.elapsed().as_secs_f64(),
+        opts.time_budget_s,
+        outcome.robots.iter().any(|r| r.stopped_early),
+        robot_frames,
+        rss_at_filter_start_bytes,
+    );
+    if run.stopped_by_budget {
+        lines.push(format!(
+            "stopped by the time budget ({} s) after {:.1} s: {} of {} frames processed; the \
+             results cover only those",
+            opts.time_budget_s.unwrap_or_default(),
+            run.wall_s,
+            run.frames_processed,
+            run.frames_total
+        ));
+    }
+    timing.run = Some(run);
     writer.write_timing(&timing)?;
     let mut config = serde_json::Map::new();
     let backend = match opts.backend {
@@ -333,6 +378,7 @@ pub(crate) fn run(
     );
     config.insert("corrupt_rate".into(), opts.corrupt_rate.into());
     config.insert("roi".into(), opts.roi.into());
+    config.insert("time_budget_s".into(), opts.time_budget_s.into());
     if opts.mode == ModeKind::Central {
         config.insert("coupling".into(), opts.coupling.into());
         config.insert("coupling_sigma_m".into(), opts.coupling_sigma_m.into());
@@ -345,6 +391,40 @@ pub(crate) fn run(
         .finish(&manifest)
         .with_context(|| format!("finishing {}", out.display()))?;
     Ok(RunSummary { lines })
+}
+
+/// `timing.json`'s `run` entry: the frames processed per robot and in all, whether the budget
+/// stopped the run (a robot's filter stopped with frames left), and the process's memory.
+fn run_timing(
+    wall_s: f64,
+    time_budget_s: Option<f64>,
+    stopped_by_budget: bool,
+    robots: BTreeMap<String, RobotFrames>,
+    rss_at_filter_start_bytes: Option<u64>,
+) -> RunTiming {
+    let frames_processed = robots.values().map(|r| r.frames_processed).sum();
+    let frames_total = robots.values().map(|r| r.frames_total).sum();
+    RunTiming {
+        wall_s,
+        time_budget_s,
+        stopped_by_budget,
+        frames_processed,
+        frames_total,
+        robots,
+        peak_rss_bytes: proc_status_bytes("VmHWM"),
+        rss_at_filter_start_bytes,
+    }
+}
+
+/// A memory figure of this process from `/proc/self/status` (`VmHWM`: peak resident set,
+/// `VmRSS`: resident now), bytes; `None` where the system has no such file (not Linux).
+pub(crate) fn proc_status_bytes(field: &str) -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status.lines().find_map(|line| {
+        let rest = line.strip_prefix(field)?.strip_prefix(':')?;
+        let kb = rest.trim().strip_suffix("kB")?.trim().parse::<u64>().ok()?;
+        Some(kb * 1024)
+    })
 }
 
 pub(crate) fn camera_rig(ds: &DatasetDir, robot: &str) -> anyhow::Result<CameraRig> {

@@ -238,6 +238,11 @@ impl RobotRun<'_> {
             &mut observe,
         );
         if let Some((filter, step)) = own {
+            // The own-map filter replays the navigation filter's frames: no further than it
+            // went when its time budget stopped it.
+            if nav_step.stopped_early() {
+                step.set_frame_limit(nav_step.frames_done());
+            }
             let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
             step.step_until(
                 filter.as_mut(),
@@ -319,6 +324,10 @@ pub(crate) struct RobotOutcome {
     pub imu_gaps: usize,
     /// Failed factorisations of its filters ([`Backend::solver_failures`], warned).
     pub solver_failures: u64,
+    /// Camera frames in its data (`trajectory` has one per frame processed).
+    pub frames_total: usize,
+    /// Whether the time budget stopped its filter with frames left.
+    pub stopped_early: bool,
 }
 
 /// Everything the run writes besides per-robot inputs.
@@ -402,6 +411,8 @@ pub(crate) fn robot_outcome(
         landmarks,
         imu_gaps: report.imu_gaps.len(),
         solver_failures,
+        frames_total: report.frames_total,
+        stopped_early: report.stopped_early,
     }
 }
 
@@ -443,12 +454,23 @@ impl Classes {
     }
 }
 
-/// Runs every robot (and the team) over the data.
+/// A robot's navigation stepper, stopping at `deadline`.
+fn stepper(d: &RobotData, deadline: Option<Instant>) -> Stepper<'_> {
+    let mut s = Stepper::new(&d.imu, &d.depth, &d.times);
+    if let Some(deadline) = deadline {
+        s.set_deadline(deadline);
+    }
+    s
+}
+
+/// Runs every robot (and the team) over the data; with a `deadline` (the run's time budget) the
+/// filters process no frame after it, and no link slot is exchanged after it.
 pub(crate) fn run_team(
     data: &[RobotData],
     opts: &RunOptions,
     tag_size: f64,
     input: TeamInput,
+    deadline: Option<Instant>,
 ) -> anyhow::Result<TeamOutcome> {
     let teamwork = input.topology.is_some();
     let mut runs: Vec<RobotRun<'_>> = data
@@ -456,7 +478,7 @@ pub(crate) fn run_team(
         .map(|d| RobotRun {
             data: d,
             nav: make_backend(opts, d),
-            nav_step: Stepper::new(&d.imu, &d.depth, &d.times),
+            nav_step: stepper(d, deadline),
             own: teamwork.then(|| {
                 (
                     make_backend(opts, d),
@@ -494,6 +516,9 @@ pub(crate) fn run_team(
     if let Some(topology) = &input.topology {
         for slot in &topology.slots {
             advance(&mut runs, &mut guided, slot.t_ns);
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                break;
+            }
             let start = Instant::now();
             let mut members: Vec<&mut dyn Member> =
                 runs.iter_mut().map(|r| r as &mut dyn Member).collect();

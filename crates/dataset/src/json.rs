@@ -54,12 +54,54 @@ pub struct CommRecord {
     pub delivered: bool,
 }
 
-/// `timing.json`: one entry per pipeline stage, keyed (and sorted) by stage name.
+/// `timing.json`: one entry per pipeline stage, keyed (and sorted) by stage name, and the
+/// whole run's entry `run` (absent in files written before it existed, and from `nekton
+/// detect`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(transparent)]
 pub struct Timing {
     /// Stage name (e.g. `frontend`, `seif`, `merge`) to its timing.
+    #[serde(flatten)]
     pub stages: BTreeMap<String, StageTiming>,
+    /// The run as a whole: its wall time, its time budget and whether it stopped there, the
+    /// frames processed, and the process's memory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run: Option<RunTiming>,
+}
+
+/// `timing.json`'s `run` entry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunTiming {
+    /// Wall time from the start of the run (reading the dataset) to writing `timing.json`,
+    /// seconds.
+    pub wall_s: f64,
+    /// The run's wall-time budget, seconds (`nekton run --time-budget-s`), `null` without one.
+    pub time_budget_s: Option<f64>,
+    /// Whether the budget ran out with frames left: the results then cover only the frames
+    /// processed (`frames_processed` < `frames_total`).
+    pub stopped_by_budget: bool,
+    /// Camera frames processed by the filters, summed over the robots.
+    pub frames_processed: u64,
+    /// Camera frames in the dataset, summed over the robots.
+    pub frames_total: u64,
+    /// The same per robot, keyed by robot name.
+    pub robots: BTreeMap<String, RobotFrames>,
+    /// Peak resident memory of the process (Linux `VmHWM`), bytes; absent where the system does
+    /// not report it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_rss_bytes: Option<u64>,
+    /// Resident memory when the filters started (Linux `VmRSS`, after reading the dataset and
+    /// the up-front front-end), bytes; absent where the system does not report it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rss_at_filter_start_bytes: Option<u64>,
+}
+
+/// One robot's frames in `timing.json`'s `run` entry.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RobotFrames {
+    /// Camera frames its filter processed.
+    pub frames_processed: u64,
+    /// Camera frames it has in the dataset.
+    pub frames_total: u64,
 }
 
 /// The timing of one stage.
@@ -183,6 +225,12 @@ pub fn write_timing(path: impl AsRef<Path>, timing: &Timing) -> Result<()> {
                     &[ms.mean, ms.p50, ms.p95, ms.max],
                 )
             })
+            .map_err(|kind| Error::file(path, kind))?;
+    }
+    if let Some(run) = &timing.run {
+        let budget = run.time_budget_s.unwrap_or(0.0);
+        check_finite("run", &[run.wall_s, budget]).map_err(|kind| Error::file(path, kind))?;
+        check_robots(&run.robots.keys().collect::<Vec<_>>())
             .map_err(|kind| Error::file(path, kind))?;
     }
     write_json(path, timing)
@@ -400,6 +448,64 @@ mod tests {
         timing.stages.insert("merge".into(), stage(1, f64::NAN));
         let msg = write_timing(&path, &timing).unwrap_err().to_string();
         assert!(msg.contains("timing.json: field `merge.total_s`"), "{msg}");
+    }
+
+    /// The `run` entry sits beside the stages, round-trips, and is absent when there is none
+    /// (files written before it existed read back the same).
+    #[test]
+    fn timing_run_entry_round_trips_beside_the_stages() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("timing.json");
+        let stage = StageTiming {
+            frames: 3,
+            total_s: 0.003,
+            per_frame_ms: PerFrameMs {
+                mean: 1.0,
+                p50: 1.0,
+                p95: 1.0,
+                max: 1.0,
+            },
+        };
+        let mut timing = Timing::default();
+        timing.stages.insert("auv0/backend".into(), stage);
+        write_timing(&path, &timing).unwrap();
+        let text = fs::read_to_string(&path).unwrap();
+        assert!(!text.contains("\"run\""), "{text}");
+        assert_eq!(read_timing(&path).unwrap(), timing);
+
+        let robots = BTreeMap::from([(
+            "auv0".to_owned(),
+            RobotFrames {
+                frames_processed: 3,
+                frames_total: 101,
+            },
+        )]);
+        timing.run = Some(RunTiming {
+            wall_s: 0.25,
+            time_budget_s: Some(0.2),
+            stopped_by_budget: true,
+            frames_processed: 3,
+            frames_total: 101,
+            robots,
+            peak_rss_bytes: Some(123 << 20),
+            rss_at_filter_start_bytes: None,
+        });
+        write_timing(&path, &timing).unwrap();
+        let text = fs::read_to_string(&path).unwrap();
+        assert!(
+            !text.contains("rss_at_filter_start_bytes"),
+            "absent, not null: {text}"
+        );
+        assert_bit_identical(&read_timing(&path).unwrap(), &timing);
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(json["run"]["stopped_by_budget"], true, "{text}");
+        assert_eq!(json["auv0/backend"]["frames"], 3, "{text}");
+
+        if let Some(run) = &mut timing.run {
+            run.wall_s = f64::INFINITY;
+        }
+        let msg = write_timing(&path, &timing).unwrap_err().to_string();
+        assert!(msg.contains("field `run`"), "{msg}");
     }
 
     #[test]

@@ -61,8 +61,8 @@ pub use csv::{Dialect, Fields, RowWriter, TableRow, TimeOrder, read_rows, write_
 pub use dataset::{DatasetDir, DatasetWriter};
 pub use error::{Error, ErrorKind, Location, Result};
 pub use json::{
-    CommRecord, MergeRecord, PerFrameMs, StageTiming, Timing, read_comm, read_merges, read_timing,
-    write_comm, write_merges, write_timing,
+    CommRecord, MergeRecord, PerFrameMs, RobotFrames, RunTiming, StageTiming, Timing, read_comm,
+    read_merges, read_timing, write_comm, write_merges, write_timing,
 };
 pub use manifest::{
     DATASET_FORMAT, DATASET_VERSION, DatasetManifest, RESULTS_FORMAT, RESULTS_VERSION,

@@ -85,10 +85,15 @@ pub struct FrameOutput {
 /// What a run produced.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunReport {
-    /// One entry per camera frame.
+    /// One entry per camera frame processed (every frame, unless the run stopped early).
     pub frames: Vec<FrameOutput>,
     /// IMU gaps bridged with inflated process noise: (start ns, length ns).
     pub imu_gaps: Vec<(u64, u64)>,
+    /// The camera frames the data had (`frames.len()` of them were processed).
+    pub frames_total: usize,
+    /// Whether the stepper stopped with frames left, at its deadline or frame limit
+    /// ([`Stepper::set_deadline`], [`Stepper::set_frame_limit`]).
+    pub stopped_early: bool,
 }
 
 /// Initial state and covariance from the first IMU reading (tilt) and depth (z).
@@ -223,6 +228,12 @@ pub fn run_with(
 /// [`run_with`] in steps: the data is processed up to a time, then the caller may act on the
 /// filter (e.g. fuse another robot's map) before going on. Stepping to `u64::MAX` at once is
 /// exactly [`run_with`].
+///
+/// A stepper may be told to stop early: at a wall-clock deadline (a benchmark's time budget:
+/// where it stops then depends on the machine, so such a run is not reproducible) or after a
+/// number of frames (to stop a replica where another stepper stopped). It stops only between
+/// frames, so every frame it reports was processed whole, and once stopped it processes
+/// nothing more.
 #[derive(Debug)]
 pub struct Stepper<'a> {
     imu: &'a [ImuReading],
@@ -235,6 +246,9 @@ pub struct Stepper<'a> {
     di: usize,
     fi: usize,
     report: RunReport,
+    deadline: Option<Instant>,
+    frame_limit: Option<usize>,
+    stopped: bool,
 }
 
 impl<'a> Stepper<'a> {
@@ -261,8 +275,35 @@ impl<'a> Stepper<'a> {
             first_ns: imu.first().map(|r| r.t_ns),
             di: 0,
             fi: 0,
-            report: RunReport::default(),
+            report: RunReport {
+                frames_total: frame_times.len(),
+                ..RunReport::default()
+            },
+            deadline: None,
+            frame_limit: None,
+            stopped: false,
         }
+    }
+
+    /// Processes no frame once `deadline` has passed (checked before each frame).
+    pub fn set_deadline(&mut self, deadline: Instant) {
+        self.deadline = Some(deadline);
+    }
+
+    /// Processes no frame with an index of `frames` or more.
+    pub fn set_frame_limit(&mut self, frames: usize) {
+        self.frame_limit = Some(frames);
+    }
+
+    /// Whether it stopped with frames left, at its deadline or frame limit: it will process no
+    /// more.
+    pub fn stopped_early(&self) -> bool {
+        self.stopped
+    }
+
+    /// The camera frames of the data.
+    pub fn frames_total(&self) -> usize {
+        self.frame_times.len()
     }
 
     /// Frames processed so far.
@@ -270,9 +311,21 @@ impl<'a> Stepper<'a> {
         self.fi
     }
 
-    /// Whether every frame has been processed.
+    /// Whether every frame has been processed, or it stopped early.
     pub fn done(&self) -> bool {
-        self.fi >= self.frame_times.len() || self.first_ns.is_none()
+        self.fi >= self.frame_times.len() || self.first_ns.is_none() || self.stopped
+    }
+
+    /// Whether the next frame must not be processed (its deadline passed or its frame limit
+    /// reached); marks the stepper stopped if so.
+    fn must_stop(&mut self) -> bool {
+        if !self.stopped {
+            let limited = self.frame_limit.is_some_and(|n| self.fi >= n);
+            let late = self.deadline.is_some_and(|d| Instant::now() >= d);
+            self.stopped = limited || late;
+            self.report.stopped_early = self.stopped;
+        }
+        self.stopped
     }
 
     /// Processes every depth reading and frame with a time ≤ `until_ns`.
@@ -288,6 +341,9 @@ impl<'a> Stepper<'a> {
         let Some(first_ns) = self.first_ns else {
             return;
         };
+        if self.fi < self.frame_times.len() && self.must_stop() {
+            return;
+        }
         let (depth, frame_times) = (self.depth, self.frame_times);
         let mut prop = Propagator {
             imu: self.imu,
@@ -341,6 +397,9 @@ impl<'a> Stepper<'a> {
             backend_ms = 0.0;
             self.fi += 1;
             progress(self.fi as f64 / frame_times.len() as f64);
+            if self.fi < frame_times.len() && self.must_stop() {
+                break;
+            }
         }
         self.k = prop.k;
         self.t_ns = prop.t_ns;

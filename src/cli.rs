@@ -241,6 +241,25 @@ enum BenchWhat {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The whole pipeline (labels, JCBB) per back-end as the map grows: frame time by map
+    /// size, real-time factor, peak memory; the dense EKF under a time budget.
+    Pipeline {
+        /// The scenario (generated without images into a work directory).
+        scenario: PathBuf,
+        /// Where to write the JSON.
+        #[arg(long)]
+        out: PathBuf,
+        /// Time budget of each back-end's run, seconds (default: none, SEIF and ESEIF run to
+        /// the end); the EKF's is the smaller of this and --ekf-budget-s.
+        #[arg(long, value_name = "S")]
+        budget_s: Option<f64>,
+        /// The dense EKF's time budget, seconds.
+        #[arg(long, value_name = "S", default_value_t = crate::bench::DEFAULT_EKF_BUDGET_S)]
+        ekf_budget_s: f64,
+        /// Keep the generated dataset and each back-end's results in this new directory.
+        #[arg(long, value_name = "DIR")]
+        keep: Option<PathBuf>,
+    },
     /// Render + readback + PNG encode per frame vs the front-end on the same frames.
     Render {
         /// The scenario whose first robot's frames are rendered.
@@ -372,6 +391,32 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let report = crate::bench::bench_merge(&s, &out)?;
             let text = serde_json::to_string_pretty(&report["ratios"])?;
             writeln!(std::io::stdout(), "{}\n{text}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Bench {
+            what:
+                BenchWhat::Pipeline {
+                    scenario,
+                    out,
+                    budget_s,
+                    ekf_budget_s,
+                    keep,
+                },
+        } => {
+            if let Some(b) = budget_s {
+                check_budget("--budget-s", b)?;
+            }
+            check_budget("--ekf-budget-s", ekf_budget_s)?;
+            let s = load_scenario(&scenario)?;
+            let bench = crate::bench::PipelineBench {
+                budget_s,
+                ekf_budget_s,
+                keep,
+            };
+            let report = crate::bench::bench_pipeline(&s, &out, &bench)?;
+            let table = crate::bench::summary_table(&report);
+            writeln!(std::io::stdout(), "{}\n{table}", out.display())
                 .context("writing to stdout")?;
             Ok(())
         }

@@ -181,3 +181,130 @@ fn bench_merge_writes_loss_ratios_and_both_methods() {
             >= j["merge"]["id"]["precision"].as_f64().unwrap() - 1e-12
     );
 }
+
+/// `bench pipeline` on tiny with the EKF's budget at 0: SEIF and ESEIF run whole (10
+/// landmarks: only the ≤ 100 bin), the EKF stops before its first frame and says so, every
+/// ratio is `null` with its reason, and each row's bins are those of its run's timing.csv.
+#[test]
+fn bench_pipeline_bins_the_timing_rows_and_reports_the_budget_stop() {
+    let tmp = tempfile::tempdir().unwrap();
+    let keep = tmp.path().join("keep");
+    let j = bench(&[
+        "pipeline",
+        "datasets/tiny.toml",
+        "--ekf-budget-s",
+        "0",
+        "--keep",
+        keep.to_str().unwrap(),
+    ]);
+    assert_eq!(j["bench"], "pipeline");
+    assert_eq!(j["rows"].as_array().unwrap().len(), 3);
+    for key in [
+        "seif_frame_largest_over_100",
+        "eseif_frame_largest_over_100",
+        "ekf_over_seif_at_1000",
+        "realtime_factor_team8",
+    ] {
+        assert!(j["ratios"][key].is_null(), "{key}: {}", j["ratios"]);
+        assert!(
+            j["ratio_notes"][key].is_string(),
+            "{key}: {}",
+            j["ratio_notes"]
+        );
+    }
+    let bins: Vec<(String, u64, u64)> = j["bins"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| {
+            let n = |k: &str| b[k].as_u64().unwrap();
+            (
+                b["bin"].as_str().unwrap().to_owned(),
+                n("landmarks_min"),
+                n("landmarks_max"),
+            )
+        })
+        .collect();
+    assert_eq!(bins.len(), 4);
+    for name in ["seif", "eseif", "ekf"] {
+        let row = rows_named(&j, name);
+        let res = nekton_dataset::ResultsDir::open(keep.join(format!("results-{name}"))).unwrap();
+        let timing = res.read_frame_timing("auv0").unwrap();
+        assert_eq!(
+            row["frames_processed"].as_u64(),
+            Some(timing.len() as u64),
+            "{row}"
+        );
+        assert_eq!(row["frames_total"], 101, "{row}");
+        for (b, (bin, lo, hi)) in row["bins"].as_array().unwrap().iter().zip(&bins) {
+            assert_eq!(b["bin"], bin.as_str());
+            let mut ms: Vec<f64> = timing
+                .iter()
+                .filter(|r| (*lo..=*hi).contains(&r.landmarks))
+                .map(|r| r.association_ms + r.backend_ms)
+                .collect();
+            assert_eq!(
+                b["frames"].as_u64(),
+                Some(ms.len() as u64),
+                "{name} {bin}: {b}"
+            );
+            ms.sort_by(f64::total_cmp);
+            let median = (!ms.is_empty()).then(|| ms[(ms.len() - 1) / 2 + (ms.len() - 1) % 2]);
+            assert_eq!(b["median_ms"].as_f64(), median, "{name} {bin}: {b}");
+        }
+        if cfg!(target_os = "linux") {
+            assert!(positive(&row["peak_rss_bytes"]), "{row}");
+        }
+        // The bands of a hundred landmarks hold every frame once.
+        let banded: u64 = row["by_hundred_landmarks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b["frames"].as_u64().unwrap())
+            .sum();
+        assert_eq!(banded, timing.len() as u64, "{row}");
+    }
+    for name in ["seif", "eseif"] {
+        let row = rows_named(&j, name);
+        assert_eq!(row["stopped_by_budget"], false, "{row}");
+        assert_eq!(row["frames_processed"], 101, "{row}");
+        assert_eq!(row["bins"][0]["frames"], 101, "all ≤ 100 landmarks: {row}");
+        assert!(
+            positive(&row["median_ms"]) && positive(&row["realtime_factor"]),
+            "{row}"
+        );
+        assert!(
+            (row["mission_s_processed"].as_f64().unwrap() - 10.0).abs() < 1e-9,
+            "{row}"
+        );
+        assert!(row["landmarks_end"].as_u64().unwrap() >= 5, "{row}");
+    }
+    let ekf = rows_named(&j, "ekf");
+    assert_eq!(ekf["stopped_by_budget"], true, "{ekf}");
+    assert_eq!(ekf["time_budget_s"], 0.0, "{ekf}");
+    assert_eq!(ekf["frames_processed"], 0, "{ekf}");
+    assert!(ekf["median_ms"].is_null(), "no frame, no time: {ekf}");
+}
+
+#[test]
+fn bench_pipeline_bad_input_exits_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("b.json");
+    let out = out.to_str().unwrap();
+    let existing = tmp.path().to_str().unwrap();
+    for args in [
+        vec!["--ekf-budget-s", "nan"],
+        vec!["--budget-s=-3"],
+        vec!["--keep", existing],
+    ] {
+        let mut all = vec!["bench", "pipeline", "datasets/tiny.toml", "--out", out];
+        all.extend(args.iter().copied());
+        let o = nekton(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.lines().count() == 1 && err.starts_with("error: "),
+            "{err}"
+        );
+    }
+}

@@ -248,6 +248,7 @@ pub(crate) fn run(
             .collect::<anyhow::Result<_>>()?
     };
     let rss_at_filter_start_bytes = proc_status_bytes("VmRSS");
+    let filters_started_s = started.elapsed().as_secs_f64();
     let outcome = if opts.mode == ModeKind::Central {
         let input = crate::central::CentralInput::read(&ds, scenario.as_ref())?;
         crate::central::run_central(&data, opts, tag_size, &input, deadline)?
@@ -324,7 +325,7 @@ pub(crate) fn run(
     writer.write_merges(&outcome.merges)?;
     writer.write_comm(&outcome.comm)?;
     let run = run_timing(
-        started.elapsed().as_secs_f64(),
+        [started.elapsed().as_secs_f64(), filters_started_s],
         opts.time_budget_s,
         outcome.robots.iter().any(|r| r.stopped_early),
         robot_frames,
@@ -396,7 +397,7 @@ pub(crate) fn run(
 /// `timing.json`'s `run` entry: the frames processed per robot and in all, whether the budget
 /// stopped the run (a robot's filter stopped with frames left), and the process's memory.
 fn run_timing(
-    wall_s: f64,
+    [wall_s, filters_started_s]: [f64; 2],
     time_budget_s: Option<f64>,
     stopped_by_budget: bool,
     robots: BTreeMap<String, RobotFrames>,
@@ -406,6 +407,7 @@ fn run_timing(
     let frames_total = robots.values().map(|r| r.frames_total).sum();
     RunTiming {
         wall_s,
+        filters_started_s: Some(filters_started_s),
         time_budget_s,
         stopped_by_budget,
         frames_processed,

@@ -127,29 +127,58 @@ fn an_ample_budget_changes_nothing_and_the_peak_memory_is_recorded() {
 
 /// A team stopped in the middle: each robot's navigation filter stops where the budget caught
 /// it, its own-map replica with it, no slot is exchanged after the budget, and the results hold
-/// the frames processed. two-auvs takes about 6 s in the dev profile (2 cores), so 2 s stops
-/// it with frames left.
+/// the frames processed. two-auvs stretched to 180 s (3 602 frames) is run whole first; the
+/// budget then ends a quarter of the way through its filtering (reading the dataset takes
+/// about a third of the run in the dev profile, 2 cores), so the stopped run has frames left
+/// unless the machine got four times faster in between.
 #[test]
 fn a_team_stopped_by_its_budget_keeps_the_frames_it_processed() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/two-auvs.toml");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/two-auvs.toml"),
+    )
+    .unwrap()
+    .replace("duration_s = 60.0", "duration_s = 180.0");
+    assert!(
+        text.contains("duration_s = 180.0"),
+        "two-auvs' duration line changed"
+    );
+    let toml = tmp.path().join("two-long.toml");
+    std::fs::write(&toml, text).unwrap();
     let ds = generate(tmp.path(), &toml);
+    let whole = tmp.path().join("whole");
+    run(&ds, &whole, &[]);
+    let w = json(&whole.join("timing.json"))["run"].clone();
+    let (read_s, wall_s) = (
+        w["filters_started_s"].as_f64().unwrap(),
+        w["wall_s"].as_f64().unwrap(),
+    );
+    let budget_s = read_s + (wall_s - read_s) / 4.0;
     let out = tmp.path().join("team");
-    const BUDGET_S: f64 = 2.0;
-    let stdout = run(&ds, &out, &["--time-budget-s", &BUDGET_S.to_string()]);
+    let stdout = run(&ds, &out, &["--time-budget-s", &budget_s.to_string()]);
     let r = json(&out.join("timing.json"))["run"].clone();
-    assert_eq!(r["stopped_by_budget"], true, "{r}\n{stdout}");
+    assert_eq!(r["stopped_by_budget"], true, "{r}\n{stdout}\nwhole: {w}");
     assert!(
         r["frames_processed"].as_u64() < r["frames_total"].as_u64(),
         "{r}"
     );
-    assert_eq!(r["frames_total"].as_u64(), Some(1202), "{r}");
+    assert_eq!(r["frames_total"].as_u64(), Some(3602), "{r}");
     assert!(stdout.contains("(stopped by the time budget)"), "{stdout}");
+    // Frames were processed, unless reading the dataset took the whole budget this time (a
+    // machine under far more load than in the first run).
+    let started = r["filters_started_s"].as_f64().unwrap();
+    assert!(
+        r["frames_processed"].as_u64() > Some(0) || started >= budget_s,
+        "{r}"
+    );
     assert_rows_are_the_frames_processed(&out, &r);
     // It stops between frames and slots: a frame or a slot's exchange past the budget at most
     // (milliseconds here), plus writing the results.
     let wall = r["wall_s"].as_f64().unwrap();
-    assert!((BUDGET_S..BUDGET_S + 2.0).contains(&wall), "{r}");
+    assert!(
+        (budget_s..budget_s.max(started) + 2.0).contains(&wall),
+        "{r}"
+    );
     // No merge record or message after the last frame processed.
     let last_ns = ["auv0", "auv1"]
         .iter()

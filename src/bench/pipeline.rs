@@ -298,6 +298,7 @@ fn measure(
         "time_budget_s": run.time_budget_s,
         "mission_s_processed": mission_s,
         "wall_s": wall_s,
+        "filters_started_s": run.filters_started_s,
         "realtime_factor": if wall_s > 0.0 { Value::from(mission_s / wall_s) } else { Value::Null },
         "landmarks_end": landmarks_end,
         "landmarks_max": all.iter().map(|r| r.landmarks).max().unwrap_or(0),

@@ -74,6 +74,10 @@ pub struct RunTiming {
     /// Wall time from the start of the run (reading the dataset) to writing `timing.json`,
     /// seconds.
     pub wall_s: f64,
+    /// When the filters started, seconds from the start of the run (after reading the dataset
+    /// and the up-front front-end); absent in files written before the field existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filters_started_s: Option<f64>,
     /// The run's wall-time budget, seconds (`nekton run --time-budget-s`), `null` without one.
     pub time_budget_s: Option<f64>,
     /// Whether the budget ran out with frames left: the results then cover only the frames
@@ -229,7 +233,9 @@ pub fn write_timing(path: impl AsRef<Path>, timing: &Timing) -> Result<()> {
     }
     if let Some(run) = &timing.run {
         let budget = run.time_budget_s.unwrap_or(0.0);
-        check_finite("run", &[run.wall_s, budget]).map_err(|kind| Error::file(path, kind))?;
+        let started = run.filters_started_s.unwrap_or(0.0);
+        check_finite("run", &[run.wall_s, budget, started])
+            .map_err(|kind| Error::file(path, kind))?;
         check_robots(&run.robots.keys().collect::<Vec<_>>())
             .map_err(|kind| Error::file(path, kind))?;
     }
@@ -482,6 +488,7 @@ mod tests {
         )]);
         timing.run = Some(RunTiming {
             wall_s: 0.25,
+            filters_started_s: Some(0.125),
             time_budget_s: Some(0.2),
             stopped_by_budget: true,
             frames_processed: 3,

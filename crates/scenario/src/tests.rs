@@ -58,10 +58,22 @@ fn shipped_scenarios_are_valid() {
             ("demo".to_owned(), 3),
             ("formation".to_owned(), 3),
             ("four-auvs-reuse".to_owned(), 4),
+            ("long-survey".to_owned(), 1),
+            ("team-8".to_owned(), 8),
             ("tiny".to_owned(), 1),
             ("two-auvs".to_owned(), 2)
         ]
     );
+    // The scale benchmarks (issue 13): an hour alone and half an hour as eight, every tag36h11
+    // id reused many times.
+    for (name, duration) in [("long-survey", 3600.0), ("team-8", 1800.0)] {
+        let s = Scenario::load(&dir.join(format!("{name}.toml"))).unwrap();
+        assert_eq!(s.duration_s, duration, "{name}");
+        assert!(
+            s.tags.id_pool == 587 && s.tags.count >= 4 * s.tags.id_pool,
+            "{name}"
+        );
+    }
     let reuse = Scenario::load(&dir.join("four-auvs-reuse.toml")).unwrap();
     assert_eq!(reuse.tags.count, 3 * reuse.tags.id_pool, "ids reused 3x");
     assert_eq!(reuse.comm.packet_loss, 0.25);

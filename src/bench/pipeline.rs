@@ -20,6 +20,8 @@
 //!   run` process (reading the dataset and writing the results included); the mission seconds
 //!   processed are the scenario's duration times the fraction of its frames processed, for a
 //!   team the fewest of any robot (the mission time every robot was processed through);
+//!   `realtime_factor_filters` divides them by the filters' wall time alone (the run's less
+//!   its reading of the dataset and the up-front labels front-end, `filters_started_s`);
 //! - **bytes per landmark**: the memory the filters added (peak resident memory less the
 //!   resident memory when the filters started, `timing.json`) over the landmarks held at the
 //!   end (the last `timing.csv` row's `landmarks`, summed over the robots).
@@ -278,6 +280,7 @@ fn measure(
         added.and_then(|a| (landmarks_end > 0).then(|| a as f64 / landmarks_end as f64));
     let mut ms: Vec<f64> = all.iter().map(frame_ms).collect();
     let (median, p95) = stats(&mut ms);
+    let filters_s = run.filters_started_s.map(|s| run.wall_s - s);
     let bins = bin_rows(&all);
     let largest_bin = bins
         .iter()
@@ -299,6 +302,10 @@ fn measure(
         "mission_s_processed": mission_s,
         "wall_s": wall_s,
         "filters_started_s": run.filters_started_s,
+        "filters_s": filters_s,
+        "realtime_factor_filters": filters_s
+            .filter(|&f| f > 0.0)
+            .map(|f| mission_s / f),
         "realtime_factor": if wall_s > 0.0 { Value::from(mission_s / wall_s) } else { Value::Null },
         "landmarks_end": landmarks_end,
         "landmarks_max": all.iter().map(|r| r.landmarks).max().unwrap_or(0),
@@ -406,7 +413,7 @@ pub(crate) fn summary_table(report: &Value) -> String {
             "backend",
             "frames processed",
             "stopped",
-            "real-time factor",
+            "real-time factor (filters)",
             "peak RSS",
             "B/landmark",
             "landmarks",
@@ -432,7 +439,11 @@ pub(crate) fn summary_table(report: &Value) -> String {
             } else {
                 "no".to_owned()
             },
-            num(&row["realtime_factor"], 2),
+            format!(
+                "{} ({})",
+                num(&row["realtime_factor"], 2),
+                num(&row["realtime_factor_filters"], 2)
+            ),
             row["peak_rss_bytes"]
                 .as_f64()
                 .map_or("-".to_owned(), |b| format!("{:.0} MB", b / 1e6)),

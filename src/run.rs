@@ -297,6 +297,7 @@ pub(crate) fn run(
             RobotFrames {
                 frames_processed: r.trajectory.len() as u64,
                 frames_total: r.frames_total as u64,
+                solver_failures: r.solver_failures,
             },
         );
         lines.push(format!(

@@ -47,12 +47,15 @@ fn run(ds: &Path, out: &Path, extra: &[&str]) -> String {
     ok(&args)
 }
 
-/// Every robot's results have one row per frame processed, as timing.json's `run` counts them.
+/// Every robot's results have one row per frame processed, as timing.json's `run` counts them,
+/// and its failed factorisations are counted there.
 fn assert_rows_are_the_frames_processed(out: &Path, run: &serde_json::Value) {
     let robots = run["robots"].as_object().unwrap();
     let mut sum = 0;
     for (robot, frames) in robots {
         let n = frames["frames_processed"].as_u64().unwrap() as usize;
+        // Solver failures are reported per robot (none on this data).
+        assert_eq!(frames["solver_failures"].as_u64(), Some(0), "{robot}");
         for file in ["trajectory.tum", "covariance.csv", "timing.csv"] {
             assert_eq!(rows(&out.join(robot).join(file)), n, "{robot}/{file}");
         }

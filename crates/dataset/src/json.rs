@@ -106,6 +106,11 @@ pub struct RobotFrames {
     pub frames_processed: u64,
     /// Camera frames it has in the dataset.
     pub frames_total: u64,
+    /// Factorisations of its filters that failed (the information matrix, or the local block
+    /// of it a step needed, not positive definite); each left the estimate as it was. Absent in
+    /// files written before it existed (read as 0).
+    #[serde(default)]
+    pub solver_failures: u64,
 }
 
 /// The timing of one stage.
@@ -484,6 +489,7 @@ mod tests {
             RobotFrames {
                 frames_processed: 3,
                 frames_total: 101,
+                solver_failures: 2,
             },
         )]);
         timing.run = Some(RunTiming {

@@ -297,12 +297,9 @@ impl Seif {
     /// factorised: the means stay where relaxation left them.
     pub fn recover_exact(&mut self) -> Option<SparseFactor> {
         self.stats.exact_solves += 1;
-        let factor = match SparseFactor::new(&self.info) {
-            Ok(f) => f,
-            Err(_) => {
-                self.failures += 1;
-                return None;
-            }
+        let Ok(factor) = SparseFactor::new(&self.info) else {
+            self.failures += 1;
+            return None;
         };
         let xi: Vec<DMatrix<f64>> = self
             .info

@@ -30,7 +30,7 @@ fn metrics(report: &Path) -> serde_json::Value {
 
 /// The whole pipeline on tiny with rendered images and the AprilTag front-end. Bounds are the
 /// measured values (at db4234f: ATE 0.0066 m, DA F1 0.998, precision 0.997, 301 detections,
-/// SEIF pose ANEES 9.58) with margin: a regression in the renderer, detector, association or
+/// SEIF pose ANEES 9.58; 9.53 with issue 13's local marginals, ATE 0.0070 m) with margin: a regression in the renderer, detector, association or
 /// filter breaks them.
 #[test]
 fn generate_run_eval_on_tiny_with_images() {
@@ -99,13 +99,15 @@ fn generate_run_eval_on_tiny_with_images() {
     );
     let full_frame_run = (ate, f1, detections);
     let anees = robot["pose_nees"]["anees"].as_f64().unwrap();
-    // SEIF's sparsification is overconfident: measured 9.58 at db4234f against the 95% bounds
-    // [5.34, 6.69] of one run (once 58, when this bound was 200). Bounded at measured × 1.3, so
-    // that a filter growing more overconfident breaks this, not only one that diverges.
-    const SEIF_ANEES_MAX: f64 = 12.5;
+    println!("SEIF pose ANEES {anees}, ATE {ate}, F1 {f1}");
+    // SEIF's sparsification is overconfident: measured 9.53 (issue 13, local marginals; 9.58
+    // at db4234f) against the 95% bounds [5.34, 6.69] of one run (once 58, when this bound was
+    // 200). Bounded at measured × 1.1, so that a filter growing more overconfident breaks
+    // this, not only one that diverges.
+    const SEIF_ANEES_MAX: f64 = 10.5;
     assert!(
         anees.is_finite() && anees < SEIF_ANEES_MAX,
-        "ANEES {anees} (measured 9.58, bound {SEIF_ANEES_MAX})"
+        "ANEES {anees} (measured 9.53, bound {SEIF_ANEES_MAX})"
     );
     for png in ["trajectory_res_auv0.png", "ate_auv0.png", "nees_auv0.png"] {
         assert!(rep.join(png).is_file(), "{png} written");
@@ -451,8 +453,12 @@ fn ekf_is_consistent_over_20_seeds_of_tiny() {
         eseif > lo && eseif < hi,
         "ESEIF ANEES {eseif} outside [{lo}, {hi}]"
     );
-    // SEIF's sparsification is overconfident (measured 8.4): more so than the EKF.
-    assert!(anees["seif"] > ekf, "SEIF {} vs EKF {ekf}", anees["seif"]);
+    // SEIF's sparsification is overconfident: more so than the EKF. Measured 7.08 with the
+    // local marginals (issue 13; 8.4 before, with the exact marginal of the sparsified Ω);
+    // bounded at 8.0 so that a filter growing more overconfident breaks this.
+    let seif = anees["seif"];
+    assert!(seif > ekf, "SEIF {seif} vs EKF {ekf}");
+    assert!(seif < 8.0, "SEIF ANEES {seif} (measured 7.08, bound 8.0)");
 }
 
 /// Unreadable, truncated, empty and wrong-size images: the frame is skipped with a warning and

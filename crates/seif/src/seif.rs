@@ -131,6 +131,10 @@ pub struct SeifStats {
     pub exact_solves: u64,
     /// Landmark blocks solved by the propagating sweeps of mean recovery.
     pub propagated: u64,
+    /// ESEIF frames over the active bound with no consistent relocalisation source, cut back
+    /// to the bound by SEIF sparsification instead (so the active set, and the per-frame cost,
+    /// stay bounded).
+    pub eseif_fallbacks: u64,
 }
 
 /// The pending set of the propagating sweeps keeps at most this many times `extra` blocks (the
@@ -548,7 +552,7 @@ impl Seif {
     /// under the PnP's and the robot's local pose covariance within χ²₆ 99.9%). A tag whose PnP
     /// is off (its tilt is poorly determined) would otherwise teleport the robot: relocalising
     /// replaces the robot's pose by that one observation. None: no relocalisation this frame
-    /// (the active set stays over its bound until a consistent observation comes).
+    /// (the active set is then cut back to its bound by SEIF sparsification: `eseif_fallbacks`).
     fn relocalisation_source<'o>(
         &self,
         rig: &CameraRig,
@@ -856,7 +860,10 @@ impl Backend for Seif {
             self.relocalise(rig, lb, beta);
             self.last_seen[lb - 1] = self.frame;
         }
-        if self.config.sparsification == Sparsification::Seif {
+        let over = self.info.neighbours(ROBOT).count() > self.config.max_active;
+        let eseif_fallback =
+            self.config.sparsification == Sparsification::Eseif && reserved.is_none() && over;
+        if self.config.sparsification == Sparsification::Seif || eseif_fallback {
             self.recover();
             let mut active = self.active();
             // Most recently seen first; ties by block index (deterministic).
@@ -865,16 +872,21 @@ impl Backend for Seif {
             for b in active {
                 // A landmark has left the field of view when its predicted corners are no
                 // longer all inside the image (a missed detection of a tag in view keeps it).
+                // The ESEIF fallback only cuts the active set back to its bound.
                 let size = self.sizes[b - 1];
-                let in_view = rig
-                    .predict(&self.nav, &self.landmarks[b - 1], size)
-                    .is_some_and(|c| c.iter().all(|p| rig.camera.in_image(p, 0.0)));
+                let in_view = eseif_fallback
+                    || rig
+                        .predict(&self.nav, &self.landmarks[b - 1], size)
+                        .is_some_and(|c| c.iter().all(|p| rig.camera.in_image(p, 0.0)));
                 let recent = self.frame - self.last_seen[b - 1] <= self.config.out_of_view_frames;
                 if (in_view || recent) && keep.len() < self.config.max_active {
                     keep.push(b);
                 } else {
                     drop.push(b);
                 }
+            }
+            if eseif_fallback {
+                self.stats.eseif_fallbacks += 1;
             }
             self.sparsify(&drop, &keep);
         }

@@ -306,3 +306,26 @@ fn propagating_sweeps_reach_beyond_the_active_set() {
     }
     assert!(errs[1] <= errs[0] * 1.05 + 1e-3, "errors {errs:?}");
 }
+
+/// ESEIF on [`line_survey`] to 1 000 landmarks keeps the robot linked to at most `max_active`
+/// landmarks after every frame (asserted inside): it relocalises where a tag of the frame is
+/// consistent, and cuts the active set back by SEIF sparsification where none is
+/// (`eseif_fallbacks`) instead of letting it, and the cost of every frame, grow.
+#[test]
+fn eseif_keeps_its_active_bound_on_a_long_line() {
+    let cfg = SeifConfig {
+        sparsification: Sparsification::Eseif,
+        ..SeifConfig::default()
+    };
+    let (f, frames, err) = line_survey(cfg, 1000);
+    println!(
+        "ESEIF: {} relocalisations, {} fallbacks, final error {err:.3} m after {} m",
+        f.stats.relocalisations,
+        f.stats.eseif_fallbacks,
+        frames.len()
+    );
+    assert!(f.stats.relocalisations > 0, "{:?}", f.stats);
+    // Relocalising from one tag's PnP drifts more than SEIF on this line (measured 9.8 m after
+    // 332 m, SEIF 0.95 m): bounded at 5% of the distance, a divergence breaks it.
+    assert!(err < 0.05 * frames.len() as f64, "robot {err} m off");
+}

@@ -275,6 +275,7 @@ impl Seif {
     /// The pending blocks with the largest own correction ‖Ω_jj⁻¹ ξ_j‖, at most `extra`,
     /// largest first (ties by block); prunes the pending set to [`PENDING_CAP`] × `extra`.
     fn frontier(&mut self, extra: usize) -> Vec<usize> {
+        self.info.touch(self.pending.len());
         let mut scored: Vec<(f64, usize)> = self
             .pending
             .iter()
@@ -289,7 +290,6 @@ impl Seif {
             })
             .filter(|(n, _)| *n > PENDING_MIN_STEP)
             .collect();
-        self.info.touch(scored.len());
         scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         scored.truncate(PENDING_CAP * extra.max(1));
         self.pending = scored.iter().map(|&(_, j)| j).collect();

@@ -200,11 +200,17 @@ struct RobotRun<'a> {
     /// Every landmark key its own measurements touched.
     observed: BTreeSet<u32>,
     imported: BTreeSet<u32>,
+    /// The navigation map as last read ([`Member::nav_map`], an exact solve), until the filter
+    /// next changes (a step, an import, a fusion). A second exact solve of the same Ω and ξ
+    /// changes nothing (ξ is zero after the first), so reusing it is exact, and a slot then
+    /// pays one solve per receiver instead of one per source it hears from.
+    nav_map: Option<Vec<MapEntry>>,
     bar: indicatif::ProgressBar,
 }
 
 impl RobotRun<'_> {
     fn advance(&mut self, until_ns: u64, mut guided: Option<&mut Guided>) {
+        self.nav_map = None;
         let Self {
             data,
             nav,
@@ -280,8 +286,13 @@ impl Member for RobotRun<'_> {
     }
 
     fn nav_map(&mut self) -> Vec<MapEntry> {
+        if let Some(map) = &self.nav_map {
+            return map.clone();
+        }
         let landmarks = self.nav.landmarks();
-        self.entries(landmarks)
+        let map = self.entries(landmarks);
+        self.nav_map = Some(map.clone());
+        map
     }
 
     fn nav_size(&self) -> usize {
@@ -289,6 +300,7 @@ impl Member for RobotRun<'_> {
     }
 
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
+        self.nav_map = None;
         let key = self.assoc.next_key();
         self.assoc.tag_of_key.insert(key, tag_id);
         self.nav
@@ -298,6 +310,7 @@ impl Member for RobotRun<'_> {
     }
 
     fn fuse(&mut self, fusions: &[PositionFusion]) {
+        self.nav_map = None;
         self.nav.fuse_positions(fusions);
     }
 
@@ -489,6 +502,7 @@ pub(crate) fn run_team(
             observations: Vec::new(),
             observed: BTreeSet::new(),
             imported: BTreeSet::new(),
+            nav_map: None,
             bar: progress::fraction_bar(&d.name),
         })
         .collect();

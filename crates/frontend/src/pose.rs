@@ -1,6 +1,13 @@
 //! Tag pose from its four corners: OpenCV's `solvePnPGeneric` with `SOLVEPNP_IPPE_SQUARE`
-//! (both solutions of the planar ambiguity), optionally polished by `solvePnPRefineLM`, and the
-//! pose covariance from the corner noise.
+//! (both solutions of the planar ambiguity), optionally polished by a Levenberg–Marquardt
+//! minimisation of the reprojection error ([`refine_pose`]), and the pose covariance from the
+//! corner noise.
+//!
+//! The polish minimises the same cost as OpenCV's `solvePnPRefineLM` (squared pixel error of the
+//! four distorted corners) and reaches the same minimum (test: to 1e-7, never at a higher cost), but on the 8 × 6 problem in
+//! nalgebra with nekton-geom's analytic Jacobians: OpenCV's LM allocates `Mat`s and solves by
+//! SVD every iteration, which made the labels front-end's pose 1.8 ms a frame (team-8 spent
+//! 200 s of a run on it before any filter step).
 //!
 //! Covariance (Gauss–Newton, first order): with the reprojection Jacobian `J` (8x6, the four
 //! corners' `d pixel / d d` from nekton-geom's `project_world`, for the right perturbation
@@ -9,10 +16,10 @@
 //! exact for the maximum-likelihood pose to first order, so it is computed for the LM-refined
 //! pose; IPPE alone is close but not the minimiser of the reprojection error.
 
-use nalgebra::{Matrix6, Vector2};
+use nalgebra::{Matrix6, Vector2, Vector6};
 use nekton_geom::{PinholeRadtan, Pose, so3, tag::tag_corners_in_tag};
 use opencv::calib3d;
-use opencv::core::{self as cvcore, Mat, TermCriteria};
+use opencv::core::{self as cvcore, Mat};
 use serde::{Deserialize, Serialize};
 
 use crate::cv;
@@ -26,7 +33,11 @@ pub const CHI2_2DOF_99: f64 = 9.210_340_371_976_182;
 pub const SAME_SOLUTION_TOL: f64 = 1e-6;
 
 /// Iteration cap of the LM refinement (it converges in 2–5 from IPPE's solution).
-pub const LM_MAX_ITERATIONS: i32 = 20;
+pub const LM_MAX_ITERATIONS: usize = 20;
+
+/// LM stops when a step is shorter than this (metres and radians): far below any pose error the
+/// corners can resolve, and above the rounding of the 8 equations.
+pub const LM_STEP_TOL: f64 = 1e-12;
 
 /// Settings of the tag pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,8 +46,8 @@ pub struct PoseConfig {
     /// Standard deviation of each corner coordinate, pixels (default 0.5: the detector's
     /// corner error on the rendered frames' noise, to be calibrated by the front-end benchmark).
     pub corner_sigma_px: f64,
-    /// Polish each IPPE solution with `solvePnPRefineLM` (default true): the covariance is the
-    /// maximum-likelihood pose's.
+    /// Polish each IPPE solution by Levenberg–Marquardt on the reprojection error ([`refine_pose`],
+    /// default true): the covariance is the maximum-likelihood pose's.
     pub refine_lm: bool,
     /// Keep the second IPPE solution when its reprojection `Σ|r|² / sigma²` is at most this
     /// (default [`CHI2_2DOF_99`]): the data cannot tell the two apart.
@@ -106,22 +117,15 @@ pub fn estimate_tag_pose(
         &cvcore::no_array(),
         &mut opencv_errors,
     )?;
-    let criteria = TermCriteria::new(
-        cvcore::TermCriteria_COUNT + cvcore::TermCriteria_EPS,
-        LM_MAX_ITERATIONS,
-        f64::EPSILON,
-    )?;
     let mut solutions = Vec::with_capacity(2);
-    for (mut rvec, mut tvec) in rvecs.iter().zip(tvecs.iter()) {
-        if config.refine_lm {
-            calib3d::solve_pnp_refine_lm(
-                &object, &image, &k, &dist, &mut rvec, &mut tvec, criteria,
-            )?;
-        }
-        let camera_from_tag = Pose::new(
+    for (rvec, tvec) in rvecs.iter().zip(tvecs.iter()) {
+        let mut camera_from_tag = Pose::new(
             so3::exp(&cv::vector3_from_mat(&rvec)?),
             cv::vector3_from_mat(&tvec)?,
         );
+        if config.refine_lm {
+            camera_from_tag = refine_pose(camera, &camera_from_tag, corners, tag_size_m);
+        }
         if let Some(solution) = solution(camera, camera_from_tag, corners, tag_size_m, config) {
             solutions.push(solution);
         }
@@ -139,6 +143,69 @@ pub fn estimate_tag_pose(
                 .approx_eq(&best.camera_from_tag, SAME_SOLUTION_TOL)
     });
     Ok(Some(TagPose { best, alternative }))
+}
+
+/// Levenberg–Marquardt from `start` on `Σ |project(corner) - observed|²` over the four corners
+/// (right perturbation `camera_from_tag * exp(d)`, Marquardt's diagonal scaling): the
+/// maximum-likelihood pose under independent Gaussian corner noise. A step is taken only when it
+/// lowers the cost; it stops after [`LM_MAX_ITERATIONS`], on a step below [`LM_STEP_TOL`], or
+/// when no damping lowers the cost (a minimum to rounding). `start` is returned unchanged if a
+/// corner is behind the camera there.
+pub fn refine_pose(
+    camera: &PinholeRadtan,
+    start: &Pose,
+    corners: &[Vector2<f64>; 4],
+    tag_size_m: f64,
+) -> Pose {
+    let object = tag_corners_in_tag(tag_size_m);
+    // (JᵀJ, Jᵀr, cost) at a pose, r = observed − projected.
+    let linearise = |pose: &Pose| -> Option<(Matrix6<f64>, Vector6<f64>, f64)> {
+        let (mut jtj, mut jtr, mut cost) = (Matrix6::zeros(), Vector6::zeros(), 0.0);
+        for (p, observed) in object.iter().zip(corners) {
+            let (pixel, d_pose, _) = camera.project_world(pose, p)?;
+            let r = observed - pixel;
+            jtj += d_pose.transpose() * d_pose;
+            jtr += d_pose.transpose() * r;
+            cost += r.norm_squared();
+        }
+        Some((jtj, jtr, cost))
+    };
+    let Some((mut jtj, mut jtr, mut cost)) = linearise(start) else {
+        return *start;
+    };
+    let mut pose = *start;
+    let mut lambda = 1e-3;
+    for _ in 0..LM_MAX_ITERATIONS {
+        let mut stepped = None;
+        while lambda < 1e12 {
+            let mut a = jtj;
+            for i in 0..6 {
+                a[(i, i)] += lambda * jtj[(i, i)].max(f64::EPSILON);
+            }
+            let Some(d) = a.cholesky().map(|c| c.solve(&jtr)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let candidate = pose.retract(&d);
+            match linearise(&candidate) {
+                Some(next) if next.2 < cost => {
+                    stepped = Some((candidate, next, d.norm()));
+                    break;
+                }
+                _ => lambda *= 10.0,
+            }
+        }
+        let Some((candidate, next, step)) = stepped else {
+            break;
+        };
+        pose = candidate;
+        (jtj, jtr, cost) = next;
+        lambda = (lambda * 0.1).max(1e-12);
+        if step < LM_STEP_TOL {
+            break;
+        }
+    }
+    pose
 }
 
 /// A candidate pose with its reprojection error and covariance; `None` if it does not project.

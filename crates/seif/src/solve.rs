@@ -219,30 +219,41 @@ impl SparseFactor {
         let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
         let l = &self.values;
         let mut z = vec![0.0; l.len()];
-        // Position of entry (row, col), row ≥ col, on the pattern.
-        let at = |row: usize, col: usize| -> usize {
-            let s = &ri[cp[col]..cp[col + 1]];
-            cp[col]
-                + s.binary_search(&row)
-                    .unwrap_or_else(|_| unreachable_pattern())
-        };
+        // Per column j: `local[i]` is row i's place in S_j (usize::MAX off S_j), and `acc`
+        // gathers Σ_{k∈S_j} L_kj Z_ik per i ∈ S_j. Every Z_ik with i, k ∈ S_j lies in column
+        // min(i, k) (the pattern is closed), so one pass over the columns k ∈ S_j, reading
+        // their entries in S_j, visits each pair once: no search (a binary search per pair made
+        // it 2/3 of a team run's time).
+        let mut local = vec![usize::MAX; self.n];
+        let mut acc: Vec<f64> = Vec::new();
         for j in (0..self.n).rev() {
             let (start, end) = (cp[j], cp[j + 1]);
             let ljj = l[start];
-            for p in start + 1..end {
-                let i = ri[p];
-                let mut s = 0.0;
-                for q in start + 1..end {
-                    let k = ri[q];
-                    let zik = if i >= k { z[at(i, k)] } else { z[at(k, i)] };
-                    s += l[q] * zik;
+            let rows = &ri[start + 1..end];
+            let lj = &l[start + 1..end];
+            for (a, &i) in rows.iter().enumerate() {
+                local[i] = a;
+            }
+            acc.clear();
+            acc.resize(rows.len(), 0.0);
+            for (a, &k) in rows.iter().enumerate() {
+                // Column k: its diagonal Z_kk, then Z_ik for rows i > k, those in S_j.
+                let ck = cp[k];
+                acc[a] += lj[a] * z[ck];
+                for p in ck + 1..cp[k + 1] {
+                    let b = local[ri[p]];
+                    if b != usize::MAX {
+                        // Z_ik = Z_ki: target i (b) with summand k (a), and target k with i.
+                        acc[b] += lj[a] * z[p];
+                        acc[a] += lj[b] * z[p];
+                    }
                 }
-                z[p] = -s / ljj;
             }
-            let mut s = 0.0;
-            for q in start + 1..end {
-                s += l[q] * z[q];
+            for (a, &i) in rows.iter().enumerate() {
+                local[i] = usize::MAX;
+                z[start + 1 + a] = -acc[a] / ljj;
             }
+            let s: f64 = lj.iter().zip(&z[start + 1..end]).map(|(x, y)| x * y).sum();
             z[start] = 1.0 / (ljj * ljj) - s / ljj;
         }
         z
@@ -267,12 +278,6 @@ impl SparseFactor {
             })
             .collect()
     }
-}
-
-/// The Takahashi recursion only reads entries on L's pattern (the pattern is closed under it):
-/// a miss is a bug in the factor's structure, not a data condition.
-fn unreachable_pattern() -> usize {
-    unreachable!("selected inverse read an entry off the Cholesky pattern")
 }
 
 /// Solves Ω X = B (B given per block).
@@ -472,6 +477,28 @@ pub(crate) mod tests {
             let want = chol.solve(&e).view((o[b], 0), (d, d)).clone_owned();
             let err = (&marg[b] - &want).norm() / want.norm();
             assert!(err < 1e-9, "block {b}: relative error {err:e}");
+        }
+    }
+
+    /// Every block's marginal from the selected inverse equals the dense inverse's block, on a
+    /// smaller Ω of the same shape (the whole inverse is cheap there).
+    #[test]
+    fn every_block_marginal_matches_the_dense_inverse() {
+        let info = seif_shaped(80, 10, 5);
+        let all: Vec<usize> = (0..info.len()).collect();
+        let inverse = info
+            .dense(&all)
+            .cholesky()
+            .expect("SPD by construction")
+            .inverse();
+        let o = info.offsets(&all);
+        let marg = SparseFactor::new(&info).expect("SPD").block_marginals();
+        assert_eq!(marg.len(), info.len());
+        for (b, m) in marg.iter().enumerate() {
+            let d = info.dim(b);
+            let want = inverse.view((o[b], o[b]), (d, d));
+            let err = (m - want).norm() / want.norm();
+            assert!(err < 1e-10, "block {b}: relative error {err:e}");
         }
     }
 

@@ -173,3 +173,89 @@ fn reprojection_rms_is_the_corner_rms() {
     let behind = Pose::from_translation(Vector3::new(0.0, 0.0, -1.0));
     assert!(reprojection_rms(&camera, &behind, &corners, TAG_SIZE).is_none());
 }
+
+/// The nalgebra LM reaches the minimum OpenCV's `solvePnPRefineLM` reaches from the same IPPE
+/// start (to 1e-7: OpenCV stops a little earlier, and ours never ends at a higher cost), on noisy corners of oblique and near-frontal tags (where the polish matters), and its
+/// gradient `Jᵀr` vanishes there.
+#[test]
+fn refine_pose_reaches_opencvs_lm_minimum() {
+    use opencv::calib3d;
+    use opencv::core::{self as cvcore, Mat, TermCriteria};
+    use opencv::prelude::MatTrait;
+    let camera = test_camera();
+    let k = cv::camera_matrix(&camera).expect("K");
+    let dist = cv::dist_coeffs(&camera).expect("dist");
+    let object = cv::to_cv_points3(&tag_corners_in_tag(TAG_SIZE));
+    let criteria = TermCriteria::new(
+        cvcore::TermCriteria_COUNT + cvcore::TermCriteria_EPS,
+        100,
+        f64::EPSILON,
+    )
+    .expect("criteria");
+    let column = |v: &Vector3<f64>| {
+        let mut m = Mat::new_rows_cols_with_default(3, 1, cvcore::CV_64F, 0.0.into()).expect("mat");
+        for i in 0..3 {
+            *m.at_mut::<f64>(i as i32).expect("at") = v[i];
+        }
+        m
+    };
+    let mut rng = Rng::new(0x5EED_0011);
+    let truths = [
+        oblique_camera_from_tag(),
+        Pose::new(
+            UnitQuaternion::from_euler_angles(0.1, -0.05, 1.0),
+            Vector3::new(-0.3, 0.2, 2.5),
+        ),
+    ];
+    let mut compared = 0;
+    for truth in truths {
+        for _ in 0..20 {
+            let corners = project_corners(&camera, &truth)
+                .map(|c| c + Vector2::new(rng.normal(), rng.normal()));
+            let ippe = PoseConfig {
+                refine_lm: false,
+                ..PoseConfig::default()
+            };
+            let start = estimate_tag_pose(&camera, &corners, TAG_SIZE, &ippe)
+                .expect("opencv")
+                .expect("a solution")
+                .best
+                .camera_from_tag;
+            let ours = refine_pose(&camera, &start, &corners, TAG_SIZE);
+            let mut rvec = column(&so3::log(&start.rotation));
+            let mut tvec = column(&start.translation);
+            calib3d::solve_pnp_refine_lm(
+                &object,
+                &cv::to_cv_points(&corners),
+                &k,
+                &dist,
+                &mut rvec,
+                &mut tvec,
+                criteria,
+            )
+            .expect("opencv lm");
+            let theirs = Pose::new(
+                so3::exp(&cv::vector3_from_mat(&rvec).expect("r")),
+                cv::vector3_from_mat(&tvec).expect("t"),
+            );
+            let rms = |p: &Pose| reprojection_rms(&camera, p, &corners, TAG_SIZE).expect("rms");
+            assert!(
+                ours.approx_eq(&theirs, 1e-7) && rms(&ours) <= rms(&theirs) + 1e-12,
+                "{ours:?} vs {theirs:?}: rms {} vs {} from {}",
+                rms(&ours),
+                rms(&theirs),
+                rms(&start)
+            );
+            // Stationary: Jᵀr ≈ 0 at our minimum (it is ~1e3 px² per unit at the IPPE start).
+            let mut jtr = Vector6::zeros();
+            for (p, observed) in tag_corners_in_tag(TAG_SIZE).iter().zip(&corners) {
+                let (pixel, d_pose, _) = camera.project_world(&ours, p).expect("in front");
+                jtr += d_pose.transpose() * (observed - pixel);
+            }
+            assert!(jtr.norm() < 1e-5, "gradient {jtr}");
+            assert!(rms(&ours) <= rms(&start) + 1e-12);
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, 40);
+}

@@ -295,6 +295,25 @@ impl Member for RobotRun<'_> {
         map
     }
 
+    fn nav_map_of_tags(&mut self, tag_ids: &BTreeSet<u32>) -> Vec<MapEntry> {
+        if let Some(map) = &self.nav_map {
+            return map
+                .iter()
+                .filter(|e| tag_ids.contains(&e.tag_id))
+                .copied()
+                .collect();
+        }
+        let keys: Vec<u32> = self
+            .assoc
+            .tag_of_key
+            .iter()
+            .filter(|(_, t)| tag_ids.contains(t))
+            .map(|(k, _)| *k)
+            .collect();
+        let landmarks = self.nav.landmarks_of(&keys);
+        self.entries(landmarks)
+    }
+
     fn nav_size(&self) -> usize {
         self.nav.landmark_count()
     }

@@ -12,6 +12,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use rayon::prelude::*;
+
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use nekton_geom::Pose;
 use nekton_seif::PositionFusion;
@@ -107,12 +109,21 @@ impl MapEntry {
     }
 }
 
-/// What the team needs from each robot's estimator.
-pub trait Member {
+/// What the team needs from each robot's estimator (`Send`: a slot reads the own maps due in
+/// parallel).
+pub trait Member: Send {
     /// The robot's own map: from its own sensors only, never from received summaries.
     fn own_map(&mut self) -> Vec<MapEntry>;
     /// The map it navigates with (own and fused landmarks), for correspondence.
     fn nav_map(&mut self) -> Vec<MapEntry>;
+    /// The entries of [`Member::nav_map`] whose tag id is in `tag_ids` (the gate of arrivals
+    /// after an alignment needs only those); a member may answer it more cheaply than the map.
+    fn nav_map_of_tags(&mut self, tag_ids: &BTreeSet<u32>) -> Vec<MapEntry> {
+        self.nav_map()
+            .into_iter()
+            .filter(|e| tag_ids.contains(&e.tag_id))
+            .collect()
+    }
     /// How many landmarks that map has (cheap: decides whether to try an alignment again).
     fn nav_size(&self) -> usize;
     /// Adds a landmark known only from another robot at `pose`; returns its new key.
@@ -376,8 +387,23 @@ impl Team {
             .last_slot_ns
             .map_or(1.0, |t| slot.t_ns.saturating_sub(t) as f64 * 1e-9);
         self.last_slot_ns = Some(slot.t_ns);
-        for (i, m) in members.iter_mut().enumerate() {
-            self.refresh_summary(i, slot.t_ns, &mut **m);
+        // The own maps due (an exact solve each) are read in parallel, stored in robot order.
+        let due: Vec<bool> = (0..self.n)
+            .map(|i| {
+                self.robots[i]
+                    .last_summary_ns
+                    .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_ns)
+            })
+            .collect();
+        let maps: Vec<Option<Vec<MapEntry>>> = members
+            .par_iter_mut()
+            .zip(&due)
+            .map(|(m, &due)| due.then(|| m.own_map()))
+            .collect();
+        for (i, map) in maps.into_iter().enumerate() {
+            if let Some(map) = map {
+                self.refresh_summary(i, slot.t_ns, map);
+            }
         }
         let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(); self.n];
         for i in 0..self.n {
@@ -398,17 +424,13 @@ impl Team {
         self.slot_index += 1;
     }
 
-    fn refresh_summary(&mut self, i: usize, t_ns: u64, member: &mut dyn Member) {
+    /// Stores robot `i`'s new summary (its own map, read when due) as a new version.
+    fn refresh_summary(&mut self, i: usize, t_ns: u64, own_map: Vec<MapEntry>) {
         let r = &mut self.robots[i];
-        if r.last_summary_ns
-            .is_some_and(|t| t_ns < t + self.cfg.summary_period_ns)
-        {
-            return;
-        }
         r.last_summary_ns = Some(t_ns);
         r.version += 1;
         let version = r.version;
-        for e in member.own_map() {
+        for e in own_map {
             let sigma = e.position_cov.trace().max(0.0).sqrt();
             if e.key > u32::from(u16::MAX)
                 || e.tag_id > u32::from(u16::MAX)
@@ -642,10 +664,15 @@ impl Team {
                 })
             })
             .collect();
-        // Without an alignment, try again only when either map has grown since the last try.
+        // Without an alignment, try again only when either map has grown by a tenth (at least
+        // one landmark) since the last try: each try reads the receiver's map exactly (O(map))
+        // and runs RANSAC, and two robots that never overlap would otherwise pay it every slot
+        // (team-8: most of a slot's time). The tries per pair grow with the log of the maps.
         let sizes = (source_points.len(), member.nav_size());
+        let grown = |now: usize, then: usize| now > then && 10 * now >= 11 * then;
         let need_align = match self.robots[j].link[s] {
-            None => self.robots[j].tried[s] != Some(sizes),
+            None => self.robots[j].tried[s]
+                .is_none_or(|(src, nav)| grown(sizes.0, src) || grown(sizes.1, nav)),
             Some(l) => {
                 self.cfg.method == MergeMethod::Geometric
                     && self.cfg.known_frames.is_none()
@@ -735,7 +762,24 @@ impl Team {
                 info,
             })
         };
-        // First pass: every new source landmark gets its local landmark (a match or an import).
+        // First pass: every new source landmark gets its local landmark (a match or an import),
+        // gated against the receiver's landmarks of the same tag ids (read once).
+        if nav_points.is_none() {
+            let tags: BTreeSet<u32> = keys
+                .iter()
+                .filter(|k| !self.robots[j].fused[s].contains_key(k))
+                .filter_map(|k| self.robots[j].store[s].get(k).map(|(_, e)| e.tag_id))
+                .collect();
+            if !tags.is_empty() {
+                nav_points = Some(
+                    member
+                        .nav_map_of_tags(&tags)
+                        .iter()
+                        .map(MapEntry::point)
+                        .collect(),
+                );
+            }
+        }
         for &key in &keys {
             if self.robots[j].fused[s].contains_key(&key) {
                 continue;
@@ -748,8 +792,7 @@ impl Team {
                 continue;
             };
             // A landmark arriving after the alignment: gate it against the map.
-            let pts = nav_points
-                .get_or_insert_with(|| member.nav_map().iter().map(MapEntry::point).collect());
+            let pts = nav_points.get_or_insert_with(Vec::new);
             let taken: BTreeSet<u32> = self.robots[j].fused[s].values().map(|f| f.local).collect();
             let candidates: Vec<MapPoint> = pts
                 .iter()

@@ -53,6 +53,20 @@ pub trait Backend {
     fn pose_covariance(&mut self) -> Matrix6<f64>;
     /// Landmarks: key, mean T_MT, marginal covariance of `[δt, δφ]`, after an exact solve.
     fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)>;
+    /// [`Backend::landmarks`] restricted to `keys` (unknown keys skipped), ascending by key: the
+    /// same exact mean recovery, but marginals only for these landmarks. The default filters
+    /// the whole map; the SEIF solves for the requested blocks' columns instead of the selected
+    /// inverse of every block (a merge slot gates a few arrivals against a map of thousands).
+    fn landmarks_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
+        let wanted: std::collections::BTreeSet<u32> = keys.iter().copied().collect();
+        let mut out: Vec<_> = self
+            .landmarks()
+            .into_iter()
+            .filter(|(k, _, _)| wanted.contains(k))
+            .collect();
+        out.sort_by_key(|(k, _, _)| *k);
+        out
+    }
     /// Number of landmarks in the map.
     fn landmark_count(&self) -> usize;
     /// Landmarks linked to the robot in the information matrix: the active set, at most

@@ -944,6 +944,53 @@ impl Backend for Seif {
             .collect()
     }
 
+    /// The exact mean recovery of [`Backend::landmarks`], then each requested block's marginal
+    /// from one solve with its unit columns (O(|L|) per column, not the selected inverse of the
+    /// whole map); the marginals are kept for the local computations.
+    fn landmarks_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
+        let mut wanted: Vec<(u32, usize)> = keys
+            .iter()
+            .filter_map(|k| self.block.get(k).map(|&b| (*k, b)))
+            .collect();
+        wanted.sort_unstable();
+        wanted.dedup();
+        if wanted.is_empty() {
+            return Vec::new();
+        }
+        let Some(factor) = self.recover_exact() else {
+            return wanted
+                .iter()
+                .map(|&(k, b)| {
+                    (
+                        k,
+                        self.landmarks[b - 1],
+                        Matrix6::identity() * f64::INFINITY,
+                    )
+                })
+                .collect();
+        };
+        let cols = wanted.len() * LANDMARK_DIM;
+        let mut rhs: Vec<DMatrix<f64>> = (0..self.info.len())
+            .map(|b| DMatrix::zeros(self.info.dim(b), cols))
+            .collect();
+        for (c, &(_, b)) in wanted.iter().enumerate() {
+            for i in 0..LANDMARK_DIM {
+                rhs[b][(i, c * LANDMARK_DIM + i)] = 1.0;
+            }
+        }
+        let x = factor.solve(&rhs);
+        wanted
+            .iter()
+            .enumerate()
+            .map(|(c, &(k, b))| {
+                let m = x[b].columns(c * LANDMARK_DIM, LANDMARK_DIM);
+                let cov = (&m + m.transpose()) * 0.5;
+                self.marginal[b - 1] = Some(cov.clone());
+                (k, self.landmarks[b - 1], Matrix6::from_fn(|i, j| cov[(i, j)]))
+            })
+            .collect()
+    }
+
     fn landmark_count(&self) -> usize {
         self.landmarks.len()
     }

@@ -512,10 +512,10 @@ pub(crate) fn run_team(
             nav: make_backend(opts, d),
             nav_step: stepper(d, deadline),
             own: teamwork.then(|| {
-                (
-                    make_backend(opts, d),
-                    Stepper::new(&d.imu, &d.depth, &d.times),
-                )
+                let mut step = Stepper::new(&d.imu, &d.depth, &d.times);
+                // Only its map is read (summaries): its trajectory's covariance is not.
+                step.without_pose_covariance();
+                (make_backend(opts, d), step)
             }),
             assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
             observations: Vec::new(),

@@ -67,7 +67,8 @@ pub struct FrameOutput {
     pub t_ns: u64,
     /// T_MB.
     pub pose: Pose,
-    /// Covariance of `[δp, δθ]`.
+    /// Covariance of `[δp, δθ]` (NaN where the stepper was told not to compute it:
+    /// [`Stepper::without_pose_covariance`]).
     pub covariance: Matrix6<f64>,
     /// Wall time of the frame's `observe` callback (association, and detection where the
     /// caller detects inside it), ms. Wall times are not part of any result file that must be
@@ -248,6 +249,7 @@ pub struct Stepper<'a> {
     report: RunReport,
     deadline: Option<Instant>,
     frame_limit: Option<usize>,
+    pose_covariance: bool,
     stopped: bool,
 }
 
@@ -281,6 +283,7 @@ impl<'a> Stepper<'a> {
             },
             deadline: None,
             frame_limit: None,
+            pose_covariance: true,
             stopped: false,
         }
     }
@@ -288,6 +291,14 @@ impl<'a> Stepper<'a> {
     /// Processes no frame once `deadline` has passed (checked before each frame).
     pub fn set_deadline(&mut self, deadline: Instant) {
         self.deadline = Some(deadline);
+    }
+
+    /// Does not compute the pose covariance of each frame (a local solve in the SEIF), and
+    /// reports it as NaN: for a filter whose trajectory nobody reads (a team robot's own-map
+    /// filter, which only answers map requests). The estimate is unchanged: in the SEIF and EKF
+    /// the covariance is a read-out.
+    pub fn without_pose_covariance(&mut self) {
+        self.pose_covariance = false;
     }
 
     /// Processes no frame with an index of `frames` or more.
@@ -383,7 +394,11 @@ impl<'a> Stepper<'a> {
             let start = Instant::now();
             backend.update_frame(rig, &observations, &cfg.noise);
             let pose = backend.nav().pose();
-            let covariance = backend.pose_covariance();
+            let covariance = if self.pose_covariance {
+                backend.pose_covariance()
+            } else {
+                Matrix6::from_element(f64::NAN)
+            };
             backend_ms += start.elapsed().as_secs_f64() * 1e3;
             self.report.frames.push(FrameOutput {
                 t_ns: frame_times[fi],

@@ -984,9 +984,13 @@ impl Backend for Seif {
             .enumerate()
             .map(|(c, &(k, b))| {
                 let m = x[b].columns(c * LANDMARK_DIM, LANDMARK_DIM);
-                let cov = (&m + m.transpose()) * 0.5;
+                let cov = (m + m.transpose()) * 0.5;
                 self.marginal[b - 1] = Some(cov.clone());
-                (k, self.landmarks[b - 1], Matrix6::from_fn(|i, j| cov[(i, j)]))
+                (
+                    k,
+                    self.landmarks[b - 1],
+                    Matrix6::from_fn(|i, j| cov[(i, j)]),
+                )
             })
             .collect()
     }

@@ -664,15 +664,11 @@ impl Team {
                 })
             })
             .collect();
-        // Without an alignment, try again only when either map has grown by a tenth (at least
-        // one landmark) since the last try: each try reads the receiver's map exactly (O(map))
-        // and runs RANSAC, and two robots that never overlap would otherwise pay it every slot
-        // (team-8: most of a slot's time). The tries per pair grow with the log of the maps.
+        // Without an alignment, try again only when a map has grown enough
+        // ([`retry_alignment`]).
         let sizes = (source_points.len(), member.nav_size());
-        let grown = |now: usize, then: usize| now > then && 10 * now >= 11 * then;
         let need_align = match self.robots[j].link[s] {
-            None => self.robots[j].tried[s]
-                .is_none_or(|(src, nav)| grown(sizes.0, src) || grown(sizes.1, nav)),
+            None => retry_alignment(sizes, self.robots[j].tried[s]),
             Some(l) => {
                 self.cfg.method == MergeMethod::Geometric
                     && self.cfg.known_frames.is_none()
@@ -1104,6 +1100,16 @@ impl Team {
             .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))
             .collect()
     }
+}
+
+/// Whether an unaligned pair tries again: `(source landmarks held, receiver's map size)` now
+/// against the last try. Only when either has grown by a tenth (at least one landmark): each
+/// try reads the receiver's map exactly (O(map)) and runs RANSAC, and two robots that never
+/// overlap would otherwise pay it every slot (team-8: most of a slot's time). The tries per
+/// pair grow with the log of the maps, not with the slots.
+pub(crate) fn retry_alignment(now: (usize, usize), last: Option<(usize, usize)>) -> bool {
+    let grown = |now: usize, then: usize| now > then && 10 * now >= 11 * then;
+    last.is_none_or(|(src, nav)| grown(now.0, src) || grown(now.1, nav))
 }
 
 #[cfg(test)]

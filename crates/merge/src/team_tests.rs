@@ -625,3 +625,26 @@ fn coupled_terms_share_one_weight_and_imports_keep_theirs() {
         );
     }
 }
+
+/// An unaligned pair whose maps grow by one landmark a slot tries the alignment (an exact read
+/// of the receiver's map) a logarithmic number of times, not every slot, and always tries
+/// first and after a tenth's growth.
+#[test]
+fn an_unaligned_pair_retries_only_when_a_map_grew_by_a_tenth() {
+    assert!(retry_alignment((0, 0), None));
+    assert!(!retry_alignment((5, 50), Some((5, 50))));
+    assert!(retry_alignment((6, 50), Some((5, 50))));
+    assert!(!retry_alignment((10, 54), Some((10, 50))));
+    assert!(retry_alignment((10, 55), Some((10, 50))));
+    let mut last = None;
+    let mut tries = 0;
+    for n in 1..=2000 {
+        let now = (n, 2 * n);
+        if retry_alignment(now, last) {
+            tries += 1;
+            last = Some(now);
+        }
+    }
+    // 1..10 one by one, then ×1.1 steps up to 2000: about 10 + ln(200)/ln(1.1) = 66.
+    assert!((40..=80).contains(&tries), "{tries} tries over 2000 slots");
+}

@@ -329,3 +329,37 @@ fn eseif_keeps_its_active_bound_on_a_long_line() {
     // 332 m, SEIF 0.95 m): bounded at 5% of the distance, a divergence breaks it.
     assert!(err < 0.05 * frames.len() as f64, "robot {err} m off");
 }
+
+/// `landmarks_of` (a merge slot's gate: marginals of a few blocks by column solves) gives what
+/// `landmarks` (the selected inverse of every block) gives for those keys, to 1e-9, with the
+/// SEIF sparsified, and skips unknown keys.
+#[test]
+fn landmarks_of_equals_the_whole_maps_entries() {
+    let s = scenario("two-auvs", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    let mut f = seif(&i, SeifConfig::default());
+    let mut checks = 0;
+    stepped(&mut f, &i, 150, &mut |f, keys, _| {
+        if keys.len() < 4 {
+            return;
+        }
+        let wanted = [
+            keys[0],
+            keys[keys.len() / 2],
+            keys[keys.len() - 1],
+            1_000_000,
+        ];
+        let some = f.landmarks_of(&wanted);
+        let all = f.landmarks();
+        assert_eq!(some.len(), 3, "unknown key skipped");
+        for (k, pose, cov) in &some {
+            let (_, p, c) = all.iter().find(|(key, _, _)| key == k).unwrap();
+            assert!(pose.approx_eq(p, 1e-9), "{k}");
+            let err = (cov - c).norm() / c.norm();
+            assert!(err < 1e-9, "{k}: relative error {err:e}");
+        }
+        checks += 1;
+    });
+    assert!(checks >= 3, "{checks}");
+}

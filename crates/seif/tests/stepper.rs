@@ -95,3 +95,37 @@ fn a_deadline_stops_the_run_between_frames() {
     assert_eq!(all.frames.len(), n);
     assert_prefix(&all, &whole);
 }
+
+/// A stepper told not to compute the pose covariance reports NaN for it and exactly the same
+/// estimates otherwise (the SEIF's local covariance is a read-out, not part of the filter).
+#[test]
+fn skipping_the_pose_covariance_leaves_the_estimate_unchanged() {
+    let i = tiny();
+    let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
+    let report = |with: bool| {
+        let mut backend = seif(&i, nekton_seif::SeifConfig::default());
+        let mut stepper = Stepper::new(&i.imu, &i.depth, &times);
+        if !with {
+            stepper.without_pose_covariance();
+        }
+        let mut observe = |k: usize, _: &mut dyn Backend| i.frames[k].observations.clone();
+        stepper.step_until(
+            &mut backend,
+            &i.rig,
+            &i.cfg,
+            u64::MAX,
+            &|_| {},
+            &mut observe,
+        );
+        (stepper.finish(), backend.landmarks())
+    };
+    let (with, map_with) = report(true);
+    let (without, map_without) = report(false);
+    assert_eq!(with.frames.len(), without.frames.len());
+    for (a, b) in with.frames.iter().zip(&without.frames) {
+        assert_eq!((a.t_ns, a.pose), (b.t_ns, b.pose));
+        assert!(a.covariance.iter().all(|x| x.is_finite()));
+        assert!(b.covariance.iter().all(|x| x.is_nan()));
+    }
+    assert_eq!(map_with, map_without);
+}

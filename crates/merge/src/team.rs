@@ -12,11 +12,10 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use rayon::prelude::*;
-
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use nekton_geom::Pose;
 use nekton_seif::PositionFusion;
+use rayon::prelude::*;
 
 use crate::align::{self, AlignConfig, MapPoint};
 use crate::topology::Slot;

@@ -109,11 +109,7 @@ pub fn ospa(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f64) 
             cardinality: 0.0,
         };
     }
-    let cost = DMatrix::from_fn(estimated.len(), truth.len(), |i, j| {
-        (estimated[i] - truth[j]).norm().min(c).powf(p)
-    });
-    let assignment = hungarian(&cost);
-    let matched = assignment_cost(&cost, &assignment);
+    let matched = matched_cost(estimated, truth, c, p);
     let unmatched = c.powf(p) * (n - m) as f64;
     let nf = n as f64;
     Ospa {
@@ -121,6 +117,73 @@ pub fn ospa(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f64) 
         localisation: (matched / nf).powf(1.0 / p),
         cardinality: (unmatched / nf).powf(1.0 / p),
     }
+}
+
+/// The optimal assignment cost of OSPA's first term, `min Σ d_c^p` over the `m` pairs, solved
+/// per connected component of the pairs closer than `c` (found through a grid of `c`-sized
+/// cells). That is exact: a pair across components costs `c^p`, the most any pair costs, so
+/// each component makes as many pairs as it can (min of its two sides) at its own optimum, and
+/// the rest of the `m` pairs cost `c^p` each. The Hungarian algorithm on the whole matrix is
+/// O(n³): on a team map of 7 565 landmarks it ran for over 15 minutes; the components of a
+/// map are a few points each.
+fn matched_cost(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f64) -> f64 {
+    use std::collections::BTreeMap;
+    let (ne, nt) = (estimated.len(), truth.len());
+    let m = ne.min(nt);
+    // Union–find over estimated (0..ne) and true (ne..ne + nt) points.
+    let mut parent: Vec<usize> = (0..ne + nt).collect();
+    fn find(parent: &mut [usize], mut x: usize) -> usize {
+        while parent[x] != x {
+            parent[x] = parent[parent[x]];
+            x = parent[x];
+        }
+        x
+    }
+    let cell = |q: &Vector3<f64>| -> (i64, i64, i64) {
+        let f = |x: f64| (x / c).floor() as i64;
+        (f(q.x), f(q.y), f(q.z))
+    };
+    let mut grid: BTreeMap<(i64, i64, i64), Vec<usize>> = BTreeMap::new();
+    for (j, q) in truth.iter().enumerate() {
+        grid.entry(cell(q)).or_default().push(j);
+    }
+    for (i, q) in estimated.iter().enumerate() {
+        let (x, y, z) = cell(q);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    for &j in grid.get(&(x + dx, y + dy, z + dz)).into_iter().flatten() {
+                        if (q - truth[j]).norm() < c {
+                            let (a, b) = (find(&mut parent, i), find(&mut parent, ne + j));
+                            parent[a.max(b)] = a.min(b);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut components: BTreeMap<usize, (Vec<usize>, Vec<usize>)> = BTreeMap::new();
+    for i in 0..ne + nt {
+        let root = find(&mut parent, i);
+        let entry = components.entry(root).or_default();
+        if i < ne {
+            entry.0.push(i);
+        } else {
+            entry.1.push(i - ne);
+        }
+    }
+    let (mut total, mut pairs) = (0.0, 0);
+    for (rows, cols) in components.values() {
+        if rows.is_empty() || cols.is_empty() {
+            continue;
+        }
+        let cost = DMatrix::from_fn(rows.len(), cols.len(), |a, b| {
+            (estimated[rows[a]] - truth[cols[b]]).norm().min(c).powf(p)
+        });
+        total += assignment_cost(&cost, &hungarian(&cost));
+        pairs += rows.len().min(cols.len());
+    }
+    total + c.powf(p) * (m - pairs) as f64
 }
 
 /// The OSPA distance and its two parts, each `(part / n)^(1/p)` (so they do not add up; their
@@ -193,6 +256,35 @@ mod tests {
             let got = assignment_cost(&cost, &assignment);
             let best = brute_force(&cost);
             assert!((got - best).abs() < 1e-9, "{cost}: {got} vs {best}");
+        }
+    }
+
+    /// The per-component assignment equals the Hungarian algorithm on the whole matrix, on
+    /// random sets from sparse (small components) to dense (one big component), with unequal
+    /// sizes either way.
+    #[test]
+    fn component_assignment_equals_the_whole_matrix() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x05BA);
+        for trial in 0..120 {
+            let side = [2.0, 6.0, 20.0][trial % 3];
+            let (ne, nt) = (rng.random_range(0..40), rng.random_range(0..40));
+            let mut point = || {
+                Vector3::new(
+                    rng.random_range(0.0..side),
+                    rng.random_range(0.0..side),
+                    rng.random_range(0.0..0.5),
+                )
+            };
+            let est: Vec<Vector3<f64>> = (0..ne).map(|_| point()).collect();
+            let tru: Vec<Vector3<f64>> = (0..nt).map(|_| point()).collect();
+            let (c, p) = (1.0, 2.0);
+            let cost = DMatrix::from_fn(ne, nt, |i, j| (est[i] - tru[j]).norm().min(c).powf(p));
+            let whole = assignment_cost(&cost, &hungarian(&cost));
+            let split = matched_cost(&est, &tru, c, p);
+            assert!(
+                (whole - split).abs() < 1e-9,
+                "trial {trial}: {whole} vs {split}"
+            );
         }
     }
 

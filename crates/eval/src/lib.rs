@@ -47,8 +47,9 @@
 //!   had received by then (merges.jsonl's `received`: what the matcher could have found).
 //! - **Map**: landmark RMSE after an SE(3) fit of the matched landmarks, and in the known-start
 //!   frames; OSPA (c = 1 m, p = 2; [`assignment::ospa`] with the Hungarian algorithm
-//!   [`assignment::hungarian`]) between all map landmarks (after the fit) and all tags some robot
-//!   saw.
+//!   [`assignment::hungarian`] on each connected component of the pairs closer than c, which is
+//!   exact and keeps a map of thousands of landmarks in seconds) between all map landmarks
+//!   (after the fit) and all tags some robot saw.
 //! - **Communication**: messages and bytes sent/delivered, per robot, per kind, per second
 //!   (over the ground-truth time span).
 //!

@@ -30,8 +30,8 @@ fn metrics(report: &Path) -> serde_json::Value {
 
 /// The whole pipeline on tiny with rendered images and the AprilTag front-end. Bounds are the
 /// measured values (at db4234f: ATE 0.0066 m, DA F1 0.998, precision 0.997, 301 detections,
-/// SEIF pose ANEES 9.58; 9.53 with issue 13's local marginals, ATE 0.0070 m) with margin: a regression in the renderer, detector, association or
-/// filter breaks them.
+/// SEIF pose ANEES 9.58; 9.53 with issue 13's local marginals, ATE 0.0070 m) with margin: a
+/// regression in the renderer, detector, association or filter breaks them.
 #[test]
 fn generate_run_eval_on_tiny_with_images() {
     let tmp = tempfile::tempdir().unwrap();

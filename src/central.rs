@@ -263,8 +263,8 @@ pub(crate) fn run_central(
         });
     }
     let mut outcomes = Vec::new();
-    // One filter for every robot: its failed factorisations are reported once, with robot 0.
-    let failures = joint.solver_failures();
+    // One filter for every robot: its solver counts are reported once, with robot 0.
+    let failures = crate::team::SolverCounts::of(&joint);
     for (i, (step, mut assoc)) in steppers.into_iter().zip(assocs).enumerate() {
         let report = step.finish();
         outcomes.push(robot_outcome(
@@ -275,7 +275,11 @@ pub(crate) fn run_central(
             &mut assoc,
             None,
             owned[i],
-            if i == 0 { failures } else { 0 },
+            if i == 0 {
+                failures
+            } else {
+                crate::team::SolverCounts::default()
+            },
         ));
     }
     let coupling_line = match (&input.coupling, opts.coupling) {

@@ -297,7 +297,8 @@ pub(crate) fn run(
             RobotFrames {
                 frames_processed: r.trajectory.len() as u64,
                 frames_total: r.frames_total as u64,
-                solver_failures: r.solver_failures,
+                solver_failures: r.solver.failures,
+                exact_solves: r.solver.exact_solves,
             },
         );
         lines.push(format!(
@@ -309,10 +310,10 @@ pub(crate) fn run(
             count(skipped_frames, "frame"),
             count(r.imu_gaps, "IMU gap")
         ));
-        if r.solver_failures > 0 {
+        if r.solver.failures > 0 {
             lines.push(format!(
                 "{}: {} failed factorisations (estimate left as it was each time)",
-                d.name, r.solver_failures
+                d.name, r.solver.failures
             ));
         }
     }

@@ -314,6 +314,16 @@ impl Member for RobotRun<'_> {
         self.entries(landmarks)
     }
 
+    fn nav_map_latest(&mut self) -> Vec<MapEntry> {
+        match &self.nav_map {
+            Some(map) => map.clone(),
+            None => {
+                let landmarks = self.nav.landmarks_latest();
+                self.entries(landmarks)
+            }
+        }
+    }
+
     fn nav_size(&self) -> usize {
         self.nav.landmark_count()
     }
@@ -354,8 +364,8 @@ pub(crate) struct RobotOutcome {
     pub guided: Option<(Vec<f64>, usize, usize)>,
     pub landmarks: usize,
     pub imu_gaps: usize,
-    /// Failed factorisations of its filters ([`Backend::solver_failures`], warned).
-    pub solver_failures: u64,
+    /// Its filters' failed factorisations and whole-map solves.
+    pub solver: SolverCounts,
     /// Camera frames in its data (`trajectory` has one per frame processed).
     pub frames_total: usize,
     /// Whether the time budget stopped its filter with frames left.
@@ -373,9 +383,37 @@ pub(crate) struct TeamOutcome {
     pub lines: Vec<String>,
 }
 
+/// A robot's filters' solver counters: failed factorisations ([`Backend::solver_failures`],
+/// warned) and whole-map solves ([`Backend::exact_solves`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct SolverCounts {
+    pub failures: u64,
+    pub exact_solves: u64,
+}
+
+impl SolverCounts {
+    /// The counters of `b`.
+    pub fn of(b: &dyn Backend) -> Self {
+        Self {
+            failures: b.solver_failures(),
+            exact_solves: b.exact_solves(),
+        }
+    }
+}
+
+impl std::ops::Add for SolverCounts {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        Self {
+            failures: self.failures + o.failures,
+            exact_solves: self.exact_solves + o.exact_solves,
+        }
+    }
+}
+
 /// One robot's outcome from its run report (and its own-map filter's, `own`, in a team), its
 /// poses expressed by `frame_from_map` (warning about every IMU gap bridged, and about failed
-/// factorisations of its filters: `solver_failures`, see [`Backend::solver_failures`]).
+/// factorisations of its filters, see [`SolverCounts`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn robot_outcome(
     name: &str,
@@ -385,8 +423,9 @@ pub(crate) fn robot_outcome(
     assoc: &mut Associator,
     guided: Option<(Vec<f64>, usize, usize)>,
     landmarks: usize,
-    solver_failures: u64,
+    solver: SolverCounts,
 ) -> RobotOutcome {
+    let solver_failures = solver.failures;
     for (start, len) in &report.imu_gaps {
         crate::cli::warn(&format!(
             "{name}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
@@ -442,7 +481,7 @@ pub(crate) fn robot_outcome(
         guided,
         landmarks,
         imu_gaps: report.imu_gaps.len(),
-        solver_failures,
+        solver,
         frames_total: report.frames_total,
         stopped_early: report.stopped_early,
     }
@@ -608,8 +647,12 @@ pub(crate) fn run_team(
         let guided = guided
             .get_mut(i)
             .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames));
-        let failures =
-            r.nav.solver_failures() + r.own.as_ref().map_or(0, |(own, _)| own.solver_failures());
+        let failures = SolverCounts::of(r.nav.as_ref())
+            + r.own
+                .as_ref()
+                .map_or_else(SolverCounts::default, |(own, _)| {
+                    SolverCounts::of(own.as_ref())
+                });
         outcomes.push(robot_outcome(
             &names[i],
             &report,
@@ -660,7 +703,8 @@ pub(crate) fn run_team(
         let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
         lines.push(format!(
             "team: {} sent ({} delivered, {} dropped as corrupt), {}; {}; {} fused, {} \
-             imported; teams: {}",
+             imported; {} for summaries; {} \
+             tried ({} passed the screen, {} found); teams: {}",
             count(st.sent, "packet"),
             st.delivered,
             st.corrupt,
@@ -668,6 +712,10 @@ pub(crate) fn run_team(
             count(merges.len(), "merge"),
             count(st.fused, "landmark term"),
             st.imported,
+            count(st.summaries, "own-map read"),
+            count(st.alignment_tries, "alignment"),
+            st.alignments_screened,
+            st.alignments_found,
             teams.join(", ")
         ));
     }

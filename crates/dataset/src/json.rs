@@ -111,6 +111,11 @@ pub struct RobotFrames {
     /// files written before it existed (read as 0).
     #[serde(default)]
     pub solver_failures: u64,
+    /// Whole-map solves of its filters (exact recovery: merge slots, the final map, refreshes),
+    /// the steps whose cost grows with the map. Absent in files written before it existed
+    /// (read as 0).
+    #[serde(default)]
+    pub exact_solves: u64,
 }
 
 /// The timing of one stage.
@@ -490,6 +495,7 @@ mod tests {
                 frames_processed: 3,
                 frames_total: 101,
                 solver_failures: 2,
+                exact_solves: 7,
             },
         )]);
         timing.run = Some(RunTiming {

@@ -123,6 +123,12 @@ pub trait Member: Send {
             .filter(|e| tag_ids.contains(&e.tag_id))
             .collect()
     }
+    /// [`Member::nav_map`] without a solve, as the filter stands (latest means and marginals):
+    /// an alignment attempt screens on it and reads the exact map only when it succeeds. The
+    /// default is the exact map.
+    fn nav_map_latest(&mut self) -> Vec<MapEntry> {
+        self.nav_map()
+    }
     /// How many landmarks that map has (cheap: decides whether to try an alignment again).
     fn nav_size(&self) -> usize;
     /// Adds a landmark known only from another robot at `pose`; returns its new key.
@@ -211,6 +217,15 @@ pub struct TeamStats {
     pub fused: usize,
     /// Landmarks imported.
     pub imported: usize,
+    /// Own maps read for a summary (an exact solve each).
+    pub summaries: usize,
+    /// Alignments tried (a read of the receiver's map each) and found.
+    pub alignment_tries: usize,
+    /// Alignment attempts that succeeded on the map as the filter stands
+    /// ([`Member::nav_map_latest`]) and so read the exact map.
+    pub alignments_screened: usize,
+    /// Alignments found (first ones and better re-alignments).
+    pub alignments_found: usize,
 }
 
 /// What a receiver has fused of one source landmark.
@@ -294,6 +309,22 @@ pub struct Team {
     pub merges: Vec<MergeEvent>,
     /// Counters.
     pub stats: TeamStats,
+}
+
+/// What one receiver's processing in a slot adds to the team's counters and records.
+#[derive(Debug, Default)]
+struct Processed {
+    imported: usize,
+    fused: usize,
+    tries: usize,
+    screened: usize,
+    found: usize,
+    merges: Vec<MergeEvent>,
+}
+
+/// Robot `j`'s name of its landmark `local`: the origin of an import, else its own.
+fn name_in(r: &RobotState, j: usize, local: u32) -> LandmarkRef {
+    r.origin.get(&local).copied().unwrap_or((j, local))
 }
 
 /// The 4-DOF parameters `[tx, ty, tz, yaw]` → Jacobian of `T·p` (3 × 4) at `p` (source frame).
@@ -394,6 +425,7 @@ impl Team {
                     .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_ns)
             })
             .collect();
+        self.stats.summaries += due.iter().filter(|&&d| d).count();
         let maps: Vec<Option<Vec<MapEntry>>> = members
             .par_iter_mut()
             .zip(&due)
@@ -413,12 +445,31 @@ impl Team {
                 self.receive(j, &bytes);
             }
         }
-        for (j, m) in members.iter_mut().enumerate() {
-            for s in 0..self.n {
-                if s != j && !self.robots[j].dirty[s].is_empty() {
-                    self.process(j, s, slot.t_ns, &mut **m);
+        // Each receiver's sources in order; the receivers in parallel (each touches only its own
+        // state and filter), their counters and records then taken in robot order.
+        let (cfg, n) = (&self.cfg, self.n);
+        let processed: Vec<Processed> = self
+            .robots
+            .par_iter_mut()
+            .zip(members.par_iter_mut())
+            .enumerate()
+            .map(|(j, (r, m))| {
+                let mut out = Processed::default();
+                for s in 0..n {
+                    if s != j && !r.dirty[s].is_empty() {
+                        Self::process(cfg, r, (j, s), slot.t_ns, &mut **m, &mut out);
+                    }
                 }
-            }
+                out
+            })
+            .collect();
+        for p in processed {
+            self.stats.imported += p.imported;
+            self.stats.fused += p.fused;
+            self.stats.alignment_tries += p.tries;
+            self.stats.alignments_found += p.found;
+            self.stats.alignments_screened += p.screened;
+            self.merges.extend(p.merges);
         }
         self.slot_index += 1;
     }
@@ -643,16 +694,19 @@ impl Team {
     }
 
     fn name(&self, j: usize, local: u32) -> LandmarkRef {
-        self.robots[j]
-            .origin
-            .get(&local)
-            .copied()
-            .unwrap_or((j, local))
+        name_in(&self.robots[j], j, local)
     }
 
     /// Aligns (if needed) and fuses what robot `j` holds of source `s`.
-    fn process(&mut self, j: usize, s: usize, t_ns: u64, member: &mut dyn Member) {
-        let source_points: Vec<MapPoint> = self.robots[j].store[s]
+    fn process(
+        cfg: &TeamConfig,
+        r: &mut RobotState,
+        (j, s): (usize, usize),
+        t_ns: u64,
+        member: &mut dyn Member,
+        out: &mut Processed,
+    ) {
+        let source_points: Vec<MapPoint> = r.store[s]
             .values()
             .filter_map(|(_, e)| {
                 e.information.try_inverse().map(|c| MapPoint {
@@ -666,11 +720,11 @@ impl Team {
         // Without an alignment, try again only when a map has grown enough
         // ([`retry_alignment`]).
         let sizes = (source_points.len(), member.nav_size());
-        let need_align = match self.robots[j].link[s] {
-            None => retry_alignment(sizes, self.robots[j].tried[s]),
+        let need_align = match r.link[s] {
+            None => retry_alignment(sizes, r.tried[s]),
             Some(l) => {
-                self.cfg.method == MergeMethod::Geometric
-                    && self.cfg.known_frames.is_none()
+                cfg.method == MergeMethod::Geometric
+                    && cfg.known_frames.is_none()
                     && source_points.len() >= 2 * l.source_size
             }
         };
@@ -678,63 +732,85 @@ impl Team {
         // The receiver's map, read once (an exact solve) for the alignment and the gating below;
         // nothing changes the filter until the fusion at the end.
         let mut nav_points: Option<Vec<MapPoint>> = None;
-        if need_align {
-            self.robots[j].tried[s] = Some(sizes);
-            let nav = nav_points
-                .get_or_insert_with(|| member.nav_map().iter().map(MapEntry::point).collect());
-            // Landmarks imported from this source are not evidence about it.
-            let mine: Vec<MapPoint> = nav
-                .iter()
-                .filter(|e| self.robots[j].origin.get(&e.key).is_none_or(|o| o.0 != s))
+        // Landmarks imported from this source are not evidence about it.
+        let evidence = |r: &RobotState, nav: &[MapPoint]| -> Vec<MapPoint> {
+            nav.iter()
+                .filter(|e| r.origin.get(&e.key).is_none_or(|o| o.0 != s))
                 .copied()
+                .collect()
+        };
+        let better = |r: &RobotState, l: &Link| r.link[s].is_none_or(|x| l.inliers > x.inliers);
+        if need_align {
+            r.tried[s] = Some(sizes);
+            out.tries += 1;
+            // Screened on the map as the filter stands (no solve): most attempts fail (pairs
+            // that do not overlap yet), and only one that succeeds pays the exact read, on
+            // which the alignment is then decided as before. A screen that aligns no better
+            // than the current link counts as that outcome (the source's size is noted).
+            let latest: Vec<MapPoint> = member
+                .nav_map_latest()
+                .iter()
+                .map(MapEntry::point)
                 .collect();
-            if let Some(link) = self.align_to(j, s, &mine, &source_points) {
-                let better = self.robots[j].link[s].is_none_or(|l| link.inliers > l.inliers);
-                if better {
-                    let first = self.robots[j].link[s].is_none();
-                    self.robots[j].link[s] = Some(link);
+            match Self::align_to(cfg, (j, s), &evidence(r, &latest), &source_points) {
+                Some(l) if better(r, &l) => {
+                    out.screened += 1;
+                    nav_points = Some(member.nav_map().iter().map(MapEntry::point).collect());
+                }
+                Some(_) => {
+                    if let Some(l) = r.link[s].as_mut() {
+                        l.source_size = source_points.len();
+                    }
+                }
+                None => {}
+            }
+        }
+        if let Some(nav) = nav_points.as_ref().filter(|_| need_align) {
+            let mine = evidence(r, nav);
+            if let Some(link) = Self::align_to(cfg, (j, s), &mine, &source_points) {
+                if better(r, &link) {
+                    out.found += 1;
+                    let first = r.link[s].is_none();
+                    r.link[s] = Some(link);
                     realigned = !first;
                     if first {
                         // Matches found by the alignment.
-                        let matches = match self.cfg.method {
+                        let matches = match cfg.method {
                             MergeMethod::Id => align::match_by_id(&mine, &source_points),
                             MergeMethod::Geometric => align::match_known(
                                 &mine,
                                 &source_points,
                                 &link.me_from_source,
                                 &link.covariance,
-                                &self.cfg.align,
+                                &cfg.align,
                             ),
                         };
-                        let taken: BTreeSet<u32> =
-                            self.robots[j].fused[s].values().map(|f| f.local).collect();
+                        let taken: BTreeSet<u32> = r.fused[s].values().map(|f| f.local).collect();
                         for (mine_key, src_key) in matches {
                             if taken.contains(&mine_key) {
                                 continue;
                             }
-                            self.robots[j].fused[s].entry(src_key).or_insert(Fused {
+                            r.fused[s].entry(src_key).or_insert(Fused {
                                 local: mine_key,
                                 term: None,
                                 imported: false,
                             });
                         }
                     }
-                } else if let Some(l) = self.robots[j].link[s].as_mut() {
+                } else if let Some(l) = r.link[s].as_mut() {
                     l.source_size = source_points.len();
                 }
             }
         }
-        let Some(link) = self.robots[j].link[s] else {
+        let Some(link) = r.link[s] else {
             return;
         };
         let keys: Vec<u32> = if realigned {
-            self.robots[j].store[s].keys().copied().collect()
+            r.store[s].keys().copied().collect()
         } else {
-            std::mem::take(&mut self.robots[j].dirty[s])
-                .into_iter()
-                .collect()
+            std::mem::take(&mut r.dirty[s]).into_iter().collect()
         };
-        self.robots[j].dirty[s].clear();
+        r.dirty[s].clear();
         let mut imported = 0;
         // The information a term adds, as the receiver sees it (aligned into its frame, with
         // the alignment's uncertainty).
@@ -744,9 +820,9 @@ impl Team {
             let z = t.transform_point(&e.position);
             let cov_s = e.information.try_inverse()?;
             let jt = transform_jacobian(&t, &e.position);
-            let r = t.rotation.to_rotation_matrix();
+            let rot = t.rotation.to_rotation_matrix();
             let cov = symmetric(
-                &(r.matrix() * cov_s * r.matrix().transpose()
+                &(rot.matrix() * cov_s * rot.matrix().transpose()
                     + jt * link.covariance * jt.transpose()),
             );
             let info = cov.try_inverse().map(|m| symmetric(&m))?;
@@ -762,8 +838,8 @@ impl Team {
         if nav_points.is_none() {
             let tags: BTreeSet<u32> = keys
                 .iter()
-                .filter(|k| !self.robots[j].fused[s].contains_key(k))
-                .filter_map(|k| self.robots[j].store[s].get(k).map(|(_, e)| e.tag_id))
+                .filter(|k| !r.fused[s].contains_key(k))
+                .filter_map(|k| r.store[s].get(k).map(|(_, e)| e.tag_id))
                 .collect();
             if !tags.is_empty() {
                 nav_points = Some(
@@ -776,10 +852,10 @@ impl Team {
             }
         }
         for &key in &keys {
-            if self.robots[j].fused[s].contains_key(&key) {
+            if r.fused[s].contains_key(&key) {
                 continue;
             }
-            let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
+            let Some(&(_, e)) = r.store[s].get(&key) else {
                 continue;
             };
             let t = link.me_from_source;
@@ -788,11 +864,11 @@ impl Team {
             };
             // A landmark arriving after the alignment: gate it against the map.
             let pts = nav_points.get_or_insert_with(Vec::new);
-            let taken: BTreeSet<u32> = self.robots[j].fused[s].values().map(|f| f.local).collect();
+            let taken: BTreeSet<u32> = r.fused[s].values().map(|f| f.local).collect();
             let candidates: Vec<MapPoint> = pts
                 .iter()
                 .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
-                .filter(|p| self.robots[j].origin.get(&p.key).is_none_or(|o| o.0 != s))
+                .filter(|p| r.origin.get(&p.key).is_none_or(|o| o.0 != s))
                 .copied()
                 .collect();
             let single = [MapPoint {
@@ -801,14 +877,14 @@ impl Team {
                 position: e.position,
                 covariance: cov_s,
             }];
-            let m = match self.cfg.method {
+            let m = match cfg.method {
                 MergeMethod::Id => align::match_by_id(&candidates, &single),
                 MergeMethod::Geometric => {
-                    align::match_known(&candidates, &single, &t, &link.covariance, &self.cfg.align)
+                    align::match_known(&candidates, &single, &t, &link.covariance, &cfg.align)
                 }
             };
             if let Some(&(mine_key, _)) = m.first() {
-                self.robots[j].fused[s].insert(
+                r.fused[s].insert(
                     key,
                     Fused {
                         local: mine_key,
@@ -819,8 +895,8 @@ impl Team {
             } else {
                 let pose = t * Pose::new(e.rotation, e.position);
                 let local = member.import(e.tag_id, pose);
-                self.robots[j].origin.insert(local, (s, key));
-                self.robots[j].fused[s].insert(
+                r.origin.insert(local, (s, key));
+                r.fused[s].insert(
                     key,
                     Fused {
                         local,
@@ -846,24 +922,24 @@ impl Team {
         // couple to its pose and to each other — is fused with information Λ_i / m: never more
         // than the source knows. A landmark known only from the source couples to nothing else
         // here and keeps its full marginal. When m changes, every coupled term is re-weighted.
-        let coupled: BTreeSet<u32> = self.robots[j].fused[s]
+        let coupled: BTreeSet<u32> = r.fused[s]
             .iter()
             .filter(|(_, f)| member.observed(f.local))
             .map(|(k, _)| *k)
             .collect();
-        let m = if self.cfg.conservative {
+        let m = if cfg.conservative {
             coupled.len().max(1)
         } else {
             1
         };
         let mut keys: BTreeSet<u32> = keys.into_iter().collect();
-        if coupled.len() != self.robots[j].coupled[s] {
-            self.robots[j].coupled[s] = coupled.len();
+        if coupled.len() != r.coupled[s] {
+            r.coupled[s] = coupled.len();
             keys.extend(coupled.iter().copied());
         }
         let mut fusions = Vec::new();
         for key in keys {
-            let Some(&(_, e)) = self.robots[j].store[s].get(&key) else {
+            let Some(&(_, e)) = r.store[s].get(&key) else {
                 continue;
             };
             let Some(Term { z, info, .. }) = term_of(&e) else {
@@ -874,7 +950,7 @@ impl Team {
             } else {
                 info
             };
-            if let Some(f) = self.robots[j].fused[s].get_mut(&key) {
+            if let Some(f) = r.fused[s].get_mut(&key) {
                 if let Some((z0, l0)) = f.term {
                     fusions.push(PositionFusion {
                         key: f.local,
@@ -890,8 +966,8 @@ impl Team {
                 f.term = Some((z, info));
             }
         }
-        self.stats.imported += imported;
-        self.stats.fused += fusions
+        out.imported += imported;
+        out.fused += fusions
             .iter()
             .filter(|f| f.information.trace() > 0.0)
             .count();
@@ -900,30 +976,25 @@ impl Team {
         }
         // A merge record at the first alignment, at each re-alignment, and when the matched
         // landmarks have grown by half since the last record (each lists all matches so far).
-        let matched = self.recorded_pairs(j, s);
+        let matched = Self::recorded_pairs(r, j, s);
         let matched_now = matched.len();
-        let last = self.robots[j].recorded[s];
-        let first = self
-            .merges
-            .iter()
-            .all(|m| !(m.receiver == j && m.source == s));
+        let last = r.recorded[s];
+        // The first record of this pair (a record is the only place `recorded` is set).
+        let first = last.is_none();
         let grew = last.is_some_and(|n| matched_now >= n + 2 && 2 * matched_now >= 3 * n);
         if (need_align && (realigned || first)) || grew {
-            self.robots[j].recorded[s] = Some(matched_now);
-            let bytes = std::mem::take(&mut self.robots[j].bytes_from[s]);
-            self.merges.push(MergeEvent {
+            r.recorded[s] = Some(matched_now);
+            let bytes = std::mem::take(&mut r.bytes_from[s]);
+            out.merges.push(MergeEvent {
                 t_ns,
                 receiver: j,
                 source: s,
                 receiver_from_source: link.me_from_source,
                 covariance: link.covariance,
                 matched,
-                imported: self.robots[j].fused[s]
-                    .values()
-                    .filter(|f| f.imported)
-                    .count(),
+                imported: r.fused[s].values().filter(|f| f.imported).count(),
                 bytes,
-                held: self.robots[j].store[s].keys().copied().collect(),
+                held: r.store[s].keys().copied().collect(),
             });
         }
     }
@@ -932,13 +1003,12 @@ impl Team {
     /// matches (receiver side named by the robot that mapped the landmark), and the imports it
     /// has since observed itself (its detections associated to the imported landmark, so the
     /// landmark is in its own map under that key: the receiver side is `(j, local)`).
-    fn recorded_pairs(&self, j: usize, s: usize) -> Vec<(LandmarkRef, LandmarkRef)> {
-        let r = &self.robots[j];
+    fn recorded_pairs(r: &RobotState, j: usize, s: usize) -> Vec<(LandmarkRef, LandmarkRef)> {
         r.fused[s]
             .iter()
             .filter_map(|(&k, f)| {
                 if !f.imported {
-                    Some((self.name(j, f.local), (s, k)))
+                    Some((name_in(r, j, f.local), (s, k)))
                 } else if r.store[j].contains_key(&f.local) {
                     Some(((j, f.local), (s, k)))
                 } else {
@@ -948,8 +1018,13 @@ impl Team {
             .collect()
     }
 
-    fn align_to(&self, j: usize, s: usize, mine: &[MapPoint], source: &[MapPoint]) -> Option<Link> {
-        if let Some(frames) = &self.cfg.known_frames {
+    fn align_to(
+        cfg: &TeamConfig,
+        (j, s): (usize, usize),
+        mine: &[MapPoint],
+        source: &[MapPoint],
+    ) -> Option<Link> {
+        if let Some(frames) = &cfg.known_frames {
             let (wj, ws) = (frames.get(j)?, frames.get(s)?);
             return Some(Link {
                 me_from_source: wj.inverse() * *ws,
@@ -958,9 +1033,9 @@ impl Team {
                 source_size: source.len(),
             });
         }
-        match self.cfg.method {
+        match cfg.method {
             MergeMethod::Geometric => {
-                let a = align::align(mine, source, &self.cfg.align)?;
+                let a = align::align(mine, source, &cfg.align)?;
                 Some(Link {
                     me_from_source: a.a_from_b,
                     covariance: a.covariance,
@@ -970,7 +1045,7 @@ impl Team {
             }
             MergeMethod::Id => {
                 let pairs = align::match_by_id(mine, source);
-                if pairs.len() < self.cfg.align.min_inliers {
+                if pairs.len() < cfg.align.min_inliers {
                     return None;
                 }
                 let by_key_a: BTreeMap<u32, &MapPoint> = mine.iter().map(|p| (p.key, p)).collect();

@@ -26,6 +26,11 @@ struct Fake {
     next: u32,
     /// Whether the robot still answers (a robot that stops reporting has no map to send).
     alive: bool,
+    /// How often its navigation map was read exactly (a solve in a real filter).
+    nav_reads: usize,
+    /// Whether its map "as the filter stands" ([`Member::nav_map_latest`]) is scrambled (so
+    /// a screen on it fails while the exact map would align).
+    stale: bool,
 }
 
 impl Fake {
@@ -36,15 +41,8 @@ impl Fake {
     }
 }
 
-impl Member for Fake {
-    fn own_map(&mut self) -> Vec<MapEntry> {
-        if self.alive {
-            self.own.clone()
-        } else {
-            Vec::new()
-        }
-    }
-    fn nav_map(&mut self) -> Vec<MapEntry> {
+impl Fake {
+    fn exact_nav(&self) -> Vec<MapEntry> {
         self.nav
             .iter()
             .map(|(&key, &(tag_id, l, eta))| {
@@ -57,6 +55,30 @@ impl Member for Fake {
                 }
             })
             .collect()
+    }
+}
+
+impl Member for Fake {
+    fn own_map(&mut self) -> Vec<MapEntry> {
+        if self.alive {
+            self.own.clone()
+        } else {
+            Vec::new()
+        }
+    }
+    fn nav_map(&mut self) -> Vec<MapEntry> {
+        self.nav_reads += 1;
+        self.exact_nav()
+    }
+    fn nav_map_latest(&mut self) -> Vec<MapEntry> {
+        let mut map = self.exact_nav();
+        if self.stale {
+            for (k, e) in map.iter_mut().enumerate() {
+                e.pose.translation.x += 7.0 * (k as f64 * 1.7).sin();
+                e.pose.translation.y += 7.0 * (k as f64 * 2.3).cos();
+            }
+        }
+        map
     }
     fn nav_size(&self) -> usize {
         self.nav.len()
@@ -138,6 +160,8 @@ fn world(
                 nav,
                 next,
                 alive: true,
+                nav_reads: 0,
+                stale: false,
             }
         })
         .collect();
@@ -232,6 +256,8 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
             nav: f.nav.clone(),
             next: f.next,
             alive: true,
+            nav_reads: 0,
+            stale: false,
         })
         .collect();
     run(&mut team, &topo, &mut fakes, None);
@@ -647,4 +673,43 @@ fn an_unaligned_pair_retries_only_when_a_map_grew_by_a_tenth() {
     }
     // 1..10 one by one, then ×1.1 steps up to 2000: about 10 + ln(200)/ln(1.1) = 66.
     assert!((40..=80).contains(&tries), "{tries} tries over 2000 slots");
+}
+
+/// An alignment attempt screens on the map as the filter stands and reads the exact map only
+/// when the screen aligns: robots whose maps do not overlap try many times and never read it;
+/// overlapping robots align after one exact read per alignment found; a screen that fails
+/// (here: a scrambled latest map) makes no alignment even though the exact map would align.
+#[test]
+fn an_alignment_attempt_reads_the_exact_map_only_when_its_screen_aligns() {
+    let frames = [frame(-5.0, 0.0, 0.0), frame(5.0, 2.0, 30.0)];
+    let all = |_: usize, _: usize, _: usize| Some(true);
+    // Apart: no shared tag, no alignment, no exact read.
+    let (mut fakes, _) = world(5, 300, &[[-14.0, -14.0], [14.0, 14.0]], 6.0, &frames);
+    let topo = topology(2, 60, &all);
+    let mut team = Team::new(2, cfg());
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(team.stats.alignment_tries >= 2, "{:?}", team.stats);
+    assert_eq!(team.stats.alignments_found, 0);
+    assert_eq!(fakes[0].nav_reads + fakes[1].nav_reads, 0);
+    // Overlapping: the latest map is the exact one here, so every attempt the screen passes
+    // is an alignment found; the attempts before the maps overlapped enough fail on it.
+    let (mut fakes, _) = world(1, 120, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
+    let mut team = Team::new(2, cfg());
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(team.aligned(0, 1) && team.aligned(1, 0));
+    let st = team.stats;
+    assert!(st.alignments_found >= 2, "{st:?}");
+    assert_eq!(st.alignments_found, st.alignments_screened, "{st:?}");
+    assert!(st.alignment_tries > st.alignments_screened, "{st:?}");
+    // A screen that cannot align stops the attempt before the exact read.
+    let (mut fakes, _) = world(1, 120, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
+    for f in &mut fakes {
+        f.stale = true;
+    }
+    let mut team = Team::new(2, cfg());
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(!team.aligned(0, 1) && !team.aligned(1, 0));
+    assert!(team.stats.alignment_tries >= 2);
+    assert_eq!(team.stats.alignments_screened, 0);
+    assert_eq!(fakes[0].nav_reads + fakes[1].nav_reads, 0);
 }

@@ -67,6 +67,14 @@ pub trait Backend {
         out.sort_by_key(|(k, _, _)| *k);
         out
     }
+    /// The landmarks without a solve: the means as they stand and each landmark's latest
+    /// marginal (the SEIF: the last local computation or exact solve that included it,
+    /// `Ω_jj⁻¹` for one never estimated). For screening only, where a stale estimate costs at
+    /// most a retry (a merge slot's alignment attempt, confirmed on [`Backend::landmarks`]).
+    /// The default is [`Backend::landmarks`] (the EKF's is exact without a solve).
+    fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
+        self.landmarks()
+    }
     /// Number of landmarks in the map.
     fn landmark_count(&self) -> usize;
     /// Landmarks linked to the robot in the information matrix: the active set, at most
@@ -78,6 +86,12 @@ pub trait Backend {
     /// not applied, a mean not recovered, a marginal not available) and a run reports the
     /// count (a warning, the run summary and timing.json), never silently.
     fn solver_failures(&self) -> u64;
+    /// Whole-map solves run so far (a sparse Cholesky of all of Ω: map requests, fusions, the
+    /// final map, refreshes), the steps whose cost grows with the map; 0 for a filter that
+    /// never runs one (the dense EKF, exact every step).
+    fn exact_solves(&self) -> u64 {
+        0
+    }
     /// The mean of one landmark.
     fn landmark_mean(&self, key: u32) -> Option<Pose>;
     /// Keys of (at least) the landmarks whose mean lies in the map-frame x–y box `[lo, hi]`,

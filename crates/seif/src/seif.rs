@@ -944,6 +944,24 @@ impl Backend for Seif {
             .collect()
     }
 
+    fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
+        (0..self.landmarks.len())
+            .map(|i| {
+                let c = match &self.marginal[i] {
+                    Some(m) => Matrix6::from_fn(|a, b| m[(a, b)]),
+                    None => self.info.diag(i + 1).clone().cholesky().map_or_else(
+                        || Matrix6::identity() * f64::INFINITY,
+                        |c| {
+                            let m = c.inverse();
+                            Matrix6::from_fn(|a, b| m[(a, b)])
+                        },
+                    ),
+                };
+                (self.keys[i], self.landmarks[i], c)
+            })
+            .collect()
+    }
+
     /// The exact mean recovery of [`Backend::landmarks`], then each requested block's marginal
     /// from one solve with its unit columns (O(|L|) per column, not the selected inverse of the
     /// whole map); the marginals are kept for the local computations.
@@ -1005,6 +1023,10 @@ impl Backend for Seif {
 
     fn solver_failures(&self) -> u64 {
         self.failures
+    }
+
+    fn exact_solves(&self) -> u64 {
+        self.stats.exact_solves
     }
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {

@@ -363,3 +363,38 @@ fn landmarks_of_equals_the_whole_maps_entries() {
     });
     assert!(checks >= 3, "{checks}");
 }
+
+/// `landmarks_latest` (a merge slot's alignment screen) runs no solve and gives the means as
+/// the filter stands with each landmark's latest marginal (finite and symmetric positive
+/// definite); right after an exact read (`landmarks`) it gives exactly that read.
+#[test]
+fn landmarks_latest_is_the_filter_as_it_stands_without_a_solve() {
+    let s = scenario("two-auvs", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    let mut f = seif(&i, SeifConfig::default());
+    let mut checks = 0;
+    stepped(&mut f, &i, 150, &mut |f, keys, _| {
+        if keys.is_empty() {
+            return;
+        }
+        let solves = f.stats.exact_solves;
+        let latest = f.landmarks_latest();
+        assert_eq!(f.stats.exact_solves, solves, "no solve");
+        assert_eq!(latest.len(), f.landmark_count());
+        for (k, pose, cov) in &latest {
+            assert_eq!(*pose, f.landmark_mean(*k).unwrap(), "{k}");
+            assert!((cov - cov.transpose()).norm() <= 1e-9 * cov.norm(), "{k}");
+            assert!(cov.cholesky().is_some(), "{k}: not positive definite");
+        }
+        let exact = f.landmarks();
+        let again = f.landmarks_latest();
+        for ((k, p, c), (k2, p2, c2)) in exact.iter().zip(&again) {
+            assert_eq!(k, k2);
+            assert_eq!(p, p2, "{k}");
+            assert_eq!(c, c2, "{k}");
+        }
+        checks += 1;
+    });
+    assert!(checks >= 3, "{checks}");
+}

@@ -35,9 +35,16 @@ pub const SAME_SOLUTION_TOL: f64 = 1e-6;
 /// Iteration cap of the LM refinement (it converges in 2–5 from IPPE's solution).
 pub const LM_MAX_ITERATIONS: usize = 20;
 
-/// LM stops when a step is shorter than this (metres and radians): far below any pose error the
-/// corners can resolve, and above the rounding of the 8 equations.
+/// LM stops when a step it takes is shorter than this (metres and radians): far below any pose
+/// error the corners can resolve, and above the rounding of the 8 equations.
 pub const LM_STEP_TOL: f64 = 1e-12;
+
+/// LM stops when a step shorter than this does not lower the cost: the minimum is reached to
+/// rounding (the depth direction moves the corners least: there a step of a few 1e-9 m changes
+/// the cost by its rounding), and raising the damping further would only cost linearisations,
+/// two dozen up to the damping's cap. Still far below what the test asks (1e-7 of OpenCV's
+/// minimum).
+pub const LM_REJECTED_STEP_TOL: f64 = 1e-8;
 
 /// Settings of the tag pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -148,18 +155,30 @@ pub fn estimate_tag_pose(
 /// Levenberg–Marquardt from `start` on `Σ |project(corner) - observed|²` over the four corners
 /// (right perturbation `camera_from_tag * exp(d)`, Marquardt's diagonal scaling): the
 /// maximum-likelihood pose under independent Gaussian corner noise. A step is taken only when it
-/// lowers the cost; it stops after [`LM_MAX_ITERATIONS`], on a step below [`LM_STEP_TOL`], or
-/// when no damping lowers the cost (a minimum to rounding). `start` is returned unchanged if a
-/// corner is behind the camera there.
+/// lowers the cost; it stops after [`LM_MAX_ITERATIONS`], on a step taken below
+/// [`LM_STEP_TOL`], on a step below [`LM_REJECTED_STEP_TOL`] that does not lower the cost, or
+/// when no damping lowers the cost (a minimum to rounding). `start` is returned unchanged if a corner is behind the camera there.
 pub fn refine_pose(
     camera: &PinholeRadtan,
     start: &Pose,
     corners: &[Vector2<f64>; 4],
     tag_size_m: f64,
 ) -> Pose {
+    refine_pose_counted(camera, start, corners, tag_size_m).0
+}
+
+/// [`refine_pose`] and the number of times it linearised the four corners (its cost).
+pub fn refine_pose_counted(
+    camera: &PinholeRadtan,
+    start: &Pose,
+    corners: &[Vector2<f64>; 4],
+    tag_size_m: f64,
+) -> (Pose, usize) {
     let object = tag_corners_in_tag(tag_size_m);
+    let linearisations = std::cell::Cell::new(0);
     // (JᵀJ, Jᵀr, cost) at a pose, r = observed − projected.
     let linearise = |pose: &Pose| -> Option<(Matrix6<f64>, Vector6<f64>, f64)> {
+        linearisations.set(linearisations.get() + 1);
         let (mut jtj, mut jtr, mut cost) = (Matrix6::zeros(), Vector6::zeros(), 0.0);
         for (p, observed) in object.iter().zip(corners) {
             let (pixel, d_pose, _) = camera.project_world(pose, p)?;
@@ -171,7 +190,7 @@ pub fn refine_pose(
         Some((jtj, jtr, cost))
     };
     let Some((mut jtj, mut jtr, mut cost)) = linearise(start) else {
-        return *start;
+        return (*start, linearisations.get());
     };
     let mut pose = *start;
     let mut lambda = 1e-3;
@@ -192,6 +211,7 @@ pub fn refine_pose(
                     stepped = Some((candidate, next, d.norm()));
                     break;
                 }
+                _ if d.norm() < LM_REJECTED_STEP_TOL => break,
                 _ => lambda *= 10.0,
             }
         }
@@ -205,7 +225,7 @@ pub fn refine_pose(
             break;
         }
     }
-    pose
+    (pose, linearisations.get())
 }
 
 /// A candidate pose with its reprojection error and covariance; `None` if it does not project.

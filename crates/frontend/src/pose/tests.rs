@@ -208,6 +208,7 @@ fn refine_pose_reaches_opencvs_lm_minimum() {
         ),
     ];
     let mut compared = 0;
+    let (mut most, mut total) = (0, 0);
     for truth in truths {
         for _ in 0..20 {
             let corners = project_corners(&camera, &truth)
@@ -221,7 +222,10 @@ fn refine_pose_reaches_opencvs_lm_minimum() {
                 .expect("a solution")
                 .best
                 .camera_from_tag;
-            let ours = refine_pose(&camera, &start, &corners, TAG_SIZE);
+            let (ours, linearisations) = refine_pose_counted(&camera, &start, &corners, TAG_SIZE);
+            most = most.max(linearisations);
+            total += linearisations;
+            assert_eq!(ours, refine_pose(&camera, &start, &corners, TAG_SIZE));
             let mut rvec = column(&so3::log(&start.rotation));
             let mut tvec = column(&start.translation);
             calib3d::solve_pnp_refine_lm(
@@ -258,4 +262,10 @@ fn refine_pose_reaches_opencvs_lm_minimum() {
         }
     }
     assert_eq!(compared, 40);
+    // It stops at the minimum instead of raising the damping there until nothing is left:
+    // measured 9 linearisations a tag on average, 24 at most (without the rule: 28 and 47).
+    assert!(
+        total <= 12 * 40 && most <= 30,
+        "{total} linearisations, {most} at most"
+    );
 }

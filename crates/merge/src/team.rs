@@ -219,7 +219,7 @@ pub struct TeamStats {
     pub imported: usize,
     /// Own maps read for a summary (an exact solve each).
     pub summaries: usize,
-    /// Alignments tried (a read of the receiver's map each) and found.
+    /// Alignment attempts (each screened on the receiver's map as the filter stands).
     pub alignment_tries: usize,
     /// Alignment attempts that succeeded on the map as the filter stands
     /// ([`Member::nav_map_latest`]) and so read the exact map.

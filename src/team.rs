@@ -310,7 +310,7 @@ impl Member for RobotRun<'_> {
             .filter(|(_, t)| tag_ids.contains(t))
             .map(|(k, _)| *k)
             .collect();
-        let landmarks = self.nav.landmarks_of(&keys);
+        let landmarks = self.nav.landmarks_latest_of(&keys);
         self.entries(landmarks)
     }
 

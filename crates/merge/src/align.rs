@@ -13,7 +13,11 @@
 //! `d² = rᵀ (Σ_a + R Σ_b Rᵀ + σ_extra² I)⁻¹ r < gate`, `r = p_a − T p_b`, made one-to-one
 //! greedily by `d²`. The hypothesis with most inliers (ties: lower total `d²`) is refined by
 //! Gauss–Newton on its inliers, inliers are re-selected, and the 4×4 covariance of
-//! `[tx, ty, tz, ψ]` is the inverse of the final normal matrix `Σᵢ Jᵢᵀ Sᵢ⁻¹ Jᵢ`.
+//! `[tx, ty, tz, ψ]` is the inverse of the final normal matrix `Σᵢ Jᵢᵀ Sᵢ⁻¹ Jᵢ`. Last, negative
+//! evidence: an alignment that puts more of b's tags where a mapped a different tag
+//! ([`conflicts`]) than it has inliers is rejected (a coincidence of a few reused ids: on
+//! team-8's first 500 s, 4 inliers at 174° against 13 conflicts, where every true alignment
+//! had none).
 //!
 //! What is approximated: the points of one map are treated as independent (a SLAM map's
 //! landmarks are correlated through the robot's pose; `extra_sigma_m` absorbs part of that), and
@@ -52,6 +56,12 @@ pub struct AlignConfig {
     pub seed: u64,
     /// Isotropic standard deviation added to every point for unmodelled error, metres.
     pub extra_sigma_m: f64,
+    /// Negative evidence ([`conflicts`]): a source point the alignment puts within this
+    /// distance of a landmark of the other map with a different tag id, and of none with its
+    /// own, conflicts with it; an alignment with more conflicts than inliers is rejected.
+    /// Metres; below half the tags' spacing, so a true alignment with errors under that
+    /// spacing has none.
+    pub conflict_radius_m: f64,
 }
 
 impl Default for AlignConfig {
@@ -62,6 +72,7 @@ impl Default for AlignConfig {
             chi2_gate: 11.345,
             seed: 0,
             extra_sigma_m: 0.05,
+            conflict_radius_m: 0.3,
         }
     }
 }
@@ -428,13 +439,56 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
     }
     let covariance = normal.cholesky()?.inverse();
     let matches = keys(a, b, &cands, &kept);
+    let a_from_b = pose_from(&params);
+    let conflicts = conflicts(a, b, &a_from_b, cfg.conflict_radius_m);
+    if conflicts > matches.len() {
+        return None;
+    }
     Some(Alignment {
-        a_from_b: pose_from(&params),
+        a_from_b,
         covariance: (covariance + covariance.transpose()) * 0.5,
         inliers: matches.len(),
         matches,
         hypotheses,
     })
+}
+
+/// Negative evidence against an alignment `a_from_b`: the points of `b` it puts within
+/// `radius` of a point of `a` with another tag id and of no point of `a` with their own (where
+/// `a` mapped a different tag: under a true alignment, and errors below half the tags'
+/// spacing, the same place holds the same tag). A grid of `radius` cells over `a` in x–y;
+/// O(|a| + |b|).
+pub fn conflicts(a: &[MapPoint], b: &[MapPoint], a_from_b: &Pose, radius: f64) -> usize {
+    if radius <= 0.0 || a.is_empty() {
+        return 0;
+    }
+    let cell = |p: &Vector3<f64>| ((p.x / radius).floor() as i64, (p.y / radius).floor() as i64);
+    let mut grid: BTreeMap<(i64, i64), Vec<usize>> = BTreeMap::new();
+    for (i, p) in a.iter().enumerate() {
+        grid.entry(cell(&p.position)).or_default().push(i);
+    }
+    let r2 = radius * radius;
+    b.iter()
+        .filter(|q| {
+            let p = a_from_b.transform_point(&q.position);
+            let (cx, cy) = cell(&p);
+            let (mut other, mut own) = (false, false);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for &i in grid.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                        if (a[i].position - p).norm_squared() <= r2 {
+                            if a[i].tag_id == q.tag_id {
+                                own = true;
+                            } else {
+                                other = true;
+                            }
+                        }
+                    }
+                }
+            }
+            other && !own
+        })
+        .count()
 }
 
 /// Matches under a known alignment (known initial poses, or landmarks arriving after
@@ -730,6 +784,81 @@ mod tests {
                 covariance: Matrix3::identity() * 0.035f64.powi(2),
             })
             .collect()
+    }
+
+    /// Tags on a jittered 1 m grid over 20 × 20 m, ids drawn from 50 (each about 8 times).
+    fn grid_map() -> Vec<MapPoint> {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        (0..400)
+            .map(|k| MapPoint {
+                key: k,
+                tag_id: rng.random_range(0..50),
+                position: Vector3::new(
+                    f64::from(k % 20) - 10.0 + rng.random_range(-0.1..0.1),
+                    f64::from(k / 20) - 10.0 + rng.random_range(-0.1..0.1),
+                    -10.0,
+                ),
+                covariance: Matrix3::identity() * 0.03f64.powi(2),
+            })
+            .collect()
+    }
+
+    /// A true alignment has no conflicts; a false one on the same maps has many. A coincidence
+    /// of four reused ids under a transform that puts b's other tags on a's (different) tags is
+    /// an alignment without the negative evidence, and rejected with it.
+    #[test]
+    fn conflicting_tags_reject_a_coincidence_of_reused_ids() {
+        let a = grid_map();
+        let a_from_b = yaw_pose(2.0, -1.0, 0.0, 0.8);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let b: Vec<MapPoint> = a
+            .iter()
+            .filter(|p| p.position.x > 0.0)
+            .map(|p| MapPoint {
+                key: 1000 + p.key,
+                position: a_from_b.inverse().transform_point(
+                    &(p.position + Vector3::new(rng.random_range(-0.05..0.05), 0.0, 0.0)),
+                ),
+                ..*p
+            })
+            .collect();
+        assert_eq!(conflicts(&a, &b, &a_from_b, 0.3), 0);
+        let turned = a_from_b * yaw_pose(0.0, 0.0, 0.0, 3.04);
+        assert!(conflicts(&a, &b, &turned, 0.3) > 20);
+        let al = align(&a, &b, &AlignConfig::default()).unwrap();
+        assert!(al.inliers > 150, "{}", al.inliers);
+
+        // Under `false_t` four of b's tags sit on a's tags of their ids, and 30 more on a's
+        // tags of other ids (drawn at random).
+        let false_t = yaw_pose(-3.0, 4.0, 0.0, 3.04);
+        let fake: Vec<MapPoint> = a
+            .iter()
+            .step_by(7)
+            .take(34)
+            .enumerate()
+            .map(|(k, p)| MapPoint {
+                key: 2000 + k as u32,
+                tag_id: if k < 4 {
+                    p.tag_id
+                } else {
+                    (p.tag_id + rng.random_range(1..50)) % 50
+                },
+                position: false_t.inverse().transform_point(&p.position),
+                covariance: p.covariance,
+            })
+            .collect();
+        let loose = AlignConfig {
+            conflict_radius_m: 0.0,
+            ..AlignConfig::default()
+        };
+        let coincidence = align(&a, &fake, &loose).unwrap();
+        let against = conflicts(&a, &fake, &coincidence.a_from_b, 0.3);
+        println!(
+            "coincidence: {} inliers, {against} conflicts",
+            coincidence.inliers
+        );
+        assert!(coincidence.inliers >= 4 && against > coincidence.inliers);
+        assert!(align(&a, &fake, &AlignConfig::default()).is_none());
     }
 
     #[test]

@@ -116,7 +116,8 @@ pub trait Member: Send {
     /// The map it navigates with (own and fused landmarks), for correspondence.
     fn nav_map(&mut self) -> Vec<MapEntry>;
     /// The entries of [`Member::nav_map`] whose tag id is in `tag_ids` (the gate of arrivals
-    /// after an alignment needs only those); a member may answer it more cheaply than the map.
+    /// after an alignment needs only those); a member may answer it more cheaply than the map,
+    /// and without a solve (the estimates as they stand: a bounded slot).
     fn nav_map_of_tags(&mut self, tag_ids: &BTreeSet<u32>) -> Vec<MapEntry> {
         self.nav_map()
             .into_iter()
@@ -248,6 +249,16 @@ struct Term {
     cov: Matrix3<f64>,
     /// Its inverse.
     info: Matrix3<f64>,
+}
+
+/// Whether an alignment `found` replaces the receiver's `current` link to a source: it must
+/// have more inliers than the link had when it was found, and match at least as many
+/// landmarks as the link on the maps as they are now (`matches`, the same count for both,
+/// taken only when the first test passes). Without the second test a false hypothesis on a
+/// few reused ids outscores a count from when the maps were small and moves a whole map (seen
+/// on team-8's first 500 s: 4 wrong inliers, 174° off, replaced a link that matched 7).
+fn replaces(current: Option<&Link>, found: &Link, matches: impl Fn(&Link) -> usize) -> bool {
+    current.is_none_or(|x| found.inliers > x.inliers && matches(found) >= matches(x))
 }
 
 /// The receiver's alignment to a source.
@@ -739,7 +750,21 @@ impl Team {
                 .copied()
                 .collect()
         };
-        let better = |r: &RobotState, l: &Link| r.link[s].is_none_or(|x| l.inliers > x.inliers);
+        // A re-alignment must also match as much as the current link on today's maps
+        // ([`replaces`]).
+        let better = |r: &RobotState, mine: &[MapPoint], l: &Link| {
+            replaces(r.link[s].as_ref(), l, |x| match cfg.method {
+                MergeMethod::Geometric => align::match_known(
+                    mine,
+                    &source_points,
+                    &x.me_from_source,
+                    &x.covariance,
+                    &cfg.align,
+                )
+                .len(),
+                MergeMethod::Id => 0,
+            })
+        };
         if need_align {
             r.tried[s] = Some(sizes);
             out.tries += 1;
@@ -752,8 +777,9 @@ impl Team {
                 .iter()
                 .map(MapEntry::point)
                 .collect();
-            match Self::align_to(cfg, (j, s), &evidence(r, &latest), &source_points) {
-                Some(l) if better(r, &l) => {
+            let screen = evidence(r, &latest);
+            match Self::align_to(cfg, (j, s), &screen, &source_points) {
+                Some(l) if better(r, &screen, &l) => {
                     out.screened += 1;
                     nav_points = Some(member.nav_map().iter().map(MapEntry::point).collect());
                 }
@@ -768,7 +794,7 @@ impl Team {
         if let Some(nav) = nav_points.as_ref().filter(|_| need_align) {
             let mine = evidence(r, nav);
             if let Some(link) = Self::align_to(cfg, (j, s), &mine, &source_points) {
-                if better(r, &link) {
+                if better(r, &mine, &link) {
                     out.found += 1;
                     let first = r.link[s].is_none();
                     r.link[s] = Some(link);

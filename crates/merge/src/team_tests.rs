@@ -713,3 +713,60 @@ fn an_alignment_attempt_reads_the_exact_map_only_when_its_screen_aligns() {
     assert_eq!(team.stats.alignments_screened, 0);
     assert_eq!(fakes[0].nav_reads + fakes[1].nav_reads, 0);
 }
+
+/// A re-alignment replaces a link only if it has more inliers than the link had when found and
+/// matches at least as many landmarks as the link on today's maps (counted only when the first
+/// test passes). On an overlapping pair the true link matches far more landmarks than a
+/// hypothesis rotated half a turn, so such a hypothesis cannot move the map however small the
+/// link's first count; the true transform found again does replace it.
+#[test]
+fn a_realignment_must_match_as_much_as_the_link_on_todays_maps() {
+    let link = |inliers| Link {
+        me_from_source: Pose::identity(),
+        covariance: Matrix4::identity() * 1e-6,
+        inliers,
+        source_size: 10,
+    };
+    let by_inliers = |l: &Link| l.inliers;
+    assert!(replaces(None, &link(3), |_| unreachable!()));
+    assert!(!replaces(Some(&link(4)), &link(4), |_| unreachable!()));
+    assert!(replaces(Some(&link(3)), &link(4), by_inliers));
+    assert!(!replaces(Some(&link(3)), &link(4), |l| 10 - l.inliers));
+
+    let frames = [frame(-3.0, -1.0, 0.0), frame(4.0, 3.0, 70.0)];
+    let (mut fakes, _) = world(2, 180, &[[-4.0, 0.0], [4.0, 0.0]], 10.0, &frames);
+    let mine: Vec<MapPoint> = fakes[0].own_map().iter().map(MapEntry::point).collect();
+    let source: Vec<MapPoint> = fakes[1].own_map().iter().map(MapEntry::point).collect();
+    let matches = |l: &Link| {
+        align::match_known(
+            &mine,
+            &source,
+            &l.me_from_source,
+            &l.covariance,
+            &cfg().align,
+        )
+        .len()
+    };
+    let truth = Link {
+        me_from_source: frames[0].inverse() * frames[1],
+        ..link(3)
+    };
+    let half_turn = Link {
+        me_from_source: frame(0.0, 0.0, 174.0) * truth.me_from_source,
+        ..link(4)
+    };
+    let (good, bad) = (matches(&truth), matches(&half_turn));
+    assert!(
+        good >= 10 && bad < good,
+        "{good} matches under the truth, {bad} rotated"
+    );
+    assert!(!replaces(Some(&truth), &half_turn, matches));
+    assert!(replaces(
+        Some(&truth),
+        &Link {
+            inliers: 5,
+            ..truth
+        },
+        matches
+    ));
+}

@@ -75,6 +75,12 @@ pub trait Backend {
     fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
         self.landmarks()
     }
+    /// [`Backend::landmarks_latest`] restricted to `keys` (unknown keys skipped), ascending by
+    /// key: what a merge slot gates a source's new landmarks against. The default is
+    /// [`Backend::landmarks_of`].
+    fn landmarks_latest_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
+        self.landmarks_of(keys)
+    }
     /// Number of landmarks in the map.
     fn landmark_count(&self) -> usize;
     /// Landmarks linked to the robot in the information matrix: the active set, at most
@@ -112,7 +118,8 @@ pub trait Backend {
     /// symmetric) on the position of `key` at `position`. A negative `information` takes back
     /// what an earlier fusion added (a source's newer summary replaces its older one), so the
     /// sum over a source is always its latest summary. Unknown keys are ignored. The means are
-    /// recovered exactly afterwards.
+    /// recovered afterwards: exactly by the EKF and `Recovery::Exact`, over a bounded local
+    /// system by the SEIF's relaxation (docs/seif.md, "Merge slots").
     fn fuse_positions(&mut self, fusions: &[PositionFusion]);
 }
 

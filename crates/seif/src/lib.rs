@@ -10,6 +10,7 @@
 //! observations, all in time order.
 
 pub mod backend;
+mod dense;
 pub mod ekf;
 pub mod grid;
 pub mod imu;

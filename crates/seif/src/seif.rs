@@ -10,6 +10,7 @@ use nekton_geom::{Pose, so3};
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
+use crate::dense::Llt;
 use crate::ekf::POSE_IDX;
 use crate::grid::LandmarkGrid;
 use crate::imu::Motion;
@@ -145,6 +146,11 @@ const PENDING_MIN_STEP: f64 = 1e-9;
 
 const ROBOT: usize = 0;
 
+/// With relaxation recovery a fusion ([`Backend::fuse_positions`]) solves the means over the
+/// robot, the active set and at most this many of the fused landmarks (the largest
+/// corrections); the others are left pending for the propagating sweeps.
+pub const FUSION_BLOCKS: usize = 40;
+
 impl Seif {
     /// A filter at `nav` with robot covariance `p0`.
     pub fn new(config: SeifConfig, nav: NavState, p0: &DMatrix<f64>) -> Self {
@@ -242,13 +248,29 @@ impl Seif {
         }
     }
 
+    /// Landmark `i` (block i + 1) as the filter stands: its mean and latest marginal (Ω_ii⁻¹
+    /// for one never estimated; infinite when Ω_ii is singular).
+    fn latest(&self, i: usize) -> (u32, Pose, Matrix6<f64>) {
+        let c = match &self.marginal[i] {
+            Some(m) => Matrix6::from_fn(|a, b| m[(a, b)]),
+            None => self.info.diag(i + 1).clone().cholesky().map_or_else(
+                || Matrix6::identity() * f64::INFINITY,
+                |c| {
+                    let m = c.inverse();
+                    Matrix6::from_fn(|a, b| m[(a, b)])
+                },
+            ),
+        };
+        (self.keys[i], self.landmarks[i], c)
+    }
+
     /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean and applies δ_S;
     /// the ξ this pushes onto S's neighbours marks them pending. False (counted) when Ω_SS is
     /// not positive definite.
     fn solve_over(&mut self, blocks: &[usize]) -> bool {
         let dense = self.info.dense(blocks);
         let xi = self.info.dense_xi(blocks);
-        let Some(chol) = dense.cholesky() else {
+        let Some(chol) = Llt::new(dense) else {
             self.failures += 1;
             return false;
         };
@@ -373,7 +395,7 @@ impl Seif {
     /// |B|² |∂|, whatever the map. Exact when the blanket is empty (nothing sparsified).
     /// None (counted) when Ω_BB is not positive definite.
     pub fn local_joint(&mut self, blocks: &[usize]) -> Option<DMatrix<f64>> {
-        let Some(chol) = self.info.dense(blocks).cholesky() else {
+        let Some(chol) = Llt::new(self.info.dense(blocks)) else {
             self.failures += 1;
             return None;
         };
@@ -571,7 +593,7 @@ impl Seif {
         });
         let mut blocks = vec![ROBOT];
         blocks.extend(self.active());
-        let local = self.info.dense(&blocks).cholesky()?.inverse();
+        let local = Llt::new(self.info.dense(&blocks))?.inverse();
         let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
         let current = self.nav.pose();
         candidates.into_iter().find(|&(lb, o)| {
@@ -592,7 +614,7 @@ impl Seif {
         let dense = self.info.dense(&b);
         // Covariance of the robot from its neighbourhood (robot + active landmarks, the rest
         // held fixed): constant time, unlike the global marginal.
-        let Some(local) = dense.clone().cholesky() else {
+        let Some(local) = Llt::new(dense.clone()) else {
             return;
         };
         let cov = local
@@ -945,21 +967,22 @@ impl Backend for Seif {
     }
 
     fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        (0..self.landmarks.len())
-            .map(|i| {
-                let c = match &self.marginal[i] {
-                    Some(m) => Matrix6::from_fn(|a, b| m[(a, b)]),
-                    None => self.info.diag(i + 1).clone().cholesky().map_or_else(
-                        || Matrix6::identity() * f64::INFINITY,
-                        |c| {
-                            let m = c.inverse();
-                            Matrix6::from_fn(|a, b| m[(a, b)])
-                        },
-                    ),
-                };
-                (self.keys[i], self.landmarks[i], c)
-            })
-            .collect()
+        (0..self.landmarks.len()).map(|i| self.latest(i)).collect()
+    }
+
+    /// With `Recovery::Exact` the exact entries ([`Backend::landmarks_of`]: gating in a merge
+    /// slot then equals the EKF's); otherwise [`Backend::landmarks_latest`]'s, no solve.
+    fn landmarks_latest_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
+        if self.config.recovery == Recovery::Exact {
+            return self.landmarks_of(keys);
+        }
+        let mut wanted: Vec<(u32, usize)> = keys
+            .iter()
+            .filter_map(|k| self.block.get(k).map(|&b| (*k, b - 1)))
+            .collect();
+        wanted.sort_unstable();
+        wanted.dedup();
+        wanted.into_iter().map(|(_, i)| self.latest(i)).collect()
     }
 
     /// The exact mean recovery of [`Backend::landmarks`], then each requested block's marginal
@@ -1086,7 +1109,7 @@ impl Backend for Seif {
     fn fuse_positions(&mut self, fusions: &[PositionFusion]) {
         // Additive in information form: Ω_ll += Hᵀ Λ H, ξ_l += Hᵀ Λ (z − μ_t) (ξ is kept
         // relative to the means), H = [I₃ 0].
-        let mut any = false;
+        let mut added: BTreeMap<usize, DMatrix<f64>> = BTreeMap::new();
         for f in fusions {
             let Some(&b) = self.block.get(&f.key) else {
                 continue;
@@ -1100,11 +1123,61 @@ impl Backend for Seif {
             for k in 0..3 {
                 self.info.xi[b][k] += r[k];
             }
-            any = true;
+            *added
+                .entry(b)
+                .or_insert_with(|| DMatrix::zeros(LANDMARK_DIM, LANDMARK_DIM)) += omega;
         }
-        if any {
+        if added.is_empty() {
+            return;
+        }
+        if self.config.recovery == Recovery::Exact {
             let _ = self.recover_exact();
+            return;
         }
+        // Bounded (docs/seif.md, "Merge slots"): each fused landmark's latest marginal takes
+        // its own term, (Σ⁻¹ + HᵀΛH)⁻¹ (exact for one term on one landmark), and the means
+        // are solved over the robot, the active set and the fused landmarks with the largest
+        // corrections (at most FUSION_BLOCKS); the rest, and the neighbours, are left to the
+        // relaxation's propagating sweeps.
+        for (&b, omega) in &added {
+            if let Some(m) = &self.marginal[b - 1] {
+                let updated = Llt::new(m.clone())
+                    .map(|c| c.inverse() + omega)
+                    .and_then(Llt::new)
+                    .map(|c| c.inverse());
+                self.marginal[b - 1] = updated;
+            }
+        }
+        let mut scored: Vec<(f64, usize)> = added
+            .keys()
+            .filter_map(|&b| {
+                let step = self
+                    .info
+                    .diag(b)
+                    .clone()
+                    .cholesky()?
+                    .solve(&self.info.xi[b]);
+                Some((step.norm(), b))
+            })
+            .collect();
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        for (i, &(_, b)) in scored.iter().enumerate() {
+            if blocks.contains(&b) {
+                continue;
+            }
+            if i < FUSION_BLOCKS {
+                blocks.push(b);
+            } else {
+                self.pending.insert(b);
+            }
+        }
+        // The scoring read each fused block once.
+        self.info.touch(added.len());
+        let _ = self.solve_over(&blocks);
+        // The last local joint predates these terms.
+        self.last_joint = None;
     }
 }
 

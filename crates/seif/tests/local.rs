@@ -9,14 +9,15 @@ mod common;
 use std::collections::BTreeSet;
 
 use common::*;
-use nalgebra::{DMatrix, Matrix6, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Matrix3, Matrix6, UnitQuaternion, Vector3};
 use nekton_geom::camera::PinholeRadtan;
 use nekton_geom::{Pose, body_from_camera_down};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
 use nekton_seif::measure::CameraRig;
 use nekton_seif::pipeline::Stepper;
-use nekton_seif::{Backend, NavState, Seif, SeifConfig, Sparsification};
+use nekton_seif::seif::FUSION_BLOCKS;
+use nekton_seif::{Backend, NavState, PositionFusion, Seif, SeifConfig, Sparsification};
 
 fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
     (a - b).norm() / b.norm()
@@ -397,4 +398,74 @@ fn landmarks_latest_is_the_filter_as_it_stands_without_a_solve() {
         checks += 1;
     });
     assert!(checks >= 3, "{checks}");
+}
+
+/// With relaxation recovery a fusion is a bounded local step (docs/seif.md, "Merge slots"), here
+/// of every landmark of [`line_survey`] to 300: no
+/// exact solve, blocks touched bounded by the fused landmarks plus the robot, the active set
+/// and [`FUSION_BLOCKS`] of them whatever the map; each fused landmark's latest marginal takes
+/// its term exactly, (Σ⁻¹ + HᵀΛH)⁻¹; and only the means it solves move, towards the exact
+/// recovery of the fused filter.
+#[test]
+fn relaxation_fusion_is_a_bounded_local_step() {
+    let cfg = SeifConfig::default();
+    let (mut f, _, _) = line_survey(cfg, 300);
+    let before = f.landmarks_latest();
+    let n = before.len();
+    assert!(n > FUSION_BLOCKS + 10, "{n} landmarks");
+    // Another robot puts every landmark 5 cm off, with 2 cm standard deviation.
+    let info = Matrix3::identity() * 2500.0;
+    let fusions: Vec<PositionFusion> = before
+        .iter()
+        .map(|(k, p, _)| PositionFusion {
+            key: *k,
+            position: p.translation + Vector3::new(0.05, -0.04, 0.03),
+            information: info,
+        })
+        .collect();
+    let (solves, touched) = (f.exact_solves(), f.blocks_touched());
+    f.fuse_positions(&fusions);
+    assert_eq!(f.exact_solves(), solves, "a fusion made an exact solve");
+    let cost = f.blocks_touched() - touched;
+    let local = 1 + cfg.max_active + FUSION_BLOCKS;
+    println!("fusion of {n}: {cost} blocks touched (local problem ≤ {local} blocks)");
+    assert!(cost <= (n + 4 * local) as u64, "{cost} blocks touched");
+    let after = f.landmarks_latest();
+    let mut h = Matrix6::zeros();
+    h.fixed_view_mut::<3, 3>(0, 0).copy_from(&info);
+    for ((k, _, c0), (_, _, c1)) in before.iter().zip(&after) {
+        let want = (c0.try_inverse().unwrap() + h).try_inverse().unwrap();
+        assert!((c1 - want).norm() <= 1e-9 * want.norm(), "landmark {k}");
+    }
+    // Only a bounded set of means moved, each towards the exact recovery of the same fused
+    // filter (the neighbours of the solved blocks were held fixed; the rest are pending for
+    // the propagating sweeps of the frames that follow).
+    let mut exact = f.clone();
+    exact.recover_exact().unwrap();
+    let truth = exact.landmarks_latest();
+    let gap = |m: &[(u32, Pose, Matrix6<f64>)]| -> Vec<f64> {
+        m.iter()
+            .zip(&truth)
+            .map(|((_, p, _), (_, q, _))| (p.translation - q.translation).norm())
+            .collect()
+    };
+    let (g0, g1) = (gap(&before), gap(&after));
+    let moved: Vec<usize> = (0..n)
+        .filter(|&k| before[k].1.translation != after[k].1.translation)
+        .collect();
+    let closer = moved.iter().filter(|&&k| g1[k] < g0[k]).count();
+    let (s0, s1) = (g0.iter().sum::<f64>(), g1.iter().sum::<f64>());
+    println!(
+        "{} means moved, {closer} closer to the exact recovery; mean gap {:.4} -> {:.4} m",
+        moved.len(),
+        s0 / n as f64,
+        s1 / n as f64
+    );
+    assert!(!moved.is_empty() && moved.len() <= FUSION_BLOCKS + cfg.max_active);
+    assert!(
+        closer * 4 >= moved.len() * 3,
+        "{closer} of {} closer",
+        moved.len()
+    );
+    assert!(s1 < s0);
 }

@@ -1,0 +1,133 @@
+//! Dense Cholesky factorisations of the filter's bounded local systems (the relaxation's
+//! Ω_SS, the local marginals' Ω_BB): faer's blocked LLᵀ on one thread. These are the SEIF's
+//! per-frame solves (100–250 dimensions), where nalgebra's unblocked factorisation was the
+//! largest single cost of a team run (docs/seif.md, "Cost per frame"). One thread because
+//! the callers already run one robot per thread, and so that the result does not depend on
+//! the thread count.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt;
+use faer::{MatMut, MatRef, Par};
+use nalgebra::DMatrix;
+
+/// The lower Cholesky factor L of a symmetric positive-definite matrix (L Lᵀ = A).
+pub(crate) struct Llt {
+    /// Column-major n × n; only the lower triangle is meaningful.
+    l: DMatrix<f64>,
+}
+
+impl Llt {
+    /// Factorises `a` (its lower triangle is read). None when it is not positive definite.
+    pub(crate) fn new(mut a: DMatrix<f64>) -> Option<Self> {
+        let n = a.nrows();
+        if n != a.ncols() {
+            return None;
+        }
+        if n == 0 {
+            return Some(Self { l: a });
+        }
+        let mut mem = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(
+            n,
+            Par::Seq,
+            Default::default(),
+        ));
+        let view = MatMut::from_column_major_slice_mut(a.as_mut_slice(), n, n);
+        llt::factor::cholesky_in_place(
+            view,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut mem),
+            Default::default(),
+        )
+        .ok()?;
+        if a.iter().any(|x| !x.is_finite()) {
+            return None;
+        }
+        Some(Self { l: a })
+    }
+
+    fn factor(&self) -> MatRef<'_, f64> {
+        let n = self.l.nrows();
+        MatRef::from_column_major_slice(self.l.as_slice(), n, n)
+    }
+
+    /// A⁻¹ B for a matrix (or a column) B with A's rows.
+    pub(crate) fn solve<R: nalgebra::Dim, C: nalgebra::Dim, S>(
+        &self,
+        b: &nalgebra::Matrix<f64, R, C, S>,
+    ) -> nalgebra::OMatrix<f64, R, C>
+    where
+        S: nalgebra::Storage<f64, R, C>,
+        nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<R, C>,
+    {
+        let mut x = b.clone_owned();
+        let (n, k) = x.shape();
+        if n == 0 || k == 0 {
+            return x;
+        }
+        let rhs = MatMut::from_column_major_slice_mut(x.as_mut_slice(), n, k);
+        let mut mem = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(n, k, Par::Seq));
+        llt::solve::solve_in_place(self.factor(), rhs, Par::Seq, MemStack::new(&mut mem));
+        x
+    }
+
+    /// A⁻¹, symmetric.
+    pub(crate) fn inverse(&self) -> DMatrix<f64> {
+        let n = self.l.nrows();
+        let mut out = DMatrix::zeros(n, n);
+        if n == 0 {
+            return out;
+        }
+        let mut mem = MemBuffer::new(llt::inverse::inverse_scratch::<f64>(n, Par::Seq));
+        llt::inverse::inverse(
+            MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n),
+            self.factor(),
+            Par::Seq,
+            MemStack::new(&mut mem),
+        );
+        // Only the lower triangle is written.
+        for j in 0..n {
+            for i in 0..j {
+                out[(i, j)] = out[(j, i)];
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spd(n: usize) -> DMatrix<f64> {
+        let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 13) % 17) as f64 * 0.1 - 0.8);
+        &a * a.transpose() + DMatrix::identity(n, n)
+    }
+
+    #[test]
+    fn it_equals_nalgebras_cholesky_on_solves_and_inverses() {
+        for n in [1, 6, 15, 75, 201] {
+            let a = spd(n);
+            let b = DMatrix::from_fn(n, 3, |i, j| (i + 2 * j) as f64 - 4.0);
+            let ours = Llt::new(a.clone()).expect("spd");
+            let theirs = a.clone().cholesky().expect("spd");
+            let (x, y) = (ours.solve(&b), theirs.solve(&b));
+            assert!((&x - &y).norm() <= 1e-9 * y.norm(), "n = {n}");
+            let (p, q) = (ours.inverse(), theirs.inverse());
+            assert!((&p - &q).norm() <= 1e-9 * q.norm(), "n = {n}");
+            assert_eq!(p, p.transpose());
+            let v = nalgebra::DVector::from_fn(n, |i, _| i as f64);
+            assert!((ours.solve(&v) - theirs.solve(&v)).norm() <= 1e-9 * v.norm());
+        }
+    }
+
+    #[test]
+    fn it_refuses_what_is_not_positive_definite() {
+        let mut a = spd(10);
+        a[(4, 4)] = -50.0;
+        assert!(Llt::new(a).is_none());
+        let nan = DMatrix::from_element(3, 3, f64::NAN);
+        assert!(Llt::new(nan).is_none());
+        assert!(Llt::new(DMatrix::zeros(2, 3)).is_none());
+    }
+}

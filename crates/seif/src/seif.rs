@@ -294,6 +294,18 @@ impl Seif {
         true
     }
 
+    /// Block `j`'s own correction ‖Ω_jj⁻¹ ξ_j‖ (the step a solve of it alone would take); None
+    /// when Ω_jj is not positive definite.
+    fn own_correction(&self, j: usize) -> Option<f64> {
+        let step = self
+            .info
+            .diag(j)
+            .clone()
+            .cholesky()?
+            .solve(&self.info.xi[j]);
+        Some(step.norm())
+    }
+
     /// The pending blocks with the largest own correction ‖Ω_jj⁻¹ ξ_j‖, at most `extra`,
     /// largest first (ties by block); prunes the pending set to [`PENDING_CAP`] × `extra`.
     fn frontier(&mut self, extra: usize) -> Vec<usize> {
@@ -301,15 +313,7 @@ impl Seif {
         let mut scored: Vec<(f64, usize)> = self
             .pending
             .iter()
-            .filter_map(|&j| {
-                let step = self
-                    .info
-                    .diag(j)
-                    .clone()
-                    .cholesky()?
-                    .solve(&self.info.xi[j]);
-                Some((step.norm(), j))
-            })
+            .filter_map(|&j| Some((self.own_correction(j)?, j)))
             .filter(|(n, _)| *n > PENDING_MIN_STEP)
             .collect();
         scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
@@ -615,6 +619,8 @@ impl Seif {
         // Covariance of the robot from its neighbourhood (robot + active landmarks, the rest
         // held fixed): constant time, unlike the global marginal.
         let Some(local) = Llt::new(dense.clone()) else {
+            // Counted like every failed factorisation; the reserved observation is dropped.
+            self.failures += 1;
             return;
         };
         let cov = local
@@ -1150,15 +1156,7 @@ impl Backend for Seif {
         }
         let mut scored: Vec<(f64, usize)> = added
             .keys()
-            .filter_map(|&b| {
-                let step = self
-                    .info
-                    .diag(b)
-                    .clone()
-                    .cholesky()?
-                    .solve(&self.info.xi[b]);
-                Some((step.norm(), b))
-            })
+            .filter_map(|&b| Some((self.own_correction(b)?, b)))
             .collect();
         scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         let mut blocks = vec![ROBOT];

@@ -279,7 +279,7 @@ impl RobotRun<'_> {
 impl Member for RobotRun<'_> {
     fn own_map(&mut self) -> Vec<MapEntry> {
         let landmarks = match &mut self.own {
-            Some((filter, _)) => filter.landmarks_summary(),
+            Some((filter, _)) => filter.landmarks(),
             None => Vec::new(),
         };
         self.entries(landmarks)

@@ -75,14 +75,6 @@ pub trait Backend {
     fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
         self.landmarks()
     }
-    /// The map for a team summary of the filter's own observations: the exact means, and the
-    /// exact marginals at least of the landmarks observed since the previous call; a filter
-    /// may keep the others' marginals from an earlier exact read (information only added
-    /// since, they have only shrunk, so what is sent errs on the conservative side). The
-    /// default is [`Backend::landmarks`].
-    fn landmarks_summary(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        self.landmarks()
-    }
     /// [`Backend::landmarks_latest`] restricted to `keys` (unknown keys skipped), ascending by
     /// key: what a merge slot gates a source's new landmarks against. The default is
     /// [`Backend::landmarks_of`].

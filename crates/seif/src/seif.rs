@@ -116,10 +116,6 @@ pub struct Seif {
     grid: LandmarkGrid,
     /// Factorisations that failed (see [`Backend::solver_failures`]).
     failures: u64,
-    /// [`Backend::landmarks_summary`] calls so far, and the frames of the last
-    /// [`SUMMARY_WINDOW`] of them, oldest first.
-    summary_reads: u64,
-    summary_frames: std::collections::VecDeque<u64>,
     /// Counters for reports.
     pub stats: SeifStats,
 }
@@ -136,9 +132,6 @@ pub struct SeifStats {
     pub exact_solves: u64,
     /// Landmark blocks solved by the propagating sweeps of mean recovery.
     pub propagated: u64,
-    /// Scalar columns of the selected inverse computed by [`Backend::landmarks_summary`]'s
-    /// partial reads (the whole map's columns on a full read are not counted here).
-    pub summary_columns: u64,
     /// ESEIF frames over the active bound with no consistent relocalisation source, cut back
     /// to the bound by SEIF sparsification instead (so the active set, and the per-frame cost,
     /// stay bounded).
@@ -152,18 +145,6 @@ const PENDING_CAP: usize = 4;
 const PENDING_MIN_STEP: f64 = 1e-9;
 
 const ROBOT: usize = 0;
-
-/// Every this many [`Backend::landmarks_summary`] reads (the first included) is a full one:
-/// every landmark's marginal exact; the others compute the marginals of the landmarks observed
-/// recently ([`SUMMARY_WINDOW`]) only. With a 5 s summary period, a full read a minute.
-pub const SUMMARY_FULL_EVERY: u64 = 12;
-
-/// A partial [`Backend::landmarks_summary`] read computes the marginals of the landmarks
-/// observed since the read this many reads back. A landmark's marginal keeps shrinking for
-/// a while after it leaves the view (it is still correlated with the robot): with the last
-/// read's landmarks only (a window of 1) four-auvs-reuse's map RMSE rose from 0.0165 to
-/// 0.0196 m, with a window of 3 to 0.0200 m; with 10 (50 s) it is unchanged.
-pub const SUMMARY_WINDOW: usize = 10;
 
 /// With relaxation recovery a fusion ([`Backend::fuse_positions`]) solves the means over the
 /// robot, the active set and at most this many of the fused landmarks (the largest
@@ -195,8 +176,6 @@ impl Seif {
             last_joint: None,
             grid: LandmarkGrid::default(),
             failures: 0,
-            summary_reads: 0,
-            summary_frames: std::collections::VecDeque::new(),
             stats: SeifStats::default(),
         }
     }
@@ -994,45 +973,6 @@ impl Backend for Seif {
     }
 
     fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        (0..self.landmarks.len()).map(|i| self.latest(i)).collect()
-    }
-
-    /// Exact means by a sparse Cholesky; on every [`SUMMARY_FULL_EVERY`]-th read every
-    /// marginal (the selected inverse), on the others those of the landmarks observed since
-    /// the previous read (or never estimated) from the selected inverse on their columns'
-    /// closure ([`crate::solve::SparseFactor::block_marginals_of`]); the rest keep their last
-    /// exact marginal.
-    fn landmarks_summary(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        self.summary_reads += 1;
-        let since = self.summary_frames.front().copied().unwrap_or(0);
-        self.summary_frames.push_back(self.frame);
-        while self.summary_frames.len() > SUMMARY_WINDOW {
-            self.summary_frames.pop_front();
-        }
-        if (self.summary_reads - 1).is_multiple_of(SUMMARY_FULL_EVERY) {
-            return self.landmarks();
-        }
-        let recent: Vec<usize> = (0..self.landmarks.len())
-            .filter(|&i| self.last_seen[i] >= since || self.marginal[i].is_none())
-            .map(|i| i + 1)
-            .collect();
-        let Some(factor) = self.recover_exact() else {
-            return (0..self.landmarks.len())
-                .map(|i| {
-                    (
-                        self.keys[i],
-                        self.landmarks[i],
-                        Matrix6::identity() * f64::INFINITY,
-                    )
-                })
-                .collect();
-        };
-        let (covs, columns) = factor.block_marginals_of(&recent);
-        self.stats.summary_columns += columns as u64;
-        for (&b, c) in recent.iter().zip(covs) {
-            self.marginal[b - 1] = Some(c);
-        }
-        self.last_joint = None;
         (0..self.landmarks.len()).map(|i| self.latest(i)).collect()
     }
 

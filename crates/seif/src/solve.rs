@@ -216,14 +216,6 @@ impl SparseFactor {
     /// Z_ij = −(1/L_jj) Σ_{k∈S_j} L_kj Z_ik (i ∈ S_j) and
     /// Z_jj = 1/L_jj² − (1/L_jj) Σ_{k∈S_j} L_kj Z_kj; every Z_ik it reads lies on the pattern.
     fn selected_inverse(&self) -> Vec<f64> {
-        self.selected_inverse_on(None)
-    }
-
-    /// [`SparseFactor::selected_inverse`] on the columns `keep` marks only (all when None);
-    /// `keep` must be closed under the pattern (every row below the diagonal of a kept
-    /// column is kept: [`SparseFactor::closure`]), and then Z on the kept columns equals the
-    /// full selected inverse's. The other columns are left at 0.
-    fn selected_inverse_on(&self, keep: Option<&[bool]>) -> Vec<f64> {
         let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
         let l = &self.values;
         let mut z = vec![0.0; l.len()];
@@ -235,9 +227,6 @@ impl SparseFactor {
         let mut local = vec![usize::MAX; self.n];
         let mut acc: Vec<f64> = Vec::new();
         for j in (0..self.n).rev() {
-            if keep.is_some_and(|k| !k[j]) {
-                continue;
-            }
             let (start, end) = (cp[j], cp[j + 1]);
             let ljj = l[start];
             let rows = &ri[start + 1..end];
@@ -274,53 +263,13 @@ impl SparseFactor {
     /// inverse.
     pub fn block_marginals(&self) -> Vec<DMatrix<f64>> {
         let z = self.selected_inverse();
-        let all: Vec<usize> = (0..self.dims.len()).collect();
-        self.diagonal_blocks(&z, &all)
-    }
-
-    /// The marginal covariances of `blocks` only, in their order, from the selected inverse
-    /// on the columns they need: the closure of their columns under the pattern of L (their
-    /// ancestors in the elimination tree). Equal to [`SparseFactor::block_marginals`]'s
-    /// entries; also returns how many of the n columns were computed (the cost, without a
-    /// clock).
-    pub fn block_marginals_of(&self, blocks: &[usize]) -> (Vec<DMatrix<f64>>, usize) {
-        let keep = self.closure(blocks);
-        let z = self.selected_inverse_on(Some(&keep));
-        (
-            self.diagonal_blocks(&z, blocks),
-            keep.iter().filter(|&&k| k).count(),
-        )
-    }
-
-    /// The columns of `blocks` and every column reachable from them through the rows below
-    /// the diagonal (rows are after their column, so one ascending pass closes the set).
-    fn closure(&self, blocks: &[usize]) -> Vec<bool> {
-        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
-        let mut keep = vec![false; self.n];
-        for &b in blocks {
-            for c in 0..self.dims[b] {
-                keep[self.offset[b] + c] = true;
-            }
-        }
-        for j in 0..self.n {
-            if keep[j] {
-                for &i in &ri[cp[j] + 1..cp[j + 1]] {
-                    keep[i] = true;
-                }
-            }
-        }
-        keep
-    }
-
-    fn diagonal_blocks(&self, z: &[f64], blocks: &[usize]) -> Vec<DMatrix<f64>> {
         let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
         let at = |row: usize, col: usize| -> f64 {
             let s = &ri[cp[col]..cp[col + 1]];
             s.binary_search(&row).map_or(0.0, |p| z[cp[col] + p])
         };
-        blocks
-            .iter()
-            .map(|&b| {
+        (0..self.dims.len())
+            .map(|b| {
                 let o = self.offset[b];
                 DMatrix::from_fn(self.dims[b], self.dims[b], |r, c| {
                     let (hi, lo) = if r >= c { (r, c) } else { (c, r) };
@@ -328,11 +277,6 @@ impl SparseFactor {
                 })
             })
             .collect()
-    }
-
-    /// Number of scalar columns (the dimension of Ω).
-    pub fn columns(&self) -> usize {
-        self.n
     }
 }
 
@@ -559,25 +503,6 @@ pub(crate) mod tests {
     }
 
     /// A matrix that is not positive definite is an error, not a wrong answer.
-    /// The marginals of a few blocks from the selected inverse on their closure equal the
-    /// whole selected inverse's, and the closure of late-eliminated blocks is part of the
-    /// columns.
-    #[test]
-    fn marginals_of_some_blocks_equal_the_whole_selected_inverse() {
-        let info = seif_shaped(300, 10, 5);
-        let f = SparseFactor::new(&info).unwrap();
-        let all = f.block_marginals();
-        let wanted = [0usize, 1, 2, 150, 299];
-        let (some, columns) = f.block_marginals_of(&wanted);
-        for (b, m) in wanted.iter().zip(&some) {
-            assert!((m - &all[*b]).norm() <= 1e-12 * all[*b].norm(), "block {b}");
-        }
-        assert!(columns >= wanted.iter().map(|&b| info.dim(b)).sum::<usize>());
-        assert!(columns <= f.columns());
-        let (none, zero) = f.block_marginals_of(&[]);
-        assert!(none.is_empty() && zero == 0);
-    }
-
     #[test]
     fn an_indefinite_matrix_is_an_error() {
         let mut info = seif_shaped(20, 5, 3);

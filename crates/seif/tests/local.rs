@@ -16,7 +16,7 @@ use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
 use nekton_seif::measure::CameraRig;
 use nekton_seif::pipeline::Stepper;
-use nekton_seif::seif::{FUSION_BLOCKS, SUMMARY_FULL_EVERY};
+use nekton_seif::seif::FUSION_BLOCKS;
 use nekton_seif::{Backend, NavState, PositionFusion, Seif, SeifConfig, Sparsification};
 
 fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
@@ -468,68 +468,4 @@ fn relaxation_fusion_is_a_bounded_local_step() {
         moved.len()
     );
     assert!(s1 < s0);
-}
-
-/// `landmarks_summary` (a team summary of the own map): the first read and every
-/// `SUMMARY_FULL_EVERY`-th are the exact map; in between, the means are exact and so are the
-/// marginals of the landmarks observed since the previous read, and the others keep their
-/// last exact marginal, whose position block (what a summary sends) is no smaller than the
-/// exact one now: stale, conservative. (The full 6 × 6 block is not always: with a shorter
-/// window, 2 of 53 stale marginals were smaller in one direction by 5% of its eigenvalue,
-/// SEIF's sparsification moving uncertainty between a landmark's position and orientation.)
-#[test]
-fn summary_reads_are_exact_where_the_robot_looked_and_conservative_elsewhere() {
-    let s = scenario("two-auvs", 1);
-    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
-    let i = inputs(&s, &sim, &sim.robots[0]);
-    let mut f = seif(&i, SeifConfig::default());
-    let (mut reads, mut partial, mut stale) = (0, 0, 0);
-    // Reads every 4 frames, so that the window of SUMMARY_WINDOW reads leaves landmarks out.
-    stepped(&mut f, &i, 4, &mut |f, keys, _| {
-        if keys.is_empty() {
-            return;
-        }
-        let mut exact_filter = f.clone();
-        let exact = exact_filter.landmarks();
-        let solves = f.stats.exact_solves;
-        let before = f.stats.summary_columns;
-        let summary = f.landmarks_summary();
-        reads += 1;
-        assert_eq!(f.stats.exact_solves, solves + 1, "one factorisation a read");
-        assert_eq!(summary.len(), exact.len());
-        let full = (reads - 1) % SUMMARY_FULL_EVERY == 0;
-        if !full {
-            partial += 1;
-            assert!(
-                f.stats.summary_columns > before,
-                "a partial read computed nothing"
-            );
-        }
-        for ((k, p, c), (k2, p2, c2)) in summary.iter().zip(&exact) {
-            assert_eq!(k, k2);
-            assert!(p.approx_eq(p2, 1e-9), "{k}: mean");
-            let d = c - c2;
-            if d.norm() <= 1e-9 * c2.norm() {
-                continue;
-            }
-            assert!(!full, "{k}: a full read differs from the exact one");
-            stale += 1;
-            // The position block, what a summary sends.
-            let low = d
-                .fixed_view::<3, 3>(0, 0)
-                .into_owned()
-                .symmetric_eigen()
-                .eigenvalues
-                .min();
-            assert!(
-                low >= -1e-9 * c2.norm(),
-                "{k}: kept position marginal smaller than the exact one ({low:e})"
-            );
-        }
-    });
-    println!("{reads} reads, {partial} partial, {stale} stale marginals");
-    assert!(
-        partial >= 2 && stale > 0,
-        "{reads} reads, {partial} partial, {stale} stale"
-    );
 }

@@ -791,7 +791,8 @@ impl Team {
                 None => {}
             }
         }
-        if let Some(nav) = nav_points.as_ref().filter(|_| need_align) {
+        // Set only by a screen that aligned.
+        if let Some(nav) = nav_points.as_ref() {
             let mine = evidence(r, nav);
             if let Some(link) = Self::align_to(cfg, (j, s), &mine, &source_points) {
                 if better(r, &mine, &link) {

@@ -49,6 +49,13 @@ fn stepped(
     }
 }
 
+/// The inputs of two-auvs' (seed 1) first robot.
+fn two_auvs_auv0() -> Inputs {
+    let s = scenario("two-auvs", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    inputs(&s, &sim, &sim.robots[0])
+}
+
 /// Without sparsification every landmark is linked to the robot, the local problem is the
 /// whole state and the local marginals are the exact ones (relative 1e-9): the robot's, every
 /// landmark's and every robot–landmark cross-covariance, and the pose covariance.
@@ -262,9 +269,7 @@ fn blocks_touched_per_frame_stay_bounded_as_the_map_grows_to_5000() {
 /// keep the robot linked to at most `max_active` landmarks after every frame.
 #[test]
 fn seif_deactivates_and_eseif_relocalises_on_two_auvs() {
-    let s = scenario("two-auvs", 1);
-    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
-    let i = inputs(&s, &sim, &sim.robots[0]);
+    let i = two_auvs_auv0();
     for sparsification in [Sparsification::Seif, Sparsification::Eseif] {
         let cfg = SeifConfig {
             sparsification,
@@ -336,9 +341,7 @@ fn eseif_keeps_its_active_bound_on_a_long_line() {
 /// SEIF sparsified, and skips unknown keys.
 #[test]
 fn landmarks_of_equals_the_whole_maps_entries() {
-    let s = scenario("two-auvs", 1);
-    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
-    let i = inputs(&s, &sim, &sim.robots[0]);
+    let i = two_auvs_auv0();
     let mut f = seif(&i, SeifConfig::default());
     let mut checks = 0;
     stepped(&mut f, &i, 150, &mut |f, keys, _| {
@@ -370,9 +373,7 @@ fn landmarks_of_equals_the_whole_maps_entries() {
 /// definite); right after an exact read (`landmarks`) it gives exactly that read.
 #[test]
 fn landmarks_latest_is_the_filter_as_it_stands_without_a_solve() {
-    let s = scenario("two-auvs", 1);
-    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
-    let i = inputs(&s, &sim, &sim.robots[0]);
+    let i = two_auvs_auv0();
     let mut f = seif(&i, SeifConfig::default());
     let mut checks = 0;
     stepped(&mut f, &i, 150, &mut |f, keys, _| {

@@ -6,7 +6,10 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
-use nekton_scenario::{Scenario, ScenarioError};
+use nekton_pipeline as pipeline;
+use nekton_scenario::Scenario;
+
+use crate::progress::Terminal;
 
 /// Exit code for bad input (clap uses the same for bad arguments).
 const EXIT_BAD_INPUT: u8 = 2;
@@ -102,14 +105,14 @@ struct RunArgs {
     out: PathBuf,
     /// Estimator.
     #[arg(long, value_enum, default_value = "seif")]
-    backend: crate::run::BackendKind,
+    backend: BackendArg,
     /// Data association: jcbb (ids as evidence, one frame's detections matched jointly),
     /// nn (gated nearest neighbour) or id (trust ids: the naive baseline, wrong when ids repeat).
     #[arg(long, value_enum, default_value = "jcbb")]
-    association: crate::run::AssociationKind,
+    association: AssociationArg,
     /// Front-end: AprilTag on the images, or the dataset's labels plus pixel noise.
     #[arg(long, value_enum, default_value = "apriltag")]
-    frontend: crate::run::FrontendKind,
+    frontend: FrontendArg,
     /// Corner noise the labels front-end adds (and the filter assumes), pixels.
     #[arg(long, default_value_t = 0.5)]
     label_noise_px: f64,
@@ -126,11 +129,11 @@ struct RunArgs {
     /// links, merging), alone (no communication) or central (the reference: one joint EKF
     /// over all robots from their known starts, formation-coupled where the scenario is).
     #[arg(long, value_enum, default_value = "decentral")]
-    mode: crate::run::ModeKind,
+    mode: ModeArg,
     /// How a robot matches another's landmarks: geometric (ids verified by RANSAC and
     /// Mahalanobis gating) or id (trust ids, the naive baseline).
     #[arg(long, value_enum, default_value = "geometric")]
-    merge: crate::run::MergeKind,
+    merge: MergeArg,
     /// Take the map frames from the scenario's start poses instead of estimating the
     /// alignment between robots' maps.
     #[arg(long)]
@@ -148,7 +151,7 @@ struct RunArgs {
     #[arg(long)]
     no_coupling: bool,
     /// Central mode: spread of the formation error the coupling factor assumes, metres.
-    #[arg(long, default_value_t = crate::run::DEFAULT_COUPLING_SIGMA_M)]
+    #[arg(long, default_value_t = pipeline::DEFAULT_COUPLING_SIGMA_M)]
     coupling_sigma: f64,
     /// Benchmarking: a wall-time budget for the run, seconds from its start; once spent, the
     /// filters process no more frames, and the summary and timing.json say how many were
@@ -162,7 +165,7 @@ struct RunArgs {
 
 impl RunArgs {
     /// The checked run settings (a bad value is the user's input's fault).
-    fn options(&self) -> anyhow::Result<crate::run::RunOptions> {
+    fn options(&self) -> anyhow::Result<pipeline::RunOptions> {
         if !(self.coupling_sigma.is_finite() && self.coupling_sigma > 0.0) {
             return Err(bad_input(anyhow::anyhow!(
                 "--coupling-sigma = {}: must be a positive number of metres",
@@ -194,16 +197,21 @@ impl RunArgs {
         if let Some(b) = self.time_budget_s {
             check_budget("--time-budget-s", b)?;
         }
-        Ok(crate::run::RunOptions {
-            frontend: self.frontend,
-            backend: self.backend,
-            association: self.association,
+        if self.roi && self.mode == ModeArg::Central {
+            return Err(bad_input(anyhow::anyhow!(
+                "--roi is not available with --mode central (use decentral or alone)"
+            )));
+        }
+        Ok(pipeline::RunOptions {
+            frontend: self.frontend.into(),
+            backend: self.backend.into(),
+            association: self.association.into(),
             label_noise_px: self.label_noise_px,
             seed: self.seed,
             max_active: self.max_active,
             tag_size_m: self.tag_size,
-            mode: self.mode,
-            merge: self.merge,
+            mode: self.mode.into(),
+            merge: self.merge.into(),
             known_initial_poses: self.known_initial_poses,
             corrupt_rate: self.corrupt_rate,
             roi: self.roi,
@@ -211,6 +219,105 @@ impl RunArgs {
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
         })
+    }
+}
+
+/// `--frontend`: where the tag measurements come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FrontendArg {
+    /// AprilTag detection on the images.
+    Apriltag,
+    /// The exact corner labels plus Gaussian pixel noise (no images needed).
+    Labels,
+}
+
+impl From<FrontendArg> for pipeline::FrontendKind {
+    fn from(a: FrontendArg) -> Self {
+        match a {
+            FrontendArg::Apriltag => Self::Apriltag,
+            FrontendArg::Labels => Self::Labels,
+        }
+    }
+}
+
+/// `--backend`: the estimator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BackendArg {
+    /// Sparse extended information filter.
+    Seif,
+    /// Exactly sparse extended information filter.
+    Eseif,
+    /// Dense EKF baseline.
+    Ekf,
+}
+
+impl From<BackendArg> for pipeline::BackendKind {
+    fn from(a: BackendArg) -> Self {
+        match a {
+            BackendArg::Seif => Self::Seif,
+            BackendArg::Eseif => Self::Eseif,
+            BackendArg::Ekf => Self::Ekf,
+        }
+    }
+}
+
+/// `--association`: how detections are matched with landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum AssociationArg {
+    /// Trust tag ids (wrong when ids repeat): the naive baseline, not the default.
+    Id,
+    /// Id plus χ² 99% gating of the predicted corners, nearest compatible.
+    Nn,
+    /// Joint compatibility branch and bound over each frame's detections.
+    Jcbb,
+}
+
+impl From<AssociationArg> for pipeline::AssociationKind {
+    fn from(a: AssociationArg) -> Self {
+        match a {
+            AssociationArg::Id => Self::Id,
+            AssociationArg::Nn => Self::Nn,
+            AssociationArg::Jcbb => Self::Jcbb,
+        }
+    }
+}
+
+/// `--mode`: how the robots work together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ModeArg {
+    /// Each robot its own filter; map summaries exchanged over the acoustic links and merged.
+    Decentral,
+    /// Each robot alone: no messages, no merges.
+    Alone,
+    /// The reference: one joint EKF over all robots and one map (known initial poses).
+    Central,
+}
+
+impl From<ModeArg> for pipeline::ModeKind {
+    fn from(a: ModeArg) -> Self {
+        match a {
+            ModeArg::Decentral => Self::Decentral,
+            ModeArg::Alone => Self::Alone,
+            ModeArg::Central => Self::Central,
+        }
+    }
+}
+
+/// `--merge`: how a receiver matches another robot's landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum MergeArg {
+    /// Id matches verified geometrically (RANSAC + Mahalanobis).
+    Geometric,
+    /// Trust tag ids (the naive baseline).
+    Id,
+}
+
+impl From<MergeArg> for pipeline::MergeKind {
+    fn from(a: MergeArg) -> Self {
+        match a {
+            MergeArg::Geometric => Self::Geometric,
+            MergeArg::Id => Self::Id,
+        }
     }
 }
 
@@ -272,23 +379,8 @@ enum BenchWhat {
 
 /// A wall-time budget in seconds must be a finite number ≥ 0 (0: stop before the first frame).
 pub(crate) fn check_budget(flag: &str, seconds: f64) -> anyhow::Result<()> {
-    if (0.0..=MAX_BUDGET_S).contains(&seconds) {
-        Ok(())
-    } else {
-        Err(bad_input(anyhow::anyhow!(
-            "{flag} = {seconds}: must be a number of seconds in [0, {MAX_BUDGET_S}]"
-        )))
-    }
+    Ok(pipeline::check_budget(flag, seconds)?)
 }
-
-/// The largest time budget accepted, seconds: a week, longer than any run (and far from where
-/// adding it to an `Instant` could overflow).
-const MAX_BUDGET_S: f64 = 604_800.0;
-
-/// An error that is the user's input's fault: reported with exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-struct BadInput(String);
 
 /// Parses arguments, runs the subcommand, and turns any error into one line and an exit code.
 pub(crate) fn main() -> ExitCode {
@@ -299,7 +391,11 @@ pub(crate) fn main() -> ExitCode {
             let line = format!("{err:#}").replace('\n', " ");
             // Nothing sensible is left to do if stderr itself is gone.
             let _ = writeln!(std::io::stderr(), "error: {line}");
-            if err.chain().any(|c| c.is::<BadInput>()) {
+            let bad = err.chain().any(|c| {
+                c.downcast_ref::<pipeline::Error>()
+                    .is_some_and(pipeline::Error::is_bad_input)
+            });
+            if bad {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 ExitCode::from(EXIT_FAILURE)
@@ -329,7 +425,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if let Some(seed) = seed {
                 s.seed = seed;
             }
-            let summary = crate::generate::generate(&s, &out, force, !no_images)?;
+            let summary = pipeline::generate(&s, &out, force, !no_images, &Terminal::default())?;
             writeln!(std::io::stdout(), "{}: {summary}", out.display())
                 .context("writing to stdout")?;
             Ok(())
@@ -345,7 +441,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "--tag-size: must be a positive number of metres"
                 )));
             }
-            let summary = crate::run::detect(&dataset, &out, tag_size, force)?;
+            let summary = pipeline::detect(&dataset, &out, tag_size, force, &Terminal::default())?;
             let mut stdout = std::io::stdout();
             for line in &summary.lines {
                 writeln!(stdout, "{line}").context("writing to stdout")?;
@@ -358,11 +454,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             results,
             out,
         } => {
-            let e = crate::eval_cmd::eval(&dataset, &results, &out)?;
+            let e = pipeline::evaluate(&dataset, &results, &out)?;
             print_eval(&e)
         }
         Command::Demo { out, scenario } => {
-            let e = crate::eval_cmd::demo(&out, &scenario)?;
+            let e = pipeline::demo(&out, &scenario, &Terminal::default())?;
             print_eval(&e)
         }
         Command::Bench {
@@ -431,7 +527,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Run(args) => {
             let opts = args.options()?;
-            let summary = crate::run::run(&args.dataset, &args.out, &opts, args.force)?;
+            let summary = pipeline::run(
+                &args.dataset,
+                &args.out,
+                &opts,
+                args.force,
+                &Terminal::default(),
+            )?;
             let mut stdout = std::io::stdout();
             for line in &summary.lines {
                 writeln!(stdout, "{line}").context("writing to stdout")?;
@@ -440,16 +542,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
-}
-
-/// `n` and a regular noun (plural: noun + "s", as every count the CLI prints is), singular
-/// only for exactly 1: `1 robot`, `0 robots`, `2 robots`.
-pub(crate) fn count<N>(n: N, noun: &str) -> String
-where
-    N: Copy + std::fmt::Display + PartialEq + From<u8>,
-{
-    let plural = if n == N::from(1) { "" } else { "s" };
-    format!("{n} {noun}{plural}")
 }
 
 /// A progress note on stderr (stdout stays for results).
@@ -462,7 +554,7 @@ pub(crate) fn warn(message: &str) {
     let _ = writeln!(std::io::stderr(), "warning: {}", message.replace('\n', " "));
 }
 
-fn print_eval(e: &crate::eval_cmd::EvalOutput) -> anyhow::Result<()> {
+fn print_eval(e: &pipeline::EvalOutput) -> anyhow::Result<()> {
     let mut stdout = std::io::stdout();
     writeln!(stdout, "report: {}", e.report_md.display()).context("writing to stdout")?;
     for line in &e.summary {
@@ -474,21 +566,12 @@ fn print_eval(e: &crate::eval_cmd::EvalOutput) -> anyhow::Result<()> {
 /// Marks an error as the user's input's fault (exit code 2), keeping its message.
 pub(crate) fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
     let err = err.into();
-    anyhow::Error::new(BadInput(format!("{err:#}")))
+    anyhow::Error::new(pipeline::Error::BadInput(format!("{err:#}")))
 }
 
 /// Loads a scenario, reporting any problem as bad input that names the file.
 pub(crate) fn load_scenario(path: &Path) -> anyhow::Result<Scenario> {
-    Scenario::load(path).map_err(|e| {
-        let msg = match &e {
-            // The I/O error already names the path.
-            ScenarioError::Io { .. } => e.to_string(),
-            // `file:line:column: message`, like a compiler.
-            ScenarioError::Parse { .. } => format!("{}:{e}", path.display()),
-            _ => format!("{}: {e}", path.display()),
-        };
-        anyhow::Error::new(BadInput(msg))
-    })
+    Ok(pipeline::load_scenario(path)?)
 }
 
 /// A panic is a bug, but the user still gets one line and a non-zero exit, not a backtrace.
@@ -525,14 +608,7 @@ mod tests {
             panic!("not the run command");
         };
         let opts = args.options().expect("defaults are valid");
-        assert_eq!(opts, crate::run::RunOptions::default());
-        assert_eq!(opts.association, crate::run::AssociationKind::Jcbb);
-    }
-
-    #[test]
-    fn counts_are_singular_only_for_one() {
-        assert_eq!(count(1_usize, "robot"), "1 robot");
-        assert_eq!(count(0_usize, "robot"), "0 robots");
-        assert_eq!(count(2_u64, "link slot"), "2 link slots");
+        assert_eq!(opts, pipeline::RunOptions::default());
+        assert_eq!(opts.association, pipeline::AssociationKind::Jcbb);
     }
 }

@@ -1,7 +1,13 @@
 //! Progress bars: drawn on a terminal, silent otherwise (indicatif hides itself when stderr is
-//! not a TTY, so CI logs and pipes stay clean).
+//! not a TTY, so CI logs and pipes stay clean). [`Terminal`] is the library's
+//! [`Observer`]: a bar per task, warnings and notes as lines on stderr.
+
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::sync::Mutex;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nekton_pipeline::Observer;
 
 /// Steps of a fractional progress bar.
 const STEPS: u64 = 1000;
@@ -20,4 +26,57 @@ pub(crate) fn fraction_bar(label: &str) -> ProgressBar {
 /// Sets a fraction bar to `fraction` of the way.
 pub(crate) fn set_fraction(bar: &ProgressBar, fraction: f64) {
     bar.set_position((fraction.clamp(0.0, 1.0) * STEPS as f64).round() as u64);
+}
+
+/// The command line's observer: one bar per task while it runs, warnings as
+/// `warning: …` lines and notes as plain lines on stderr (stdout stays for results).
+#[derive(Default)]
+pub(crate) struct Terminal {
+    bars: Mutex<BTreeMap<String, ProgressBar>>,
+}
+
+impl Terminal {
+    fn with_bars<R>(&self, f: impl FnOnce(&mut BTreeMap<String, ProgressBar>) -> R) -> R {
+        // A panic elsewhere while the lock was held leaves bars that are still usable.
+        let mut bars = self
+            .bars
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        f(&mut bars)
+    }
+}
+
+impl Observer for Terminal {
+    fn progress(&self, task: &str, fraction: f64) {
+        self.with_bars(|bars| {
+            let bar = bars
+                .entry(task.to_owned())
+                .or_insert_with(|| fraction_bar(task));
+            set_fraction(bar, fraction);
+        });
+    }
+
+    fn done(&self, task: &str) {
+        if let Some(bar) = self.with_bars(|bars| bars.remove(task)) {
+            bar.finish_and_clear();
+        }
+    }
+
+    fn warning(&self, message: &str) {
+        crate::cli::warn(message);
+    }
+
+    fn note(&self, message: &str) {
+        crate::cli::note(message);
+    }
+}
+
+impl Drop for Terminal {
+    fn drop(&mut self) {
+        // Bars of tasks that never said they were done (an error stopped them) go too.
+        for bar in self.with_bars(std::mem::take).into_values() {
+            bar.finish_and_clear();
+        }
+        let _ = std::io::stderr().flush();
+    }
 }

@@ -48,8 +48,8 @@ pub(crate) fn bench_frontend(dataset: &Path, out: &Path) -> anyhow::Result<Value
         .first()
         .cloned()
         .ok_or_else(|| anyhow::anyhow!("no robot"))?;
-    let camera = crate::run::camera_rig(&ds, &robot)?.camera;
-    let tag_size = crate::run::dataset_scenario(&ds).map_or(0.25, |s| s.tags.size_m);
+    let camera = nekton_pipeline::input::camera_rig(&ds, &robot)?.camera;
+    let tag_size = nekton_pipeline::input::dataset_scenario(&ds).map_or(0.25, |s| s.tags.size_m);
     let labels = ds
         .read_visible_labels(&robot)
         .map_err(crate::cli::bad_input)?;
@@ -256,15 +256,15 @@ fn bench_roi(
     use nekton_seif::pipeline;
     use nekton_seif::{Backend, Seif, SeifConfig};
 
-    let scenario = crate::run::dataset_scenario(ds);
+    let scenario = nekton_pipeline::input::dataset_scenario(ds);
     // `nekton run`'s defaults: 0.5 px corner noise, the scenario's depth noise and bias priors.
-    let crate::run::RobotSensors {
+    let nekton_pipeline::input::RobotSensors {
         rig,
         imu,
         depth,
         cfg,
         first_imu,
-    } = crate::run::robot_sensors(ds, robot, 0.5, scenario.as_ref())?;
+    } = nekton_pipeline::input::robot_sensors(ds, robot, 0.5, scenario.as_ref())?;
     let labels = ds
         .read_visible_labels(robot)
         .map_err(crate::cli::bad_input)?;
@@ -313,7 +313,8 @@ fn bench_roi(
         let full_out = full_fe.process(grey);
         full.ms.push(start.elapsed().as_secs_f64() * 1e3);
         let start = Instant::now();
-        let prediction = crate::predict::predict_in_view(backend, &rig, &tag_of_key, tag_size);
+        let prediction =
+            nekton_pipeline::predict::predict_in_view(backend, &rig, &tag_of_key, tag_size);
         predict_ms.push(start.elapsed().as_secs_f64() * 1e3);
         let start = Instant::now();
         let guided_out = guided_fe.process_guided(grey, &mut planner, &prediction.candidates);
@@ -342,7 +343,8 @@ fn bench_roi(
         // JCBB association of the guided detections, as `nekton run`'s default.
         let accepted = &guided_out.output.accepted;
         let observed: Vec<Observed> = accepted.iter().map(Observed::from).collect();
-        let predictor = crate::predict::predict(backend, &rig, &tag_of_key, &observed, tag_size);
+        let predictor =
+            nekton_pipeline::predict::predict(backend, &rig, &tag_of_key, &observed, tag_size);
         let decisions = associate(
             Method::Jcbb,
             &observed,
@@ -362,7 +364,7 @@ fn bench_roi(
                 }
                 Target::Reject => continue,
             };
-            let s = crate::run::downward_solution(&m.pose);
+            let s = nekton_pipeline::detection::downward_solution(&m.pose);
             observations.push(TagObservation {
                 key,
                 size_m: tag_size,

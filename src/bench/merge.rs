@@ -16,7 +16,7 @@ use nekton_scenario::Scenario;
 use serde_json::{Value, json};
 
 use super::{machine, write_json};
-use crate::run::{AssociationKind, FrontendKind, MergeKind, RunOptions};
+use nekton_pipeline::{AssociationKind, FrontendKind, MergeKind, RunOptions};
 
 /// The loss levels whose map errors are compared (the ratio keys name them in percent).
 const LOSSES: [f64; 3] = [0.0, 0.3, 0.6];
@@ -83,7 +83,13 @@ fn measure(
     results: &Path,
     duration_s: f64,
 ) -> anyhow::Result<Value> {
-    crate::run::run(dataset, results, &options(method), true)?;
+    nekton_pipeline::run(
+        dataset,
+        results,
+        &options(method),
+        true,
+        &crate::progress::Terminal::default(),
+    )?;
     let ds = DatasetDir::open(dataset)?;
     let res = ResultsDir::open(results)?;
     let metrics = serde_json::to_value(
@@ -150,7 +156,13 @@ fn run_all(scenario: &Scenario, out: &Path, work: &Path) -> anyhow::Result<Value
         let mut s = scenario.clone();
         s.comm.packet_loss = loss;
         let dataset = work.join(format!("dataset-{k}"));
-        crate::generate::generate(&s, &dataset, true, false)?;
+        nekton_pipeline::generate(
+            &s,
+            &dataset,
+            true,
+            false,
+            &crate::progress::Terminal::default(),
+        )?;
         let mut methods = vec![MergeKind::Geometric];
         if loss == own {
             methods.push(MergeKind::Id);

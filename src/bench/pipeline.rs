@@ -37,7 +37,8 @@ use nekton_scenario::Scenario;
 use serde_json::{Value, json};
 
 use super::{machine, quantile, write_json};
-use crate::cli::{bad_input, count};
+use crate::cli::bad_input;
+use nekton_pipeline::text::count;
 
 /// The map-size bins: name, fewest and most landmarks (inclusive).
 pub(crate) const BINS: [(&str, u64, u64); 4] = [
@@ -96,7 +97,13 @@ fn run_all(
     let load_before = load_average();
     let dataset = work.join("dataset");
     let start = Instant::now();
-    let generated = crate::generate::generate(scenario, &dataset, false, false)?;
+    let generated = nekton_pipeline::generate(
+        scenario,
+        &dataset,
+        false,
+        false,
+        &crate::progress::Terminal::default(),
+    )?;
     let generate_s = start.elapsed().as_secs_f64();
     let mut rows = Vec::new();
     for backend in BACKENDS {

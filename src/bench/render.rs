@@ -22,7 +22,7 @@ pub(crate) fn bench_render(
 ) -> anyhow::Result<Value> {
     let sim =
         nekton_sim::simulate(scenario, &|_| {}).map_err(|e| anyhow::anyhow!("scenario: {e}"))?;
-    let scene = crate::render::scene(scenario, &sim);
+    let scene = nekton_pipeline::render::scene(scenario, &sim);
     let setup = Instant::now();
     let mut renderer = nekton_renderer::Renderer::new(&scene)?;
     let setup_ms = setup.elapsed().as_secs_f64() * 1e3;

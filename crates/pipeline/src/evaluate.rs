@@ -1,17 +1,24 @@
-//! `nekton eval` and `nekton demo`.
+//! `nekton eval` (RESULTS/ against the dataset's truth: metrics and a report) and
+//! `nekton demo` (generate, run, evaluate).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use nekton_dataset::{DatasetDir, ResultsDir};
+use nekton_eval::Metrics;
+use nekton_scenario::{Scenario, ScenarioError};
 use serde_json::Value;
 
-use crate::cli::bad_input;
+use crate::error::{Error, bad_input};
+use crate::observer::Observer;
 
-/// What `eval` produced.
-pub(crate) struct EvalOutput {
+/// What [`evaluate`] produced.
+#[derive(Debug, Clone)]
+pub struct EvalOutput {
     /// `report.md`.
     pub report_md: PathBuf,
+    /// Each RESULTS' label in the report and its metrics (`metrics.json` holds the same).
+    pub runs: Vec<(String, Metrics)>,
     /// A few lines for the terminal, from the first RESULTS.
     pub summary: Vec<String>,
 }
@@ -82,8 +89,13 @@ fn summarise(metrics: &Value) -> Vec<String> {
     lines
 }
 
-/// Evaluates each RESULTS against `dataset` and writes one report to `out`.
-pub(crate) fn eval(dataset: &Path, results: &[PathBuf], out: &Path) -> anyhow::Result<EvalOutput> {
+/// Evaluates each RESULTS/ against the truth of the DATASET/ at `dataset` and writes one report
+/// (`metrics.json`, `report.md`, plots) to `out`; several RESULTS/ give one comparison.
+pub fn evaluate(dataset: &Path, results: &[PathBuf], out: &Path) -> crate::Result<EvalOutput> {
+    Ok(evaluate_checked(dataset, results, out)?)
+}
+
+fn evaluate_checked(dataset: &Path, results: &[PathBuf], out: &Path) -> anyhow::Result<EvalOutput> {
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let dirs: Vec<ResultsDir> = results
         .iter()
@@ -104,23 +116,39 @@ pub(crate) fn eval(dataset: &Path, results: &[PathBuf], out: &Path) -> anyhow::R
         .unwrap_or(Value::Null);
     Ok(EvalOutput {
         report_md: files.report_md,
+        runs,
         summary: summarise(&first),
     })
 }
 
-/// `nekton demo`: generate the scenario (`datasets/demo.toml` by default) with images, run the
-/// pipeline with `nekton run`'s defaults, evaluate.
-pub(crate) fn demo(out: &Path, scenario: &Path) -> anyhow::Result<EvalOutput> {
-    let s = crate::cli::load_scenario(scenario)?;
+/// `nekton demo`: generates the scenario file at `scenario` with images into `out/dataset`,
+/// runs the pipeline with [`RunOptions::default`](crate::RunOptions) (`nekton run`'s defaults)
+/// into `out/results`, evaluates into `out/report`; each step replaces what an earlier demo
+/// left. The dataset summary and the run's lines go to `observer` as notes.
+pub fn demo(out: &Path, scenario: &Path, observer: &dyn Observer) -> crate::Result<EvalOutput> {
+    let s = load_scenario(scenario)?;
     let dataset = out.join("dataset");
     let results = out.join("results");
     let report = out.join("report");
-    let summary = crate::generate::generate(&s, &dataset, true, true)?;
-    crate::cli::note(&format!("dataset: {} ({summary})", dataset.display()));
-    let opts = crate::run::RunOptions::default();
-    let run = crate::run::run(&dataset, &results, &opts, true)?;
+    let summary = crate::generate::generate(&s, &dataset, true, true, observer)?;
+    observer.note(&format!("dataset: {} ({summary})", dataset.display()));
+    let opts = crate::RunOptions::default();
+    let run = crate::run::run(&dataset, &results, &opts, true, observer)?;
     for line in &run.lines {
-        crate::cli::note(line);
+        observer.note(line);
     }
-    eval(&dataset, &[results], &report)
+    evaluate(&dataset, &[results], &report)
+}
+
+/// Loads a scenario file, reporting any problem as bad input that names the file (a parse
+/// error as `file:line:column: message`, like a compiler).
+pub fn load_scenario(path: &Path) -> crate::Result<Scenario> {
+    Scenario::load(path).map_err(|e| {
+        Error::BadInput(match &e {
+            // The I/O error already names the path.
+            ScenarioError::Io { .. } => e.to_string(),
+            ScenarioError::Parse { .. } => format!("{}:{e}", path.display()),
+            _ => format!("{}: {e}", path.display()),
+        })
+    })
 }

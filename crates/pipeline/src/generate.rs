@@ -10,18 +10,25 @@ use nekton_dataset::{
 use nekton_scenario::Scenario;
 use nekton_sim::{RobotSim, Simulation};
 
-use crate::cli::count;
-use crate::progress;
+use crate::error::bad_input;
+use crate::observer::Observer;
 use crate::render::image_name;
+use crate::text::count;
 
 /// What `generate` reports when it is done.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct Summary {
+pub struct Summary {
+    /// Robots simulated.
     pub robots: usize,
+    /// Camera frames, all robots.
     pub frames: usize,
+    /// Tags on the seabed.
     pub tags: usize,
+    /// Labelled (visible) tags per frame, mean.
     pub mean_tags_per_frame: f64,
+    /// Link slots whose packet was delivered, all directed pairs.
     pub links_delivered: usize,
+    /// Link slots, all directed pairs.
     pub links_total: usize,
 }
 
@@ -40,22 +47,34 @@ impl std::fmt::Display for Summary {
     }
 }
 
-/// Simulates `scenario` and writes the dataset to `out`, with rendered images unless
-/// `images` is false.
-pub(crate) fn generate(
+/// Simulates `scenario` and writes its DATASET/ to `out` (which must not exist unless
+/// `force`; it is written under a temporary name and renamed when complete), with rendered
+/// camera images unless `images` is false (everything else is written either way). Rendering
+/// needs a graphics adapter (a GPU, or Mesa's lavapipe on the CPU).
+pub fn generate(
     scenario: &Scenario,
     out: &Path,
     force: bool,
     images: bool,
+    observer: &dyn Observer,
+) -> crate::Result<Summary> {
+    Ok(generate_checked(scenario, out, force, images, observer)?)
+}
+
+fn generate_checked(
+    scenario: &Scenario,
+    out: &Path,
+    force: bool,
+    images: bool,
+    observer: &dyn Observer,
 ) -> anyhow::Result<Summary> {
     // Fail on an existing destination before spending time simulating.
-    let mut writer = DatasetWriter::create(out, force).map_err(crate::cli::bad_input)?;
-    let bar = progress::fraction_bar("simulate");
-    let mut sim = nekton_sim::simulate(scenario, &|f| progress::set_fraction(&bar, f))
-        .map_err(|e| crate::cli::bad_input(anyhow::anyhow!("scenario: {e}")))?;
-    bar.finish_and_clear();
+    let mut writer = DatasetWriter::create(out, force).map_err(bad_input)?;
+    let mut sim = nekton_sim::simulate(scenario, &|f| observer.progress("simulate", f))
+        .map_err(|e| bad_input(anyhow::anyhow!("scenario: {e}")))?;
+    observer.done("simulate");
     if images {
-        crate::render::render_images(&mut writer, scenario, &mut sim)?;
+        crate::render::render_images(&mut writer, scenario, &mut sim, observer)?;
     }
     write_dataset(&mut writer, scenario, &sim)
         .with_context(|| format!("writing {}", writer.staging_path().display()))?;

@@ -9,11 +9,11 @@ use nekton_seif::Backend;
 use nekton_seif::measure::CameraRig;
 
 /// The filter's prediction of the landmarks that may explain this frame's detections.
-pub(crate) struct Prediction {
+pub struct Prediction {
+    /// The predicted landmarks: key, tag id, corners and their covariance.
     pub candidates: Vec<Candidate>,
     /// Landmarks whose corners were projected to decide (the cost the spatial index bounds:
-    /// those under the camera's footprint, not the map). Read by the tests that pin it.
-    #[cfg_attr(not(test), allow(dead_code))]
+    /// those under the camera's footprint, not the map).
     pub projected: usize,
 }
 
@@ -25,7 +25,7 @@ impl MapPredictor for Prediction {
 
 /// Predicted corners and their covariance H Σ Hᵀ (robot–landmark joint marginal) of every
 /// mapped landmark that carries an id seen in this frame and is in front of the camera.
-pub(crate) fn predict(
+pub fn predict(
     backend: &mut dyn Backend,
     rig: &CameraRig,
     tag_of_key: &BTreeMap<u32, u32>,
@@ -49,7 +49,7 @@ const IN_VIEW_SLACK: f64 = 0.25;
 /// Predicted corners and their covariance of every mapped landmark in front of the camera
 /// whose predicted corners fall in (or near, [`IN_VIEW_SLACK`]) the image, whatever was
 /// detected: what region-of-interest detection searches around.
-pub(crate) fn predict_in_view(
+pub fn predict_in_view(
     backend: &mut dyn Backend,
     rig: &CameraRig,
     tag_of_key: &BTreeMap<u32, u32>,

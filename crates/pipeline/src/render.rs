@@ -11,13 +11,13 @@ use nekton_scenario::{Jerlov, Scenario, Texture};
 use nekton_sim::Simulation;
 use rand::RngCore as _;
 
-use crate::progress;
+use crate::observer::Observer;
 
 /// Resolution of the seabed mesh the renderer draws, metres (sand ripples need ≤ 0.1 m).
 const RENDER_MESH_M: f64 = 0.1;
 
 /// The renderer's scene for a simulated scenario.
-pub(crate) fn scene(s: &Scenario, sim: &Simulation) -> Scene {
+pub fn scene(s: &Scenario, sim: &Simulation) -> Scene {
     let m = sim.terrain.mesh(RENDER_MESH_M);
     let mut scene = Scene::new(
         sim.camera,
@@ -70,7 +70,7 @@ pub(crate) fn scene(s: &Scenario, sim: &Simulation) -> Scene {
 }
 
 /// File name of a frame's image.
-pub(crate) fn image_name(t_ns: u64) -> String {
+pub fn image_name(t_ns: u64) -> String {
     format!("{t_ns}.png")
 }
 
@@ -81,11 +81,11 @@ pub(crate) fn render_images(
     w: &mut DatasetWriter,
     s: &Scenario,
     sim: &mut Simulation,
+    observer: &dyn Observer,
 ) -> anyhow::Result<()> {
     let scene = scene(s, sim);
     let mut renderer = Renderer::new(&scene).context("starting the renderer")?;
     let total: usize = sim.robots.iter().map(|r| r.frames.len()).sum();
-    let bar = progress::fraction_bar("render");
     let mut done = 0usize;
     let body_from_camera = sim.body_from_camera;
     for (k, robot) in sim.robots.iter_mut().enumerate() {
@@ -125,11 +125,11 @@ pub(crate) fn render_images(
                     _ => false,
                 });
                 done += 1;
-                progress::set_fraction(&bar, done as f64 / total.max(1) as f64);
+                observer.progress("render", done as f64 / total.max(1) as f64);
                 Ok(())
             },
         )?;
     }
-    bar.finish_and_clear();
+    observer.done("render");
     Ok(())
 }

@@ -35,10 +35,13 @@ use nekton_scenario::Scenario;
 use nekton_seif::pipeline::{self, Stepper};
 use nekton_seif::{Backend, Ekf};
 
-use crate::cli::{bad_input, count};
-use crate::progress;
-use crate::run::{Associator, RobotData, RunOptions};
+use crate::association::Associator;
+use crate::error::bad_input;
+use crate::input::RobotData;
+use crate::observer::Observer;
+use crate::options::RunOptions;
 use crate::team::{TeamOutcome, known_frames, read_topology, robot_outcome};
+use crate::text::count;
 
 /// The formation coupling the scenario flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -155,10 +158,12 @@ pub(crate) fn run_central(
     tag_size: f64,
     input: &CentralInput,
     deadline: Option<Instant>,
+    observer: &dyn Observer,
 ) -> anyhow::Result<TeamOutcome> {
+    // RunOptions::validate refuses it, with the field's name.
     if opts.roi {
         return Err(bad_input(anyhow!(
-            "--roi is not available with --mode central (use decentral or alone)"
+            "roi is not available with mode central (use decentral or alone)"
         )));
     }
     let robots: Vec<_> = data
@@ -188,10 +193,6 @@ pub(crate) fn run_central(
         .iter()
         .map(|d| Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size))
         .collect();
-    let bars: Vec<_> = data
-        .iter()
-        .map(|d| progress::fraction_bar(&d.name))
-        .collect();
     let mut book = KeyBook::default();
     let mut advance = |joint: &mut Ekf, book: &mut KeyBook, until: u64| {
         for (k, d) in data.iter().enumerate() {
@@ -207,7 +208,7 @@ pub(crate) fn run_central(
                 &d.rig,
                 &d.cfg,
                 until,
-                &|f| progress::set_fraction(&bars[k], f),
+                &|f| observer.progress(&d.name, f),
                 &mut observe,
             );
             book.swap(assoc);
@@ -236,8 +237,8 @@ pub(crate) fn run_central(
         }
     }
     advance(&mut joint, &mut book, u64::MAX);
-    for b in &bars {
-        b.finish_and_clear();
+    for d in data {
+        observer.done(&d.name);
     }
 
     let names: Vec<&str> = data.iter().map(|d| d.name.as_str()).collect();
@@ -280,6 +281,7 @@ pub(crate) fn run_central(
             } else {
                 crate::team::SolverCounts::default()
             },
+            observer,
         ));
     }
     let coupling_line = match (&input.coupling, opts.coupling) {

@@ -23,14 +23,16 @@ use nekton_seif::pipeline::Stepper;
 use nekton_seif::{Backend, PositionFusion};
 use rayon::prelude::*;
 
-use crate::cli::{bad_input, count};
-use crate::progress;
-use crate::run::{
-    Associator, Detected, MergeKind, ModeKind, RobotData, RunOptions, detected, make_backend,
-};
+use crate::association::{Associator, make_backend};
+use crate::detection::{Detected, detected};
+use crate::error::bad_input;
+use crate::input::RobotData;
+use crate::observer::Observer;
+use crate::options::{MergeKind, ModeKind, RunOptions};
+use crate::text::count;
 
 /// What the team needs from the dataset besides each robot's data.
-pub(crate) struct TeamInput {
+pub struct TeamInput {
     /// The link log, when there is a team to run.
     topology: Option<Topology>,
     config: TeamConfig,
@@ -38,7 +40,15 @@ pub(crate) struct TeamInput {
 
 impl TeamInput {
     /// Reads `comm/links.csv` and the comm settings (decentral mode with two or more robots).
-    pub(crate) fn read(
+    pub fn read(
+        ds: &DatasetDir,
+        opts: &RunOptions,
+        scenario: Option<&Scenario>,
+    ) -> crate::Result<Self> {
+        Ok(Self::read_checked(ds, opts, scenario)?)
+    }
+
+    fn read_checked(
         ds: &DatasetDir,
         opts: &RunOptions,
         scenario: Option<&Scenario>,
@@ -155,6 +165,7 @@ impl Guided {
         assoc: &Associator,
         i: usize,
         backend: &mut dyn Backend,
+        observer: &dyn Observer,
     ) -> Vec<Detected> {
         let start = Instant::now();
         let predictions = crate::predict::predict_in_view(
@@ -173,7 +184,7 @@ impl Guided {
                 detected(&g.output)
             }
             Err(e) => {
-                crate::cli::warn(&format!(
+                observer.warning(&format!(
                     "{}: skipping frame {}: {e}",
                     data.name, data.per_frame[i].0
                 ));
@@ -205,7 +216,7 @@ struct RobotRun<'a> {
     /// changes nothing (ξ is zero after the first), so reusing it is exact, and a slot then
     /// pays one solve per receiver instead of one per source it hears from.
     nav_map: Option<Vec<MapEntry>>,
-    bar: indicatif::ProgressBar,
+    observer: &'a dyn Observer,
 }
 
 impl RobotRun<'_> {
@@ -219,14 +230,14 @@ impl RobotRun<'_> {
             assoc,
             observations,
             observed,
-            bar,
+            observer,
             ..
         } = self;
         let mut observe = |i: usize, b: &mut dyn Backend| {
             let (t, dets) = &data.per_frame[i];
             let o = match guided.as_deref_mut() {
                 Some(g) => {
-                    let found = g.detect(data, assoc, i, b);
+                    let found = g.detect(data, assoc, i, b, *observer);
                     assoc.observe(&data.rig, *t, &found, b)
                 }
                 None => assoc.observe(&data.rig, *t, dets, b),
@@ -240,7 +251,7 @@ impl RobotRun<'_> {
             &data.rig,
             &data.cfg,
             until_ns,
-            &|f| progress::set_fraction(bar, f),
+            &|f| observer.progress(&data.name, f),
             &mut observe,
         );
         if let Some((filter, step)) = own {
@@ -424,17 +435,18 @@ pub(crate) fn robot_outcome(
     guided: Option<(Vec<f64>, usize, usize)>,
     landmarks: usize,
     solver: SolverCounts,
+    observer: &dyn Observer,
 ) -> RobotOutcome {
     let solver_failures = solver.failures;
     for (start, len) in &report.imu_gaps {
-        crate::cli::warn(&format!(
+        observer.warning(&format!(
             "{name}: IMU gap of {:.3} s at t = {:.3} s bridged with inflated process noise",
             *len as f64 * 1e-9,
             *start as f64 * 1e-9
         ));
     }
     if solver_failures > 0 {
-        crate::cli::warn(&format!(
+        observer.warning(&format!(
             "{name}: {solver_failures} factorisations failed (information matrix not positive \
              definite); each left the estimate as it was"
         ));
@@ -542,6 +554,7 @@ pub(crate) fn run_team(
     tag_size: f64,
     input: TeamInput,
     deadline: Option<Instant>,
+    observer: &dyn Observer,
 ) -> anyhow::Result<TeamOutcome> {
     let teamwork = input.topology.is_some();
     let mut runs: Vec<RobotRun<'_>> = data
@@ -561,7 +574,7 @@ pub(crate) fn run_team(
             observed: BTreeSet::new(),
             imported: BTreeSet::new(),
             nav_map: None,
-            bar: progress::fraction_bar(&d.name),
+            observer,
         })
         .collect();
     let mut guided: Vec<Guided> = if opts.roi && !data.iter().any(|d| d.images.is_empty()) {
@@ -599,8 +612,8 @@ pub(crate) fn run_team(
         }
     }
     advance(&mut runs, &mut guided, u64::MAX);
-    for r in &runs {
-        r.bar.finish_and_clear();
+    for d in data {
+        observer.done(&d.name);
     }
 
     // Each robot's team frame.
@@ -662,6 +675,7 @@ pub(crate) fn run_team(
             guided,
             count,
             failures,
+            observer,
         ));
     }
 

@@ -1,0 +1,48 @@
+//! Nekton as a library: generate synthetic datasets, run the pipeline on them (front-end,
+//! data association, SEIF/ESEIF/EKF back-end, team merging over the acoustic links), write
+//! RESULTS/ and evaluate them, from a Rust program instead of the `nekton` command.
+//!
+//! Every entry point takes paths of the directories of `datasets/FORMAT.md` (a DATASET/ from
+//! [`generate`] or any tool that writes the format, a RESULTS/ that [`run`] writes), the
+//! settings as plain structs ([`RunOptions`]), and an [`Observer`] that receives progress,
+//! warnings and notes ([`Quiet`] to ignore them). Errors are one [`Error`] type that says
+//! whether the input was at fault. Results are deterministic: the same dataset and options
+//! give the same RESULTS/ byte for byte (but `timing.json` and the `*_ms` columns of
+//! `timing.csv`, which measure wall time), whatever the thread count.
+//!
+//! Two robots, generated, run and evaluated (`examples/two_robots.rs`, run by the tests):
+//!
+//! ```no_run
+#![doc = include_str!("../examples/two_robots.rs")]
+//! ```
+//!
+//! The stages are public too, for a program that drives one robot itself: [`input`] reads a
+//! robot's sensors, [`detection`] runs the front-end on a frame, [`association`] matches its
+//! detections with the filter's landmarks, [`team`] and [`central`] drive several robots.
+
+pub mod association;
+pub mod central;
+pub mod detection;
+mod error;
+pub mod evaluate;
+pub mod generate;
+pub mod input;
+mod observer;
+mod options;
+pub mod output;
+pub mod predict;
+pub mod render;
+mod run;
+pub mod team;
+pub mod text;
+
+pub use detection::detect;
+pub use error::{Error, Result};
+pub use evaluate::{EvalOutput, demo, evaluate, load_scenario};
+pub use generate::{Summary as GenerateSummary, generate};
+pub use observer::{Observer, Quiet};
+pub use options::{
+    AssociationKind, BackendKind, DEFAULT_COUPLING_SIGMA_M, FrontendKind, MAX_BUDGET_S, MergeKind,
+    ModeKind, RunOptions, check_budget,
+};
+pub use run::{RunSummary, run};

@@ -1,0 +1,199 @@
+//! `nekton run`: DATASET/ → front-end → association → back-end, per robot → RESULTS/.
+//!
+//! Each robot runs alone here (merging is the multi-robot stage). Robots run in parallel; each
+//! robot's result depends only on its own data and the run's seed, so RESULTS/ is the same at
+//! any thread count (except `timing.json`, which measures wall time).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use nekton_dataset::{DatasetDir, ResultsManifest, ResultsWriter, RobotFrames, Timing};
+
+use crate::error::bad_input;
+use crate::input::*;
+use crate::observer::Observer;
+use crate::options::*;
+use crate::output::*;
+use crate::text::count;
+
+/// What a run says when it is done: one line per robot (frames, detections, landmarks, what
+/// was skipped), the team's exchange, the budget if it stopped the run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunSummary {
+    /// The lines, as `nekton run` prints them.
+    pub lines: Vec<String>,
+}
+
+/// Runs the pipeline on the DATASET/ at `dataset` and writes RESULTS/ to `out` (which must not
+/// exist unless `force`; it is written under a temporary name and renamed when complete).
+/// Progress and warnings go to `observer`.
+pub fn run(
+    dataset: &Path,
+    out: &Path,
+    opts: &RunOptions,
+    force: bool,
+    observer: &dyn Observer,
+) -> crate::Result<RunSummary> {
+    opts.validate()?;
+    Ok(run_checked(dataset, out, opts, force, observer)?)
+}
+
+fn run_checked(
+    dataset: &Path,
+    out: &Path,
+    opts: &RunOptions,
+    force: bool,
+    observer: &dyn Observer,
+) -> anyhow::Result<RunSummary> {
+    let started = Instant::now();
+    let deadline = opts
+        .time_budget_s
+        .map(|s| started + Duration::from_secs_f64(s));
+    let ds = DatasetDir::open(dataset).map_err(bad_input)?;
+    let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
+    let scenario = dataset_scenario(&ds);
+    let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
+    let robots: Vec<String> = ds.robots().to_vec();
+    let data: Vec<RobotData> = {
+        use rayon::prelude::*;
+        robots
+            .par_iter()
+            .map(|r| load_robot(&ds, r, opts, tag_size, scenario.as_ref(), observer))
+            .collect::<anyhow::Result<_>>()?
+    };
+    let rss_at_filter_start_bytes = proc_status_bytes("VmRSS");
+    let filters_started_s = started.elapsed().as_secs_f64();
+    let outcome = if opts.mode == ModeKind::Central {
+        let input = crate::central::CentralInput::read(&ds, scenario.as_ref())?;
+        crate::central::run_central(&data, opts, tag_size, &input, deadline, observer)?
+    } else {
+        let team_input = crate::team::TeamInput::read(&ds, opts, scenario.as_ref())?;
+        crate::team::run_team(&data, opts, tag_size, team_input, deadline, observer)?
+    };
+    let mut timing = Timing::default();
+    let mut lines = Vec::new();
+    let mut robot_frames = BTreeMap::new();
+    for (d, r) in data.iter().zip(&outcome.robots) {
+        let (frontend_ms, skipped_frames) = match &r.guided {
+            Some((ms, skipped, full)) => {
+                lines.push(format!(
+                    "{}: prediction-guided detection, {} of {} searched in full",
+                    d.name,
+                    full,
+                    count(ms.len(), "frame")
+                ));
+                (ms.as_slice(), *skipped)
+            }
+            None => (d.frontend_ms.as_slice(), d.skipped_frames),
+        };
+        writer.write_trajectory(&d.name, &r.trajectory)?;
+        writer.write_covariance(&d.name, &r.covariance)?;
+        writer.write_frame_timing(&d.name, &frame_timing(r, frontend_ms, r.guided.is_some()))?;
+        writer.write_detections(&d.name, &r.detections)?;
+        writer.write_associations(&d.name, &r.associations)?;
+        timing
+            .stages
+            .insert(format!("{}/frontend", d.name), stage(frontend_ms));
+        timing
+            .stages
+            .insert(format!("{}/backend", d.name), stage(&r.backend_ms));
+        let frames = if r.stopped_early {
+            format!(
+                "{} of {} frames (stopped by the time budget)",
+                r.trajectory.len(),
+                r.frames_total
+            )
+        } else {
+            count(r.trajectory.len(), "frame")
+        };
+        robot_frames.insert(
+            d.name.clone(),
+            RobotFrames {
+                frames_processed: r.trajectory.len() as u64,
+                frames_total: r.frames_total as u64,
+                solver_failures: r.solver.failures,
+                exact_solves: r.solver.exact_solves,
+            },
+        );
+        lines.push(format!(
+            "{}: {}, {}, {}, {} skipped, {} bridged",
+            d.name,
+            frames,
+            count(r.detections.len(), "detection"),
+            count(r.landmarks, "landmark"),
+            count(skipped_frames, "frame"),
+            count(r.imu_gaps, "IMU gap")
+        ));
+        if r.solver.failures > 0 {
+            lines.push(format!(
+                "{}: {} failed factorisations (estimate left as it was each time)",
+                d.name, r.solver.failures
+            ));
+        }
+    }
+    if !outcome.team_ms.is_empty() {
+        timing
+            .stages
+            .insert("merge".into(), stage(&outcome.team_ms));
+    }
+    lines.extend(outcome.lines.iter().cloned());
+    writer.write_map_landmarks(&outcome.map)?;
+    writer.write_merges(&outcome.merges)?;
+    writer.write_comm(&outcome.comm)?;
+    let run = run_timing(
+        [started.elapsed().as_secs_f64(), filters_started_s],
+        opts.time_budget_s,
+        outcome.robots.iter().any(|r| r.stopped_early),
+        robot_frames,
+        rss_at_filter_start_bytes,
+    );
+    if run.stopped_by_budget {
+        lines.push(format!(
+            "stopped by the time budget ({} s) after {:.1} s: {} of {} frames processed; the \
+             results cover only those",
+            opts.time_budget_s.unwrap_or_default(),
+            run.wall_s,
+            run.frames_processed,
+            run.frames_total
+        ));
+    }
+    timing.run = Some(run);
+    writer.write_timing(&timing)?;
+    let mut config = serde_json::Map::new();
+    // The central reference is always the joint EKF.
+    let backend = if opts.mode == ModeKind::Central {
+        BackendKind::Ekf
+    } else {
+        opts.backend
+    };
+    config.insert("backend".into(), backend.name().into());
+    config.insert("association".into(), opts.association.name().into());
+    config.insert("frontend".into(), opts.frontend.name().into());
+    config.insert("label_noise_px".into(), opts.label_noise_px.into());
+    config.insert("seed".into(), opts.seed.into());
+    config.insert("max_active".into(), opts.max_active.into());
+    config.insert("tag_size_m".into(), tag_size.into());
+    config.insert("mode".into(), opts.mode.name().into());
+    config.insert("merge".into(), opts.merge.name().into());
+    config.insert(
+        "known_initial_poses".into(),
+        opts.known_initial_poses.into(),
+    );
+    config.insert("corrupt_rate".into(), opts.corrupt_rate.into());
+    config.insert("roi".into(), opts.roi.into());
+    config.insert("time_budget_s".into(), opts.time_budget_s.into());
+    if opts.mode == ModeKind::Central {
+        config.insert("coupling".into(), opts.coupling.into());
+        config.insert("coupling_sigma_m".into(), opts.coupling_sigma_m.into());
+    }
+    let manifest = ResultsManifest {
+        dataset: ds.manifest().scenario.clone(),
+        config,
+    };
+    writer
+        .finish(&manifest)
+        .with_context(|| format!("finishing {}", out.display()))?;
+    Ok(RunSummary { lines })
+}

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 mod common;
-use common::{nekton, ok, rendered_short_tiny};
+use common::{nekton, ok};
 
 fn bad(args: &[&str]) -> String {
     let out = nekton(args);
@@ -171,138 +171,6 @@ fn generate_run_eval_on_tiny_with_images() {
     );
 }
 
-/// `--frontend labels` needs no images; the three back-ends give comparable trajectories.
-#[test]
-fn labels_frontend_runs_every_backend() {
-    let tmp = tempfile::tempdir().unwrap();
-    let ds = tmp.path().join("ds");
-    let ds_s = ds.to_str().unwrap();
-    ok(&[
-        "generate",
-        "datasets/tiny.toml",
-        "--no-images",
-        "--out",
-        ds_s,
-    ]);
-    let mut dirs = Vec::new();
-    for backend in ["seif", "eseif", "ekf"] {
-        let res = tmp.path().join(backend);
-        ok(&[
-            "run",
-            ds_s,
-            "--out",
-            res.to_str().unwrap(),
-            "--frontend",
-            "labels",
-            "--backend",
-            backend,
-        ]);
-        dirs.push(res);
-    }
-    // timing.csv: a row per frame; SEIF and ESEIF keep at most --max-active landmarks linked to
-    // the robot on every frame, the EKF links all of them; the map only grows. At the default
-    // 10, tiny peaks at 6 active; at 3 the bound is reached.
-    let tight = tmp.path().join("seif-3");
-    ok(&[
-        "run",
-        ds_s,
-        "--out",
-        tight.to_str().unwrap(),
-        "--frontend",
-        "labels",
-        "--max-active",
-        "3",
-    ]);
-    let runs = [
-        ("seif", 10.0),
-        ("eseif", 10.0),
-        ("ekf", f64::INFINITY),
-        ("seif", 3.0),
-    ];
-    for ((backend, max_active), res) in runs.iter().zip(dirs.iter().chain([&tight])) {
-        let text = std::fs::read_to_string(res.join("auv0/timing.csv")).unwrap();
-        let mut lines = text.lines();
-        assert_eq!(
-            lines.next(),
-            Some("#timestamp [ns],frontend_ms,association_ms,backend_ms,landmarks,active")
-        );
-        let rows: Vec<Vec<f64>> = lines
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-            .collect();
-        assert_eq!(rows.len(), 101, "{backend}: one row per frame");
-        let mut peak_active = 0.0f64;
-        for (prev, row) in rows.iter().zip(rows.iter().skip(1)) {
-            assert!(row[4] >= prev[4], "{backend}: the map never shrinks");
-        }
-        for row in &rows {
-            assert!(row[1..4].iter().all(|&ms| ms >= 0.0), "{backend}: {row:?}");
-            peak_active = peak_active.max(row[5]);
-            if *backend == "ekf" {
-                assert_eq!(
-                    row[5], row[4],
-                    "the EKF's robot is linked to every landmark"
-                );
-            } else {
-                assert!(row[5] <= *max_active, "{backend}: {} active", row[5]);
-            }
-        }
-        let map_rows = std::fs::read_to_string(res.join("map/landmarks.csv"))
-            .unwrap()
-            .lines()
-            .count()
-            - 1;
-        assert_eq!(
-            rows[100][4] as usize, map_rows,
-            "{backend}: the last frame's map"
-        );
-        assert!(peak_active >= 1.0, "{backend}: landmarks are linked");
-        if *max_active == 3.0 {
-            assert_eq!(peak_active, 3.0, "tiny fills an active set of 3");
-        }
-    }
-    let rep = tmp.path().join("rep");
-    let mut args = vec!["eval", ds_s];
-    args.extend(dirs.iter().map(|d| d.to_str().unwrap()));
-    args.extend(["--out", rep.to_str().unwrap()]);
-    ok(&args);
-    let m = metrics(&rep);
-    for backend in ["seif", "eseif", "ekf"] {
-        let ate = m["runs"][backend]["robots"]["auv0"]["ate_known_start"]["rmse"]
-            .as_f64()
-            .unwrap();
-        assert!(ate < 0.05, "{backend}: ATE {ate}");
-    }
-    let report = std::fs::read_to_string(rep.join("report.md")).unwrap();
-    assert!(
-        report.contains("| auv0 | ekf |") && report.contains("| auv0 | eseif |"),
-        "one comparison table"
-    );
-    // Same dataset, same seed: byte-identical results (timing.json aside).
-    let again = tmp.path().join("again");
-    ok(&[
-        "run",
-        ds_s,
-        "--out",
-        again.to_str().unwrap(),
-        "--frontend",
-        "labels",
-        "--backend",
-        "seif",
-    ]);
-    for f in [
-        "auv0/trajectory.tum",
-        "auv0/covariance.csv",
-        "auv0/associations.csv",
-        "map/landmarks.csv",
-    ] {
-        assert_eq!(
-            std::fs::read(dirs[0].join(f)).unwrap(),
-            std::fs::read(again.join(f)).unwrap(),
-            "{f}"
-        );
-    }
-}
-
 #[test]
 fn bad_input_is_one_line_and_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
@@ -459,40 +327,4 @@ fn ekf_is_consistent_over_20_seeds_of_tiny() {
     let seif = anees["seif"];
     assert!(seif > ekf, "SEIF {seif} vs EKF {ekf}");
     assert!(seif < 8.0, "SEIF ANEES {seif} (measured 7.08, bound 8.0)");
-}
-
-/// Unreadable, truncated, empty and wrong-size images: the frame is skipped with a warning and
-/// counted, the run goes on.
-#[test]
-fn bad_images_are_skipped_and_counted() {
-    let tmp = tempfile::tempdir().unwrap();
-    let ds = rendered_short_tiny(tmp.path(), 2);
-    let data = ds.join("auv0/cam0/data");
-    let png = |t: u64| data.join(format!("{t}.png"));
-    let bytes = std::fs::read(png(100_000_000)).unwrap();
-    std::fs::write(png(100_000_000), &bytes[..bytes.len() / 3]).unwrap(); // truncated
-    std::fs::write(png(200_000_000), b"").unwrap(); // empty
-    std::fs::write(png(300_000_000), b"not a png at all").unwrap(); // unreadable
-    let small = image::GrayImage::new(10, 10);
-    small.save(png(400_000_000)).unwrap(); // wrong size for the camera
-    let res = tmp.path().join("res");
-    let out = nekton(&["run", ds.to_str().unwrap(), "--out", res.to_str().unwrap()]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("4 frames skipped"), "{stdout}");
-    assert_eq!(
-        stderr
-            .lines()
-            .filter(|l| l.starts_with("warning: auv0: skipping frame"))
-            .count(),
-        4,
-        "{stderr}"
-    );
-    let traj = std::fs::read_to_string(res.join("auv0/trajectory.tum")).unwrap();
-    assert_eq!(
-        traj.lines().filter(|l| !l.starts_with('#')).count(),
-        21,
-        "a pose for every frame"
-    );
 }

@@ -13,7 +13,7 @@
 //! p_j − p_k = o_kj holds up to a spread σ (`--coupling-sigma`). It enters the joint filter as a
 //! relative-position factor with information D / (σ² · max(1, 1/(γ Δt))) on the horizontal
 //! positions, once per pair and slot whichever directions were delivered, D the strongest
-//! delivered link's strength ([`pair_strengths`]; Δt the slot period; the second factor stops
+//! delivered link's strength (`pair_strengths`; Δt the slot period; the second factor stops
 //! slots shorter than the controller's time constant 1/γ from counting one formation error many
 //! times). Neighbours' means and covariances thereby enter each robot's estimate through A·D,
 //! as in eqs. 7–8.

@@ -157,8 +157,9 @@ pub(crate) fn run_frontend(
                 ..FrontendConfig::default()
             };
             let mut fe = Frontend::new(rig.camera, config)?;
+            let task = format!("{robot}/detect");
             for (i, f) in cam_frames.iter().enumerate() {
-                observer.progress(robot, i as f64 / cam_frames.len() as f64);
+                observer.progress(&task, i as f64 / cam_frames.len() as f64);
                 let start = Instant::now();
                 let path: PathBuf = ds.image_path(robot, &f.filename).map_err(bad_input)?;
                 let dets = match GrayImage::open(&path).and_then(|img| fe.process(&img)) {
@@ -246,7 +247,7 @@ fn detect_checked(
             &frames,
             observer,
         )?;
-        observer.done(robot);
+        observer.done(&format!("{robot}/detect"));
         let rows: Vec<DetectionRow> = f
             .per_frame
             .iter()

@@ -227,7 +227,7 @@ pub(crate) fn load_robot(
             &cam_frames,
             observer,
         )?;
-        observer.done(robot);
+        observer.done(&format!("{robot}/detect"));
         (f, Vec::new())
     };
     let times = per_frame.iter().map(|(t, _)| *t).collect();

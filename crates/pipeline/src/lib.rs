@@ -3,7 +3,7 @@
 //! RESULTS/ and evaluate them, from a Rust program instead of the `nekton` command.
 //!
 //! Every entry point takes paths of the directories of `datasets/FORMAT.md` (a DATASET/ from
-//! [`generate`] or any tool that writes the format, a RESULTS/ that [`run`] writes), the
+//! [`generate()`] or any tool that writes the format, a RESULTS/ that [`run()`] writes), the
 //! settings as plain structs ([`RunOptions`]), and an [`Observer`] that receives progress,
 //! warnings and notes ([`Quiet`] to ignore them). Errors are one [`Error`] type that says
 //! whether the input was at fault. Results are deterministic: the same dataset and options
@@ -19,6 +19,8 @@
 //! The stages are public too, for a program that drives one robot itself: [`input`] reads a
 //! robot's sensors, [`detection`] runs the front-end on a frame, [`association`] matches its
 //! detections with the filter's landmarks, [`team`] and [`central`] drive several robots.
+
+#![warn(missing_docs)]
 
 pub mod association;
 pub mod central;

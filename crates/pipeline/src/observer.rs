@@ -4,7 +4,8 @@
 /// report, so an implementation overrides only what it shows. Robots advance in parallel, so
 /// the methods are called from several threads at once.
 pub trait Observer: Sync {
-    /// `task` (a robot's name, `simulate`, `render`) is `fraction` ∈ [0, 1] done.
+    /// `task` is `fraction` ∈ [0, 1] done. Tasks: `simulate` and `render` (generation),
+    /// `<robot>/detect` (the AprilTag front-end over a robot's images), `<robot>` (its filter).
     fn progress(&self, task: &str, fraction: f64) {
         let _ = (task, fraction);
     }

@@ -47,7 +47,7 @@ pub fn predict(
 const IN_VIEW_SLACK: f64 = 0.25;
 
 /// Predicted corners and their covariance of every mapped landmark in front of the camera
-/// whose predicted corners fall in (or near, [`IN_VIEW_SLACK`]) the image, whatever was
+/// whose predicted corners fall in (or near, `IN_VIEW_SLACK`) the image, whatever was
 /// detected: what region-of-interest detection searches around.
 pub fn predict_in_view(
     backend: &mut dyn Backend,

@@ -1,0 +1,338 @@
+//! The library end to end, in process: the example, every back-end against typed metrics,
+//! determinism at one thread, what the observer hears, and the errors' kinds.
+
+// Test helpers may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use nekton_pipeline::{
+    BackendKind, Error, FrontendKind, ModeKind, Observer, Quiet, RunOptions, evaluate, generate,
+    load_scenario, run,
+};
+
+#[allow(dead_code)] // its `main` is for `cargo run --example`
+#[path = "../examples/two_robots.rs"]
+mod two_robots;
+
+fn repo(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(rel)
+}
+
+fn labels(backend: BackendKind) -> RunOptions {
+    RunOptions {
+        frontend: FrontendKind::Labels,
+        backend,
+        ..RunOptions::default()
+    }
+}
+
+/// tiny without images into `dir/ds`.
+fn tiny(dir: &Path) -> PathBuf {
+    let ds = dir.join("ds");
+    let s = load_scenario(&repo("datasets/tiny.toml")).unwrap();
+    let summary = generate(&s, &ds, false, false, &Quiet).unwrap();
+    assert_eq!((summary.robots, summary.frames), (1, 101));
+    ds
+}
+
+/// The example as `cargo run --example two_robots` runs it: the two robots merge, every pair
+/// they match is the same tag, and the team's trajectory and map are what README reports for
+/// two-auvs (joint ATE 0.0212 m, DA F1 0.995, map RMSE 0.0198 m) with margin.
+#[test]
+fn the_example_merges_two_robots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let report = two_robots::two_robots(tmp.path()).unwrap();
+    assert!(report.report_md.is_file());
+    assert_eq!(report.runs.len(), 1);
+    let (label, m) = &report.runs[0];
+    assert_eq!(label, "results");
+    assert_eq!(m.joint.robots, ["auv0", "auv1"]);
+    assert!(m.merges.merges >= 1, "{:?}", m.merges);
+    assert!(m.merges.pairs >= 5, "{:?}", m.merges);
+    assert_eq!(m.merges.correct_pairs, m.merges.pairs);
+    let ate = m.joint.ate_se3.as_ref().unwrap().stats.rmse;
+    assert!(ate < 0.03, "joint ATE {ate}");
+    let f1 = m.joint.data_association.f1.unwrap();
+    assert!(f1 > 0.98, "DA F1 {f1}");
+    let map = m.map.rmse_se3_m.unwrap();
+    assert!(map < 0.03, "map RMSE {map}");
+    assert!(m.comm.bytes_sent > 0);
+}
+
+/// Every back-end through the library on tiny's labels, judged on the typed metrics; the same
+/// run on a one-thread pool writes the same RESULTS/ byte for byte.
+#[test]
+fn every_backend_in_process_and_the_same_results_on_one_thread() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tiny(tmp.path());
+    let mut dirs = Vec::new();
+    for backend in [BackendKind::Seif, BackendKind::Eseif, BackendKind::Ekf] {
+        let res = tmp.path().join(backend.name());
+        let summary = run(&ds, &res, &labels(backend), false, &Quiet).unwrap();
+        assert!(
+            summary.lines[0].starts_with("auv0: 101 frames,"),
+            "{:?}",
+            summary.lines
+        );
+        dirs.push(res);
+    }
+    // timing.csv: a row per frame; SEIF and ESEIF keep at most max_active landmarks linked to
+    // the robot on every frame, the EKF links all of them; the map only grows. At the default
+    // 10, tiny peaks at 6 active; at 3 the bound is reached.
+    let tight = tmp.path().join("seif-3");
+    let three = RunOptions {
+        max_active: 3,
+        ..labels(BackendKind::Seif)
+    };
+    run(&ds, &tight, &three, false, &Quiet).unwrap();
+    let bounds = [10.0, 10.0, f64::INFINITY, 3.0];
+    for (res, max_active) in dirs.iter().chain([&tight]).zip(bounds) {
+        let text = std::fs::read_to_string(res.join("auv0/timing.csv")).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(
+            lines.next(),
+            Some("#timestamp [ns],frontend_ms,association_ms,backend_ms,landmarks,active")
+        );
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        let name = res.display();
+        assert_eq!(rows.len(), 101, "{name}: one row per frame");
+        assert!(
+            rows.windows(2).all(|w| w[1][4] >= w[0][4]),
+            "{name}: the map shrank"
+        );
+        let mut peak_active = 0.0f64;
+        for row in &rows {
+            assert!(row[1..4].iter().all(|&ms| ms >= 0.0), "{name}: {row:?}");
+            peak_active = peak_active.max(row[5]);
+            if max_active.is_infinite() {
+                assert_eq!(
+                    row[5], row[4],
+                    "the EKF's robot is linked to every landmark"
+                );
+            } else {
+                assert!(row[5] <= max_active, "{name}: {} active", row[5]);
+            }
+        }
+        let map_rows = std::fs::read_to_string(res.join("map/landmarks.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            - 1;
+        assert_eq!(
+            rows[100][4] as usize, map_rows,
+            "{name}: the last frame's map"
+        );
+        assert!(peak_active >= 1.0, "{name}: landmarks are linked");
+        if max_active == 3.0 {
+            assert_eq!(peak_active, 3.0, "tiny fills an active set of 3");
+        }
+    }
+    let report = evaluate(&ds, &dirs, &tmp.path().join("rep")).unwrap();
+    let labels_seen: Vec<&str> = report.runs.iter().map(|(l, _)| l.as_str()).collect();
+    assert_eq!(labels_seen, ["seif", "eseif", "ekf"]);
+    for (label, m) in &report.runs {
+        let ate = m.robots["auv0"].ate_known_start.rmse;
+        assert!(ate < 0.05, "{label}: ATE {ate}");
+        assert_eq!(m.config["backend"], label.as_str());
+        assert_eq!(m.merges.merges, 0, "one robot merges with no one");
+    }
+    let md = std::fs::read_to_string(&report.report_md).unwrap();
+    assert!(
+        md.contains("| auv0 | ekf |") && md.contains("| auv0 | eseif |"),
+        "one comparison table"
+    );
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let again = tmp.path().join("again");
+    one.install(|| run(&ds, &again, &labels(BackendKind::Seif), false, &Quiet))
+        .unwrap();
+    for f in [
+        "auv0/trajectory.tum",
+        "auv0/covariance.csv",
+        "auv0/associations.csv",
+        "auv0/detections.csv",
+        "map/landmarks.csv",
+        "manifest.json",
+    ] {
+        assert_eq!(
+            std::fs::read(dirs[0].join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
+/// What an [`Observer`] heard.
+#[derive(Default)]
+struct Recorder {
+    progress: Mutex<Vec<(String, f64)>>,
+    done: Mutex<Vec<String>>,
+    warnings: Mutex<Vec<String>>,
+    notes: Mutex<Vec<String>>,
+}
+
+impl Observer for Recorder {
+    fn progress(&self, task: &str, fraction: f64) {
+        self.progress
+            .lock()
+            .unwrap()
+            .push((task.to_owned(), fraction));
+    }
+    fn done(&self, task: &str) {
+        self.done.lock().unwrap().push(task.to_owned());
+    }
+    fn warning(&self, message: &str) {
+        self.warnings.lock().unwrap().push(message.to_owned());
+    }
+    fn note(&self, message: &str) {
+        self.notes.lock().unwrap().push(message.to_owned());
+    }
+}
+
+impl Recorder {
+    /// Each task's fractions: in [0, 1] and never going back.
+    fn assert_progress_of(&self, task: &str) {
+        let p = self.progress.lock().unwrap();
+        let f: Vec<f64> = p.iter().filter(|(t, _)| t == task).map(|x| x.1).collect();
+        assert!(!f.is_empty(), "no progress for {task}");
+        assert!(f.iter().all(|x| (0.0..=1.0).contains(x)), "{task}: {f:?}");
+        assert!(f.windows(2).all(|w| w[1] >= w[0]), "{task} went back");
+        assert!(
+            self.done.lock().unwrap().iter().any(|d| d == task),
+            "{task}"
+        );
+    }
+}
+
+/// Generation with images and an AprilTag run report progress per task and say when each is
+/// done; unreadable frames (truncated, empty, not a PNG, the wrong size) reach the observer as
+/// warnings (one per frame, naming it), the run goes on and its summary counts them.
+#[test]
+fn the_observer_hears_progress_and_a_warning_per_skipped_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo("datasets/tiny.toml"))
+        .unwrap()
+        .replace("duration_s = 10.0", "duration_s = 2.0");
+    assert!(
+        text.contains("duration_s = 2.0"),
+        "tiny's duration line changed"
+    );
+    let toml = tmp.path().join("short.toml");
+    std::fs::write(&toml, text).unwrap();
+    let heard = Recorder::default();
+    let ds = tmp.path().join("ds");
+    generate(&load_scenario(&toml).unwrap(), &ds, false, true, &heard).unwrap();
+    heard.assert_progress_of("simulate");
+    heard.assert_progress_of("render");
+    let png = |t: u64| ds.join(format!("auv0/cam0/data/{t}.png"));
+    let bytes = std::fs::read(png(100_000_000)).unwrap();
+    std::fs::write(png(100_000_000), &bytes[..bytes.len() / 3]).unwrap(); // truncated
+    std::fs::write(png(200_000_000), b"").unwrap(); // empty
+    std::fs::write(png(300_000_000), b"not a png at all").unwrap(); // unreadable
+    let small = image::GrayImage::new(10, 10);
+    small.save(png(400_000_000)).unwrap(); // wrong size for the camera
+    let heard = Recorder::default();
+    let summary = run(
+        &ds,
+        &tmp.path().join("res"),
+        &RunOptions::default(),
+        false,
+        &heard,
+    )
+    .unwrap();
+    assert!(
+        summary.lines[0].contains("4 frames skipped"),
+        "{:?}",
+        summary.lines
+    );
+    let warnings = heard.warnings.lock().unwrap().clone();
+    assert_eq!(warnings.len(), 4, "{warnings:?}");
+    for (w, t) in warnings.iter().zip(1..) {
+        assert!(
+            w.starts_with(&format!("auv0: skipping frame {t}00000000: ")),
+            "{w}"
+        );
+    }
+    let traj = std::fs::read_to_string(tmp.path().join("res/auv0/trajectory.tum")).unwrap();
+    assert_eq!(
+        traj.lines().filter(|l| !l.starts_with('#')).count(),
+        21,
+        "a pose for every frame, skipped or not"
+    );
+    heard.assert_progress_of("auv0/detect");
+    heard.assert_progress_of("auv0");
+    assert!(
+        heard.notes.lock().unwrap().is_empty(),
+        "a run only returns its lines"
+    );
+}
+
+/// Bad input is [`Error::BadInput`] naming what is wrong, before anything is written; a
+/// failure that is not the input's is not.
+#[test]
+fn errors_say_whether_the_input_was_bad() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nowhere");
+    let out = tmp.path().join("out");
+    let e = run(&missing, &out, &RunOptions::default(), false, &Quiet).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    assert!(e.message().contains("nowhere/manifest.json"), "{e}");
+    assert!(!out.exists());
+
+    let ds = tiny(tmp.path());
+    let bad = RunOptions {
+        max_active: 0,
+        ..labels(BackendKind::Seif)
+    };
+    let e = run(&ds, &out, &bad, false, &Quiet).unwrap_err();
+    assert_eq!(
+        e,
+        Error::BadInput("max_active = 0: must be at least 1".into())
+    );
+    assert!(
+        !out.exists(),
+        "options are checked before anything is written"
+    );
+    let central_roi = RunOptions {
+        roi: true,
+        mode: ModeKind::Central,
+        ..RunOptions::default()
+    };
+    assert!(
+        run(&ds, &out, &central_roi, false, &Quiet)
+            .unwrap_err()
+            .is_bad_input()
+    );
+
+    run(&ds, &out, &labels(BackendKind::Seif), false, &Quiet).unwrap();
+    let e = run(&ds, &out, &labels(BackendKind::Seif), false, &Quiet).unwrap_err();
+    assert!(
+        e.is_bad_input() && e.message().contains("already exists"),
+        "{e}"
+    );
+    run(&ds, &out, &labels(BackendKind::Seif), true, &Quiet).unwrap();
+
+    let e = evaluate(&ds, &[missing], &tmp.path().join("rep")).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    let toml = tmp.path().join("broken.toml");
+    std::fs::write(&toml, "name = \"x\"\nseed = \n").unwrap();
+    let e = load_scenario(&toml).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    assert!(
+        e.message().starts_with(&format!("{}:2:", toml.display())),
+        "file:line:column: {e}"
+    );
+    // Writing where a file stands in the way of a directory is not the input's fault.
+    let blocked = tmp.path().join("file");
+    std::fs::write(&blocked, b"x").unwrap();
+    let e = evaluate(&ds, &[out], &blocked.join("rep")).unwrap_err();
+    assert!(!e.is_bad_input(), "{e}");
+}

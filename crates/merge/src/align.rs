@@ -524,6 +524,68 @@ pub fn match_by_id(a: &[MapPoint], b: &[MapPoint]) -> Vec<(u32, u32)> {
     out
 }
 
+/// The naive alignment that trusts tag ids (`--merge id`, the baseline): every id shared by the
+/// two maps is a pair (at least `min_inliers` of them), fitted by unweighted 4-DOF Umeyama, with
+/// the covariance the fit's own residuals state ([`fit_covariance`]). All pairs count as
+/// inliers, right or wrong; `matches` are the pairs in [`match_by_id`]'s order.
+pub fn align_by_id(a: &[MapPoint], b: &[MapPoint], min_inliers: usize) -> Option<Alignment> {
+    let pairs = match_by_id(a, b);
+    if pairs.len() < min_inliers {
+        return None;
+    }
+    let by_key_a: BTreeMap<u32, &MapPoint> = a.iter().map(|p| (p.key, p)).collect();
+    let by_key_b: BTreeMap<u32, &MapPoint> = b.iter().map(|p| (p.key, p)).collect();
+    let (src, dst): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = pairs
+        .iter()
+        .filter_map(|(ka, kb)| Some((by_key_b.get(kb)?.position, by_key_a.get(ka)?.position)))
+        .unzip();
+    let t = umeyama_4dof(&src, &dst, &vec![1.0; src.len()])?;
+    Some(Alignment {
+        a_from_b: t,
+        covariance: fit_covariance(&t, &src, &dst)?,
+        inliers: pairs.len(),
+        matches: pairs,
+        hypotheses: 0,
+    })
+}
+
+/// The 4-DOF parameters `[tx, ty, tz, yaw]` → Jacobian of `T·p` (3 × 4) at `p` (source frame).
+pub(crate) fn transform_jacobian(t: &Pose, p: &Vector3<f64>) -> Matrix3x4<f64> {
+    let rp = t.rotation * p;
+    let mut j = Matrix3x4::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&Matrix3::identity());
+    // d(Rz(ψ) p)/dψ = ẑ × (R p)
+    j[(0, 3)] = -rp.y;
+    j[(1, 3)] = rp.x;
+    j
+}
+
+/// Covariance of an unweighted least-squares 4-DOF fit `dst ≈ T src` from its residuals:
+/// `σ² (Σ Jᵢᵀ Jᵢ)⁻¹` with `σ² = Σ |rᵢ|² / (3n − 4)`, plus a floor of 1 cm and 0.06°. The naive
+/// id-trusting merge states this (what its own fit says about itself) rather than a fixed
+/// small covariance: with wrong id pairs the residuals are metres, so its fused terms are
+/// weak instead of dragging the receiver's filter (and its data association) metres away.
+fn fit_covariance(t: &Pose, src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Option<Matrix4<f64>> {
+    let n = src.len();
+    if n < 2 || dst.len() != n {
+        return None;
+    }
+    let mut h = Matrix4::zeros();
+    let mut rss = 0.0;
+    for (s, d) in src.iter().zip(dst) {
+        let j = transform_jacobian(t, s);
+        h += j.transpose() * j;
+        rss += (d - t.transform_point(s)).norm_squared();
+    }
+    let dof = (3 * n).saturating_sub(4).max(1) as f64;
+    let floor = Matrix4::from_diagonal(&Vector4::new(1e-4, 1e-4, 1e-4, 1e-6));
+    let cov = h.try_inverse()? * (rss / dof) + floor;
+    cov.iter()
+        .all(|x| x.is_finite())
+        .then_some((cov + cov.transpose()) * 0.5)
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -969,5 +1031,50 @@ mod tests {
         let a = [p(5, 1), p(2, 1), p(9, 2), p(4, 3)];
         let b = [p(20, 2), p(21, 1), p(22, 1)];
         assert_eq!(match_by_id(&a, &b), vec![(5, 21), (9, 20)]);
+    }
+
+    /// Trusting ids recovers the transform of two maps whose ids are unique (the fit's residual
+    /// covariance stays small), refuses fewer shared ids than `min_inliers`, and counts every id
+    /// pair as an inlier.
+    #[test]
+    fn id_alignment_fits_unique_ids_and_needs_enough_of_them() {
+        let a_from_b = yaw_pose(3.0, -2.0, 0.1, 0.7);
+        let point = |key: u32, p: Vector3<f64>| MapPoint {
+            key,
+            tag_id: 500 + key,
+            position: p,
+            covariance: Matrix3::identity() * 1e-4,
+        };
+        let b: Vec<MapPoint> = (0..6)
+            .map(|k| {
+                let f = f64::from(k);
+                point(
+                    k,
+                    Vector3::new(f * 1.7, (f * 1.3).sin() * 4.0, -20.0 + 0.1 * f),
+                )
+            })
+            .collect();
+        let a: Vec<MapPoint> = b
+            .iter()
+            .map(|p| point(p.key + 10, a_from_b.transform_point(&p.position)))
+            .map(|mut p| {
+                p.tag_id -= 10;
+                p
+            })
+            .collect();
+        let found = align_by_id(&a, &b, 3).unwrap();
+        assert_eq!(found.inliers, 6);
+        assert_eq!(found.matches.len(), 6);
+        assert!(found.matches.iter().all(|(ka, kb)| *ka == kb + 10));
+        let err = (found.a_from_b.inverse() * a_from_b).translation.norm();
+        assert!(err < 1e-9, "{err}");
+        assert!(
+            found
+                .covariance
+                .diagonal()
+                .iter()
+                .all(|&v| v > 0.0 && v < 1e-3)
+        );
+        assert!(align_by_id(&a[..2], &b, 3).is_none(), "2 shared ids < 3");
     }
 }

@@ -15,7 +15,7 @@ use nekton_dataset::{
     MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
 };
 use nekton_geom::Pose;
-use nekton_merge::team::{MapEntry, Member, MergeMethod, Team, TeamConfig};
+use nekton_merge::team::{MapEntry, Member, MergeMethod, Team, TeamConfig, UnionFind};
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::backend::TagObservation;
@@ -499,44 +499,6 @@ pub(crate) fn robot_outcome(
     }
 }
 
-/// A simple union–find over team-wide landmark names.
-#[derive(Default)]
-struct Classes {
-    parent: BTreeMap<(usize, u32), (usize, u32)>,
-}
-
-impl Classes {
-    fn find(&mut self, x: (usize, u32)) -> (usize, u32) {
-        let mut r = x;
-        while let Some(&p) = self.parent.get(&r) {
-            if p == r {
-                break;
-            }
-            r = p;
-        }
-        // Path compression.
-        let mut y = x;
-        while let Some(&p) = self.parent.get(&y) {
-            if p == y {
-                break;
-            }
-            self.parent.insert(y, r);
-            y = p;
-        }
-        r
-    }
-
-    fn union(&mut self, a: (usize, u32), b: (usize, u32)) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            // The smaller name is the representative (deterministic).
-            let (lo, hi) = if ra < rb { (ra, rb) } else { (rb, ra) };
-            self.parent.insert(hi, lo);
-            self.parent.entry(lo).or_insert(lo);
-        }
-    }
-}
-
 /// A robot's navigation stepper, stopping at `deadline`.
 fn stepper(d: &RobotData, deadline: Option<Instant>) -> Stepper<'_> {
     let mut s = Stepper::new(&d.imu, &d.depth, &d.times);
@@ -619,7 +581,7 @@ pub(crate) fn run_team(
     // Each robot's team frame.
     let frames = team.frames();
     // Landmark classes across the team (matches and imports), for one row per physical tag.
-    let mut classes = Classes::default();
+    let mut classes = UnionFind::<(usize, u32)>::default();
     for (a, b) in team.equivalences() {
         classes.union(a, b);
     }
@@ -703,7 +665,7 @@ pub(crate) fn run_team(
             from: names[c.from].clone(),
             to: names[c.to].clone(),
             bytes: c.bytes as u64,
-            kind: c.kind.to_owned(),
+            kind: c.kind.as_str().to_owned(),
             delivered: c.delivered,
         })
         .collect();

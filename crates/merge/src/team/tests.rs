@@ -10,7 +10,9 @@ use nekton_seif::PositionFusion;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::receive::{replaces, retry_alignment};
 use super::*;
+use crate::align;
 use crate::topology::{LinkRow, Topology};
 
 /// A navigation map in information form: key → (tag id, Λ, η).
@@ -321,11 +323,11 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
     assert!(
         team.comm
             .iter()
-            .any(|c| c.kind == "relay" && c.from == 1 && c.to == 2)
+            .any(|c| c.kind == PacketKind::Relay && c.from == 1 && c.to == 2)
             && team
                 .comm
                 .iter()
-                .any(|c| c.kind == "relay" && c.from == 1 && c.to == 0),
+                .any(|c| c.kind == PacketKind::Relay && c.from == 1 && c.to == 0),
         "B relays both ways"
     );
     // Within the wire's quantisation (covariance 0.6%, position 1 mm), as in the two-robot test.
@@ -592,7 +594,7 @@ fn information_travels_over_several_hops() {
     assert!(
         team.comm
             .iter()
-            .any(|c| c.kind == "relay" && c.from == 1 && c.to == 2)
+            .any(|c| c.kind == PacketKind::Relay && c.from == 1 && c.to == 2)
     );
     // One team, in A's frame.
     let f = team.frames();
@@ -769,4 +771,27 @@ fn a_realignment_must_match_as_much_as_the_link_on_todays_maps() {
         },
         matches
     ));
+}
+
+/// The union–find names each class by its smallest member whatever the order of the unions,
+/// and keeps apart what was never joined.
+#[test]
+fn union_find_names_classes_by_their_smallest_member() {
+    let pairs = [(5, 3), (3, 9), (1, 7), (9, 7), (4, 4)];
+    let mut forward = UnionFind::<u32>::default();
+    let mut backward = UnionFind::<u32>::default();
+    for &(a, b) in &pairs {
+        forward.union(a, b);
+    }
+    for &(a, b) in pairs.iter().rev() {
+        backward.union(b, a);
+    }
+    for x in [1, 3, 5, 7, 9] {
+        assert_eq!(forward.find(x), 1, "{x}");
+        assert_eq!(backward.find(x), 1, "{x}");
+    }
+    assert_eq!(forward.find(4), 4);
+    assert_eq!(forward.find(2), 2, "never joined: its own class");
+    assert_eq!(forward.union(2, 4), 2);
+    assert_eq!(forward.find(4), 2);
 }

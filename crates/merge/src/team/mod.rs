@@ -1,0 +1,457 @@
+//! The decentral team: each robot runs its own filter; at every link slot the robots exchange
+//! map summaries as packets within the modem's byte budget, and each receiver aligns, matches
+//! and fuses what it hears (docs/merge.md).
+//!
+//! No double counting: every robot summarises only its **own** map (a filter fed with its own
+//! sensors, never with received information), a summary is keyed by the robot it came from
+//! (its source), and a receiver keeps, per source and landmark, exactly what it has fused. A
+//! newer version from the same source replaces the older one (the old term is taken back with
+//! negative information), so whatever path a summary took — direct, relayed, repeated — each
+//! source's information counts once. This is the channel-filter idea (Grime & Durrant-Whyte
+//! 1994) keyed by source rather than by link, which also makes multi-hop relaying safe.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use nekton_geom::Pose;
+use nekton_seif::PositionFusion;
+use rayon::prelude::*;
+
+use crate::align::{AlignConfig, MapPoint};
+use crate::topology::Slot;
+use crate::wire::LandmarkEntry;
+
+mod receive;
+mod records;
+mod schedule;
+
+pub use records::UnionFind;
+
+/// How a receiver finds which of its landmarks a received one is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MergeMethod {
+    /// Tag ids are evidence: RANSAC over id-matched triples, Mahalanobis verification.
+    Geometric,
+    /// Trust tag ids (the naive baseline): every id match is a correspondence.
+    Id,
+}
+
+/// Team settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamConfig {
+    /// Largest packet, bytes (an acoustic-modem packet).
+    pub max_message_bytes: usize,
+    /// Modem bit rate; a robot earns `bandwidth_bps / 8` bytes of credit per second.
+    pub bandwidth_bps: f64,
+    /// Correspondence method.
+    pub method: MergeMethod,
+    /// `T_W_M` of each robot's map frame when the initial poses are known (no alignment).
+    pub known_frames: Option<Vec<Pose>>,
+    /// Alignment and gating settings.
+    pub align: AlignConfig,
+    /// How often a robot recomputes its own summary, ns.
+    pub summary_period_ns: u64,
+    /// A robot addresses neighbours whose link strength is at least this.
+    pub min_strength: f64,
+    /// Landmarks whose position standard deviation exceeds this are not sent, metres.
+    pub max_sigma_m: f64,
+    /// Isotropic standard deviation added to every fused term, metres: the robots' filters
+    /// are overconfident (SEIF) and a source's landmarks share its drift, which the per-landmark
+    /// marginals do not carry. 0 fuses the summaries as they are.
+    pub fusion_sigma_m: f64,
+    /// Fuse a source's terms on landmarks the receiver measured itself with information Λ/m,
+    /// m the number of such terms (see [`Team`]'s fusion): the summary does not carry the
+    /// cross-covariances between a source's landmarks, and this bound holds for any. `false`
+    /// fuses the marginals as if independent (exact when they are).
+    pub conservative: bool,
+    /// Fault injection: the fraction of packets with one corrupted byte (0 = none).
+    pub corruption_rate: f64,
+    /// Seed of the fault injection.
+    pub seed: u64,
+}
+
+impl Default for TeamConfig {
+    fn default() -> Self {
+        Self {
+            max_message_bytes: 192,
+            bandwidth_bps: 1200.0,
+            method: MergeMethod::Geometric,
+            known_frames: None,
+            align: AlignConfig::default(),
+            summary_period_ns: 5_000_000_000,
+            min_strength: 0.05,
+            max_sigma_m: 1.0,
+            fusion_sigma_m: 0.05,
+            conservative: true,
+            corruption_rate: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+/// One landmark of a robot's map, in its map frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapEntry {
+    /// The robot's key.
+    pub key: u32,
+    /// Tag id.
+    pub tag_id: u32,
+    /// Mean `T_M_T`.
+    pub pose: Pose,
+    /// Marginal covariance of the position.
+    pub position_cov: Matrix3<f64>,
+}
+
+impl MapEntry {
+    /// As a point for correspondence.
+    fn point(&self) -> MapPoint {
+        MapPoint {
+            key: self.key,
+            tag_id: self.tag_id,
+            position: self.pose.translation,
+            covariance: self.position_cov,
+        }
+    }
+}
+
+/// What the team needs from each robot's estimator (`Send`: a slot reads the own maps due in
+/// parallel).
+pub trait Member: Send {
+    /// The robot's own map: from its own sensors only, never from received summaries.
+    fn own_map(&mut self) -> Vec<MapEntry>;
+    /// The map it navigates with (own and fused landmarks), for correspondence.
+    fn nav_map(&mut self) -> Vec<MapEntry>;
+    /// The entries of [`Member::nav_map`] whose tag id is in `tag_ids` (the gate of arrivals
+    /// after an alignment needs only those); a member may answer it more cheaply than the map,
+    /// and without a solve (the estimates as they stand: a bounded slot).
+    fn nav_map_of_tags(&mut self, tag_ids: &BTreeSet<u32>) -> Vec<MapEntry> {
+        self.nav_map()
+            .into_iter()
+            .filter(|e| tag_ids.contains(&e.tag_id))
+            .collect()
+    }
+    /// [`Member::nav_map`] without a solve, as the filter stands (latest means and marginals):
+    /// an alignment attempt screens on it and reads the exact map only when it succeeds. The
+    /// default is the exact map.
+    fn nav_map_latest(&mut self) -> Vec<MapEntry> {
+        self.nav_map()
+    }
+    /// How many landmarks that map has (cheap: decides whether to try an alignment again).
+    fn nav_size(&self) -> usize;
+    /// Adds a landmark known only from another robot at `pose`; returns its new key.
+    fn import(&mut self, tag_id: u32, pose: Pose) -> u32;
+    /// Fuses position information into the navigation filter.
+    fn fuse(&mut self, fusions: &[PositionFusion]);
+    /// Whether the robot has measured landmark `key` (of its navigation map) itself.
+    fn observed(&self, key: u32) -> bool;
+}
+
+/// A landmark named across the team: (robot index, that robot's key).
+pub type LandmarkRef = (usize, u32);
+
+/// Whose map summary a packet carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum PacketKind {
+    /// The sender's own map.
+    Map,
+    /// Another robot's map, passed on.
+    Relay,
+}
+
+impl PacketKind {
+    /// Its name in comm.jsonl: `map` or `relay`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Map => "map",
+            Self::Relay => "relay",
+        }
+    }
+}
+
+/// One packet on a link (a line of comm.jsonl).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CommEvent {
+    /// Slot time, ns.
+    pub t_ns: u64,
+    /// Sender index.
+    pub from: usize,
+    /// Receiver index.
+    pub to: usize,
+    /// Bytes on the wire.
+    pub bytes: usize,
+    /// Whose summary it carries.
+    pub kind: PacketKind,
+    /// Whether the link delivered it.
+    pub delivered: bool,
+}
+
+/// A receiver aligned a source's map (a line of merges.jsonl, before naming robots).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergeEvent {
+    /// Slot time, ns.
+    pub t_ns: u64,
+    /// The robot that aligned and fused.
+    pub receiver: usize,
+    /// The robot whose map it received.
+    pub source: usize,
+    /// `T_receiver_source`.
+    pub receiver_from_source: Pose,
+    /// Its covariance `[tx, ty, tz, yaw]`.
+    pub covariance: Matrix4<f64>,
+    /// Matched landmarks (receiver side, source side), receiver side named by the robot that
+    /// mapped it.
+    pub matched: Vec<(LandmarkRef, LandmarkRef)>,
+    /// Landmarks of the source new to the receiver (imported).
+    pub imported: usize,
+    /// Bytes of this source's summaries the receiver had decoded since the previous event.
+    pub bytes: usize,
+    /// The source's landmarks the receiver held (had received) at the event, by key.
+    pub held: Vec<u32>,
+}
+
+/// A merge as merges.jsonl states it (see [`Team::merge_records`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergeRecordOut {
+    /// Slot time, ns.
+    pub t_ns: u64,
+    /// The robot whose team's frame survives.
+    pub a: usize,
+    /// The other robot.
+    pub b: usize,
+    /// `T_a_b`.
+    pub a_from_b: Pose,
+    /// Matched landmarks `(a side, b side)`.
+    pub matched: Vec<(LandmarkRef, LandmarkRef)>,
+    /// Bytes decoded for the merge.
+    pub bytes: usize,
+    /// The source's landmarks the receiver had received by then (named by the source).
+    pub received: Vec<LandmarkRef>,
+}
+
+/// Counters for the run summary and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TeamStats {
+    /// Packets sent.
+    pub sent: usize,
+    /// Packets the links delivered.
+    pub delivered: usize,
+    /// Delivered packets dropped for a bad checksum or malformed content.
+    pub corrupt: usize,
+    /// Bytes sent.
+    pub bytes: usize,
+    /// Landmark terms fused (each addition counts one).
+    pub fused: usize,
+    /// Landmarks imported.
+    pub imported: usize,
+    /// Own maps read for a summary (an exact solve each).
+    pub summaries: usize,
+    /// Alignment attempts (each screened on the receiver's map as the filter stands).
+    pub alignment_tries: usize,
+    /// Alignment attempts that succeeded on the map as the filter stands
+    /// ([`Member::nav_map_latest`]) and so read the exact map.
+    pub alignments_screened: usize,
+    /// Alignments found (first ones and better re-alignments).
+    pub alignments_found: usize,
+}
+
+/// What a receiver has fused of one source landmark.
+#[derive(Debug, Clone, Copy)]
+struct Fused {
+    local: u32,
+    /// The term added, `None` until fused.
+    term: Option<(Vector3<f64>, Matrix3<f64>)>,
+    /// Whether `local` was imported for it (else a match).
+    imported: bool,
+}
+
+/// A source landmark's term as the receiver fuses it.
+struct Term {
+    /// Position in the receiver's frame.
+    z: Vector3<f64>,
+    /// Position covariance in the source's frame.
+    cov_s: Matrix3<f64>,
+    /// Position covariance in the receiver's frame, with the alignment's uncertainty.
+    cov: Matrix3<f64>,
+    /// Its inverse.
+    info: Matrix3<f64>,
+}
+
+/// The receiver's alignment to a source.
+#[derive(Debug, Clone, Copy)]
+struct Link {
+    me_from_source: Pose,
+    covariance: Matrix4<f64>,
+    inliers: usize,
+    /// Source landmarks known when aligned (re-aligned when it doubles).
+    source_size: usize,
+}
+
+/// What a sender last put on a link for one (source, key).
+#[derive(Debug, Clone, Copy)]
+struct Sent {
+    version: u32,
+    trace: f64,
+    position: Vector3<f64>,
+    slot: usize,
+}
+
+#[derive(Debug, Default)]
+struct RobotState {
+    /// Latest entry per source and key, in the source's frame.
+    store: Vec<BTreeMap<u32, (u32, LandmarkEntry)>>,
+    dirty: Vec<BTreeSet<u32>>,
+    link: Vec<Option<Link>>,
+    fused: Vec<BTreeMap<u32, Fused>>,
+    /// Per source: how many of its terms are on landmarks this robot has measured itself (the
+    /// terms that share the conservative weight, see [`Team::process`]).
+    coupled: Vec<usize>,
+    /// Local keys imported: local → origin.
+    origin: BTreeMap<u32, LandmarkRef>,
+    /// Per destination: what was sent.
+    sent: Vec<BTreeMap<(usize, u32), Sent>>,
+    bytes_from: Vec<usize>,
+    /// Per source: matches listed in the last merge record.
+    recorded: Vec<Option<usize>>,
+    /// Per source: (its landmarks held, own map size) at the last alignment attempt.
+    tried: Vec<Option<(usize, usize)>>,
+    seq: u32,
+    version: u32,
+    credit: f64,
+    last_summary_ns: Option<u64>,
+    next_neighbour: usize,
+}
+
+/// The team driver.
+#[derive(Debug)]
+pub struct Team {
+    cfg: TeamConfig,
+    n: usize,
+    robots: Vec<RobotState>,
+    last_slot_ns: Option<u64>,
+    slot_index: usize,
+    /// Every packet.
+    pub comm: Vec<CommEvent>,
+    /// Every alignment.
+    pub merges: Vec<MergeEvent>,
+    /// Counters.
+    pub stats: TeamStats,
+}
+
+/// What one receiver's processing in a slot adds to the team's counters and records.
+#[derive(Debug, Default)]
+struct Processed {
+    imported: usize,
+    fused: usize,
+    tries: usize,
+    screened: usize,
+    found: usize,
+    merges: Vec<MergeEvent>,
+}
+
+/// `(m + mᵀ) / 2`.
+fn symmetric(m: &Matrix3<f64>) -> Matrix3<f64> {
+    (m + m.transpose()) * 0.5
+}
+
+/// Robot `j`'s name of its landmark `local`: the origin of an import, else its own.
+fn name_in(r: &RobotState, j: usize, local: u32) -> LandmarkRef {
+    r.origin.get(&local).copied().unwrap_or((j, local))
+}
+
+impl Team {
+    /// A team of `n` robots (indices as in the topology).
+    pub fn new(n: usize, cfg: TeamConfig) -> Self {
+        let robots = (0..n)
+            .map(|_| RobotState {
+                store: vec![BTreeMap::new(); n],
+                dirty: vec![BTreeSet::new(); n],
+                link: vec![None; n],
+                fused: vec![BTreeMap::new(); n],
+                coupled: vec![0; n],
+                sent: vec![BTreeMap::new(); n],
+                bytes_from: vec![0; n],
+                recorded: vec![None; n],
+                tried: vec![None; n],
+                ..RobotState::default()
+            })
+            .collect();
+        Self {
+            cfg,
+            n,
+            robots,
+            last_slot_ns: None,
+            slot_index: 0,
+            comm: Vec::new(),
+            merges: Vec::new(),
+            stats: TeamStats::default(),
+        }
+    }
+
+    /// One link slot: summaries refreshed, packets sent and delivered as the slot says,
+    /// received summaries aligned and fused. `members[i]` is robot `i`, already advanced to
+    /// the slot's time.
+    pub fn slot(&mut self, slot: &Slot, members: &mut [&mut dyn Member]) {
+        let dt_s = self
+            .last_slot_ns
+            .map_or(1.0, |t| slot.t_ns.saturating_sub(t) as f64 * 1e-9);
+        self.last_slot_ns = Some(slot.t_ns);
+        // The own maps due (an exact solve each) are read in parallel, stored in robot order.
+        let due: Vec<bool> = (0..self.n)
+            .map(|i| {
+                self.robots[i]
+                    .last_summary_ns
+                    .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_ns)
+            })
+            .collect();
+        self.stats.summaries += due.iter().filter(|&&d| d).count();
+        let maps: Vec<Option<Vec<MapEntry>>> = members
+            .par_iter_mut()
+            .zip(&due)
+            .map(|(m, &due)| due.then(|| m.own_map()))
+            .collect();
+        for (i, map) in maps.into_iter().enumerate() {
+            if let Some(map) = map {
+                self.refresh_summary(i, slot.t_ns, map);
+            }
+        }
+        let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(); self.n];
+        for i in 0..self.n {
+            self.transmit(i, slot, dt_s, &mut inbox);
+        }
+        for (j, packets) in inbox.into_iter().enumerate() {
+            for bytes in packets {
+                self.receive(j, &bytes);
+            }
+        }
+        // Each receiver's sources in order; the receivers in parallel (each touches only its own
+        // state and filter), their counters and records then taken in robot order.
+        let (cfg, n) = (&self.cfg, self.n);
+        let processed: Vec<Processed> = self
+            .robots
+            .par_iter_mut()
+            .zip(members.par_iter_mut())
+            .enumerate()
+            .map(|(j, (r, m))| {
+                let mut out = Processed::default();
+                for s in 0..n {
+                    if s != j && !r.dirty[s].is_empty() {
+                        Self::process(cfg, r, (j, s), slot.t_ns, &mut **m, &mut out);
+                    }
+                }
+                out
+            })
+            .collect();
+        for p in processed {
+            self.stats.imported += p.imported;
+            self.stats.fused += p.fused;
+            self.stats.alignment_tries += p.tries;
+            self.stats.alignments_found += p.found;
+            self.stats.alignments_screened += p.screened;
+            self.merges.extend(p.merges);
+        }
+        self.slot_index += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests;

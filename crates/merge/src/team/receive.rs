@@ -1,0 +1,434 @@
+//! Receiving: packets decoded into each receiver's store, alignment of a source's map, the
+//! matches and imports, and the fused terms (each source's information counted once).
+
+use std::collections::BTreeSet;
+
+use nalgebra::Matrix4;
+use nekton_geom::Pose;
+use nekton_seif::PositionFusion;
+
+use super::*;
+use crate::align::{self, MapPoint, transform_jacobian};
+use crate::wire::{self, LandmarkEntry};
+
+impl Team {
+    pub(super) fn receive(&mut self, j: usize, bytes: &[u8]) {
+        let Ok(p) = wire::decode(bytes) else {
+            self.stats.corrupt += 1;
+            return;
+        };
+        let s = usize::from(p.source);
+        if s >= self.n || usize::from(p.sender) >= self.n {
+            self.stats.corrupt += 1;
+            return;
+        }
+        let r = &mut self.robots[j];
+        if s == j {
+            return;
+        }
+        r.bytes_from[s] += bytes.len();
+        for e in p.landmarks {
+            let newer = r.store[s].get(&e.key).is_none_or(|(v, _)| *v < p.version);
+            if newer {
+                r.store[s].insert(e.key, (p.version, e));
+                r.dirty[s].insert(e.key);
+            }
+        }
+    }
+
+    pub(super) fn name(&self, j: usize, local: u32) -> LandmarkRef {
+        name_in(&self.robots[j], j, local)
+    }
+
+    /// Aligns (if needed) and fuses what robot `j` holds of source `s`.
+    pub(super) fn process(
+        cfg: &TeamConfig,
+        r: &mut RobotState,
+        (j, s): (usize, usize),
+        t_ns: u64,
+        member: &mut dyn Member,
+        out: &mut Processed,
+    ) {
+        let source_points: Vec<MapPoint> = r.store[s]
+            .values()
+            .filter_map(|(_, e)| {
+                e.information.try_inverse().map(|c| MapPoint {
+                    key: e.key,
+                    tag_id: e.tag_id,
+                    position: e.position,
+                    covariance: symmetric(&c),
+                })
+            })
+            .collect();
+        // Without an alignment, try again only when a map has grown enough
+        // ([`retry_alignment`]).
+        let sizes = (source_points.len(), member.nav_size());
+        let need_align = match r.link[s] {
+            None => retry_alignment(sizes, r.tried[s]),
+            Some(l) => {
+                cfg.method == MergeMethod::Geometric
+                    && cfg.known_frames.is_none()
+                    && source_points.len() >= 2 * l.source_size
+            }
+        };
+        let mut realigned = false;
+        // The receiver's map, read once (an exact solve) for the alignment and the gating below;
+        // nothing changes the filter until the fusion at the end.
+        let mut nav_points: Option<Vec<MapPoint>> = None;
+        // Landmarks imported from this source are not evidence about it.
+        let evidence = |r: &RobotState, nav: &[MapPoint]| -> Vec<MapPoint> {
+            nav.iter()
+                .filter(|e| r.origin.get(&e.key).is_none_or(|o| o.0 != s))
+                .copied()
+                .collect()
+        };
+        // A re-alignment must also match as much as the current link on today's maps
+        // ([`replaces`]).
+        let better = |r: &RobotState, mine: &[MapPoint], l: &Link| {
+            replaces(r.link[s].as_ref(), l, |x| match cfg.method {
+                MergeMethod::Geometric => align::match_known(
+                    mine,
+                    &source_points,
+                    &x.me_from_source,
+                    &x.covariance,
+                    &cfg.align,
+                )
+                .len(),
+                MergeMethod::Id => 0,
+            })
+        };
+        if need_align {
+            r.tried[s] = Some(sizes);
+            out.tries += 1;
+            // Screened on the map as the filter stands (no solve): most attempts fail (pairs
+            // that do not overlap yet), and only one that succeeds pays the exact read, on
+            // which the alignment is then decided as before. A screen that aligns no better
+            // than the current link counts as that outcome (the source's size is noted).
+            let latest: Vec<MapPoint> = member
+                .nav_map_latest()
+                .iter()
+                .map(MapEntry::point)
+                .collect();
+            let screen = evidence(r, &latest);
+            match Self::align_to(cfg, (j, s), &screen, &source_points) {
+                Some(l) if better(r, &screen, &l) => {
+                    out.screened += 1;
+                    nav_points = Some(member.nav_map().iter().map(MapEntry::point).collect());
+                }
+                Some(_) => {
+                    if let Some(l) = r.link[s].as_mut() {
+                        l.source_size = source_points.len();
+                    }
+                }
+                None => {}
+            }
+        }
+        // Set only by a screen that aligned.
+        if let Some(nav) = nav_points.as_ref() {
+            let mine = evidence(r, nav);
+            if let Some(link) = Self::align_to(cfg, (j, s), &mine, &source_points) {
+                if better(r, &mine, &link) {
+                    out.found += 1;
+                    let first = r.link[s].is_none();
+                    r.link[s] = Some(link);
+                    realigned = !first;
+                    if first {
+                        // Matches found by the alignment.
+                        let matches = match cfg.method {
+                            MergeMethod::Id => align::match_by_id(&mine, &source_points),
+                            MergeMethod::Geometric => align::match_known(
+                                &mine,
+                                &source_points,
+                                &link.me_from_source,
+                                &link.covariance,
+                                &cfg.align,
+                            ),
+                        };
+                        let taken: BTreeSet<u32> = r.fused[s].values().map(|f| f.local).collect();
+                        for (mine_key, src_key) in matches {
+                            if taken.contains(&mine_key) {
+                                continue;
+                            }
+                            r.fused[s].entry(src_key).or_insert(Fused {
+                                local: mine_key,
+                                term: None,
+                                imported: false,
+                            });
+                        }
+                    }
+                } else if let Some(l) = r.link[s].as_mut() {
+                    l.source_size = source_points.len();
+                }
+            }
+        }
+        let Some(link) = r.link[s] else {
+            return;
+        };
+        let keys: Vec<u32> = if realigned {
+            r.store[s].keys().copied().collect()
+        } else {
+            std::mem::take(&mut r.dirty[s]).into_iter().collect()
+        };
+        r.dirty[s].clear();
+        let mut imported = 0;
+        // The information a term adds, as the receiver sees it (aligned into its frame, with
+        // the alignment's uncertainty).
+        // (position z, covariance in the source's frame, covariance and information here).
+        let term_of = |e: &LandmarkEntry| -> Option<Term> {
+            let t = link.me_from_source;
+            let z = t.transform_point(&e.position);
+            let cov_s = e.information.try_inverse()?;
+            let jt = transform_jacobian(&t, &e.position);
+            let rot = t.rotation.to_rotation_matrix();
+            let cov = symmetric(
+                &(rot.matrix() * cov_s * rot.matrix().transpose()
+                    + jt * link.covariance * jt.transpose()),
+            );
+            let info = cov.try_inverse().map(|m| symmetric(&m))?;
+            Some(Term {
+                z,
+                cov_s,
+                cov,
+                info,
+            })
+        };
+        // First pass: every new source landmark gets its local landmark (a match or an import),
+        // gated against the receiver's landmarks of the same tag ids (read once).
+        if nav_points.is_none() {
+            let tags: BTreeSet<u32> = keys
+                .iter()
+                .filter(|k| !r.fused[s].contains_key(k))
+                .filter_map(|k| r.store[s].get(k).map(|(_, e)| e.tag_id))
+                .collect();
+            if !tags.is_empty() {
+                nav_points = Some(
+                    member
+                        .nav_map_of_tags(&tags)
+                        .iter()
+                        .map(MapEntry::point)
+                        .collect(),
+                );
+            }
+        }
+        for &key in &keys {
+            if r.fused[s].contains_key(&key) {
+                continue;
+            }
+            let Some(&(_, e)) = r.store[s].get(&key) else {
+                continue;
+            };
+            let t = link.me_from_source;
+            let Some(Term { z, cov_s, cov, .. }) = term_of(&e) else {
+                continue;
+            };
+            // A landmark arriving after the alignment: gate it against the map.
+            let pts = nav_points.get_or_insert_with(Vec::new);
+            let taken: BTreeSet<u32> = r.fused[s].values().map(|f| f.local).collect();
+            let candidates: Vec<MapPoint> = pts
+                .iter()
+                .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
+                .filter(|p| r.origin.get(&p.key).is_none_or(|o| o.0 != s))
+                .copied()
+                .collect();
+            let single = [MapPoint {
+                key,
+                tag_id: e.tag_id,
+                position: e.position,
+                covariance: cov_s,
+            }];
+            let m = match cfg.method {
+                MergeMethod::Id => align::match_by_id(&candidates, &single),
+                MergeMethod::Geometric => {
+                    align::match_known(&candidates, &single, &t, &link.covariance, &cfg.align)
+                }
+            };
+            if let Some(&(mine_key, _)) = m.first() {
+                r.fused[s].insert(
+                    key,
+                    Fused {
+                        local: mine_key,
+                        term: None,
+                        imported: false,
+                    },
+                );
+            } else {
+                let pose = t * Pose::new(e.rotation, e.position);
+                let local = member.import(e.tag_id, pose);
+                r.origin.insert(local, (s, key));
+                r.fused[s].insert(
+                    key,
+                    Fused {
+                        local,
+                        term: None,
+                        imported: true,
+                    },
+                );
+                if let Some(p) = nav_points.as_mut() {
+                    p.push(MapPoint {
+                        key: local,
+                        tag_id: e.tag_id,
+                        position: z,
+                        covariance: cov,
+                    });
+                }
+                imported += 1;
+            }
+        }
+        // Second pass: the terms. A summary carries per-landmark marginals, not the
+        // cross-covariances between a source's landmarks (they share its drift and the
+        // alignment). For m such estimates with any correlation, P ⪯ m·blockdiag(P_i)
+        // (Cauchy–Schwarz), so each term on a landmark this robot has measured itself — those
+        // couple to its pose and to each other — is fused with information Λ_i / m: never more
+        // than the source knows. A landmark known only from the source couples to nothing else
+        // here and keeps its full marginal. When m changes, every coupled term is re-weighted.
+        let coupled: BTreeSet<u32> = r.fused[s]
+            .iter()
+            .filter(|(_, f)| member.observed(f.local))
+            .map(|(k, _)| *k)
+            .collect();
+        let m = if cfg.conservative {
+            coupled.len().max(1)
+        } else {
+            1
+        };
+        let mut keys: BTreeSet<u32> = keys.into_iter().collect();
+        if coupled.len() != r.coupled[s] {
+            r.coupled[s] = coupled.len();
+            keys.extend(coupled.iter().copied());
+        }
+        let mut fusions = Vec::new();
+        for key in keys {
+            let Some(&(_, e)) = r.store[s].get(&key) else {
+                continue;
+            };
+            let Some(Term { z, info, .. }) = term_of(&e) else {
+                continue;
+            };
+            let info = if coupled.contains(&key) {
+                info / m as f64
+            } else {
+                info
+            };
+            if let Some(f) = r.fused[s].get_mut(&key) {
+                if let Some((z0, l0)) = f.term {
+                    fusions.push(PositionFusion {
+                        key: f.local,
+                        position: z0,
+                        information: -l0,
+                    });
+                }
+                fusions.push(PositionFusion {
+                    key: f.local,
+                    position: z,
+                    information: info,
+                });
+                f.term = Some((z, info));
+            }
+        }
+        out.imported += imported;
+        out.fused += fusions
+            .iter()
+            .filter(|f| f.information.trace() > 0.0)
+            .count();
+        if !fusions.is_empty() {
+            member.fuse(&fusions);
+        }
+        // A merge record at the first alignment, at each re-alignment, and when the matched
+        // landmarks have grown by half since the last record (each lists all matches so far).
+        let matched = Self::recorded_pairs(r, j, s);
+        let matched_now = matched.len();
+        let last = r.recorded[s];
+        // The first record of this pair (a record is the only place `recorded` is set).
+        let first = last.is_none();
+        let grew = last.is_some_and(|n| matched_now >= n + 2 && 2 * matched_now >= 3 * n);
+        if (need_align && (realigned || first)) || grew {
+            r.recorded[s] = Some(matched_now);
+            let bytes = std::mem::take(&mut r.bytes_from[s]);
+            out.merges.push(MergeEvent {
+                t_ns,
+                receiver: j,
+                source: s,
+                receiver_from_source: link.me_from_source,
+                covariance: link.covariance,
+                matched,
+                imported: r.fused[s].values().filter(|f| f.imported).count(),
+                bytes,
+                held: r.store[s].keys().copied().collect(),
+            });
+        }
+    }
+
+    /// The correspondences robot `j` has established with source `s`, for a merge record: its
+    /// matches (receiver side named by the robot that mapped the landmark), and the imports it
+    /// has since observed itself (its detections associated to the imported landmark, so the
+    /// landmark is in its own map under that key: the receiver side is `(j, local)`).
+    pub(super) fn recorded_pairs(
+        r: &RobotState,
+        j: usize,
+        s: usize,
+    ) -> Vec<(LandmarkRef, LandmarkRef)> {
+        r.fused[s]
+            .iter()
+            .filter_map(|(&k, f)| {
+                if !f.imported {
+                    Some((name_in(r, j, f.local), (s, k)))
+                } else if r.store[j].contains_key(&f.local) {
+                    Some(((j, f.local), (s, k)))
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+
+    pub(super) fn align_to(
+        cfg: &TeamConfig,
+        (j, s): (usize, usize),
+        mine: &[MapPoint],
+        source: &[MapPoint],
+    ) -> Option<Link> {
+        if let Some(frames) = &cfg.known_frames {
+            let (wj, ws) = (frames.get(j)?, frames.get(s)?);
+            return Some(Link {
+                me_from_source: wj.inverse() * *ws,
+                covariance: Matrix4::identity() * 1e-10,
+                inliers: usize::MAX,
+                source_size: source.len(),
+            });
+        }
+        let a = match cfg.method {
+            MergeMethod::Geometric => align::align(mine, source, &cfg.align)?,
+            MergeMethod::Id => align::align_by_id(mine, source, cfg.align.min_inliers)?,
+        };
+        Some(Link {
+            me_from_source: a.a_from_b,
+            covariance: a.covariance,
+            inliers: a.inliers,
+            source_size: source.len(),
+        })
+    }
+}
+
+/// Whether an alignment `found` replaces the receiver's `current` link to a source: it must
+/// have more inliers than the link had when it was found, and match at least as many
+/// landmarks as the link on the maps as they are now (`matches`, the same count for both,
+/// taken only when the first test passes). Without the second test a false hypothesis on a
+/// few reused ids outscores a count from when the maps were small and moves a whole map (seen
+/// on team-8's first 500 s: 4 wrong inliers, 174° off, replaced a link that matched 7).
+pub(super) fn replaces(
+    current: Option<&Link>,
+    found: &Link,
+    matches: impl Fn(&Link) -> usize,
+) -> bool {
+    current.is_none_or(|x| found.inliers > x.inliers && matches(found) >= matches(x))
+}
+
+/// Whether an unaligned pair tries again: `(source landmarks held, receiver's map size)` now
+/// against the last try. Only when either has grown by a tenth (at least one landmark): each
+/// try reads the receiver's map exactly (O(map)) and runs RANSAC, and two robots that never
+/// overlap would otherwise pay it every slot (team-8: most of a slot's time). The tries per
+/// pair grow with the log of the maps, not with the slots.
+pub(crate) fn retry_alignment(now: (usize, usize), last: Option<(usize, usize)>) -> bool {
+    let grown = |now: usize, then: usize| now > then && 10 * now >= 11 * then;
+    last.is_none_or(|(src, nav)| grown(now.0, src) || grown(now.1, nav))
+}

@@ -1,0 +1,156 @@
+//! Records: each robot's team frame at the end, the merge records of merges.jsonl, landmark
+//! equivalences across the team, and the union–find that groups them.
+
+use std::collections::BTreeMap;
+
+use nalgebra::Matrix3;
+use nekton_geom::Pose;
+
+use super::*;
+
+impl Team {
+    /// Each robot's team at the end and `T_root_robot`: merges taken in order, the team with
+    /// the lower-indexed root absorbing the other (so a team's frame is its first-named
+    /// member's), with each pair's latest alignment estimate.
+    pub fn frames(&self) -> Vec<(usize, Pose)> {
+        let mut frame: Vec<(usize, Pose)> = (0..self.n).map(|i| (i, Pose::identity())).collect();
+        for m in &self.merges {
+            let (a, b) = (m.receiver, m.source);
+            let Some(link) = self.robots[a].link[b] else {
+                continue;
+            };
+            let (ra, ta) = frame[a];
+            let (rb, tb) = frame[b];
+            if ra == rb {
+                continue;
+            }
+            // T_ra_rb = T_ra_a · T_a_b · T_rb_b⁻¹.
+            let ra_rb = ta * link.me_from_source * tb.inverse();
+            let (keep, moving, keep_from_moving) = if ra < rb {
+                (ra, rb, ra_rb)
+            } else {
+                (rb, ra, ra_rb.inverse())
+            };
+            for f in &mut frame {
+                if f.0 == moving {
+                    *f = (keep, keep_from_moving * f.1);
+                }
+            }
+        }
+        frame
+    }
+
+    /// The merge events as written to merges.jsonl: robots `[a, b]` ordered so that the first
+    /// is in the team whose frame survives (as [`Team::frames`] merges them), with `T_a_b` and
+    /// pairs `[a side, b side]`.
+    pub fn merge_records(&self) -> Vec<MergeRecordOut> {
+        // Teams so far, each named by its lowest-indexed robot.
+        let mut teams = UnionFind::<usize>::default();
+        let mut out = Vec::new();
+        for m in &self.merges {
+            let (j, s) = (m.receiver, m.source);
+            let forward = teams.find(j) <= teams.find(s);
+            teams.union(j, s);
+            out.push(if forward {
+                MergeRecordOut {
+                    t_ns: m.t_ns,
+                    a: j,
+                    b: s,
+                    a_from_b: m.receiver_from_source,
+                    matched: m.matched.clone(),
+                    bytes: m.bytes,
+                    received: m.held.iter().map(|&k| (s, k)).collect(),
+                }
+            } else {
+                MergeRecordOut {
+                    t_ns: m.t_ns,
+                    a: s,
+                    b: j,
+                    a_from_b: m.receiver_from_source.inverse(),
+                    matched: m.matched.iter().map(|(x, y)| (*y, *x)).collect(),
+                    bytes: m.bytes,
+                    received: m.held.iter().map(|&k| (s, k)).collect(),
+                }
+            });
+        }
+        out
+    }
+
+    /// Landmark equivalences known anywhere in the team: (a, b) pairs of named landmarks that
+    /// are the same physical tag by some receiver's matching or import.
+    pub fn equivalences(&self) -> Vec<(LandmarkRef, LandmarkRef)> {
+        let mut out = Vec::new();
+        for (j, r) in self.robots.iter().enumerate() {
+            for (s, fused) in r.fused.iter().enumerate() {
+                for (&k, f) in fused {
+                    out.push((self.name(j, f.local), (s, k)));
+                    out.push(((j, f.local), (s, k)));
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether robot `j` has aligned `s`'s map.
+    pub fn aligned(&self, j: usize, s: usize) -> bool {
+        self.robots[j].link[s].is_some()
+    }
+
+    /// Source landmarks robot `j` holds of robot `s` (received, or its own when `j == s`).
+    pub fn held(&self, j: usize, s: usize) -> usize {
+        self.robots[j].store[s].len()
+    }
+
+    /// What robot `j` has fused of `s`: (source key, local key, information added).
+    pub fn fused_terms(&self, j: usize, s: usize) -> Vec<(u32, u32, Option<Matrix3<f64>>)> {
+        self.robots[j].fused[s]
+            .iter()
+            .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))
+            .collect()
+    }
+}
+
+/// A union–find over any ordered names (robots, team-wide landmark names): each class is
+/// named by its smallest member, so the result does not depend on the order of the unions.
+#[derive(Debug, Clone)]
+pub struct UnionFind<T: Ord + Copy> {
+    parent: BTreeMap<T, T>,
+}
+
+impl<T: Ord + Copy> Default for UnionFind<T> {
+    fn default() -> Self {
+        Self {
+            parent: BTreeMap::new(),
+        }
+    }
+}
+
+impl<T: Ord + Copy> UnionFind<T> {
+    /// The class of `x` (its smallest member; `x` itself if it was never joined).
+    pub fn find(&mut self, x: T) -> T {
+        let mut root = x;
+        while let Some(&p) = self.parent.get(&root) {
+            root = p;
+        }
+        // Path compression.
+        let mut y = x;
+        while let Some(&p) = self.parent.get(&y) {
+            if p == root {
+                break;
+            }
+            self.parent.insert(y, root);
+            y = p;
+        }
+        root
+    }
+
+    /// Joins the classes of `a` and `b`; returns the joined class.
+    pub fn union(&mut self, a: T, b: T) -> T {
+        let (ra, rb) = (self.find(a), self.find(b));
+        let (keep, moving) = if ra <= rb { (ra, rb) } else { (rb, ra) };
+        if keep != moving {
+            self.parent.insert(moving, keep);
+        }
+        keep
+    }
+}

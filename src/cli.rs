@@ -1,14 +1,14 @@
 //! Argument parsing, subcommand dispatch and error reporting.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use nekton_pipeline as pipeline;
-use nekton_scenario::Scenario;
 
+use crate::errors::{bad_input, check_budget, load_scenario};
 use crate::progress::Terminal;
 
 /// Exit code for bad input (clap uses the same for bad arguments).
@@ -377,11 +377,6 @@ enum BenchWhat {
     },
 }
 
-/// A wall-time budget in seconds must be a finite number ≥ 0 (0: stop before the first frame).
-pub(crate) fn check_budget(flag: &str, seconds: f64) -> anyhow::Result<()> {
-    Ok(pipeline::check_budget(flag, seconds)?)
-}
-
 /// Parses arguments, runs the subcommand, and turns any error into one line and an exit code.
 pub(crate) fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -544,16 +539,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// A progress note on stderr (stdout stays for results).
-pub(crate) fn note(message: &str) {
-    let _ = writeln!(std::io::stderr(), "{message}");
-}
-
-/// A one-line warning on stderr (the run goes on).
-pub(crate) fn warn(message: &str) {
-    let _ = writeln!(std::io::stderr(), "warning: {}", message.replace('\n', " "));
-}
-
 fn print_eval(e: &pipeline::EvalOutput) -> anyhow::Result<()> {
     let mut stdout = std::io::stdout();
     writeln!(stdout, "report: {}", e.report_md.display()).context("writing to stdout")?;
@@ -561,17 +546,6 @@ fn print_eval(e: &pipeline::EvalOutput) -> anyhow::Result<()> {
         writeln!(stdout, "  {line}").context("writing to stdout")?;
     }
     Ok(())
-}
-
-/// Marks an error as the user's input's fault (exit code 2), keeping its message.
-pub(crate) fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
-    let err = err.into();
-    anyhow::Error::new(pipeline::Error::BadInput(format!("{err:#}")))
-}
-
-/// Loads a scenario, reporting any problem as bad input that names the file.
-pub(crate) fn load_scenario(path: &Path) -> anyhow::Result<Scenario> {
-    Ok(pipeline::load_scenario(path)?)
 }
 
 /// A panic is a bug, but the user still gets one line and a non-zero exit, not a backtrace.

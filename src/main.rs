@@ -6,6 +6,7 @@
 
 mod bench;
 mod cli;
+mod errors;
 mod progress;
 
 use std::process::ExitCode;

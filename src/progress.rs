@@ -63,11 +63,11 @@ impl Observer for Terminal {
     }
 
     fn warning(&self, message: &str) {
-        crate::cli::warn(message);
+        warn(message);
     }
 
     fn note(&self, message: &str) {
-        crate::cli::note(message);
+        note(message);
     }
 }
 
@@ -79,4 +79,14 @@ impl Drop for Terminal {
         }
         let _ = std::io::stderr().flush();
     }
+}
+
+/// A progress note on stderr (stdout stays for results).
+pub(crate) fn note(message: &str) {
+    let _ = writeln!(std::io::stderr(), "{message}");
+}
+
+/// A one-line warning on stderr (the run goes on).
+pub(crate) fn warn(message: &str) {
+    let _ = writeln!(std::io::stderr(), "warning: {}", message.replace('\n', " "));
 }

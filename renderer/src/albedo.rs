@@ -126,7 +126,7 @@ impl BakeUniforms {
             unused: 0.0,
             seed: [
                 texture_seed as u32,
-                crate::renderer::pcg((texture_seed >> 32) as u32),
+                crate::hash::pcg((texture_seed >> 32) as u32),
                 0,
                 0,
             ],

@@ -45,6 +45,7 @@ pub mod bench;
 mod cull;
 mod frame;
 pub mod gpu;
+mod hash;
 mod pipeline;
 mod pipelined;
 pub mod readback;
@@ -64,8 +65,9 @@ pub use albedo::{ALBEDO_ALTITUDE_M, ALBEDO_MAX_SIDE, AlbedoLayout};
 pub use frame::{
     IdImage, RenderedFrame, RgbImage, projected_tag_area, tag_visible_fractions, visible_fraction,
 };
+pub use hash::frame_seed;
 pub use pipelined::default_queue_depth;
-pub use renderer::{FrameStream, Renderer, frame_seed};
+pub use renderer::{FrameStream, Renderer};
 pub use scene::{
     Ambient, LAMP_INTENSITY_PER_W, LAMP_VEIL_PER_INTENSITY, Lamp, Scene, SeabedMesh, SeabedTexture,
     Sensor, TagQuad,

@@ -14,6 +14,7 @@ use crate::albedo::{Albedo, AlbedoLayout};
 use crate::cull::{Frustum, Tile, visible_ranges};
 use crate::frame::{IdImage, RenderedFrame, RgbImage, tag_visible_fractions};
 use crate::gpu::Gpu;
+use crate::hash::{frame_seed, pcg};
 use crate::pipeline::{self, Pass, RemapUniforms, ScenePass, SceneUniforms, Targets};
 use crate::readback::{padded_bytes_per_row, unpad_rows};
 use crate::remap::RemapLayout;
@@ -537,21 +538,6 @@ fn attachment(
             store: wgpu::StoreOp::Store,
         },
     })
-}
-
-/// The PCG hash of the shaders (`pcg` in the `.wgsl` files), to premix the seeds.
-pub(crate) fn pcg(v: u32) -> u32 {
-    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
-    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
-    (word >> 22) ^ word
-}
-
-/// The noise seed of frame `frame_index` under scene seed `seed` (SplitMix64 of both).
-pub fn frame_seed(seed: u64, frame_index: u64) -> u64 {
-    let mut z = seed ^ frame_index.wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
 }
 
 /// Frames submitted to the GPU and not yet read back: [`FrameStream::submit`] starts frame

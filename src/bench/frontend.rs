@@ -42,7 +42,7 @@ fn label_match<'a>(
 /// with the predictions of the SEIF running over the same frames ([`bench_roi`]).
 pub(crate) fn bench_frontend(dataset: &Path, out: &Path) -> anyhow::Result<Value> {
     use nekton_frontend::{Detector, DetectorConfig, Frontend, FrontendConfig, GrayImage};
-    let ds = nekton_dataset::DatasetDir::open(dataset).map_err(crate::cli::bad_input)?;
+    let ds = nekton_dataset::DatasetDir::open(dataset).map_err(crate::errors::bad_input)?;
     let robot = ds
         .robots()
         .first()
@@ -52,17 +52,17 @@ pub(crate) fn bench_frontend(dataset: &Path, out: &Path) -> anyhow::Result<Value
     let tag_size = nekton_pipeline::input::dataset_scenario(&ds).map_or(0.25, |s| s.tags.size_m);
     let labels = ds
         .read_visible_labels(&robot)
-        .map_err(crate::cli::bad_input)?;
+        .map_err(crate::errors::bad_input)?;
     let mut frames = Vec::new();
     for f in ds
         .read_camera_frames(&robot)
-        .map_err(crate::cli::bad_input)?
+        .map_err(crate::errors::bad_input)?
         .into_iter()
         .take(FRONTEND_FRAMES)
     {
         let path = ds
             .image_path(&robot, &f.filename)
-            .map_err(crate::cli::bad_input)?;
+            .map_err(crate::errors::bad_input)?;
         let img = image::open(&path).with_context(|| format!("reading {}", path.display()))?;
         frames.push((f.timestamp.0, img));
     }
@@ -267,15 +267,15 @@ fn bench_roi(
     } = nekton_pipeline::input::robot_sensors(ds, robot, 0.5, scenario.as_ref())?;
     let labels = ds
         .read_visible_labels(robot)
-        .map_err(crate::cli::bad_input)?;
+        .map_err(crate::errors::bad_input)?;
     let mut frames = Vec::new();
     for f in ds
         .read_camera_frames(robot)
-        .map_err(crate::cli::bad_input)?
+        .map_err(crate::errors::bad_input)?
     {
         let path = ds
             .image_path(robot, &f.filename)
-            .map_err(crate::cli::bad_input)?;
+            .map_err(crate::errors::bad_input)?;
         let grey = GrayImage::open(&path).with_context(|| format!("reading {}", path.display()))?;
         frames.push((f.timestamp.0, grey));
     }

@@ -37,7 +37,7 @@ use nekton_scenario::Scenario;
 use serde_json::{Value, json};
 
 use super::{machine, quantile, write_json};
-use crate::cli::bad_input;
+use crate::errors::bad_input;
 use nekton_pipeline::text::count;
 
 /// The map-size bins: name, fewest and most landmarks (inclusive).
@@ -115,7 +115,7 @@ fn run_all(
             ),
             _ => bench.budget_s,
         };
-        crate::cli::note(&format!(
+        crate::progress::note(&format!(
             "bench pipeline: running {backend}{}",
             budget.map_or(String::new(), |b| format!(" (budget {b} s)"))
         ));

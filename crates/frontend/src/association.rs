@@ -52,6 +52,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{FrontendError, Result};
 use crate::frontend::TagMeasurement;
+pub use crate::prediction::{Candidate, MapPredictor};
 
 pub use chi2::{CHI2_8DOF_99, CHI2_8DOF_999999, corner_gate};
 
@@ -60,35 +61,6 @@ pub type CornerVector = SVector<f64, 8>;
 
 /// An 8x8 covariance of stacked corners, pixels².
 pub type CornerCovariance = SMatrix<f64, 8, 8>;
-
-/// A landmark that may be in view, as the back-end predicts it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Candidate {
-    /// The landmark's key in the map.
-    pub key: u32,
-    /// The tag id it carries.
-    pub tag_id: u32,
-    /// Predicted corners, distorted pixels, library order.
-    pub predicted: [Vector2<f64>; 4],
-    /// Their covariance `H Σ Hᵀ` (stacked as in the module doc), without measurement noise.
-    pub covariance: SMatrix<f64, 8, 8>,
-}
-
-/// What the back-end tells the front-end about its map before a frame is associated.
-pub trait MapPredictor {
-    /// Landmarks that may be in view. Hand every landmark the pose uncertainty does not rule
-    /// out (for the `id` baseline to be the naive global id lookup, every landmark with a
-    /// prediction): `nn` and `jcbb` gate far ones out themselves.
-    fn candidates(&self) -> Vec<Candidate>;
-
-    /// `Cov(ẑ_a, ẑ_b)` (8x8, rows for `a`) of the predicted corners of two distinct
-    /// candidates, e.g. `H_a Σ H_bᵀ` through the shared robot pose; `None` (the default) means
-    /// uncorrelated. Must satisfy `cross(b, a) = cross(a, b)ᵀ`. Only `jcbb` uses it, for the
-    /// joint test; `nn` and the individual gate use each candidate's own covariance.
-    fn cross_covariance(&self, _a: u32, _b: u32) -> Option<SMatrix<f64, 8, 8>> {
-        None
-    }
-}
 
 /// The association method, selected with `--association`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

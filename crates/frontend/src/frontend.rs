@@ -5,12 +5,12 @@ use nalgebra::Vector2;
 use nekton_geom::PinholeRadtan;
 use serde::{Deserialize, Serialize};
 
-use crate::association::{AssociationConfig, Candidate};
 use crate::cv::{SubPixConfig, refine_corners, undistort_corners};
 use crate::detect::{Detection, Detector, DetectorConfig};
 use crate::error::{FrontendError, Result};
 use crate::image::GrayImage;
 use crate::pose::{PoseConfig, TagPose, estimate_tag_pose};
+use crate::prediction::Candidate;
 use crate::reject::{FrontendStats, RejectReason, RejectionConfig};
 use crate::roi::{FullFrameReason, Plan, Roi, RoiPlanner, detect_in_rois};
 
@@ -29,10 +29,6 @@ pub struct FrontendConfig {
     /// Side of the tags' black square, metres (default 0.25, the scenario's default
     /// `tags.size_m`).
     pub tag_size_m: f64,
-    /// Data association's gates and search cap (the method is chosen per run,
-    /// `--association`); [`Frontend::process`] does not associate, the caller does, with the
-    /// back-end's map.
-    pub association: AssociationConfig,
 }
 
 impl Default for FrontendConfig {
@@ -43,7 +39,6 @@ impl Default for FrontendConfig {
             pose: PoseConfig::default(),
             rejection: RejectionConfig::default(),
             tag_size_m: 0.25,
-            association: AssociationConfig::default(),
         }
     }
 }
@@ -111,7 +106,6 @@ impl Frontend {
                 config.pose.corner_sigma_px
             )));
         }
-        config.association.validate()?;
         let detector = Detector::new(config.detector.clone())?;
         Ok(Self {
             camera,

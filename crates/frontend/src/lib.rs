@@ -20,6 +20,7 @@ pub mod error;
 pub mod frontend;
 pub mod image;
 pub mod pose;
+pub mod prediction;
 pub mod reject;
 pub mod roi;
 
@@ -27,8 +28,8 @@ pub mod roi;
 mod testutil;
 
 pub use association::{
-    Association, AssociationConfig, CHI2_8DOF_99, Candidate, Decision, MapPredictor, Method,
-    Observed, Target, associate, associate_detailed,
+    Association, AssociationConfig, CHI2_8DOF_99, Decision, Method, Observed, Target, associate,
+    associate_detailed,
 };
 pub use cv::{SubPixConfig, refine_corners, undistort_corners, undistort_pixels};
 pub use detect::{Detection, Detector, DetectorConfig, TagId};
@@ -36,6 +37,7 @@ pub use error::{FrontendError, Result};
 pub use frontend::{FrameOutput, Frontend, FrontendConfig, GuidedFrame, TagMeasurement};
 pub use image::GrayImage;
 pub use pose::{PoseConfig, PoseSolution, TagPose, estimate_tag_pose, pose_covariance};
+pub use prediction::{Candidate, MapPredictor};
 pub use reject::{FrontendStats, RejectReason, RejectionConfig};
 pub use roi::{
     FullFrameReason, Plan, Roi, RoiConfig, RoiPlanner, detect_in_rois, rois_from_predictions,

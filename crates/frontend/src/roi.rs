@@ -17,10 +17,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::association::Candidate;
 use crate::detect::{Detection, Detector};
 use crate::error::{FrontendError, Result};
 use crate::image::GrayImage;
+use crate::prediction::Candidate;
 
 /// How ROIs are grown and when the planner searches the full frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

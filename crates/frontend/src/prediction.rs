@@ -13,8 +13,8 @@ pub struct Candidate {
     pub tag_id: u32,
     /// Predicted corners, distorted pixels, library order.
     pub predicted: [Vector2<f64>; 4],
-    /// Their covariance `H Σ Hᵀ` (corners stacked x₀ y₀ … x₃ y₃, as in
-    /// [`crate::association`]), without measurement noise.
+    /// Their covariance `H Σ Hᵀ` (corners stacked x₀ y₀ … x₃ y₃, as association stacks
+    /// them), without measurement noise.
     pub covariance: SMatrix<f64, 8, 8>,
 }
 

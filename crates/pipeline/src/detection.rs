@@ -2,14 +2,11 @@
 //! dataset's labels plus noise, and `nekton detect` (the front-end alone).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context as _;
 use nalgebra::{Matrix6, Vector2, Vector3};
-use nekton_dataset::{
-    DatasetDir, DetectionRow, Nanos, ResultsManifest, ResultsWriter, TagId, Timing, VisibleRow,
-};
+use nekton_dataset::{DatasetDir, DetectionRow, Nanos, TagId, VisibleRow};
 use nekton_frontend::{
     Frontend, FrontendConfig, GrayImage, PoseConfig, PoseSolution, TagPose, estimate_tag_pose,
 };
@@ -18,12 +15,8 @@ use nekton_scenario::rng::gaussian;
 use nekton_seif::measure::CameraRig;
 
 use crate::error::bad_input;
-use crate::input::*;
 use crate::observer::Observer;
 use crate::options::*;
-use crate::output::*;
-use crate::run::RunSummary;
-use crate::text::count;
 
 /// One detection of one frame, whichever front-end made it.
 #[derive(Debug, Clone, PartialEq)]
@@ -195,90 +188,4 @@ pub(crate) fn detection_rows(t: u64, dets: &[Detected]) -> impl Iterator<Item = 
         decision_margin: det.decision_margin,
         hamming: det.hamming,
     })
-}
-
-/// `nekton detect`: the AprilTag front-end alone on every robot's images; writes RESULTS/ with
-/// each robot's `detections.csv` (and `timing.json`) to `out`. The tag size is `tag_size_m`,
-/// else the dataset's scenario.toml.
-pub fn detect(
-    dataset: &Path,
-    out: &Path,
-    tag_size_m: Option<f64>,
-    force: bool,
-    observer: &dyn Observer,
-) -> crate::Result<RunSummary> {
-    if tag_size_m.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-        return Err(crate::Error::BadInput(
-            "tag_size_m: must be a positive number of metres".into(),
-        ));
-    }
-    Ok(detect_checked(dataset, out, tag_size_m, force, observer)?)
-}
-
-fn detect_checked(
-    dataset: &Path,
-    out: &Path,
-    tag_size_m: Option<f64>,
-    force: bool,
-    observer: &dyn Observer,
-) -> anyhow::Result<RunSummary> {
-    let ds = DatasetDir::open(dataset).map_err(bad_input)?;
-    let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds).as_ref())?;
-    let opts = RunOptions {
-        label_noise_px: 0.0,
-        max_active: 1,
-        tag_size_m: Some(tag_size),
-        mode: ModeKind::Alone,
-        ..RunOptions::default()
-    };
-    let mut lines = Vec::new();
-    let mut timing = Timing::default();
-    for robot in ds.robots() {
-        let rig = camera_rig(&ds, robot)?;
-        let frames = ds.read_camera_frames(robot).map_err(bad_input)?;
-        let f = run_frontend(
-            &ds,
-            robot,
-            FrontendKind::Apriltag,
-            &opts,
-            &rig,
-            tag_size,
-            &frames,
-            observer,
-        )?;
-        observer.done(&format!("{robot}/detect"));
-        let rows: Vec<DetectionRow> = f
-            .per_frame
-            .iter()
-            .flat_map(|(t, d)| detection_rows(*t, d))
-            .collect();
-        let accepted: usize = f
-            .per_frame
-            .iter()
-            .map(|(_, d)| d.iter().filter(|x| x.pose.is_some()).count())
-            .sum();
-        lines.push(format!(
-            "{robot}: {}, {} ({accepted} accepted), {} skipped",
-            count(frames.len(), "frame"),
-            count(rows.len(), "detection"),
-            count(f.skipped_frames, "frame")
-        ));
-        writer.write_detections(robot, &rows)?;
-        timing
-            .stages
-            .insert(format!("{robot}/frontend"), stage(&f.frontend_ms));
-    }
-    writer.write_timing(&timing)?;
-    let mut config = serde_json::Map::new();
-    config.insert("command".into(), "detect".into());
-    config.insert("frontend".into(), "apriltag".into());
-    config.insert("tag_size_m".into(), tag_size.into());
-    writer
-        .finish(&ResultsManifest {
-            dataset: ds.manifest().scenario.clone(),
-            config,
-        })
-        .with_context(|| format!("finishing {}", out.display()))?;
-    Ok(RunSummary { lines })
 }

@@ -38,7 +38,6 @@ mod run;
 pub mod team;
 pub mod text;
 
-pub use detection::detect;
 pub use error::{Error, Result};
 pub use evaluate::{EvalOutput, demo, evaluate, load_scenario};
 pub use generate::{Summary as GenerateSummary, generate};
@@ -47,4 +46,4 @@ pub use options::{
     AssociationKind, BackendKind, DEFAULT_COUPLING_SIGMA_M, FrontendKind, MAX_BUDGET_S, MergeKind,
     ModeKind, RunOptions, check_budget,
 };
-pub use run::{RunSummary, run};
+pub use run::{RunSummary, detect, run};

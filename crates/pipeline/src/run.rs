@@ -1,4 +1,5 @@
-//! `nekton run`: DATASET/ → front-end → association → back-end, per robot → RESULTS/.
+//! `nekton run`: DATASET/ → front-end → association → back-end, per robot → RESULTS/; and
+//! `nekton detect`, the front-end alone.
 //!
 //! Each robot runs alone here (merging is the multi-robot stage). Robots run in parallel; each
 //! robot's result depends only on its own data and the run's seed, so RESULTS/ is the same at
@@ -9,8 +10,11 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use nekton_dataset::{DatasetDir, ResultsManifest, ResultsWriter, RobotFrames, Timing};
+use nekton_dataset::{
+    DatasetDir, DetectionRow, ResultsManifest, ResultsWriter, RobotFrames, Timing,
+};
 
+use crate::detection::{detection_rows, run_frontend};
 use crate::error::bad_input;
 use crate::input::*;
 use crate::observer::Observer;
@@ -194,6 +198,92 @@ fn run_checked(
     };
     writer
         .finish(&manifest)
+        .with_context(|| format!("finishing {}", out.display()))?;
+    Ok(RunSummary { lines })
+}
+
+/// `nekton detect`: the AprilTag front-end alone on every robot's images; writes RESULTS/ with
+/// each robot's `detections.csv` (and `timing.json`) to `out`. The tag size is `tag_size_m`,
+/// else the dataset's scenario.toml.
+pub fn detect(
+    dataset: &Path,
+    out: &Path,
+    tag_size_m: Option<f64>,
+    force: bool,
+    observer: &dyn Observer,
+) -> crate::Result<RunSummary> {
+    if tag_size_m.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+        return Err(crate::Error::BadInput(
+            "tag_size_m: must be a positive number of metres".into(),
+        ));
+    }
+    Ok(detect_checked(dataset, out, tag_size_m, force, observer)?)
+}
+
+fn detect_checked(
+    dataset: &Path,
+    out: &Path,
+    tag_size_m: Option<f64>,
+    force: bool,
+    observer: &dyn Observer,
+) -> anyhow::Result<RunSummary> {
+    let ds = DatasetDir::open(dataset).map_err(bad_input)?;
+    let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
+    let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds).as_ref())?;
+    let opts = RunOptions {
+        label_noise_px: 0.0,
+        max_active: 1,
+        tag_size_m: Some(tag_size),
+        mode: ModeKind::Alone,
+        ..RunOptions::default()
+    };
+    let mut lines = Vec::new();
+    let mut timing = Timing::default();
+    for robot in ds.robots() {
+        let rig = camera_rig(&ds, robot)?;
+        let frames = ds.read_camera_frames(robot).map_err(bad_input)?;
+        let f = run_frontend(
+            &ds,
+            robot,
+            FrontendKind::Apriltag,
+            &opts,
+            &rig,
+            tag_size,
+            &frames,
+            observer,
+        )?;
+        observer.done(&format!("{robot}/detect"));
+        let rows: Vec<DetectionRow> = f
+            .per_frame
+            .iter()
+            .flat_map(|(t, d)| detection_rows(*t, d))
+            .collect();
+        let accepted: usize = f
+            .per_frame
+            .iter()
+            .map(|(_, d)| d.iter().filter(|x| x.pose.is_some()).count())
+            .sum();
+        lines.push(format!(
+            "{robot}: {}, {} ({accepted} accepted), {} skipped",
+            count(frames.len(), "frame"),
+            count(rows.len(), "detection"),
+            count(f.skipped_frames, "frame")
+        ));
+        writer.write_detections(robot, &rows)?;
+        timing
+            .stages
+            .insert(format!("{robot}/frontend"), stage(&f.frontend_ms));
+    }
+    writer.write_timing(&timing)?;
+    let mut config = serde_json::Map::new();
+    config.insert("command".into(), "detect".into());
+    config.insert("frontend".into(), "apriltag".into());
+    config.insert("tag_size_m".into(), tag_size.into());
+    writer
+        .finish(&ResultsManifest {
+            dataset: ds.manifest().scenario.clone(),
+            config,
+        })
         .with_context(|| format!("finishing {}", out.display()))?;
     Ok(RunSummary { lines })
 }

@@ -2,7 +2,8 @@
 //!
 //! Written by hand, laid out like EuRoC's own files, so that PyYAML-based tools (Kalibr) read
 //! them: floats always carry a `.` (`20.0`, `0.000019`), never an exponent PyYAML would take
-//! for a string. Read with serde_yaml; unknown keys are ignored (Kalibr adds its own).
+//! for a string. Read with serde_yaml_ng (the maintained fork of the archived serde_yaml);
+//! unknown keys are ignored (Kalibr adds its own).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -275,7 +276,7 @@ fn yaml_list(path: &Path, name: &str, values: &[f64]) -> Result<String> {
 }
 
 fn parse_yaml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
-    serde_yaml::from_str(text).map_err(|e| {
+    serde_yaml_ng::from_str(text).map_err(|e| {
         let kind = ErrorKind::Parse(one_line_message(&e.to_string()));
         match e.location() {
             Some(loc) => Error::at(path, loc.line(), loc.column(), kind),
@@ -404,7 +405,7 @@ mod tests {
             let got = yaml_float(p, "x", value).unwrap();
             assert_eq!(got, text);
             assert_eq!(got.parse::<f64>().unwrap().to_bits(), value.to_bits());
-            let back: f64 = serde_yaml::from_str(&got).unwrap();
+            let back: f64 = serde_yaml_ng::from_str(&got).unwrap();
             assert_eq!(back.to_bits(), value.to_bits(), "{got}");
         }
     }

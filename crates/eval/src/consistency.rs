@@ -4,39 +4,12 @@
 //! of `N` independent such values (ANEES) is χ²(kN) / N. A filter whose ANEES lies above the
 //! upper bound is overconfident (covariance too small), below the lower bound pessimistic.
 
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3, Vector6};
-use nekton_geom::{Pose, so3};
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-/// Standard normal quantile at 0.975 (two-sided 95 %).
-pub const Z_975: f64 = 1.959_963_984_540_054;
-
-/// χ²₆ quantiles at 0.025 and 0.975 (exact, to the digits shown): the per-frame 95 % bounds of a
-/// 6-DOF pose NEES.
-pub const POSE_FRAME_BOUNDS_95: [f64; 2] = [1.237_344_245_7, 14.449_375_365_9];
-
-/// χ²₃ quantiles at 0.025 and 0.975: the 95 % bounds of one 3-DOF landmark position NEES.
-pub const POSITION_BOUNDS_95: [f64; 2] = [0.215_795_282_8, 9.348_403_604_7];
-
-/// The χ²(k) quantile at the standard-normal quantile `z` by the Wilson–Hilferty approximation
-/// (`(χ²/k)^(1/3)` is nearly normal with mean `1 − 2/(9k)` and variance `2/(9k)`):
-/// `k (1 − 2/(9k) + z √(2/(9k)))³`. Relative error at the 95 % quantiles: 2.5 % (lower) and
-/// 0.1 % (upper) for k = 6, below 1e-4 for k ≥ 600, which is where ANEES bounds use it (k = 6N).
-pub fn chi2_quantile_wilson_hilferty(k: f64, z: f64) -> f64 {
-    let a = 2.0 / (9.0 * k);
-    k * (1.0 - a + z * a.sqrt()).powi(3)
-}
-
-/// The two-sided 95 % bounds of the mean of `n` independent χ²(`dof`) values:
-/// `[χ²(dof·n, 0.025) / n, χ²(dof·n, 0.975) / n]`, Wilson–Hilferty.
-pub fn anees_bounds_95(dof: usize, n: usize) -> [f64; 2] {
-    let k = (dof * n) as f64;
-    let n = n as f64;
-    [
-        chi2_quantile_wilson_hilferty(k, -Z_975) / n,
-        chi2_quantile_wilson_hilferty(k, Z_975) / n,
-    ]
-}
+pub use nekton_geom::chi2::{
+    POSE_FRAME_BOUNDS_95, POSITION_BOUNDS_95, Z_975, anees_bounds_95, chi2_quantile_wilson_hilferty,
+};
 
 /// `eᵀ P⁻¹ e` through a Cholesky factorisation; `None` if `P` is not symmetric positive
 /// definite (or the result is not finite).
@@ -55,15 +28,7 @@ pub fn nees<const N: usize>(
     value.is_finite().then_some(value)
 }
 
-/// The pose error of the covariance convention of `covariance.csv`:
-/// `[p_true − p_est; log(R_estᵀ R_true)]` (position in the map frame, rotation as a right
-/// perturbation in B), both poses `map_from_body`.
-pub fn pose_error(truth: &Pose, estimate: &Pose) -> Vector6<f64> {
-    let dp: Vector3<f64> = truth.translation - estimate.translation;
-    let dr: UnitQuaternion<f64> = estimate.rotation.inverse() * truth.rotation;
-    let dtheta = so3::log(&dr);
-    Vector6::new(dp.x, dp.y, dp.z, dtheta.x, dtheta.y, dtheta.z)
-}
+pub use nekton_geom::se3::pose_error;
 
 /// Summary of a NEES series.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -131,27 +96,13 @@ impl NeesSummary {
 
 #[cfg(test)]
 mod tests {
-    use nalgebra::{Matrix6, Rotation3};
+    use nalgebra::{Matrix6, Rotation3, UnitQuaternion, Vector3, Vector6};
+    use nekton_geom::{Pose, so3};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, StandardNormal};
 
     use super::*;
-
-    #[test]
-    fn wilson_hilferty_is_close_to_the_exact_quantiles() {
-        // χ²₆ exact (scipy.stats.chi2.ppf): 1.2373, 14.4494; Wilson–Hilferty within 3 % (its
-        // worst case is the lower tail of few dof).
-        let lo = chi2_quantile_wilson_hilferty(6.0, -Z_975);
-        let hi = chi2_quantile_wilson_hilferty(6.0, Z_975);
-        assert!((lo / POSE_FRAME_BOUNDS_95[0] - 1.0).abs() < 0.03, "{lo}");
-        assert!((hi / POSE_FRAME_BOUNDS_95[1] - 1.0).abs() < 0.01, "{hi}");
-        // χ²₆₀₀(0.025, 0.975) / 100 = 5.34019, 6.69769 (scipy): ANEES bounds of 100 pose
-        // frames, to 1e-3.
-        let b = anees_bounds_95(6, 100);
-        assert!((b[0] - 5.34019).abs() < 1e-3, "{b:?}");
-        assert!((b[1] - 6.69769).abs() < 1e-3, "{b:?}");
-    }
 
     #[test]
     fn nees_refuses_non_positive_definite_covariances() {

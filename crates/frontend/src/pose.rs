@@ -25,8 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::cv;
 use crate::error::Result;
 
-/// χ² with 2 degrees of freedom at 99%: the four corners (8 numbers) minus the pose (6).
-pub const CHI2_2DOF_99: f64 = 9.210_340_371_976_182;
+pub use nekton_geom::chi2::CHI2_2DOF_99;
 
 /// Two solutions closer than this (radians and metres) are one: LM can pull IPPE's second
 /// solution into the first one's minimum.

@@ -14,6 +14,7 @@
 //! are metres and radians unless a name says otherwise (`hfov_deg`).
 
 pub mod camera;
+pub mod chi2;
 pub mod se3;
 pub mod so3;
 pub mod tag;

@@ -331,5 +331,16 @@ fn q_matrix(rho: &Vector3<f64>, phi: &Vector3<f64>) -> Matrix3<f64> {
     r * 0.5 + (pr + rp + prp) * a + (pp * r + rp * p - prp * 3.0) * b + (prp * p + pp * rp) * c
 }
 
+/// The pose error of the covariance convention of `covariance.csv`:
+/// `[p_true − p_est; log(R_estᵀ R_true)]` (position in the map frame, rotation as a right
+/// perturbation in B), both poses `map_from_body`. The one definition of the NEES error: the
+/// filters (`nekton-seif`) state their covariances in it and the evaluator measures with it.
+pub fn pose_error(truth: &Pose, estimate: &Pose) -> Vector6<f64> {
+    let dp: Vector3<f64> = truth.translation - estimate.translation;
+    let dr: UnitQuaternion<f64> = estimate.rotation.inverse() * truth.rotation;
+    let dtheta = so3::log(&dr);
+    Vector6::new(dp.x, dp.y, dp.z, dtheta.x, dtheta.y, dtheta.z)
+}
+
 #[cfg(test)]
 mod tests;

@@ -5,7 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector2};
-use nekton_geom::{Pose, so3};
+use nekton_geom::Pose;
 
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
@@ -719,14 +719,10 @@ struct RelocalisationFactor {
     jz: Matrix6<f64>,
 }
 
-/// `[p − p₀; log(R₀ᵀ R)]` of `p` against `p0`.
+/// `[p − p₀; log(R₀ᵀ R)]` of `p` against `p0`: the covariance convention
+/// ([`nekton_geom::se3::pose_error`]).
 fn pose_error(p: &Pose, p0: &Pose) -> nalgebra::Vector6<f64> {
-    let mut e = nalgebra::Vector6::zeros();
-    e.fixed_rows_mut::<3>(0)
-        .copy_from(&(p.translation - p0.translation));
-    e.fixed_rows_mut::<3>(3)
-        .copy_from(&so3::log(&(p0.rotation.inverse() * p.rotation)));
-    e
+    nekton_geom::se3::pose_error(p, p0)
 }
 
 fn relocalisation_factor(

@@ -3,7 +3,7 @@
 #![allow(dead_code, clippy::unwrap_used)]
 
 use nalgebra::{Matrix6, Vector2, Vector3, Vector6};
-use nekton_geom::{Pose, so3};
+use nekton_geom::Pose;
 use nekton_scenario::Scenario;
 use nekton_scenario::rng::{StreamRng, gaussian};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
@@ -138,12 +138,7 @@ pub fn seif(i: &Inputs, cfg: SeifConfig) -> Seif {
 /// Pose error [δp; δθ] of the estimate against the truth, both in the map frame.
 pub fn pose_error(i: &Inputs, est: &Pose, truth_world: &Pose) -> Vector6<f64> {
     let truth = i.world_from_map.inverse() * *truth_world;
-    let mut e = Vector6::zeros();
-    e.fixed_rows_mut::<3>(0)
-        .copy_from(&(truth.translation - est.translation));
-    e.fixed_rows_mut::<3>(3)
-        .copy_from(&so3::log(&(est.rotation.inverse() * truth.rotation)));
-    e
+    nekton_geom::se3::pose_error(&truth, est)
 }
 
 /// Mean NEES over frames and position RMSE of a run.

@@ -20,8 +20,6 @@
 //! robot's sensors, [`detection`] runs the front-end on a frame, [`association`] matches its
 //! detections with the filter's landmarks, [`team`] and [`central`] drive several robots.
 
-#![warn(missing_docs)]
-
 pub mod association;
 pub mod central;
 pub mod detection;

@@ -15,18 +15,56 @@ use crate::input::*;
 use crate::options::*;
 use crate::predict::predict;
 
-/// Data association of one robot's frames against its filter, and what it decided.
+/// The landmark keys of one filter's map: each key's tag id and, for the keys an associator
+/// created, the robot whose associator did. A robot's own filter has one; central mode's joint
+/// map has one that every robot's associator borrows in turn.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct KeyBook {
+    tag_of_key: BTreeMap<u32, u32>,
+    owner_of_key: BTreeMap<u32, String>,
+}
+
+impl KeyBook {
+    /// The next free key (keys are handed out densely from 0).
+    pub fn next_key(&self) -> u32 {
+        self.tag_of_key.len() as u32
+    }
+
+    /// Adds the next free key for a landmark carrying `tag_id`, created by `owner` (`None` for
+    /// a landmark imported from another robot's map); returns the key.
+    pub fn add(&mut self, tag_id: u32, owner: Option<&str>) -> u32 {
+        let key = self.next_key();
+        self.tag_of_key.insert(key, tag_id);
+        if let Some(owner) = owner {
+            self.owner_of_key.insert(key, owner.to_owned());
+        }
+        key
+    }
+
+    /// The tag id of `key`.
+    pub fn tag_of(&self, key: u32) -> Option<u32> {
+        self.tag_of_key.get(&key).copied()
+    }
+
+    /// The robot whose associator created `key`.
+    pub fn owner_of(&self, key: u32) -> Option<&str> {
+        self.owner_of_key.get(&key).map(String::as_str)
+    }
+
+    /// Every key's tag id.
+    pub fn tags(&self) -> &BTreeMap<u32, u32> {
+        &self.tag_of_key
+    }
+}
+
+/// Data association of one robot's frames against a filter, and what it decided. The filter's
+/// keys are in a [`KeyBook`] lent to [`Associator::observe`].
 pub struct Associator {
     robot: String,
     method: Method,
     cfg: AssociationConfig,
     corner_px: f64,
     tag_size: f64,
-    /// Tag id of every landmark key the filter has (own and imported).
-    pub tag_of_key: BTreeMap<u32, u32>,
-    /// The robot that created a key, where it is not this one (a joint map shared by several
-    /// robots' associators in central mode); names the key in associations.csv.
-    pub owner_of_key: BTreeMap<u32, String>,
     /// Every detection seen so far (detections.csv).
     pub detections: Vec<DetectionRow>,
     /// Every decision so far (associations.csv).
@@ -43,8 +81,6 @@ impl Associator {
             cfg: AssociationConfig::default(),
             corner_px,
             tag_size,
-            tag_of_key: BTreeMap::new(),
-            owner_of_key: BTreeMap::new(),
             detections: Vec::new(),
             associations: Vec::new(),
         }
@@ -55,15 +91,13 @@ impl Associator {
         self.tag_size
     }
 
-    /// The next free landmark key.
-    pub fn next_key(&self) -> u32 {
-        self.tag_of_key.len() as u32
-    }
-
-    /// Associates frame `(t, dets)` against `backend`'s prediction; returns the observations
-    /// for the filter and records every decision.
+    /// Associates frame `(t, dets)` against `backend`'s prediction of the landmarks in `book`
+    /// (which gains a key per new landmark); returns the observations for the filter and
+    /// records every decision. An existing key is named in associations.csv by the robot that
+    /// created it (this one when the book does not say: an import).
     pub fn observe(
         &mut self,
+        book: &mut KeyBook,
         rig: &CameraRig,
         t: u64,
         dets: &[Detected],
@@ -79,7 +113,7 @@ impl Associator {
                 corners: dets[k].corners,
             })
             .collect();
-        let predictor = predict(backend, rig, &self.tag_of_key, &observed, self.tag_size);
+        let predictor = predict(backend, rig, book.tags(), &observed, self.tag_size);
         let decisions = associate(
             self.method,
             &observed,
@@ -95,10 +129,10 @@ impl Associator {
             let det = &dets[k];
             let key = match d.target {
                 Target::Existing(key) => {
-                    let robot = self.owner_of_key.get(&key).unwrap_or(&self.robot);
+                    let robot = book.owner_of(key).unwrap_or(&self.robot);
                     target[k] = (
                         AssociationTarget::Existing(LandmarkKey {
-                            robot: robot.clone(),
+                            robot: robot.to_owned(),
                             index: key,
                         }),
                         d.score,
@@ -106,9 +140,7 @@ impl Associator {
                     key
                 }
                 Target::New => {
-                    let key = self.next_key();
-                    self.tag_of_key.insert(key, det.tag_id);
-                    self.owner_of_key.insert(key, self.robot.clone());
+                    let key = book.add(det.tag_id, Some(&self.robot));
                     target[k] = (AssociationTarget::New(key), d.score);
                     key
                 }
@@ -154,5 +186,29 @@ pub fn make_backend(opts: &RunOptions, data: &RobotData) -> Box<dyn Backend + Se
         BackendKind::Seif => Box::new(Seif::new(seif_cfg(Sparsification::Seif), nav, &p0)),
         BackendKind::Eseif => Box::new(Seif::new(seif_cfg(Sparsification::Eseif), nav, &p0)),
         BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Keys are handed out densely whoever adds them; an import has a tag but no owner.
+    #[test]
+    fn a_key_book_hands_out_dense_keys_and_remembers_their_creators() {
+        let mut book = KeyBook::default();
+        assert_eq!(book.add(7, Some("auv0")), 0);
+        assert_eq!(book.add(7, None), 1);
+        assert_eq!(book.add(9, Some("auv1")), 2);
+        assert_eq!(book.next_key(), 3);
+        assert_eq!(
+            (book.tag_of(0), book.tag_of(1), book.tag_of(2)),
+            (Some(7), Some(7), Some(9))
+        );
+        assert_eq!(book.tag_of(3), None);
+        assert_eq!(book.owner_of(0), Some("auv0"));
+        assert_eq!(book.owner_of(1), None, "an import");
+        assert_eq!(book.owner_of(2), Some("auv1"));
+        assert_eq!(book.tags().len(), 3);
     }
 }

@@ -23,7 +23,6 @@
 //! only its own block and the map, so the order does not change the posterior (tested in
 //! `crates/seif/tests/joint.rs`). Data association runs per robot against the joint map.
 
-use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -35,7 +34,7 @@ use nekton_scenario::Scenario;
 use nekton_seif::pipeline::{self, Stepper};
 use nekton_seif::{Backend, Ekf};
 
-use crate::association::Associator;
+use crate::association::{Associator, KeyBook};
 use crate::error::bad_input;
 use crate::input::RobotData;
 use crate::observer::Observer;
@@ -135,22 +134,6 @@ fn pair_strengths(slot: &Slot, n: usize) -> Vec<(usize, usize, f64)> {
     out
 }
 
-/// The landmark keys of the joint map: tag id and creating robot of each.
-#[derive(Default)]
-struct KeyBook {
-    tag_of_key: BTreeMap<u32, u32>,
-    owner_of_key: BTreeMap<u32, String>,
-}
-
-impl KeyBook {
-    /// Lends the book to `assoc` (which then creates keys in the joint key space), or takes it
-    /// back.
-    fn swap(&mut self, assoc: &mut Associator) {
-        std::mem::swap(&mut self.tag_of_key, &mut assoc.tag_of_key);
-        std::mem::swap(&mut self.owner_of_key, &mut assoc.owner_of_key);
-    }
-}
-
 /// Runs every robot in one joint filter over the data.
 pub(crate) fn run_central(
     data: &[RobotData],
@@ -198,10 +181,10 @@ pub(crate) fn run_central(
         for (k, d) in data.iter().enumerate() {
             joint.select(k);
             let assoc = &mut assocs[k];
-            book.swap(assoc);
+            // The joint map's keys, lent to this robot's associator.
             let mut observe = |i: usize, b: &mut dyn Backend| {
                 let (t, dets) = &d.per_frame[i];
-                assoc.observe(&d.rig, *t, dets, b)
+                assoc.observe(book, &d.rig, *t, dets, b)
             };
             steppers[k].step_until(
                 joint,
@@ -211,7 +194,6 @@ pub(crate) fn run_central(
                 &|f| observer.progress(&d.name, f),
                 &mut observe,
             );
-            book.swap(assoc);
         }
     };
     let mut team_ms = Vec::new();
@@ -245,11 +227,7 @@ pub(crate) fn run_central(
     let mut map = Vec::new();
     let mut owned = vec![0usize; data.len()];
     for (key, pose, cov) in joint.landmarks() {
-        let owner = book
-            .owner_of_key
-            .get(&key)
-            .cloned()
-            .unwrap_or_else(|| names[0].to_owned());
+        let owner = book.owner_of(key).unwrap_or(names[0]).to_owned();
         let i = names.iter().position(|n| *n == owner).unwrap_or(0);
         owned[i] += 1;
         let c: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
@@ -258,7 +236,7 @@ pub(crate) fn run_central(
                 robot: owner,
                 index: key,
             },
-            tag_id: TagId(book.tag_of_key.get(&key).copied().unwrap_or(0)),
+            tag_id: TagId(book.tag_of(key).unwrap_or(0)),
             world_from_tag: pose.to_isometry(),
             position_variance: nalgebra::Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
         });

@@ -23,7 +23,7 @@ use nekton_seif::pipeline::Stepper;
 use nekton_seif::{Backend, PositionFusion};
 use rayon::prelude::*;
 
-use crate::association::{Associator, make_backend};
+use crate::association::{Associator, KeyBook, make_backend};
 use crate::detection::{Detected, detected};
 use crate::error::bad_input;
 use crate::input::RobotData;
@@ -158,22 +158,20 @@ impl Guided {
         })
     }
 
-    /// Detects frame `i` of `data` around the filter's predictions of `assoc`'s landmarks.
+    /// Detects frame `i` of `data` around the filter's predictions of `book`'s landmarks.
+    #[allow(clippy::too_many_arguments)]
     fn detect(
         &mut self,
         data: &RobotData,
-        assoc: &Associator,
+        book: &KeyBook,
+        tag_size: f64,
         i: usize,
         backend: &mut dyn Backend,
         observer: &dyn Observer,
     ) -> Vec<Detected> {
         let start = Instant::now();
-        let predictions = crate::predict::predict_in_view(
-            backend,
-            &data.rig,
-            &assoc.tag_of_key,
-            assoc.tag_size(),
-        );
+        let predictions =
+            crate::predict::predict_in_view(backend, &data.rig, book.tags(), tag_size);
         let result = nekton_frontend::GrayImage::open(&data.images[i]).and_then(|img| {
             self.frontend
                 .process_guided(&img, &mut self.planner, &predictions.candidates)
@@ -207,6 +205,8 @@ struct RobotRun<'a> {
     /// Its own map: the same measurements, nothing received (what it may send).
     own: Option<(Box<dyn Backend + Send>, Stepper<'a>)>,
     assoc: Associator,
+    /// The keys of its navigation filter (own landmarks and imports).
+    book: KeyBook,
     observations: Vec<Vec<TagObservation>>,
     /// Every landmark key its own measurements touched.
     observed: BTreeSet<u32>,
@@ -228,6 +228,7 @@ impl RobotRun<'_> {
             nav_step,
             own,
             assoc,
+            book,
             observations,
             observed,
             observer,
@@ -237,10 +238,10 @@ impl RobotRun<'_> {
             let (t, dets) = &data.per_frame[i];
             let o = match guided.as_deref_mut() {
                 Some(g) => {
-                    let found = g.detect(data, assoc, i, b, *observer);
-                    assoc.observe(&data.rig, *t, &found, b)
+                    let found = g.detect(data, book, assoc.tag_size(), i, b, *observer);
+                    assoc.observe(book, &data.rig, *t, &found, b)
                 }
-                None => assoc.observe(&data.rig, *t, dets, b),
+                None => assoc.observe(book, &data.rig, *t, dets, b),
             };
             observed.extend(o.iter().map(|x| x.key));
             observations.push(o.clone());
@@ -278,7 +279,7 @@ impl RobotRun<'_> {
             .filter_map(|(key, pose, cov)| {
                 Some(MapEntry {
                     key,
-                    tag_id: *self.assoc.tag_of_key.get(&key)?,
+                    tag_id: self.book.tag_of(key)?,
                     pose,
                     position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
                 })
@@ -315,8 +316,8 @@ impl Member for RobotRun<'_> {
                 .collect();
         }
         let keys: Vec<u32> = self
-            .assoc
-            .tag_of_key
+            .book
+            .tags()
             .iter()
             .filter(|(_, t)| tag_ids.contains(t))
             .map(|(k, _)| *k)
@@ -341,8 +342,7 @@ impl Member for RobotRun<'_> {
 
     fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
         self.nav_map = None;
-        let key = self.assoc.next_key();
-        self.assoc.tag_of_key.insert(key, tag_id);
+        let key = self.book.add(tag_id, None);
         self.nav
             .add_landmark_prior(key, pose, self.assoc.tag_size());
         self.imported.insert(key);
@@ -532,6 +532,7 @@ pub(crate) fn run_team(
                 (make_backend(opts, d), step)
             }),
             assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
+            book: KeyBook::default(),
             observations: Vec::new(),
             observed: BTreeSet::new(),
             imported: BTreeSet::new(),
@@ -612,7 +613,7 @@ pub(crate) fn run_team(
                     robot: names[i].clone(),
                     index: key,
                 },
-                tag_id: TagId(r.assoc.tag_of_key.get(&key).copied().unwrap_or(0)),
+                tag_id: TagId(r.book.tag_of(key).unwrap_or(0)),
                 world_from_tag: p.to_isometry(),
                 position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
             });

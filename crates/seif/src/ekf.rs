@@ -9,8 +9,6 @@
 //! which robots are processed does not change the posterior. [`Ekf::relative_position`] couples
 //! two robots (the formation factor, docs/merge.md).
 
-use std::collections::BTreeMap;
-
 use nalgebra::{DMatrix, DVector, Matrix6};
 use nekton_geom::Pose;
 
@@ -19,6 +17,7 @@ use crate::backend::{
 };
 use crate::imu::Motion;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
+use crate::registry::Registry;
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, idx, retract_landmark};
 
 /// Dense extended Kalman filter.
@@ -27,9 +26,8 @@ pub struct Ekf {
     /// Every robot's mean; `active` is the one [`Backend`] acts on.
     navs: Vec<NavState>,
     active: usize,
-    landmarks: Vec<Pose>,
-    slot: BTreeMap<u32, usize>,
-    keys: Vec<u32>,
+    /// Landmark index `i` is state slot `i`.
+    landmarks: Registry,
     p: DMatrix<f64>,
     /// Updates not applied because a factorisation failed ([`Backend::solver_failures`]).
     failures: u64,
@@ -65,9 +63,7 @@ impl Ekf {
         Self {
             navs: robots.iter().map(|r| r.0).collect(),
             active: 0,
-            landmarks: Vec::new(),
-            slot: BTreeMap::new(),
-            keys: Vec::new(),
+            landmarks: Registry::default(),
             p,
             failures: 0,
         }
@@ -143,7 +139,7 @@ impl Ekf {
         self.apply(&st);
     }
 
-    fn add_landmark(&mut self, key: u32, pose: Pose) -> usize {
+    fn add_landmark(&mut self, key: u32, pose: Pose, size_m: f64) -> usize {
         let n = self.dim();
         let mut p = DMatrix::zeros(n + LANDMARK_DIM, n + LANDMARK_DIM);
         p.view_mut((0, 0), (n, n)).copy_from(&self.p);
@@ -151,11 +147,7 @@ impl Ekf {
             p[(n + i, n + i)] = 1.0 / info;
         }
         self.p = p;
-        self.landmarks.push(pose);
-        self.keys.push(key);
-        let s = self.landmarks.len() - 1;
-        self.slot.insert(key, s);
-        s
+        self.landmarks.add(key, pose, size_m)
     }
 
     fn apply(&mut self, st: &Stack) {
@@ -183,7 +175,7 @@ impl Ekf {
             nav.retract(delta.rows(ROBOT_DIM * k, ROBOT_DIM));
         }
         let base = ROBOT_DIM * self.navs.len();
-        for (i, l) in self.landmarks.iter_mut().enumerate() {
+        for (i, l) in self.landmarks.means_mut().iter_mut().enumerate() {
             retract_landmark(l, delta.rows(base + LANDMARK_DIM * i, LANDMARK_DIM));
         }
     }
@@ -245,14 +237,15 @@ impl Backend for Ekf {
         let mut rows = Vec::new();
         for o in observations {
             let nav = self.navs[self.active];
-            let s = match self.slot.get(&o.key) {
-                Some(&s) => s,
+            let s = match self.landmarks.index_of(o.key) {
+                Some(s) => s,
                 None => {
                     let pose = tag_pose_from_observation(rig, &nav, &o.camera_from_tag);
-                    self.add_landmark(o.key, pose)
+                    self.add_landmark(o.key, pose, o.size_m)
                 }
             };
-            if let Some(lin) = rig.linearise_tag(&nav, &self.landmarks[s], o.size_m, &o.corners) {
+            if let Some(lin) = rig.linearise_tag(&nav, self.landmarks.mean(s), o.size_m, &o.corners)
+            {
                 rows.push((s, lin));
             }
         }
@@ -296,8 +289,8 @@ impl Backend for Ekf {
             .map(|s| {
                 let o = self.landmark_offset(s);
                 (
-                    self.keys[s],
-                    self.landmarks[s],
+                    self.landmarks.key(s),
+                    *self.landmarks.mean(s),
                     Matrix6::from_fn(|i, j| self.p[(o + i, o + j)]),
                 )
             })
@@ -317,15 +310,18 @@ impl Backend for Ekf {
     }
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
-        self.slot.get(&key).map(|&s| self.landmarks[s])
+        self.landmarks
+            .index_of(key)
+            .map(|s| *self.landmarks.mean(s))
     }
 
     /// A scan of the map (the EKF's steps are O(map²) anyway).
     fn keys_in_box(&self, lo: nalgebra::Vector2<f64>, hi: nalgebra::Vector2<f64>) -> Vec<u32> {
         let mut keys: Vec<u32> = self
-            .keys
+            .landmarks
+            .keys()
             .iter()
-            .zip(&self.landmarks)
+            .zip(self.landmarks.means())
             .filter(|(_, l)| {
                 let t = l.translation;
                 t.x >= lo.x && t.x <= hi.x && t.y >= lo.y && t.y <= hi.y
@@ -337,7 +333,7 @@ impl Backend for Ekf {
     }
 
     fn landmark_z_range(&self) -> Option<(f64, f64)> {
-        self.landmarks.iter().fold(None, |acc, l| {
+        self.landmarks.means().iter().fold(None, |acc, l| {
             let z = l.translation.z;
             Some(acc.map_or((z, z), |(lo, hi): (f64, f64)| (lo.min(z), hi.max(z))))
         })
@@ -348,8 +344,8 @@ impl Backend for Ekf {
         let robot = self.p.view((ro, ro), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
         let landmarks = keys
             .iter()
-            .filter_map(|k| self.slot.get(k))
-            .map(|&s| {
+            .filter_map(|&k| self.landmarks.index_of(k))
+            .map(|s| {
                 let o = self.landmark_offset(s);
                 (
                     Matrix6::from_fn(|i, j| self.p[(o + i, o + j)]),
@@ -362,9 +358,9 @@ impl Backend for Ekf {
         JointMarginals { robot, landmarks }
     }
 
-    fn add_landmark_prior(&mut self, key: u32, pose: Pose, _size_m: f64) {
-        if !self.slot.contains_key(&key) {
-            self.add_landmark(key, pose);
+    fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64) {
+        if !self.landmarks.contains(key) {
+            self.add_landmark(key, pose, size_m);
         }
     }
 
@@ -373,7 +369,7 @@ impl Backend for Ekf {
         // covariance form without inverting Λ (it may be indefinite):
         // P' = P − P Hᵀ Λ (I + H P Hᵀ Λ)⁻¹ H P, μ' = μ + P' Hᵀ Λ (z − H μ).
         for f in fusions {
-            let Some(&s) = self.slot.get(&f.key) else {
+            let Some(s) = self.landmarks.index_of(f.key) else {
                 continue;
             };
             let o = self.landmark_offset(s);
@@ -386,7 +382,7 @@ impl Backend for Ekf {
                 continue;
             };
             let gain = &pht * &lambda * m_inv;
-            let r = f.position - self.landmarks[s].translation;
+            let r = f.position - self.landmarks.mean(s).translation;
             let r = DVector::from_column_slice(r.as_slice());
             let delta = &gain * &r;
             self.p -= &gain * pht.transpose();
@@ -407,10 +403,8 @@ impl Ekf {
             p[(i, i)] = 1.0 / NEW_LANDMARK_INFO[(i - n) % LANDMARK_DIM];
         }
         self.p = p;
-        for (key, pose, _) in landmarks {
-            self.landmarks.push(*pose);
-            self.keys.push(*key);
-            self.slot.insert(*key, self.landmarks.len() - 1);
+        for &(key, pose, size_m) in landmarks {
+            self.landmarks.add(key, pose, size_m);
         }
     }
 

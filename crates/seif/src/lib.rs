@@ -17,6 +17,7 @@ pub mod imu;
 pub mod info;
 pub mod measure;
 pub mod pipeline;
+pub mod registry;
 pub mod seif;
 pub mod solve;
 pub mod state;

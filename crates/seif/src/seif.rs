@@ -16,6 +16,7 @@ use crate::grid::LandmarkGrid;
 use crate::imu::Motion;
 use crate::info::BlockInfo;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
+use crate::registry::Registry;
 use crate::solve::{SparseFactor, solve};
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, retract_landmark};
 
@@ -95,10 +96,8 @@ impl Default for SeifConfig {
 pub struct Seif {
     config: SeifConfig,
     nav: NavState,
-    landmarks: Vec<Pose>,
-    keys: Vec<u32>,
-    sizes: Vec<f64>,
-    block: BTreeMap<u32, usize>,
+    /// Landmark index `i` is information block `i + 1`.
+    landmarks: Registry,
     info: BlockInfo,
     last_seen: Vec<u64>,
     frame: u64,
@@ -163,10 +162,7 @@ impl Seif {
         Self {
             config,
             nav,
-            landmarks: Vec::new(),
-            keys: Vec::new(),
-            sizes: Vec::new(),
-            block: BTreeMap::new(),
+            landmarks: Registry::default(),
             info,
             last_seen: Vec::new(),
             frame: 0,
@@ -197,19 +193,22 @@ impl Seif {
         self.info.neighbours(ROBOT).collect()
     }
 
+    /// The information block of landmark `key`.
+    fn block_of(&self, key: u32) -> Option<usize> {
+        self.landmarks.index_of(key).map(|i| i + 1)
+    }
+
     fn add_landmark(&mut self, key: u32, pose: Pose, size_m: f64) -> usize {
         let b = self
             .info
             .push(DMatrix::from_diagonal(&DVector::from_row_slice(
                 &NEW_LANDMARK_INFO,
             )));
-        self.landmarks.push(pose);
-        self.keys.push(key);
-        self.sizes.push(size_m);
+        let i = self.landmarks.add(key, pose, size_m);
+        debug_assert_eq!(i + 1, b, "landmark index i is block i + 1");
         self.last_seen.push(self.frame);
         self.marginal.push(None);
         self.grid.set(key, &pose.translation);
-        self.block.insert(key, b);
         b
     }
 
@@ -224,9 +223,11 @@ impl Seif {
         if b == ROBOT {
             self.nav.retract(d.rows(0, ROBOT_DIM));
         } else {
-            retract_landmark(&mut self.landmarks[b - 1], d.rows(0, LANDMARK_DIM));
-            self.grid
-                .set(self.keys[b - 1], &self.landmarks[b - 1].translation);
+            retract_landmark(self.landmarks.mean_mut(b - 1), d.rows(0, LANDMARK_DIM));
+            self.grid.set(
+                self.landmarks.key(b - 1),
+                &self.landmarks.mean(b - 1).translation,
+            );
         }
     }
 
@@ -261,7 +262,7 @@ impl Seif {
                 },
             ),
         };
-        (self.keys[i], self.landmarks[i], c)
+        (self.landmarks.key(i), *self.landmarks.mean(i), c)
     }
 
     /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean and applies δ_S;
@@ -489,10 +490,7 @@ impl Seif {
     /// (tests and the approximation's measurement in docs/seif.md; the filter uses
     /// [`Backend::joint_marginals`], which is local).
     pub fn exact_joint_marginals(&mut self, keys: &[u32]) -> Option<JointMarginals> {
-        let blocks: Vec<usize> = keys
-            .iter()
-            .filter_map(|k| self.block.get(k).copied())
-            .collect();
+        let blocks: Vec<usize> = keys.iter().filter_map(|k| self.block_of(*k)).collect();
         let cols = ROBOT_DIM + LANDMARK_DIM * blocks.len();
         let mut rhs: Vec<DMatrix<f64>> = (0..self.info.len())
             .map(|i| DMatrix::zeros(self.info.dim(i), cols))
@@ -586,7 +584,7 @@ impl Seif {
     ) -> Option<(usize, &'o TagObservation)> {
         let mut candidates: Vec<(usize, &TagObservation)> = observations
             .iter()
-            .filter_map(|o| self.block.get(&o.key).map(|&b| (b, o)))
+            .filter_map(|o| self.block_of(o.key).map(|b| (b, o)))
             .collect();
         // Best-known first (stable: ties keep the frame's order).
         candidates.sort_by(|a, b| {
@@ -601,7 +599,7 @@ impl Seif {
         let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
         let current = self.nav.pose();
         candidates.into_iter().find(|&(lb, o)| {
-            let f = relocalisation_factor(rig, &self.landmarks[lb - 1], o);
+            let f = relocalisation_factor(rig, self.landmarks.mean(lb - 1), o);
             let e = pose_error(&f.pose, &current);
             let r = f.jz * o.camera_from_tag_cov * f.jz.transpose() + sigma;
             r.try_inverse()
@@ -639,7 +637,7 @@ impl Seif {
         self.note_passive(&active);
         // New pose from the landmark and the PnP pose.
         let RelocalisationFactor { pose, jl, jz } =
-            relocalisation_factor(rig, &self.landmarks[lb - 1], beta);
+            relocalisation_factor(rig, self.landmarks.mean(lb - 1), beta);
         let r = jz * beta.camera_from_tag_cov * jz.transpose();
         let w = r.try_inverse().unwrap_or_else(Matrix6::identity);
         // Robot info: pose rows from the factor, [v, bg, ba] from the inflated marginal.
@@ -683,15 +681,16 @@ impl Seif {
     }
 
     fn apply_tag(&mut self, rig: &CameraRig, o: &TagObservation, noise: &MeasurementNoise) {
-        let lb = match self.block.get(&o.key) {
-            Some(&b) => b,
+        let lb = match self.block_of(o.key) {
+            Some(b) => b,
             None => {
                 let pose = tag_pose_from_observation(rig, &self.nav, &o.camera_from_tag);
                 self.add_landmark(o.key, pose, o.size_m)
             }
         };
         self.last_seen[lb - 1] = self.frame;
-        let Some(lin) = rig.linearise_tag(&self.nav, &self.landmarks[lb - 1], o.size_m, &o.corners)
+        let Some(lin) =
+            rig.linearise_tag(&self.nav, self.landmarks.mean(lb - 1), o.size_m, &o.corners)
         else {
             return;
         };
@@ -862,12 +861,7 @@ impl Backend for Seif {
             let active: BTreeSet<usize> = self.active().into_iter().collect();
             let mut touched = active;
             for o in observations {
-                touched.insert(
-                    self.block
-                        .get(&o.key)
-                        .copied()
-                        .unwrap_or(usize::MAX - o.key as usize),
-                );
+                touched.insert(self.block_of(o.key).unwrap_or(usize::MAX - o.key as usize));
             }
             if touched.len() > self.config.max_active {
                 reserved = self.relocalisation_source(rig, observations);
@@ -897,10 +891,10 @@ impl Backend for Seif {
                 // A landmark has left the field of view when its predicted corners are no
                 // longer all inside the image (a missed detection of a tag in view keeps it).
                 // The ESEIF fallback only cuts the active set back to its bound.
-                let size = self.sizes[b - 1];
+                let size = self.landmarks.size(b - 1);
                 let in_view = eseif_fallback
                     || rig
-                        .predict(&self.nav, &self.landmarks[b - 1], size)
+                        .predict(&self.nav, self.landmarks.mean(b - 1), size)
                         .is_some_and(|c| c.iter().all(|p| rig.camera.in_image(p, 0.0)));
                 let recent = self.frame - self.last_seen[b - 1] <= self.config.out_of_view_frames;
                 if (in_view || recent) && keep.len() < self.config.max_active {
@@ -960,8 +954,8 @@ impl Backend for Seif {
             .map(|i| {
                 let c = &covs[i + 1];
                 (
-                    self.keys[i],
-                    self.landmarks[i],
+                    self.landmarks.key(i),
+                    *self.landmarks.mean(i),
                     Matrix6::from_fn(|a, b| c[(a, b)]),
                 )
             })
@@ -980,7 +974,7 @@ impl Backend for Seif {
         }
         let mut wanted: Vec<(u32, usize)> = keys
             .iter()
-            .filter_map(|k| self.block.get(k).map(|&b| (*k, b - 1)))
+            .filter_map(|k| self.landmarks.index_of(*k).map(|i| (*k, i)))
             .collect();
         wanted.sort_unstable();
         wanted.dedup();
@@ -993,7 +987,7 @@ impl Backend for Seif {
     fn landmarks_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
         let mut wanted: Vec<(u32, usize)> = keys
             .iter()
-            .filter_map(|k| self.block.get(k).map(|&b| (*k, b)))
+            .filter_map(|k| self.block_of(*k).map(|b| (*k, b)))
             .collect();
         wanted.sort_unstable();
         wanted.dedup();
@@ -1006,7 +1000,7 @@ impl Backend for Seif {
                 .map(|&(k, b)| {
                     (
                         k,
-                        self.landmarks[b - 1],
+                        *self.landmarks.mean(b - 1),
                         Matrix6::identity() * f64::INFINITY,
                     )
                 })
@@ -1031,7 +1025,7 @@ impl Backend for Seif {
                 self.marginal[b - 1] = Some(cov.clone());
                 (
                     k,
-                    self.landmarks[b - 1],
+                    *self.landmarks.mean(b - 1),
                     Matrix6::from_fn(|i, j| cov[(i, j)]),
                 )
             })
@@ -1055,7 +1049,9 @@ impl Backend for Seif {
     }
 
     fn landmark_mean(&self, key: u32) -> Option<Pose> {
-        self.block.get(&key).map(|&b| self.landmarks[b - 1])
+        self.landmarks
+            .index_of(key)
+            .map(|i| *self.landmarks.mean(i))
     }
 
     fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<u32> {
@@ -1071,10 +1067,7 @@ impl Backend for Seif {
     fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
         let mut blocks = vec![ROBOT];
         blocks.extend(self.active());
-        let requested: Vec<usize> = keys
-            .iter()
-            .filter_map(|k| self.block.get(k).copied())
-            .collect();
+        let requested: Vec<usize> = keys.iter().filter_map(|k| self.block_of(*k)).collect();
         for &b in &requested {
             if !blocks.contains(&b) {
                 blocks.push(b);
@@ -1103,7 +1096,7 @@ impl Backend for Seif {
     }
 
     fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64) {
-        if !self.block.contains_key(&key) {
+        if !self.landmarks.contains(key) {
             self.add_landmark(key, pose, size_m);
         }
     }
@@ -1113,7 +1106,7 @@ impl Backend for Seif {
         // relative to the means), H = [I₃ 0].
         let mut added: BTreeMap<usize, DMatrix<f64>> = BTreeMap::new();
         for f in fusions {
-            let Some(&b) = self.block.get(&f.key) else {
+            let Some(b) = self.block_of(f.key) else {
                 continue;
             };
             let mut omega = DMatrix::zeros(LANDMARK_DIM, LANDMARK_DIM);
@@ -1121,7 +1114,7 @@ impl Backend for Seif {
                 .view_mut((0, 0), (3, 3))
                 .copy_from(&DMatrix::from_column_slice(3, 3, f.information.as_slice()));
             self.info.add(b, b, &omega);
-            let r = f.information * (f.position - self.landmarks[b - 1].translation);
+            let r = f.information * (f.position - self.landmarks.mean(b - 1).translation);
             for k in 0..3 {
                 self.info.xi[b][k] += r[k];
             }
@@ -1242,12 +1235,12 @@ mod tests {
             &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
         );
         f.info = crate::solve::tests::seif_shaped(300, 10, 5);
-        f.landmarks = vec![Pose::identity(); 300];
-        f.keys = (0..300).collect();
-        f.sizes = vec![0.2; 300];
+        f.landmarks = Registry::default();
+        for k in 0..300 {
+            f.landmarks.add(k, Pose::identity(), 0.2);
+        }
         f.last_seen = vec![0; 300];
         f.marginal = vec![None; 300];
-        f.block = (0..300u32).map(|k| (k, k as usize + 1)).collect();
         assert!(f.recover_exact().is_some());
         let _ = f.pose_covariance();
         assert_eq!(f.solver_failures(), 0);

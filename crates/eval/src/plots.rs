@@ -8,6 +8,7 @@ use std::sync::OnceLock;
 
 use nalgebra::Vector3;
 use nekton_dataset::{DatasetDir, ResultsDir};
+use plotters::chart::MeshStyle;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -358,6 +359,40 @@ fn root(path: &Path, size: (u32, u32)) -> Result<DrawingArea<BitMapBackend<'_>, 
     Ok(root)
 }
 
+/// The charts' common frame: title, margins and label areas (`y_label_area` pixels for the
+/// y tick labels).
+fn chart_builder<'a, 'b>(
+    root: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+    y_label_area: u32,
+) -> ChartBuilder<'a, 'b, BitMapBackend<'b>> {
+    let mut builder = ChartBuilder::on(root);
+    builder
+        .caption(title, (FONT, 24))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(y_label_area);
+    builder
+}
+
+/// The charts' common grid and axis style, with the axes' descriptions.
+fn styled_mesh<'m, 'a, 'b, X, Y, DB>(
+    mesh: &'m mut MeshStyle<'a, 'b, X, Y, DB>,
+    x_desc: &str,
+    y_desc: &str,
+) -> &'m mut MeshStyle<'a, 'b, X, Y, DB>
+where
+    X: Ranged<ValueType: std::fmt::Debug>,
+    Y: Ranged<ValueType: std::fmt::Debug>,
+    DB: DrawingBackend,
+{
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .light_line_style(RGBColor(235, 235, 235))
+}
+
 fn legend_line(c: RGBColor, dashed: bool) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| {
         if dashed {
@@ -400,20 +435,10 @@ fn top_down(path: &Path, title: &str, d: &TopDown<'_>) -> Result<(), String> {
         sy = sx * area_h / area_w;
     }
     let root = root(path, size)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
+    let mut chart = chart_builder(&root, title, 60)
         .build_cartesian_2d(cx - 0.5 * sx..cx + 0.5 * sx, cy - 0.5 * sy..cy + 0.5 * sy)
         .map_err(pe)?;
-    chart
-        .configure_mesh()
-        .x_desc("x (east) [m]")
-        .y_desc("y (north) [m]")
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(235, 235, 235))
+    styled_mesh(&mut chart.configure_mesh(), "x (east) [m]", "y (north) [m]")
         .draw()
         .map_err(pe)?;
     chart
@@ -534,22 +559,16 @@ fn ate_over_time(
         s.ate_known_start_m.iter().chain(&s.ate_se3_m)
     }));
     let root = root(path, (W, H))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+    let mut chart = chart_builder(&root, title, 70)
         .build_cartesian_2d(t0..t1, 0.0..ymax)
         .map_err(pe)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
-        .y_desc("position error [m]")
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(pe)?;
+    styled_mesh(
+        &mut chart.configure_mesh(),
+        "time [s]",
+        "position error [m]",
+    )
+    .draw()
+    .map_err(pe)?;
     for (i, label, m) in &series {
         let s = &m.series[robot];
         let r = &m.robots[robot];
@@ -628,22 +647,12 @@ fn nees_over_time(
         * 0.8;
     let hi = values().fold(50.0f64, f64::max) * 1.5;
     let root = root(path, (W, H))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+    let mut chart = chart_builder(&root, title, 70)
         .build_cartesian_2d(t0..t1, (lo..hi).log_scale())
         .map_err(pe)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
-        .y_desc("NEES (log scale)")
+    styled_mesh(&mut chart.configure_mesh(), "time [s]", "NEES (log scale)")
         .y_labels(10)
         .y_label_formatter(&|v| format!("{v}"))
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(pe)?;
     let [b0, b1] = POSE_FRAME_BOUNDS_95;
@@ -802,23 +811,17 @@ fn da_over_time(
     // Room above the highest line for the legend.
     let ymax = (ymax * 1.4).max(4.0);
     let root = root(path, (W, H))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+    let mut chart = chart_builder(&root, title, 70)
         .build_cartesian_2d(t0..t1, 0.0..ymax)
         .map_err(pe)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
-        .y_desc("errors so far [count]")
-        .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(pe)?;
+    styled_mesh(
+        &mut chart.configure_mesh(),
+        "time [s]",
+        "errors so far [count]",
+    )
+    .y_label_formatter(&|v| format!("{v:.0}"))
+    .draw()
+    .map_err(pe)?;
     for (name, c, points) in lines {
         chart
             .draw_series(LineSeries::new(points, c.stroke_width(2)))
@@ -879,23 +882,17 @@ fn bytes_over_time(path: &Path, title: &str, runs: &[(String, Metrics)]) -> Resu
         .fold(0.0f64, f64::max)
         * 1.3;
     let root = root(path, (W, H))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(80)
+    let mut chart = chart_builder(&root, title, 80)
         .build_cartesian_2d(t0..t1, 0.0..ymax.max(1.0))
         .map_err(pe)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
-        .y_desc("bytes sent so far [B]")
-        .y_label_formatter(&|v| format!("{v:.0}"))
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(pe)?;
+    styled_mesh(
+        &mut chart.configure_mesh(),
+        "time [s]",
+        "bytes sent so far [B]",
+    )
+    .y_label_formatter(&|v| format!("{v:.0}"))
+    .draw()
+    .map_err(pe)?;
     let n = lines.len();
     for (i, (name, points)) in lines.into_iter().enumerate() {
         let c = colour(i);

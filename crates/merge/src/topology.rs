@@ -72,6 +72,9 @@ impl Slot {
 /// What is wrong with a row of `comm/links.csv`.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TopologyError {
+    /// More robots than a packet can name ([`crate::wire::MAX_ROBOTS`]: one byte each).
+    #[error("{0} robots: a team has at most {max} (packets name robots in one byte)", max = crate::wire::MAX_ROBOTS)]
+    TooManyRobots(usize),
     /// The robot list names a robot twice.
     #[error("robot `{0}` is listed twice")]
     DuplicateRobot(String),
@@ -148,6 +151,9 @@ impl Topology {
     /// link, strength outside [0, 1], non-finite or negative range, a pair twice in one slot,
     /// decreasing time; or [`TopologyError::DuplicateRobot`] for a robot listed twice.
     pub fn new(robots: Vec<String>, rows: &[LinkRow]) -> Result<Self, TopologyError> {
+        if robots.len() > crate::wire::MAX_ROBOTS {
+            return Err(TopologyError::TooManyRobots(robots.len()));
+        }
         for (i, name) in robots.iter().enumerate() {
             if robots[..i].contains(name) {
                 return Err(TopologyError::DuplicateRobot(name.clone()));
@@ -359,6 +365,12 @@ mod tests {
             Topology::new(vec!["a".into(), "a".into()], &[]).unwrap_err(),
             TopologyError::DuplicateRobot("a".into())
         );
+        // Packets name robots in one byte: 256 robots is a team, 257 is not.
+        let many = |n: usize| (0..n).map(|i| format!("r{i}")).collect::<Vec<_>>();
+        assert!(Topology::new(many(256), &[]).is_ok());
+        let e = Topology::new(many(257), &[]).unwrap_err();
+        assert_eq!(e, TopologyError::TooManyRobots(257));
+        assert!(e.to_string().contains("at most 256"), "{e}");
     }
 
     #[test]

@@ -31,6 +31,9 @@ pub const HEADER_BYTES: usize = 17 + 4;
 pub const ENTRY_BYTES: usize = 28;
 /// Most entries one packet can hold (the count is one byte).
 pub const MAX_ENTRIES: usize = 255;
+
+/// Most robots in a team: packets name the sender and the source in one byte each.
+pub const MAX_ROBOTS: usize = 256;
 /// Default modem packet size, bytes.
 pub const DEFAULT_MAX_BYTES: usize = 192;
 /// Position quantum, metres.

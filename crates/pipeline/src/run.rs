@@ -60,6 +60,14 @@ fn run_checked(
     let scenario = dataset_scenario(&ds);
     let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
     let robots: Vec<String> = ds.robots().to_vec();
+    if robots.len() > nekton_merge::wire::MAX_ROBOTS && opts.mode != ModeKind::Central {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: {} robots; a team has at most {} (packets name robots in one byte)",
+            ds.root().display(),
+            robots.len(),
+            nekton_merge::wire::MAX_ROBOTS
+        )));
+    }
     let data: Vec<RobotData> = {
         use rayon::prelude::*;
         robots

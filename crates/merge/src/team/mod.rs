@@ -360,7 +360,18 @@ fn name_in(r: &RobotState, j: usize, local: u32) -> LandmarkRef {
 
 impl Team {
     /// A team of `n` robots (indices as in the topology).
+    ///
+    /// # Panics
+    /// With more than [`wire::MAX_ROBOTS`] robots (a caller's bug: [`Topology::new`] refuses
+    /// such a team).
+    ///
+    /// [`wire::MAX_ROBOTS`]: crate::wire::MAX_ROBOTS
+    /// [`Topology::new`]: crate::topology::Topology::new
     pub fn new(n: usize, cfg: TeamConfig) -> Self {
+        assert!(
+            n <= crate::wire::MAX_ROBOTS,
+            "{n} robots: packets name robots in one byte"
+        );
         let robots = (0..n)
             .map(|_| RobotState {
                 store: vec![BTreeMap::new(); n],

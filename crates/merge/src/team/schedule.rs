@@ -150,6 +150,7 @@ impl Team {
             idle = 0;
             let r = &mut self.robots[i];
             let packet = Packet {
+                // Team::new holds at most MAX_ROBOTS = 256 robots: every index fits a byte.
                 sender: i as u8,
                 source: source as u8,
                 version,

@@ -795,3 +795,10 @@ fn union_find_names_classes_by_their_smallest_member() {
     assert_eq!(forward.union(2, 4), 2);
     assert_eq!(forward.find(4), 2);
 }
+
+/// A team of more robots than a packet can name is a caller's bug, caught before any packet.
+#[test]
+#[should_panic(expected = "257 robots")]
+fn a_team_of_257_robots_is_refused() {
+    let _ = Team::new(257, TeamConfig::default());
+}

@@ -25,7 +25,6 @@
 
 use std::time::Instant;
 
-use anyhow::anyhow;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, MergeRecord, Nanos, TagId};
 use nekton_geom::Pose;
@@ -35,7 +34,6 @@ use nekton_seif::pipeline::{self, Stepper};
 use nekton_seif::{Backend, Ekf};
 
 use crate::association::{Associator, KeyBook};
-use crate::error::bad_input;
 use crate::input::RobotData;
 use crate::observer::Observer;
 use crate::options::RunOptions;
@@ -52,7 +50,7 @@ struct Coupling {
 }
 
 /// What central mode needs from the dataset besides each robot's data.
-pub(crate) struct CentralInput {
+pub struct CentralInput {
     /// T_C_M of each robot's map frame in the common frame C (robot 0's map frame).
     common_from_map: Vec<Pose>,
     topology: Option<Topology>,
@@ -61,7 +59,7 @@ pub(crate) struct CentralInput {
 
 impl CentralInput {
     /// Reads the robots' starts, `comm/links.csv` (with two or more robots) and the formation.
-    pub(crate) fn read(ds: &DatasetDir, scenario: Option<&Scenario>) -> anyhow::Result<Self> {
+    pub fn read(ds: &DatasetDir, scenario: Option<&Scenario>) -> crate::Result<Self> {
         let world_from_map = known_frames(ds, scenario)?;
         let common_from_world = world_from_map[0].inverse();
         let common_from_map: Vec<Pose> = world_from_map
@@ -135,19 +133,19 @@ fn pair_strengths(slot: &Slot, n: usize) -> Vec<(usize, usize, f64)> {
 }
 
 /// Runs every robot in one joint filter over the data.
-pub(crate) fn run_central(
+pub fn run_central(
     data: &[RobotData],
     opts: &RunOptions,
     tag_size: f64,
     input: &CentralInput,
     deadline: Option<Instant>,
     observer: &dyn Observer,
-) -> anyhow::Result<TeamOutcome> {
+) -> crate::Result<TeamOutcome> {
     // RunOptions::validate refuses it, with the field's name.
     if opts.roi {
-        return Err(bad_input(anyhow!(
-            "roi is not available with mode central (use decentral or alone)"
-        )));
+        return Err(crate::Error::BadInput(
+            "roi is not available with mode central (use decentral or alone)".into(),
+        ));
     }
     let robots: Vec<_> = data
         .iter()

@@ -175,14 +175,14 @@ fn read_robot_sensors(
 }
 
 /// Reads one robot's sensors and runs its front-end over every frame.
-pub(crate) fn load_robot(
+pub fn load_robot(
     ds: &DatasetDir,
     robot: &str,
     opts: &RunOptions,
     tag_size: f64,
     scenario: Option<&Scenario>,
     observer: &dyn Observer,
-) -> anyhow::Result<RobotData> {
+) -> crate::Result<RobotData> {
     let RobotSensors {
         rig,
         imu,

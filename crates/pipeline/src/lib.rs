@@ -16,9 +16,13 @@
 #![doc = include_str!("../examples/two_robots.rs")]
 //! ```
 //!
-//! The stages are public too, for a program that drives one robot itself: [`input`] reads a
-//! robot's sensors, [`detection`] runs the front-end on a frame, [`association`] matches its
-//! detections with the filter's landmarks, [`team`] and [`central`] drive several robots.
+//! The stages are public too, for a program that drives the robots itself:
+//! [`input::load_robot`] reads a robot's sensors and runs its front-end (or
+//! [`input::robot_sensors`] reads the sensors alone, for a live camera), [`detection`] turns
+//! a front-end's output into detections, [`association::Associator`] matches them with a
+//! filter's landmarks ([`association::make_backend`] makes the filter), and
+//! [`team::run_team`] (decentral or alone) and [`central::run_central`] drive several robots
+//! to a [`team::TeamOutcome`], which [`run()`] writes as RESULTS/.
 
 pub mod association;
 pub mod central;

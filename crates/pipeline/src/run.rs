@@ -73,7 +73,7 @@ fn run_checked(
         robots
             .par_iter()
             .map(|r| load_robot(&ds, r, opts, tag_size, scenario.as_ref(), observer))
-            .collect::<anyhow::Result<_>>()?
+            .collect::<crate::Result<_>>()?
     };
     let rss_at_filter_start_bytes = proc_status_bytes("VmRSS");
     let filters_started_s = started.elapsed().as_secs_f64();

@@ -360,10 +360,14 @@ impl Member for RobotRun<'_> {
 }
 
 /// One robot's results, in its team's frame.
-pub(crate) struct RobotOutcome {
+pub struct RobotOutcome {
+    /// Pose per frame processed (trajectory.tum).
     pub trajectory: Vec<TumRow>,
+    /// Pose covariance per frame processed (covariance.csv).
     pub covariance: Vec<CovarianceRow>,
+    /// Every detection (detections.csv).
     pub detections: Vec<DetectionRow>,
+    /// Every association decision (associations.csv).
     pub associations: Vec<AssociationRow>,
     /// Per frame: the filter's time (with the own-map filter's in a team), ms.
     pub backend_ms: Vec<f64>,
@@ -373,7 +377,9 @@ pub(crate) struct RobotOutcome {
     pub map_size: Vec<(usize, usize)>,
     /// With guided detection: its time per frame, frames skipped and searched in full.
     pub guided: Option<(Vec<f64>, usize, usize)>,
+    /// Landmarks it wrote to the team map.
     pub landmarks: usize,
+    /// IMU gaps bridged with inflated process noise.
     pub imu_gaps: usize,
     /// Its filters' failed factorisations and whole-map solves.
     pub solver: SolverCounts,
@@ -384,21 +390,28 @@ pub(crate) struct RobotOutcome {
 }
 
 /// Everything the run writes besides per-robot inputs.
-pub(crate) struct TeamOutcome {
+pub struct TeamOutcome {
+    /// Each robot's results, in the dataset's robot order.
     pub robots: Vec<RobotOutcome>,
+    /// The team map, one row per physical tag per team (map/landmarks.csv).
     pub map: Vec<MapLandmarkRow>,
+    /// The merges (merges.jsonl).
     pub merges: Vec<MergeRecord>,
+    /// Every packet (comm.jsonl).
     pub comm: Vec<CommRecord>,
     /// Wall time of each slot's exchange, ms.
     pub team_ms: Vec<f64>,
+    /// Summary lines (the team's exchange, the central filter).
     pub lines: Vec<String>,
 }
 
 /// A robot's filters' solver counters: failed factorisations ([`Backend::solver_failures`],
 /// warned) and whole-map solves ([`Backend::exact_solves`]).
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct SolverCounts {
+pub struct SolverCounts {
+    /// Failed factorisations (each left the estimate as it was).
     pub failures: u64,
+    /// Whole-map solves.
     pub exact_solves: u64,
 }
 
@@ -510,14 +523,14 @@ fn stepper(d: &RobotData, deadline: Option<Instant>) -> Stepper<'_> {
 
 /// Runs every robot (and the team) over the data; with a `deadline` (the run's time budget) the
 /// filters process no frame after it, and no link slot is exchanged after it.
-pub(crate) fn run_team(
+pub fn run_team(
     data: &[RobotData],
     opts: &RunOptions,
     tag_size: f64,
     input: TeamInput,
     deadline: Option<Instant>,
     observer: &dyn Observer,
-) -> anyhow::Result<TeamOutcome> {
+) -> crate::Result<TeamOutcome> {
     let teamwork = input.topology.is_some();
     let mut runs: Vec<RobotRun<'_>> = data
         .iter()

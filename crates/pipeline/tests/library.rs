@@ -336,3 +336,40 @@ fn errors_say_whether_the_input_was_bad() {
     let e = evaluate(&ds, &[out], &blocked.join("rep")).unwrap_err();
     assert!(!e.is_bad_input(), "{e}");
 }
+
+/// The public stages drive a robot as [`run`] does: load it, run it alone, and the outcome
+/// holds what RESULTS/ then says (a pose per frame, the map's rows, the same poses).
+#[test]
+fn the_public_stages_drive_a_robot_as_run_does() {
+    use nekton_pipeline::{input, team};
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tiny(tmp.path());
+    let opts = labels(BackendKind::Seif);
+    let dir = nekton_dataset::DatasetDir::open(&ds).unwrap();
+    let scenario = input::dataset_scenario(&dir).unwrap();
+    let size = scenario.tags.size_m;
+    let data = vec![input::load_robot(&dir, "auv0", &opts, size, Some(&scenario), &Quiet).unwrap()];
+    assert_eq!(data[0].per_frame.len(), 101);
+    let team_input = team::TeamInput::read(&dir, &opts, Some(&scenario)).unwrap();
+    let out = team::run_team(&data, &opts, size, team_input, None, &Quiet).unwrap();
+    assert_eq!(out.robots.len(), 1);
+    assert!(
+        out.merges.is_empty() && out.comm.is_empty(),
+        "one robot sends nothing"
+    );
+    let res = tmp.path().join("res");
+    run(&ds, &res, &opts, false, &Quiet).unwrap();
+    let tum = std::fs::read_to_string(res.join("auv0/trajectory.tum")).unwrap();
+    let rows: Vec<Vec<f64>> = tum
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split(' ').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), out.robots[0].trajectory.len());
+    let last = out.robots[0].trajectory.last().unwrap();
+    let written = rows.last().unwrap();
+    assert!((written[1] - last.world_from_body.translation.x).abs() < 1e-6);
+    assert!((written[2] - last.world_from_body.translation.y).abs() < 1e-6);
+    let map = std::fs::read_to_string(res.join("map/landmarks.csv")).unwrap();
+    assert_eq!(map.lines().count() - 1, out.map.len());
+}

@@ -22,7 +22,7 @@
 //! a front-end's output into detections, [`association::Associator`] matches them with a
 //! filter's landmarks ([`association::make_backend`] makes the filter), and
 //! [`team::run_team`] (decentral or alone) and [`central::run_central`] drive several robots
-//! to a [`team::TeamOutcome`], which [`run()`] writes as RESULTS/.
+//! to a [`team::TeamOutcome`] (what [`run()`] writes as RESULTS/).
 
 pub mod association;
 pub mod central;

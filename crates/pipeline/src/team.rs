@@ -15,7 +15,7 @@ use nekton_dataset::{
     MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
 };
 use nekton_geom::Pose;
-use nekton_merge::team::{MapEntry, Member, MergeMethod, Team, TeamConfig, UnionFind};
+use nekton_merge::team::{LandmarkRef, MapEntry, Member, MergeMethod, Team, TeamConfig, UnionFind};
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::backend::TagObservation;
@@ -595,12 +595,12 @@ pub fn run_team(
     // Each robot's team frame.
     let frames = team.frames();
     // Landmark classes across the team (matches and imports), for one row per physical tag.
-    let mut classes = UnionFind::<(usize, u32)>::default();
+    let mut classes = UnionFind::<LandmarkRef>::default();
     for (a, b) in team.equivalences() {
         classes.union(a, b);
     }
     let mut map = Vec::new();
-    let mut written: BTreeSet<(usize, (usize, u32))> = BTreeSet::new();
+    let mut written: BTreeSet<(usize, LandmarkRef)> = BTreeSet::new();
     let mut outcomes = Vec::new();
     for (i, mut r) in runs.into_iter().enumerate() {
         let (root, root_from_me) = frames[i];
@@ -613,7 +613,7 @@ pub fn run_team(
             if !own_keys.contains(&key) && r.imported.contains(&key) {
                 continue;
             }
-            let class = classes.find((i, key));
+            let class = classes.find(LandmarkRef::new(i, key));
             if !written.insert((root, class)) {
                 continue;
             }
@@ -655,9 +655,9 @@ pub fn run_team(
         ));
     }
 
-    let key = |(r, k): (usize, u32)| LandmarkKey {
-        robot: names[r].clone(),
-        index: k,
+    let key = |l: LandmarkRef| LandmarkKey {
+        robot: names[l.robot].clone(),
+        index: l.key,
     };
     let merges: Vec<MergeRecord> = team
         .merge_records()

@@ -147,7 +147,20 @@ pub trait Member: Send {
 }
 
 /// A landmark named across the team: (robot index, that robot's key).
-pub type LandmarkRef = (usize, u32);
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct LandmarkRef {
+    /// The robot that mapped it (its index in the team).
+    pub robot: usize,
+    /// That robot's key for it.
+    pub key: u32,
+}
+
+impl LandmarkRef {
+    /// Robot `robot`'s landmark `key`.
+    pub fn new(robot: usize, key: u32) -> Self {
+        Self { robot, key }
+    }
+}
 
 /// Whose map summary a packet carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -355,7 +368,10 @@ fn symmetric(m: &Matrix3<f64>) -> Matrix3<f64> {
 
 /// Robot `j`'s name of its landmark `local`: the origin of an import, else its own.
 fn name_in(r: &RobotState, j: usize, local: u32) -> LandmarkRef {
-    r.origin.get(&local).copied().unwrap_or((j, local))
+    r.origin
+        .get(&local)
+        .copied()
+        .unwrap_or(LandmarkRef::new(j, local))
 }
 
 impl Team {

@@ -78,7 +78,7 @@ impl Team {
         // Landmarks imported from this source are not evidence about it.
         let evidence = |r: &RobotState, nav: &[MapPoint]| -> Vec<MapPoint> {
             nav.iter()
-                .filter(|e| r.origin.get(&e.key).is_none_or(|o| o.0 != s))
+                .filter(|e| r.origin.get(&e.key).is_none_or(|o| o.robot != s))
                 .copied()
                 .collect()
         };
@@ -227,7 +227,7 @@ impl Team {
             let candidates: Vec<MapPoint> = pts
                 .iter()
                 .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
-                .filter(|p| r.origin.get(&p.key).is_none_or(|o| o.0 != s))
+                .filter(|p| r.origin.get(&p.key).is_none_or(|o| o.robot != s))
                 .copied()
                 .collect();
             let single = [MapPoint {
@@ -254,7 +254,7 @@ impl Team {
             } else {
                 let pose = t * Pose::new(e.rotation, e.position);
                 let local = member.import(e.tag_id, pose);
-                r.origin.insert(local, (s, key));
+                r.origin.insert(local, LandmarkRef::new(s, key));
                 r.fused[s].insert(
                     key,
                     Fused {
@@ -371,9 +371,9 @@ impl Team {
             .iter()
             .filter_map(|(&k, f)| {
                 if !f.imported {
-                    Some((name_in(r, j, f.local), (s, k)))
+                    Some((name_in(r, j, f.local), LandmarkRef::new(s, k)))
                 } else if r.store[j].contains_key(&f.local) {
-                    Some(((j, f.local), (s, k)))
+                    Some((LandmarkRef::new(j, f.local), LandmarkRef::new(s, k)))
                 } else {
                     None
                 }

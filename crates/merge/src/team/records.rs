@@ -59,7 +59,7 @@ impl Team {
                     a_from_b: m.receiver_from_source,
                     matched: m.matched.clone(),
                     bytes: m.bytes,
-                    received: m.held.iter().map(|&k| (s, k)).collect(),
+                    received: m.held.iter().map(|&k| LandmarkRef::new(s, k)).collect(),
                 }
             } else {
                 MergeRecordOut {
@@ -69,7 +69,7 @@ impl Team {
                     a_from_b: m.receiver_from_source.inverse(),
                     matched: m.matched.iter().map(|(x, y)| (*y, *x)).collect(),
                     bytes: m.bytes,
-                    received: m.held.iter().map(|&k| (s, k)).collect(),
+                    received: m.held.iter().map(|&k| LandmarkRef::new(s, k)).collect(),
                 }
             });
         }
@@ -83,8 +83,8 @@ impl Team {
         for (j, r) in self.robots.iter().enumerate() {
             for (s, fused) in r.fused.iter().enumerate() {
                 for (&k, f) in fused {
-                    out.push((self.name(j, f.local), (s, k)));
-                    out.push(((j, f.local), (s, k)));
+                    out.push((self.name(j, f.local), LandmarkRef::new(s, k)));
+                    out.push((LandmarkRef::new(j, f.local), LandmarkRef::new(s, k)));
                 }
             }
         }

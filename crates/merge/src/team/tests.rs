@@ -458,7 +458,9 @@ fn geometric_merge_beats_trusting_ids() {
         run(&mut team, &topo, &mut fakes, None);
         let (mut pairs, mut good) = (0, 0);
         for rec in team.merge_records() {
-            for ((ra, ka), (rb, kb)) in rec.matched {
+            for (LandmarkRef { robot: ra, key: ka }, LandmarkRef { robot: rb, key: kb }) in
+                rec.matched
+            {
                 let pa = if ra == 0 {
                     truth_a[ka as usize]
                 } else {

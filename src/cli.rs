@@ -6,9 +6,9 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
-use nekton_pipeline as pipeline;
+use nekton_pipeline::{self as pipeline, Setting};
 
-use crate::errors::{bad_input, check_budget, load_scenario};
+use crate::errors::{check_budget, load_scenario};
 use crate::progress::Terminal;
 
 /// Exit code for bad input (clap uses the same for bad arguments).
@@ -166,43 +166,7 @@ struct RunArgs {
 impl RunArgs {
     /// The checked run settings (a bad value is the user's input's fault).
     fn options(&self) -> anyhow::Result<pipeline::RunOptions> {
-        if !(self.coupling_sigma.is_finite() && self.coupling_sigma > 0.0) {
-            return Err(bad_input(anyhow::anyhow!(
-                "--coupling-sigma = {}: must be a positive number of metres",
-                self.coupling_sigma
-            )));
-        }
-        if !(0.0..=1.0).contains(&self.corrupt_rate) {
-            return Err(bad_input(anyhow::anyhow!(
-                "--corrupt-rate = {}: must be in [0, 1]",
-                self.corrupt_rate
-            )));
-        }
-        if !(self.label_noise_px.is_finite() && self.label_noise_px >= 0.0) {
-            return Err(bad_input(anyhow::anyhow!(
-                "--label-noise-px = {}: must be >= 0",
-                self.label_noise_px
-            )));
-        }
-        if self.max_active == 0 {
-            return Err(bad_input(anyhow::anyhow!(
-                "--max-active = 0: must be at least 1"
-            )));
-        }
-        if self.tag_size.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-            return Err(bad_input(anyhow::anyhow!(
-                "--tag-size: must be a positive number of metres"
-            )));
-        }
-        if let Some(b) = self.time_budget_s {
-            check_budget("--time-budget-s", b)?;
-        }
-        if self.roi && self.mode == ModeArg::Central {
-            return Err(bad_input(anyhow::anyhow!(
-                "--roi is not available with --mode central (use decentral or alone)"
-            )));
-        }
-        Ok(pipeline::RunOptions {
+        let opts = pipeline::RunOptions {
             frontend: self.frontend.into(),
             backend: self.backend.into(),
             association: self.association.into(),
@@ -218,7 +182,19 @@ impl RunArgs {
             coupling: !self.no_coupling,
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
-        })
+        };
+        // The library's checks, naming the flags.
+        opts.validate_named(|setting| match setting {
+            Setting::CouplingSigma => "--coupling-sigma",
+            Setting::CorruptRate => "--corrupt-rate",
+            Setting::LabelNoise => "--label-noise-px",
+            Setting::MaxActive => "--max-active",
+            Setting::TagSize => "--tag-size",
+            Setting::TimeBudget => "--time-budget-s",
+            Setting::Roi => "--roi",
+            Setting::Mode => "--mode",
+        })?;
+        Ok(opts)
     }
 }
 
@@ -431,11 +407,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             tag_size,
             force,
         } => {
-            if tag_size.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-                return Err(bad_input(anyhow::anyhow!(
-                    "--tag-size: must be a positive number of metres"
-                )));
-            }
+            pipeline::check_tag_size("--tag-size", tag_size)?;
             let summary = pipeline::detect(&dataset, &out, tag_size, force, &Terminal::default())?;
             let mut stdout = std::io::stdout();
             for line in &summary.lines {

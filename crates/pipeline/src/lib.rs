@@ -46,6 +46,6 @@ pub use generate::{Summary as GenerateSummary, generate};
 pub use observer::{Observer, Quiet};
 pub use options::{
     AssociationKind, BackendKind, DEFAULT_COUPLING_SIGMA_M, FrontendKind, MAX_BUDGET_S, MergeKind,
-    ModeKind, RunOptions, check_budget,
+    ModeKind, RunOptions, Setting, check_budget, check_tag_size,
 };
 pub use run::{RunSummary, detect, run};

@@ -193,39 +193,100 @@ pub fn check_budget(name: &str, seconds: f64) -> Result<()> {
     }
 }
 
+/// A setting of [`RunOptions`] that can be out of range, for naming it in an error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Setting {
+    /// [`RunOptions::coupling_sigma_m`].
+    CouplingSigma,
+    /// [`RunOptions::corrupt_rate`].
+    CorruptRate,
+    /// [`RunOptions::label_noise_px`].
+    LabelNoise,
+    /// [`RunOptions::max_active`].
+    MaxActive,
+    /// [`RunOptions::tag_size_m`].
+    TagSize,
+    /// [`RunOptions::time_budget_s`].
+    TimeBudget,
+    /// [`RunOptions::roi`].
+    Roi,
+    /// [`RunOptions::mode`].
+    Mode,
+}
+
+impl Setting {
+    /// The field's name.
+    pub fn field(self) -> &'static str {
+        match self {
+            Self::CouplingSigma => "coupling_sigma_m",
+            Self::CorruptRate => "corrupt_rate",
+            Self::LabelNoise => "label_noise_px",
+            Self::MaxActive => "max_active",
+            Self::TagSize => "tag_size_m",
+            Self::TimeBudget => "time_budget_s",
+            Self::Roi => "roi",
+            Self::Mode => "mode",
+        }
+    }
+}
+
+/// A tag size, where given, must be a positive number of metres; `name` names it in the error.
+pub fn check_tag_size(name: &str, tag_size_m: Option<f64>) -> Result<()> {
+    if tag_size_m.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+        return Err(Error::BadInput(format!(
+            "{name}: must be a positive number of metres"
+        )));
+    }
+    Ok(())
+}
+
 impl RunOptions {
     /// Checks every setting's range; the error names the field.
     pub fn validate(&self) -> Result<()> {
+        self.validate_named(Setting::field)
+    }
+
+    /// [`RunOptions::validate`] with each setting called by `name` in the error (the command
+    /// line names its flags).
+    pub fn validate_named(&self, name: impl Fn(Setting) -> &'static str) -> Result<()> {
         let bad = |m: String| Err(Error::BadInput(m));
         if !(self.coupling_sigma_m.is_finite() && self.coupling_sigma_m > 0.0) {
             return bad(format!(
-                "coupling_sigma_m = {}: must be a positive number of metres",
+                "{} = {}: must be a positive number of metres",
+                name(Setting::CouplingSigma),
                 self.coupling_sigma_m
             ));
         }
         if !(0.0..=1.0).contains(&self.corrupt_rate) {
             return bad(format!(
-                "corrupt_rate = {}: must be in [0, 1]",
+                "{} = {}: must be in [0, 1]",
+                name(Setting::CorruptRate),
                 self.corrupt_rate
             ));
         }
         if !(self.label_noise_px.is_finite() && self.label_noise_px >= 0.0) {
             return bad(format!(
-                "label_noise_px = {}: must be >= 0",
+                "{} = {}: must be >= 0",
+                name(Setting::LabelNoise),
                 self.label_noise_px
             ));
         }
         if self.max_active == 0 {
-            return bad("max_active = 0: must be at least 1".into());
+            return bad(format!(
+                "{} = 0: must be at least 1",
+                name(Setting::MaxActive)
+            ));
         }
-        if self.tag_size_m.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-            return bad("tag_size_m: must be a positive number of metres".into());
-        }
+        check_tag_size(name(Setting::TagSize), self.tag_size_m)?;
         if let Some(b) = self.time_budget_s {
-            check_budget("time_budget_s", b)?;
+            check_budget(name(Setting::TimeBudget), b)?;
         }
         if self.roi && self.mode == ModeKind::Central {
-            return bad("roi is not available with mode central (use decentral or alone)".into());
+            return bad(format!(
+                "{} is not available with {} central (use decentral or alone)",
+                name(Setting::Roi),
+                name(Setting::Mode)
+            ));
         }
         Ok(())
     }
@@ -296,6 +357,33 @@ mod tests {
             assert!(e.is_bad_input(), "{field}");
             assert!(e.message().starts_with(field), "{field}: {e}");
         }
+        let flag = |s: Setting| match s {
+            Setting::MaxActive => "--max-active",
+            Setting::Roi => "--roi",
+            Setting::Mode => "--mode",
+            _ => "--other",
+        };
+        let zero = RunOptions {
+            max_active: 0,
+            ..RunOptions::default()
+        };
+        assert_eq!(
+            zero.validate_named(flag),
+            Err(Error::BadInput(
+                "--max-active = 0: must be at least 1".into()
+            ))
+        );
+        let roi = RunOptions {
+            roi: true,
+            mode: ModeKind::Central,
+            ..RunOptions::default()
+        };
+        assert_eq!(
+            roi.validate_named(flag).unwrap_err().message(),
+            "--roi is not available with --mode central (use decentral or alone)"
+        );
+        assert_eq!(check_tag_size("t", None), Ok(()));
+        assert!(check_tag_size("t", Some(0.0)).is_err());
         assert_eq!(check_budget("b", 0.0), Ok(()));
         assert!(check_budget("b", -1.0).is_err());
     }

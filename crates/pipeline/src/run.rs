@@ -220,11 +220,7 @@ pub fn detect(
     force: bool,
     observer: &dyn Observer,
 ) -> crate::Result<RunSummary> {
-    if tag_size_m.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
-        return Err(crate::Error::BadInput(
-            "tag_size_m: must be a positive number of metres".into(),
-        ));
-    }
+    check_tag_size("tag_size_m", tag_size_m)?;
     Ok(detect_checked(dataset, out, tag_size_m, force, observer)?)
 }
 

@@ -6,6 +6,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector2};
 use nekton_geom::Pose;
+use nekton_geom::se3::pose_error;
 
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
@@ -711,17 +712,11 @@ const RELOCALISATION_GATE: f64 = 22.46;
 
 /// The robot pose one tag observation implies, with its Jacobians with respect to the
 /// landmark `[δt, δφ]` and the PnP pose (right perturbations), in the `[δp, δθ]` of
-/// [`pose_error`].
+/// [`pose_error`] (`[p − p₀; log(R₀ᵀ R)]` of `p` against `p₀`).
 struct RelocalisationFactor {
     pose: Pose,
     jl: Matrix6<f64>,
     jz: Matrix6<f64>,
-}
-
-/// `[p − p₀; log(R₀ᵀ R)]` of `p` against `p0`: the covariance convention
-/// ([`nekton_geom::se3::pose_error`]).
-fn pose_error(p: &Pose, p0: &Pose) -> nalgebra::Vector6<f64> {
-    nekton_geom::se3::pose_error(p, p0)
 }
 
 fn relocalisation_factor(

@@ -33,6 +33,8 @@ pub enum SolveError {
 /// The sparse Cholesky factor L Lᵀ = P Ω Pᵀ of a [`BlockInfo`], P a block permutation.
 #[derive(Debug)]
 pub struct SparseFactor {
+    /// The blocks in factor order (position → block).
+    order: Vec<usize>,
     /// Scalar offset of each block (by block index) in the permuted order.
     offset: Vec<usize>,
     dims: Vec<usize>,
@@ -171,6 +173,7 @@ impl SparseFactor {
             return Err(SolveError::NotPositiveDefinite);
         }
         Ok(Self {
+            order,
             offset,
             dims,
             n,
@@ -211,11 +214,103 @@ impl SparseFactor {
             .collect()
     }
 
-    /// The selected inverse Z = (P Ω Pᵀ)⁻¹ on the pattern of L (Takahashi, Fagan & Chen 1973):
+    /// The selected inverse Z = (P Ω Pᵀ)⁻¹ on the pattern of L (Takahashi, Fagan & Chen 1973),
+    /// block by block ([`Self::selected_inverse_blocks`]) where the factor has the block
+    /// structure Ω's blocks give it, else column by column
+    /// ([`Self::selected_inverse_columns`]).
+    fn selected_inverse(&self) -> Vec<f64> {
+        self.selected_inverse_blocks()
+            .unwrap_or_else(|| self.selected_inverse_columns())
+    }
+
+    /// The selected inverse one block column at a time. A dense diagonal block J of Ω makes
+    /// J's columns of L share the rows R below J (each a union of whole blocks), so with
+    /// Z L = L⁻ᵀ (upper triangular) read on J's columns:
+    /// Z_RJ = −Z_RR L_RJ L_JJ⁻¹ and Z_JJ = L_JJ⁻ᵀ (I + L_RJᵀ Z_RR L_RJ) L_JJ⁻¹,
+    /// Z_RR gathered once per block from the columns already done (the pattern is closed)
+    /// and the rest dense products: the column recursion's arithmetic without its per-column
+    /// scatter. None where a block's columns do not share their rows (then the column
+    /// recursion).
+    fn selected_inverse_blocks(&self) -> Option<Vec<f64>> {
+        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
+        let l = &self.values;
+        let mut z = vec![0.0; l.len()];
+        let mut local = vec![usize::MAX; self.n];
+        let mut zrr: Vec<f64> = Vec::new();
+        for &b in self.order.iter().rev() {
+            let (c0, d) = (self.offset[b], self.dims[b]);
+            if d == 0 {
+                continue;
+            }
+            let first = cp[c0];
+            if cp[c0 + 1] < first + d || (0..d).any(|t| ri[first + t] != c0 + t) {
+                return None;
+            }
+            let below = &ri[first + d..cp[c0 + 1]];
+            let m = below.len();
+            for t in 1..d {
+                let s = cp[c0 + t];
+                if cp[c0 + t + 1] - s != d - t + m
+                    || (0..d - t).any(|u| ri[s + u] != c0 + t + u)
+                    || ri[s + d - t..cp[c0 + t + 1]] != *below
+                {
+                    return None;
+                }
+            }
+            let ljj = DMatrix::from_fn(
+                d,
+                d,
+                |u, t| {
+                    if u >= t { l[cp[c0 + t] + u - t] } else { 0.0 }
+                },
+            );
+            // Z_RR, column-major m × m, from the columns of R (each column k ∈ R holds
+            // Z_ik for its rows i ≥ k, those in R among them).
+            for (a, &i) in below.iter().enumerate() {
+                local[i] = a;
+            }
+            zrr.clear();
+            zrr.resize(m * m, 0.0);
+            for (a, &k) in below.iter().enumerate() {
+                for p in cp[k]..cp[k + 1] {
+                    let c = local[ri[p]];
+                    if c != usize::MAX {
+                        zrr[a * m + c] = z[p];
+                        zrr[c * m + a] = z[p];
+                    }
+                }
+            }
+            for &i in below {
+                local[i] = usize::MAX;
+            }
+            let lrj = DMatrix::from_fn(m, d, |a, t| l[cp[c0 + t] + d - t + a]);
+            let y = nalgebra::DMatrixView::from_slice(&zrr, m, m) * &lrj;
+            let upper = ljj.transpose();
+            // Z_RJᵀ = −L_JJ⁻ᵀ Yᵀ.
+            let zjr = upper.solve_upper_triangular(&(-y.transpose()))?;
+            // Z_JJ = L_JJ⁻ᵀ (I + Yᵀ L_RJ) L_JJ⁻¹ (a symmetric middle).
+            let middle = DMatrix::identity(d, d) + y.transpose() * &lrj;
+            let right = upper.solve_upper_triangular(&middle)?.transpose();
+            let zjj = upper.solve_upper_triangular(&right)?;
+            for t in 0..d {
+                let s = cp[c0 + t];
+                for u in t..d {
+                    z[s + u - t] = 0.5 * (zjj[(u, t)] + zjj[(t, u)]);
+                }
+                for a in 0..m {
+                    z[s + d - t + a] = zjr[(t, a)];
+                }
+            }
+        }
+        Some(z)
+    }
+
+    /// The selected inverse Z = (P Ω Pᵀ)⁻¹ on the pattern of L (Takahashi, Fagan & Chen 1973),
+    /// column by column:
     /// for j from the last column down, with S_j the rows of column j below the diagonal,
     /// Z_ij = −(1/L_jj) Σ_{k∈S_j} L_kj Z_ik (i ∈ S_j) and
     /// Z_jj = 1/L_jj² − (1/L_jj) Σ_{k∈S_j} L_kj Z_kj; every Z_ik it reads lies on the pattern.
-    fn selected_inverse(&self) -> Vec<f64> {
+    fn selected_inverse_columns(&self) -> Vec<f64> {
         let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
         let l = &self.values;
         let mut z = vec![0.0; l.len()];
@@ -499,6 +594,28 @@ pub(crate) mod tests {
             let want = inverse.view((o[b], o[b]), (d, d));
             let err = (m - want).norm() / want.norm();
             assert!(err < 1e-10, "block {b}: relative error {err:e}");
+        }
+    }
+
+    /// The block recursion takes the SEIF's Ω (the block path, not the fallback) and equals
+    /// the column recursion on every entry of the pattern.
+    #[test]
+    fn the_block_selected_inverse_equals_the_column_one() {
+        for (n, active, seed) in [(80, 10, 5), (400, 10, 9), (30, 0, 2)] {
+            let factor = SparseFactor::new(&seif_shaped(n, active, seed)).expect("SPD");
+            let blocks = factor
+                .selected_inverse_blocks()
+                .expect("a block-sparse Ω gives the block structure");
+            let columns = factor.selected_inverse_columns();
+            let scale = columns.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let worst = blocks
+                .iter()
+                .zip(&columns)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(
+                worst <= 1e-12 * scale,
+                "{n} landmarks: {worst:e} of {scale:e}"
+            );
         }
     }
 

@@ -1216,6 +1216,71 @@ mod tests {
         info
     }
 
+    /// The local joint equals its formula written densely, Ω_BB⁻¹ + G Σ_∂∂ Gᵀ with
+    /// G = Ω_BB⁻¹ Ω_B∂ and Σ_∂∂ assembled as documented (the last joint's block for the blanket
+    /// blocks it held, each other block's latest marginal or Ω_jj⁻¹ on the diagonal), on a
+    /// blanket with both kinds of block.
+    #[test]
+    fn the_local_joint_equals_its_dense_formula() {
+        let mut f = Seif::new(
+            SeifConfig::default(),
+            at_rest(),
+            &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
+        );
+        f.info = crate::solve::tests::seif_shaped(300, 10, 5);
+        f.landmarks = Registry::default();
+        for k in 0..300 {
+            f.landmarks.add(k, Pose::identity(), 0.2);
+        }
+        f.last_seen = vec![0; 300];
+        f.marginal = vec![None; 300];
+        // Latest marginals for a few blocks (SPD, not Ω_jj⁻¹), none for the rest.
+        for (i, j) in [97usize, 99, 102].into_iter().enumerate() {
+            let a = DMatrix::from_fn(6, 6, |r, c| ((r * 7 + c * 3 + i) % 5) as f64 * 0.01);
+            f.marginal[j - 1] = Some(&a * a.transpose() + DMatrix::identity(6, 6) * 1e-3);
+        }
+        // A last joint holding blanket blocks 288–290 of the request below.
+        let first: Vec<usize> = std::iter::once(ROBOT).chain(286..=296).collect();
+        f.local_joint(&first).expect("SPD");
+        let blocks: Vec<usize> = std::iter::once(ROBOT).chain(291..=300).chain([100]).collect();
+        let inside: BTreeSet<usize> = blocks.iter().copied().collect();
+        let blanket: Vec<usize> = blocks
+            .iter()
+            .flat_map(|&b| f.info.neighbours(b))
+            .filter(|j| !inside.contains(j))
+            .collect::<BTreeSet<usize>>()
+            .into_iter()
+            .collect();
+        assert!(blanket.contains(&288) && blanket.contains(&97) && blanket.contains(&98));
+        let all: Vec<usize> = blocks.iter().chain(&blanket).copied().collect();
+        let full = f.info.dense(&all);
+        let (n, o) = (f.info.offsets(&blocks)[blocks.len()], f.info.offsets(&blanket));
+        let m = o[blanket.len()];
+        let (last_blocks, last) = f.last_joint.clone().expect("a joint");
+        let lo = f.info.offsets(&last_blocks);
+        let mut s_dd = DMatrix::zeros(m, m);
+        for (c1, j1) in blanket.iter().enumerate() {
+            let p1 = last_blocks.iter().position(|b| b == j1);
+            for (c2, j2) in blanket.iter().enumerate() {
+                let p2 = last_blocks.iter().position(|b| b == j2);
+                let block = match (p1, p2) {
+                    (Some(p1), Some(p2)) => last.view((lo[p1], lo[p2]), (6, 6)).clone_owned(),
+                    _ if c1 == c2 => f.marginal[j1 - 1]
+                        .clone()
+                        .unwrap_or_else(|| f.info.diag(*j1).clone().try_inverse().expect("SPD")),
+                    _ => DMatrix::zeros(6, 6),
+                };
+                s_dd.view_mut((o[c1], o[c2]), (6, 6)).copy_from(&block);
+            }
+        }
+        let sigma0 = full.view((0, 0), (n, n)).clone_owned().try_inverse().expect("SPD");
+        let g = &sigma0 * full.view((0, n), (n, m));
+        let want = &sigma0 + &g * s_dd * g.transpose();
+        let got = f.local_joint(&blocks).expect("SPD");
+        let err = (&got - &want).norm() / want.norm();
+        assert!(err < 1e-9, "relative error {err:e}");
+    }
+
     /// Factorisations that fail are counted by the filter and reported through
     /// [`Backend::solver_failures`], never silent: an Ω made indefinite in one landmark block
     /// fails the exact mean recovery and the map request (whole state), and the local marginals

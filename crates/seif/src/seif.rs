@@ -1242,7 +1242,10 @@ mod tests {
         // A last joint holding blanket blocks 288–290 of the request below.
         let first: Vec<usize> = std::iter::once(ROBOT).chain(286..=296).collect();
         f.local_joint(&first).expect("SPD");
-        let blocks: Vec<usize> = std::iter::once(ROBOT).chain(291..=300).chain([100]).collect();
+        let blocks: Vec<usize> = std::iter::once(ROBOT)
+            .chain(291..=300)
+            .chain([100])
+            .collect();
         let inside: BTreeSet<usize> = blocks.iter().copied().collect();
         let blanket: Vec<usize> = blocks
             .iter()
@@ -1254,7 +1257,10 @@ mod tests {
         assert!(blanket.contains(&288) && blanket.contains(&97) && blanket.contains(&98));
         let all: Vec<usize> = blocks.iter().chain(&blanket).copied().collect();
         let full = f.info.dense(&all);
-        let (n, o) = (f.info.offsets(&blocks)[blocks.len()], f.info.offsets(&blanket));
+        let (n, o) = (
+            f.info.offsets(&blocks)[blocks.len()],
+            f.info.offsets(&blanket),
+        );
         let m = o[blanket.len()];
         let (last_blocks, last) = f.last_joint.clone().expect("a joint");
         let lo = f.info.offsets(&last_blocks);
@@ -1273,7 +1279,11 @@ mod tests {
                 s_dd.view_mut((o[c1], o[c2]), (6, 6)).copy_from(&block);
             }
         }
-        let sigma0 = full.view((0, 0), (n, n)).clone_owned().try_inverse().expect("SPD");
+        let sigma0 = full
+            .view((0, 0), (n, n))
+            .clone_owned()
+            .try_inverse()
+            .expect("SPD");
         let g = &sigma0 * full.view((0, n), (n, m));
         let want = &sigma0 + &g * s_dd * g.transpose();
         let got = f.local_joint(&blocks).expect("SPD");

@@ -1,8 +1,9 @@
-//! Exact solves with the block-sparse Ω by a sparse Cholesky factorisation (faer's simplicial
-//! LLᵀ), with a fill-reducing order of the blocks (faer's approximate minimum degree on the
-//! block graph), and every block's marginal covariance from the factor by the Takahashi
-//! recursion (the selected inverse: the entries of Ω⁻¹ on the pattern of L, never the dense
-//! inverse). A factorisation that fails (Ω not positive definite) is an error the caller counts
+//! Exact solves with the block-sparse Ω by a sparse Cholesky factorisation (faer's supernodal
+//! LLᵀ: columns that share their rows below the diagonal are factorised as one dense panel),
+//! with a fill-reducing order of the blocks (faer's approximate minimum degree on the block
+//! graph), and every block's marginal covariance from the factor by the Takahashi recursion
+//! one supernode at a time (the selected inverse: the entries of Ω⁻¹ on the pattern of L, never
+//! the dense inverse). A factorisation that fails (Ω not positive definite) is an error the caller counts
 //! ([`crate::Backend::solver_failures`]); nothing is skipped silently.
 //!
 //! Cost: the factorisation is O(Σ_j |L_{:,j}|²) and the selected inverse the same order, both
@@ -11,11 +12,12 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::SymbolicSupernodalParams;
 use faer::sparse::linalg::amd;
-use faer::sparse::linalg::cholesky::simplicial;
+use faer::sparse::linalg::cholesky::{simplicial, supernodal};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixView};
 
 use crate::info::BlockInfo;
 
@@ -33,13 +35,11 @@ pub enum SolveError {
 /// The sparse Cholesky factor L Lᵀ = P Ω Pᵀ of a [`BlockInfo`], P a block permutation.
 #[derive(Debug)]
 pub struct SparseFactor {
-    /// The blocks in factor order (position → block).
-    order: Vec<usize>,
     /// Scalar offset of each block (by block index) in the permuted order.
     offset: Vec<usize>,
     dims: Vec<usize>,
     n: usize,
-    symbolic: simplicial::SymbolicSimplicialCholesky<usize>,
+    symbolic: supernodal::SymbolicSupernodalCholesky<usize>,
     values: Vec<f64>,
 }
 
@@ -97,40 +97,59 @@ impl SparseFactor {
             acc += dims[b];
         }
         let n = acc;
-        // P Ω Pᵀ's upper triangle, column by column, rows sorted.
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut rows = Vec::new();
+        // P Ω Pᵀ's upper triangle (its pattern: the symbolic analysis reads it) and lower
+        // triangle (with values: the numeric factorisation reads it), column by column, rows
+        // sorted.
+        let mut upper_ptr = Vec::with_capacity(n + 1);
+        let mut upper_rows = Vec::new();
+        let mut lower_ptr = Vec::with_capacity(n + 1);
+        let mut lower_rows = Vec::new();
         let mut vals = Vec::new();
-        col_ptr.push(0usize);
+        upper_ptr.push(0usize);
+        lower_ptr.push(0usize);
         for &bj in &order {
-            let mut earlier: Vec<usize> =
-                info.neighbours(bj).filter(|&i| pos[i] < pos[bj]).collect();
+            let mut earlier: Vec<usize> = Vec::new();
+            let mut later: Vec<usize> = Vec::new();
+            for i in info.neighbours(bj) {
+                if pos[i] < pos[bj] {
+                    earlier.push(i);
+                } else {
+                    later.push(i);
+                }
+            }
             earlier.sort_unstable_by_key(|&i| pos[i]);
+            later.sort_unstable_by_key(|&i| pos[i]);
+            let d = info.diag(bj);
             for c in 0..dims[bj] {
                 for &bi in &earlier {
-                    let l = info.link(bi, bj).ok_or(SolveError::NotPositiveDefinite)?;
-                    for r in 0..dims[bi] {
-                        rows.push(offset[bi] + r);
-                        vals.push(l[(r, c)]);
-                    }
+                    upper_rows.extend(offset[bi]..offset[bi] + dims[bi]);
                 }
-                let d = info.diag(bj);
-                for r in 0..=c {
-                    rows.push(offset[bj] + r);
+                upper_rows.extend(offset[bj]..=offset[bj] + c);
+                upper_ptr.push(upper_rows.len());
+                for r in c..dims[bj] {
+                    lower_rows.push(offset[bj] + r);
                     vals.push(d[(r, c)]);
                 }
-                col_ptr.push(rows.len());
+                for &bi in &later {
+                    // Ω_ij = Ω_jiᵀ: row r of block i, column c of block j is Ω_ji[(c, r)].
+                    let l = info.link(bj, bi).ok_or(SolveError::NotPositiveDefinite)?;
+                    for r in 0..dims[bi] {
+                        lower_rows.push(offset[bi] + r);
+                        vals.push(l[(c, r)]);
+                    }
+                }
+                lower_ptr.push(lower_rows.len());
             }
         }
-        let nnz = rows.len();
-        let upper = SparseColMat::<usize, f64>::new(
-            SymbolicSparseColMat::<usize>::new_checked(n, n, col_ptr, None, rows),
+        let upper = SymbolicSparseColMat::<usize>::new_checked(n, n, upper_ptr, None, upper_rows);
+        let nnz = upper.compute_nnz();
+        let lower = SparseColMat::<usize, f64>::new(
+            SymbolicSparseColMat::<usize>::new_checked(n, n, lower_ptr, None, lower_rows),
             vals,
         );
         let mut mem = MemBuffer::new(StackReq::any_of(&[
             simplicial::prefactorize_symbolic_cholesky_scratch::<usize>(n, nnz),
-            simplicial::factorize_simplicial_symbolic_cholesky_scratch::<usize>(n),
-            simplicial::factorize_simplicial_numeric_llt_scratch::<usize, f64>(n),
+            supernodal::factorize_supernodal_symbolic_cholesky_scratch::<usize>(n),
         ]));
         let stack = MemStack::new(&mut mem);
         let mut etree = vec![0isize; n];
@@ -138,51 +157,73 @@ impl SparseFactor {
         let etree_ref = simplicial::prefactorize_symbolic_cholesky(
             &mut etree,
             &mut col_counts,
-            upper.symbolic(),
+            upper.as_ref(),
             stack,
         );
-        let symbolic = simplicial::factorize_simplicial_symbolic_cholesky(
-            upper.symbolic(),
+        let symbolic = supernodal::factorize_supernodal_symbolic_cholesky(
+            upper.as_ref(),
             etree_ref,
             &col_counts,
             stack,
+            SymbolicSupernodalParams::default(),
         )
         .map_err(faer_err)?;
         let mut values = vec![0.0; symbolic.len_val()];
-        simplicial::factorize_simplicial_numeric_llt::<usize, f64>(
+        let mut mem = MemBuffer::new(supernodal::factorize_supernodal_numeric_llt_scratch::<
+            usize,
+            f64,
+        >(&symbolic, Par::Seq, Default::default()));
+        supernodal::factorize_supernodal_numeric_llt::<usize, f64>(
             &mut values,
-            upper.as_ref(),
+            lower.as_ref(),
             LltRegularization {
                 dynamic_regularization_delta: 0.0,
                 dynamic_regularization_epsilon: 0.0,
             },
             &symbolic,
-            stack,
+            Par::Seq,
+            MemStack::new(&mut mem),
+            Default::default(),
         )
         .map_err(|_| SolveError::NotPositiveDefinite)?;
-        // The Takahashi recursion reads each column's diagonal first.
-        let (cp, ri) = (symbolic.col_ptr(), symbolic.row_idx());
-        let ok = (0..n).all(|j| {
-            cp[j] < cp[j + 1]
-                && ri[cp[j]] == j
-                && values[cp[j]] > 0.0
-                && values[cp[j]].is_finite()
-                && ri[cp[j]..cp[j + 1]].windows(2).all(|w| w[0] < w[1])
-        });
-        if !ok {
-            return Err(SolveError::NotPositiveDefinite);
-        }
-        Ok(Self {
-            order,
+        let factor = Self {
             offset,
             dims,
             n,
             symbolic,
             values,
-        })
+        };
+        // Every pivot positive and finite (the selected inverse divides by them).
+        let ok = (0..factor.symbolic.n_supernodes()).all(|s| {
+            let (_, w, _) = factor.supernode(s);
+            let ls = factor.node_values(s);
+            (0..w).all(|c| {
+                let v = ls[(c, c)];
+                v > 0.0 && v.is_finite()
+            })
+        });
+        if !ok {
+            return Err(SolveError::NotPositiveDefinite);
+        }
+        Ok(factor)
     }
 
-    /// Non-zeros of L.
+    /// Supernode `s`: its first column, its width and the rows below its diagonal block.
+    fn supernode(&self, s: usize) -> (usize, usize, &[usize]) {
+        let begin = self.symbolic.supernode_begin()[s];
+        let end = self.symbolic.supernode_end()[s];
+        let pattern = self.symbolic.supernode(s).pattern();
+        (begin, end - begin, pattern)
+    }
+
+    /// Supernode `s`'s columns of L, dense: its diagonal block, then its pattern's rows.
+    fn node_values(&self, s: usize) -> DMatrixView<'_, f64> {
+        let (_, w, pattern) = self.supernode(s);
+        let cp = self.symbolic.col_ptr_for_val();
+        DMatrixView::from_slice(&self.values[cp[s]..cp[s + 1]], w + pattern.len(), w)
+    }
+
+    /// Non-zeros of L (stored: a supernode's diagonal block is held whole).
     pub fn factor_nnz(&self) -> usize {
         self.values.len()
     }
@@ -200,8 +241,8 @@ impl SparseFactor {
         }
         if k > 0 && self.n > 0 {
             let llt =
-                simplicial::SimplicialLltRef::<'_, usize, f64>::new(&self.symbolic, &self.values);
-            let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k));
+                supernodal::SupernodalLltRef::<'_, usize, f64>::new(&self.symbolic, &self.values);
+            let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq));
             llt.solve_in_place_with_conj(
                 Conj::No,
                 MatMut::from_column_major_slice_mut(&mut buf, self.n, k),
@@ -215,141 +256,77 @@ impl SparseFactor {
     }
 
     /// The selected inverse Z = (P Ω Pᵀ)⁻¹ on the pattern of L (Takahashi, Fagan & Chen 1973),
-    /// block by block ([`Self::selected_inverse_blocks`]) where the factor has the block
-    /// structure Ω's blocks give it, else column by column
-    /// ([`Self::selected_inverse_columns`]).
+    /// one supernode at a time, in L's layout. The columns S of a supernode share the rows R
+    /// below it, so with Z L = L⁻ᵀ (upper triangular) read on S's columns:
+    /// Z_RS = −Z_RR L_RS L_SS⁻¹ and Z_SS = L_SS⁻ᵀ (I + L_RSᵀ Z_RR L_RS) L_SS⁻¹, with Z_RR
+    /// gathered from the supernodes after S (the pattern is closed: every pair of R lies on
+    /// it) and the rest dense products. Z_SS is stored whole.
     fn selected_inverse(&self) -> Vec<f64> {
-        self.selected_inverse_blocks()
-            .unwrap_or_else(|| self.selected_inverse_columns())
-    }
-
-    /// The selected inverse one block column at a time. A dense diagonal block J of Ω makes
-    /// J's columns of L share the rows R below J (each a union of whole blocks), so with
-    /// Z L = L⁻ᵀ (upper triangular) read on J's columns:
-    /// Z_RJ = −Z_RR L_RJ L_JJ⁻¹ and Z_JJ = L_JJ⁻ᵀ (I + L_RJᵀ Z_RR L_RJ) L_JJ⁻¹,
-    /// Z_RR gathered once per block from the columns already done (the pattern is closed)
-    /// and the rest dense products: the column recursion's arithmetic without its per-column
-    /// scatter. None where a block's columns do not share their rows (then the column
-    /// recursion).
-    fn selected_inverse_blocks(&self) -> Option<Vec<f64>> {
-        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
-        let l = &self.values;
-        let mut z = vec![0.0; l.len()];
+        let ns = self.symbolic.n_supernodes();
+        let cp = self.symbolic.col_ptr_for_val();
+        let mut node_of = vec![0usize; self.n];
+        for s in 0..ns {
+            let (begin, w, _) = self.supernode(s);
+            node_of[begin..begin + w].fill(s);
+        }
+        let mut z = vec![0.0; self.values.len()];
         let mut local = vec![usize::MAX; self.n];
         let mut zrr: Vec<f64> = Vec::new();
-        for &b in self.order.iter().rev() {
-            let (c0, d) = (self.offset[b], self.dims[b]);
-            if d == 0 {
-                continue;
-            }
-            let first = cp[c0];
-            if cp[c0 + 1] < first + d || (0..d).any(|t| ri[first + t] != c0 + t) {
-                return None;
-            }
-            let below = &ri[first + d..cp[c0 + 1]];
+        for s in (0..ns).rev() {
+            let (_, w, below) = self.supernode(s);
             let m = below.len();
-            for t in 1..d {
-                let s = cp[c0 + t];
-                if cp[c0 + t + 1] - s != d - t + m
-                    || (0..d - t).any(|u| ri[s + u] != c0 + t + u)
-                    || ri[s + d - t..cp[c0 + t + 1]] != *below
-                {
-                    return None;
-                }
-            }
-            let ljj = DMatrix::from_fn(
-                d,
-                d,
-                |u, t| {
-                    if u >= t { l[cp[c0 + t] + u - t] } else { 0.0 }
-                },
-            );
-            // Z_RR, column-major m × m, from the columns of R (each column k ∈ R holds
-            // Z_ik for its rows i ≥ k, those in R among them).
+            let ls = self.node_values(s);
+            let lss = ls.rows(0, w).lower_triangle();
+            let upper = lss.transpose();
+            // Z_RR, column-major m × m: column k ∈ R of its supernode K holds Z_ik for K's
+            // rows i ≥ k, those in R among them.
             for (a, &i) in below.iter().enumerate() {
                 local[i] = a;
             }
             zrr.clear();
             zrr.resize(m * m, 0.0);
             for (a, &k) in below.iter().enumerate() {
-                for p in cp[k]..cp[k + 1] {
-                    let c = local[ri[p]];
+                let kn = node_of[k];
+                let (kb, kw, kpat) = self.supernode(kn);
+                let rows = kw + kpat.len();
+                let col = &z[cp[kn] + (k - kb) * rows..cp[kn] + (k - kb + 1) * rows];
+                let in_node = (k - kb..kw).map(|r| (kb + r, col[r]));
+                let in_pattern = kpat.iter().enumerate().map(|(q, &i)| (i, col[kw + q]));
+                for (i, v) in in_node.chain(in_pattern) {
+                    let c = local[i];
                     if c != usize::MAX {
-                        zrr[a * m + c] = z[p];
-                        zrr[c * m + a] = z[p];
+                        zrr[a * m + c] = v;
+                        zrr[c * m + a] = v;
                     }
                 }
             }
             for &i in below {
                 local[i] = usize::MAX;
             }
-            let lrj = DMatrix::from_fn(m, d, |a, t| l[cp[c0 + t] + d - t + a]);
-            let y = nalgebra::DMatrixView::from_slice(&zrr, m, m) * &lrj;
-            let upper = ljj.transpose();
-            // Z_RJᵀ = −L_JJ⁻ᵀ Yᵀ.
-            let zjr = upper.solve_upper_triangular(&(-y.transpose()))?;
-            // Z_JJ = L_JJ⁻ᵀ (I + Yᵀ L_RJ) L_JJ⁻¹ (a symmetric middle).
-            let middle = DMatrix::identity(d, d) + y.transpose() * &lrj;
-            let right = upper.solve_upper_triangular(&middle)?.transpose();
-            let zjj = upper.solve_upper_triangular(&right)?;
-            for t in 0..d {
-                let s = cp[c0 + t];
-                for u in t..d {
-                    z[s + u - t] = 0.5 * (zjj[(u, t)] + zjj[(t, u)]);
+            let lrs = ls.rows(w, m);
+            let y = DMatrixView::from_slice(&zrr, m, m) * lrs;
+            // Z_SRᵀ... Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹).
+            let zsr = upper
+                .solve_upper_triangular(&(-y.transpose()))
+                .unwrap_or_else(|| DMatrix::zeros(w, m));
+            let middle = DMatrix::identity(w, w) + y.transpose() * lrs;
+            let right = upper
+                .solve_upper_triangular(&middle)
+                .map(|r| r.transpose())
+                .unwrap_or_else(|| DMatrix::zeros(w, w));
+            let zss = upper
+                .solve_upper_triangular(&right)
+                .unwrap_or_else(|| DMatrix::zeros(w, w));
+            let rows = w + m;
+            let out = &mut z[cp[s]..cp[s + 1]];
+            for t in 0..w {
+                for u in 0..w {
+                    out[t * rows + u] = 0.5 * (zss[(u, t)] + zss[(t, u)]);
                 }
                 for a in 0..m {
-                    z[s + d - t + a] = zjr[(t, a)];
+                    out[t * rows + w + a] = zsr[(t, a)];
                 }
             }
-        }
-        Some(z)
-    }
-
-    /// The selected inverse Z = (P Ω Pᵀ)⁻¹ on the pattern of L (Takahashi, Fagan & Chen 1973),
-    /// column by column:
-    /// for j from the last column down, with S_j the rows of column j below the diagonal,
-    /// Z_ij = −(1/L_jj) Σ_{k∈S_j} L_kj Z_ik (i ∈ S_j) and
-    /// Z_jj = 1/L_jj² − (1/L_jj) Σ_{k∈S_j} L_kj Z_kj; every Z_ik it reads lies on the pattern.
-    fn selected_inverse_columns(&self) -> Vec<f64> {
-        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
-        let l = &self.values;
-        let mut z = vec![0.0; l.len()];
-        // Per column j: `local[i]` is row i's place in S_j (usize::MAX off S_j), and `acc`
-        // gathers Σ_{k∈S_j} L_kj Z_ik per i ∈ S_j. Every Z_ik with i, k ∈ S_j lies in column
-        // min(i, k) (the pattern is closed), so one pass over the columns k ∈ S_j, reading
-        // their entries in S_j, visits each pair once: no search (a binary search per pair made
-        // it 2/3 of a team run's time).
-        let mut local = vec![usize::MAX; self.n];
-        let mut acc: Vec<f64> = Vec::new();
-        for j in (0..self.n).rev() {
-            let (start, end) = (cp[j], cp[j + 1]);
-            let ljj = l[start];
-            let rows = &ri[start + 1..end];
-            let lj = &l[start + 1..end];
-            for (a, &i) in rows.iter().enumerate() {
-                local[i] = a;
-            }
-            acc.clear();
-            acc.resize(rows.len(), 0.0);
-            for (a, &k) in rows.iter().enumerate() {
-                // Column k: its diagonal Z_kk, then Z_ik for rows i > k, those in S_j.
-                let ck = cp[k];
-                acc[a] += lj[a] * z[ck];
-                for p in ck + 1..cp[k + 1] {
-                    let b = local[ri[p]];
-                    if b != usize::MAX {
-                        // Z_ik = Z_ki: target i (b) with summand k (a), and target k with i.
-                        acc[b] += lj[a] * z[p];
-                        acc[a] += lj[b] * z[p];
-                    }
-                }
-            }
-            for (a, &i) in rows.iter().enumerate() {
-                local[i] = usize::MAX;
-                z[start + 1 + a] = -acc[a] / ljj;
-            }
-            let s: f64 = lj.iter().zip(&z[start + 1..end]).map(|(x, y)| x * y).sum();
-            z[start] = 1.0 / (ljj * ljj) - s / ljj;
         }
         z
     }
@@ -358,10 +335,24 @@ impl SparseFactor {
     /// inverse.
     pub fn block_marginals(&self) -> Vec<DMatrix<f64>> {
         let z = self.selected_inverse();
-        let (cp, ri) = (self.symbolic.col_ptr(), self.symbolic.row_idx());
-        let at = |row: usize, col: usize| -> f64 {
-            let s = &ri[cp[col]..cp[col + 1]];
-            s.binary_search(&row).map_or(0.0, |p| z[cp[col] + p])
+        let ns = self.symbolic.n_supernodes();
+        let cp = self.symbolic.col_ptr_for_val();
+        let mut node_of = vec![0usize; self.n];
+        for s in 0..ns {
+            let (begin, w, _) = self.supernode(s);
+            node_of[begin..begin + w].fill(s);
+        }
+        // Z_rc for r ≥ c: column c's supernode holds it in its diagonal block or its pattern.
+        let at = |r: usize, c: usize| -> f64 {
+            let kn = node_of[c];
+            let (kb, kw, kpat) = self.supernode(kn);
+            let rows = kw + kpat.len();
+            let col = cp[kn] + (c - kb) * rows;
+            if r < kb + kw {
+                z[col + r - kb]
+            } else {
+                kpat.binary_search(&r).map_or(0.0, |q| z[col + kw + q])
+            }
         };
         (0..self.dims.len())
             .map(|b| {
@@ -597,24 +588,54 @@ pub(crate) mod tests {
         }
     }
 
-    /// The block recursion takes the SEIF's Ω (the block path, not the fallback) and equals
-    /// the column recursion on every entry of the pattern.
+    /// The selected inverse holds Ω⁻¹'s entries on the whole pattern of L (not only the
+    /// diagonal blocks the marginals read), on a SEIF-shaped Ω and on one whose blocks are
+    /// fully linked (one wide supernode).
     #[test]
-    fn the_block_selected_inverse_equals_the_column_one() {
-        for (n, active, seed) in [(80, 10, 5), (400, 10, 9), (30, 0, 2)] {
-            let factor = SparseFactor::new(&seif_shaped(n, active, seed)).expect("SPD");
-            let blocks = factor
-                .selected_inverse_blocks()
-                .expect("a block-sparse Ω gives the block structure");
-            let columns = factor.selected_inverse_columns();
-            let scale = columns.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let worst = blocks
-                .iter()
-                .zip(&columns)
-                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    fn the_selected_inverse_is_the_inverse_on_the_pattern() {
+        let mut dense_linked = BlockInfo::default();
+        for d in [15, 6, 6, 6, 6] {
+            dense_linked.push(DMatrix::identity(d, d) * 4.0);
+        }
+        for i in 0..5 {
+            for j in i + 1..5 {
+                let l = DMatrix::from_fn(dense_linked.dim(i), dense_linked.dim(j), |r, c| {
+                    0.01 * ((r * 3 + c * 5 + i + j) % 7) as f64
+                });
+                dense_linked.add(i, j, &l);
+            }
+        }
+        for info in [seif_shaped(60, 10, 4), seif_shaped(30, 0, 8), dense_linked] {
+            let all: Vec<usize> = (0..info.len()).collect();
+            let inverse = info.dense(&all).cholesky().expect("SPD").inverse();
+            let factor = SparseFactor::new(&info).expect("SPD");
+            // Permuted scalar index → original scalar index.
+            let o = info.offsets(&all);
+            let mut original = vec![0usize; factor.n];
+            for b in 0..info.len() {
+                for i in 0..info.dim(b) {
+                    original[factor.offset[b] + i] = o[b] + i;
+                }
+            }
+            let z = factor.selected_inverse();
+            let cp = factor.symbolic.col_ptr_for_val();
+            let (mut worst, mut count) = (0.0f64, 0usize);
+            for s in 0..factor.symbolic.n_supernodes() {
+                let (begin, w, pattern) = factor.supernode(s);
+                let rows: Vec<usize> = (begin..begin + w).chain(pattern.iter().copied()).collect();
+                for t in 0..w {
+                    for (u, &r) in rows.iter().enumerate() {
+                        let want = inverse[(original[r], original[begin + t])];
+                        let got = z[cp[s] + t * rows.len() + u];
+                        worst = worst.max((got - want).abs());
+                        count += 1;
+                    }
+                }
+            }
+            let scale = inverse.amax();
             assert!(
-                worst <= 1e-12 * scale,
-                "{n} landmarks: {worst:e} of {scale:e}"
+                count > 0 && worst <= 1e-10 * scale,
+                "{worst:e} of {scale:e}"
             );
         }
     }

@@ -229,7 +229,8 @@ pub(super) fn parse_seconds(text: &str) -> Option<Nanos> {
         let frac_ns: u64 = if frac.is_empty() {
             0
         } else {
-            frac.parse::<u64>().ok()? * 10u64.pow(9 - frac.len() as u32)
+            // At most 9 digits, so the exponent is 0..=9.
+            frac.parse::<u64>().ok()? * 10u64.pow(u32::try_from(9 - frac.len()).ok()?)
         };
         return secs
             .checked_mul(1_000_000_000)?
@@ -238,6 +239,11 @@ pub(super) fn parse_seconds(text: &str) -> Option<Nanos> {
     }
     let secs: f64 = text.parse().ok()?;
     let ns = (secs * 1e9).round();
-    // `u64::MAX as f64` rounds up to 2^64, so `<` keeps the cast in range.
-    (secs.is_finite() && ns >= 0.0 && ns < u64::MAX as f64).then_some(Nanos(ns as u64))
+    if !(secs.is_finite() && ns >= 0.0 && ns < u64::MAX as f64) {
+        return None;
+    }
+    // `u64::MAX as f64` rounds up to 2^64, so `<` keeps the cast in range: nothing truncates.
+    #[allow(clippy::cast_possible_truncation)]
+    let ns = ns as u64;
+    Some(Nanos(ns))
 }

@@ -342,7 +342,7 @@ mod tests {
             .enumerate()
             .map(|(i, landmark_key)| AssociationRow {
                 timestamp: Nanos(10),
-                detection: i as u32,
+                detection: u32::try_from(i).unwrap(),
                 landmark_key,
                 method: "mahalanobis".into(),
                 score: 0.5 / (i as f64 + 1.0),

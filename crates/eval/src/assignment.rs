@@ -140,6 +140,9 @@ fn matched_cost(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f
         x
     }
     let cell = |q: &Vector3<f64>| -> (i64, i64, i64) {
+        // A grid cell, not a value: a coordinate beyond ±2^63 cells saturates into the edge
+        // cell, where the distance test still decides.
+        #[allow(clippy::cast_possible_truncation)]
         let f = |x: f64| (x / c).floor() as i64;
         (f(q.x), f(q.y), f(q.z))
     };

@@ -897,7 +897,8 @@ fn bytes_over_time(path: &Path, title: &str, runs: &[(String, Metrics)]) -> Resu
     for (i, (name, points)) in lines.into_iter().enumerate() {
         let c = colour(i);
         // Earlier lines wider, so that lines on top of each other stay visible.
-        let width = 2 + 2 * (n - 1 - i) as u32;
+        let rank = u32::try_from(n - 1 - i).map_err(|_| format!("{n} lines: too many to draw"))?;
+        let width = 2 + 2 * rank;
         chart
             .draw_series(LineSeries::new(points, c.stroke_width(width)))
             .map_err(pe)?

@@ -322,6 +322,8 @@ fn validate_imu_depth(s: &Scenario) -> Result<(), ScenarioError> {
 }
 
 /// The most tags that fit on the seabed at the minimum spacing for the layout.
+// Saturating float-to-int casts are the intent (below).
+#[allow(clippy::cast_possible_truncation)]
 pub fn tag_capacity(s: &Scenario) -> u64 {
     let [sx, sy] = s.seabed.size_m;
     let d = s.tags.min_spacing_m;

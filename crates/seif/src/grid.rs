@@ -12,6 +12,9 @@ pub const CELL_M: f64 = 2.0;
 
 type Cell = (i64, i64);
 
+// A cell index, not a value: a coordinate beyond ±2^63 cells saturating into the edge cell is
+// intended (`set` stores finite means only).
+#[allow(clippy::cast_possible_truncation)]
 fn cell_of(x: f64, y: f64) -> Cell {
     ((x / CELL_M).floor() as i64, (y / CELL_M).floor() as i64)
 }

@@ -195,7 +195,7 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
         f.predict(nav, &motion);
         let now = truth(frame);
         let camera_from_world = (now.pose() * rig.body_from_camera).inverse();
-        let first = (frame.saturating_sub(5) * 3) as u32;
+        let first = u32::try_from(frame.saturating_sub(5) * 3).unwrap();
         let observations: Vec<TagObservation> = (first..first + 33)
             .filter_map(|key| {
                 let t = tag(key);

@@ -171,10 +171,15 @@ pub fn refine_corners(
         .iter()
         .map(|p| {
             let q = to_opencv_pixel(p);
-            Point2f::new(q.x as f32, q.y as f32)
+            // OpenCV's refinement takes f32 points: rounding to the nearest f32 is intended.
+            #[allow(clippy::cast_possible_truncation)]
+            let (x, y) = (q.x as f32, q.y as f32);
+            Point2f::new(x, y)
         })
         .collect();
-    // `half` is a small positive integer here (at most half_window_px).
+    // `half` is a small positive integer here (at most half_window_px); a window beyond
+    // i32::MAX saturates, as OpenCV could not take it anyway.
+    #[allow(clippy::cast_possible_truncation)]
     let half_i = half as i32;
     let criteria = TermCriteria::new(
         cvcore::TermCriteria_COUNT + cvcore::TermCriteria_EPS,

@@ -247,7 +247,11 @@ fn pixel_box(b: BoxF, width: u32, height: u32, config: &RoiConfig) -> Option<(u3
         return None;
     }
     let a = config.align_px;
+    // Pixel coordinates: `snap_down` gets v < width, `snap_up` clamps to `limit`, and flooring
+    // a non-negative float to an integer is the intent.
+    #[allow(clippy::cast_possible_truncation)]
     let snap_down = |v: f64| ((v.max(0.0) as u32) / a) * a;
+    #[allow(clippy::cast_possible_truncation)]
     let snap_up = |v: f64, limit: u32| ((v.ceil().max(0.0) as u32).div_ceil(a) * a).min(limit);
     let (px0, py0) = (snap_down(x0), snap_down(y0));
     let (px1, py1) = (snap_up(x1, width), snap_up(y1, height));
@@ -327,6 +331,8 @@ pub fn edge_strips(
         if !take {
             continue;
         }
+        // A pixel count, saturating, then clamped to the image side: nothing is lost.
+        #[allow(clippy::cast_possible_truncation)]
         let d = (depth.ceil().max(1.0) as u32).min(dim);
         // Right and bottom strips start on the tile grid too (module doc).
         let grid = STRIP_ALIGN_PX * decimate.max(1);

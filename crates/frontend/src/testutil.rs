@@ -68,7 +68,7 @@ pub fn render_polygon(width: u32, height: u32, vertices: &[Vector2<f64>]) -> Gra
             }
         }
         let total = SUPERSAMPLE * SUPERSAMPLE;
-        (255 * (total - dark) / total) as u8
+        u8::try_from(255 * (total - dark) / total).unwrap()
     })
     .expect("non-empty test image")
 }

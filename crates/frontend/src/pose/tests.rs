@@ -195,7 +195,7 @@ fn refine_pose_reaches_opencvs_lm_minimum() {
     let column = |v: &Vector3<f64>| {
         let mut m = Mat::new_rows_cols_with_default(3, 1, cvcore::CV_64F, 0.0.into()).expect("mat");
         for i in 0..3 {
-            *m.at_mut::<f64>(i as i32).expect("at") = v[i];
+            *m.at_mut::<f64>(i32::try_from(i).unwrap()).expect("at") = v[i];
         }
         m
     };

@@ -161,7 +161,7 @@ fn render_tag(width: u32, height: u32, tags: &[(u32, [Vector2<f64>; 4])]) -> Gra
                 );
             }
         }
-        (sum / 16) as u8
+        u8::try_from(sum / 16).unwrap()
     })
     .expect("non-empty")
 }
@@ -196,6 +196,8 @@ fn cell_value(code: u64, c: &[Vector2<f64>; 4], p: Vector2<f64>) -> Option<u8> {
     if !(0.0..8.0).contains(&u) || !(0.0..8.0).contains(&v) {
         return None;
     }
+    // The cell of a point in [0, 8)²: flooring is the intent.
+    #[allow(clippy::cast_possible_truncation)]
     let (i, j) = (u as u32, v as u32);
     if i == 0 || j == 0 || i == 7 || j == 7 {
         return Some(0);

@@ -11,8 +11,12 @@ use crate::testutil::Rng;
 /// J_bᵀ`; ids from {0, 1} so that they repeat, predictions within a few pixels of each other.
 fn random_frame(seed: u64) -> (Vec<Observed>, Map, Map) {
     let mut rng = Rng::new(seed);
-    let n_candidates = 2 + (rng.uniform() * 4.0) as usize;
-    let n_detections = 1 + (rng.uniform() * 4.0) as usize;
+    // Uniform in [0, 1) times 4, floored: a count in 0..4 is the intent.
+    #[allow(clippy::cast_possible_truncation)]
+    let (n_candidates, n_detections) = (
+        2 + (rng.uniform() * 4.0) as usize,
+        1 + (rng.uniform() * 4.0) as usize,
+    );
     let mut jacobians = Vec::new();
     let mut candidates = Vec::new();
     for key in 0..n_candidates {
@@ -20,7 +24,7 @@ fn random_frame(seed: u64) -> (Vec<Observed>, Map, Map) {
         let own = 0.5 + rng.uniform() * 2.0;
         let centre = Vector2::new(300.0 + rng.normal() * 4.0, 200.0 + rng.normal() * 4.0);
         candidates.push(candidate(
-            key as u32,
+            u32::try_from(key).unwrap(),
             u32::from(rng.uniform() < 0.5),
             square(centre),
             j * j.transpose() + CornerCovariance::identity() * own,
@@ -31,13 +35,15 @@ fn random_frame(seed: u64) -> (Vec<Observed>, Map, Map) {
     for a in 0..n_candidates {
         for b in a + 1..n_candidates {
             cross.push((
-                (a as u32, b as u32),
+                (u32::try_from(a).unwrap(), u32::try_from(b).unwrap()),
                 jacobians[a] * jacobians[b].transpose(),
             ));
         }
     }
     let observed = (0..n_detections)
         .map(|_| {
+            // Uniform in [0, 1) times the count, floored: an index is the intent.
+            #[allow(clippy::cast_possible_truncation)]
             let of = &candidates[(rng.uniform() * n_candidates as f64) as usize];
             let noise = CornerVector::from_fn(|_, _| rng.normal() * 3.0);
             Observed {

@@ -133,11 +133,22 @@ struct TagGrid {
     items: Vec<u32>,
 }
 
+/// Index `k` of a tag as the `u32` the grid stores. Cannot overflow: the tags come from
+/// [`crate::tags::layout`], at most `tags.count` of them (validated ≤ 10 000); debug builds check.
+// In range, above: the cast never truncates.
+#[allow(clippy::cast_possible_truncation)]
+fn tag_index(k: usize) -> u32 {
+    debug_assert!(u32::try_from(k).is_ok(), "tag {k} does not fit u32");
+    k as u32
+}
+
 impl TagGrid {
     fn new(tags: &[Tag], half_size: [f64; 2]) -> Self {
         let cell = GRID_CELL_M
             .max(2.0 * half_size[0] / GRID_MAX_CELLS as f64)
             .max(2.0 * half_size[1] / GRID_MAX_CELLS as f64);
+        // A cell count, saturating, then clamped to 1..=GRID_MAX_CELLS: nothing is lost.
+        #[allow(clippy::cast_possible_truncation)]
         let n = |half: f64| ((2.0 * half / cell).ceil() as usize).clamp(1, GRID_MAX_CELLS);
         let (nx, ny) = (n(half_size[0]), n(half_size[1]));
         let mut grid = Self {
@@ -164,16 +175,20 @@ impl TagGrid {
         let mut next = grid.starts.clone();
         grid.items.resize(tags.len(), 0);
         for (k, &c) in cells.iter().enumerate() {
-            grid.items[next[c]] = k as u32;
+            grid.items[next[c]] = tag_index(k);
             next[c] += 1;
         }
         grid
     }
 
+    // A cell index: floored, saturating, then clamped to the grid; nothing is lost.
+    #[allow(clippy::cast_possible_truncation)]
     fn ix(&self, x: f64) -> usize {
         (((x - self.origin[0]) / self.cell).floor().max(0.0) as usize).min(self.nx - 1)
     }
 
+    // As `ix`.
+    #[allow(clippy::cast_possible_truncation)]
     fn iy(&self, y: f64) -> usize {
         (((y - self.origin[1]) / self.cell).floor().max(0.0) as usize).min(self.ny - 1)
     }
@@ -244,7 +259,7 @@ impl<'a> Labeller<'a> {
     /// its diagonal, with z the lowest corner of any tag.
     fn candidates(&self, world_from_camera: &Pose) -> Vec<u32> {
         let Some(reach) = self.reach(world_from_camera) else {
-            return (0..self.tags.len() as u32).collect();
+            return (0..tag_index(self.tags.len())).collect();
         };
         let eye = world_from_camera.translation;
         self.grid
@@ -456,7 +471,7 @@ mod tests {
     fn labeller_equals_testing_every_tag() {
         let (s, terrain, tags, camera) = scene();
         let labeller = Labeller::new(&camera, &tags, &terrain);
-        let all: Vec<u32> = (0..tags.len() as u32).collect();
+        let all: Vec<u32> = (0..u32::try_from(tags.len()).unwrap()).collect();
         let mut rng = s.rng("test.poses");
         let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
         let (mut labels, mut culled, mut frames, mut tightest) = (0, 0, 0, 0.0_f64);

@@ -37,15 +37,23 @@ pub enum SimError {
     Scenario(String),
 }
 
+/// `ns` rounded to whole nanoseconds. The scenario's durations and rates are validated to
+/// finite ranges far below 2^64 ns (584 years); past them the float-to-int cast saturates.
+// In range, above: rounding, not truncation, is what happens.
+#[allow(clippy::cast_possible_truncation)]
+fn whole_ns(ns: f64) -> u64 {
+    ns.round() as u64
+}
+
 /// Period of a sensor at `rate_hz`, in whole nanoseconds.
 pub fn period_ns(rate_hz: f64) -> u64 {
-    (1e9 / rate_hz).round() as u64
+    whole_ns(1e9 / rate_hz)
 }
 
 /// Sample times 0, T, 2T, … ≤ duration of a sensor at `rate_hz`, ns.
 pub fn sample_times(rate_hz: f64, duration_s: f64) -> impl Iterator<Item = u64> {
     let period = period_ns(rate_hz).max(1);
-    let end = (duration_s * 1e9).round() as u64;
+    let end = whole_ns(duration_s * 1e9);
     (0..=end / period).map(move |k| k * period)
 }
 
@@ -182,9 +190,9 @@ fn fly(
 ) -> (Vec<Trajectory>, Vec<LinkSample>) {
     let dt_ns = period_ns(s.imu.rate_hz);
     let dt = dt_ns as f64 * 1e-9;
-    let n = (s.duration_s * 1e9).round() as u64 / dt_ns;
-    let slot_ns = ((s.comm.slot_s * 1e9).round() as u64).max(1);
-    let end_ns = (s.duration_s * 1e9).round() as u64;
+    let n = whole_ns(s.duration_s * 1e9) / dt_ns;
+    let slot_ns = whole_ns(s.comm.slot_s * 1e9).max(1);
+    let end_ns = whole_ns(s.duration_s * 1e9);
     let current = vehicle::Current::new(s);
     let m = s.robots.len();
     let mut vehicles: Vec<vehicle::Vehicle> = s

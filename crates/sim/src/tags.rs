@@ -40,11 +40,15 @@ pub struct Tag {
 
 fn bridson(rng: &mut impl Rng, half: [f64; 2], spacing: f64) -> Vec<[f64; 2]> {
     let cell = spacing / std::f64::consts::SQRT_2;
+    // Cell counts over the validated seabed, far inside usize: rounding up is the intent.
+    #[allow(clippy::cast_possible_truncation)]
     let (nx, ny) = (
         ((2.0 * half[0] / cell).ceil() as usize).max(1),
         ((2.0 * half[1] / cell).ceil() as usize).max(1),
     );
     let mut grid: Vec<Option<usize>> = vec![None; nx * ny];
+    // Cell indices of points on the seabed: flooring, then clamping to the grid, is the intent.
+    #[allow(clippy::cast_possible_truncation)]
     let cell_of = |p: [f64; 2]| {
         let i = (((p[0] + half[0]) / cell) as usize).min(nx - 1);
         let j = (((p[1] + half[1]) / cell) as usize).min(ny - 1);
@@ -95,6 +99,9 @@ fn bridson(rng: &mut impl Rng, half: [f64; 2], spacing: f64) -> Vec<[f64; 2]> {
     points
 }
 
+// Grid counts over the validated seabed and tag count, far inside usize: flooring or rounding
+// up is the intent.
+#[allow(clippy::cast_possible_truncation)]
 fn grid(half: [f64; 2], pitch: f64, count: usize) -> Vec<[f64; 2]> {
     let nx = (2.0 * half[0] / pitch).floor() as usize;
     let ny = (2.0 * half[1] / pitch).floor() as usize;
@@ -183,11 +190,11 @@ pub fn layout(scenario: &Scenario, terrain: &Terrain) -> Result<Vec<Tag>, SimErr
         .into_iter()
         .take(count)
         .zip(ids)
-        .enumerate()
-        .map(|(k, ([x, y], tag_id))| {
+        .zip(0..t.count)
+        .map(|(([x, y], tag_id), landmark)| {
             let yaw = jitter * nekton_scenario::rng::gaussian(&mut yaw_rng);
             Tag {
-                landmark: k as u32,
+                landmark,
                 tag_id,
                 size_m: t.size_m,
                 world_from_tag: lying_pose(terrain, x, y, yaw, t.size_m),

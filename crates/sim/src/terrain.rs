@@ -42,6 +42,9 @@ impl Ceiling {
         if !(fx >= 0.0 && fy >= 0.0) {
             return self.global;
         }
+        // Cell indices of non-negative coordinates: flooring is the intent, and one past the
+        // grid (saturating included) is caught below.
+        #[allow(clippy::cast_possible_truncation)]
         let (i, j) = (fx as usize, fy as usize);
         if i >= self.nx || j >= self.ny {
             return self.global;
@@ -86,6 +89,8 @@ fn fade(t: f64) -> f64 {
 /// over a rectangle cut at the lattice lines it is largest at a corner of a piece. `None` when
 /// more than [`CEILING_MAX_LATTICE`] lines cross it.
 fn lattice_stops(a: f64, b: f64) -> Option<Vec<f64>> {
+    // Lattice lines of the ends of a ceiling cell, on the validated seabed: far inside i64.
+    #[allow(clippy::cast_possible_truncation)]
     let (first, last) = (a.floor() as i64 + 1, b.ceil() as i64 - 1);
     if last - first >= CEILING_MAX_LATTICE {
         return None;
@@ -99,6 +104,9 @@ fn lattice_stops(a: f64, b: f64) -> Option<Vec<f64>> {
 /// Value noise in [−1, 1], C² thanks to the quintic fade.
 fn value_noise(seed: u64, layer: u32, x: f64, y: f64) -> f64 {
     let (fx, fy) = (x.floor(), y.floor());
+    // The lattice point of floored positions near the seabed, far inside i64: the cast only
+    // drops the (zero) fraction.
+    #[allow(clippy::cast_possible_truncation)]
     let (i, j) = (fx as i64, fy as i64);
     let (u, v) = (fade(x - fx), fade(y - fy));
     let a = lattice(seed, layer, i, j);
@@ -191,6 +199,8 @@ impl Terrain {
         let cell = cell_m
             .max(2.0 * self.half_size[0] / CEILING_MAX_CELLS as f64)
             .max(2.0 * self.half_size[1] / CEILING_MAX_CELLS as f64);
+        // A cell count, saturating, then clamped to 1..=CEILING_MAX_CELLS: nothing is lost.
+        #[allow(clippy::cast_possible_truncation)]
         let n = |half: f64| ((2.0 * half / cell).ceil() as usize).clamp(1, CEILING_MAX_CELLS);
         let (nx, ny) = (n(self.half_size[0]), n(self.half_size[1]));
         let origin = [-self.half_size[0], -self.half_size[1]];
@@ -259,6 +269,8 @@ impl Terrain {
     /// vertices (x, y, z) row by row from (−x, −y), two counter-clockwise (seen from above)
     /// triangles per cell.
     pub fn mesh(&self, resolution_m: f64) -> Mesh {
+        // A cell count of the validated seabed and mesh resolution, far below u32::MAX.
+        #[allow(clippy::cast_possible_truncation)]
         let n = |half: f64| ((2.0 * half / resolution_m.max(1e-3)).ceil() as u32).max(1);
         let (nx, ny) = (n(self.half_size[0]), n(self.half_size[1]));
         let mut vertices = Vec::with_capacity(((nx + 1) * (ny + 1)) as usize);

@@ -462,6 +462,9 @@ pub fn conflicts(a: &[MapPoint], b: &[MapPoint], a_from_b: &Pose, radius: f64) -
     if radius <= 0.0 || a.is_empty() {
         return 0;
     }
+    // A grid cell, not a value: a coordinate beyond ±2^63 cells saturating into the edge cell
+    // is fine, the distance test decides.
+    #[allow(clippy::cast_possible_truncation)]
     let cell = |p: &Vector3<f64>| ((p.x / radius).floor() as i64, (p.y / radius).floor() as i64);
     let mut grid: BTreeMap<(i64, i64), Vec<usize>> = BTreeMap::new();
     for (i, p) in a.iter().enumerate() {
@@ -616,7 +619,9 @@ mod tests {
     fn scene(seed: u64, n: usize, overlap: f64, extra_frac: f64) -> Scene {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let ids = n / 3;
-        let mut id_list: Vec<u32> = (0..n).map(|i| (i % ids) as u32 + 100).collect();
+        let mut id_list: Vec<u32> = (0..n)
+            .map(|i| u32::try_from(i % ids).unwrap() + 100)
+            .collect();
         // Shuffle (Fisher–Yates) so equal ids are spread over the map.
         for i in (1..id_list.len()).rev() {
             id_list.swap(i, rng.random_range(0..=i));
@@ -649,7 +654,7 @@ mod tests {
             .map(|(i, p)| {
                 let (position, covariance) = noisy(p, &mut rng);
                 MapPoint {
-                    key: i as u32,
+                    key: u32::try_from(i).unwrap(),
                     tag_id: id_list[i],
                     position,
                     covariance,
@@ -658,12 +663,14 @@ mod tests {
             .collect();
         let mut xs: Vec<f64> = truth_pts.iter().map(|p| p.x).collect();
         xs.sort_by(f64::total_cmp);
+        // A fraction of n, floored: an index is the intent.
+        #[allow(clippy::cast_possible_truncation)]
         let x_cut = xs[((1.0 - overlap) * n as f64) as usize];
         let mut b = Vec::new();
         let mut truth = BTreeSet::new();
         for (i, p) in truth_pts.iter().enumerate() {
             if p.x >= x_cut {
-                let key = 1000 + b.len() as u32;
+                let key = 1000 + u32::try_from(b.len()).unwrap();
                 let (pw, covariance) = noisy(p, &mut rng);
                 b.push(MapPoint {
                     key,
@@ -671,11 +678,14 @@ mod tests {
                     position: b_from_a.transform_point(&pw),
                     covariance,
                 });
-                truth.insert((i as u32, key));
+                truth.insert((u32::try_from(i).unwrap(), key));
             }
         }
         let shared = b.len();
-        for _ in 0..((extra_frac * shared as f64) as usize) {
+        // A fraction of a count, floored: a count is the intent.
+        #[allow(clippy::cast_possible_truncation)]
+        let extra = (extra_frac * shared as f64) as usize;
+        for _ in 0..extra {
             let p = Vector3::new(
                 rng.random_range(x_cut..25.0),
                 rng.random_range(-20.0..20.0),
@@ -683,8 +693,8 @@ mod tests {
             );
             let (pw, covariance) = noisy(&p, &mut rng);
             b.push(MapPoint {
-                key: 1000 + b.len() as u32,
-                tag_id: rng.random_range(0..ids as u32) + 100,
+                key: 1000 + u32::try_from(b.len()).unwrap(),
+                tag_id: rng.random_range(0..u32::try_from(ids).unwrap()) + 100,
                 position: b_from_a.transform_point(&pw),
                 covariance,
             });
@@ -836,7 +846,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xdead);
         (0..n)
             .map(|i| MapPoint {
-                key: 5000 + i as u32,
+                key: 5000 + u32::try_from(i).unwrap(),
                 tag_id: 100 + rng.random_range(0..ids),
                 position: Vector3::new(
                     rng.random_range(-15.0..15.0),
@@ -899,7 +909,7 @@ mod tests {
             .take(34)
             .enumerate()
             .map(|(k, p)| MapPoint {
-                key: 2000 + k as u32,
+                key: 2000 + u32::try_from(k).unwrap(),
                 tag_id: if k < 4 {
                     p.tag_id
                 } else {
@@ -946,11 +956,11 @@ mod tests {
         }
         // A chance consensus of min_inliers wrong pairs is possible but must stay rare.
         assert!(
-            none_unrelated >= seeds as usize * 95 / 100,
+            none_unrelated >= usize::try_from(seeds).unwrap() * 95 / 100,
             "{none_unrelated}/{seeds} unrelated maps refused"
         );
         assert!(
-            none_wrong >= seeds as usize * 95 / 100,
+            none_wrong >= usize::try_from(seeds).unwrap() * 95 / 100,
             "{none_wrong}/{seeds} relabelled maps refused"
         );
     }

@@ -159,6 +159,8 @@ const CRC_TABLE: [u32; 256] = {
     let mut table = [0u32; 256];
     let mut i = 0;
     while i < 256 {
+        // i < 256: nothing truncates (`u32::try_from` is not const).
+        #[allow(clippy::cast_possible_truncation)]
         let mut c = i as u32;
         let mut k = 0;
         while k < 8 {
@@ -189,12 +191,15 @@ pub fn encode(p: &Packet) -> Result<Vec<u8>, WireError> {
             p.part, p.parts
         )));
     }
-    if p.landmarks.len() > MAX_ENTRIES {
-        return Err(WireError::BadHeader(format!(
-            "{} landmarks, at most {MAX_ENTRIES} fit",
-            p.landmarks.len()
-        )));
-    }
+    let count = u8::try_from(p.landmarks.len())
+        .ok()
+        .filter(|_| p.landmarks.len() <= MAX_ENTRIES)
+        .ok_or_else(|| {
+            WireError::BadHeader(format!(
+                "{} landmarks, at most {MAX_ENTRIES} fit",
+                p.landmarks.len()
+            ))
+        })?;
     let mut out = Vec::with_capacity(p.encoded_len());
     out.push(MAGIC);
     out.push(FORMAT_VERSION);
@@ -204,7 +209,7 @@ pub fn encode(p: &Packet) -> Result<Vec<u8>, WireError> {
     out.extend_from_slice(&p.seq.to_le_bytes());
     out.extend_from_slice(&p.part.to_le_bytes());
     out.extend_from_slice(&p.parts.to_le_bytes());
-    out.push(p.landmarks.len() as u8);
+    out.push(count);
     for (index, e) in p.landmarks.iter().enumerate() {
         encode_entry(e, &mut out).map_err(|problem| WireError::BadEntry { index, problem })?;
     }
@@ -301,16 +306,18 @@ pub fn fragment(
     } else {
         entries.chunks(per).take(usize::from(u16::MAX)).collect()
     };
+    // At most u16::MAX chunks (taken above): nothing truncates.
+    #[allow(clippy::cast_possible_truncation)]
     let parts = chunks.len() as u16;
     chunks
         .into_iter()
-        .enumerate()
-        .map(|(i, chunk)| Packet {
+        .zip(0..parts)
+        .map(|(chunk, part)| Packet {
             sender,
             source,
             version,
-            seq: first_seq.wrapping_add(i as u32),
-            part: i as u16,
+            seq: first_seq.wrapping_add(u32::from(part)),
+            part,
             parts,
             landmarks: chunk.to_vec(),
         })
@@ -335,7 +342,10 @@ fn encode_entry(e: &LandmarkEntry, out: &mut Vec<u8>) -> Result<(), String> {
         if q.abs() > f64::from(I24_MAX) {
             return Err(format!("coordinate {x} m beyond ±{MAX_COORD_M} m"));
         }
-        *code = q as i32;
+        // A whole number with |q| ≤ 2^23 − 1 (checked above): nothing truncates.
+        #[allow(clippy::cast_possible_truncation)]
+        let q = q as i32;
+        *code = q;
     }
     let rotvec = e.rotation.scaled_axis();
     let cov = covariance_codes(&e.information)?;
@@ -346,7 +356,8 @@ fn encode_entry(e: &LandmarkEntry, out: &mut Vec<u8>) -> Result<(), String> {
         out.extend_from_slice(&c.to_le_bytes()[..3]);
     }
     for &v in rotvec.iter() {
-        // |v| ≤ π, so the code is within ±32767.
+        // |v| ≤ π, so the code is within ±32767; the clamp keeps it there: nothing truncates.
+        #[allow(clippy::cast_possible_truncation)]
         let c = (v / ROTATION_STEP_RAD).round().clamp(-32767.0, 32767.0) as i16;
         out.extend_from_slice(&c.to_le_bytes());
     }
@@ -379,7 +390,10 @@ fn decode_entry(b: &[u8]) -> LandmarkEntry {
     let packed = u128::from_le_bytes(raw);
     let mut codes = [0u16; 6];
     for (i, c) in codes.iter_mut().enumerate() {
-        *c = ((packed >> (12 * i)) & u128::from(CODE12_MAX)) as u16;
+        // Masked to 12 bits: nothing truncates.
+        #[allow(clippy::cast_possible_truncation)]
+        let code = ((packed >> (12 * i)) & u128::from(CODE12_MAX)) as u16;
+        *c = code;
     }
     LandmarkEntry {
         key: u32::from(u16::from_le_bytes([b[0], b[1]])),
@@ -419,9 +433,12 @@ fn covariance_codes(information: &Matrix3<f64>) -> Result<[u16; 6], String> {
                 (0.5 * ln_var).exp()
             ));
         }
-        *code = ((ln_var - lo) / step)
+        // Rounded and clamped to 0..=CODE12_MAX: nothing truncates.
+        #[allow(clippy::cast_possible_truncation)]
+        let c = ((ln_var - lo) / step)
             .round()
             .clamp(0.0, f64::from(CODE12_MAX)) as u16;
+        *code = c;
     }
     let mut frame = eig.eigenvectors;
     if frame.determinant() < 0.0 {
@@ -443,6 +460,8 @@ fn covariance_codes(information: &Matrix3<f64>) -> Result<[u16; 6], String> {
     .min_by(|p, q| p.angle().total_cmp(&q.angle()))
     .unwrap_or_else(UnitQuaternion::identity);
     for (code, &v) in codes[3..].iter_mut().zip(best.scaled_axis().iter()) {
+        // Rounded and clamped to ±2047: nothing truncates.
+        #[allow(clippy::cast_possible_truncation)]
         let c = (v / FRAME_STEP_RAD).round().clamp(-2047.0, 2047.0) as i16;
         // Two's complement in 12 bits.
         *code = (c as u16) & CODE12_MAX;
@@ -505,7 +524,7 @@ mod tests {
             seq: 1234,
             part: 0,
             parts: 1,
-            landmarks: (0..n as u32).map(entry).collect(),
+            landmarks: (0..u32::try_from(n).unwrap()).map(entry).collect(),
         }
     }
 
@@ -632,7 +651,8 @@ mod tests {
             assert!(bytes.len() <= DEFAULT_MAX_BYTES);
             let q = decode(&bytes).unwrap();
             assert_eq!((q.sender, q.source, q.version), (3, 1, 9));
-            assert_eq!((q.part, q.parts, q.seq), (i as u16, 4, 100 + i as u32));
+            let i = u16::try_from(i).unwrap();
+            assert_eq!((q.part, q.parts, q.seq), (i, 4, 100 + u32::from(i)));
             keys.extend(q.landmarks.iter().map(|l| l.key));
         }
         assert_eq!(keys, (0..20).collect::<Vec<_>>());
@@ -791,7 +811,7 @@ mod tests {
         fn valid_checksum_garbage_decodes_spd(body in prop::collection::vec(any::<u8>(), 0..(8 * ENTRY_BYTES))) {
             // Any bytes behind a valid header and CRC must still decode to SPD information.
             let n = body.len() / ENTRY_BYTES;
-            let mut b = vec![MAGIC, FORMAT_VERSION, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, n as u8];
+            let mut b = vec![MAGIC, FORMAT_VERSION, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, u8::try_from(n).unwrap()];
             b.extend_from_slice(&body[..n * ENTRY_BYTES]);
             let crc = crc32(&b);
             b.extend_from_slice(&crc.to_le_bytes());

@@ -9,6 +9,15 @@ use crate::wire::{self, LandmarkEntry, Packet};
 /// a lost packet is repaired by the next refresh).
 const REFRESH_SLOTS: usize = 15;
 
+/// Robot index `i` as the byte packets name robots by. Cannot overflow: [`super::Team::new`]
+/// holds at most [`wire::MAX_ROBOTS`] = 256 robots, indices 0..=255; debug builds check.
+// In range, above: the cast never truncates.
+#[allow(clippy::cast_possible_truncation)]
+fn robot_byte(i: usize) -> u8 {
+    debug_assert!(u8::try_from(i).is_ok(), "robot {i} does not fit a byte");
+    i as u8
+}
+
 /// A small deterministic hash for fault injection.
 fn mix(mut x: u64) -> u64 {
     x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -140,6 +149,9 @@ impl Team {
             if self.robots[i].credit < min_len {
                 break;
             }
+            // Credit is a byte budget of at least `min_len` here: flooring it to whole bytes
+            // is the intent.
+            #[allow(clippy::cast_possible_truncation)]
             let affordable = ((self.robots[i].credit as usize).saturating_sub(wire::HEADER_BYTES)
                 / wire::ENTRY_BYTES)
                 .min(per_packet);
@@ -150,9 +162,8 @@ impl Team {
             idle = 0;
             let r = &mut self.robots[i];
             let packet = Packet {
-                // Team::new holds at most MAX_ROBOTS = 256 robots: every index fits a byte.
-                sender: i as u8,
-                source: source as u8,
+                sender: robot_byte(i),
+                source: robot_byte(source),
                 version,
                 seq: r.seq,
                 part: 0,
@@ -212,6 +223,8 @@ impl Team {
                 if self.cfg.corruption_rate > 0.0
                     && (h >> 11) as f64 / (1u64 << 53) as f64 >= 1.0 - self.cfg.corruption_rate
                 {
+                    // A hash: keeping its low bits (all of them on 64-bit targets) is the intent.
+                    #[allow(clippy::cast_possible_truncation)]
                     let at = (h as usize) % bytes.len();
                     bytes[at] ^= 0x5A;
                 }

@@ -143,19 +143,19 @@ fn world(
                     rng.random_range(-1.0..1.0),
                 ) * SIGMA;
                 let z = world_from_map.inverse().transform_point(p) + noise;
-                let key = own.len() as u32;
+                let key = u32::try_from(own.len()).unwrap();
                 let cov = Matrix3::identity() * SIGMA * SIGMA;
                 own.push(MapEntry {
                     key,
-                    tag_id: (t % (n / 3)) as u32,
+                    tag_id: u32::try_from(t % (n / 3)).unwrap(),
                     pose: Pose::new(UnitQuaternion::identity(), z),
                     position_cov: cov,
                 });
                 let l = cov.try_inverse().unwrap();
-                nav.insert(key, ((t % (n / 3)) as u32, l, l * z));
+                nav.insert(key, (u32::try_from(t % (n / 3)).unwrap(), l, l * z));
                 seen.push(t);
             }
-            let next = own.len() as u32;
+            let next = u32::try_from(own.len()).unwrap();
             Fake {
                 own,
                 truth: seen,
@@ -374,7 +374,7 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
                 "robot {j}: landmark {} split into two local landmarks",
                 truths[0]
             );
-            for own_local in 0..fakes[j].own.len() as u32 {
+            for own_local in 0..u32::try_from(fakes[j].own.len()).unwrap() {
                 if fakes[j].truth[own_local as usize] == truths[0] {
                     assert_eq!(own_local, local, "robot {j}: its own landmark duplicated");
                 }
@@ -636,7 +636,7 @@ fn coupled_terms_share_one_weight_and_imports_keep_theirs() {
             ..cfg()
         },
     );
-    let own_b = fakes[1].own.len() as u32;
+    let own_b = u32::try_from(fakes[1].own.len()).unwrap();
     let sent = fakes[0].own.clone();
     run(&mut team, &topo, &mut fakes, None);
     let terms = team.fused_terms(1, 0);

@@ -13,6 +13,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let step: f64 = args.get(1).map_or(Ok(0.25), |s| s.parse())?;
     let supersample: u32 = args.get(2).map_or(Ok(1), |s| s.parse())?;
     let half = args.get(3).map_or(Ok(40.0), |s| s.parse::<f64>())? / 2.0;
+    // A whole number of steps, saturating for absurd arguments (then the mesh cannot be made).
+    #[allow(clippy::cast_possible_truncation)]
     let n = (2.0 * half / step).ceil() as u32;
     let coord = |k: u32| -half + 2.0 * half * f64::from(k) / f64::from(n);
     let mut mesh = SeabedMesh::default();

@@ -15,6 +15,7 @@
 
 use wgpu::util::DeviceExt as _;
 
+use crate::cast::{gpu_f32, words};
 use crate::gpu::Gpu;
 use crate::scene::{Scene, SeabedTexture};
 
@@ -70,7 +71,11 @@ impl AlbedoLayout {
             .fold(target, |t, &e| t.max(e / f64::from(cap)));
         let size = extent.map(|e| {
             let blocks = (e / texel_m / f64::from(MIP_ALIGN)).ceil().max(1.0);
-            (blocks as u32 * MIP_ALIGN).min(cap)
+            // A whole number of blocks; texel_m ≥ extent / cap keeps it at most cap / MIP_ALIGN
+            // (up to rounding), and `min` clamps what rounding adds: nothing truncates.
+            #[allow(clippy::cast_possible_truncation)]
+            let blocks = blocks as u32;
+            (blocks * MIP_ALIGN).min(cap)
         });
         let origin =
             std::array::from_fn(|a| 0.5 * (lo[a] + hi[a]) - 0.5 * f64::from(size[a]) * texel_m);
@@ -120,16 +125,12 @@ struct BakeUniforms {
 
 impl BakeUniforms {
     fn new(origin: [f64; 2], texel_m: f64, texture_seed: u64) -> Self {
+        let [low, high] = words(texture_seed);
         Self {
-            origin: origin.map(|v| v as f32),
-            texel: texel_m as f32,
+            origin: origin.map(gpu_f32),
+            texel: gpu_f32(texel_m),
             unused: 0.0,
-            seed: [
-                texture_seed as u32,
-                crate::hash::pcg((texture_seed >> 32) as u32),
-                0,
-                0,
-            ],
+            seed: [low, crate::hash::pcg(high), 0, 0],
         }
     }
 }
@@ -352,12 +353,7 @@ impl Albedo {
     pub fn mapping(&self) -> [f32; 4] {
         let l = &self.layout;
         let extent = l.size.map(|n| f64::from(n) * l.texel_m);
-        [
-            l.origin[0] as f32,
-            l.origin[1] as f32,
-            (1.0 / extent[0]) as f32,
-            (1.0 / extent[1]) as f32,
-        ]
+        [l.origin[0], l.origin[1], 1.0 / extent[0], 1.0 / extent[1]].map(gpu_f32)
     }
 }
 
@@ -429,7 +425,7 @@ pub(crate) mod probe {
     /// The procedural albedo of `scene` at each world point `(x, y)`, band-limited to
     /// `texel_m` and quantised like the bake (through `fs_probe`, a separate render).
     pub fn albedo_at(gpu: &Gpu, scene: &Scene, texel_m: f64, points: &[[f64; 2]]) -> Vec<[u8; 4]> {
-        let n = points.len() as u32;
+        let n = u32::try_from(points.len()).unwrap();
         let device = &gpu.device;
         let size = wgpu::Extent3d {
             width: n,
@@ -438,7 +434,7 @@ pub(crate) mod probe {
         };
         let texels: Vec<[f32; 4]> = points
             .iter()
-            .map(|p| [p[0] as f32, p[1] as f32, 0.0, 0.0])
+            .map(|p| [gpu_f32(p[0]), gpu_f32(p[1]), 0.0, 0.0])
             .collect();
         let point_texture = device.create_texture_with_data(
             &gpu.queue,

@@ -13,6 +13,7 @@ use std::ops::Range;
 use nalgebra::Vector3;
 use nekton_geom::Pose;
 
+use crate::cast::index_u32;
 use crate::scene::SeabedMesh;
 
 /// Side of a culling tile, metres.
@@ -38,6 +39,9 @@ pub(crate) fn tile_triangles(mesh: &SeabedMesh) -> (Vec<[u32; 3]>, Vec<Tile>) {
             hi[a] = hi[a].max(p[a]);
         }
     }
+    // Tile counts and cells of the (validated, finite) mesh's extent in whole tiles: flooring
+    // is the intent, and the values are far below u64::MAX.
+    #[allow(clippy::cast_possible_truncation)]
     let columns = if lo[0] > hi[0] {
         1
     } else {
@@ -46,6 +50,8 @@ pub(crate) fn tile_triangles(mesh: &SeabedMesh) -> (Vec<[u32; 3]>, Vec<Tile>) {
     let key = |t: &[u32; 3]| {
         let c = t.map(v);
         let centroid = |a: usize| (c[0][a] + c[1][a] + c[2][a]) / 3.0;
+        // As `columns`; a negative offset is clamped to cell 0.
+        #[allow(clippy::cast_possible_truncation)]
         let cell = |a: usize| ((centroid(a) - lo[a]) / TILE_M).floor().max(0.0) as u64;
         cell(1) * columns + cell(0).min(columns - 1)
     };
@@ -55,7 +61,7 @@ pub(crate) fn tile_triangles(mesh: &SeabedMesh) -> (Vec<[u32; 3]>, Vec<Tile>) {
     let mut tiles: Vec<Tile> = Vec::new();
     let mut last_key = None;
     for (n, (k, t)) in keyed.iter().enumerate() {
-        let first = 3 * n as u32;
+        let first = 3 * index_u32(n);
         if last_key != Some(*k) {
             tiles.push(Tile {
                 indices: first..first,
@@ -136,6 +142,8 @@ mod tests {
     use super::*;
 
     fn grid(half: f64, step: f64) -> SeabedMesh {
+        // A small whole number of steps.
+        #[allow(clippy::cast_possible_truncation)]
         let n = (2.0 * half / step).round() as u32;
         let c = |k: u32| -half + step * f64::from(k);
         let mut m = SeabedMesh::default();
@@ -170,7 +178,7 @@ mod tests {
         }
         assert_eq!(
             tiles.last().map(|t| t.indices.end),
-            Some(3 * triangles.len() as u32)
+            Some(3 * u32::try_from(triangles.len()).unwrap())
         );
         for t in &tiles {
             for tri in &triangles[(t.indices.start / 3) as usize..(t.indices.end / 3) as usize] {
@@ -192,7 +200,11 @@ mod tests {
             * body_from_camera_down(Vector3::zeros());
         let frustum = Frustum::new(&world_from_camera, [fx, fx, cx, cy], size, 0.02);
         let ranges = visible_ranges(&tiles, &frustum);
-        let drawn = |k: usize| ranges.iter().any(|r| r.contains(&(3 * k as u32)));
+        let drawn = |k: usize| {
+            ranges
+                .iter()
+                .any(|r| r.contains(&(3 * u32::try_from(k).unwrap())))
+        };
         let camera_from_world = world_from_camera.inverse();
         let mut in_view = 0;
         for (k, t) in triangles.iter().enumerate() {
@@ -207,10 +219,13 @@ mod tests {
                 assert!(drawn(k), "triangle {k} is in view but culled");
             }
         }
-        let total: u32 = ranges.iter().map(|r| r.len() as u32 / 3).sum();
+        let total: u32 = ranges
+            .iter()
+            .map(|r| u32::try_from(r.len()).unwrap() / 3)
+            .sum();
         assert!(in_view > 100, "{in_view} triangles in view");
         assert!(
-            total < triangles.len() as u32 / 4,
+            total < u32::try_from(triangles.len()).unwrap() / 4,
             "{total} of {} triangles drawn",
             triangles.len()
         );

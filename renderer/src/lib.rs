@@ -42,6 +42,7 @@
 
 mod albedo;
 pub mod bench;
+mod cast;
 mod cull;
 mod frame;
 pub mod gpu;

@@ -11,6 +11,7 @@ use nalgebra::Vector3;
 use nekton_geom::tag::tag_point_in_tag;
 
 use crate::albedo::Albedo;
+use crate::cast::{gpu_f32, index_u32, words};
 use crate::cull::{Tile, tile_triangles};
 use crate::gpu::Gpu;
 use crate::refine::refine;
@@ -73,7 +74,7 @@ pub(crate) struct RemapUniforms {
 }
 
 fn f32x3(v: Vector3<f64>) -> [f32; 3] {
-    [v.x as f32, v.y as f32, v.z as f32]
+    [v.x, v.y, v.z].map(gpu_f32)
 }
 
 /// What [`build_geometry`] makes.
@@ -140,8 +141,8 @@ pub(crate) fn build_geometry(scene: &Scene) -> Geometry {
         let normal = tag.world_from_tag.transform_vector(&-Vector3::z());
         // One quad per cell (the white ring's too): edges are straight between distorted
         // vertices, so short edges keep the cells where the camera model puts them.
-        let first = vertices.len() as u32;
-        let first_index = indices.len() as u32;
+        let first = index_u32(vertices.len());
+        let first_index = index_u32(indices.len());
         let (mut min, mut max) = ([f64::MAX; 3], [f64::MIN; 3]);
         for k in 0..=TAG_GRID {
             for i in 0..=TAG_GRID {
@@ -157,9 +158,9 @@ pub(crate) fn build_geometry(scene: &Scene) -> Geometry {
                 vertices.push(Vertex {
                     pos: f32x3(p),
                     normal: f32x3(normal),
-                    uv: [u as f32, v as f32],
+                    uv: [gpu_f32(u), gpu_f32(v)],
                     material: tag.landmark + 1,
-                    bits: [mask as u32, (mask >> 32) as u32],
+                    bits: words(mask),
                 });
             }
         }
@@ -171,7 +172,7 @@ pub(crate) fn build_geometry(scene: &Scene) -> Geometry {
             }
         }
         tag_tiles.push(Tile {
-            indices: first_index..indices.len() as u32,
+            indices: first_index..index_u32(indices.len()),
             min,
             max,
         });
@@ -346,9 +347,9 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
     });
     let entries: Vec<wgpu::BindGroupEntry<'_>> = resources
         .iter()
-        .enumerate()
-        .map(|(i, r)| wgpu::BindGroupEntry {
-            binding: i as u32,
+        .zip(0..)
+        .map(|(r, binding)| wgpu::BindGroupEntry {
+            binding,
             resource: r.clone(),
         })
         .collect();

@@ -46,6 +46,8 @@ mod tests {
             let mut expected = Vec::new();
             for y in 0..height {
                 for x in 0..row {
+                    // A test pattern: keeping the low byte is the intent.
+                    #[allow(clippy::cast_possible_truncation)]
                     let v = (y * 31 + x) as u8;
                     padded[y * padded_row + x] = v;
                     expected.push(v);

@@ -40,7 +40,7 @@ pub(crate) fn refine(
                 let (p, q) = (key.0 as usize, key.1 as usize);
                 positions.push((positions[p] + positions[q]) / 2.0);
                 normals.push((normals[p] + normals[q]) / 2.0);
-                (positions.len() - 1) as u32
+                crate::cast::index_u32(positions.len() - 1)
             })
         };
         triangles = triangles

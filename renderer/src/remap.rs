@@ -63,6 +63,9 @@ impl RemapLayout {
         let s = f64::from(supersample);
         let origin = (lo - Vector2::repeat(MARGIN_PX)).map(f64::floor);
         let extent = (hi + Vector2::repeat(MARGIN_PX) - origin) * s;
+        // Whole texels of a positive extent; one past u32::MAX saturates, far beyond any
+        // adapter's max_texture_side, and fails the check below as it should.
+        #[allow(clippy::cast_possible_truncation)]
         let wide_size = [extent.x.ceil() as u32, extent.y.ceil() as u32];
         if wide_size.iter().any(|&n| n > max_texture_side) {
             return Err(RenderError::Scene(format!(
@@ -85,7 +88,7 @@ impl RemapLayout {
                         Vector2::new((u.x - camera.cx) / camera.fx, (u.y - camera.cy) / camera.fy);
                     let cos_theta = 1.0 / (1.0 + xn.norm_squared()).sqrt();
                     let vignette = cos_theta.powf(vignetting_exponent);
-                    [wide.x as f32, wide.y as f32, vignette as f32, 1.0]
+                    [wide.x, wide.y, vignette, 1.0].map(crate::cast::gpu_f32)
                 }
                 None => [0.0, 0.0, 0.0, 0.0],
             })

@@ -11,6 +11,7 @@ use wgpu::util::DeviceExt as _;
 
 use crate::RenderError;
 use crate::albedo::{Albedo, AlbedoLayout};
+use crate::cast::{gpu_f32, words};
 use crate::cull::{Frustum, Tile, visible_ranges};
 use crate::frame::{IdImage, RenderedFrame, RgbImage, tag_visible_fractions};
 use crate::gpu::Gpu;
@@ -272,7 +273,7 @@ impl Renderer {
         let mut columns = [[0.0f32; 4]; 4];
         for (c, col) in columns.iter_mut().enumerate() {
             for (r, v) in col.iter_mut().enumerate() {
-                *v = clip_from_rel[(r, c)] as f32;
+                *v = gpu_f32(clip_from_rel[(r, c)]);
             }
         }
         let eye = world_from_camera.translation;
@@ -287,7 +288,7 @@ impl Renderer {
                 + LAMP_VEIL_PER_INTENSITY * intensity;
             exposure * w.veiling_light[c] * light
         });
-        let v4 = |v: [f64; 3], w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
+        let v4 = |v: [f64; 3], w: f64| [v[0], v[1], v[2], w].map(gpu_f32);
         SceneUniforms {
             clip_from_rel: columns,
             camera_pos: v4(eye.into(), 0.0),
@@ -296,22 +297,22 @@ impl Renderer {
             beta_b: v4(w.backscatter_per_m, exposure),
             veil: v4(veil, sun),
             albedo: self.albedo.mapping(),
-            extra: [TAG_DEPTH_PULL_M as f32, 0.0, 0.0, 0.0],
+            extra: [gpu_f32(TAG_DEPTH_PULL_M), 0.0, 0.0, 0.0],
             camera_rows: std::array::from_fn(|r| {
                 let row = camera_from_world_rotation.row(r);
-                [row[0] as f32, row[1] as f32, row[2] as f32, 0.0]
+                [gpu_f32(row[0]), gpu_f32(row[1]), gpu_f32(row[2]), 0.0]
             }),
             intrinsics: {
                 let c = &s.camera;
-                [c.fx, c.fy, c.cx, c.cy].map(|v| (v * f64::from(s.supersample)) as f32)
+                [c.fx, c.fy, c.cx, c.cy].map(|v| gpu_f32(v * f64::from(s.supersample)))
             },
             distortion: {
                 let c = &s.camera;
-                [c.k1, c.k2, c.p1, c.p2].map(|v| v as f32)
+                [c.k1, c.k2, c.p1, c.p2].map(gpu_f32)
             },
             target: {
                 let [tw, th] = self.scene_size().map(|n| n as f32);
-                [tw, th, self.layout.radial_r2_max as f32, NEAR_M as f32]
+                [tw, th, gpu_f32(self.layout.radial_r2_max), gpu_f32(NEAR_M)]
             },
         }
     }
@@ -320,17 +321,13 @@ impl Renderer {
         let s = &self.scene;
         let (read, gain) = s.sensor.noise_model();
         let seed = frame_seed(s.seed, frame_index);
+        let [low, high] = words(seed);
         RemapUniforms {
             size: [s.camera.width, s.camera.height, s.supersample, 0],
-            noise: [read as f32, gain as f32, (1.0 / s.sensor.gamma) as f32, 0.0],
-            seed: [
-                seed as u32,
-                (seed >> 32) as u32,
-                pcg(seed as u32 ^ pcg((seed >> 32) as u32)),
-                0,
-            ],
+            noise: [read, gain, 1.0 / s.sensor.gamma, 0.0].map(gpu_f32),
+            seed: [low, high, pcg(low ^ pcg(high)), 0],
             gains: {
-                let [r, g, b] = s.sensor.white_balance.map(|g| g as f32);
+                let [r, g, b] = s.sensor.white_balance.map(gpu_f32);
                 [r, g, b, 1.0]
             },
         }

@@ -12,6 +12,8 @@
 mod codes;
 
 /// Number of codes in tag36h11.
+// 587 codes: nothing truncates (`u32::try_from` is not const).
+#[allow(clippy::cast_possible_truncation)]
 pub const TAG36H11_CODE_COUNT: u32 = codes::CODES.len() as u32;
 
 /// Side of the data area in cells (6 x 6 bits inside the black ring).

@@ -23,7 +23,8 @@ pub(crate) fn reference_bitmap(tag_id: u32) -> [[bool; 10]; 10] {
     let mut out = [[false; 10]; 10];
     for (row, line) in out.iter_mut().enumerate() {
         for (col, cell) in line.iter_mut().enumerate() {
-            *cell = img.get_pixel(col as u32, row as u32)[0] > 127;
+            *cell =
+                img.get_pixel(u32::try_from(col).unwrap(), u32::try_from(row).unwrap())[0] > 127;
         }
     }
     out

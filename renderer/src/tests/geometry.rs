@@ -33,7 +33,7 @@ fn check_pattern_parity(ids: &[u32]) {
         .enumerate()
         .map(|(k, &id)| {
             let (x, y) = place(k);
-            tag_on_seabed(k as u32, id, PARITY_SIZE_M, x, y, 0.0)
+            tag_on_seabed(u32::try_from(k).unwrap(), id, PARITY_SIZE_M, x, y, 0.0)
         })
         .collect();
     let mut scene = clear_scene(camera, tags);
@@ -51,7 +51,7 @@ fn check_pattern_parity(ids: &[u32]) {
     r.render_sequence(
         poses,
         |frame: RenderedFrame| -> Result<(), crate::RenderError> {
-            let k = frame.frame_index as usize;
+            let k = usize::try_from(frame.frame_index).unwrap();
             let t = &scene.tags[k];
             let camera_from_tag = frame.world_from_camera.inverse() * t.world_from_tag;
             let centre = |u: i32, v: i32| {

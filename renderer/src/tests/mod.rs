@@ -18,6 +18,8 @@ pub(super) const CLEARANCE_M: f64 = 0.005;
 
 /// A regular mesh over `[-half, half]²` with height `z(x, y)`.
 pub(super) fn mesh(half: f64, step: f64, z: impl Fn(f64, f64) -> f64) -> SeabedMesh {
+    // A small whole number of steps.
+    #[allow(clippy::cast_possible_truncation)]
     let n = (2.0 * half / step).ceil() as u32;
     let coord = |k: u32| -half + 2.0 * half * f64::from(k) / f64::from(n);
     let mut vertices = Vec::new();
@@ -108,9 +110,16 @@ pub(super) fn renderer(scene: &Scene) -> Renderer {
     Renderer::new(scene).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// RGB of the pixel containing `p` (a point on the image).
+// Flooring a pixel position to the pixel that holds it is the intent.
+#[allow(clippy::cast_possible_truncation)]
+pub(super) fn rgb_at(frame: &crate::RenderedFrame, p: &Vector2<f64>) -> [u8; 3] {
+    frame.rgb.pixel(p.x as u32, p.y as u32)
+}
+
 /// Grey value (mean of R, G, B) of the pixel containing `p`.
 pub(super) fn grey_at(frame: &crate::RenderedFrame, p: &Vector2<f64>) -> f64 {
-    let [r, g, b] = frame.rgb.pixel(p.x as u32, p.y as u32);
+    let [r, g, b] = rgb_at(frame, p);
     (f64::from(r) + f64::from(g) + f64::from(b)) / 3.0
 }
 

@@ -4,8 +4,8 @@ use nalgebra::Vector2;
 use nekton_geom::{PinholeRadtan, tag};
 
 use super::{
-    SEABED_Z, camera_down, clear_scene, grey_at, mean_channel, mesh, renderer, sun_only_linear,
-    tag_on_seabed,
+    SEABED_Z, camera_down, clear_scene, grey_at, mean_channel, mesh, renderer, rgb_at,
+    sun_only_linear, tag_on_seabed,
 };
 use crate::{Jerlov, RenderedFrame, Scene, SeabedTexture, WaterOptics};
 
@@ -238,7 +238,7 @@ fn attenuation_along_a_range_ramp_fits_the_model() {
             .unwrap_or_else(|e| panic!("{e}"));
         // Middle of the white ring along the top side.
         let (px, d) = tag_point(&scene, &frame, &tag, 4.0, -0.5);
-        let rgb = frame.rgb.pixel(px.x as u32, px.y as u32);
+        let rgb = rgb_at(&frame, &px);
         let v = vignette(&scene, &px);
         samples.push((d, std::array::from_fn(|c| (f64::from(rgb[c]) / v).ln())));
     }
@@ -275,7 +275,7 @@ fn backscatter_saturates_at_the_veiling_light() {
         );
         let frame = render_from(&scene, camera_z);
         let centre = Vector2::new(scene.camera.cx, scene.camera.cy);
-        let rgb = frame.rgb.pixel(centre.x as u32, centre.y as u32);
+        let rgb = rgb_at(&frame, &centre);
         (scene, rgb.map(f64::from))
     };
     // 40 m and 60 m of water below the camera: e^(−0.4·40) ≈ 1e-7.

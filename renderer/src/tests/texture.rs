@@ -212,6 +212,8 @@ fn bilinear(texels: &[[u8; 4]], size: [u32; 2], u: f64, v: f64, c: usize) -> f64
     let (x, y) = (u - 0.5, v - 0.5);
     let (i, j) = (x.floor(), y.floor());
     let (fx, fy) = (x - i, y - j);
+    // Texel indices, clamped to the texture: flooring is the intent.
+    #[allow(clippy::cast_possible_truncation)]
     let at = |di: f64, dj: f64| {
         let ii = (i + di).clamp(0.0, f64::from(size[0] - 1)) as usize;
         let jj = (j + dj).clamp(0.0, f64::from(size[1] - 1)) as usize;

@@ -24,6 +24,8 @@ pub(crate) fn fraction_bar(label: &str) -> ProgressBar {
 }
 
 /// Sets a fraction bar to `fraction` of the way.
+// The clamp keeps the position in 0..=STEPS: nothing truncates.
+#[allow(clippy::cast_possible_truncation)]
 pub(crate) fn set_fraction(bar: &ProgressBar, fraction: f64) {
     bar.set_position((fraction.clamp(0.0, 1.0) * STEPS as f64).round() as u64);
 }

@@ -53,7 +53,7 @@ fn assert_rows_are_the_frames_processed(out: &Path, run: &serde_json::Value) {
     let robots = run["robots"].as_object().unwrap();
     let mut sum = 0;
     for (robot, frames) in robots {
-        let n = frames["frames_processed"].as_u64().unwrap() as usize;
+        let n = usize::try_from(frames["frames_processed"].as_u64().unwrap()).unwrap();
         // Solver failures are reported per robot (none on this data).
         assert_eq!(frames["solver_failures"].as_u64(), Some(0), "{robot}");
         for file in ["trajectory.tum", "covariance.csv", "timing.csv"] {

@@ -292,7 +292,8 @@ fn bench_roi(
     let (nav, p0) = pipeline::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
     let mut backend = Seif::new(SeifConfig::default(), nav, &p0);
     let assoc_cfg = AssociationConfig::default();
-    let mut tag_of_key: BTreeMap<u32, u32> = BTreeMap::new();
+    // Landmark keys handed out as `nekton run` does.
+    let mut book = nekton_pipeline::association::KeyBook::default();
     let (mut full, mut guided, mut predict_ms) = (Tally::default(), Tally::default(), Vec::new());
     let mut reasons: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut roi_area = Vec::new();
@@ -314,7 +315,7 @@ fn bench_roi(
         full.ms.push(start.elapsed().as_secs_f64() * 1e3);
         let start = Instant::now();
         let prediction =
-            nekton_pipeline::predict::predict_in_view(backend, &rig, &tag_of_key, tag_size);
+            nekton_pipeline::predict::predict_in_view(backend, &rig, book.tags(), tag_size);
         predict_ms.push(start.elapsed().as_secs_f64() * 1e3);
         let start = Instant::now();
         let guided_out = guided_fe.process_guided(grey, &mut planner, &prediction.candidates);
@@ -344,7 +345,7 @@ fn bench_roi(
         let accepted = &guided_out.output.accepted;
         let observed: Vec<Observed> = accepted.iter().map(Observed::from).collect();
         let predictor =
-            nekton_pipeline::predict::predict(backend, &rig, &tag_of_key, &observed, tag_size);
+            nekton_pipeline::predict::predict(backend, &rig, book.tags(), &observed, tag_size);
         let decisions = associate(
             Method::Jcbb,
             &observed,
@@ -357,11 +358,7 @@ fn bench_roi(
             let m = &accepted[d.detection];
             let key = match d.target {
                 Target::Existing(key) => key,
-                Target::New => {
-                    let key = tag_of_key.len() as u32;
-                    tag_of_key.insert(key, m.detection.id.0);
-                    key
-                }
+                Target::New => book.add(m.detection.id.0, None),
                 Target::Reject => continue,
             };
             let s = nekton_pipeline::detection::downward_solution(&m.pose);

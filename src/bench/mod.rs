@@ -39,6 +39,8 @@ pub(crate) fn machine() -> Value {
     })
 }
 
+// q is in [0, 1], so the rounded rank is in 0..sorted.len(): nothing truncates.
+#[allow(clippy::cast_possible_truncation)]
 pub(crate) fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }

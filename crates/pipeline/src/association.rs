@@ -27,7 +27,7 @@ pub struct KeyBook {
 impl KeyBook {
     /// The next free key (keys are handed out densely from 0).
     pub fn next_key(&self) -> u32 {
-        self.tag_of_key.len() as u32
+        index_u32(self.tag_of_key.len())
     }
 
     /// Adds the next free key for a landmark carrying `tag_id`, created by `owner` (`None` for
@@ -163,7 +163,7 @@ impl Associator {
         for (k, (landmark_key, score)) in target.into_iter().enumerate() {
             self.associations.push(AssociationRow {
                 timestamp: Nanos(t),
-                detection: k as u32,
+                detection: index_u32(k),
                 landmark_key,
                 method: self.method.as_str().to_owned(),
                 score,

@@ -178,11 +178,21 @@ pub(crate) fn run_frontend(
     })
 }
 
+/// `k` as the `u32` that detection indices and landmark keys are stored as. Cannot overflow:
+/// `k` counts items one run holds in memory (a frame's detections, a map's landmark keys, each
+/// also a row of a results CSV), far fewer than 2^32; debug builds check.
+// In range, above: the cast never truncates.
+#[allow(clippy::cast_possible_truncation)]
+pub(crate) fn index_u32(k: usize) -> u32 {
+    debug_assert!(u32::try_from(k).is_ok(), "{k} does not fit u32");
+    k as u32
+}
+
 /// Detection rows of one frame's detections.
 pub(crate) fn detection_rows(t: u64, dets: &[Detected]) -> impl Iterator<Item = DetectionRow> + '_ {
     dets.iter().enumerate().map(move |(k, det)| DetectionRow {
         timestamp: Nanos(t),
-        detection: k as u32,
+        detection: index_u32(k),
         tag_id: TagId(det.tag_id),
         corners: det.corners,
         decision_margin: det.decision_margin,

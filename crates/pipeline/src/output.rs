@@ -7,6 +7,8 @@ use nekton_dataset::{FrameTimingRow, PerFrameMs, RobotFrames, RunTiming, StageTi
 pub(crate) fn stage(ms: &[f64]) -> StageTiming {
     let mut v = ms.to_vec();
     v.sort_by(f64::total_cmp);
+    // q is in [0, 1], so the rounded rank is in 0..v.len(): nothing truncates.
+    #[allow(clippy::cast_possible_truncation)]
     let pick = |q: f64| {
         if v.is_empty() {
             0.0

@@ -124,10 +124,10 @@ fn every_backend_in_process_and_the_same_results_on_one_thread() {
             .lines()
             .count()
             - 1;
-        assert_eq!(
-            rows[100][4] as usize, map_rows,
-            "{name}: the last frame's map"
-        );
+        // A whole count, in a float column.
+        #[allow(clippy::cast_possible_truncation)]
+        let last_map = rows[100][4] as usize;
+        assert_eq!(last_map, map_rows, "{name}: the last frame's map");
         assert!(peak_active >= 1.0, "{name}: landmarks are linked");
         if max_active == 3.0 {
             assert_eq!(peak_active, 3.0, "tiny fills an active set of 3");

@@ -305,18 +305,19 @@ impl SparseFactor {
             }
             let lrs = ls.rows(w, m);
             let y = DMatrixView::from_slice(&zrr, m, m) * lrs;
-            // Z_SRᵀ... Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹).
+            // Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹). The triangular solves cannot fail: `new`
+            // checked every pivot positive and finite (were one reached, NaN, never a plausible value).
             let zsr = upper
                 .solve_upper_triangular(&(-y.transpose()))
-                .unwrap_or_else(|| DMatrix::zeros(w, m));
+                .unwrap_or_else(|| DMatrix::from_element(w, m, f64::NAN));
             let middle = DMatrix::identity(w, w) + y.transpose() * lrs;
             let right = upper
                 .solve_upper_triangular(&middle)
                 .map(|r| r.transpose())
-                .unwrap_or_else(|| DMatrix::zeros(w, w));
+                .unwrap_or_else(|| DMatrix::from_element(w, w, f64::NAN));
             let zss = upper
                 .solve_upper_triangular(&right)
-                .unwrap_or_else(|| DMatrix::zeros(w, w));
+                .unwrap_or_else(|| DMatrix::from_element(w, w, f64::NAN));
             let rows = w + m;
             let out = &mut z[cp[s]..cp[s + 1]];
             for t in 0..w {

@@ -1178,6 +1178,24 @@ mod tests {
         }
     }
 
+    /// A filter on the SEIF-shaped Ω of 300 landmarks (`solve::tests::seif_shaped`: the robot
+    /// linked to the last 10, each landmark to the three before it), no marginals yet.
+    fn shaped_filter() -> Seif {
+        let mut f = Seif::new(
+            SeifConfig::default(),
+            at_rest(),
+            &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
+        );
+        f.info = crate::solve::tests::seif_shaped(300, 10, 5);
+        f.landmarks = Registry::default();
+        for k in 0..300 {
+            f.landmarks.add(k, Pose::identity(), 0.2);
+        }
+        f.last_seen = vec![0; 300];
+        f.marginal = vec![None; 300];
+        f
+    }
+
     /// A random SPD matrix over `dims` blocks, fully linked.
     fn random_info(dims: &[usize], seed: u64) -> BlockInfo {
         let n: usize = dims.iter().sum();
@@ -1222,18 +1240,7 @@ mod tests {
     /// blanket with both kinds of block.
     #[test]
     fn the_local_joint_equals_its_dense_formula() {
-        let mut f = Seif::new(
-            SeifConfig::default(),
-            at_rest(),
-            &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
-        );
-        f.info = crate::solve::tests::seif_shaped(300, 10, 5);
-        f.landmarks = Registry::default();
-        for k in 0..300 {
-            f.landmarks.add(k, Pose::identity(), 0.2);
-        }
-        f.last_seen = vec![0; 300];
-        f.marginal = vec![None; 300];
+        let mut f = shaped_filter();
         // Latest marginals for a few blocks (SPD, not Ω_jj⁻¹), none for the rest.
         for (i, j) in [97usize, 99, 102].into_iter().enumerate() {
             let a = DMatrix::from_fn(6, 6, |r, c| ((r * 7 + c * 3 + i) % 5) as f64 * 0.01);
@@ -1298,19 +1305,7 @@ mod tests {
     /// include it, still succeeds.
     #[test]
     fn failed_factorisations_are_counted_by_the_filter() {
-        let nav = at_rest();
-        let mut f = Seif::new(
-            SeifConfig::default(),
-            nav,
-            &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
-        );
-        f.info = crate::solve::tests::seif_shaped(300, 10, 5);
-        f.landmarks = Registry::default();
-        for k in 0..300 {
-            f.landmarks.add(k, Pose::identity(), 0.2);
-        }
-        f.last_seen = vec![0; 300];
-        f.marginal = vec![None; 300];
+        let mut f = shaped_filter();
         assert!(f.recover_exact().is_some());
         let _ = f.pose_covariance();
         assert_eq!(f.solver_failures(), 0);

@@ -216,6 +216,16 @@ impl SparseFactor {
         (begin, end - begin, pattern)
     }
 
+    /// The supernode of each column.
+    fn node_of_columns(&self) -> Vec<usize> {
+        let mut node_of = vec![0usize; self.n];
+        for s in 0..self.symbolic.n_supernodes() {
+            let (begin, w, _) = self.supernode(s);
+            node_of[begin..begin + w].fill(s);
+        }
+        node_of
+    }
+
     /// Supernode `s`'s columns of L, dense: its diagonal block, then its pattern's rows.
     fn node_values(&self, s: usize) -> DMatrixView<'_, f64> {
         let (_, w, pattern) = self.supernode(s);
@@ -264,11 +274,7 @@ impl SparseFactor {
     fn selected_inverse(&self) -> Vec<f64> {
         let ns = self.symbolic.n_supernodes();
         let cp = self.symbolic.col_ptr_for_val();
-        let mut node_of = vec![0usize; self.n];
-        for s in 0..ns {
-            let (begin, w, _) = self.supernode(s);
-            node_of[begin..begin + w].fill(s);
-        }
+        let node_of = self.node_of_columns();
         let mut z = vec![0.0; self.values.len()];
         let mut local = vec![usize::MAX; self.n];
         let mut zrr: Vec<f64> = Vec::new();
@@ -336,13 +342,8 @@ impl SparseFactor {
     /// inverse.
     pub fn block_marginals(&self) -> Vec<DMatrix<f64>> {
         let z = self.selected_inverse();
-        let ns = self.symbolic.n_supernodes();
         let cp = self.symbolic.col_ptr_for_val();
-        let mut node_of = vec![0usize; self.n];
-        for s in 0..ns {
-            let (begin, w, _) = self.supernode(s);
-            node_of[begin..begin + w].fill(s);
-        }
+        let node_of = self.node_of_columns();
         // Z_rc for r ≥ c: column c's supernode holds it in its diagonal block or its pattern.
         let at = |r: usize, c: usize| -> f64 {
             let kn = node_of[c];

@@ -320,8 +320,8 @@ struct RobotState {
     coupled: Vec<usize>,
     /// Local keys imported: local → origin.
     origin: BTreeMap<u32, LandmarkRef>,
-    /// Per destination: what was sent.
-    sent: Vec<BTreeMap<(usize, u32), Sent>>,
+    /// Per destination: what was sent, by source landmark.
+    sent: Vec<BTreeMap<LandmarkRef, Sent>>,
     bytes_from: Vec<usize>,
     /// Per source: matches listed in the last merge record.
     recorded: Vec<Option<usize>>,

@@ -75,7 +75,7 @@ impl Team {
                 continue;
             }
             for (&key, (version, e)) in &r.store[s] {
-                let sent = r.sent[j].get(&(s, key));
+                let sent = r.sent[j].get(&LandmarkRef::new(s, key));
                 let pr = match sent {
                     None => 0,
                     Some(x)
@@ -175,7 +175,7 @@ impl Team {
                 // Cannot happen for entries the summary admitted; skip them on this link.
                 for e in &entries {
                     r.sent[j].insert(
-                        (source, e.key),
+                        LandmarkRef::new(source, e.key),
                         Sent {
                             version,
                             trace: f64::INFINITY,
@@ -189,7 +189,7 @@ impl Team {
             r.credit -= bytes.len() as f64;
             for e in &entries {
                 r.sent[j].insert(
-                    (source, e.key),
+                    LandmarkRef::new(source, e.key),
                     Sent {
                         version,
                         trace: e.information.trace(),

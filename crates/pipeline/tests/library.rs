@@ -1,5 +1,6 @@
 //! The library end to end, in process: the example, every back-end against typed metrics,
-//! determinism at one thread, what the observer hears, and the errors' kinds.
+//! determinism at one thread, what the observer hears, the errors' kinds, and the filters'
+//! consistency over seeds.
 
 // Test helpers may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -372,4 +373,55 @@ fn the_public_stages_drive_a_robot_as_run_does() {
     assert!((written[2] - last.world_from_body.translation.y).abs() < 1e-6);
     let map = std::fs::read_to_string(res.join("map/landmarks.csv")).unwrap();
     assert_eq!(map.lines().count() - 1, out.map.len());
+}
+
+/// The issue's consistency check, in process: 20 seeds of tiny, the labels front-end, each
+/// run's time-averaged pose NEES, averaged over the runs, against the 95% bounds of a mean of 20
+/// χ²(6) values (conservative for time averages, which vary less).
+#[test]
+fn ekf_is_consistent_over_20_seeds_of_tiny() {
+    let tmp = tempfile::tempdir().unwrap();
+    let seeds: u32 = 20;
+    let tiny = load_scenario(&repo("datasets/tiny.toml")).unwrap();
+    let mut anees = std::collections::BTreeMap::<&str, f64>::new();
+    for seed in 0..seeds {
+        let ds = tmp.path().join(format!("ds{seed}"));
+        let mut scenario = tiny.clone();
+        scenario.seed = u64::from(seed);
+        generate(&scenario, &ds, false, false, &Quiet).unwrap();
+        let mut dirs = Vec::new();
+        for backend in [BackendKind::Ekf, BackendKind::Seif, BackendKind::Eseif] {
+            let res = tmp.path().join(format!("{}{seed}", backend.name()));
+            let opts = RunOptions {
+                seed: u64::from(seed),
+                ..labels(backend)
+            };
+            run(&ds, &res, &opts, false, &Quiet).unwrap();
+            dirs.push((backend.name(), res));
+        }
+        for (backend, res) in &dirs {
+            let rep = tmp.path().join(format!("rep-{backend}{seed}"));
+            let report = evaluate(&ds, std::slice::from_ref(res), &rep).unwrap();
+            let (label, m) = &report.runs[0];
+            assert_eq!(label, res.file_name().unwrap().to_str().unwrap());
+            let v = m.robots["auv0"].pose_nees.as_ref().unwrap().anees;
+            *anees.entry(backend).or_default() += v / f64::from(seeds);
+        }
+    }
+    // χ²(120) quantiles / 20 (Wilson–Hilferty): [4.58, 7.61].
+    let (lo, hi) = (4.58, 7.61);
+    println!("ANEES over {seeds} seeds (bounds [{lo}, {hi}]): {anees:?}");
+    let ekf = anees["ekf"];
+    assert!(ekf > lo && ekf < hi, "EKF ANEES {ekf} outside [{lo}, {hi}]");
+    let eseif = anees["eseif"];
+    assert!(
+        eseif > lo && eseif < hi,
+        "ESEIF ANEES {eseif} outside [{lo}, {hi}]"
+    );
+    // SEIF's sparsification is overconfident: more so than the EKF. Measured 7.08 with the
+    // local marginals (issue 13; 8.4 before, with the exact marginal of the sparsified Ω);
+    // bounded at 8.0 so that a filter growing more overconfident breaks this.
+    let seif = anees["seif"];
+    assert!(seif > ekf, "SEIF {seif} vs EKF {ekf}");
+    assert!(seif < 8.0, "SEIF ANEES {seif} (measured 7.08, bound 8.0)");
 }

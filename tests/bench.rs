@@ -278,12 +278,43 @@ fn bench_pipeline_bins_the_timing_rows_and_reports_the_budget_stop() {
             "{row}"
         );
         assert!(row["landmarks_end"].as_u64().unwrap() >= 5, "{row}");
+        for key in ["slots", "slots_s", "slot_median_ms", "slot_p95_ms"] {
+            assert!(row[key].is_null(), "one robot has no link slots: {row}");
+        }
     }
     let ekf = rows_named(&j, "ekf");
     assert_eq!(ekf["stopped_by_budget"], true, "{ekf}");
     assert_eq!(ekf["time_budget_s"], 0.0, "{ekf}");
     assert_eq!(ekf["frames_processed"], 0, "{ekf}");
     assert!(ekf["median_ms"].is_null(), "no frame, no time: {ekf}");
+}
+
+/// `bench pipeline` on a team (two-auvs, the EKF's budget at 0): each filter row reports its
+/// run's link slots as timing.json's `merge` stage has them (how many, their total and their
+/// median and p95 time).
+#[test]
+fn bench_pipeline_reports_a_teams_link_slots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let keep = tmp.path().join("keep");
+    let j = bench(&[
+        "pipeline",
+        "datasets/two-auvs.toml",
+        "--ekf-budget-s",
+        "0",
+        "--keep",
+        keep.to_str().unwrap(),
+    ]);
+    for name in ["seif", "eseif"] {
+        let row = rows_named(&j, name);
+        let res = nekton_dataset::ResultsDir::open(keep.join(format!("results-{name}"))).unwrap();
+        let merge = res.read_timing().unwrap().stages["merge"].clone();
+        assert!(merge.frames > 0, "{name}: {merge:?}");
+        assert_eq!(row["slots"].as_u64(), Some(merge.frames), "{row}");
+        assert_eq!(row["slots_s"].as_f64(), Some(merge.total_s), "{row}");
+        assert_eq!(row["slot_median_ms"].as_f64(), Some(merge.per_frame_ms.p50));
+        assert_eq!(row["slot_p95_ms"].as_f64(), Some(merge.per_frame_ms.p95));
+        assert!(positive(&row["slots_s"]), "{row}");
+    }
 }
 
 #[test]

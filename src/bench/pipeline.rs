@@ -22,6 +22,9 @@
 //!   team the fewest of any robot (the mission time every robot was processed through);
 //!   `realtime_factor_filters` divides them by the filters' wall time alone (the run's less
 //!   its reading of the dataset and the up-front labels front-end, `filters_started_s`);
+//! - **link slots** (a team's): how many (`slots`), their wall seconds (`slots_s`), median and
+//!   p95 (`slot_median_ms`, `slot_p95_ms`), from timing.json's `merge` stage; `null` for one
+//!   robot;
 //! - **bytes per landmark**: the memory the filters added (peak resident memory less the
 //!   resident memory when the filters started, `timing.json`) over the landmarks held at the
 //!   end (the last `timing.csv` row's `landmarks`, summed over the robots).
@@ -310,6 +313,12 @@ fn measure(
         "wall_s": wall_s,
         "filters_started_s": run.filters_started_s,
         "filters_s": filters_s,
+        // A team's link slots (timing.json's `merge` stage): their share of the filters'
+        // time, and the slowest ones (the own maps' summaries, an alignment's read).
+        "slots": timing.stages.get("merge").map(|m| m.frames),
+        "slots_s": timing.stages.get("merge").map(|m| m.total_s),
+        "slot_median_ms": timing.stages.get("merge").map(|m| m.per_frame_ms.p50),
+        "slot_p95_ms": timing.stages.get("merge").map(|m| m.per_frame_ms.p95),
         "realtime_factor_filters": filters_s
             .filter(|&f| f > 0.0)
             .map(|f| mission_s / f),

@@ -3,8 +3,8 @@
 //! with a fill-reducing order of the blocks (faer's approximate minimum degree on the block
 //! graph), and every block's marginal covariance from the factor by the Takahashi recursion
 //! one supernode at a time (the selected inverse: the entries of Ω⁻¹ on the pattern of L, never
-//! the dense inverse). A factorisation that fails (Ω not positive definite) is an error the caller counts
-//! ([`crate::Backend::solver_failures`]); nothing is skipped silently.
+//! the dense inverse). A factorisation that fails (Ω not positive definite) is an error the
+//! caller counts ([`crate::Backend::solver_failures`]); nothing is skipped silently.
 //!
 //! Cost: the factorisation is O(Σ_j |L_{:,j}|²) and the selected inverse the same order, both
 //! linear in the map for the banded Ω a survey leaves; these are the filter's O(map) steps
@@ -312,7 +312,8 @@ impl SparseFactor {
             let lrs = ls.rows(w, m);
             let y = DMatrixView::from_slice(&zrr, m, m) * lrs;
             // Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹). The triangular solves cannot fail: `new`
-            // checked every pivot positive and finite (were one reached, NaN, never a plausible value).
+            // checked every pivot positive and finite (were one to fail: NaN, never a plausible
+            // value).
             let zsr = upper
                 .solve_upper_triangular(&(-y.transpose()))
                 .unwrap_or_else(|| DMatrix::from_element(w, m, f64::NAN));

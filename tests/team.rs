@@ -11,23 +11,13 @@ use std::path::{Path, PathBuf};
 
 use common::*;
 
-/// `datasets/NAME.toml` with `edits` (old, new) applied, generated without images.
-fn dataset(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let mut text = std::fs::read_to_string(format!(
-        "{}/datasets/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap();
-    for (old, new) in edits {
-        assert!(text.contains(old), "{name}.toml has no `{old}`");
-        text = text.replace(old, new);
-    }
-    let toml = dir.join(format!("{name}.toml"));
-    std::fs::write(&toml, text).unwrap();
+/// `datasets/NAME.toml` generated without images into `dir/NAME`.
+fn dataset(dir: &Path, name: &str) -> PathBuf {
+    let toml = format!("{}/datasets/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     let out = dir.join(name);
     ok(&[
         "generate",
-        toml.to_str().unwrap(),
+        &toml,
         "--out",
         out.to_str().unwrap(),
         "--no-images",
@@ -57,7 +47,7 @@ fn run_args(ds: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
 #[test]
 fn a_bad_link_log_is_one_line() {
     let tmp = tempfile::tempdir().unwrap();
-    let ds = dataset(tmp.path(), "two-auvs", &[]);
+    let ds = dataset(tmp.path(), "two-auvs");
     let links = ds.join("comm/links.csv");
     let text = std::fs::read_to_string(&links)
         .unwrap()
@@ -83,7 +73,7 @@ fn a_bad_link_log_is_one_line() {
 #[test]
 fn central_bad_settings_are_one_line_naming_the_flag() {
     let tmp = tempfile::tempdir().unwrap();
-    let ds = dataset(tmp.path(), "formation", &[]);
+    let ds = dataset(tmp.path(), "formation");
     for (extra, want) in [
         (
             &["--mode", "central", "--coupling-sigma", "0"][..],

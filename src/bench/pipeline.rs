@@ -292,6 +292,7 @@ fn measure(
     let (median, p95) = stats(&mut ms);
     let filters_s = run.filters_started_s.map(|s| run.wall_s - s);
     let bins = bin_rows(&all);
+    let slots = timing.stages.get("merge");
     let largest_bin = bins
         .iter()
         .rev()
@@ -315,10 +316,10 @@ fn measure(
         "filters_s": filters_s,
         // A team's link slots (timing.json's `merge` stage): their share of the filters'
         // time, and the slowest ones (the own maps' summaries, an alignment's read).
-        "slots": timing.stages.get("merge").map(|m| m.frames),
-        "slots_s": timing.stages.get("merge").map(|m| m.total_s),
-        "slot_median_ms": timing.stages.get("merge").map(|m| m.per_frame_ms.p50),
-        "slot_p95_ms": timing.stages.get("merge").map(|m| m.per_frame_ms.p95),
+        "slots": slots.map(|m| m.frames),
+        "slots_s": slots.map(|m| m.total_s),
+        "slot_median_ms": slots.map(|m| m.per_frame_ms.p50),
+        "slot_p95_ms": slots.map(|m| m.per_frame_ms.p95),
         "realtime_factor_filters": filters_s
             .filter(|&f| f > 0.0)
             .map(|f| mission_s / f),

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::Context as _;
 use nalgebra::{DMatrix, Matrix6, UnitQuaternion, Vector3};
 use nekton_geom::camera::PinholeRadtan;
-use nekton_geom::{Pose, body_from_camera_down};
+use nekton_geom::{MapKey, Pose, body_from_camera_down};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
 use nekton_seif::measure::CameraRig;
@@ -46,7 +46,7 @@ pub(crate) fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// The map: `IN_VIEW` landmarks under the camera, the rest on a wide grid far away.
-fn map(n: u32) -> Vec<(u32, Pose, f64)> {
+fn map(n: u32) -> Vec<(MapKey, Pose, f64)> {
     let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     (0..n)
         .map(|k| {
@@ -64,7 +64,7 @@ fn map(n: u32) -> Vec<(u32, Pose, f64)> {
                     -8.0,
                 )
             };
-            (k, Pose::new(down, p), 0.25)
+            (MapKey(k), Pose::new(down, p), 0.25)
         })
         .collect()
 }
@@ -73,7 +73,7 @@ fn map(n: u32) -> Vec<(u32, Pose, f64)> {
 fn time_steps(
     backend: &mut dyn Backend,
     rig: &CameraRig,
-    truth: &[(u32, Pose, f64)],
+    truth: &[(MapKey, Pose, f64)],
     steps: usize,
 ) -> Vec<f64> {
     let warmup = steps / WARMUP_FRACTION;

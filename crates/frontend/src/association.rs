@@ -48,6 +48,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use nalgebra::{Cholesky, SMatrix, SVector, U8, Vector2};
+use nekton_geom::MapKey;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{FrontendError, Result};
@@ -113,7 +114,7 @@ impl FromStr for Method {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Target {
     /// The landmark with this key.
-    Existing(u32),
+    Existing(MapKey),
     /// A landmark not in the map yet.
     New,
     /// Not used.

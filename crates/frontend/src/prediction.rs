@@ -3,12 +3,13 @@
 //! region-of-interest detection searches around it.
 
 use nalgebra::{SMatrix, Vector2};
+use nekton_geom::MapKey;
 
 /// A landmark that may be in view, as the back-end predicts it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Candidate {
     /// The landmark's key in the map.
-    pub key: u32,
+    pub key: MapKey,
     /// The tag id it carries.
     pub tag_id: u32,
     /// Predicted corners, distorted pixels, library order.
@@ -29,7 +30,7 @@ pub trait MapPredictor {
     /// candidates, e.g. `H_a Σ H_bᵀ` through the shared robot pose; `None` (the default) means
     /// uncorrelated. Must satisfy `cross(b, a) = cross(a, b)ᵀ`. Only `jcbb` uses it, for the
     /// joint test; `nn` and the individual gate use each candidate's own covariance.
-    fn cross_covariance(&self, _a: u32, _b: u32) -> Option<SMatrix<f64, 8, 8>> {
+    fn cross_covariance(&self, _a: MapKey, _b: MapKey) -> Option<SMatrix<f64, 8, 8>> {
         None
     }
 }

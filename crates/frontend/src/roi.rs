@@ -15,6 +15,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::Vector2;
+use nekton_geom::MapKey;
 use serde::{Deserialize, Serialize};
 
 use crate::detect::{Detection, Detector};
@@ -418,7 +419,7 @@ pub fn detect_in_rois(
             continue;
         }
         let around = Candidate {
-            key: 0,
+            key: MapKey(0),
             tag_id: d.id.0,
             predicted: d.corners,
             covariance: nalgebra::SMatrix::zeros(),

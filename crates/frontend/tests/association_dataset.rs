@@ -29,7 +29,7 @@ use nekton_frontend::{
     associate_detailed,
 };
 use nekton_geom::camera::PinholeRadtan;
-use nekton_geom::{Pose, tag::tag_corners_in_tag};
+use nekton_geom::{MapKey, Pose, tag::tag_corners_in_tag};
 use nekton_scenario::Scenario;
 use rand_distr::{Distribution, Normal};
 
@@ -55,7 +55,7 @@ const ID_MIN_WRONG_MATCHES: u64 = 100;
 
 /// One landmark of a robot's test map.
 struct Entry {
-    key: u32,
+    key: MapKey,
     tag_id: u32,
     /// The physical tag it was created for.
     landmark: u32,
@@ -67,7 +67,7 @@ struct Oracle {
     candidates: Vec<Candidate>,
     /// Per key, `d corners / d robot pose` (8x6) times the robot's √Σ, for the
     /// cross-covariances; `None` when the predictor is to report none.
-    robot_jacobians: Option<BTreeMap<u32, SMatrix<f64, 8, 6>>>,
+    robot_jacobians: Option<BTreeMap<MapKey, SMatrix<f64, 8, 6>>>,
 }
 
 impl MapPredictor for Oracle {
@@ -75,7 +75,7 @@ impl MapPredictor for Oracle {
         self.candidates.clone()
     }
 
-    fn cross_covariance(&self, a: u32, b: u32) -> Option<SMatrix<f64, 8, 8>> {
+    fn cross_covariance(&self, a: MapKey, b: MapKey) -> Option<SMatrix<f64, 8, 8>> {
         let jacobians = self.robot_jacobians.as_ref()?;
         Some(jacobians[&a] * jacobians[&b].transpose())
     }
@@ -286,7 +286,7 @@ fn run(
                         counts.new += 1;
                         counts.duplicate_new += u64::from(mapped);
                         new_entries.push(Entry {
-                            key: 0,
+                            key: MapKey(0),
                             tag_id: label.tag_id,
                             landmark: label.landmark,
                             world_from_tag: truth[&label.landmark].world_from_tag,
@@ -296,7 +296,7 @@ fn run(
                 }
             }
             for mut e in new_entries {
-                e.key = u32::try_from(map.len()).unwrap();
+                e.key = MapKey(u32::try_from(map.len()).unwrap());
                 map.push(e);
             }
             all.push(result.decisions.iter().map(|d| d.target).collect());

@@ -26,7 +26,7 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -34,7 +34,7 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MapPoint {
     /// The map's landmark key.
-    pub key: u32,
+    pub key: MapKey,
     /// Tag id (may repeat within a map).
     pub tag_id: u32,
     /// Position in the map's frame, metres.
@@ -85,7 +85,7 @@ pub struct Alignment {
     /// Covariance of `[tx, ty, tz, yaw]` (m², rad²), yaw about +z of frame a.
     pub covariance: Matrix4<f64>,
     /// `(key in a, key in b)`, one-to-one, sorted by the key in a.
-    pub matches: Vec<(u32, u32)>,
+    pub matches: Vec<(MapKey, MapKey)>,
     /// Number of matches (`matches.len()`).
     pub inliers: usize,
     /// RANSAC hypotheses that passed the distance check and were scored.
@@ -347,8 +347,8 @@ fn keys(
     b: &[MapPoint],
     cands: &[Candidate],
     m: &[(usize, f64)],
-) -> Vec<(u32, u32)> {
-    let mut out: Vec<(u32, u32)> = m
+) -> Vec<(MapKey, MapKey)> {
+    let mut out: Vec<(MapKey, MapKey)> = m
         .iter()
         .map(|&(c, _)| (a[cands[c].ia].key, b[cands[c].ib].key))
         .collect();
@@ -504,7 +504,7 @@ pub fn match_known(
     a_from_b: &Pose,
     t_cov: &Matrix4<f64>,
     cfg: &AlignConfig,
-) -> Vec<(u32, u32)> {
+) -> Vec<(MapKey, MapKey)> {
     let cands = candidates(a, b);
     let kept = inliers(a, b, &cands, a_from_b, Some(t_cov), cfg);
     keys(a, b, &cands, &kept)
@@ -512,13 +512,13 @@ pub fn match_known(
 
 /// The naive baseline: trust tag ids; pairs the first point of each id in a with the first
 /// point of that id in b, sorted by the key in a.
-pub fn match_by_id(a: &[MapPoint], b: &[MapPoint]) -> Vec<(u32, u32)> {
-    let mut first_b: BTreeMap<u32, u32> = BTreeMap::new();
+pub fn match_by_id(a: &[MapPoint], b: &[MapPoint]) -> Vec<(MapKey, MapKey)> {
+    let mut first_b: BTreeMap<u32, MapKey> = BTreeMap::new();
     for p in b {
         first_b.entry(p.tag_id).or_insert(p.key);
     }
     let mut seen = std::collections::BTreeSet::new();
-    let mut out: Vec<(u32, u32)> = a
+    let mut out: Vec<(MapKey, MapKey)> = a
         .iter()
         .filter(|p| seen.insert(p.tag_id))
         .filter_map(|p| first_b.get(&p.tag_id).map(|&kb| (p.key, kb)))
@@ -536,8 +536,8 @@ pub fn align_by_id(a: &[MapPoint], b: &[MapPoint], min_inliers: usize) -> Option
     if pairs.len() < min_inliers {
         return None;
     }
-    let by_key_a: BTreeMap<u32, &MapPoint> = a.iter().map(|p| (p.key, p)).collect();
-    let by_key_b: BTreeMap<u32, &MapPoint> = b.iter().map(|p| (p.key, p)).collect();
+    let by_key_a: BTreeMap<MapKey, &MapPoint> = a.iter().map(|p| (p.key, p)).collect();
+    let by_key_b: BTreeMap<MapKey, &MapPoint> = b.iter().map(|p| (p.key, p)).collect();
     let (src, dst): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = pairs
         .iter()
         .filter_map(|(ka, kb)| Some((by_key_b.get(kb)?.position, by_key_a.get(ka)?.position)))
@@ -605,7 +605,7 @@ mod tests {
         b: Vec<MapPoint>,
         a_from_b: Pose,
         /// True correspondences (key in a, key in b).
-        truth: BTreeSet<(u32, u32)>,
+        truth: BTreeSet<(MapKey, MapKey)>,
     }
 
     fn yaw_pose(x: f64, y: f64, z: f64, yaw: f64) -> Pose {
@@ -654,7 +654,7 @@ mod tests {
             .map(|(i, p)| {
                 let (position, covariance) = noisy(p, &mut rng);
                 MapPoint {
-                    key: u32::try_from(i).unwrap(),
+                    key: MapKey(u32::try_from(i).unwrap()),
                     tag_id: id_list[i],
                     position,
                     covariance,
@@ -670,7 +670,7 @@ mod tests {
         let mut truth = BTreeSet::new();
         for (i, p) in truth_pts.iter().enumerate() {
             if p.x >= x_cut {
-                let key = 1000 + u32::try_from(b.len()).unwrap();
+                let key = MapKey(1000 + u32::try_from(b.len()).unwrap());
                 let (pw, covariance) = noisy(p, &mut rng);
                 b.push(MapPoint {
                     key,
@@ -678,7 +678,7 @@ mod tests {
                     position: b_from_a.transform_point(&pw),
                     covariance,
                 });
-                truth.insert((u32::try_from(i).unwrap(), key));
+                truth.insert((MapKey(u32::try_from(i).unwrap()), key));
             }
         }
         let shared = b.len();
@@ -693,7 +693,7 @@ mod tests {
             );
             let (pw, covariance) = noisy(&p, &mut rng);
             b.push(MapPoint {
-                key: 1000 + u32::try_from(b.len()).unwrap(),
+                key: MapKey(1000 + u32::try_from(b.len()).unwrap()),
                 tag_id: rng.random_range(0..u32::try_from(ids).unwrap()) + 100,
                 position: b_from_a.transform_point(&pw),
                 covariance,
@@ -711,7 +711,10 @@ mod tests {
         }
     }
 
-    fn precision_recall(found: &[(u32, u32)], truth: &BTreeSet<(u32, u32)>) -> (usize, usize) {
+    fn precision_recall(
+        found: &[(MapKey, MapKey)],
+        truth: &BTreeSet<(MapKey, MapKey)>,
+    ) -> (usize, usize) {
         let correct = found.iter().filter(|m| truth.contains(m)).count();
         (correct, found.len())
     }
@@ -846,7 +849,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xdead);
         (0..n)
             .map(|i| MapPoint {
-                key: 5000 + u32::try_from(i).unwrap(),
+                key: MapKey(5000 + u32::try_from(i).unwrap()),
                 tag_id: 100 + rng.random_range(0..ids),
                 position: Vector3::new(
                     rng.random_range(-15.0..15.0),
@@ -863,7 +866,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         (0..400)
             .map(|k| MapPoint {
-                key: k,
+                key: MapKey(k),
                 tag_id: rng.random_range(0..50),
                 position: Vector3::new(
                     f64::from(k % 20) - 10.0 + rng.random_range(-0.1..0.1),
@@ -887,7 +890,7 @@ mod tests {
             .iter()
             .filter(|p| p.position.x > 0.0)
             .map(|p| MapPoint {
-                key: 1000 + p.key,
+                key: MapKey(1000 + p.key.0),
                 position: a_from_b.inverse().transform_point(
                     &(p.position + Vector3::new(rng.random_range(-0.05..0.05), 0.0, 0.0)),
                 ),
@@ -909,7 +912,7 @@ mod tests {
             .take(34)
             .enumerate()
             .map(|(k, p)| MapPoint {
-                key: 2000 + u32::try_from(k).unwrap(),
+                key: MapKey(2000 + u32::try_from(k).unwrap()),
                 tag_id: if k < 4 {
                     p.tag_id
                 } else {
@@ -1033,14 +1036,17 @@ mod tests {
     #[test]
     fn match_by_id_takes_the_first_point_per_id() {
         let p = |key, tag_id| MapPoint {
-            key,
+            key: MapKey(key),
             tag_id,
             position: Vector3::zeros(),
             covariance: Matrix3::identity(),
         };
         let a = [p(5, 1), p(2, 1), p(9, 2), p(4, 3)];
         let b = [p(20, 2), p(21, 1), p(22, 1)];
-        assert_eq!(match_by_id(&a, &b), vec![(5, 21), (9, 20)]);
+        assert_eq!(
+            match_by_id(&a, &b),
+            vec![(MapKey(5), MapKey(21)), (MapKey(9), MapKey(20))]
+        );
     }
 
     /// Trusting ids recovers the transform of two maps whose ids are unique (the fit's residual
@@ -1050,7 +1056,7 @@ mod tests {
     fn id_alignment_fits_unique_ids_and_needs_enough_of_them() {
         let a_from_b = yaw_pose(3.0, -2.0, 0.1, 0.7);
         let point = |key: u32, p: Vector3<f64>| MapPoint {
-            key,
+            key: MapKey(key),
             tag_id: 500 + key,
             position: p,
             covariance: Matrix3::identity() * 1e-4,
@@ -1066,7 +1072,7 @@ mod tests {
             .collect();
         let a: Vec<MapPoint> = b
             .iter()
-            .map(|p| point(p.key + 10, a_from_b.transform_point(&p.position)))
+            .map(|p| point(p.key.0 + 10, a_from_b.transform_point(&p.position)))
             .map(|mut p| {
                 p.tag_id -= 10;
                 p
@@ -1075,7 +1081,7 @@ mod tests {
         let found = align_by_id(&a, &b, 3).unwrap();
         assert_eq!(found.inliers, 6);
         assert_eq!(found.matches.len(), 6);
-        assert!(found.matches.iter().all(|(ka, kb)| *ka == kb + 10));
+        assert!(found.matches.iter().all(|(ka, kb)| ka.0 == kb.0 + 10));
         let err = (found.a_from_b.inverse() * a_from_b).translation.norm();
         assert!(err < 1e-9, "{err}");
         assert!(

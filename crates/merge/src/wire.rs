@@ -19,6 +19,7 @@
 //! 10 m and condition numbers up to 1e4.
 
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
+use nekton_geom::MapKey;
 use thiserror::Error;
 
 /// First byte of every packet.
@@ -99,7 +100,7 @@ pub enum WireError {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LandmarkEntry {
     /// The source's landmark key, < 65536.
-    pub key: u32,
+    pub key: MapKey,
     /// Tag id, < 65536.
     pub tag_id: u32,
     /// Position in the source's map frame, metres.
@@ -325,7 +326,7 @@ pub fn fragment(
 }
 
 fn encode_entry(e: &LandmarkEntry, out: &mut Vec<u8>) -> Result<(), String> {
-    let key = u16::try_from(e.key).map_err(|_| format!("key {} ≥ 65536", e.key))?;
+    let key = u16::try_from(e.key.0).map_err(|_| format!("key {} ≥ 65536", e.key))?;
     let tag = u16::try_from(e.tag_id).map_err(|_| format!("tag id {} ≥ 65536", e.tag_id))?;
     if e.position.iter().any(|x| !x.is_finite()) {
         return Err("non-finite position".into());
@@ -396,7 +397,7 @@ fn decode_entry(b: &[u8]) -> LandmarkEntry {
         *c = code;
     }
     LandmarkEntry {
-        key: u32::from(u16::from_le_bytes([b[0], b[1]])),
+        key: MapKey(u32::from(u16::from_le_bytes([b[0], b[1]]))),
         tag_id: u32::from(u16::from_le_bytes([b[2], b[3]])),
         position,
         rotation: UnitQuaternion::from_scaled_axis(rotvec),
@@ -508,7 +509,7 @@ mod tests {
 
     fn entry(key: u32) -> LandmarkEntry {
         LandmarkEntry {
-            key,
+            key: MapKey(key),
             tag_id: key % 7,
             position: Vector3::new(1.234, -5.678, -9.5),
             rotation: UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
@@ -564,7 +565,7 @@ mod tests {
         let p = packet(MAX_ENTRIES);
         let q = decode(&encode(&p).unwrap()).unwrap();
         assert_eq!(q.landmarks.len(), MAX_ENTRIES);
-        assert_eq!(q.landmarks[254].key, 254);
+        assert_eq!(q.landmarks[254].key, MapKey(254));
         let too_many = Packet {
             landmarks: (0..256).map(entry).collect(),
             ..packet(0)
@@ -582,7 +583,7 @@ mod tests {
                 other => panic!("expected BadEntry for entry 2, got {other:?}"),
             }
         };
-        assert!(bad(&|e| e.key = 65536).contains("key"));
+        assert!(bad(&|e| e.key = MapKey(65536)).contains("key"));
         assert!(bad(&|e| e.tag_id = 70000).contains("tag id"));
         assert!(bad(&|e| e.position.x = f64::NAN).contains("non-finite"));
         assert!(bad(&|e| e.position.y = 9000.0).contains("beyond"));
@@ -655,7 +656,7 @@ mod tests {
             assert_eq!((q.part, q.parts, q.seq), (i, 4, 100 + u32::from(i)));
             keys.extend(q.landmarks.iter().map(|l| l.key));
         }
-        assert_eq!(keys, (0..20).collect::<Vec<_>>());
+        assert_eq!(keys, (0..20).map(MapKey).collect::<Vec<_>>());
         let empty = fragment(0, 0, 1, 0, &[], DEFAULT_MAX_BYTES);
         assert_eq!(empty.len(), 1);
         assert!(empty[0].landmarks.is_empty());
@@ -732,7 +733,7 @@ mod tests {
                 let max = s0.max(s1).max(s2);
                 let stds = [s0, s1, s2].map(|s| s.max(max / 100.0));
                 LandmarkEntry {
-                    key,
+                    key: MapKey(key),
                     tag_id,
                     position: Vector3::from(p),
                     rotation: UnitQuaternion::from_scaled_axis(Vector3::from(rv)),

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use nekton_dataset::{AssociationRow, AssociationTarget, DetectionRow, LandmarkKey, Nanos};
 use nekton_frontend::{AssociationConfig, Method, Observed, Target, associate};
+use nekton_geom::MapKey;
 use nekton_seif::backend::TagObservation;
 use nekton_seif::measure::CameraRig;
 use nekton_seif::pipeline::{self};
@@ -20,19 +21,19 @@ use crate::predict::predict;
 /// map has one that every robot's associator borrows in turn.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct KeyBook {
-    tag_of_key: BTreeMap<u32, u32>,
-    owner_of_key: BTreeMap<u32, String>,
+    tag_of_key: BTreeMap<MapKey, u32>,
+    owner_of_key: BTreeMap<MapKey, String>,
 }
 
 impl KeyBook {
     /// The next free key (keys are handed out densely from 0).
-    pub fn next_key(&self) -> u32 {
-        index_u32(self.tag_of_key.len())
+    pub fn next_key(&self) -> MapKey {
+        MapKey(index_u32(self.tag_of_key.len()))
     }
 
     /// Adds the next free key for a landmark carrying `tag_id`, created by `owner` (`None` for
     /// a landmark imported from another robot's map); returns the key.
-    pub fn add(&mut self, tag_id: u32, owner: Option<&str>) -> u32 {
+    pub fn add(&mut self, tag_id: u32, owner: Option<&str>) -> MapKey {
         let key = self.next_key();
         self.tag_of_key.insert(key, tag_id);
         if let Some(owner) = owner {
@@ -42,17 +43,17 @@ impl KeyBook {
     }
 
     /// The tag id of `key`.
-    pub fn tag_of(&self, key: u32) -> Option<u32> {
+    pub fn tag_of(&self, key: MapKey) -> Option<u32> {
         self.tag_of_key.get(&key).copied()
     }
 
     /// The robot whose associator created `key`.
-    pub fn owner_of(&self, key: u32) -> Option<&str> {
+    pub fn owner_of(&self, key: MapKey) -> Option<&str> {
         self.owner_of_key.get(&key).map(String::as_str)
     }
 
     /// Every key's tag id.
-    pub fn tags(&self) -> &BTreeMap<u32, u32> {
+    pub fn tags(&self) -> &BTreeMap<MapKey, u32> {
         &self.tag_of_key
     }
 }
@@ -133,7 +134,7 @@ impl Associator {
                     target[k] = (
                         AssociationTarget::Existing(LandmarkKey {
                             robot: robot.to_owned(),
-                            index: key,
+                            index: key.0,
                         }),
                         d.score,
                     );
@@ -141,7 +142,7 @@ impl Associator {
                 }
                 Target::New => {
                     let key = book.add(det.tag_id, Some(&self.robot));
-                    target[k] = (AssociationTarget::New(key), d.score);
+                    target[k] = (AssociationTarget::New(key.0), d.score);
                     key
                 }
                 Target::Reject => {
@@ -197,18 +198,22 @@ mod tests {
     #[test]
     fn a_key_book_hands_out_dense_keys_and_remembers_their_creators() {
         let mut book = KeyBook::default();
-        assert_eq!(book.add(7, Some("auv0")), 0);
-        assert_eq!(book.add(7, None), 1);
-        assert_eq!(book.add(9, Some("auv1")), 2);
-        assert_eq!(book.next_key(), 3);
+        assert_eq!(book.add(7, Some("auv0")), MapKey(0));
+        assert_eq!(book.add(7, None), MapKey(1));
+        assert_eq!(book.add(9, Some("auv1")), MapKey(2));
+        assert_eq!(book.next_key(), MapKey(3));
         assert_eq!(
-            (book.tag_of(0), book.tag_of(1), book.tag_of(2)),
+            (
+                book.tag_of(MapKey(0)),
+                book.tag_of(MapKey(1)),
+                book.tag_of(MapKey(2))
+            ),
             (Some(7), Some(7), Some(9))
         );
-        assert_eq!(book.tag_of(3), None);
-        assert_eq!(book.owner_of(0), Some("auv0"));
-        assert_eq!(book.owner_of(1), None, "an import");
-        assert_eq!(book.owner_of(2), Some("auv1"));
+        assert_eq!(book.tag_of(MapKey(3)), None);
+        assert_eq!(book.owner_of(MapKey(0)), Some("auv0"));
+        assert_eq!(book.owner_of(MapKey(1)), None, "an import");
+        assert_eq!(book.owner_of(MapKey(2)), Some("auv1"));
         assert_eq!(book.tags().len(), 3);
     }
 }

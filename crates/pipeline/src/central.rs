@@ -232,7 +232,7 @@ pub fn run_central(
         map.push(MapLandmarkRow {
             landmark_key: LandmarkKey {
                 robot: owner,
-                index: key,
+                index: key.0,
             },
             tag_id: TagId(book.tag_of(key).unwrap_or(0)),
             world_from_tag: pose.to_isometry(),

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use nekton_frontend::{Candidate, MapPredictor, Observed};
+use nekton_geom::MapKey;
 use nekton_seif::Backend;
 use nekton_seif::measure::CameraRig;
 
@@ -28,7 +29,7 @@ impl MapPredictor for Prediction {
 pub fn predict(
     backend: &mut dyn Backend,
     rig: &CameraRig,
-    tag_of_key: &BTreeMap<u32, u32>,
+    tag_of_key: &BTreeMap<MapKey, u32>,
     observed: &[Observed],
     tag_size: f64,
 ) -> Prediction {
@@ -52,7 +53,7 @@ const IN_VIEW_SLACK: f64 = 0.25;
 pub fn predict_in_view(
     backend: &mut dyn Backend,
     rig: &CameraRig,
-    tag_of_key: &BTreeMap<u32, u32>,
+    tag_of_key: &BTreeMap<MapKey, u32>,
     tag_size: f64,
 ) -> Prediction {
     predict_where(backend, rig, tag_of_key, tag_size, |_, corners| {
@@ -122,11 +123,11 @@ fn footprint(
 fn predict_where(
     backend: &mut dyn Backend,
     rig: &CameraRig,
-    tag_of_key: &BTreeMap<u32, u32>,
+    tag_of_key: &BTreeMap<MapKey, u32>,
     tag_size: f64,
     keep: impl Fn(u32, &[nalgebra::Vector2<f64>; 4]) -> bool,
 ) -> Prediction {
-    let near: Vec<(u32, u32)> = match footprint(backend, rig, tag_size) {
+    let near: Vec<(MapKey, u32)> = match footprint(backend, rig, tag_size) {
         Some((lo, hi)) => backend
             .keys_in_box(lo, hi)
             .into_iter()
@@ -141,7 +142,7 @@ fn predict_where(
 fn predict_keys(
     backend: &mut dyn Backend,
     rig: &CameraRig,
-    near: Vec<(u32, u32)>,
+    near: Vec<(MapKey, u32)>,
     tag_size: f64,
     keep: impl Fn(u32, &[nalgebra::Vector2<f64>; 4]) -> bool,
 ) -> Prediction {
@@ -207,7 +208,7 @@ mod tests {
 
     /// A SEIF holding an `n` × `n` grid of tags 2 m apart on a flat seabed at z = −12 m
     /// (means only), the robot at 9.5 m depth over (3, 1), slightly rolled.
-    fn mapped(n: u32) -> (Seif, BTreeMap<u32, u32>) {
+    fn mapped(n: u32) -> (Seif, BTreeMap<MapKey, u32>) {
         let nav = NavState {
             p: Vector3::new(3.0, 1.0, -9.5),
             v: Vector3::zeros(),
@@ -218,18 +219,18 @@ mod tests {
         let mut seif = Seif::new(SeifConfig::default(), nav, &DMatrix::identity(15, 15));
         let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
         let half = f64::from(n);
-        let tags: Vec<(u32, Pose, f64)> = (0..n * n)
+        let tags: Vec<(MapKey, Pose, f64)> = (0..n * n)
             .map(|k| {
                 let p = Vector3::new(
                     f64::from(k % n) * 2.0 - half,
                     f64::from(k / n) * 2.0 - half,
                     -12.0,
                 );
-                (k, Pose::new(down, p), 0.25)
+                (MapKey(k), Pose::new(down, p), 0.25)
             })
             .collect();
         seif.insert_prior_landmarks(&tags);
-        (seif, (0..n * n).map(|k| (k, k % 40)).collect())
+        (seif, (0..n * n).map(|k| (MapKey(k), k % 40)).collect())
     }
 
     fn rig() -> CameraRig {
@@ -249,7 +250,7 @@ mod tests {
         for n in [40u32, 100] {
             let (mut seif, tag_of_key) = mapped(n);
             let got = predict_in_view(&mut seif, &rig, &tag_of_key, 0.25);
-            let all: Vec<(u32, u32)> = tag_of_key.iter().map(|(&k, &t)| (k, t)).collect();
+            let all: Vec<(MapKey, u32)> = tag_of_key.iter().map(|(&k, &t)| (k, t)).collect();
             let want = predict_keys(&mut seif, &rig, all, 0.25, |_, c| near_image(&rig, c));
             let keys = |p: &Prediction| p.candidates.iter().map(|c| c.key).collect::<Vec<_>>();
             assert!(!want.candidates.is_empty());

@@ -14,7 +14,7 @@ use nekton_dataset::{
     AssociationRow, CommRecord, CovarianceRow, DatasetDir, DetectionRow, LandmarkKey,
     MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
 };
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 use nekton_merge::team::{LandmarkRef, MapEntry, Member, MergeMethod, Team, TeamConfig, UnionFind};
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
@@ -209,8 +209,8 @@ struct RobotRun<'a> {
     book: KeyBook,
     observations: Vec<Vec<TagObservation>>,
     /// Every landmark key its own measurements touched.
-    observed: BTreeSet<u32>,
-    imported: BTreeSet<u32>,
+    observed: BTreeSet<MapKey>,
+    imported: BTreeSet<MapKey>,
     /// The navigation map as last read ([`Member::nav_map`], an exact solve), until the filter
     /// next changes (a step, an import, a fusion). A second exact solve of the same Ω and ξ
     /// changes nothing (ξ is zero after the first), so reusing it is exact, and a slot then
@@ -273,7 +273,7 @@ impl RobotRun<'_> {
         }
     }
 
-    fn entries(&self, landmarks: Vec<(u32, Pose, Matrix6<f64>)>) -> Vec<MapEntry> {
+    fn entries(&self, landmarks: Vec<(MapKey, Pose, Matrix6<f64>)>) -> Vec<MapEntry> {
         landmarks
             .into_iter()
             .filter_map(|(key, pose, cov)| {
@@ -315,7 +315,7 @@ impl Member for RobotRun<'_> {
                 .copied()
                 .collect();
         }
-        let keys: Vec<u32> = self
+        let keys: Vec<MapKey> = self
             .book
             .tags()
             .iter()
@@ -340,7 +340,7 @@ impl Member for RobotRun<'_> {
         self.nav.landmark_count()
     }
 
-    fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
+    fn import(&mut self, tag_id: u32, pose: Pose) -> MapKey {
         self.nav_map = None;
         let key = self.book.add(tag_id, None);
         self.nav
@@ -354,7 +354,7 @@ impl Member for RobotRun<'_> {
         self.nav.fuse_positions(fusions);
     }
 
-    fn observed(&self, key: u32) -> bool {
+    fn observed(&self, key: MapKey) -> bool {
         self.observed.contains(&key)
     }
 }
@@ -624,7 +624,7 @@ pub fn run_team(
             map.push(MapLandmarkRow {
                 landmark_key: LandmarkKey {
                     robot: names[i].clone(),
-                    index: key,
+                    index: key.0,
                 },
                 tag_id: TagId(r.book.tag_of(key).unwrap_or(0)),
                 world_from_tag: p.to_isometry(),
@@ -657,7 +657,7 @@ pub fn run_team(
 
     let key = |l: LandmarkRef| LandmarkKey {
         robot: names[l.robot].clone(),
-        index: l.key,
+        index: l.key.0,
     };
     let merges: Vec<MergeRecord> = team
         .merge_records()

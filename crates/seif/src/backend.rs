@@ -1,7 +1,7 @@
 //! What every estimator offers: the frame-level interface the pipeline drives.
 
 use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 
 use crate::imu::Motion;
 use crate::measure::CameraRig;
@@ -11,7 +11,7 @@ use crate::state::NavState;
 #[derive(Debug, Clone, PartialEq)]
 pub struct TagObservation {
     /// The landmark it was associated with (a new key adds a landmark).
-    pub key: u32,
+    pub key: MapKey,
     /// Side of the tag's black square, metres.
     pub size_m: f64,
     /// Measured corner pixels (library order).
@@ -52,13 +52,13 @@ pub trait Backend {
     /// Marginal covariance of the robot pose error `[δp, δθ]`.
     fn pose_covariance(&mut self) -> Matrix6<f64>;
     /// Landmarks: key, mean T_MT, marginal covariance of `[δt, δφ]`, after an exact solve.
-    fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)>;
+    fn landmarks(&mut self) -> Vec<(MapKey, Pose, Matrix6<f64>)>;
     /// [`Backend::landmarks`] restricted to `keys` (unknown keys skipped), ascending by key: the
     /// same exact mean recovery, but marginals only for these landmarks. The default filters
     /// the whole map; the SEIF solves for the requested blocks' columns instead of the selected
     /// inverse of every block (a merge slot gates a few arrivals against a map of thousands).
-    fn landmarks_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        let wanted: std::collections::BTreeSet<u32> = keys.iter().copied().collect();
+    fn landmarks_of(&mut self, keys: &[MapKey]) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
+        let wanted: std::collections::BTreeSet<MapKey> = keys.iter().copied().collect();
         let mut out: Vec<_> = self
             .landmarks()
             .into_iter()
@@ -72,13 +72,13 @@ pub trait Backend {
     /// `Ω_jj⁻¹` for one never estimated). For screening only, where a stale estimate costs at
     /// most a retry (a merge slot's alignment attempt, confirmed on [`Backend::landmarks`]).
     /// The default is [`Backend::landmarks`] (the EKF's is exact without a solve).
-    fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
+    fn landmarks_latest(&mut self) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
         self.landmarks()
     }
     /// [`Backend::landmarks_latest`] restricted to `keys` (unknown keys skipped), ascending by
     /// key: what a merge slot gates a source's new landmarks against. The default is
     /// [`Backend::landmarks_of`].
-    fn landmarks_latest_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
+    fn landmarks_latest_of(&mut self, keys: &[MapKey]) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
         self.landmarks_of(keys)
     }
     /// Number of landmarks in the map.
@@ -99,21 +99,21 @@ pub trait Backend {
         0
     }
     /// The mean of one landmark.
-    fn landmark_mean(&self, key: u32) -> Option<Pose>;
+    fn landmark_mean(&self, key: MapKey) -> Option<Pose>;
     /// Keys of (at least) the landmarks whose mean lies in the map-frame x–y box `[lo, hi]`,
     /// ascending: the association's spatial query. The SEIF answers from a grid over its
     /// means ([`crate::grid::LandmarkGrid`], cost of the cells met); the EKF, whose every
     /// step is O(map²) anyway, by a scan.
-    fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<u32>;
+    fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<MapKey>;
     /// The z range of the landmark means (None without landmarks; it may only widen).
     fn landmark_z_range(&self) -> Option<(f64, f64)>;
     /// Joint marginal covariances for data association: the robot's (15 × 15) and, per key in
     /// `keys` (existing landmarks only), the landmark's (6 × 6) and its cross-covariance with
     /// the robot (15 × 6).
-    fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals;
+    fn joint_marginals(&mut self, keys: &[MapKey]) -> JointMarginals;
     /// Adds landmark `key` at `pose` with only the weak prior (a landmark known from another
     /// robot's map, before its information is fused); nothing when the key exists.
-    fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64);
+    fn add_landmark_prior(&mut self, key: MapKey, pose: Pose, size_m: f64);
     /// Linear measurements of landmark positions (map merging): each adds `information` (3 × 3,
     /// symmetric) on the position of `key` at `position`. A negative `information` takes back
     /// what an earlier fusion added (a source's newer summary replaces its older one), so the
@@ -127,7 +127,7 @@ pub trait Backend {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PositionFusion {
     /// Landmark key.
-    pub key: u32,
+    pub key: MapKey,
     /// Measured position in the map frame, metres.
     pub position: Vector3<f64>,
     /// Its information (negative to take an earlier term back).

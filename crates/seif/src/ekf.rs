@@ -10,7 +10,7 @@
 //! two robots (the formation factor, docs/merge.md).
 
 use nalgebra::{DMatrix, DVector, Matrix6};
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
@@ -139,7 +139,7 @@ impl Ekf {
         self.apply(&st);
     }
 
-    fn add_landmark(&mut self, key: u32, pose: Pose, size_m: f64) -> usize {
+    fn add_landmark(&mut self, key: MapKey, pose: Pose, size_m: f64) -> usize {
         let n = self.dim();
         let mut p = DMatrix::zeros(n + LANDMARK_DIM, n + LANDMARK_DIM);
         p.view_mut((0, 0), (n, n)).copy_from(&self.p);
@@ -284,7 +284,7 @@ impl Backend for Ekf {
         Matrix6::from_fn(|i, j| self.p[(o + POSE_IDX[i], o + POSE_IDX[j])])
     }
 
-    fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
+    fn landmarks(&mut self) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
         (0..self.landmarks.len())
             .map(|s| {
                 let o = self.landmark_offset(s);
@@ -309,15 +309,15 @@ impl Backend for Ekf {
         self.failures
     }
 
-    fn landmark_mean(&self, key: u32) -> Option<Pose> {
+    fn landmark_mean(&self, key: MapKey) -> Option<Pose> {
         self.landmarks
             .index_of(key)
             .map(|s| *self.landmarks.mean(s))
     }
 
     /// A scan of the map (the EKF's steps are O(map²) anyway).
-    fn keys_in_box(&self, lo: nalgebra::Vector2<f64>, hi: nalgebra::Vector2<f64>) -> Vec<u32> {
-        let mut keys: Vec<u32> = self
+    fn keys_in_box(&self, lo: nalgebra::Vector2<f64>, hi: nalgebra::Vector2<f64>) -> Vec<MapKey> {
+        let mut keys: Vec<MapKey> = self
             .landmarks
             .keys()
             .iter()
@@ -339,7 +339,7 @@ impl Backend for Ekf {
         })
     }
 
-    fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
+    fn joint_marginals(&mut self, keys: &[MapKey]) -> JointMarginals {
         let ro = self.robot_offset();
         let robot = self.p.view((ro, ro), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
         let landmarks = keys
@@ -358,7 +358,7 @@ impl Backend for Ekf {
         JointMarginals { robot, landmarks }
     }
 
-    fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64) {
+    fn add_landmark_prior(&mut self, key: MapKey, pose: Pose, size_m: f64) {
         if !self.landmarks.contains(key) {
             self.add_landmark(key, pose, size_m);
         }
@@ -394,7 +394,7 @@ impl Backend for Ekf {
 
 impl Ekf {
     /// Adds landmarks with only their weak prior (benchmarks: a big map in one go).
-    pub fn insert_prior_landmarks(&mut self, landmarks: &[(u32, Pose, f64)]) {
+    pub fn insert_prior_landmarks(&mut self, landmarks: &[(MapKey, Pose, f64)]) {
         let n = self.dim();
         let m = n + LANDMARK_DIM * landmarks.len();
         let mut p = DMatrix::zeros(m, m);

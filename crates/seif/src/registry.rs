@@ -5,21 +5,21 @@
 
 use std::collections::BTreeMap;
 
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 
 /// Key, mean and size of every landmark, by dense index.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Registry {
-    keys: Vec<u32>,
+    keys: Vec<MapKey>,
     means: Vec<Pose>,
     sizes: Vec<f64>,
-    index: BTreeMap<u32, usize>,
+    index: BTreeMap<MapKey, usize>,
 }
 
 impl Registry {
     /// Adds landmark `key` (not yet held) with mean `mean` and tag side `size_m`; returns its
     /// index.
-    pub fn add(&mut self, key: u32, mean: Pose, size_m: f64) -> usize {
+    pub fn add(&mut self, key: MapKey, mean: Pose, size_m: f64) -> usize {
         debug_assert!(!self.index.contains_key(&key), "landmark {key} added twice");
         self.keys.push(key);
         self.means.push(mean);
@@ -30,12 +30,12 @@ impl Registry {
     }
 
     /// The index of `key`.
-    pub fn index_of(&self, key: u32) -> Option<usize> {
+    pub fn index_of(&self, key: MapKey) -> Option<usize> {
         self.index.get(&key).copied()
     }
 
     /// Whether `key` is held.
-    pub fn contains(&self, key: u32) -> bool {
+    pub fn contains(&self, key: MapKey) -> bool {
         self.index.contains_key(&key)
     }
 
@@ -50,7 +50,7 @@ impl Registry {
     }
 
     /// The key at index `i`.
-    pub fn key(&self, i: usize) -> u32 {
+    pub fn key(&self, i: usize) -> MapKey {
         self.keys[i]
     }
 
@@ -70,7 +70,7 @@ impl Registry {
     }
 
     /// Every key, by index.
-    pub fn keys(&self) -> &[u32] {
+    pub fn keys(&self) -> &[MapKey] {
         &self.keys
     }
 
@@ -95,19 +95,24 @@ mod tests {
         let at = |x: f64| Pose::new(UnitQuaternion::identity(), Vector3::new(x, 0.0, 0.0));
         let mut r = Registry::default();
         assert!(r.is_empty());
-        assert_eq!(r.add(40, at(1.0), 0.2), 0);
-        assert_eq!(r.add(3, at(2.0), 0.3), 1);
+        assert_eq!(r.add(MapKey(40), at(1.0), 0.2), 0);
+        assert_eq!(r.add(MapKey(3), at(2.0), 0.3), 1);
         assert_eq!(
-            (r.len(), r.index_of(3), r.index_of(40), r.index_of(5)),
+            (
+                r.len(),
+                r.index_of(MapKey(3)),
+                r.index_of(MapKey(40)),
+                r.index_of(MapKey(5))
+            ),
             (2, Some(1), Some(0), None)
         );
         assert_eq!(
             (r.key(1), r.size(1), r.mean(1).translation.x),
-            (3, 0.3, 2.0)
+            (MapKey(3), 0.3, 2.0)
         );
         r.mean_mut(0).translation.x = 5.0;
         assert_eq!(r.means()[0].translation.x, 5.0);
-        assert_eq!(r.keys(), [40, 3]);
-        assert!(r.contains(40) && !r.contains(41));
+        assert_eq!(r.keys(), [MapKey(40), MapKey(3)]);
+        assert!(r.contains(MapKey(40)) && !r.contains(MapKey(41)));
     }
 }

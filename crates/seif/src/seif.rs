@@ -5,8 +5,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector2};
-use nekton_geom::Pose;
 use nekton_geom::se3::pose_error;
+use nekton_geom::{MapKey, Pose};
 
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
@@ -178,7 +178,7 @@ impl Seif {
     }
 
     /// Adds landmarks with only their weak prior (benchmarks: a big map in one go).
-    pub fn insert_prior_landmarks(&mut self, landmarks: &[(u32, Pose, f64)]) {
+    pub fn insert_prior_landmarks(&mut self, landmarks: &[(MapKey, Pose, f64)]) {
         for (key, pose, size) in landmarks {
             self.add_landmark(*key, *pose, *size);
         }
@@ -195,11 +195,11 @@ impl Seif {
     }
 
     /// The information block of landmark `key`.
-    fn block_of(&self, key: u32) -> Option<usize> {
+    fn block_of(&self, key: MapKey) -> Option<usize> {
         self.landmarks.index_of(key).map(|i| i + 1)
     }
 
-    fn add_landmark(&mut self, key: u32, pose: Pose, size_m: f64) -> usize {
+    fn add_landmark(&mut self, key: MapKey, pose: Pose, size_m: f64) -> usize {
         let b = self
             .info
             .push(DMatrix::from_diagonal(&DVector::from_row_slice(
@@ -252,7 +252,7 @@ impl Seif {
 
     /// Landmark `i` (block i + 1) as the filter stands: its mean and latest marginal (Ω_ii⁻¹
     /// for one never estimated; infinite when Ω_ii is singular).
-    fn latest(&self, i: usize) -> (u32, Pose, Matrix6<f64>) {
+    fn latest(&self, i: usize) -> (MapKey, Pose, Matrix6<f64>) {
         let c = match &self.marginal[i] {
             Some(m) => Matrix6::from_fn(|a, b| m[(a, b)]),
             None => self.info.diag(i + 1).clone().cholesky().map_or_else(
@@ -490,7 +490,7 @@ impl Seif {
     /// The exact joint marginals of the robot and `keys` by a sparse solve of the whole state
     /// (tests and the approximation's measurement in docs/seif.md; the filter uses
     /// [`Backend::joint_marginals`], which is local).
-    pub fn exact_joint_marginals(&mut self, keys: &[u32]) -> Option<JointMarginals> {
+    pub fn exact_joint_marginals(&mut self, keys: &[MapKey]) -> Option<JointMarginals> {
         let blocks: Vec<usize> = keys.iter().filter_map(|k| self.block_of(*k)).collect();
         let cols = ROBOT_DIM + LANDMARK_DIM * blocks.len();
         let mut rhs: Vec<DMatrix<f64>> = (0..self.info.len())
@@ -856,7 +856,10 @@ impl Backend for Seif {
             let active: BTreeSet<usize> = self.active().into_iter().collect();
             let mut touched = active;
             for o in observations {
-                touched.insert(self.block_of(o.key).unwrap_or(usize::MAX - o.key as usize));
+                touched.insert(
+                    self.block_of(o.key)
+                        .unwrap_or(usize::MAX - o.key.0 as usize),
+                );
             }
             if touched.len() > self.config.max_active {
                 reserved = self.relocalisation_source(rig, observations);
@@ -939,7 +942,7 @@ impl Backend for Seif {
     }
 
     /// An exact solve of the whole state (O(map): the final map and map requests).
-    fn landmarks(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
+    fn landmarks(&mut self) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
         let covs = self.refresh().unwrap_or_else(|| {
             (0..self.info.len())
                 .map(|b| DMatrix::identity(self.info.dim(b), self.info.dim(b)) * f64::INFINITY)
@@ -957,17 +960,17 @@ impl Backend for Seif {
             .collect()
     }
 
-    fn landmarks_latest(&mut self) -> Vec<(u32, Pose, Matrix6<f64>)> {
+    fn landmarks_latest(&mut self) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
         (0..self.landmarks.len()).map(|i| self.latest(i)).collect()
     }
 
     /// With `Recovery::Exact` the exact entries ([`Backend::landmarks_of`]: gating in a merge
     /// slot then equals the EKF's); otherwise [`Backend::landmarks_latest`]'s, no solve.
-    fn landmarks_latest_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
+    fn landmarks_latest_of(&mut self, keys: &[MapKey]) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
         if self.config.recovery == Recovery::Exact {
             return self.landmarks_of(keys);
         }
-        let mut wanted: Vec<(u32, usize)> = keys
+        let mut wanted: Vec<(MapKey, usize)> = keys
             .iter()
             .filter_map(|k| self.landmarks.index_of(*k).map(|i| (*k, i)))
             .collect();
@@ -979,8 +982,8 @@ impl Backend for Seif {
     /// The exact mean recovery of [`Backend::landmarks`], then each requested block's marginal
     /// from one solve with its unit columns (O(|L|) per column, not the selected inverse of the
     /// whole map); the marginals are kept for the local computations.
-    fn landmarks_of(&mut self, keys: &[u32]) -> Vec<(u32, Pose, Matrix6<f64>)> {
-        let mut wanted: Vec<(u32, usize)> = keys
+    fn landmarks_of(&mut self, keys: &[MapKey]) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
+        let mut wanted: Vec<(MapKey, usize)> = keys
             .iter()
             .filter_map(|k| self.block_of(*k).map(|b| (*k, b)))
             .collect();
@@ -1043,13 +1046,13 @@ impl Backend for Seif {
         self.stats.exact_solves
     }
 
-    fn landmark_mean(&self, key: u32) -> Option<Pose> {
+    fn landmark_mean(&self, key: MapKey) -> Option<Pose> {
         self.landmarks
             .index_of(key)
             .map(|i| *self.landmarks.mean(i))
     }
 
-    fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<u32> {
+    fn keys_in_box(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> Vec<MapKey> {
         self.grid.keys_in_box(lo, hi)
     }
 
@@ -1059,7 +1062,7 @@ impl Backend for Seif {
 
     /// From the local joint over the robot, the active set and the requested landmarks
     /// ([`Seif::local_joint`]): bounded by the active set and the request, not the map.
-    fn joint_marginals(&mut self, keys: &[u32]) -> JointMarginals {
+    fn joint_marginals(&mut self, keys: &[MapKey]) -> JointMarginals {
         let mut blocks = vec![ROBOT];
         blocks.extend(self.active());
         let requested: Vec<usize> = keys.iter().filter_map(|k| self.block_of(*k)).collect();
@@ -1090,7 +1093,7 @@ impl Backend for Seif {
         JointMarginals { robot, landmarks }
     }
 
-    fn add_landmark_prior(&mut self, key: u32, pose: Pose, size_m: f64) {
+    fn add_landmark_prior(&mut self, key: MapKey, pose: Pose, size_m: f64) {
         if !self.landmarks.contains(key) {
             self.add_landmark(key, pose, size_m);
         }
@@ -1189,7 +1192,7 @@ mod tests {
         f.info = crate::solve::tests::seif_shaped(300, 10, 5);
         f.landmarks = Registry::default();
         for k in 0..300 {
-            f.landmarks.add(k, Pose::identity(), 0.2);
+            f.landmarks.add(MapKey(k), Pose::identity(), 0.2);
         }
         f.last_seen = vec![0; 300];
         f.marginal = vec![None; 300];
@@ -1316,7 +1319,7 @@ mod tests {
         assert_eq!(f.solver_failures(), 1, "mean recovery");
         let _ = f.landmarks();
         assert_eq!(f.solver_failures(), 2, "map request");
-        let _ = f.joint_marginals(&[100]);
+        let _ = f.joint_marginals(&[MapKey(100)]);
         assert_eq!(
             f.solver_failures(),
             3,

@@ -8,7 +8,7 @@ mod common;
 
 use common::*;
 use nalgebra::{Matrix3, Vector3};
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 use nekton_seif::pipeline::{RunReport, Stepper};
 use nekton_seif::{Backend, PositionFusion, Recovery, SeifConfig, Sparsification};
 
@@ -41,7 +41,7 @@ fn run_in_two(
     stepper.finish()
 }
 
-fn positions(b: &mut dyn Backend) -> Vec<(u32, Vector3<f64>, Matrix3<f64>)> {
+fn positions(b: &mut dyn Backend) -> Vec<(MapKey, Vector3<f64>, Matrix3<f64>)> {
     b.landmarks()
         .into_iter()
         .map(|(k, p, c)| (k, p.translation, c.fixed_view::<3, 3>(0, 0).into_owned()))
@@ -88,15 +88,15 @@ fn fusion_agrees_between_seif_and_ekf_and_can_be_taken_back() {
             nalgebra::UnitQuaternion::identity(),
             Vector3::new(5.0, 5.0, -9.0),
         );
-        b.add_landmark_prior(1000, far, 0.25);
-        b.add_landmark_prior(1000, far, 0.25); // a second time is a no-op
+        b.add_landmark_prior(MapKey(1000), far, 0.25);
+        b.add_landmark_prior(MapKey(1000), far, 0.25); // a second time is a no-op
         f.push(PositionFusion {
-            key: 1000,
+            key: MapKey(1000),
             position: Vector3::new(5.1, 4.9, -9.0),
             information: info,
         });
         f.push(PositionFusion {
-            key: 4242, // unknown: ignored
+            key: MapKey(4242), // unknown: ignored
             position: Vector3::zeros(),
             information: info,
         });
@@ -114,7 +114,7 @@ fn fusion_agrees_between_seif_and_ekf_and_can_be_taken_back() {
     }
     let (le, ls) = (positions(&mut ekf), positions(&mut seif));
     assert_eq!(le.len(), ls.len());
-    let far = le.iter().find(|l| l.0 == 1000).unwrap();
+    let far = le.iter().find(|l| l.0 == MapKey(1000)).unwrap();
     // The imported landmark sits where the other robot put it, with its information.
     assert!((far.1 - Vector3::new(5.1, 4.9, -9.0)).norm() < 1e-6);
     for ((ka, pa, ca), (kb, pb, cb)) in le.iter().zip(&ls) {

@@ -21,7 +21,7 @@ fn robot_inputs(k: usize) -> Inputs {
     let mut i = inputs(&s, &sim, &sim.robots[k]);
     for f in &mut i.frames {
         for o in &mut f.observations {
-            o.key += 1000 * u32::try_from(k).unwrap();
+            o.key.0 += 1000 * u32::try_from(k).unwrap();
         }
     }
     i

@@ -11,7 +11,7 @@ use std::collections::BTreeSet;
 use common::*;
 use nalgebra::{DMatrix, Matrix3, Matrix6, UnitQuaternion, Vector3};
 use nekton_geom::camera::PinholeRadtan;
-use nekton_geom::{Pose, body_from_camera_down};
+use nekton_geom::{MapKey, Pose, body_from_camera_down};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
 use nekton_seif::measure::CameraRig;
@@ -29,7 +29,7 @@ fn stepped(
     seif: &mut Seif,
     i: &Inputs,
     chunk: usize,
-    check: &mut dyn FnMut(&mut Seif, &[u32], usize),
+    check: &mut dyn FnMut(&mut Seif, &[MapKey], usize),
 ) {
     let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
     let mut step = Stepper::new(&i.imu, &i.depth, &times);
@@ -44,7 +44,7 @@ fn stepped(
             obs
         };
         step.step_until(seif, &i.rig, &i.cfg, until, &|_| {}, &mut observe);
-        let keys: Vec<u32> = seen.iter().copied().collect();
+        let keys: Vec<MapKey> = seen.iter().copied().collect();
         check(seif, &keys, k - 1);
     }
 }
@@ -208,7 +208,7 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
                     .iter()
                     .all(|c| rig.camera.in_image(c, 0.0))
                     .then(|| TagObservation {
-                        key,
+                        key: MapKey(key),
                         size_m: 0.25,
                         corners,
                         camera_from_tag: camera_from_world * t,
@@ -217,7 +217,7 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
             })
             .collect();
         assert!(observations.len() >= 9, "{} in view", observations.len());
-        let keys: Vec<u32> = observations.iter().map(|o| o.key).collect();
+        let keys: Vec<MapKey> = observations.iter().map(|o| o.key).collect();
         let _ = f.keys_in_box(
             nalgebra::Vector2::new(now.p.x - 5.0, -5.0),
             nalgebra::Vector2::new(now.p.x + 5.0, 5.0),
@@ -352,7 +352,7 @@ fn landmarks_of_equals_the_whole_maps_entries() {
             keys[0],
             keys[keys.len() / 2],
             keys[keys.len() - 1],
-            1_000_000,
+            MapKey(1_000_000),
         ];
         let some = f.landmarks_of(&wanted);
         let all = f.landmarks();
@@ -444,7 +444,7 @@ fn relaxation_fusion_is_a_bounded_local_step() {
     let mut exact = f.clone();
     exact.recover_exact().unwrap();
     let truth = exact.landmarks_latest();
-    let gap = |m: &[(u32, Pose, Matrix6<f64>)]| -> Vec<f64> {
+    let gap = |m: &[(MapKey, Pose, Matrix6<f64>)]| -> Vec<f64> {
         m.iter()
             .zip(&truth)
             .map(|((_, p, _), (_, q, _))| (p.translation - q.translation).norm())

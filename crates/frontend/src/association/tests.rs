@@ -13,7 +13,7 @@ const D2_TOL: f64 = 1e-9;
 #[derive(Default)]
 struct Map {
     candidates: Vec<Candidate>,
-    cross: Vec<((u32, u32), CornerCovariance)>,
+    cross: Vec<((MapKey, MapKey), CornerCovariance)>,
 }
 
 impl MapPredictor for Map {
@@ -21,7 +21,7 @@ impl MapPredictor for Map {
         self.candidates.clone()
     }
 
-    fn cross_covariance(&self, a: u32, b: u32) -> Option<SMatrix<f64, 8, 8>> {
+    fn cross_covariance(&self, a: MapKey, b: MapKey) -> Option<SMatrix<f64, 8, 8>> {
         self.cross.iter().find_map(|&(pair, c)| {
             if pair == (a, b) {
                 Some(c)
@@ -60,11 +60,16 @@ fn candidate(
     p: CornerCovariance,
 ) -> Candidate {
     Candidate {
-        key,
+        key: MapKey(key),
         tag_id,
         predicted,
         covariance: p,
     }
+}
+
+/// The landmark with key `k`.
+fn existing(k: u32) -> Target {
+    Target::Existing(MapKey(k))
 }
 
 fn targets(decisions: &[Decision]) -> Vec<Target> {
@@ -99,7 +104,7 @@ fn joint_d2(observed: &[Observed], map: &Map, sigma: f64, assignment: &[u32]) ->
         .map(|(i, key)| {
             *problem.compatible[i]
                 .iter()
-                .find(|p| problem.gated[p.candidate].candidate.key == *key)
+                .find(|p| problem.gated[p.candidate].candidate.key == MapKey(*key))
                 .expect("pairing passes the loose gate")
         })
         .collect();
@@ -156,7 +161,7 @@ fn nn_takes_the_wrong_landmark_where_jcbb_takes_the_right_one() {
     assert!(joint_d2(&observed, &map, sigma, &[2, 1]) <= gate_2);
 
     let nn = run(Method::Nn, &observed, &map, sigma);
-    assert_eq!(nn, [Target::Existing(1), Target::Existing(2)], "nn: greedy");
+    assert_eq!(nn, [existing(1), existing(2)], "nn: greedy");
     let jcbb = associate_detailed(
         Method::Jcbb,
         &observed,
@@ -164,10 +169,7 @@ fn nn_takes_the_wrong_landmark_where_jcbb_takes_the_right_one() {
         sigma,
         &AssociationConfig::default(),
     );
-    assert_eq!(
-        targets(&jcbb.decisions),
-        [Target::Existing(2), Target::Existing(1)]
-    );
+    assert_eq!(targets(&jcbb.decisions), [existing(2), existing(1)]);
     assert!((jcbb.joint_d2 - 30.0).abs() < D2_TOL);
     assert!((jcbb.decisions[0].score - 15.0).abs() < D2_TOL);
     assert!(!jcbb.fell_back_to_nn);
@@ -196,7 +198,7 @@ fn jcbb_uses_the_shared_shift_that_nn_cannot_see() {
     let candidates = vec![candidate(1, 5, l1, p), candidate(2, 5, l2, p)];
     let correlated = Map {
         candidates: candidates.clone(),
-        cross: vec![((1, 2), p)],
+        cross: vec![((MapKey(1), MapKey(2)), p)],
     };
     let independent = Map {
         candidates,
@@ -229,9 +231,9 @@ fn jcbb_uses_the_shared_shift_that_nn_cannot_see() {
 
     assert_eq!(
         run(Method::Nn, &observed, &correlated, sigma),
-        [Target::Existing(2), Target::Existing(1)]
+        [existing(2), existing(1)]
     );
-    let truth = [Target::Existing(1), Target::Existing(2)];
+    let truth = [existing(1), existing(2)];
     let with_cross = associate_detailed(
         Method::Jcbb,
         &observed,
@@ -260,15 +262,15 @@ fn id_trusts_a_reused_id_that_geometry_rules_out() {
         tag_id: 5,
         corners: shifted(&here, &CornerVector::repeat(0.3)),
     }];
-    assert_eq!(run(Method::Id, &seen, &map, 0.5), [Target::Existing(1)]);
-    assert_eq!(run(Method::Nn, &seen, &map, 0.5), [Target::Existing(2)]);
-    assert_eq!(run(Method::Jcbb, &seen, &map, 0.5), [Target::Existing(2)]);
+    assert_eq!(run(Method::Id, &seen, &map, 0.5), [existing(1)]);
+    assert_eq!(run(Method::Nn, &seen, &map, 0.5), [existing(2)]);
+    assert_eq!(run(Method::Jcbb, &seen, &map, 0.5), [existing(2)]);
     // Only the far one mapped: the detection is a second physical tag with id 5.
     let map = Map {
         candidates: vec![candidate(1, 5, far, p)],
         ..Map::default()
     };
-    assert_eq!(run(Method::Id, &seen, &map, 0.5), [Target::Existing(1)]);
+    assert_eq!(run(Method::Id, &seen, &map, 0.5), [existing(1)]);
     for method in [Method::Nn, Method::Jcbb] {
         let d = associate(method, &seen, &map, 0.5, &AssociationConfig::default());
         assert_eq!(d[0].target, Target::New, "{method}");
@@ -289,8 +291,8 @@ fn gate_accepts_rejects_or_calls_it_new() {
     assert!((config.new_landmark_threshold() - CHI2_8DOF_999999).abs() < 1e-9);
     // (d², expected target under nn and jcbb)
     for (d2, expected) in [
-        (10.0, Target::Existing(3)),
-        (20.0, Target::Existing(3)),
+        (10.0, existing(3)),
+        (20.0, existing(3)),
         (21.0, Target::Reject),
         (42.0, Target::Reject),
         (43.0, Target::New),
@@ -311,7 +313,7 @@ fn gate_accepts_rejects_or_calls_it_new() {
             let score = if expected == Target::New { 0.0 } else { d2 };
             assert!((decision.score - score).abs() < 1e-6 * d2, "{decision:?}");
         }
-        assert_eq!(run(Method::Id, &seen, &map, 1.0), [Target::Existing(3)]);
+        assert_eq!(run(Method::Id, &seen, &map, 1.0), [existing(3)]);
     }
 }
 
@@ -378,14 +380,14 @@ fn one_landmark_is_taken_once_and_the_runner_up_rejected() {
     for method in [Method::Nn, Method::Jcbb] {
         assert_eq!(
             run(method, &seen, &map, 1.0),
-            [Target::Reject, Target::Existing(8)],
+            [Target::Reject, existing(8)],
             "{method}"
         );
     }
     // The naive baseline gives both detections the landmark.
     assert_eq!(
         run(Method::Id, &seen, &map, 1.0),
-        [Target::Existing(8), Target::Existing(8)]
+        [existing(8), existing(8)]
     );
 }
 
@@ -423,7 +425,7 @@ fn decisions_do_not_depend_on_candidate_order_and_ties_go_to_the_smaller_key() {
         for decisions in &all {
             assert_eq!(
                 targets(decisions),
-                [Target::Existing(3), Target::Existing(5)],
+                [existing(3), existing(5)],
                 "rotation {rotation}"
             );
         }
@@ -471,7 +473,7 @@ fn node_cap_falls_back_to_nn() {
     assert!(full.jcbb_nodes > 120, "{}", full.jcbb_nodes);
     assert_eq!(
         targets(&full.decisions),
-        (0..5).map(Target::Existing).collect::<Vec<_>>()
+        (0..5).map(existing).collect::<Vec<_>>()
     );
     let capped_config = AssociationConfig {
         max_nodes: 10,

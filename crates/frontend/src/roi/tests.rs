@@ -20,7 +20,7 @@ fn square(x0: f64, y0: f64, side: f64) -> [Vector2<f64>; 4] {
 
 fn candidate(tag_id: u32, corners: [Vector2<f64>; 4], sigma: f64) -> Candidate {
     Candidate {
-        key: tag_id,
+        key: MapKey(tag_id),
         tag_id,
         predicted: corners,
         covariance: SMatrix::<f64, 8, 8>::identity() * sigma * sigma,

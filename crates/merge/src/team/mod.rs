@@ -13,7 +13,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{Matrix3, Matrix4, Vector3};
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 use nekton_seif::PositionFusion;
 use rayon::prelude::*;
 
@@ -93,7 +93,7 @@ impl Default for TeamConfig {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MapEntry {
     /// The robot's key.
-    pub key: u32,
+    pub key: MapKey,
     /// Tag id.
     pub tag_id: u32,
     /// Mean `T_M_T`.
@@ -139,11 +139,11 @@ pub trait Member: Send {
     /// How many landmarks that map has (cheap: decides whether to try an alignment again).
     fn nav_size(&self) -> usize;
     /// Adds a landmark known only from another robot at `pose`; returns its new key.
-    fn import(&mut self, tag_id: u32, pose: Pose) -> u32;
+    fn import(&mut self, tag_id: u32, pose: Pose) -> MapKey;
     /// Fuses position information into the navigation filter.
     fn fuse(&mut self, fusions: &[PositionFusion]);
     /// Whether the robot has measured landmark `key` (of its navigation map) itself.
-    fn observed(&self, key: u32) -> bool;
+    fn observed(&self, key: MapKey) -> bool;
 }
 
 /// A landmark named across the team: (robot index, that robot's key).
@@ -152,12 +152,12 @@ pub struct LandmarkRef {
     /// The robot that mapped it (its index in the team).
     pub robot: usize,
     /// That robot's key for it.
-    pub key: u32,
+    pub key: MapKey,
 }
 
 impl LandmarkRef {
     /// Robot `robot`'s landmark `key`.
-    pub fn new(robot: usize, key: u32) -> Self {
+    pub fn new(robot: usize, key: MapKey) -> Self {
         Self { robot, key }
     }
 }
@@ -219,7 +219,7 @@ pub struct MergeEvent {
     /// Bytes of this source's summaries the receiver had decoded since the previous event.
     pub bytes: usize,
     /// The source's landmarks the receiver held (had received) at the event, by key.
-    pub held: Vec<u32>,
+    pub held: Vec<MapKey>,
 }
 
 /// A merge as merges.jsonl states it (see [`Team::merge_records`]).
@@ -270,7 +270,7 @@ pub struct TeamStats {
 /// What a receiver has fused of one source landmark.
 #[derive(Debug, Clone, Copy)]
 struct Fused {
-    local: u32,
+    local: MapKey,
     /// The term added, `None` until fused.
     term: Option<(Vector3<f64>, Matrix3<f64>)>,
     /// Whether `local` was imported for it (else a match).
@@ -311,15 +311,15 @@ struct Sent {
 #[derive(Debug, Default)]
 struct RobotState {
     /// Latest entry per source and key, in the source's frame.
-    store: Vec<BTreeMap<u32, (u32, LandmarkEntry)>>,
-    dirty: Vec<BTreeSet<u32>>,
+    store: Vec<BTreeMap<MapKey, (u32, LandmarkEntry)>>,
+    dirty: Vec<BTreeSet<MapKey>>,
     link: Vec<Option<Link>>,
-    fused: Vec<BTreeMap<u32, Fused>>,
+    fused: Vec<BTreeMap<MapKey, Fused>>,
     /// Per source: how many of its terms are on landmarks this robot has measured itself (the
     /// terms that share the conservative weight, see [`Team::process`]).
     coupled: Vec<usize>,
     /// Local keys imported: local → origin.
-    origin: BTreeMap<u32, LandmarkRef>,
+    origin: BTreeMap<MapKey, LandmarkRef>,
     /// Per destination: what was sent, by source landmark.
     sent: Vec<BTreeMap<LandmarkRef, Sent>>,
     bytes_from: Vec<usize>,
@@ -367,7 +367,7 @@ fn symmetric(m: &Matrix3<f64>) -> Matrix3<f64> {
 }
 
 /// Robot `j`'s name of its landmark `local`: the origin of an import, else its own.
-fn name_in(r: &RobotState, j: usize, local: u32) -> LandmarkRef {
+fn name_in(r: &RobotState, j: usize, local: MapKey) -> LandmarkRef {
     r.origin
         .get(&local)
         .copied()

@@ -4,7 +4,7 @@
 use std::collections::BTreeSet;
 
 use nalgebra::Matrix4;
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 use nekton_seif::PositionFusion;
 
 use super::*;
@@ -36,7 +36,7 @@ impl Team {
         }
     }
 
-    pub(super) fn name(&self, j: usize, local: u32) -> LandmarkRef {
+    pub(super) fn name(&self, j: usize, local: MapKey) -> LandmarkRef {
         name_in(&self.robots[j], j, local)
     }
 
@@ -144,7 +144,8 @@ impl Team {
                                 &cfg.align,
                             ),
                         };
-                        let taken: BTreeSet<u32> = r.fused[s].values().map(|f| f.local).collect();
+                        let taken: BTreeSet<MapKey> =
+                            r.fused[s].values().map(|f| f.local).collect();
                         for (mine_key, src_key) in matches {
                             if taken.contains(&mine_key) {
                                 continue;
@@ -164,7 +165,7 @@ impl Team {
         let Some(link) = r.link[s] else {
             return;
         };
-        let keys: Vec<u32> = if realigned {
+        let keys: Vec<MapKey> = if realigned {
             r.store[s].keys().copied().collect()
         } else {
             std::mem::take(&mut r.dirty[s]).into_iter().collect()
@@ -223,7 +224,7 @@ impl Team {
             };
             // A landmark arriving after the alignment: gate it against the map.
             let pts = nav_points.get_or_insert_with(Vec::new);
-            let taken: BTreeSet<u32> = r.fused[s].values().map(|f| f.local).collect();
+            let taken: BTreeSet<MapKey> = r.fused[s].values().map(|f| f.local).collect();
             let candidates: Vec<MapPoint> = pts
                 .iter()
                 .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
@@ -281,7 +282,7 @@ impl Team {
         // couple to its pose and to each other — is fused with information Λ_i / m: never more
         // than the source knows. A landmark known only from the source couples to nothing else
         // here and keeps its full marginal. When m changes, every coupled term is re-weighted.
-        let coupled: BTreeSet<u32> = r.fused[s]
+        let coupled: BTreeSet<MapKey> = r.fused[s]
             .iter()
             .filter(|(_, f)| member.observed(f.local))
             .map(|(k, _)| *k)
@@ -291,7 +292,7 @@ impl Team {
         } else {
             1
         };
-        let mut keys: BTreeSet<u32> = keys.into_iter().collect();
+        let mut keys: BTreeSet<MapKey> = keys.into_iter().collect();
         if coupled.len() != r.coupled[s] {
             r.coupled[s] = coupled.len();
             keys.extend(coupled.iter().copied());

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use nalgebra::Matrix3;
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 
 use super::*;
 
@@ -102,7 +102,7 @@ impl Team {
     }
 
     /// What robot `j` has fused of `s`: (source key, local key, information added).
-    pub fn fused_terms(&self, j: usize, s: usize) -> Vec<(u32, u32, Option<Matrix3<f64>>)> {
+    pub fn fused_terms(&self, j: usize, s: usize) -> Vec<(MapKey, MapKey, Option<Matrix3<f64>>)> {
         self.robots[j].fused[s]
             .iter()
             .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))

@@ -35,7 +35,7 @@ impl Team {
         let version = r.version;
         for e in own_map {
             let sigma = e.position_cov.trace().max(0.0).sqrt();
-            if e.key > u32::from(u16::MAX)
+            if e.key.0 > u32::from(u16::MAX)
                 || e.tag_id > u32::from(u16::MAX)
                 || sigma > self.cfg.max_sigma_m
             {
@@ -69,7 +69,7 @@ impl Team {
     ) -> Option<(usize, u32, Vec<LandmarkEntry>)> {
         let r = &self.robots[i];
         // Own summary first at equal priority, then oldest sent, then key.
-        let mut ranked: Vec<(u8, usize, usize, usize, u32, u32)> = Vec::new();
+        let mut ranked: Vec<(u8, usize, usize, usize, MapKey, u32)> = Vec::new();
         for s in 0..self.n {
             if s == j {
                 continue;

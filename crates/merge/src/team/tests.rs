@@ -16,7 +16,7 @@ use crate::align;
 use crate::topology::{LinkRow, Topology};
 
 /// A navigation map in information form: key → (tag id, Λ, η).
-type NavMap = BTreeMap<u32, (u32, Matrix3<f64>, Vector3<f64>)>;
+type NavMap = BTreeMap<MapKey, (u32, Matrix3<f64>, Vector3<f64>)>;
 
 /// A robot whose own map is fixed noisy measurements of true landmarks in its frame, and whose
 /// navigation map is own information plus what was fused (information form, exact).
@@ -36,7 +36,7 @@ struct Fake {
 }
 
 impl Fake {
-    fn estimate(&self, key: u32) -> (Vector3<f64>, Matrix3<f64>) {
+    fn estimate(&self, key: MapKey) -> (Vector3<f64>, Matrix3<f64>) {
         let (_, l, eta) = self.nav[&key];
         let c = l.try_inverse().unwrap();
         (c * eta, l)
@@ -85,8 +85,8 @@ impl Member for Fake {
     fn nav_size(&self) -> usize {
         self.nav.len()
     }
-    fn import(&mut self, tag_id: u32, pose: Pose) -> u32 {
-        let key = self.next;
+    fn import(&mut self, tag_id: u32, pose: Pose) -> MapKey {
+        let key = MapKey(self.next);
         self.next += 1;
         let l = Matrix3::identity() * 1e-6;
         self.nav.insert(key, (tag_id, l, l * pose.translation));
@@ -100,8 +100,8 @@ impl Member for Fake {
             }
         }
     }
-    fn observed(&self, key: u32) -> bool {
-        (key as usize) < self.own.len()
+    fn observed(&self, key: MapKey) -> bool {
+        (key.0 as usize) < self.own.len()
     }
 }
 
@@ -143,7 +143,7 @@ fn world(
                     rng.random_range(-1.0..1.0),
                 ) * SIGMA;
                 let z = world_from_map.inverse().transform_point(p) + noise;
-                let key = u32::try_from(own.len()).unwrap();
+                let key = MapKey(u32::try_from(own.len()).unwrap());
                 let cov = Matrix3::identity() * SIGMA * SIGMA;
                 own.push(MapEntry {
                     key,
@@ -267,7 +267,7 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
     let b_from_a = frames[1].inverse() * frames[0];
     let mut shared = 0;
     for (src_key, local, _) in team.fused_terms(1, 0) {
-        let a = &before[0].own[src_key as usize];
+        let a = &before[0].own[src_key.0 as usize];
         let za = b_from_a.transform_point(&a.pose.translation);
         let la = a.position_cov.try_inverse().unwrap();
         let (est, info) = fakes[1].estimate(local);
@@ -336,7 +336,7 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
     let mut by_three = 0;
     for j in 0..3 {
         // Per local landmark: the sources' terms fused on it (source, its key).
-        let mut terms: BTreeMap<u32, Vec<(usize, u32)>> = BTreeMap::new();
+        let mut terms: BTreeMap<MapKey, Vec<(usize, MapKey)>> = BTreeMap::new();
         for s in (0..3).filter(|&s| s != j) {
             for (src_key, local, info) in team.fused_terms(j, s) {
                 assert!(
@@ -355,14 +355,15 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
                 fakes[far].own.len()
             );
         }
-        let mut local_of_truth: BTreeMap<usize, u32> = BTreeMap::new();
+        let mut local_of_truth: BTreeMap<usize, MapKey> = BTreeMap::new();
         for (&local, sources) in &terms {
             // Which physical landmark each term and the local landmark are.
             let truths: Vec<usize> = sources
                 .iter()
-                .map(|&(s, k)| fakes[s].truth[k as usize])
+                .map(|&(s, k)| fakes[s].truth[k.0 as usize])
                 .chain(
-                    ((local as usize) < fakes[j].own.len()).then(|| fakes[j].truth[local as usize]),
+                    ((local.0 as usize) < fakes[j].own.len())
+                        .then(|| fakes[j].truth[local.0 as usize]),
                 )
                 .collect();
             assert!(
@@ -376,7 +377,11 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
             );
             for own_local in 0..u32::try_from(fakes[j].own.len()).unwrap() {
                 if fakes[j].truth[own_local as usize] == truths[0] {
-                    assert_eq!(own_local, local, "robot {j}: its own landmark duplicated");
+                    assert_eq!(
+                        MapKey(own_local),
+                        local,
+                        "robot {j}: its own landmark duplicated"
+                    );
                 }
             }
             // The central combination: the receiver's own information (or the import's weak
@@ -384,7 +389,7 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
             let measured: Vec<(Vector3<f64>, Matrix3<f64>)> = sources
                 .iter()
                 .map(|&(s, k)| {
-                    let e = &fakes[s].own[k as usize];
+                    let e = &fakes[s].own[k.0 as usize];
                     let z = (frames[j].inverse() * frames[s]).transform_point(&e.pose.translation);
                     (z, e.position_cov.try_inverse().unwrap())
                 })
@@ -462,14 +467,14 @@ fn geometric_merge_beats_trusting_ids() {
                 rec.matched
             {
                 let pa = if ra == 0 {
-                    truth_a[ka as usize]
+                    truth_a[ka.0 as usize]
                 } else {
-                    truth_b[ka as usize]
+                    truth_b[ka.0 as usize]
                 };
                 let pb = if rb == 0 {
-                    truth_a[kb as usize]
+                    truth_a[kb.0 as usize]
                 } else {
-                    truth_b[kb as usize]
+                    truth_b[kb.0 as usize]
                 };
                 pairs += 1;
                 if (pa - pb).norm() < 0.3 {
@@ -640,12 +645,12 @@ fn coupled_terms_share_one_weight_and_imports_keep_theirs() {
     let sent = fakes[0].own.clone();
     run(&mut team, &topo, &mut fakes, None);
     let terms = team.fused_terms(1, 0);
-    let m = terms.iter().filter(|t| t.1 < own_b).count();
+    let m = terms.iter().filter(|t| t.1.0 < own_b).count();
     assert!(m >= 5, "{m} shared landmarks");
     assert!(terms.len() > m, "some landmarks imported");
     for (src_key, local, info) in terms {
-        let la = sent[src_key as usize].position_cov.try_inverse().unwrap();
-        let want = if local < own_b { la / m as f64 } else { la };
+        let la = sent[src_key.0 as usize].position_cov.try_inverse().unwrap();
+        let want = if local.0 < own_b { la / m as f64 } else { la };
         let info = info.unwrap();
         assert!(
             (info.trace() - want.trace()).abs() <= 1e-2 * want.trace(),

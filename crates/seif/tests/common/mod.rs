@@ -3,7 +3,7 @@
 #![allow(dead_code, clippy::unwrap_used)]
 
 use nalgebra::{Matrix6, Vector2, Vector3, Vector6};
-use nekton_geom::Pose;
+use nekton_geom::{MapKey, Pose};
 use nekton_scenario::Scenario;
 use nekton_scenario::rng::{StreamRng, gaussian};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
@@ -59,7 +59,7 @@ pub fn inputs(s: &Scenario, sim: &Simulation, r: &RobotSim) -> Inputs {
                         c + Vector2::new(gaussian(&mut rng), gaussian(&mut rng)) * CORNER_SIGMA_PX
                     });
                     TagObservation {
-                        key: l.landmark,
+                        key: MapKey(l.landmark),
                         size_m: tag.size_m,
                         corners,
                         camera_from_tag: truth.retract(&g6(&mut rng, PNP_SIGMA)),

@@ -35,7 +35,10 @@ fn random_frame(seed: u64) -> (Vec<Observed>, Map, Map) {
     for a in 0..n_candidates {
         for b in a + 1..n_candidates {
             cross.push((
-                (u32::try_from(a).unwrap(), u32::try_from(b).unwrap()),
+                (
+                    MapKey(u32::try_from(a).unwrap()),
+                    MapKey(u32::try_from(b).unwrap()),
+                ),
                 jacobians[a] * jacobians[b].transpose(),
             ));
         }

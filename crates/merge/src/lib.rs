@@ -1,6 +1,7 @@
 //! Multi-robot SLAM after Kroetsch & Clark (merge maps when in acoustic range) and Dong & Luo
 //! (fusion follows the network topology A(t), D(t)).
 //!
+//! - [`robot`]: [`RobotIndex`], a robot's index in the team (one byte on the wire).
 //! - [`topology`]: `comm/links.csv` as adjacency A(t) and link strength D(t) per slot.
 //! - [`wire`]: map summaries as bytes on the wire: quantised, self-contained packets within the
 //!   modem's byte budget, with a checksum.
@@ -10,6 +11,9 @@
 //!   matches and fuses without counting any information twice.
 
 pub mod align;
+pub mod robot;
 pub mod team;
 pub mod topology;
 pub mod wire;
+
+pub use robot::RobotIndex;

@@ -8,6 +8,8 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
+use crate::RobotIndex;
+
 /// One row of `comm/links.csv`: the link from one robot to another in one comm slot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkRow {
@@ -47,25 +49,36 @@ pub struct Slot {
 
 impl Slot {
     /// The link `from → to`, if the file has a row for it.
-    pub fn link(&self, from: usize, to: usize) -> Option<&LinkState> {
-        self.links.get(from)?.get(to)?.as_ref()
+    pub fn link(&self, from: RobotIndex, to: RobotIndex) -> Option<&LinkState> {
+        self.at(from.get(), to.get())
     }
 
     /// Whether a packet `from → to` arrived in this slot.
-    pub fn delivered(&self, from: usize, to: usize) -> bool {
+    pub fn delivered(&self, from: RobotIndex, to: RobotIndex) -> bool {
         self.link(from, to).is_some_and(|l| l.delivered)
     }
 
     /// Adjacency A: `A[(from, to)] = 1` where the link delivered, else 0.
     pub fn adjacency(&self) -> DMatrix<f64> {
         let n = self.links.len();
-        DMatrix::from_fn(n, n, |i, j| if self.delivered(i, j) { 1.0 } else { 0.0 })
+        DMatrix::from_fn(n, n, |i, j| {
+            if self.at(i, j).is_some_and(|l| l.delivered) {
+                1.0
+            } else {
+                0.0
+            }
+        })
     }
 
     /// Strength D: `D[(from, to)]` = the link's strength, 0 where there is no row.
     pub fn strength(&self) -> DMatrix<f64> {
         let n = self.links.len();
-        DMatrix::from_fn(n, n, |i, j| self.link(i, j).map_or(0.0, |l| l.strength))
+        DMatrix::from_fn(n, n, |i, j| self.at(i, j).map_or(0.0, |l| l.strength))
+    }
+
+    /// The link at matrix position `(i, j)`.
+    fn at(&self, i: usize, j: usize) -> Option<&LinkState> {
+        self.links.get(i)?.get(j)?.as_ref()
     }
 }
 
@@ -246,8 +259,11 @@ impl Topology {
     }
 
     /// Index of a robot by name.
-    pub fn index_of(&self, robot: &str) -> Option<usize> {
-        self.robots.iter().position(|r| r == robot)
+    pub fn index_of(&self, robot: &str) -> Option<RobotIndex> {
+        self.robots
+            .iter()
+            .position(|r| r == robot)
+            .and_then(RobotIndex::new)
     }
 
     /// Time-respecting reachability through delivered links, over slots `0..=upto_slot` (clamped
@@ -269,7 +285,7 @@ impl Topology {
                         continue;
                     }
                     for (to, cell) in row.iter_mut().enumerate() {
-                        if slot.delivered(relay, to) {
+                        if slot.at(relay, to).is_some_and(|l| l.delivered) {
                             *cell = true;
                         }
                     }
@@ -318,9 +334,10 @@ mod tests {
         assert_eq!(a[(1, 0)], 0.0, "not delivered");
         assert_eq!(d[(1, 0)], 0.25, "strength is there even when not delivered");
         assert_eq!(d[(0, 2)], 0.0, "no row");
-        assert!(topo.slots[0].link(0, 2).is_none());
-        assert!(topo.slots[1].link(1, 2).unwrap().delivered);
-        assert_eq!(topo.index_of("auv2"), Some(2));
+        let robot = |i| RobotIndex::new(i).unwrap();
+        assert!(topo.slots[0].link(robot(0), robot(2)).is_none());
+        assert!(topo.slots[1].link(robot(1), robot(2)).unwrap().delivered);
+        assert_eq!(topo.index_of("auv2"), Some(robot(2)));
         assert_eq!(topo.index_of("auv9"), None);
     }
 

@@ -22,6 +22,8 @@ use nalgebra::{Matrix3, Rotation3, SymmetricEigen, UnitQuaternion, Vector3};
 use nekton_geom::MapKey;
 use thiserror::Error;
 
+use crate::RobotIndex;
+
 /// First byte of every packet.
 pub const MAGIC: u8 = 0x4E;
 /// Format version this module writes and reads.
@@ -34,7 +36,7 @@ pub const ENTRY_BYTES: usize = 28;
 pub const MAX_ENTRIES: usize = 255;
 
 /// Most robots in a team: packets name the sender and the source in one byte each.
-pub const MAX_ROBOTS: usize = 256;
+pub const MAX_ROBOTS: usize = RobotIndex::MAX + 1;
 /// Default modem packet size, bytes.
 pub const DEFAULT_MAX_BYTES: usize = 192;
 /// Position quantum, metres.
@@ -114,10 +116,10 @@ pub struct LandmarkEntry {
 /// One modem packet: part `part` of `parts` of the summary `version` of `source`'s map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Packet {
-    /// Transmitter's robot index.
-    pub sender: u8,
+    /// Transmitter.
+    pub sender: RobotIndex,
     /// Robot whose map this is (≠ sender when relayed).
-    pub source: u8,
+    pub source: RobotIndex,
     /// The source's summary version, increasing.
     pub version: u32,
     /// The sender's packet counter.
@@ -204,8 +206,8 @@ pub fn encode(p: &Packet) -> Result<Vec<u8>, WireError> {
     let mut out = Vec::with_capacity(p.encoded_len());
     out.push(MAGIC);
     out.push(FORMAT_VERSION);
-    out.push(p.sender);
-    out.push(p.source);
+    out.push(p.sender.byte());
+    out.push(p.source.byte());
     out.extend_from_slice(&p.version.to_le_bytes());
     out.extend_from_slice(&p.seq.to_le_bytes());
     out.extend_from_slice(&p.part.to_le_bytes());
@@ -273,8 +275,8 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
         .map(decode_entry)
         .collect();
     Ok(Packet {
-        sender: body[2],
-        source: body[3],
+        sender: RobotIndex::from_byte(body[2]),
+        source: RobotIndex::from_byte(body[3]),
         version: u32_at(4),
         seq: u32_at(8),
         part,
@@ -291,8 +293,8 @@ pub fn decode(bytes: &[u8]) -> Result<Packet, WireError> {
 /// At most `u16::MAX` packets are made; entries beyond that are left out (far more than a
 /// summary of 16-bit keys at one entry per packet needs, so only a degenerate `max_bytes` hits it).
 pub fn fragment(
-    sender: u8,
-    source: u8,
+    sender: RobotIndex,
+    source: RobotIndex,
     version: u32,
     first_seq: u32,
     entries: &[LandmarkEntry],
@@ -507,6 +509,10 @@ mod tests {
         (info + info.transpose()) * 0.5
     }
 
+    fn robot(i: u8) -> RobotIndex {
+        RobotIndex::from_byte(i)
+    }
+
     fn entry(key: u32) -> LandmarkEntry {
         LandmarkEntry {
             key: MapKey(key),
@@ -519,8 +525,8 @@ mod tests {
 
     fn packet(n: usize) -> Packet {
         Packet {
-            sender: 1,
-            source: 2,
+            sender: robot(1),
+            source: robot(2),
             version: 77,
             seq: 1234,
             part: 0,
@@ -644,25 +650,32 @@ mod tests {
     #[test]
     fn fragment_makes_self_contained_packets_within_budget() {
         let entries: Vec<_> = (0..20).map(entry).collect();
-        let packets = fragment(3, 1, 9, 100, &entries, DEFAULT_MAX_BYTES);
+        let packets = fragment(robot(3), robot(1), 9, 100, &entries, DEFAULT_MAX_BYTES);
         assert_eq!(packets.len(), 4, "20 entries at 6 per packet");
         let mut keys = Vec::new();
         for (i, p) in packets.iter().enumerate() {
             let bytes = encode(p).unwrap();
             assert!(bytes.len() <= DEFAULT_MAX_BYTES);
             let q = decode(&bytes).unwrap();
-            assert_eq!((q.sender, q.source, q.version), (3, 1, 9));
+            assert_eq!((q.sender, q.source, q.version), (robot(3), robot(1), 9));
             let i = u16::try_from(i).unwrap();
             assert_eq!((q.part, q.parts, q.seq), (i, 4, 100 + u32::from(i)));
             keys.extend(q.landmarks.iter().map(|l| l.key));
         }
         assert_eq!(keys, (0..20).map(MapKey).collect::<Vec<_>>());
-        let empty = fragment(0, 0, 1, 0, &[], DEFAULT_MAX_BYTES);
+        let empty = fragment(robot(0), robot(0), 1, 0, &[], DEFAULT_MAX_BYTES);
         assert_eq!(empty.len(), 1);
         assert!(empty[0].landmarks.is_empty());
-        assert!(fragment(0, 0, 1, 0, &entries, HEADER_BYTES + 5).is_empty());
-        assert!(fragment(0, 0, 1, 0, &[], 10).is_empty());
-        let wrap = fragment(0, 0, 1, u32::MAX, &entries[..7], DEFAULT_MAX_BYTES);
+        assert!(fragment(robot(0), robot(0), 1, 0, &entries, HEADER_BYTES + 5).is_empty());
+        assert!(fragment(robot(0), robot(0), 1, 0, &[], 10).is_empty());
+        let wrap = fragment(
+            robot(0),
+            robot(0),
+            1,
+            u32::MAX,
+            &entries[..7],
+            DEFAULT_MAX_BYTES,
+        );
         assert_eq!((wrap[0].seq, wrap[1].seq), (u32::MAX, 0));
     }
 
@@ -753,8 +766,8 @@ mod tests {
         )
             .prop_flat_map(|(sender, source, version, seq, parts, landmarks)| {
                 (0..parts).prop_map(move |part| Packet {
-                    sender,
-                    source,
+                    sender: RobotIndex::from_byte(sender),
+                    source: RobotIndex::from_byte(source),
                     version,
                     seq,
                     part,

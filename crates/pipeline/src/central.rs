@@ -28,6 +28,7 @@ use std::time::Instant;
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use nekton_dataset::{DatasetDir, LandmarkKey, MapLandmarkRow, MergeRecord, Nanos, TagId};
 use nekton_geom::Pose;
+use nekton_merge::RobotIndex;
 use nekton_merge::topology::{Slot, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::pipeline::{self, Stepper};
@@ -114,10 +115,13 @@ impl CentralInput {
 /// than one link's worth of information enters. D is a function of range and so usually the
 /// same both ways, where max, mean and either one agree; the mean over both directions
 /// (counting an undelivered one as 0) would instead halve a one-way pair's weight.
-fn pair_strengths(slot: &Slot, n: usize) -> Vec<(usize, usize, f64)> {
+///
+/// `n` is the slot's robot count, at most [`nekton_merge::wire::MAX_ROBOTS`] (a [`Topology`]
+/// holds no more).
+fn pair_strengths(slot: &Slot, n: usize) -> Vec<(RobotIndex, RobotIndex, f64)> {
     let mut out = Vec::new();
-    for k in 0..n {
-        for j in k + 1..n {
+    for k in RobotIndex::first(n) {
+        for j in RobotIndex::first(n).skip(k.get() + 1) {
             let strength = [(j, k), (k, j)]
                 .iter()
                 .filter_map(|&(from, to)| slot.link(from, to))
@@ -210,6 +214,7 @@ pub fn run_central(
             let var = opts.coupling_sigma_m.powi(2) * inflation;
             for (k, j, strength) in pair_strengths(slot, data.len()) {
                 let info = Matrix2::identity() * (strength / var);
+                let (k, j) = (k.get(), j.get());
                 joint.relative_position(k, j, c.offsets[j] - c.offsets[k], &info);
                 factors += 1;
             }
@@ -319,6 +324,14 @@ mod tests {
         Slot { t_ns: 0, links: m }
     }
 
+    /// [`pair_strengths`] with plain indices.
+    fn pairs(slot: &Slot, n: usize) -> Vec<(usize, usize, f64)> {
+        pair_strengths(slot, n)
+            .into_iter()
+            .map(|(k, j, s)| (k.get(), j.get(), s))
+            .collect()
+    }
+
     /// Both directions delivered: one factor for the pair, at the stronger link's weight; one
     /// direction: that link's; none delivered, or no strength: none.
     #[test]
@@ -336,12 +349,9 @@ mod tests {
                 (2, 3, 0.4, true),
             ],
         );
-        assert_eq!(
-            pair_strengths(&s, 4),
-            vec![(0, 1, 0.8), (1, 2, 0.5), (2, 3, 0.4)]
-        );
+        assert_eq!(pairs(&s, 4), vec![(0, 1, 0.8), (1, 2, 0.5), (2, 3, 0.4)]);
         // Symmetric strength, both delivered: the weight of one link, not two.
         let s = slot(2, &[(0, 1, 0.9, true), (1, 0, 0.9, true)]);
-        assert_eq!(pair_strengths(&s, 2), vec![(0, 1, 0.9)]);
+        assert_eq!(pairs(&s, 2), vec![(0, 1, 0.9)]);
     }
 }

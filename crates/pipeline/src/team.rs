@@ -15,6 +15,7 @@ use nekton_dataset::{
     MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
 };
 use nekton_geom::{MapKey, Pose};
+use nekton_merge::RobotIndex;
 use nekton_merge::team::{LandmarkRef, MapEntry, Member, MergeMethod, Team, TeamConfig, UnionFind};
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
@@ -600,9 +601,10 @@ pub fn run_team(
         classes.union(a, b);
     }
     let mut map = Vec::new();
-    let mut written: BTreeSet<(usize, LandmarkRef)> = BTreeSet::new();
+    let mut written: BTreeSet<(RobotIndex, LandmarkRef)> = BTreeSet::new();
     let mut outcomes = Vec::new();
-    for (i, mut r) in runs.into_iter().enumerate() {
+    for (me, mut r) in team.robots().zip(runs) {
+        let i = me.get();
         let (root, root_from_me) = frames[i];
         let rot = root_from_me.rotation.to_rotation_matrix();
         // The robot's own landmarks: those it observed (exactly the own-map filter's keys).
@@ -613,7 +615,7 @@ pub fn run_team(
             if !own_keys.contains(&key) && r.imported.contains(&key) {
                 continue;
             }
-            let class = classes.find(LandmarkRef::new(i, key));
+            let class = classes.find(LandmarkRef::new(me, key));
             if !written.insert((root, class)) {
                 continue;
             }
@@ -655,8 +657,9 @@ pub fn run_team(
         ));
     }
 
+    let name = |i: RobotIndex| names[i.get()].clone();
     let key = |l: LandmarkRef| LandmarkKey {
-        robot: names[l.robot].clone(),
+        robot: name(l.robot),
         index: l.key.0,
     };
     let merges: Vec<MergeRecord> = team
@@ -664,7 +667,7 @@ pub fn run_team(
         .into_iter()
         .map(|m| MergeRecord {
             timestamp: Nanos(m.t_ns),
-            robots: [names[m.a].clone(), names[m.b].clone()],
+            robots: [name(m.a), name(m.b)],
             matched: m.matched.iter().map(|(x, y)| [key(*x), key(*y)]).collect(),
             a_from_b: m.a_from_b.to_isometry(),
             bytes: m.bytes as u64,
@@ -676,8 +679,8 @@ pub fn run_team(
         .iter()
         .map(|c| CommRecord {
             timestamp: Nanos(c.t_ns),
-            from: names[c.from].clone(),
-            to: names[c.to].clone(),
+            from: name(c.from),
+            to: name(c.to),
             bytes: c.bytes as u64,
             kind: c.kind.as_str().to_owned(),
             delivered: c.delivered,
@@ -686,7 +689,7 @@ pub fn run_team(
     let mut lines = Vec::new();
     if teamwork {
         let st = team.stats;
-        let mut teams: BTreeMap<usize, Vec<&str>> = BTreeMap::new();
+        let mut teams: BTreeMap<RobotIndex, Vec<&str>> = BTreeMap::new();
         for (i, (root, _)) in frames.iter().enumerate() {
             teams.entry(*root).or_default().push(&names[i]);
         }

@@ -17,6 +17,7 @@ use nekton_geom::{MapKey, Pose};
 use nekton_seif::PositionFusion;
 use rayon::prelude::*;
 
+use crate::RobotIndex;
 use crate::align::{AlignConfig, MapPoint};
 use crate::topology::Slot;
 use crate::wire::LandmarkEntry;
@@ -149,15 +150,15 @@ pub trait Member: Send {
 /// A landmark named across the team: (robot index, that robot's key).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct LandmarkRef {
-    /// The robot that mapped it (its index in the team).
-    pub robot: usize,
+    /// The robot that mapped it.
+    pub robot: RobotIndex,
     /// That robot's key for it.
     pub key: MapKey,
 }
 
 impl LandmarkRef {
     /// Robot `robot`'s landmark `key`.
-    pub fn new(robot: usize, key: MapKey) -> Self {
+    pub fn new(robot: RobotIndex, key: MapKey) -> Self {
         Self { robot, key }
     }
 }
@@ -186,10 +187,10 @@ impl PacketKind {
 pub struct CommEvent {
     /// Slot time, ns.
     pub t_ns: u64,
-    /// Sender index.
-    pub from: usize,
-    /// Receiver index.
-    pub to: usize,
+    /// Sender.
+    pub from: RobotIndex,
+    /// Receiver.
+    pub to: RobotIndex,
     /// Bytes on the wire.
     pub bytes: usize,
     /// Whose summary it carries.
@@ -204,9 +205,9 @@ pub struct MergeEvent {
     /// Slot time, ns.
     pub t_ns: u64,
     /// The robot that aligned and fused.
-    pub receiver: usize,
+    pub receiver: RobotIndex,
     /// The robot whose map it received.
-    pub source: usize,
+    pub source: RobotIndex,
     /// `T_receiver_source`.
     pub receiver_from_source: Pose,
     /// Its covariance `[tx, ty, tz, yaw]`.
@@ -228,9 +229,9 @@ pub struct MergeRecordOut {
     /// Slot time, ns.
     pub t_ns: u64,
     /// The robot whose team's frame survives.
-    pub a: usize,
+    pub a: RobotIndex,
     /// The other robot.
-    pub b: usize,
+    pub b: RobotIndex,
     /// `T_a_b`.
     pub a_from_b: Pose,
     /// Matched landmarks `(a side, b side)`.
@@ -308,25 +309,56 @@ struct Sent {
     slot: usize,
 }
 
+/// One value per robot of the team, indexed by [`RobotIndex`].
+#[derive(Debug, Clone, Default)]
+struct PerRobot<T>(Vec<T>);
+
+impl<T: Clone> PerRobot<T> {
+    /// `value` for each of `n` robots.
+    fn new(n: usize, value: T) -> Self {
+        Self(vec![value; n])
+    }
+}
+
+impl<T> PerRobot<T> {
+    /// Each robot's value, in robot order.
+    fn iter(&self) -> impl Iterator<Item = (RobotIndex, &T)> {
+        RobotIndex::first(self.0.len()).zip(&self.0)
+    }
+}
+
+impl<T> std::ops::Index<RobotIndex> for PerRobot<T> {
+    type Output = T;
+    fn index(&self, i: RobotIndex) -> &T {
+        &self.0[i.get()]
+    }
+}
+
+impl<T> std::ops::IndexMut<RobotIndex> for PerRobot<T> {
+    fn index_mut(&mut self, i: RobotIndex) -> &mut T {
+        &mut self.0[i.get()]
+    }
+}
+
 #[derive(Debug, Default)]
 struct RobotState {
     /// Latest entry per source and key, in the source's frame.
-    store: Vec<BTreeMap<MapKey, (u32, LandmarkEntry)>>,
-    dirty: Vec<BTreeSet<MapKey>>,
-    link: Vec<Option<Link>>,
-    fused: Vec<BTreeMap<MapKey, Fused>>,
+    store: PerRobot<BTreeMap<MapKey, (u32, LandmarkEntry)>>,
+    dirty: PerRobot<BTreeSet<MapKey>>,
+    link: PerRobot<Option<Link>>,
+    fused: PerRobot<BTreeMap<MapKey, Fused>>,
     /// Per source: how many of its terms are on landmarks this robot has measured itself (the
     /// terms that share the conservative weight, see [`Team::process`]).
-    coupled: Vec<usize>,
+    coupled: PerRobot<usize>,
     /// Local keys imported: local → origin.
     origin: BTreeMap<MapKey, LandmarkRef>,
     /// Per destination: what was sent, by source landmark.
-    sent: Vec<BTreeMap<LandmarkRef, Sent>>,
-    bytes_from: Vec<usize>,
+    sent: PerRobot<BTreeMap<LandmarkRef, Sent>>,
+    bytes_from: PerRobot<usize>,
     /// Per source: matches listed in the last merge record.
-    recorded: Vec<Option<usize>>,
+    recorded: PerRobot<Option<usize>>,
     /// Per source: (its landmarks held, own map size) at the last alignment attempt.
-    tried: Vec<Option<(usize, usize)>>,
+    tried: PerRobot<Option<(usize, usize)>>,
     seq: u32,
     version: u32,
     credit: f64,
@@ -339,7 +371,7 @@ struct RobotState {
 pub struct Team {
     cfg: TeamConfig,
     n: usize,
-    robots: Vec<RobotState>,
+    robots: PerRobot<RobotState>,
     last_slot_ns: Option<u64>,
     slot_index: usize,
     /// Every packet.
@@ -367,7 +399,7 @@ fn symmetric(m: &Matrix3<f64>) -> Matrix3<f64> {
 }
 
 /// Robot `j`'s name of its landmark `local`: the origin of an import, else its own.
-fn name_in(r: &RobotState, j: usize, local: MapKey) -> LandmarkRef {
+fn name_in(r: &RobotState, j: RobotIndex, local: MapKey) -> LandmarkRef {
     r.origin
         .get(&local)
         .copied()
@@ -388,20 +420,22 @@ impl Team {
             n <= crate::wire::MAX_ROBOTS,
             "{n} robots: packets name robots in one byte"
         );
-        let robots = (0..n)
-            .map(|_| RobotState {
-                store: vec![BTreeMap::new(); n],
-                dirty: vec![BTreeSet::new(); n],
-                link: vec![None; n],
-                fused: vec![BTreeMap::new(); n],
-                coupled: vec![0; n],
-                sent: vec![BTreeMap::new(); n],
-                bytes_from: vec![0; n],
-                recorded: vec![None; n],
-                tried: vec![None; n],
-                ..RobotState::default()
-            })
-            .collect();
+        let robots = PerRobot(
+            (0..n)
+                .map(|_| RobotState {
+                    store: PerRobot::new(n, BTreeMap::new()),
+                    dirty: PerRobot::new(n, BTreeSet::new()),
+                    link: PerRobot::new(n, None),
+                    fused: PerRobot::new(n, BTreeMap::new()),
+                    coupled: PerRobot::new(n, 0),
+                    sent: PerRobot::new(n, BTreeMap::new()),
+                    bytes_from: PerRobot::new(n, 0),
+                    recorded: PerRobot::new(n, None),
+                    tried: PerRobot::new(n, None),
+                    ..RobotState::default()
+                })
+                .collect(),
+        );
         Self {
             cfg,
             n,
@@ -414,6 +448,11 @@ impl Team {
         }
     }
 
+    /// The team's robots, in order.
+    pub fn robots(&self) -> impl Iterator<Item = RobotIndex> + Clone + use<> {
+        RobotIndex::first(self.n)
+    }
+
     /// One link slot: summaries refreshed, packets sent and delivered as the slot says,
     /// received summaries aligned and fused. `members[i]` is robot `i`, already advanced to
     /// the slot's time.
@@ -423,7 +462,8 @@ impl Team {
             .map_or(1.0, |t| slot.t_ns.saturating_sub(t) as f64 * 1e-9);
         self.last_slot_ns = Some(slot.t_ns);
         // The own maps due (an exact solve each) are read in parallel, stored in robot order.
-        let due: Vec<bool> = (0..self.n)
+        let due: Vec<bool> = self
+            .robots()
             .map(|i| {
                 self.robots[i]
                     .last_summary_ns
@@ -436,31 +476,33 @@ impl Team {
             .zip(&due)
             .map(|(m, &due)| due.then(|| m.own_map()))
             .collect();
-        for (i, map) in maps.into_iter().enumerate() {
+        for (i, map) in self.robots().zip(maps) {
             if let Some(map) = map {
                 self.refresh_summary(i, slot.t_ns, map);
             }
         }
-        let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(); self.n];
-        for i in 0..self.n {
+        let mut inbox: PerRobot<Vec<Vec<u8>>> = PerRobot::new(self.n, Vec::new());
+        for i in self.robots() {
             self.transmit(i, slot, dt_s, &mut inbox);
         }
-        for (j, packets) in inbox.into_iter().enumerate() {
+        for (j, packets) in self.robots().zip(inbox.0) {
             for bytes in packets {
                 self.receive(j, &bytes);
             }
         }
         // Each receiver's sources in order; the receivers in parallel (each touches only its own
         // state and filter), their counters and records then taken in robot order.
-        let (cfg, n) = (&self.cfg, self.n);
+        let (cfg, robots) = (&self.cfg, self.robots());
+        let ids: Vec<RobotIndex> = robots.clone().collect();
         let processed: Vec<Processed> = self
             .robots
+            .0
             .par_iter_mut()
             .zip(members.par_iter_mut())
-            .enumerate()
-            .map(|(j, (r, m))| {
+            .zip(ids)
+            .map(|((r, m), j)| {
                 let mut out = Processed::default();
-                for s in 0..n {
+                for s in robots.clone() {
                     if s != j && !r.dirty[s].is_empty() {
                         Self::process(cfg, r, (j, s), slot.t_ns, &mut **m, &mut out);
                     }

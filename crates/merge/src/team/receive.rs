@@ -12,13 +12,13 @@ use crate::align::{self, MapPoint, transform_jacobian};
 use crate::wire::{self, LandmarkEntry};
 
 impl Team {
-    pub(super) fn receive(&mut self, j: usize, bytes: &[u8]) {
+    pub(super) fn receive(&mut self, j: RobotIndex, bytes: &[u8]) {
         let Ok(p) = wire::decode(bytes) else {
             self.stats.corrupt += 1;
             return;
         };
-        let s = usize::from(p.source);
-        if s >= self.n || usize::from(p.sender) >= self.n {
+        let s = p.source;
+        if s.get() >= self.n || p.sender.get() >= self.n {
             self.stats.corrupt += 1;
             return;
         }
@@ -36,7 +36,7 @@ impl Team {
         }
     }
 
-    pub(super) fn name(&self, j: usize, local: MapKey) -> LandmarkRef {
+    pub(super) fn name(&self, j: RobotIndex, local: MapKey) -> LandmarkRef {
         name_in(&self.robots[j], j, local)
     }
 
@@ -44,7 +44,7 @@ impl Team {
     pub(super) fn process(
         cfg: &TeamConfig,
         r: &mut RobotState,
-        (j, s): (usize, usize),
+        (j, s): (RobotIndex, RobotIndex),
         t_ns: u64,
         member: &mut dyn Member,
         out: &mut Processed,
@@ -365,8 +365,8 @@ impl Team {
     /// landmark is in its own map under that key: the receiver side is `(j, local)`).
     pub(super) fn recorded_pairs(
         r: &RobotState,
-        j: usize,
-        s: usize,
+        j: RobotIndex,
+        s: RobotIndex,
     ) -> Vec<(LandmarkRef, LandmarkRef)> {
         r.fused[s]
             .iter()
@@ -384,12 +384,12 @@ impl Team {
 
     pub(super) fn align_to(
         cfg: &TeamConfig,
-        (j, s): (usize, usize),
+        (j, s): (RobotIndex, RobotIndex),
         mine: &[MapPoint],
         source: &[MapPoint],
     ) -> Option<Link> {
         if let Some(frames) = &cfg.known_frames {
-            let (wj, ws) = (frames.get(j)?, frames.get(s)?);
+            let (wj, ws) = (frames.get(j.get())?, frames.get(s.get())?);
             return Some(Link {
                 me_from_source: wj.inverse() * *ws,
                 covariance: Matrix4::identity() * 1e-10,

@@ -12,15 +12,16 @@ impl Team {
     /// Each robot's team at the end and `T_root_robot`: merges taken in order, the team with
     /// the lower-indexed root absorbing the other (so a team's frame is its first-named
     /// member's), with each pair's latest alignment estimate.
-    pub fn frames(&self) -> Vec<(usize, Pose)> {
-        let mut frame: Vec<(usize, Pose)> = (0..self.n).map(|i| (i, Pose::identity())).collect();
+    pub fn frames(&self) -> Vec<(RobotIndex, Pose)> {
+        let mut frame: Vec<(RobotIndex, Pose)> =
+            self.robots().map(|i| (i, Pose::identity())).collect();
         for m in &self.merges {
             let (a, b) = (m.receiver, m.source);
             let Some(link) = self.robots[a].link[b] else {
                 continue;
             };
-            let (ra, ta) = frame[a];
-            let (rb, tb) = frame[b];
+            let (ra, ta) = frame[a.get()];
+            let (rb, tb) = frame[b.get()];
             if ra == rb {
                 continue;
             }
@@ -45,7 +46,7 @@ impl Team {
     /// pairs `[a side, b side]`.
     pub fn merge_records(&self) -> Vec<MergeRecordOut> {
         // Teams so far, each named by its lowest-indexed robot.
-        let mut teams = UnionFind::<usize>::default();
+        let mut teams = UnionFind::<RobotIndex>::default();
         let mut out = Vec::new();
         for m in &self.merges {
             let (j, s) = (m.receiver, m.source);
@@ -80,8 +81,8 @@ impl Team {
     /// are the same physical tag by some receiver's matching or import.
     pub fn equivalences(&self) -> Vec<(LandmarkRef, LandmarkRef)> {
         let mut out = Vec::new();
-        for (j, r) in self.robots.iter().enumerate() {
-            for (s, fused) in r.fused.iter().enumerate() {
+        for (j, r) in self.robots.iter() {
+            for (s, fused) in r.fused.iter() {
                 for (&k, f) in fused {
                     out.push((self.name(j, f.local), LandmarkRef::new(s, k)));
                     out.push((LandmarkRef::new(j, f.local), LandmarkRef::new(s, k)));
@@ -92,17 +93,21 @@ impl Team {
     }
 
     /// Whether robot `j` has aligned `s`'s map.
-    pub fn aligned(&self, j: usize, s: usize) -> bool {
+    pub fn aligned(&self, j: RobotIndex, s: RobotIndex) -> bool {
         self.robots[j].link[s].is_some()
     }
 
     /// Source landmarks robot `j` holds of robot `s` (received, or its own when `j == s`).
-    pub fn held(&self, j: usize, s: usize) -> usize {
+    pub fn held(&self, j: RobotIndex, s: RobotIndex) -> usize {
         self.robots[j].store[s].len()
     }
 
     /// What robot `j` has fused of `s`: (source key, local key, information added).
-    pub fn fused_terms(&self, j: usize, s: usize) -> Vec<(MapKey, MapKey, Option<Matrix3<f64>>)> {
+    pub fn fused_terms(
+        &self,
+        j: RobotIndex,
+        s: RobotIndex,
+    ) -> Vec<(MapKey, MapKey, Option<Matrix3<f64>>)> {
         self.robots[j].fused[s]
             .iter()
             .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))

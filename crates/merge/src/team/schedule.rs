@@ -9,15 +9,6 @@ use crate::wire::{self, LandmarkEntry, Packet};
 /// a lost packet is repaired by the next refresh).
 const REFRESH_SLOTS: usize = 15;
 
-/// Robot index `i` as the byte packets name robots by. Cannot overflow: [`super::Team::new`]
-/// holds at most [`wire::MAX_ROBOTS`] = 256 robots, indices 0..=255; debug builds check.
-// In range, above: the cast never truncates.
-#[allow(clippy::cast_possible_truncation)]
-fn robot_byte(i: usize) -> u8 {
-    debug_assert!(u8::try_from(i).is_ok(), "robot {i} does not fit a byte");
-    i as u8
-}
-
 /// A small deterministic hash for fault injection.
 fn mix(mut x: u64) -> u64 {
     x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -28,7 +19,7 @@ fn mix(mut x: u64) -> u64 {
 
 impl Team {
     /// Stores robot `i`'s new summary (its own map, read when due) as a new version.
-    pub(super) fn refresh_summary(&mut self, i: usize, t_ns: u64, own_map: Vec<MapEntry>) {
+    pub(super) fn refresh_summary(&mut self, i: RobotIndex, t_ns: u64, own_map: Vec<MapEntry>) {
         let r = &mut self.robots[i];
         r.last_summary_ns = Some(t_ns);
         r.version += 1;
@@ -63,14 +54,14 @@ impl Team {
     /// source and version (a packet carries one version).
     pub(super) fn choose(
         &self,
-        i: usize,
-        j: usize,
+        i: RobotIndex,
+        j: RobotIndex,
         max_entries: usize,
-    ) -> Option<(usize, u32, Vec<LandmarkEntry>)> {
+    ) -> Option<(RobotIndex, u32, Vec<LandmarkEntry>)> {
         let r = &self.robots[i];
         // Own summary first at equal priority, then oldest sent, then key.
-        let mut ranked: Vec<(u8, usize, usize, usize, MapKey, u32)> = Vec::new();
-        for s in 0..self.n {
+        let mut ranked: Vec<(u8, usize, usize, RobotIndex, MapKey, u32)> = Vec::new();
+        for s in self.robots() {
             if s == j {
                 continue;
             }
@@ -114,10 +105,10 @@ impl Team {
 
     pub(super) fn transmit(
         &mut self,
-        i: usize,
+        i: RobotIndex,
         slot: &Slot,
         dt_s: f64,
-        inbox: &mut [Vec<Vec<u8>>],
+        inbox: &mut PerRobot<Vec<Vec<u8>>>,
     ) {
         let max_bytes = self.cfg.max_message_bytes;
         let per_packet = wire::entries_per_packet(max_bytes);
@@ -129,7 +120,8 @@ impl Team {
             let r = &mut self.robots[i];
             r.credit = (r.credit + self.cfg.bandwidth_bps / 8.0 * dt_s).min(cap);
         }
-        let neighbours: Vec<usize> = (0..self.n)
+        let neighbours: Vec<RobotIndex> = self
+            .robots()
             .filter(|&j| j != i)
             .filter(|&j| {
                 slot.link(i, j)
@@ -162,8 +154,8 @@ impl Team {
             idle = 0;
             let r = &mut self.robots[i];
             let packet = Packet {
-                sender: robot_byte(i),
-                source: robot_byte(source),
+                sender: i,
+                source,
                 version,
                 seq: r.seq,
                 part: 0,
@@ -217,8 +209,8 @@ impl Team {
                 self.stats.delivered += 1;
                 let h = mix(self.cfg.seed
                     ^ mix((slot.t_ns << 8)
-                        ^ ((i as u64) << 4)
-                        ^ j as u64
+                        ^ (u64::from(i.byte()) << 4)
+                        ^ u64::from(j.byte())
                         ^ u64::from(packet.seq) << 32));
                 if self.cfg.corruption_rate > 0.0
                     && (h >> 11) as f64 / (1u64 << 53) as f64 >= 1.0 - self.cfg.corruption_rate

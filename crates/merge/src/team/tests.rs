@@ -105,6 +105,11 @@ impl Member for Fake {
     }
 }
 
+/// Robot `i` of a test team.
+fn robot(i: usize) -> RobotIndex {
+    RobotIndex::new(i).unwrap()
+}
+
 const SIGMA: f64 = 0.03;
 
 /// A world of `n` tags (ids repeated 3×) on a 40 m square; robot r sees the tags within
@@ -263,10 +268,10 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
         })
         .collect();
     run(&mut team, &topo, &mut fakes, None);
-    assert!(team.aligned(0, 1) && team.aligned(1, 0));
+    assert!(team.aligned(robot(0), robot(1)) && team.aligned(robot(1), robot(0)));
     let b_from_a = frames[1].inverse() * frames[0];
     let mut shared = 0;
-    for (src_key, local, _) in team.fused_terms(1, 0) {
+    for (src_key, local, _) in team.fused_terms(robot(1), robot(0)) {
         let a = &before[0].own[src_key.0 as usize];
         let za = b_from_a.transform_point(&a.pose.translation);
         let la = a.position_cov.try_inverse().unwrap();
@@ -292,7 +297,7 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
     }
     assert!(shared >= 5, "{shared} shared landmarks");
     assert!(
-        team.stats.fused > team.fused_terms(1, 0).len(),
+        team.stats.fused > team.fused_terms(robot(1), robot(0)).len(),
         "summaries were re-sent and re-fused"
     );
 }
@@ -317,17 +322,19 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
     let before: Vec<NavMap> = fakes.iter().map(|f| f.nav.clone()).collect();
     run(&mut team, &topo, &mut fakes, None);
     assert!(
-        team.comm.iter().all(|c| c.from.abs_diff(c.to) == 1),
+        team.comm
+            .iter()
+            .all(|c| c.from.get().abs_diff(c.to.get()) == 1),
         "A and C never exchange a packet"
     );
     assert!(
         team.comm
             .iter()
-            .any(|c| c.kind == PacketKind::Relay && c.from == 1 && c.to == 2)
+            .any(|c| c.kind == PacketKind::Relay && c.from == robot(1) && c.to == robot(2))
             && team
                 .comm
                 .iter()
-                .any(|c| c.kind == PacketKind::Relay && c.from == 1 && c.to == 0),
+                .any(|c| c.kind == PacketKind::Relay && c.from == robot(1) && c.to == robot(0)),
         "B relays both ways"
     );
     // Within the wire's quantisation (covariance 0.6%, position 1 mm), as in the two-robot test.
@@ -338,7 +345,7 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
         // Per local landmark: the sources' terms fused on it (source, its key).
         let mut terms: BTreeMap<MapKey, Vec<(usize, MapKey)>> = BTreeMap::new();
         for s in (0..3).filter(|&s| s != j) {
-            for (src_key, local, info) in team.fused_terms(j, s) {
+            for (src_key, local, info) in team.fused_terms(robot(j), robot(s)) {
                 assert!(
                     info.is_some(),
                     "robot {j}: source {s} key {src_key} not fused"
@@ -349,9 +356,9 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
         let far = 2 - j;
         if j != 1 {
             assert!(
-                team.fused_terms(j, far).len() >= fakes[far].own.len() * 9 / 10,
+                team.fused_terms(robot(j), robot(far)).len() >= fakes[far].own.len() * 9 / 10,
                 "robot {j} fused {} of the far end's {} landmarks (relayed)",
-                team.fused_terms(j, far).len(),
+                team.fused_terms(robot(j), robot(far)).len(),
                 fakes[far].own.len()
             );
         }
@@ -428,7 +435,7 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
     assert!(by_three >= 15, "{by_three} landmarks measured by all three");
     let terms: usize = (0..3)
         .flat_map(|j| (0..3).filter(move |&s| s != j).map(move |s| (j, s)))
-        .map(|(j, s)| team.fused_terms(j, s).len())
+        .map(|(j, s)| team.fused_terms(robot(j), robot(s)).len())
         .sum();
     assert!(
         team.stats.fused > terms,
@@ -466,12 +473,12 @@ fn geometric_merge_beats_trusting_ids() {
             for (LandmarkRef { robot: ra, key: ka }, LandmarkRef { robot: rb, key: kb }) in
                 rec.matched
             {
-                let pa = if ra == 0 {
+                let pa = if ra == robot(0) {
                     truth_a[ka.0 as usize]
                 } else {
                     truth_b[ka.0 as usize]
                 };
-                let pb = if rb == 0 {
+                let pb = if rb == robot(0) {
                     truth_a[kb.0 as usize]
                 } else {
                     truth_b[kb.0 as usize]
@@ -536,7 +543,7 @@ fn loss_delays_and_corruption_is_dropped() {
             let mut members: Vec<&mut dyn Member> =
                 fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
             team.slot(slot, &mut members);
-            if done.is_none() && team.held(1, 0) >= want {
+            if done.is_none() && team.held(robot(1), robot(0)) >= want {
                 done = Some(k);
             }
         }
@@ -589,23 +596,23 @@ fn information_travels_over_several_hops() {
     assert!(
         team.comm
             .iter()
-            .all(|c| (c.from, c.to) != (0, 2) && (c.from, c.to) != (2, 0))
+            .all(|c| (c.from.get(), c.to.get()) != (0, 2) && (c.from.get(), c.to.get()) != (2, 0))
     );
     assert!(
-        team.held(2, 0) >= fakes[0].own.len() / 2,
+        team.held(robot(2), robot(0)) >= fakes[0].own.len() / 2,
         "C holds {} of A's {}",
-        team.held(2, 0),
+        team.held(robot(2), robot(0)),
         fakes[0].own.len()
     );
-    assert!(team.aligned(2, 0));
+    assert!(team.aligned(robot(2), robot(0)));
     assert!(
         team.comm
             .iter()
-            .any(|c| c.kind == PacketKind::Relay && c.from == 1 && c.to == 2)
+            .any(|c| c.kind == PacketKind::Relay && c.from == robot(1) && c.to == robot(2))
     );
     // One team, in A's frame.
     let f = team.frames();
-    assert!(f.iter().all(|(root, _)| *root == 0), "{f:?}");
+    assert!(f.iter().all(|(root, _)| *root == robot(0)), "{f:?}");
     let c_in_a = f[2].1;
     let expect = frames[0].inverse() * frames[2];
     assert!((c_in_a.translation - expect.translation).norm() < 1e-6);
@@ -621,8 +628,12 @@ fn information_travels_over_several_hops() {
         },
     );
     run(&mut team, &all, &mut fakes, Some((1, 30)));
-    assert!(team.aligned(0, 2) && team.aligned(2, 0));
-    assert!(team.fused_terms(0, 2).iter().all(|t| t.2.is_some()));
+    assert!(team.aligned(robot(0), robot(2)) && team.aligned(robot(2), robot(0)));
+    assert!(
+        team.fused_terms(robot(0), robot(2))
+            .iter()
+            .all(|t| t.2.is_some())
+    );
 }
 
 /// Conservative fusion: a source's terms on landmarks the receiver measured itself share the
@@ -644,7 +655,7 @@ fn coupled_terms_share_one_weight_and_imports_keep_theirs() {
     let own_b = u32::try_from(fakes[1].own.len()).unwrap();
     let sent = fakes[0].own.clone();
     run(&mut team, &topo, &mut fakes, None);
-    let terms = team.fused_terms(1, 0);
+    let terms = team.fused_terms(robot(1), robot(0));
     let m = terms.iter().filter(|t| t.1.0 < own_b).count();
     assert!(m >= 5, "{m} shared landmarks");
     assert!(terms.len() > m, "some landmarks imported");
@@ -705,7 +716,7 @@ fn an_alignment_attempt_reads_the_exact_map_only_when_its_screen_aligns() {
     let (mut fakes, _) = world(1, 120, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
     let mut team = Team::new(2, cfg());
     run(&mut team, &topo, &mut fakes, None);
-    assert!(team.aligned(0, 1) && team.aligned(1, 0));
+    assert!(team.aligned(robot(0), robot(1)) && team.aligned(robot(1), robot(0)));
     let st = team.stats;
     assert!(st.alignments_found >= 2, "{st:?}");
     assert_eq!(st.alignments_found, st.alignments_screened, "{st:?}");
@@ -717,7 +728,7 @@ fn an_alignment_attempt_reads_the_exact_map_only_when_its_screen_aligns() {
     }
     let mut team = Team::new(2, cfg());
     run(&mut team, &topo, &mut fakes, None);
-    assert!(!team.aligned(0, 1) && !team.aligned(1, 0));
+    assert!(!team.aligned(robot(0), robot(1)) && !team.aligned(robot(1), robot(0)));
     assert!(team.stats.alignment_tries >= 2);
     assert_eq!(team.stats.alignments_screened, 0);
     assert_eq!(fakes[0].nav_reads + fakes[1].nav_reads, 0);

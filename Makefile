@@ -12,8 +12,10 @@ endif
 deps:
 	@bash scripts/install-deps.sh
 
+# `--features rerun`: `nekton view` and `nekton run --rerun` (rerun recordings); a plain
+# `cargo build --release` leaves the rerun SDK out and builds minutes faster.
 build: deps
-	$(CARGO) build --release --locked
+	$(CARGO) build --release --locked --features rerun
 
 # Generates datasets/demo.toml (three AUVs) with images, runs the pipeline, evaluates, prints the report path.
 demo: build
@@ -25,11 +27,11 @@ fmt:
 	$(CARGO) fmt --all -- --check
 
 clippy:
-	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
+	$(CARGO) clippy --workspace --all-targets --all-features --locked -- -D warnings
 
 unit:
 	@if $(CARGO) nextest --version > /dev/null 2>&1; then \
-		$(CARGO) nextest run --workspace --locked --no-fail-fast; \
+		$(CARGO) nextest run --workspace --all-features --locked --no-fail-fast; \
 	else \
-		$(CARGO) test --workspace --locked --no-fail-fast; \
+		$(CARGO) test --workspace --all-features --locked --no-fail-fast; \
 	fi

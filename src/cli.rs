@@ -8,7 +8,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use nekton_pipeline::{self as pipeline, Setting};
 
-use crate::errors::{check_budget, load_scenario};
+use crate::errors::{bad_input, check_budget, load_scenario};
 use crate::progress::Terminal;
 
 /// Exit code for bad input (clap uses the same for bad arguments).
@@ -63,7 +63,8 @@ enum Command {
         out: PathBuf,
     },
     /// Generate datasets/demo.toml with images (three AUVs, ids reused, 30% packet loss), run
-    /// the pipeline (AprilTag, JCBB, SEIF, geometric merging), evaluate; prints the report.
+    /// the pipeline (AprilTag, JCBB, SEIF, geometric merging), evaluate; prints the report
+    /// (and, built with rerun, writes DIR/demo.rrd with every 10th image).
     Demo {
         /// Where the dataset, results and report go.
         #[arg(long, default_value = "out/demo")]
@@ -93,6 +94,28 @@ enum Command {
     },
     /// Run the pipeline (front-end, association, back-end) on a dataset; writes RESULTS/.
     Run(RunArgs),
+    /// Write a rerun recording (.rrd) of one or more RESULTS/ of a dataset: images,
+    /// detections, predicted corners and gates, trajectories, maps, merges, NEES and bytes on
+    /// one timeline; open it with `rerun RUN.rrd`.
+    View {
+        /// The dataset directory.
+        dataset: PathBuf,
+        /// One or more results directories of that dataset (side by side, by run name).
+        #[arg(required = true)]
+        results: Vec<PathBuf>,
+        /// The recording to write.
+        #[arg(long, value_name = "RUN.rrd")]
+        out: PathBuf,
+        /// Log every Nth frame's image (detections and poses go in at every frame).
+        #[arg(long, value_name = "N", default_value_t = 1)]
+        image_every: usize,
+        /// Log no images.
+        #[arg(long)]
+        no_images: bool,
+        /// Replace an existing recording at --out.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 /// `nekton run`'s arguments.
@@ -158,7 +181,10 @@ struct RunArgs {
     /// processed (where it stops depends on the machine: such results are not reproducible).
     #[arg(long, value_name = "S")]
     time_budget_s: Option<f64>,
-    /// Replace existing results at --out.
+    /// Also write a rerun recording of the run (as `nekton view` does) to this file.
+    #[arg(long, value_name = "RUN.rrd")]
+    rerun: Option<PathBuf>,
+    /// Replace existing results at --out (and an existing --rerun recording).
     #[arg(long)]
     force: bool,
 }
@@ -426,7 +452,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Demo { out, scenario } => {
             let e = pipeline::demo(&out, &scenario, &Terminal::default())?;
-            print_eval(&e)
+            print_eval(&e)?;
+            crate::view::demo_recording(&out)
         }
         Command::Bench {
             what: BenchWhat::Frontend { dataset, out },
@@ -492,8 +519,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .context("writing to stdout")?;
             Ok(())
         }
+        Command::View {
+            dataset,
+            results,
+            out,
+            image_every,
+            no_images,
+            force,
+        } => {
+            if image_every == 0 {
+                return Err(bad_input(anyhow::anyhow!(
+                    "--image-every must be at least 1 (--no-images logs none)"
+                )));
+            }
+            let image_every = if no_images { 0 } else { image_every };
+            crate::view::record(&dataset, &results, &out, image_every, force)
+        }
         Command::Run(args) => {
             let opts = args.options()?;
+            if let Some(rrd) = &args.rerun {
+                // Before the run, not after it: a long run is not wasted on a refused path.
+                crate::view::check_out(rrd, args.force)?;
+            }
             let summary = pipeline::run(
                 &args.dataset,
                 &args.out,
@@ -506,6 +553,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 writeln!(stdout, "{line}").context("writing to stdout")?;
             }
             writeln!(stdout, "results: {}", args.out.display()).context("writing to stdout")?;
+            if let Some(rrd) = &args.rerun {
+                crate::view::record(&args.dataset, &[args.out.clone()], rrd, 1, args.force)?;
+            }
             Ok(())
         }
     }

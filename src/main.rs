@@ -8,6 +8,7 @@ mod bench;
 mod cli;
 mod errors;
 mod progress;
+mod view;
 
 use std::process::ExitCode;
 

@@ -80,4 +80,22 @@ fn demo_merges_a_team_with_the_real_front_end_and_opens_on_the_team_map() {
         run["config"]["association"], "jcbb",
         "the demo runs the robust default"
     );
+
+    // Built with rerun (as `make demo` builds it), the demo also leaves a recording: every
+    // robot's frames (28 s at 10 Hz) and every 10th image.
+    #[cfg(feature = "rerun")]
+    {
+        let rrd = out.join("demo.rrd");
+        assert!(printed.contains(&format!("open it with: rerun {}", rrd.display())));
+        let c = nekton_view::inspect(&rrd).unwrap();
+        for robot in ["auv0", "auv1", "auv2"] {
+            let body = c.entity(&format!("/results/world/{robot}/body")).unwrap();
+            assert_eq!(body.rows, 281, "{robot}");
+            let images = c
+                .entity(&format!("/results/world/{robot}/body/camera/image"))
+                .unwrap();
+            assert_eq!(images.rows, 29, "{robot}");
+        }
+        assert!(c.entity("/results/merges").unwrap().rows >= 2);
+    }
 }

@@ -1,0 +1,115 @@
+//! `nekton view` and `nekton run --rerun`: rerun recordings, when the binary is built with the
+//! `rerun` feature (the SDK is a large dependency; `make build` and `make test` turn it on).
+
+use std::path::{Path, PathBuf};
+
+#[cfg(not(feature = "rerun"))]
+use nekton_pipeline as pipeline;
+
+#[cfg(feature = "rerun")]
+pub(crate) fn record(
+    dataset: &Path,
+    results: &[PathBuf],
+    out: &Path,
+    image_every: usize,
+    force: bool,
+) -> anyhow::Result<()> {
+    use std::io::Write as _;
+
+    use anyhow::Context as _;
+
+    let options = nekton_view::ViewOptions { image_every, force };
+    let s = nekton_view::view(
+        dataset,
+        results,
+        out,
+        &options,
+        &crate::progress::Terminal::default(),
+    )?;
+    let mut stdout = std::io::stdout();
+    writeln!(
+        stdout,
+        "recording: {} runs, {} frames, {} images, {} detections, {} merges, {} entities, {} bytes",
+        s.runs.len(),
+        s.frames,
+        s.images,
+        s.detections,
+        s.merges,
+        s.entities,
+        s.bytes,
+    )
+    .context("writing to stdout")?;
+    if let Some([median, p95]) = s.corner_error_px {
+        writeln!(
+            stdout,
+            "final map re-projected: {} detections predicted, corner error median {median:.2} px, p95 {p95:.2} px",
+            s.predictions
+        )
+        .context("writing to stdout")?;
+    }
+    writeln!(stdout, "open it with: rerun {}", s.out.display()).context("writing to stdout")?;
+    Ok(())
+}
+
+/// The demo's recording: `out/demo.rrd` of `out/dataset` and `out/results`, every 10th image
+/// (all of them would be some 600 MB); nothing without the `rerun` feature.
+pub(crate) fn demo_recording(out: &Path) -> anyhow::Result<()> {
+    #[cfg(feature = "rerun")]
+    {
+        record(
+            &out.join("dataset"),
+            &[out.join("results")],
+            &out.join("demo.rrd"),
+            10,
+            true,
+        )
+    }
+    #[cfg(not(feature = "rerun"))]
+    {
+        let _ = out;
+        Ok(())
+    }
+}
+
+#[cfg(not(feature = "rerun"))]
+pub(crate) fn record(
+    _dataset: &Path,
+    _results: &[PathBuf],
+    _out: &Path,
+    _image_every: usize,
+    _force: bool,
+) -> anyhow::Result<()> {
+    Err(without_rerun())
+}
+
+#[cfg(not(feature = "rerun"))]
+fn without_rerun() -> anyhow::Error {
+    anyhow::Error::new(pipeline::Error::Failed(
+        "this nekton was built without rerun recordings: build it with `cargo build --release --features rerun` (or `make build`)".into(),
+    ))
+}
+
+/// Refuses a recording path that `record` would refuse, before a run spends its time.
+pub(crate) fn check_out(out: &Path, force: bool) -> anyhow::Result<()> {
+    #[cfg(not(feature = "rerun"))]
+    {
+        let _ = (out, force);
+        Err(without_rerun())
+    }
+    #[cfg(feature = "rerun")]
+    {
+        if out.is_dir() {
+            return Err(crate::errors::bad_input(anyhow::anyhow!(
+                "{}: is a directory",
+                out.display()
+            )));
+        }
+        if out.exists() && !force {
+            return Err(crate::errors::bad_input(anyhow::anyhow!(
+                "{}: exists (pass --force to replace it)",
+                out.display()
+            )));
+        }
+        Ok(())
+    }
+}

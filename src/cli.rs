@@ -554,7 +554,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             writeln!(stdout, "results: {}", args.out.display()).context("writing to stdout")?;
             if let Some(rrd) = &args.rerun {
-                crate::view::record(&args.dataset, &[args.out.clone()], rrd, 1, args.force)?;
+                crate::view::record(
+                    &args.dataset,
+                    std::slice::from_ref(&args.out),
+                    rrd,
+                    1,
+                    args.force,
+                )?;
             }
             Ok(())
         }

@@ -78,7 +78,7 @@ pub(crate) fn read_scene(dataset: &DatasetDir) -> anyhow::Result<Scene> {
     };
     let mut robots = Vec::new();
     for name in dataset.robots() {
-        let rig = camera_rig(dataset, name).map_err(|e| anyhow::Error::new(e.clone()))?;
+        let rig = camera_rig(dataset, name).map_err(anyhow::Error::new)?;
         let frames = dataset
             .read_camera_frames(name)
             .map_err(bad_input)?

@@ -159,7 +159,7 @@ fn two_runs_side_by_side_with_merges_and_bytes() {
     let rrd = tmp.path().join("two.rrd");
     let summary = view(
         &ds,
-        &[team.clone(), alone.clone()],
+        &[team.clone(), alone],
         &rrd,
         &ViewOptions::default(),
         &Quiet,

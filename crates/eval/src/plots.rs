@@ -185,12 +185,15 @@ pub(crate) fn write_plots(
             plots.push(Plot {
                 file,
                 title,
-                caption: "Normalised estimation error squared of the 6-DOF pose at every frame (log scale): the \
-                          squared error weighted by the inverse of the covariance the filter reported. A consistent \
-                          filter stays mostly inside the grey band (95% per-frame χ² bounds, 1.24 to 14.45) around \
-                          6; values far above mean the filter is overconfident (its covariance is too small). The \
-                          legend gives the mean (ANEES) and the share of frames inside the band."
-                    .into(),
+                caption: format!(
+                    "Normalised estimation error squared of the 6-DOF pose at every frame (log scale): the \
+                     squared error weighted by the inverse of the covariance the filter reported. A consistent \
+                     filter stays mostly inside the grey band (95% per-frame χ² bounds, {b0:.2} to {b1:.2}) \
+                     around 6; values far above mean the filter is overconfident (its covariance is too small). \
+                     The legend gives the mean (ANEES) and the share of frames inside the band.",
+                    b0 = POSE_FRAME_BOUNDS_95[0],
+                    b1 = POSE_FRAME_BOUNDS_95[1],
+                ),
             });
         }
 

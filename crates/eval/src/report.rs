@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use nekton_dataset::{DatasetDir, ResultsDir};
 use serde::Serialize;
 
+use crate::consistency::POSE_FRAME_BOUNDS_95;
 use crate::metrics::Metrics;
 use crate::{EvalError, plots};
 
@@ -382,7 +383,9 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
         );
     }
 
-    md.push_str(
+    let [b0, b1] = POSE_FRAME_BOUNDS_95;
+    let _ = write!(
+        md,
         "## Definitions\n\n\
          - **Known-start frame M**: the estimator's map frame as the truth defines it: origin at the robot's true start \
          x, y on the surface (z = 0, so depths are absolute), x axis along the start heading. A robot that merged into \
@@ -394,7 +397,7 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
          --delta 1 --delta_unit m`).\n\
          - **NEES**: eᵀ P⁻¹ e per frame, e = [p_true − p_est; log(R_estᵀ R_true)] in M, P from covariance.csv. A consistent \
          filter averages 6 (ANEES), with 95% bounds χ²(6N)/N for N frames (Wilson–Hilferty), and has 95% of its \
-         frames within the per-frame bounds [1.237, 14.449]. Above: overconfident; below: pessimistic. The ANEES bounds \
+         frames within the per-frame bounds [{b0:.3}, {b1:.3}]. Above: overconfident; below: pessimistic. The ANEES bounds \
          assume independent frames; a filter's errors are correlated in time, so a value just outside them is a hint, \
          not a verdict (✗ in the tables marks an ANEES outside its bounds). Landmark NEES: 3 DOF from the map's \
          diagonal variances.\n\

@@ -13,6 +13,15 @@ pub const CHI2_8DOF_99: f64 = 20.090_235_029_663_233;
 /// χ² with 8 degrees of freedom at 0.999999: the default new-landmark threshold.
 pub const CHI2_8DOF_999999: f64 = 42.700_913_926_544_27;
 
+/// χ² with 3 degrees of freedom (one landmark position) at 99%, to the three decimals the map
+/// alignment has always gated with (exact: 11.344 866 730 144 37); the default gate on a match's
+/// Mahalanobis d² in `nekton_merge::align`. Odd degrees of freedom have no closed form here.
+pub const CHI2_3DOF_99: f64 = 11.345;
+
+/// χ² with 6 degrees of freedom (a pose) at 99.9%, to the two decimals the SEIF has always gated
+/// with (exact: 22.457 744 484 825 32): the gate of a relocalisation source.
+pub const CHI2_6DOF_999: f64 = 22.46;
+
 /// Bisection steps: each halves the bracket, so 200 reach the spacing of doubles from any
 /// starting bracket below 2^150.
 const BISECTION_STEPS: usize = 200;
@@ -127,6 +136,14 @@ mod tests {
                 "chi2({dof}, {p}) = {got}, expected {expected}"
             );
         }
+    }
+
+    /// The rounded gates are the exact quantiles to the digits they keep (half a unit in their
+    /// last place); the exact χ²₃ value is mpmath's.
+    #[test]
+    fn rounded_gates_are_the_quantiles() {
+        assert!((quantile_even(0.999, 3) - CHI2_6DOF_999).abs() <= 0.005);
+        assert!((11.344_866_730_144_37 - CHI2_3DOF_99).abs() <= 0.0005);
     }
 
     #[test]

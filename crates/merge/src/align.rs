@@ -26,6 +26,7 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
+use nekton_geom::chi2::CHI2_3DOF_99;
 use nekton_geom::{MapKey, Pose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -50,7 +51,7 @@ pub struct AlignConfig {
     pub min_inliers: usize,
     /// RANSAC hypotheses to draw.
     pub ransac_iterations: usize,
-    /// Gate on the Mahalanobis d² of a match (3 DOF); 11.345 = χ²₃(0.99).
+    /// Gate on the Mahalanobis d² of a match (3 DOF); default [`CHI2_3DOF_99`] = χ²₃(0.99).
     pub chi2_gate: f64,
     /// Seed of the RANSAC sampler.
     pub seed: u64,
@@ -69,7 +70,7 @@ impl Default for AlignConfig {
         Self {
             min_inliers: 4,
             ransac_iterations: 300,
-            chi2_gate: 11.345,
+            chi2_gate: CHI2_3DOF_99,
             seed: 0,
             extra_sigma_m: 0.05,
             conflict_radius_m: 0.3,

@@ -5,6 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector2};
+use nekton_geom::chi2::CHI2_6DOF_999;
 use nekton_geom::se3::pose_error;
 use nekton_geom::{MapKey, Pose};
 
@@ -708,7 +709,7 @@ impl Seif {
 }
 
 /// χ²₆ at 99.9%: the gate of a relocalisation source.
-const RELOCALISATION_GATE: f64 = 22.46;
+const RELOCALISATION_GATE: f64 = CHI2_6DOF_999;
 
 /// The robot pose one tag observation implies, with its Jacobians with respect to the
 /// landmark `[δt, δφ]` and the PnP pose (right perturbations), in the `[δp, δθ]` of

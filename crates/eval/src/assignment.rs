@@ -1,6 +1,7 @@
 //! Optimal assignment (the Hungarian algorithm) and the OSPA distance between point sets.
 
 use nalgebra::{DMatrix, Vector3};
+use nekton_geom::UnionFind;
 
 /// The assignment of rows to distinct columns of `cost` (rows ≤ columns) with the smallest total
 /// cost: `result[i]` is the column of row `i`. Kuhn–Munkres with row potentials (Jonker–Volgenant
@@ -130,15 +131,8 @@ fn matched_cost(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f
     use std::collections::BTreeMap;
     let (ne, nt) = (estimated.len(), truth.len());
     let m = ne.min(nt);
-    // Union–find over estimated (0..ne) and true (ne..ne + nt) points.
-    let mut parent: Vec<usize> = (0..ne + nt).collect();
-    fn find(parent: &mut [usize], mut x: usize) -> usize {
-        while parent[x] != x {
-            parent[x] = parent[parent[x]];
-            x = parent[x];
-        }
-        x
-    }
+    // Components over estimated (0..ne) and true (ne..ne + nt) points.
+    let mut classes = UnionFind::<usize>::default();
     let cell = |q: &Vector3<f64>| -> (i64, i64, i64) {
         // A grid cell, not a value: a coordinate beyond ±2^63 cells saturates into the edge
         // cell, where the distance test still decides.
@@ -157,8 +151,7 @@ fn matched_cost(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f
                 for dz in -1..=1 {
                     for &j in grid.get(&(x + dx, y + dy, z + dz)).into_iter().flatten() {
                         if (q - truth[j]).norm() < c {
-                            let (a, b) = (find(&mut parent, i), find(&mut parent, ne + j));
-                            parent[a.max(b)] = a.min(b);
+                            classes.union(i, ne + j);
                         }
                     }
                 }
@@ -167,7 +160,7 @@ fn matched_cost(estimated: &[Vector3<f64>], truth: &[Vector3<f64>], c: f64, p: f
     }
     let mut components: BTreeMap<usize, (Vec<usize>, Vec<usize>)> = BTreeMap::new();
     for i in 0..ne + nt {
-        let root = find(&mut parent, i);
+        let root = classes.find(i);
         let entry = components.entry(root).or_default();
         if i < ne {
             entry.0.push(i);

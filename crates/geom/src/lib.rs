@@ -2,8 +2,9 @@
 //! left and right Jacobians), rigid transforms SE(3) ([`se3`]: the [`Pose`] type, exp/log, adjoint,
 //! 6x6 Jacobians), the pinhole + radtan camera ([`camera`]: projection with analytic Jacobians,
 //! undistortion, the downward camera mount), AprilTag geometry ([`tag`]: corner order and
-//! bit-cell layout of the apriltag C library), and the key that names a landmark in one filter's
-//! map ([`key`]: what the back-end and the front-end's data association both speak of).
+//! bit-cell layout of the apriltag C library), the key that names a landmark in one filter's
+//! map ([`key`]: what the back-end and the front-end's data association both speak of), and a
+//! union–find over ordered names ([`union_find`]).
 //! Conventions, as in `shared/DESIGN.md`: a pose `T_a_b`, in code `a_from_b`, maps points in
 //! frame b to frame a (`p_a = a_from_b * p_b`), and compositions read right to left
 //! (`world_from_camera = world_from_body * body_from_camera`); quaternions are Hamilton and unit;
@@ -21,6 +22,7 @@ pub mod key;
 pub mod se3;
 pub mod so3;
 pub mod tag;
+pub mod union_find;
 
 #[cfg(test)]
 mod numdiff;
@@ -28,6 +30,7 @@ mod numdiff;
 pub use camera::{PinholeRadtan, body_from_camera_down, from_opencv_pixel, to_opencv_pixel};
 pub use key::MapKey;
 pub use se3::Pose;
+pub use union_find::UnionFind;
 
 use std::fmt;
 

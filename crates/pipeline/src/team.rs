@@ -14,9 +14,9 @@ use nekton_dataset::{
     AssociationRow, CommRecord, CovarianceRow, DatasetDir, DetectionRow, LandmarkKey,
     MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
 };
-use nekton_geom::{MapKey, Pose};
+use nekton_geom::{MapKey, Pose, UnionFind};
 use nekton_merge::RobotIndex;
-use nekton_merge::team::{LandmarkRef, MapEntry, Member, MergeMethod, Team, TeamConfig, UnionFind};
+use nekton_merge::team::{LandmarkRef, MapEntry, Member, MergeMethod, Team, TeamConfig};
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::backend::TagObservation;

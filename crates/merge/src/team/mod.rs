@@ -26,8 +26,6 @@ mod receive;
 mod records;
 mod schedule;
 
-pub use records::UnionFind;
-
 /// How a receiver finds which of its landmarks a received one is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MergeMethod {

@@ -1,10 +1,8 @@
-//! Records: each robot's team frame at the end, the merge records of merges.jsonl, landmark
-//! equivalences across the team, and the union–find that groups them.
-
-use std::collections::BTreeMap;
+//! Records: each robot's team frame at the end, the merge records of merges.jsonl and the
+//! landmark equivalences across the team.
 
 use nalgebra::Matrix3;
-use nekton_geom::{MapKey, Pose};
+use nekton_geom::{MapKey, Pose, UnionFind};
 
 use super::*;
 
@@ -112,50 +110,5 @@ impl Team {
             .iter()
             .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))
             .collect()
-    }
-}
-
-/// A union–find over any ordered names (robots, team-wide landmark names): each class is
-/// named by its smallest member, so the result does not depend on the order of the unions.
-#[derive(Debug, Clone)]
-pub struct UnionFind<T: Ord + Copy> {
-    parent: BTreeMap<T, T>,
-}
-
-impl<T: Ord + Copy> Default for UnionFind<T> {
-    fn default() -> Self {
-        Self {
-            parent: BTreeMap::new(),
-        }
-    }
-}
-
-impl<T: Ord + Copy> UnionFind<T> {
-    /// The class of `x` (its smallest member; `x` itself if it was never joined).
-    pub fn find(&mut self, x: T) -> T {
-        let mut root = x;
-        while let Some(&p) = self.parent.get(&root) {
-            root = p;
-        }
-        // Path compression.
-        let mut y = x;
-        while let Some(&p) = self.parent.get(&y) {
-            if p == root {
-                break;
-            }
-            self.parent.insert(y, root);
-            y = p;
-        }
-        root
-    }
-
-    /// Joins the classes of `a` and `b`; returns the joined class.
-    pub fn union(&mut self, a: T, b: T) -> T {
-        let (ra, rb) = (self.find(a), self.find(b));
-        let (keep, moving) = if ra <= rb { (ra, rb) } else { (rb, ra) };
-        if keep != moving {
-            self.parent.insert(moving, keep);
-        }
-        keep
     }
 }

@@ -791,29 +791,6 @@ fn a_realignment_must_match_as_much_as_the_link_on_todays_maps() {
     ));
 }
 
-/// The union–find names each class by its smallest member whatever the order of the unions,
-/// and keeps apart what was never joined.
-#[test]
-fn union_find_names_classes_by_their_smallest_member() {
-    let pairs = [(5, 3), (3, 9), (1, 7), (9, 7), (4, 4)];
-    let mut forward = UnionFind::<u32>::default();
-    let mut backward = UnionFind::<u32>::default();
-    for &(a, b) in &pairs {
-        forward.union(a, b);
-    }
-    for &(a, b) in pairs.iter().rev() {
-        backward.union(b, a);
-    }
-    for x in [1, 3, 5, 7, 9] {
-        assert_eq!(forward.find(x), 1, "{x}");
-        assert_eq!(backward.find(x), 1, "{x}");
-    }
-    assert_eq!(forward.find(4), 4);
-    assert_eq!(forward.find(2), 2, "never joined: its own class");
-    assert_eq!(forward.union(2, 4), 2);
-    assert_eq!(forward.find(4), 2);
-}
-
 /// A team of more robots than a packet can name is a caller's bug, caught before any packet.
 #[test]
 #[should_panic(expected = "257 robots")]

@@ -396,6 +396,20 @@ where
         .light_line_style(RGBColor(235, 235, 235))
 }
 
+/// The charts' common legend: the series labels in the upper left, on a translucent white box.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 16))
+        .draw()
+        .map_err(pe)
+}
+
 fn legend_line(c: RGBColor, dashed: bool) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| {
         if dashed {
@@ -508,14 +522,7 @@ fn top_down(path: &Path, title: &str, d: &TopDown<'_>) -> Result<(), String> {
         .map_err(pe)?
         .label("start")
         .legend(move |(x, y)| Circle::new((x + 10, y), 7, green.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)
 }
 
@@ -606,14 +613,7 @@ fn ate_over_time(
                 .legend(legend_line(c, true));
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }
@@ -707,14 +707,7 @@ fn nees_over_time(
             .label(format!("{label}{text}"))
             .legend(legend_line(c, false));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }
@@ -832,14 +825,7 @@ fn da_over_time(
             .label(name)
             .legend(legend_line(c, false));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }
@@ -908,14 +894,7 @@ fn bytes_over_time(path: &Path, title: &str, runs: &[(String, Metrics)]) -> Resu
             .label(name)
             .legend(legend_line(c, false));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }

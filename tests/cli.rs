@@ -102,3 +102,29 @@ fn validate_prints_the_resolved_scenario() {
         );
     }
 }
+
+/// Progress bars are for a terminal: with stderr piped (as here, and in CI logs) a command
+/// that reports progress draws nothing, neither the bar's text nor the carriage returns and
+/// escape sequences that redraw it.
+#[test]
+fn no_progress_bars_when_stderr_is_not_a_terminal() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("ds");
+    let o = nekton(&[
+        "generate",
+        "datasets/tiny.toml",
+        "--no-images",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    assert!(out.join("manifest.json").is_file());
+    assert!(!stderr.contains('\r'), "{stderr:?}");
+    assert!(!stderr.contains('\x1b'), "{stderr:?}");
+    // The bar's template: `{prefix} [{bar}] {percent}% {elapsed}`, its task `simulate`.
+    assert!(
+        !stderr.contains("simulate") && !stderr.contains("[=") && !stderr.contains("% "),
+        "{stderr:?}"
+    );
+}

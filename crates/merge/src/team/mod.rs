@@ -26,6 +26,8 @@ mod receive;
 mod records;
 mod schedule;
 
+pub use records::FusedTerm;
+
 /// How a receiver finds which of its landmarks a received one is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MergeMethod {

@@ -100,15 +100,28 @@ impl Team {
         self.robots[j].store[s].len()
     }
 
-    /// What robot `j` has fused of `s`: (source key, local key, information added).
-    pub fn fused_terms(
-        &self,
-        j: RobotIndex,
-        s: RobotIndex,
-    ) -> Vec<(MapKey, MapKey, Option<Matrix3<f64>>)> {
+    /// What robot `j` has fused of `s`, one entry per source landmark it matched or imported,
+    /// in the order of the source's keys.
+    pub fn fused_terms(&self, j: RobotIndex, s: RobotIndex) -> Vec<FusedTerm> {
         self.robots[j].fused[s]
             .iter()
-            .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))
+            .map(|(&k, f)| FusedTerm {
+                source: k,
+                local: f.local,
+                information: f.term.map(|t| t.1),
+            })
             .collect()
     }
+}
+
+/// A source landmark as a receiver fused it ([`Team::fused_terms`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusedTerm {
+    /// The source robot's key for the landmark.
+    pub source: MapKey,
+    /// The receiver's key for it: its own landmark the source's matched, or one imported for it.
+    pub local: MapKey,
+    /// The position information the receiver added on `local` for it (the conservative
+    /// fusion's share where several sources' terms share a landmark); `None` until fused.
+    pub information: Option<Matrix3<f64>>,
 }

@@ -271,7 +271,12 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
     assert!(team.aligned(robot(0), robot(1)) && team.aligned(robot(1), robot(0)));
     let b_from_a = frames[1].inverse() * frames[0];
     let mut shared = 0;
-    for (src_key, local, _) in team.fused_terms(robot(1), robot(0)) {
+    for FusedTerm {
+        source: src_key,
+        local,
+        ..
+    } in team.fused_terms(robot(1), robot(0))
+    {
         let a = &before[0].own[src_key.0 as usize];
         let za = b_from_a.transform_point(&a.pose.translation);
         let la = a.position_cov.try_inverse().unwrap();
@@ -345,7 +350,12 @@ fn relayed_information_is_counted_once_with_three_robots_in_a_line() {
         // Per local landmark: the sources' terms fused on it (source, its key).
         let mut terms: BTreeMap<MapKey, Vec<(usize, MapKey)>> = BTreeMap::new();
         for s in (0..3).filter(|&s| s != j) {
-            for (src_key, local, info) in team.fused_terms(robot(j), robot(s)) {
+            for FusedTerm {
+                source: src_key,
+                local,
+                information: info,
+            } in team.fused_terms(robot(j), robot(s))
+            {
                 assert!(
                     info.is_some(),
                     "robot {j}: source {s} key {src_key} not fused"
@@ -632,7 +642,7 @@ fn information_travels_over_several_hops() {
     assert!(
         team.fused_terms(robot(0), robot(2))
             .iter()
-            .all(|t| t.2.is_some())
+            .all(|t| t.information.is_some())
     );
 }
 
@@ -656,10 +666,15 @@ fn coupled_terms_share_one_weight_and_imports_keep_theirs() {
     let sent = fakes[0].own.clone();
     run(&mut team, &topo, &mut fakes, None);
     let terms = team.fused_terms(robot(1), robot(0));
-    let m = terms.iter().filter(|t| t.1.0 < own_b).count();
+    let m = terms.iter().filter(|t| t.local.0 < own_b).count();
     assert!(m >= 5, "{m} shared landmarks");
     assert!(terms.len() > m, "some landmarks imported");
-    for (src_key, local, info) in terms {
+    for FusedTerm {
+        source: src_key,
+        local,
+        information: info,
+    } in terms
+    {
         let la = sent[src_key.0 as usize].position_cov.try_inverse().unwrap();
         let want = if local.0 < own_b { la / m as f64 } else { la };
         let info = info.unwrap();

@@ -103,6 +103,20 @@ fn validate_prints_the_resolved_scenario() {
     }
 }
 
+#[test]
+fn a_bad_budget_is_one_line_and_exit_2() {
+    for bad in ["nan", "inf", "1e9", "-1"] {
+        let flag = format!("--time-budget-s={bad}");
+        let o = nekton(&["run", "no-such-dataset", "--out", "x", &flag]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.starts_with("error: --time-budget-s = ") && err.lines().count() == 1,
+            "{bad}: {err}"
+        );
+    }
+}
+
 /// Progress bars are for a terminal: with stderr piped (as here, and in CI logs) a command
 /// that reports progress draws nothing, neither the bar's text nor the carriage returns and
 /// escape sequences that redraw it.

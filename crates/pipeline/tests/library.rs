@@ -1,6 +1,6 @@
-//! The library end to end, in process: the example, every back-end against typed metrics,
-//! determinism at one thread, what the observer hears, the errors' kinds, and the filters'
-//! consistency over seeds.
+//! The library end to end, in process: the example, the whole pipeline on rendered images,
+//! every back-end against typed metrics, determinism at one thread, what the observer hears,
+//! the errors' kinds, and the filters' consistency over seeds.
 
 // Test helpers may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use nekton_pipeline::{
-    BackendKind, Error, FrontendKind, ModeKind, Observer, Quiet, RunOptions, evaluate, generate,
-    load_scenario, run,
+    AssociationKind, BackendKind, Error, FrontendKind, ModeKind, Observer, Quiet, RunOptions,
+    detect, evaluate, generate, load_scenario, run,
 };
 
 #[allow(dead_code)] // its `main` is for `cargo run --example`
@@ -169,6 +169,129 @@ fn every_backend_in_process_and_the_same_results_on_one_thread() {
             "{f}"
         );
     }
+}
+
+/// The whole pipeline on tiny with rendered images and the AprilTag front-end. Bounds are the
+/// measured values (at db4234f: ATE 0.0066 m, DA F1 0.998, precision 0.997, 301 detections,
+/// SEIF pose ANEES 9.58; 9.53 with issue 13's local marginals, ATE 0.0070 m) with margin: a
+/// regression in the renderer, detector, association or filter breaks them.
+#[test]
+fn generate_run_eval_on_tiny_with_images() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    let res = tmp.path().join("res");
+    let rep = tmp.path().join("rep");
+    let s = load_scenario(&repo("datasets/tiny.toml")).unwrap();
+    generate(&s, &ds, false, true, &Quiet).unwrap();
+    let images = std::fs::read_dir(ds.join("auv0/cam0/data"))
+        .unwrap()
+        .count();
+    assert_eq!(images, 101, "one PNG per frame");
+    // The defaults: AprilTag front-end, SEIF, JCBB.
+    let opts = RunOptions::default();
+    assert_eq!(
+        (opts.frontend, opts.backend, opts.association),
+        (
+            FrontendKind::Apriltag,
+            BackendKind::Seif,
+            AssociationKind::Jcbb
+        )
+    );
+    run(&ds, &res, &opts, false, &Quiet).unwrap();
+    // The front-end alone.
+    let det = tmp.path().join("det");
+    let printed = detect(&ds, &det, None, false, &Quiet).unwrap().lines;
+    assert!(
+        printed.iter().any(|l| l.contains("auv0: 101 frames")),
+        "{printed:?}"
+    );
+    let rows = std::fs::read_to_string(det.join("auv0/detections.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(rows >= 280, "{rows} detections (labels: 299)");
+    let report = evaluate(&ds, std::slice::from_ref(&res), &rep).unwrap();
+    assert!(report.report_md.is_file());
+    let (label, m) = &report.runs[0];
+    assert_eq!(label, "res");
+    let robot = &m.robots["auv0"];
+    let ate = robot.ate_known_start.rmse;
+    // Measured 0.0066 m; 1.5× that.
+    const ATE_MAX_M: f64 = 0.01;
+    assert!(
+        ate < ATE_MAX_M,
+        "ATE {ate} m (measured 0.0066, bound {ATE_MAX_M})"
+    );
+    // Sim(3) has one more degree of freedom than SE(3): never a larger residual.
+    if let (Some(se3), Some(sim3)) = (&robot.ate_se3, &robot.ate_sim3) {
+        let (se3, sim3) = (se3.stats.rmse, sim3.stats.rmse);
+        assert!(sim3 <= se3 + 1e-9, "Sim(3) {sim3} vs SE(3) {se3}");
+    }
+    let da = &m.joint.data_association;
+    let f1 = da.f1.unwrap();
+    assert!(f1 > 0.97, "DA F1 {f1}");
+    let detections = da.detections;
+    assert!(
+        detections >= 280,
+        "the detector finds the labelled tags: {da:?}"
+    );
+    let full_frame_run = (ate, f1, detections);
+    let anees = robot.pose_nees.as_ref().unwrap().anees;
+    println!("SEIF pose ANEES {anees}, ATE {ate}, F1 {f1}");
+    // SEIF's sparsification is overconfident: measured 9.53 (issue 13, local marginals; 9.58
+    // at db4234f) against the 95% bounds [5.34, 6.69] of one run (once 58, when this bound was
+    // 200). Bounded at measured × 1.1, so that a filter growing more overconfident breaks
+    // this, not only one that diverges.
+    const SEIF_ANEES_MAX: f64 = 10.5;
+    assert!(
+        anees.is_finite() && anees < SEIF_ANEES_MAX,
+        "ANEES {anees} (measured 9.53, bound {SEIF_ANEES_MAX})"
+    );
+    for png in ["trajectory_res_auv0.png", "ate_auv0.png", "nees_auv0.png"] {
+        assert!(rep.join(png).is_file(), "{png} written");
+    }
+
+    // Prediction-guided detection inside the run: most frames searched in ROIs only, the same
+    // accuracy and association quality as the full-frame run above (measured at db4234f: 11 of
+    // 101 frames in full, 300 detections against 301, ATE 0.0066 m both ways (ratio 0.994), F1
+    // 0.9983 both ways). The tolerances allow a tag or two found one way and not the other.
+    const ROI_ATE_FACTOR: f64 = 1.2;
+    const ROI_F1_DIFF: f64 = 0.005;
+    const ROI_DETECTIONS_DIFF: usize = 3;
+    let roi = tmp.path().join("roi");
+    let with_roi = RunOptions { roi: true, ..opts };
+    let printed = run(&ds, &roi, &with_roi, false, &Quiet)
+        .unwrap()
+        .lines
+        .join("\n");
+    let full: usize = printed
+        .split("prediction-guided detection, ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{printed}"));
+    assert!(full <= 30, "{full} of 101 frames searched in full");
+    let report = evaluate(&ds, std::slice::from_ref(&roi), &tmp.path().join("rep-roi")).unwrap();
+    let (label, m) = &report.runs[0];
+    assert_eq!(label, "roi");
+    let ate = m.robots["auv0"].ate_known_start.rmse;
+    let da = &m.joint.data_association;
+    let (f1, detections) = (da.f1.unwrap(), da.detections);
+    // The same accuracy as the full-frame run above, not only the same absolute bounds.
+    let (full_ate, full_f1, full_detections) = full_frame_run;
+    assert!(
+        ate <= ROI_ATE_FACTOR * full_ate,
+        "ROI run ATE {ate} m vs full frame {full_ate} m (factor {ROI_ATE_FACTOR})"
+    );
+    assert!(
+        (f1 - full_f1).abs() <= ROI_F1_DIFF,
+        "ROI run DA F1 {f1} vs full frame {full_f1}: {da:?}"
+    );
+    assert!(
+        detections.abs_diff(full_detections) <= ROI_DETECTIONS_DIFF,
+        "ROI run {detections} detections vs full frame {full_detections}: {da:?}"
+    );
 }
 
 /// What an [`Observer`] heard.

@@ -185,12 +185,15 @@ pub(crate) fn write_plots(
             plots.push(Plot {
                 file,
                 title,
-                caption: "Normalised estimation error squared of the 6-DOF pose at every frame (log scale): the \
-                          squared error weighted by the inverse of the covariance the filter reported. A consistent \
-                          filter stays mostly inside the grey band (95% per-frame χ² bounds, 1.24 to 14.45) around \
-                          6; values far above mean the filter is overconfident (its covariance is too small). The \
-                          legend gives the mean (ANEES) and the share of frames inside the band."
-                    .into(),
+                caption: format!(
+                    "Normalised estimation error squared of the 6-DOF pose at every frame (log scale): the \
+                     squared error weighted by the inverse of the covariance the filter reported. A consistent \
+                     filter stays mostly inside the grey band (95% per-frame χ² bounds, {b0:.2} to {b1:.2}) \
+                     around 6; values far above mean the filter is overconfident (its covariance is too small). \
+                     The legend gives the mean (ANEES) and the share of frames inside the band.",
+                    b0 = POSE_FRAME_BOUNDS_95[0],
+                    b1 = POSE_FRAME_BOUNDS_95[1],
+                ),
             });
         }
 
@@ -393,6 +396,20 @@ where
         .light_line_style(RGBColor(235, 235, 235))
 }
 
+/// The charts' common legend: the series labels in the upper left, on a translucent white box.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 16))
+        .draw()
+        .map_err(pe)
+}
+
 fn legend_line(c: RGBColor, dashed: bool) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
     move |(x, y)| {
         if dashed {
@@ -505,14 +522,7 @@ fn top_down(path: &Path, title: &str, d: &TopDown<'_>) -> Result<(), String> {
         .map_err(pe)?
         .label("start")
         .legend(move |(x, y)| Circle::new((x + 10, y), 7, green.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)
 }
 
@@ -603,14 +613,7 @@ fn ate_over_time(
                 .legend(legend_line(c, true));
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }
@@ -704,14 +707,7 @@ fn nees_over_time(
             .label(format!("{label}{text}"))
             .legend(legend_line(c, false));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }
@@ -829,14 +825,7 @@ fn da_over_time(
             .label(name)
             .legend(legend_line(c, false));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }
@@ -905,14 +894,7 @@ fn bytes_over_time(path: &Path, title: &str, runs: &[(String, Metrics)]) -> Resu
             .label(name)
             .legend(legend_line(c, false));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend(&mut chart)?;
     root.present().map_err(pe)?;
     Ok(true)
 }

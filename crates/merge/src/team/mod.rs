@@ -26,7 +26,7 @@ mod receive;
 mod records;
 mod schedule;
 
-pub use records::UnionFind;
+pub use records::FusedTerm;
 
 /// How a receiver finds which of its landmarks a received one is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,10 +1,8 @@
-//! Records: each robot's team frame at the end, the merge records of merges.jsonl, landmark
-//! equivalences across the team, and the union–find that groups them.
-
-use std::collections::BTreeMap;
+//! Records: each robot's team frame at the end, the merge records of merges.jsonl and the
+//! landmark equivalences across the team.
 
 use nalgebra::Matrix3;
-use nekton_geom::{MapKey, Pose};
+use nekton_geom::{MapKey, Pose, UnionFind};
 
 use super::*;
 
@@ -102,60 +100,28 @@ impl Team {
         self.robots[j].store[s].len()
     }
 
-    /// What robot `j` has fused of `s`: (source key, local key, information added).
-    pub fn fused_terms(
-        &self,
-        j: RobotIndex,
-        s: RobotIndex,
-    ) -> Vec<(MapKey, MapKey, Option<Matrix3<f64>>)> {
+    /// What robot `j` has fused of `s`, one entry per source landmark it matched or imported,
+    /// in the order of the source's keys.
+    pub fn fused_terms(&self, j: RobotIndex, s: RobotIndex) -> Vec<FusedTerm> {
         self.robots[j].fused[s]
             .iter()
-            .map(|(&k, f)| (k, f.local, f.term.map(|t| t.1)))
+            .map(|(&k, f)| FusedTerm {
+                source: k,
+                local: f.local,
+                information: f.term.map(|t| t.1),
+            })
             .collect()
     }
 }
 
-/// A union–find over any ordered names (robots, team-wide landmark names): each class is
-/// named by its smallest member, so the result does not depend on the order of the unions.
-#[derive(Debug, Clone)]
-pub struct UnionFind<T: Ord + Copy> {
-    parent: BTreeMap<T, T>,
-}
-
-impl<T: Ord + Copy> Default for UnionFind<T> {
-    fn default() -> Self {
-        Self {
-            parent: BTreeMap::new(),
-        }
-    }
-}
-
-impl<T: Ord + Copy> UnionFind<T> {
-    /// The class of `x` (its smallest member; `x` itself if it was never joined).
-    pub fn find(&mut self, x: T) -> T {
-        let mut root = x;
-        while let Some(&p) = self.parent.get(&root) {
-            root = p;
-        }
-        // Path compression.
-        let mut y = x;
-        while let Some(&p) = self.parent.get(&y) {
-            if p == root {
-                break;
-            }
-            self.parent.insert(y, root);
-            y = p;
-        }
-        root
-    }
-
-    /// Joins the classes of `a` and `b`; returns the joined class.
-    pub fn union(&mut self, a: T, b: T) -> T {
-        let (ra, rb) = (self.find(a), self.find(b));
-        let (keep, moving) = if ra <= rb { (ra, rb) } else { (rb, ra) };
-        if keep != moving {
-            self.parent.insert(moving, keep);
-        }
-        keep
-    }
+/// A source landmark as a receiver fused it ([`Team::fused_terms`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusedTerm {
+    /// The source robot's key for the landmark.
+    pub source: MapKey,
+    /// The receiver's key for it: its own landmark the source's matched, or one imported for it.
+    pub local: MapKey,
+    /// The position information the receiver added on `local` for it (the conservative
+    /// fusion's share where several sources' terms share a landmark); `None` until fused.
+    pub information: Option<Matrix3<f64>>,
 }

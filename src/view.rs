@@ -98,18 +98,6 @@ pub(crate) fn check_out(out: &Path, force: bool) -> anyhow::Result<()> {
     }
     #[cfg(feature = "rerun")]
     {
-        if out.is_dir() {
-            return Err(crate::errors::bad_input(anyhow::anyhow!(
-                "{}: is a directory",
-                out.display()
-            )));
-        }
-        if out.exists() && !force {
-            return Err(crate::errors::bad_input(anyhow::anyhow!(
-                "{}: exists (pass --force to replace it)",
-                out.display()
-            )));
-        }
-        Ok(())
+        Ok(nekton_view::check_output(out, force)?)
     }
 }

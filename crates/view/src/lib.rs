@@ -102,6 +102,25 @@ pub struct ViewSummary {
     pub bytes: u64,
 }
 
+/// Whether [`view`] may write its recording to `out`: not a directory, and not an existing
+/// file unless `force` (bad input otherwise). A caller about to do long work before the view
+/// (a run) checks first.
+pub fn check_output(out: &Path, force: bool) -> Result<()> {
+    if out.is_dir() {
+        return Err(nekton_pipeline::Error::BadInput(format!(
+            "{}: is a directory",
+            out.display()
+        )));
+    }
+    if out.exists() && !force {
+        return Err(nekton_pipeline::Error::BadInput(format!(
+            "{}: exists (pass --force to replace it)",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Writes the recording of `results` (one or more RESULTS/ of `dataset`) to `out`.
 ///
 /// Everything is read and checked before the recording exists; the recording is written
@@ -128,15 +147,7 @@ fn write_view(
     if results.is_empty() {
         return Err(bad_input(anyhow!("no RESULTS directory to view")));
     }
-    if out.is_dir() {
-        return Err(bad_input(anyhow!("{}: is a directory", out.display())));
-    }
-    if out.exists() && !options.force {
-        return Err(bad_input(anyhow!(
-            "{}: exists (pass --force to replace it)",
-            out.display()
-        )));
-    }
+    check_output(out, options.force)?;
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let scene = load::read_scene(&ds)?;
     let runs = load::read_runs(&ds, results)?;

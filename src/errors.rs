@@ -6,10 +6,7 @@ use nekton_pipeline as pipeline;
 use nekton_scenario::Scenario;
 
 /// Marks an error as the user's input's fault (exit code 2), keeping its message.
-pub(crate) fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
-    let err = err.into();
-    anyhow::Error::new(pipeline::Error::BadInput(format!("{err:#}")))
-}
+pub(crate) use pipeline::bad_input;
 
 /// Loads a scenario, reporting any problem as bad input that names the file.
 pub(crate) fn load_scenario(path: &Path) -> anyhow::Result<Scenario> {

@@ -14,10 +14,6 @@ pub(crate) fn record(
     image_every: usize,
     force: bool,
 ) -> anyhow::Result<()> {
-    use std::io::Write as _;
-
-    use anyhow::Context as _;
-
     let options = nekton_view::ViewOptions { image_every, force };
     let s = nekton_view::view(
         dataset,
@@ -26,6 +22,15 @@ pub(crate) fn record(
         &options,
         &crate::progress::Terminal::default(),
     )?;
+    print_summary(&s)
+}
+
+#[cfg(feature = "rerun")]
+fn print_summary(s: &nekton_view::ViewSummary) -> anyhow::Result<()> {
+    use std::io::Write as _;
+
+    use anyhow::Context as _;
+
     let mut stdout = std::io::stdout();
     writeln!(
         stdout,
@@ -51,18 +56,12 @@ pub(crate) fn record(
     Ok(())
 }
 
-/// The demo's recording: `out/demo.rrd` of `out/dataset` and `out/results`, every 10th image
-/// (all of them would be some 600 MB); nothing without the `rerun` feature.
+/// The demo's recording (`nekton_view::demo_recording`); nothing without the `rerun` feature.
 pub(crate) fn demo_recording(out: &Path) -> anyhow::Result<()> {
     #[cfg(feature = "rerun")]
     {
-        record(
-            &out.join("dataset"),
-            &[out.join("results")],
-            &out.join("demo.rrd"),
-            10,
-            true,
-        )
+        let s = nekton_view::demo_recording(out, &crate::progress::Terminal::default())?;
+        print_summary(&s)
     }
     #[cfg(not(feature = "rerun"))]
     {

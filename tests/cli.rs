@@ -142,3 +142,56 @@ fn no_progress_bars_when_stderr_is_not_a_terminal() {
         "{stderr:?}"
     );
 }
+
+/// `generate` refuses an existing output in one line naming `--force`, exit 2, and replaces it
+/// with `--force`, leaving no staging directory next to it.
+#[test]
+fn generate_into_an_existing_output_needs_force() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("d");
+    let o = out.to_str().unwrap();
+    let args = ["generate", "datasets/tiny.toml", "--no-images", "--out", o];
+    common::ok(&args);
+    let again = nekton(&args);
+    assert_eq!(again.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        stderr.contains("--force") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+    common::ok(&[
+        "generate",
+        "datasets/tiny.toml",
+        "--no-images",
+        "--force",
+        "--out",
+        o,
+    ]);
+    let leftovers: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(leftovers, ["d"]);
+}
+
+/// `demo` with a scenario that does not load: one line naming it, exit 2, nothing written.
+#[test]
+fn demo_of_a_bad_scenario_is_one_line_and_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let bad = repo("tests/data/bad-scenarios/hfov-range.toml");
+    let o = nekton(&[
+        "demo",
+        "--scenario",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.lines().count() == 1 && stderr.contains("hfov-range.toml"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

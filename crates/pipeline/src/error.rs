@@ -47,8 +47,10 @@ impl From<anyhow::Error> for Error {
     }
 }
 
-/// Marks an error as the caller's input's fault, keeping its message.
-pub(crate) fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
+/// Marks an error as the caller's input's fault, keeping its message: wherever it travels in an
+/// `anyhow` chain afterwards, converting the chain to [`Error`] gives [`Error::BadInput`]. The
+/// command line and `nekton-view` mark their own input errors with it too.
+pub fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
     let err = err.into();
     anyhow::Error::new(Error::BadInput(format!("{err:#}")))
 }

@@ -40,7 +40,7 @@ mod run;
 pub mod team;
 pub mod text;
 
-pub use error::{Error, Result};
+pub use error::{Error, Result, bad_input};
 pub use evaluate::{EvalOutput, demo, evaluate, load_scenario};
 pub use generate::{Summary as GenerateSummary, generate};
 pub use observer::{Observer, Quiet};

@@ -121,6 +121,26 @@ pub fn check_output(out: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// Every Nth image the demo's recording keeps: all of them would be some 600 MB.
+pub const DEMO_IMAGE_EVERY: usize = 10;
+
+/// The recording of what [`nekton_pipeline::demo`] wrote to `out`: `out/demo.rrd` of
+/// `out/dataset` and `out/results`, every [`DEMO_IMAGE_EVERY`]th image, replacing an earlier
+/// recording there (as the demo replaces its dataset and results).
+pub fn demo_recording(out: &Path, observer: &dyn Observer) -> Result<ViewSummary> {
+    let options = ViewOptions {
+        image_every: DEMO_IMAGE_EVERY,
+        force: true,
+    };
+    view(
+        &out.join("dataset"),
+        &[out.join("results")],
+        &out.join("demo.rrd"),
+        &options,
+        observer,
+    )
+}
+
 /// Writes the recording of `results` (one or more RESULTS/ of `dataset`) to `out`.
 ///
 /// Everything is read and checked before the recording exists; the recording is written

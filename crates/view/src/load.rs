@@ -13,14 +13,10 @@ use nekton_dataset::{
 use nekton_eval::default_labels;
 use nekton_eval::frames::{team_frames, world_from_map};
 use nekton_geom::Pose;
-use nekton_pipeline::Error;
 use nekton_pipeline::input::camera_rig;
 
 /// Marks an error as the caller's input's fault (exit code 2 in the CLI).
-pub(crate) fn bad_input(err: impl Into<anyhow::Error>) -> anyhow::Error {
-    let err = err.into();
-    anyhow::Error::new(Error::BadInput(format!("{err:#}")))
-}
+pub(crate) use nekton_pipeline::bad_input;
 
 /// A camera frame of the dataset: its time and its image, if the dataset has images.
 pub(crate) struct Frame {

@@ -5,15 +5,31 @@
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used, clippy::print_stdout)]
 
-mod common;
-use common::{ok, short_tiny, tiny_toml};
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Vector2;
 use nekton_dataset::DatasetDir;
 use nekton_frontend::{Detector, DetectorConfig, GrayImage};
+use nekton_pipeline::{Quiet, generate};
+use nekton_scenario::Scenario;
+
+/// The text of `datasets/tiny.toml`.
+fn tiny_toml() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/tiny.toml"))
+        .unwrap()
+}
+
+/// Generates the scenario `text` with images into `out`, on a rayon pool of `threads`.
+fn render(text: &str, out: &Path, threads: usize) {
+    let s = Scenario::from_toml_str(text).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| generate(&s, out, false, true, &Quiet))
+        .unwrap();
+}
 
 /// Corner agreement, RMS over every corner of every checked detection, pixels (issue 4).
 const CORNER_RMS_PX: f64 = 0.3;
@@ -43,7 +59,6 @@ fn side(c: &[Vector2<f64>; 4]) -> f64 {
 
 fn check(distortion: &str, tol: f64) {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = tmp.path().join("clear.toml");
     let text = scenario(distortion);
     assert!(
         text.contains("noise_std = 0.0")
@@ -51,14 +66,8 @@ fn check(distortion: &str, tol: f64) {
             && text.contains("altitude_m = 2.0"),
         "scenario edited"
     );
-    std::fs::write(&toml, text).unwrap();
     let ds_path = tmp.path().join("ds");
-    ok(&[
-        "generate",
-        toml.to_str().unwrap(),
-        "--out",
-        ds_path.to_str().unwrap(),
-    ]);
+    render(&text, &ds_path, rayon::current_num_threads());
     let ds = DatasetDir::open(&ds_path).unwrap();
     let labels = ds.read_visible_labels("auv0").unwrap();
     let mut detector = Detector::new(DetectorConfig::default()).unwrap();
@@ -161,24 +170,17 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 #[test]
 fn rendered_datasets_are_byte_identical_at_one_and_two_threads() {
     let tmp = tempfile::tempdir().unwrap();
-    let toml = short_tiny(tmp.path(), 2);
-    let generate = |threads: &str| {
+    let text = tiny_toml().replace("duration_s = 10.0", "duration_s = 2.0");
+    assert!(
+        text.contains("duration_s = 2.0"),
+        "tiny's duration line changed"
+    );
+    let generate = |threads: usize| {
         let out = tmp.path().join(format!("ds-{threads}"));
-        let status = std::process::Command::new(env!("CARGO_BIN_EXE_nekton"))
-            .args(["generate", toml.to_str().unwrap(), "--out"])
-            .arg(&out)
-            .env("RAYON_NUM_THREADS", threads)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
-        assert!(
-            status.status.success(),
-            "{threads} threads: {}",
-            String::from_utf8_lossy(&status.stderr)
-        );
+        render(&text, &out, threads);
         snapshot(&out)
     };
-    let (one, two) = (generate("1"), generate("2"));
+    let (one, two) = (generate(1), generate(2));
     let pngs = one
         .keys()
         .filter(|p| p.extension().is_some_and(|e| e == "png"))

@@ -181,7 +181,12 @@ struct RunArgs {
     /// processed (where it stops depends on the machine: such results are not reproducible).
     #[arg(long, value_name = "S")]
     time_budget_s: Option<f64>,
-    /// Also write a rerun recording of the run (as `nekton view` does) to this file.
+    /// Also write each robot's predictions.csv: every landmark the associator predicted for a
+    /// frame, with the innovation covariance of its gate (--rerun turns it on).
+    #[arg(long)]
+    predictions: bool,
+    /// Also write a rerun recording of the run (as `nekton view` does) to this file, with the
+    /// associator's predictions and gates.
     #[arg(long, value_name = "RUN.rrd")]
     rerun: Option<PathBuf>,
     /// Replace existing results at --out (and an existing --rerun recording).
@@ -208,6 +213,7 @@ impl RunArgs {
             coupling: !self.no_coupling,
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
+            predictions: self.predictions || self.rerun.is_some(),
         };
         // The library's checks, naming the flags.
         opts.validate_named(|setting| match setting {

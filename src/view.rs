@@ -45,9 +45,14 @@ fn print_summary(s: &nekton_view::ViewSummary) -> anyhow::Result<()> {
     )
     .context("writing to stdout")?;
     if let Some([median, p95]) = s.corner_error_px {
+        let source = if s.reprojected.is_empty() {
+            "the associator's predictions".to_owned()
+        } else {
+            format!("final map re-projected for {}", s.reprojected.join(", "))
+        };
         writeln!(
             stdout,
-            "final map re-projected: {} detections predicted, corner error median {median:.2} px, p95 {p95:.2} px",
+            "{source}: {} predictions, matched corners' error median {median:.2} px, p95 {p95:.2} px",
             s.predictions
         )
         .context("writing to stdout")?;

@@ -37,6 +37,8 @@ pub const COVARIANCE: &str = "covariance.csv";
 pub const DETECTIONS: &str = "detections.csv";
 /// RESULTS, per robot: data association decisions.
 pub const ASSOCIATIONS: &str = "associations.csv";
+/// RESULTS, per robot, on request: the associator's predictions.
+pub const PREDICTIONS: &str = "predictions.csv";
 /// RESULTS: the fused map.
 pub const MAP_LANDMARKS: &str = "map/landmarks.csv";
 /// RESULTS: one JSON per merge.

@@ -12,12 +12,12 @@
 //!   world/landmarks.csv                   <robot>/covariance.csv
 //!   comm/links.csv                        <robot>/detections.csv
 //!   <robot>/cam0/sensor.yaml              <robot>/associations.csv
-//!   <robot>/cam0/data.csv                 map/landmarks.csv
-//!   <robot>/cam0/data/<ns>.png            merges.jsonl
-//!   <robot>/imu0/sensor.yaml              comm.jsonl
-//!   <robot>/imu0/data.csv                 timing.json
-//!   <robot>/depth0/data.csv
-//!   <robot>/groundtruth/data.csv
+//!   <robot>/cam0/data.csv                 <robot>/predictions.csv (optional)
+//!   <robot>/cam0/data/<ns>.png            <robot>/timing.csv
+//!   <robot>/imu0/sensor.yaml              map/landmarks.csv
+//!   <robot>/imu0/data.csv                 merges.jsonl
+//!   <robot>/depth0/data.csv               comm.jsonl
+//!   <robot>/groundtruth/data.csv          timing.json
 //!   <robot>/groundtruth/trajectory.tum
 //!   <robot>/labels/visible.csv
 //! ```
@@ -72,7 +72,8 @@ pub use manifest::{
 pub use results::{ResultsDir, ResultsWriter};
 pub use rows::{
     AssociationRow, CameraFrameRow, CovarianceRow, DepthRow, DetectionRow, FrameTimingRow,
-    GroundTruthRow, ImuRow, LandmarkRow, LinkRow, MapLandmarkRow, TumRow, VisibleRow,
+    GroundTruthRow, ImuRow, LandmarkRow, LinkRow, MapLandmarkRow, PredictionRow, TumRow,
+    VisibleRow,
 };
 pub use types::{
     AssociationTarget, LandmarkId, LandmarkKey, Nanos, ParseKeyError, QUATERNION_NORM_TOL,

@@ -15,7 +15,8 @@ use crate::manifest::{
     ResultsManifest, check_results_match_dataset, read_results_manifest, write_results_manifest,
 };
 use crate::rows::{
-    AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow, TumRow,
+    AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow, PredictionRow,
+    TumRow,
 };
 use crate::staging::Staging;
 use crate::types::validate_robot_name;
@@ -119,6 +120,17 @@ impl ResultsDir {
         self.robot_rows(robot, ASSOCIATIONS)
     }
 
+    /// `<robot>/predictions.csv`, `None` where the run did not write it (it is written on
+    /// request only).
+    pub fn read_predictions(&self, robot: &str) -> Result<Option<Vec<PredictionRow>>> {
+        let path = self.robot_path(robot, PREDICTIONS)?;
+        if path.exists() {
+            read_rows(path).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
     /// `map/landmarks.csv`.
     pub fn read_map_landmarks(&self) -> Result<Vec<MapLandmarkRow>> {
         read_rows(self.root.join(MAP_LANDMARKS))
@@ -196,6 +208,11 @@ impl ResultsWriter {
     /// `<robot>/associations.csv`.
     pub fn write_associations(&mut self, robot: &str, rows: &[AssociationRow]) -> Result<()> {
         write_rows(self.robot_path(robot, ASSOCIATIONS)?, rows)
+    }
+
+    /// `<robot>/predictions.csv`.
+    pub fn write_predictions(&mut self, robot: &str, rows: &[PredictionRow]) -> Result<()> {
+        write_rows(self.robot_path(robot, PREDICTIONS)?, rows)
     }
 
     /// `map/landmarks.csv`.

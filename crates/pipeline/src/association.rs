@@ -3,8 +3,10 @@
 
 use std::collections::BTreeMap;
 
-use nekton_dataset::{AssociationRow, AssociationTarget, DetectionRow, LandmarkKey, Nanos};
-use nekton_frontend::{AssociationConfig, Method, Observed, Target, associate};
+use nekton_dataset::{
+    AssociationRow, AssociationTarget, DetectionRow, LandmarkKey, Nanos, PredictionRow, TagId,
+};
+use nekton_frontend::{AssociationConfig, Candidate, Method, Observed, Target, associate};
 use nekton_geom::MapKey;
 use nekton_seif::backend::TagObservation;
 use nekton_seif::measure::CameraRig;
@@ -70,6 +72,8 @@ pub struct Associator {
     pub detections: Vec<DetectionRow>,
     /// Every decision so far (associations.csv).
     pub associations: Vec<AssociationRow>,
+    /// Every prediction so far (predictions.csv), when the options ask for them.
+    pub predictions: Option<Vec<PredictionRow>>,
 }
 
 impl Associator {
@@ -84,6 +88,7 @@ impl Associator {
             tag_size,
             detections: Vec::new(),
             associations: Vec::new(),
+            predictions: opts.predictions.then(Vec::new),
         }
     }
 
@@ -115,6 +120,17 @@ impl Associator {
             })
             .collect();
         let predictor = predict(backend, rig, book.tags(), &observed, self.tag_size);
+        if let Some(rows) = &mut self.predictions {
+            rows.extend(prediction_rows(
+                t,
+                &predictor.candidates,
+                self.corner_px,
+                |key| LandmarkKey {
+                    robot: book.owner_of(key).unwrap_or(&self.robot).to_owned(),
+                    index: key.0,
+                },
+            ));
+        }
         let decisions = associate(
             self.method,
             &observed,
@@ -172,6 +188,37 @@ impl Associator {
         }
         observations
     }
+}
+
+/// `predictions.csv` rows of one frame: each candidate's predicted corners and the innovation
+/// covariance the gate uses (symmetrised `H Σ Hᵀ` plus the corner noise, as association forms
+/// it). A candidate with a non-finite prediction is left out: association cannot gate on it
+/// either.
+fn prediction_rows(
+    t: u64,
+    candidates: &[Candidate],
+    corner_px: f64,
+    key_of: impl Fn(MapKey) -> LandmarkKey,
+) -> Vec<PredictionRow> {
+    let noise = corner_px * corner_px;
+    candidates
+        .iter()
+        .filter_map(|c| {
+            let s = (c.covariance + c.covariance.transpose()) * 0.5
+                + nalgebra::SMatrix::<f64, 8, 8>::identity() * noise;
+            let finite = s.iter().all(|v| v.is_finite())
+                && c.predicted
+                    .iter()
+                    .all(|p| p.x.is_finite() && p.y.is_finite());
+            finite.then(|| PredictionRow {
+                timestamp: Nanos(t),
+                landmark_key: key_of(c.key),
+                tag_id: TagId(c.tag_id),
+                corners: c.predicted,
+                innovation_covariance: s,
+            })
+        })
+        .collect()
 }
 
 /// A filter for one robot, as the options say.

@@ -123,7 +123,7 @@ fn evaluate_checked(dataset: &Path, results: &[PathBuf], out: &Path) -> anyhow::
 
 /// `nekton demo`: generates the scenario file at `scenario` with images into `out/dataset`,
 /// runs the pipeline with [`RunOptions::default`](crate::RunOptions) (`nekton run`'s defaults)
-/// into `out/results`, evaluates into `out/report`; each step replaces what an earlier demo
+/// into `out/results`, with each robot's `predictions.csv` (for the recording), evaluates into `out/report`; each step replaces what an earlier demo
 /// left. The dataset summary and the run's lines go to `observer` as notes.
 pub fn demo(out: &Path, scenario: &Path, observer: &dyn Observer) -> crate::Result<EvalOutput> {
     let s = load_scenario(scenario)?;
@@ -132,7 +132,11 @@ pub fn demo(out: &Path, scenario: &Path, observer: &dyn Observer) -> crate::Resu
     let report = out.join("report");
     let summary = crate::generate::generate(&s, &dataset, true, true, observer)?;
     observer.note(&format!("dataset: {} ({summary})", dataset.display()));
-    let opts = crate::RunOptions::default();
+    // The defaults, and the associator's predictions kept for the demo's recording.
+    let opts = crate::RunOptions {
+        predictions: true,
+        ..crate::RunOptions::default()
+    };
     let run = crate::run::run(&dataset, &results, &opts, true, observer)?;
     for line in &run.lines {
         observer.note(line);

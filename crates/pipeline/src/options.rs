@@ -107,6 +107,10 @@ pub struct RunOptions {
     /// Benchmarking: wall-time budget of the run from its start, seconds; once spent, the
     /// filters process no more frames and the results cover the frames processed.
     pub time_budget_s: Option<f64>,
+    /// Write each robot's `predictions.csv`: every landmark the associator predicted for a
+    /// frame, with the innovation covariance its gate used (what a viewer draws as the
+    /// predicted corners and their gates). Off by default: it is for looking at a run.
+    pub predictions: bool,
 }
 
 /// The spread of the formation error central mode assumes by default, metres.
@@ -131,6 +135,7 @@ impl Default for RunOptions {
             coupling: true,
             coupling_sigma_m: DEFAULT_COUPLING_SIGMA_M,
             time_budget_s: None,
+            predictions: false,
         }
     }
 }

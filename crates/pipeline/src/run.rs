@@ -105,6 +105,9 @@ fn run_checked(
         writer.write_frame_timing(&d.name, &frame_timing(r, frontend_ms, r.guided.is_some()))?;
         writer.write_detections(&d.name, &r.detections)?;
         writer.write_associations(&d.name, &r.associations)?;
+        if let Some(rows) = &r.predictions {
+            writer.write_predictions(&d.name, rows)?;
+        }
         timing
             .stages
             .insert(format!("{}/frontend", d.name), stage(frontend_ms));

@@ -12,7 +12,7 @@ use anyhow::anyhow;
 use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3};
 use nekton_dataset::{
     AssociationRow, CommRecord, CovarianceRow, DatasetDir, DetectionRow, LandmarkKey,
-    MapLandmarkRow, MergeRecord, Nanos, TagId, TumRow,
+    MapLandmarkRow, MergeRecord, Nanos, PredictionRow, TagId, TumRow,
 };
 use nekton_geom::{MapKey, Pose, UnionFind};
 use nekton_merge::RobotIndex;
@@ -370,6 +370,8 @@ pub struct RobotOutcome {
     pub detections: Vec<DetectionRow>,
     /// Every association decision (associations.csv).
     pub associations: Vec<AssociationRow>,
+    /// Every landmark the associator predicted, when the options asked (predictions.csv).
+    pub predictions: Option<Vec<PredictionRow>>,
     /// Per frame: the filter's time (with the own-map filter's in a team), ms.
     pub backend_ms: Vec<f64>,
     /// Per frame: the observe callback's time (association, and guided detection), ms.
@@ -487,6 +489,7 @@ pub(crate) fn robot_outcome(
             .collect(),
         detections: std::mem::take(&mut assoc.detections),
         associations: std::mem::take(&mut assoc.associations),
+        predictions: assoc.predictions.take(),
         backend_ms: report
             .frames
             .iter()

@@ -548,3 +548,74 @@ fn ekf_is_consistent_over_20_seeds_of_tiny() {
     assert!(seif > ekf, "SEIF {seif} vs EKF {ekf}");
     assert!(seif < 8.0, "SEIF ANEES {seif} (measured 7.08, bound 8.0)");
 }
+
+/// `predictions.csv` (on request) holds what the associator gated with: every match's landmark
+/// is predicted at its frame, and the squared Mahalanobis distance of the detected corners
+/// under the written innovation covariance is the score associations.csv gives the match.
+/// Asking for it changes nothing else.
+#[test]
+fn predictions_are_what_the_associator_gated_with() {
+    use nalgebra::{SVector, Vector2};
+    use nekton_dataset::{AssociationTarget, ResultsDir};
+
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tiny(tmp.path());
+    let plain = tmp.path().join("plain");
+    let kept = tmp.path().join("kept");
+    run(&ds, &plain, &labels(BackendKind::Seif), false, &Quiet).unwrap();
+    let with = RunOptions {
+        predictions: true,
+        ..labels(BackendKind::Seif)
+    };
+    run(&ds, &kept, &with, false, &Quiet).unwrap();
+    assert!(
+        !plain.join("auv0/predictions.csv").exists(),
+        "off by default"
+    );
+    for f in [
+        "auv0/trajectory.tum",
+        "auv0/covariance.csv",
+        "auv0/associations.csv",
+        "map/landmarks.csv",
+        "manifest.json",
+    ] {
+        assert_eq!(
+            std::fs::read(plain.join(f)).unwrap(),
+            std::fs::read(kept.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let r = ResultsDir::open(&kept).unwrap();
+    let predictions = r.read_predictions("auv0").unwrap().unwrap();
+    assert!(predictions.len() > 100, "{} predictions", predictions.len());
+    let detections = r.read_detections("auv0").unwrap();
+    let stack =
+        |c: &[Vector2<f64>; 4]| SVector::<f64, 8>::from_iterator(c.iter().flat_map(|p| [p.x, p.y]));
+    let mut checked = 0;
+    for a in r.read_associations("auv0").unwrap() {
+        let AssociationTarget::Existing(key) = &a.landmark_key else {
+            continue;
+        };
+        let p = predictions
+            .iter()
+            .find(|p| p.timestamp == a.timestamp && &p.landmark_key == key)
+            .unwrap_or_else(|| panic!("{key} matched at {} but not predicted", a.timestamp.0));
+        let d = detections
+            .iter()
+            .find(|d| d.timestamp == a.timestamp && d.detection == a.detection)
+            .unwrap();
+        assert_eq!(p.tag_id, d.tag_id);
+        let nu = stack(&d.corners) - stack(&p.corners);
+        let s = p.innovation_covariance;
+        assert_eq!(s, s.transpose(), "symmetric");
+        let d2 = nu.dot(&s.cholesky().unwrap().solve(&nu));
+        assert!(
+            (d2 - a.score).abs() <= 1e-6 * a.score.max(1.0),
+            "{key} at {}: d² {d2} vs score {}",
+            a.timestamp.0,
+            a.score
+        );
+        checked += 1;
+    }
+    assert!(checked > 100, "{checked} matches checked");
+}

@@ -24,15 +24,20 @@
 //! | `…/camera/image` | the frame's image (every Nth, as asked; none for `--no-images` data) |
 //! | `…/camera/image/detections` | accepted detections: matched (green) or new (blue), labelled with tag id and landmark key |
 //! | `…/camera/image/rejects` | rejected detections (red) |
-//! | `…/camera/image/predicted` | the matched landmark's corners, re-projected |
-//! | `…/camera/image/gates` | their 99% ellipses |
+//! | `…/camera/image/predicted` | the landmarks the associator predicted, labelled with key and tag id |
+//! | `…/camera/image/gates` | each predicted corner's 99% ellipse |
 //! | `<run>/<robot>/pose_nees` | the pose NEES at each frame |
 //! | `<run>/<robot>/bytes_sent`, `…/bytes_received` | cumulative bytes at each message |
 //!
-//! The predictions are **re-projections of the final map** through each frame's estimated pose
-//! (`trajectory.tum`, `map/landmarks.csv`), and the gates the 99% ellipses of the first-order
-//! spread of that pose's covariance (`covariance.csv`) and the landmark's position variances:
-//! RESULTS/ does not keep the associator's own per-frame predictions. Every robot is shown in
+//! The predictions are the associator's own, read from `predictions.csv` (which `nekton run
+//! --predictions`, `--rerun` and the demo write): every landmark it predicted for the frame
+//! before associating it, and each corner's gate, the 99% ellipse (χ²₂) of that corner's 2×2
+//! block of the innovation covariance the association gated with. For RESULTS/ without
+//! `predictions.csv` the view falls back to **re-projections of the final map** through each
+//! frame's estimated pose (`trajectory.tum`, `map/landmarks.csv`) for the detections' landmarks,
+//! with the first-order spread of that pose's covariance (`covariance.csv`) and the landmark's
+//! position variances as gates, and [`ViewSummary::reprojected`] names those runs. Every robot
+//! is shown in
 //! D: a robot in the same team exactly through the results' common frame; one in another team
 //! (never merged) through the known starts, as the evaluator's known-start ATE places it.
 
@@ -88,13 +93,17 @@ pub struct ViewSummary {
     pub images: usize,
     /// Detections drawn.
     pub detections: usize,
-    /// Predictions drawn (detections whose landmark is in the final map).
+    /// Predictions drawn: the associator's (`predictions.csv`), or for runs without it the
+    /// detections whose landmark is in the final map.
     pub predictions: usize,
+    /// The runs whose predictions are re-projections of the final map (no `predictions.csv`).
+    pub reprojected: Vec<String>,
     /// Merges logged.
     pub merges: usize,
     /// Median and 95th percentile of the predicted corners' distance from the detected ones,
-    /// px (`None` without predictions): how well the final map and the estimated poses
-    /// explain the detections.
+    /// px (`None` without predictions): of each match against the prediction the associator
+    /// matched it to, or how well the final map and the estimated poses explain the
+    /// detections (re-projected runs).
     pub corner_error_px: Option<[f64; 2]>,
     /// Entities in the recording.
     pub entities: usize,
@@ -202,6 +211,7 @@ fn write_view(
         images: logged.images,
         detections: logged.detections,
         predictions: logged.predictions,
+        reprojected: logged.reprojected_runs.into_iter().collect(),
         merges: logged.merges,
         corner_error_px: median_p95(logged.corner_errors_px),
         entities: contents.entities.len(),

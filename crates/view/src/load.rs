@@ -8,7 +8,7 @@ use anyhow::{Context as _, anyhow};
 use nalgebra::Matrix6;
 use nekton_dataset::{
     AssociationRow, CommRecord, DatasetDir, DetectionRow, LandmarkRow, MapLandmarkRow, MergeRecord,
-    Nanos, ResultsDir,
+    Nanos, PredictionRow, ResultsDir,
 };
 use nekton_eval::default_labels;
 use nekton_eval::frames::{team_frames, world_from_map};
@@ -52,6 +52,8 @@ pub(crate) struct RobotRun {
     pub(crate) detections: BTreeMap<Nanos, Vec<DetectionRow>>,
     /// `associations.csv` by (frame, detection).
     pub(crate) associations: BTreeMap<(Nanos, u32), AssociationRow>,
+    /// `predictions.csv` by frame, where the run wrote it (`nekton run --predictions`).
+    pub(crate) predictions: Option<BTreeMap<Nanos, Vec<PredictionRow>>>,
     /// The robot whose map frame F is (the team's first-named member).
     pub(crate) frame_robot: String,
 }
@@ -171,12 +173,20 @@ fn read_run(dataset: &DatasetDir, dir: &ResultsDir, name: String) -> anyhow::Res
             .into_iter()
             .map(|r| ((r.timestamp, r.detection), r))
             .collect();
+        let predictions = dir.read_predictions(robot).map_err(bad_input)?.map(|rows| {
+            let mut by_frame: BTreeMap<Nanos, Vec<PredictionRow>> = BTreeMap::new();
+            for row in rows {
+                by_frame.entry(row.timestamp).or_default().push(row);
+            }
+            by_frame
+        });
         robots.push(RobotRun {
             name: robot.clone(),
             trajectory,
             covariance,
             detections,
             associations,
+            predictions,
             frame_robot: frame_of
                 .get(robot)
                 .cloned()

@@ -3,8 +3,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use anyhow::Context as _;
-use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
-use nekton_dataset::{AssociationTarget, LandmarkKey, MapLandmarkRow, Nanos};
+use nalgebra::{Matrix2, Matrix3, UnitQuaternion, Vector2, Vector3};
+use nekton_dataset::{AssociationTarget, LandmarkKey, MapLandmarkRow, Nanos, PredictionRow};
 use nekton_geom::Pose;
 use nekton_pipeline::Observer;
 use re_sdk::{EntityPath, EntityPathPart, RecordingStream};
@@ -50,6 +50,9 @@ pub(crate) struct Logged {
     pub(crate) merges: usize,
     /// Distance of each predicted corner from its detected corner, px.
     pub(crate) corner_errors_px: Vec<f64>,
+    /// Runs with a robot whose predictions are re-projections of the final map (its RESULTS
+    /// has no `predictions.csv`).
+    pub(crate) reprojected_runs: BTreeSet<String>,
 }
 
 /// An entity path from unescaped parts (run names may hold any character).
@@ -354,6 +357,11 @@ fn log_robot(
         }
         let covariance = result.covariance.get(&t).copied();
         let detections = result.detections.get(&t).unwrap_or(&no_detections);
+        // The associator's own predictions of this frame, where the run kept them.
+        let live: Option<&[PredictionRow]> = result
+            .predictions
+            .as_ref()
+            .map(|p| p.get(&t).map_or(&[][..], Vec::as_slice));
         let mut accepted: Vec<(Vec<[f32; 2]>, String, Color)> = Vec::new();
         let mut rejected: Vec<(Vec<[f32; 2]>, String)> = Vec::new();
         let mut predicted: Vec<(Vec<[f32; 2]>, String)> = Vec::new();
@@ -383,6 +391,20 @@ fn log_robot(
                 }
             };
             logged.detections += 1;
+            if let Some(rows) = live {
+                // A match's corners against the prediction the associator matched them to.
+                if let Some(AssociationTarget::Existing(k)) = target
+                    && let Some(p) = rows.iter().find(|p| &p.landmark_key == k)
+                {
+                    logged.corner_errors_px.extend(
+                        p.corners
+                            .iter()
+                            .zip(&d.corners)
+                            .map(|(p, c)| (p - c).norm()),
+                    );
+                }
+                continue;
+            }
             let (Some(row), Some(covariance)) =
                 (key.and_then(|k| map.get(&k).copied()), covariance)
             else {
@@ -419,6 +441,27 @@ fn log_robot(
                     .collect()
             }));
             logged.predictions += 1;
+        }
+        match live {
+            Some(rows) => {
+                for p in rows {
+                    predicted.push((
+                        quad(&p.corners),
+                        format!("{} (id {})", p.landmark_key, p.tag_id.0),
+                    ));
+                    for (c, corner) in p.corners.iter().enumerate() {
+                        let block: Matrix2<f64> = p
+                            .innovation_covariance
+                            .fixed_view::<2, 2>(2 * c, 2 * c)
+                            .into_owned();
+                        gates.push(gate_outline(corner, &block).iter().map(f32x2).collect());
+                    }
+                    logged.predictions += 1;
+                }
+            }
+            None => {
+                logged.reprojected_runs.insert(run.name.clone());
+            }
         }
         // Every frame logs every layer, empty or not, so a frame never shows the last one's.
         rec.log(

@@ -48,6 +48,20 @@ fn static_rows(c: &RecordingContents, path: &str) -> usize {
         .static_rows
 }
 
+/// Copies the directory `from` (files and subdirectories) to `to`.
+fn copy_dir(from: &Path, to: &Path) {
+    fs::create_dir_all(to).unwrap();
+    for e in fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
 fn csv_rows(path: &Path) -> usize {
     fs::read_to_string(path)
         .unwrap()
@@ -58,13 +72,18 @@ fn csv_rows(path: &Path) -> usize {
 
 /// tiny with images through the AprilTag front-end (the product's path), every 10th image:
 /// every frame's pose, truth, detections and NEES are in, 11 images, the map and its
-/// ellipsoids, and the final map re-projected lands on the detections.
+/// ellipsoids, the associator's predictions land on the detections they were matched to, and
+/// the same RESULTS without `predictions.csv` fall back to the final map re-projected.
 #[test]
-fn tiny_with_images_records_every_frame_and_the_map_explains_the_detections() {
+fn tiny_with_images_records_every_frame_and_the_predictions_explain_the_detections() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = generate_into("datasets/tiny.toml", tmp.path(), true);
     let res = tmp.path().join("seif");
-    run(&ds, &res, &RunOptions::default(), false, &Quiet).unwrap();
+    let with_predictions = RunOptions {
+        predictions: true,
+        ..RunOptions::default()
+    };
+    run(&ds, &res, &with_predictions, false, &Quiet).unwrap();
     let rrd = tmp.path().join("tiny.rrd");
     let options = ViewOptions {
         image_every: 10,
@@ -73,6 +92,7 @@ fn tiny_with_images_records_every_frame_and_the_map_explains_the_detections() {
     let summary = view(&ds, std::slice::from_ref(&res), &rrd, &options, &Quiet).unwrap();
     assert!(rrd.is_file());
     assert_eq!(summary.runs, ["seif"]);
+    assert!(summary.reprojected.is_empty(), "{summary:?}");
     assert_eq!(summary.frames, TINY_FRAMES);
     assert_eq!(summary.images, TINY_FRAMES.div_ceil(10));
     assert_eq!(
@@ -80,17 +100,41 @@ fn tiny_with_images_records_every_frame_and_the_map_explains_the_detections() {
         csv_rows(&res.join("auv0/detections.csv"))
     );
     assert!(summary.detections > 100, "{summary:?}");
+    assert_eq!(
+        summary.predictions,
+        csv_rows(&res.join("auv0/predictions.csv")),
+        "every prediction drawn"
+    );
     assert!(
-        summary.predictions * 10 > summary.detections * 9,
+        summary.predictions * 10 > summary.detections * 8,
         "{summary:?}"
     );
-    // The re-projection of tiny's final map through its poses: the filter's corner noise is
-    // about a pixel; 2 px median and 6 px at p95 leave room and still catch a wrong frame or
-    // corner order (tens of pixels).
+    // A match's detected corners against the associator's prediction (before the frame's
+    // update): the corner noise is about a pixel, the prior pose's spread a few more; a wrong
+    // frame, key or corner order is tens of pixels off.
     let [median, p95] = summary.corner_error_px.unwrap();
     assert!(
         median < 2.0 && p95 < 6.0,
         "corner error {median} / {p95} px"
+    );
+
+    // The same results without predictions.csv: the final map re-projected, named as such.
+    let old = tmp.path().join("reprojected");
+    copy_dir(&res, &old);
+    fs::remove_file(old.join("auv0/predictions.csv")).unwrap();
+    let old_rrd = tmp.path().join("old.rrd");
+    let s = view(&ds, std::slice::from_ref(&old), &old_rrd, &options, &Quiet).unwrap();
+    assert_eq!(s.reprojected, ["reprojected"]);
+    assert!(s.predictions * 10 > s.detections * 9, "{s:?}");
+    let [median, p95] = s.corner_error_px.unwrap();
+    assert!(
+        median < 2.0 && p95 < 6.0,
+        "re-projected corner error {median} / {p95} px"
+    );
+    let old_c = inspect(&old_rrd).unwrap();
+    assert_eq!(
+        rows(&old_c, "/reprojected/world/auv0/body/camera/image/gates"),
+        TINY_FRAMES
     );
 
     let c = inspect(&rrd).unwrap();

@@ -8,7 +8,9 @@ pub(crate) use dataset::VisibleRowV1;
 pub use dataset::{
     CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, VisibleRow,
 };
-pub use results::{AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow};
+pub use results::{
+    AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow, PredictionRow,
+};
 pub use tum::TumRow;
 
 use crate::csv::Fields;

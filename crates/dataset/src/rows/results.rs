@@ -1,6 +1,6 @@
 //! Rows of the RESULTS/ tables (what `nekton run` writes).
 
-use nalgebra::{Isometry3, Matrix6, Vector2, Vector3};
+use nalgebra::{Isometry3, Matrix6, SMatrix, Vector2, Vector3};
 
 use super::f64_where;
 use crate::csv::{Fields, RowWriter, TableRow, TimeOrder};
@@ -198,6 +198,88 @@ impl TableRow for AssociationRow {
     }
 }
 
+/// `<robot>/predictions.csv` (written on request: `nekton run --predictions`): one landmark
+/// the associator predicted for a frame, before the frame's detections were associated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PredictionRow {
+    /// Frame time (several predictions share it).
+    pub timestamp: Nanos,
+    /// The landmark's key, named as `associations.csv` names it.
+    pub landmark_key: LandmarkKey,
+    /// The tag id it carries.
+    pub tag_id: TagId,
+    /// Predicted pixel corners (distorted), apriltag order.
+    pub corners: [Vector2<f64>; 4],
+    /// The innovation covariance the gate uses, `S = H Σ Hᵀ + σ² I` (px², corners stacked
+    /// `c0x c0y … c3x c3y`), symmetric; written as its upper triangle row by row
+    /// (`s00,s01,…,s07,s11,…,s77`: 36 values).
+    pub innovation_covariance: SMatrix<f64, 8, 8>,
+}
+
+/// `s00,…,s77`: the upper triangle of the 8×8 innovation covariance, row by row.
+fn upper_triangle_names() -> String {
+    let mut names = Vec::with_capacity(36);
+    for i in 0..8 {
+        for j in i..8 {
+            names.push(format!("s{i}{j}"));
+        }
+    }
+    names.join(",")
+}
+
+impl TableRow for PredictionRow {
+    const ORDER: TimeOrder = TimeOrder::NonDecreasing;
+
+    fn header() -> &'static str {
+        static HEADER: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+        HEADER.get_or_init(|| {
+            format!(
+                "#timestamp [ns],landmark_key,tag_id,c0x,c0y,c1x,c1y,c2x,c2y,c3x,c3y,{}",
+                upper_triangle_names()
+            )
+        })
+    }
+
+    fn timestamp(&self) -> Option<Nanos> {
+        Some(self.timestamp)
+    }
+
+    fn parse(f: &mut Fields<'_>) -> Result<Self> {
+        let timestamp = f.nanos()?;
+        let landmark_key = f.parse_with()?;
+        let tag_id = f.tag_id()?;
+        let corners = f.corners()?;
+        let mut s = SMatrix::<f64, 8, 8>::zeros();
+        for i in 0..8 {
+            for j in i..8 {
+                let v = if i == j {
+                    f64_where(f, "≥ 0 (a variance)", |v| v >= 0.0)?
+                } else {
+                    f.f64()?
+                };
+                s[(i, j)] = v;
+                s[(j, i)] = v;
+            }
+        }
+        Ok(Self {
+            timestamp,
+            landmark_key,
+            tag_id,
+            corners,
+            innovation_covariance: s,
+        })
+    }
+
+    fn write(&self, out: &mut RowWriter<'_>) -> Result<()> {
+        out.nanos(self.timestamp);
+        out.display(&self.landmark_key)?;
+        out.u64(self.tag_id.0.into());
+        out.corners(&self.corners)?;
+        let s = &self.innovation_covariance;
+        out.f64s((0..8).flat_map(|i| (i..8).map(move |j| s[(i, j)])))
+    }
+}
+
 /// `map/landmarks.csv`: one landmark of the fused map after the last merge.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapLandmarkRow {
@@ -365,6 +447,58 @@ mod tests {
         let msg = read_rows::<AssociationRow>(&path).unwrap_err().to_string();
         assert!(
             msg.contains("associations.csv:2:3: field `landmark_key`"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn predictions_round_trip_symmetric_and_reject_a_negative_variance() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = SMatrix::<f64, 8, 8>::zeros();
+        for i in 0..8 {
+            for j in 0..8 {
+                s[(i, j)] = if i == j {
+                    2.0 + i as f64 / 3.0
+                } else {
+                    -0.0 - 1e-7 * (i + j) as f64
+                };
+            }
+        }
+        let rows = vec![PredictionRow {
+            timestamp: Nanos(7),
+            landmark_key: LandmarkKey {
+                robot: "auv1".into(),
+                index: 12,
+            },
+            tag_id: TagId(5),
+            corners: [
+                Vector2::new(1.0, 2.5),
+                Vector2::new(-3.25, 4.0),
+                Vector2::new(5.0, 1e-300),
+                Vector2::new(639.5, 479.5),
+            ],
+            innovation_covariance: s,
+        }];
+        round_trip(dir.path(), "predictions.csv", &rows);
+        let path = dir.path().join("predictions.csv");
+        let text = fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines();
+        let header = lines.next().unwrap();
+        assert!(
+            header.starts_with("#timestamp [ns],landmark_key,tag_id,c0x,c0y,")
+                && header.ends_with(",s66,s67,s77")
+                && header.contains(",c3y,s00,s01,"),
+            "{header}"
+        );
+        assert_eq!(header.split(',').count(), 3 + 8 + 36);
+        let row = lines.next().unwrap();
+        assert!(row.starts_with("7,auv1:12,5,1,2.5,-3.25,4,"), "{row}");
+        let bad = row.replacen(",2,", ",-2,", 1);
+        assert_ne!(bad, row, "s00 is 2");
+        fs::write(&path, format!("{header}\n{bad}\n")).unwrap();
+        let msg = read_rows::<PredictionRow>(&path).unwrap_err().to_string();
+        assert!(
+            msg.contains("predictions.csv:2:12: field `s00` = -2: must be ≥ 0"),
             "{msg}"
         );
     }

@@ -41,9 +41,26 @@ fn run_with_rerun_writes_a_recording_and_view_refuses_bad_input() {
         stdout.contains(&format!("open it with: rerun {}", rrd.display())),
         "{stdout}"
     );
+    // --rerun keeps the associator's predictions, and the recording draws them.
+    assert!(
+        stdout.contains("the associator's predictions: "),
+        "{stdout}"
+    );
+    assert!(res.join("auv0/predictions.csv").is_file());
     let c = nekton_view::inspect(&rrd).unwrap();
     // 3 s at 10 Hz, both ends.
     assert_eq!(c.entity("/res/world/auv0/body").unwrap().rows, 31);
+    // --predictions alone writes them too; without either flag there are none.
+    let (kept, plain) = (tmp.path().join("kept"), tmp.path().join("plain"));
+    let labels = ["--frontend", "labels"];
+    ok(&[
+        &["run", &p(&ds), "--out", &p(&kept), "--predictions"][..],
+        &labels,
+    ]
+    .concat());
+    ok(&[&["run", &p(&ds), "--out", &p(&plain)][..], &labels].concat());
+    assert!(kept.join("auv0/predictions.csv").is_file());
+    assert!(!plain.join("auv0/predictions.csv").exists());
 
     // An existing recording is refused before the run starts: no RESULTS appear.
     let again = tmp.path().join("again");

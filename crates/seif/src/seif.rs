@@ -431,8 +431,7 @@ impl Seif {
                 }
             }
             let g = &sigma * omega_bd;
-            let s_dd = self.blanket_covariance(&blanket, &ob);
-            sigma += &g * s_dd * g.transpose();
+            sigma += self.spread_of_blanket(&g, &blanket, &ob);
         }
         let sigma = (&sigma + sigma.transpose()) * 0.5;
         for (a, &b) in blocks.iter().enumerate() {
@@ -448,11 +447,15 @@ impl Seif {
         Some(sigma)
     }
 
-    /// Σ_∂∂ of [`Seif::local_joint`]: positive semi-definite by construction (a principal block
-    /// of the last joint, and a block diagonal of marginals beside it).
-    fn blanket_covariance(&self, blanket: &[usize], ob: &[usize]) -> DMatrix<f64> {
-        let m = ob[blanket.len()];
-        let mut s = DMatrix::zeros(m, m);
+    /// `G Σ_∂∂ Gᵀ` of [`Seif::local_joint`], with Σ_∂∂ positive semi-definite by construction:
+    /// a principal block of the last joint over the blanket blocks that were in it, and each
+    /// other block's latest marginal on the diagonal. The product follows that structure (the
+    /// dense part once, then one 6×6 block at a time), so its cost is n² m + n l² for n rows of
+    /// G, m blanket dimensions and l of them from the last joint, not n m² (a long ESEIF
+    /// mission's blanket holds hundreds of landmarks).
+    fn spread_of_blanket(&self, g: &DMatrix<f64>, blanket: &[usize], ob: &[usize]) -> DMatrix<f64> {
+        let n = g.nrows();
+        let mut out = DMatrix::zeros(n, n);
         let mut from_last = vec![false; blanket.len()];
         if let Some((lb, lj)) = &self.last_joint {
             let lo = self.info.offsets(lb);
@@ -463,12 +466,23 @@ impl Seif {
                 .enumerate()
                 .filter_map(|(c, j)| pos.get(j).map(|&p| (c, p)))
                 .collect();
-            for &(c1, p1) in &idx {
-                from_last[c1] = true;
-                for &(c2, p2) in &idx {
-                    s.view_mut((ob[c1], ob[c2]), (LANDMARK_DIM, LANDMARK_DIM))
+            if !idx.is_empty() {
+                let l = LANDMARK_DIM * idx.len();
+                let mut g_l = DMatrix::zeros(n, l);
+                let mut s_ll = DMatrix::zeros(l, l);
+                for (a1, &(c1, p1)) in idx.iter().enumerate() {
+                    from_last[c1] = true;
+                    g_l.view_mut((0, LANDMARK_DIM * a1), (n, LANDMARK_DIM))
+                        .copy_from(&g.view((0, ob[c1]), (n, LANDMARK_DIM)));
+                    for (a2, &(_, p2)) in idx.iter().enumerate() {
+                        s_ll.view_mut(
+                            (LANDMARK_DIM * a1, LANDMARK_DIM * a2),
+                            (LANDMARK_DIM, LANDMARK_DIM),
+                        )
                         .copy_from(&lj.view((p1, p2), (LANDMARK_DIM, LANDMARK_DIM)));
+                    }
                 }
+                out += &g_l * s_ll * g_l.transpose();
             }
         }
         for (c, &j) in blanket.iter().enumerate() {
@@ -482,10 +496,11 @@ impl Seif {
                     |c| c.inverse(),
                 ),
             };
-            s.view_mut((ob[c], ob[c]), (LANDMARK_DIM, LANDMARK_DIM))
-                .copy_from(&d);
+            let g_c = g.view((0, ob[c]), (n, LANDMARK_DIM));
+            let g_d = &g_c * d;
+            out.gemm(1.0, &g_d, &g_c.transpose(), 1.0);
         }
-        s
+        out
     }
 
     /// The exact joint marginals of the robot and `keys` by a sparse solve of the whole state

@@ -10,11 +10,8 @@ use std::path::{Path, PathBuf};
 use nekton_dataset::{ResultsDir, RunTiming};
 use nekton_pipeline::{FrontendKind, Quiet, RunOptions, generate, load_scenario, run};
 
-fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(rel)
-}
+mod common;
+use common::repo;
 
 /// `datasets/NAME.toml` with its `from` line replaced by `to`, written into `dir`.
 fn variant(dir: &Path, name: &str, from: &str, to: &str) -> PathBuf {

@@ -13,15 +13,12 @@ use nekton_pipeline::{
     detect, evaluate, generate, load_scenario, run,
 };
 
+mod common;
+use common::repo;
+
 #[allow(dead_code)] // its `main` is for `cargo run --example`
 #[path = "../examples/two_robots.rs"]
 mod two_robots;
-
-fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(rel)
-}
 
 fn labels(backend: BackendKind) -> RunOptions {
     RunOptions {

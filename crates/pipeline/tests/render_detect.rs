@@ -5,8 +5,7 @@
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used, clippy::print_stdout)]
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::Vector2;
 use nekton_dataset::DatasetDir;
@@ -14,10 +13,12 @@ use nekton_frontend::{Detector, DetectorConfig, GrayImage};
 use nekton_pipeline::{Quiet, generate};
 use nekton_scenario::Scenario;
 
+mod common;
+use common::{repo, snapshot};
+
 /// The text of `datasets/tiny.toml`.
 fn tiny_toml() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/tiny.toml"))
-        .unwrap()
+    std::fs::read_to_string(repo("datasets/tiny.toml")).unwrap()
 }
 
 /// Generates the scenario `text` with images into `out`, on a rayon pool of `threads`.
@@ -145,26 +146,6 @@ fn detector_agrees_with_labels_without_distortion() {
 #[test]
 fn detector_agrees_with_labels_with_distortion() {
     check("[-0.05, 0.01, 0.0005, -0.0003]", CORNER_RMS_DISTORTED_PX);
-}
-
-/// Every file under `dir` with its bytes, by relative path.
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(
-                    p.strip_prefix(dir).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    out
 }
 
 #[test]

@@ -497,7 +497,7 @@ impl Seif {
                 ),
             };
             let g_c = g.view((0, ob[c]), (n, LANDMARK_DIM));
-            let g_d = &g_c * d;
+            let g_d = g_c * d;
             out.gemm(1.0, &g_d, &g_c.transpose(), 1.0);
         }
         out

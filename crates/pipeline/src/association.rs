@@ -232,7 +232,13 @@ pub fn make_backend(opts: &RunOptions, data: &RobotData) -> Box<dyn Backend + Se
     };
     match opts.backend {
         BackendKind::Seif => Box::new(Seif::new(seif_cfg(Sparsification::Seif), nav, &p0)),
-        BackendKind::Eseif => Box::new(Seif::new(seif_cfg(Sparsification::Eseif), nav, &p0)),
+        BackendKind::Eseif => {
+            let cfg = SeifConfig {
+                refresh_frames: nekton_seif::seif::ESEIF_REFRESH_FRAMES,
+                ..seif_cfg(Sparsification::Eseif)
+            };
+            Box::new(Seif::new(cfg, nav, &p0))
+        }
         BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
     }
 }

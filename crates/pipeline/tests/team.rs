@@ -557,4 +557,19 @@ fn eseif_relocalisation_does_not_teleport_the_robot() {
         let ate = known_ate(&m, robot);
         assert!(ate < 0.5, "{robot}: ATE {ate} m");
     }
+    // ESEIF refreshes the whole state exactly every ESEIF_REFRESH_FRAMES frames (its bounded
+    // relaxation alone let long-survey's velocity run away): 401 frames, 2 refreshes, plus at
+    // most the final map's solve.
+    let timing = ResultsDir::open(&out).unwrap().read_timing().unwrap();
+    let every = nekton_seif::seif::ESEIF_REFRESH_FRAMES;
+    for (robot, r) in &timing.run.unwrap().robots {
+        let refreshes = r.frames_processed / every;
+        assert_eq!(refreshes, 2, "{robot}: {} frames", r.frames_processed);
+        assert!(
+            (refreshes..=refreshes + 1).contains(&r.exact_solves),
+            "{robot}: {} exact solves",
+            r.exact_solves
+        );
+        assert_eq!(r.solver_failures, 0, "{robot}");
+    }
 }

@@ -77,6 +77,13 @@ pub struct SeifConfig {
     pub refresh_frames: u64,
 }
 
+/// The exact-refresh period ([`SeifConfig::refresh_frames`]) the pipeline runs ESEIF with: one
+/// frame in 200 (20 s at 10 Hz) pays a sparse solve of the whole state. Without it ESEIF's
+/// bounded relaxation does not keep up with the landmark–landmark links its marginalisations
+/// leave: on long-survey its velocity ran away at t ≈ 621 s and every detection became a new
+/// landmark from then on (docs/seif.md, "ESEIF").
+pub const ESEIF_REFRESH_FRAMES: u64 = 200;
+
 impl Default for SeifConfig {
     fn default() -> Self {
         Self {

@@ -63,6 +63,13 @@ pub type CornerVector = SVector<f64, 8>;
 /// An 8x8 covariance of stacked corners, pixels².
 pub type CornerCovariance = SMatrix<f64, 8, 8>;
 
+/// The innovation covariance the gates use for `candidate`: its prediction covariance
+/// symmetrised, plus the corner noise σ² (`corner_sigma_px` = σ, pixels) on the diagonal.
+pub fn innovation_covariance(candidate: &Candidate, corner_sigma_px: f64) -> CornerCovariance {
+    (candidate.covariance + candidate.covariance.transpose()) * 0.5
+        + CornerCovariance::identity() * (corner_sigma_px * corner_sigma_px)
+}
+
 /// The association method, selected with `--association`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -360,12 +367,10 @@ impl Problem {
         corner_sigma_px: f64,
         config: &AssociationConfig,
     ) -> Self {
-        let noise = corner_sigma_px * corner_sigma_px;
         let mut gated = Vec::with_capacity(candidates.len());
         let mut unevaluable_ids = Vec::new();
         for candidate in candidates {
-            let s = (candidate.covariance + candidate.covariance.transpose()) * 0.5
-                + CornerCovariance::identity() * noise;
+            let s = innovation_covariance(&candidate, corner_sigma_px);
             let finite = s.iter().all(|x| x.is_finite())
                 && candidate
                     .predicted

@@ -29,7 +29,7 @@ mod testutil;
 
 pub use association::{
     Association, AssociationConfig, CHI2_8DOF_99, Decision, Method, Observed, Target, associate,
-    associate_detailed,
+    associate_detailed, innovation_covariance,
 };
 pub use cv::{SubPixConfig, refine_corners, undistort_corners, undistort_pixels};
 pub use detect::{Detection, Detector, DetectorConfig, TagId};

@@ -6,7 +6,9 @@ use std::collections::BTreeMap;
 use nekton_dataset::{
     AssociationRow, AssociationTarget, DetectionRow, LandmarkKey, Nanos, PredictionRow, TagId,
 };
-use nekton_frontend::{AssociationConfig, Candidate, Method, Observed, Target, associate};
+use nekton_frontend::{
+    AssociationConfig, Candidate, Method, Observed, Target, associate, innovation_covariance,
+};
 use nekton_geom::MapKey;
 use nekton_seif::backend::TagObservation;
 use nekton_seif::measure::CameraRig;
@@ -191,8 +193,7 @@ impl Associator {
 }
 
 /// `predictions.csv` rows of one frame: each candidate's predicted corners and the innovation
-/// covariance the gate uses (symmetrised `H Σ Hᵀ` plus the corner noise, as association forms
-/// it). A candidate with a non-finite prediction is left out: association cannot gate on it
+/// covariance the gate uses ([`innovation_covariance`], as association forms it). A candidate with a non-finite prediction is left out: association cannot gate on it
 /// either.
 fn prediction_rows(
     t: u64,
@@ -200,12 +201,10 @@ fn prediction_rows(
     corner_px: f64,
     key_of: impl Fn(MapKey) -> LandmarkKey,
 ) -> Vec<PredictionRow> {
-    let noise = corner_px * corner_px;
     candidates
         .iter()
         .filter_map(|c| {
-            let s = (c.covariance + c.covariance.transpose()) * 0.5
-                + nalgebra::SMatrix::<f64, 8, 8>::identity() * noise;
+            let s = innovation_covariance(c, corner_px);
             let finite = s.iter().all(|v| v.is_finite())
                 && c.predicted
                     .iter()

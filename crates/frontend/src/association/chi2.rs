@@ -49,11 +49,11 @@ mod tests {
 
     #[test]
     fn a_memoised_gate_has_the_bits_of_a_fresh_one() {
-        for n in [1, 3, 7, 1, 3] {
+        for n in [1_u32, 3, 7, 1, 3] {
             for p in [0.99, 0.999_999, 0.5] {
                 assert_eq!(
-                    corner_gate(p, n).to_bits(),
-                    quantile_even(p, 4 * n as u32).to_bits()
+                    corner_gate(p, n as usize).to_bits(),
+                    quantile_even(p, 4 * n).to_bits()
                 );
             }
         }

@@ -199,6 +199,51 @@ pub struct CommEvent {
     pub delivered: bool,
 }
 
+/// A packet a robot puts on a link in a slot ([`Team::node_slot`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Outgoing {
+    /// The robot it is addressed to.
+    pub to: RobotIndex,
+    /// The packet as on the wire ([`crate::wire::encode`]: CRC-checked, at most the modem's
+    /// packet size).
+    pub bytes: Vec<u8>,
+    /// Whether the slot's link delivers it (`comm/links.csv`).
+    pub delivered: bool,
+}
+
+/// What one robot's team state adds to the team's records, when each robot runs apart
+/// ([`Team::node_part`], put together by [`Team::from_parts`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodePart {
+    /// The robot.
+    pub me: RobotIndex,
+    /// Its alignments (it is the receiver of each), in order.
+    pub merges: Vec<MergeEvent>,
+    /// Its latest alignment to each source it aligned: `(source, T_me_source)`.
+    pub links: Vec<(RobotIndex, Pose)>,
+    /// The landmark equivalences its matching and imports found ([`Team::equivalences`]).
+    pub equivalences: Vec<(LandmarkRef, LandmarkRef)>,
+    /// The packets it sent.
+    pub comm: Vec<CommEvent>,
+    /// Its counters.
+    pub stats: TeamStats,
+}
+
+/// The team's records put together from its robots' parts ([`Team::from_parts`]).
+#[derive(Debug, Clone)]
+pub struct Assembled {
+    /// [`Team::frames`].
+    pub frames: Vec<(RobotIndex, Pose)>,
+    /// [`Team::merge_records`].
+    pub merges: Vec<MergeRecordOut>,
+    /// [`Team::equivalences`].
+    pub equivalences: Vec<(LandmarkRef, LandmarkRef)>,
+    /// Every packet, in slot and sender order.
+    pub comm: Vec<CommEvent>,
+    /// The counters, summed.
+    pub stats: TeamStats,
+}
+
 /// A receiver aligned a source's map (a line of merges.jsonl, before naming robots).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MergeEvent {
@@ -483,7 +528,11 @@ impl Team {
         }
         let mut inbox: PerRobot<Vec<Vec<u8>>> = PerRobot::new(self.n, Vec::new());
         for i in self.robots() {
-            self.transmit(i, slot, dt_s, &mut inbox);
+            for p in self.transmit(i, slot, dt_s) {
+                if p.delivered {
+                    inbox[p.to].push(p.bytes);
+                }
+            }
         }
         for (j, packets) in self.robots().zip(inbox.0) {
             for bytes in packets {
@@ -519,6 +568,147 @@ impl Team {
             self.merges.extend(p.merges);
         }
         self.slot_index += 1;
+    }
+
+    /// Robot `me`'s first half of a slot when each robot runs apart (one process per robot,
+    /// `nekton node`): its summary refreshed when due and the packets it sends, returned for
+    /// the transport to carry. [`Team::node_receive`] is the second half. Calling
+    /// `node_send` for every robot and then `node_receive` for every robot, each robot on a
+    /// `Team` of its own, gives what one [`Team::slot`] gives.
+    pub fn node_send(
+        &mut self,
+        me: RobotIndex,
+        slot: &Slot,
+        member: &mut dyn Member,
+    ) -> Vec<Outgoing> {
+        let dt_s = self
+            .last_slot_ns
+            .map_or(1.0, |t| slot.t_ns.saturating_sub(t) as f64 * 1e-9);
+        self.last_slot_ns = Some(slot.t_ns);
+        let due = self.robots[me]
+            .last_summary_ns
+            .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_ns);
+        if due {
+            self.stats.summaries += 1;
+            let map = member.own_map();
+            self.refresh_summary(me, slot.t_ns, map);
+        }
+        self.transmit(me, slot, dt_s)
+    }
+
+    /// Robot `me`'s second half of a slot ([`Team::node_send`]): `arrived` (other robots'
+    /// packets that reached it, as on the wire) decoded, and what it holds aligned and fused
+    /// into `member`.
+    pub fn node_receive(
+        &mut self,
+        me: RobotIndex,
+        slot: &Slot,
+        member: &mut dyn Member,
+        arrived: &[Vec<u8>],
+    ) {
+        for bytes in arrived {
+            self.receive(me, bytes);
+        }
+        let mut p = Processed::default();
+        for s in self.robots() {
+            if s != me && !self.robots[me].dirty[s].is_empty() {
+                Self::process(
+                    &self.cfg,
+                    &mut self.robots[me],
+                    (me, s),
+                    slot.t_ns,
+                    member,
+                    &mut p,
+                );
+            }
+        }
+        self.stats.imported += p.imported;
+        self.stats.fused += p.fused;
+        self.stats.alignment_tries += p.tries;
+        self.stats.alignments_found += p.found;
+        self.stats.alignments_screened += p.screened;
+        self.merges.extend(p.merges);
+        self.slot_index += 1;
+    }
+
+    /// Robot `me`'s part of the team's records (a team run with [`Team::node_slot`]).
+    pub fn node_part(&self, me: RobotIndex) -> NodePart {
+        let r = &self.robots[me];
+        NodePart {
+            me,
+            merges: self
+                .merges
+                .iter()
+                .filter(|m| m.receiver == me)
+                .cloned()
+                .collect(),
+            links: r
+                .link
+                .iter()
+                .filter_map(|(s, l)| l.as_ref().map(|l| (s, l.me_from_source)))
+                .collect(),
+            equivalences: self.equivalences_of(me),
+            comm: self.comm.iter().filter(|c| c.from == me).cloned().collect(),
+            stats: self.stats,
+        }
+    }
+
+    /// The team's records from its robots' parts ([`Team::node_part`]): the frames, merge
+    /// records and equivalences as [`Team::frames`], [`Team::merge_records`] and
+    /// [`Team::equivalences`] give them for a team run in one process. Merges are taken in
+    /// slot order, receivers in robot order within a slot (as [`Team::slot`] records them); a
+    /// robot without a part (its process died) contributes nothing.
+    pub fn from_parts(n: usize, cfg: TeamConfig, parts: &[NodePart]) -> Assembled {
+        let mut team = Self::new(n, cfg);
+        let mut parts: Vec<&NodePart> = parts.iter().filter(|p| p.me.get() < n).collect();
+        parts.sort_by_key(|p| p.me);
+        let mut stats = TeamStats::default();
+        for p in &parts {
+            for &(s, pose) in &p.links {
+                if s.get() < n {
+                    team.robots[p.me].link[s] = Some(Link {
+                        me_from_source: pose,
+                        covariance: Matrix4::zeros(),
+                        inliers: 0,
+                        source_size: 0,
+                    });
+                }
+            }
+            team.merges.extend(p.merges.iter().cloned());
+            team.comm.extend(p.comm.iter().cloned());
+            stats = stats + p.stats;
+        }
+        // Stable: within a slot, receivers (senders) in robot order, each one's own order kept.
+        team.merges.sort_by_key(|m| (m.t_ns, m.receiver));
+        team.comm.sort_by_key(|c| (c.t_ns, c.from));
+        Assembled {
+            frames: team.frames(),
+            merges: team.merge_records(),
+            equivalences: parts
+                .iter()
+                .flat_map(|p| p.equivalences.iter().copied())
+                .collect(),
+            comm: team.comm,
+            stats,
+        }
+    }
+}
+
+impl std::ops::Add for TeamStats {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        Self {
+            sent: self.sent + o.sent,
+            delivered: self.delivered + o.delivered,
+            corrupt: self.corrupt + o.corrupt,
+            bytes: self.bytes + o.bytes,
+            fused: self.fused + o.fused,
+            imported: self.imported + o.imported,
+            summaries: self.summaries + o.summaries,
+            alignment_tries: self.alignment_tries + o.alignment_tries,
+            alignments_screened: self.alignments_screened + o.alignments_screened,
+            alignments_found: self.alignments_found + o.alignments_found,
+        }
     }
 }
 

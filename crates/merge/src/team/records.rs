@@ -78,13 +78,19 @@ impl Team {
     /// Landmark equivalences known anywhere in the team: (a, b) pairs of named landmarks that
     /// are the same physical tag by some receiver's matching or import.
     pub fn equivalences(&self) -> Vec<(LandmarkRef, LandmarkRef)> {
+        self.robots()
+            .flat_map(|j| self.equivalences_of(j))
+            .collect()
+    }
+
+    /// The equivalences robot `j`'s matching and imports found (its part of
+    /// [`Team::equivalences`]).
+    pub fn equivalences_of(&self, j: RobotIndex) -> Vec<(LandmarkRef, LandmarkRef)> {
         let mut out = Vec::new();
-        for (j, r) in self.robots.iter() {
-            for (s, fused) in r.fused.iter() {
-                for (&k, f) in fused {
-                    out.push((self.name(j, f.local), LandmarkRef::new(s, k)));
-                    out.push((LandmarkRef::new(j, f.local), LandmarkRef::new(s, k)));
-                }
+        for (s, fused) in self.robots[j].fused.iter() {
+            for (&k, f) in fused {
+                out.push((self.name(j, f.local), LandmarkRef::new(s, k)));
+                out.push((LandmarkRef::new(j, f.local), LandmarkRef::new(s, k)));
             }
         }
         out

@@ -103,17 +103,15 @@ impl Team {
         Some((s0, v0, entries))
     }
 
-    pub(super) fn transmit(
-        &mut self,
-        i: RobotIndex,
-        slot: &Slot,
-        dt_s: f64,
-        inbox: &mut PerRobot<Vec<Vec<u8>>>,
-    ) {
+    /// Robot `i`'s packets of the slot: its modem credit spent on its neighbours in turn.
+    /// Every packet is returned with whether the slot's link delivers it; the delivered ones
+    /// carry the fault injection's corruption.
+    pub(super) fn transmit(&mut self, i: RobotIndex, slot: &Slot, dt_s: f64) -> Vec<Outgoing> {
+        let mut out = Vec::new();
         let max_bytes = self.cfg.max_message_bytes;
         let per_packet = wire::entries_per_packet(max_bytes);
         if per_packet == 0 {
-            return;
+            return out;
         }
         let cap = 2.0 * max_bytes as f64;
         {
@@ -129,7 +127,7 @@ impl Team {
             })
             .collect();
         if neighbours.is_empty() {
-            return;
+            return out;
         }
         let start = self.robots[i].next_neighbour;
         let mut idle = 0;
@@ -220,12 +218,17 @@ impl Team {
                     let at = (h as usize) % bytes.len();
                     bytes[at] ^= 0x5A;
                 }
-                inbox[j].push(bytes);
             }
+            out.push(Outgoing {
+                to: j,
+                bytes,
+                delivered,
+            });
             if neighbours.len() == 1 && self.robots[i].credit < min_len {
                 break;
             }
         }
         self.robots[i].next_neighbour = (start + k) % neighbours.len();
+        out
     }
 }

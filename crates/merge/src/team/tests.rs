@@ -812,3 +812,59 @@ fn a_realignment_must_match_as_much_as_the_link_on_todays_maps() {
 fn a_team_of_257_robots_is_refused() {
     let _ = Team::new(257, TeamConfig::default());
 }
+
+/// Each robot on a `Team` of its own (one process per robot: [`Team::node_send`] for every
+/// robot, the delivered packets handed over, then [`Team::node_receive`]) gives exactly what
+/// one team gives: the same fused navigation maps, merge records, frames, equivalences and
+/// packets, with three robots, lossy links, corruption and geometric alignment.
+#[test]
+fn robots_run_apart_give_what_one_team_gives() {
+    let frames = [
+        frame(-3.0, -1.0, 0.0),
+        frame(4.0, 3.0, 70.0),
+        frame(0.0, 6.0, -40.0),
+    ];
+    let centres = [[-4.0, 0.0], [4.0, 0.0], [0.0, 5.0]];
+    let topo = topology(3, 150, &|k, a, b| Some((k + 2 * a + b) % 3 != 0));
+    let config = TeamConfig {
+        corruption_rate: 0.1,
+        seed: 7,
+        ..cfg()
+    };
+    let (mut together, _) = world(4, 180, &centres, 10.0, &frames);
+    let mut team = Team::new(3, config.clone());
+    run(&mut team, &topo, &mut together, None);
+
+    let (mut apart, _) = world(4, 180, &centres, 10.0, &frames);
+    let mut nodes: Vec<Team> = (0..3).map(|_| Team::new(3, config.clone())).collect();
+    for slot in &topo.slots {
+        let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(); 3];
+        for (i, (node, fake)) in nodes.iter_mut().zip(apart.iter_mut()).enumerate() {
+            for p in node.node_send(robot(i), slot, fake) {
+                if p.delivered {
+                    inbox[p.to.get()].push(p.bytes);
+                }
+            }
+        }
+        for (i, (node, fake)) in nodes.iter_mut().zip(apart.iter_mut()).enumerate() {
+            node.node_receive(robot(i), slot, fake, &inbox[i]);
+        }
+    }
+    assert!(team.merges.len() >= 2, "{} merges", team.merges.len());
+    for (a, b) in together.iter().zip(&apart) {
+        assert_eq!(a.nav, b.nav);
+    }
+    let parts: Vec<NodePart> = (0..3).map(|i| nodes[i].node_part(robot(i))).collect();
+    let assembled = Team::from_parts(3, config, &parts);
+    assert_eq!(assembled.merges, team.merge_records());
+    assert_eq!(assembled.frames, team.frames());
+    assert_eq!(assembled.equivalences, team.equivalences());
+    assert_eq!(assembled.comm, team.comm);
+    assert_eq!(assembled.stats, team.stats);
+    // A robot whose process died contributes nothing, and the others' records stand.
+    let without = Team::from_parts(3, cfg(), &parts[..2]);
+    assert!(without.comm.iter().all(|c| c.from != robot(2)));
+    let kept: usize = parts[..2].iter().map(|p| p.merges.len()).sum();
+    assert_eq!(without.merges.len(), kept);
+    assert!(kept < team.merges.len(), "robot 2 aligned nothing");
+}

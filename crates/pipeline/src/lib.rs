@@ -31,6 +31,7 @@ mod error;
 pub mod evaluate;
 pub mod generate;
 pub mod input;
+pub mod node;
 mod observer;
 mod options;
 pub mod output;

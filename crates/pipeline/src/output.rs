@@ -67,6 +67,19 @@ pub(crate) fn proc_status_bytes(field: &str) -> Option<u64> {
     })
 }
 
+/// CPU time this process has used (user and system, all threads), seconds, from
+/// `/proc/self/stat` (in clock ticks of 1/100 s, Linux's `USER_HZ`); `None` where the system has
+/// no such file.
+pub fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name may hold spaces: the fields start after its closing parenthesis.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are the 14th and 15th fields of the line, 12th and 13th after the name.
+    let ticks = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
+}
+
 /// `<robot>/timing.csv` rows: per frame, the front-end's time (`frontend_ms`, one per frame),
 /// the association's (the observe callback's time, less the detection when it ran inside it:
 /// `guided`), the filter's, and the map's size.

@@ -35,8 +35,8 @@ use crate::text::count;
 /// What the team needs from the dataset besides each robot's data.
 pub struct TeamInput {
     /// The link log, when there is a team to run.
-    topology: Option<Topology>,
-    config: TeamConfig,
+    pub(crate) topology: Option<Topology>,
+    pub(crate) config: TeamConfig,
 }
 
 impl TeamInput {
@@ -136,7 +136,7 @@ pub(crate) fn read_topology(ds: &DatasetDir) -> anyhow::Result<Topology> {
 
 /// Prediction-guided detection of one robot during the run (the detector is not `Send`, so
 /// these stay on the thread that drives the robots).
-struct Guided {
+pub(crate) struct Guided {
     frontend: nekton_frontend::Frontend,
     planner: nekton_frontend::RoiPlanner,
     ms: Vec<f64>,
@@ -198,30 +198,60 @@ impl Guided {
 }
 
 /// One robot's filters and association while the run goes.
-struct RobotRun<'a> {
-    data: &'a RobotData,
+pub(crate) struct RobotRun<'a> {
+    pub(crate) data: &'a RobotData,
     /// The filter it navigates with: own measurements plus fused summaries.
-    nav: Box<dyn Backend + Send>,
-    nav_step: Stepper<'a>,
+    pub(crate) nav: Box<dyn Backend + Send>,
+    pub(crate) nav_step: Stepper<'a>,
     /// Its own map: the same measurements, nothing received (what it may send).
-    own: Option<(Box<dyn Backend + Send>, Stepper<'a>)>,
-    assoc: Associator,
+    pub(crate) own: Option<(Box<dyn Backend + Send>, Stepper<'a>)>,
+    pub(crate) assoc: Associator,
     /// The keys of its navigation filter (own landmarks and imports).
-    book: KeyBook,
-    observations: Vec<Vec<TagObservation>>,
+    pub(crate) book: KeyBook,
+    pub(crate) observations: Vec<Vec<TagObservation>>,
     /// Every landmark key its own measurements touched.
-    observed: BTreeSet<MapKey>,
-    imported: BTreeSet<MapKey>,
+    pub(crate) observed: BTreeSet<MapKey>,
+    pub(crate) imported: BTreeSet<MapKey>,
     /// The navigation map as last read ([`Member::nav_map`], an exact solve), until the filter
     /// next changes (a step, an import, a fusion). A second exact solve of the same Ω and ξ
     /// changes nothing (ξ is zero after the first), so reusing it is exact, and a slot then
     /// pays one solve per receiver instead of one per source it hears from.
-    nav_map: Option<Vec<MapEntry>>,
-    observer: &'a dyn Observer,
+    pub(crate) nav_map: Option<Vec<MapEntry>>,
+    pub(crate) observer: &'a dyn Observer,
 }
 
-impl RobotRun<'_> {
-    fn advance(&mut self, until_ns: u64, mut guided: Option<&mut Guided>) {
+impl<'a> RobotRun<'a> {
+    /// Robot `d`'s filters (with the own-map filter when it is part of a team), stopping at
+    /// `deadline`.
+    pub(crate) fn new(
+        d: &'a RobotData,
+        opts: &RunOptions,
+        tag_size: f64,
+        teamwork: bool,
+        deadline: Option<Instant>,
+        observer: &'a dyn Observer,
+    ) -> Self {
+        RobotRun {
+            data: d,
+            nav: make_backend(opts, d),
+            nav_step: stepper(d, deadline),
+            own: teamwork.then(|| {
+                let mut step = Stepper::new(&d.imu, &d.depth, &d.times);
+                // Only its map is read (summaries): its trajectory's covariance is not.
+                step.without_pose_covariance();
+                (make_backend(opts, d), step)
+            }),
+            assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
+            book: KeyBook::default(),
+            observations: Vec::new(),
+            observed: BTreeSet::new(),
+            imported: BTreeSet::new(),
+            nav_map: None,
+            observer,
+        }
+    }
+
+    pub(crate) fn advance(&mut self, until_ns: u64, mut guided: Option<&mut Guided>) {
         self.nav_map = None;
         let Self {
             data,
@@ -538,24 +568,7 @@ pub fn run_team(
     let teamwork = input.topology.is_some();
     let mut runs: Vec<RobotRun<'_>> = data
         .iter()
-        .map(|d| RobotRun {
-            data: d,
-            nav: make_backend(opts, d),
-            nav_step: stepper(d, deadline),
-            own: teamwork.then(|| {
-                let mut step = Stepper::new(&d.imu, &d.depth, &d.times);
-                // Only its map is read (summaries): its trajectory's covariance is not.
-                step.without_pose_covariance();
-                (make_backend(opts, d), step)
-            }),
-            assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
-            book: KeyBook::default(),
-            observations: Vec::new(),
-            observed: BTreeSet::new(),
-            imported: BTreeSet::new(),
-            nav_map: None,
-            observer,
-        })
+        .map(|d| RobotRun::new(d, opts, tag_size, teamwork, deadline, observer))
         .collect();
     let mut guided: Vec<Guided> = if opts.roi && !data.iter().any(|d| d.images.is_empty()) {
         data.iter()

@@ -560,12 +560,7 @@ impl Team {
             })
             .collect();
         for p in processed {
-            self.stats.imported += p.imported;
-            self.stats.fused += p.fused;
-            self.stats.alignment_tries += p.tries;
-            self.stats.alignments_found += p.found;
-            self.stats.alignments_screened += p.screened;
-            self.merges.extend(p.merges);
+            self.absorb(p);
         }
         self.slot_index += 1;
     }
@@ -622,13 +617,18 @@ impl Team {
                 );
             }
         }
+        self.absorb(p);
+        self.slot_index += 1;
+    }
+
+    /// Adds one receiver's slot to the team's counters and records.
+    fn absorb(&mut self, p: Processed) {
         self.stats.imported += p.imported;
         self.stats.fused += p.fused;
         self.stats.alignment_tries += p.tries;
         self.stats.alignments_found += p.found;
         self.stats.alignments_screened += p.screened;
         self.merges.extend(p.merges);
-        self.slot_index += 1;
     }
 
     /// Robot `me`'s part of the team's records (a team run with [`Team::node_slot`]).

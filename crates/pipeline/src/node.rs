@@ -111,8 +111,9 @@ pub trait Transport {
 
 /// Envelope magic and version.
 const ENVELOPE_MAGIC: [u8; 4] = *b"NKN1";
-/// Magic, slot (8), sent (8), from, to, kind, packet length (2); a CRC32 after the packet.
-const ENVELOPE_HEADER: usize = 4 + 8 + 8 + 3 + 2;
+/// Magic, slot (8), sent (8), sequence number (4), from, to, kind, packet length (2); a CRC32
+/// after the packet.
+const ENVELOPE_HEADER: usize = 4 + 8 + 8 + 4 + 3 + 2;
 /// Envelope bytes besides the packet.
 pub const ENVELOPE_OVERHEAD: usize = ENVELOPE_HEADER + 4;
 
@@ -155,6 +156,9 @@ pub struct Envelope {
     pub slot_ns: u64,
     /// The sender's wall clock at publication, Unix ns.
     pub sent_unix_ns: u64,
+    /// The sender's count of envelopes before this one: a message the network delivers twice
+    /// has the same number (two packets of one slot may have the same bytes).
+    pub seq: u32,
     /// Sender (robot index of the dataset).
     pub from: u8,
     /// Addressee (robot index of the dataset; the sender's own for markers).
@@ -179,6 +183,7 @@ impl Envelope {
         b.extend_from_slice(&ENVELOPE_MAGIC);
         b.extend_from_slice(&self.slot_ns.to_le_bytes());
         b.extend_from_slice(&self.sent_unix_ns.to_le_bytes());
+        b.extend_from_slice(&self.seq.to_le_bytes());
         b.extend_from_slice(&[self.from, self.to, self.kind.byte()]);
         b.extend_from_slice(&len.to_le_bytes());
         b.extend_from_slice(&self.packet);
@@ -201,16 +206,17 @@ impl Envelope {
             x.copy_from_slice(&body[i..i + 8]);
             u64::from_le_bytes(x)
         };
-        let len = usize::from(u16::from_le_bytes([body[23], body[24]]));
+        let len = usize::from(u16::from_le_bytes([body[27], body[28]]));
         if body.len() != ENVELOPE_HEADER + len {
             return None;
         }
         Some(Self {
-            kind: EnvelopeKind::from_byte(body[22])?,
+            kind: EnvelopeKind::from_byte(body[26])?,
             slot_ns: u64_at(4),
             sent_unix_ns: u64_at(12),
-            from: body[20],
-            to: body[21],
+            seq: u32::from_le_bytes([body[20], body[21], body[22], body[23]]),
+            from: body[24],
+            to: body[25],
             packet: body[ENVELOPE_HEADER..].to_vec(),
         })
     }
@@ -221,7 +227,7 @@ impl Envelope {
 pub struct InboxStats {
     /// Messages received (all kinds, all addressees).
     pub messages: u64,
-    /// Packets addressed to this node.
+    /// Packets addressed to this node (each once: duplicates are not counted here).
     pub packets: u64,
     /// Packets accepted (handed to the team).
     pub accepted: u64,
@@ -247,7 +253,8 @@ pub struct Inbox {
     channel: ChannelMode,
     horizon_ns: u64,
     pending: VecDeque<Envelope>,
-    seen: BTreeSet<(u8, u64, u32)>,
+    /// `(sender, sequence number)` of the packets received.
+    seen: BTreeSet<(u8, u32)>,
     /// Per peer: the latest slot it finished (end-of-slot markers), and whether it has been
     /// heard at all.
     done: Vec<Option<u64>>,
@@ -300,10 +307,15 @@ impl Inbox {
                 *d = Some(d.map_or(env.slot_ns, |x| x.max(env.slot_ns)));
             }
             EnvelopeKind::Packet => {
-                if usize::from(env.to) == self.me.get() {
-                    self.stats.packets += 1;
-                    self.pending.push_back(env);
+                if usize::from(env.to) != self.me.get() {
+                    return;
                 }
+                if !self.seen.insert((env.from, env.seq)) {
+                    self.stats.duplicates += 1;
+                    return;
+                }
+                self.stats.packets += 1;
+                self.pending.push_back(env);
             }
         }
     }
@@ -344,13 +356,6 @@ impl Inbox {
                     self.stats.undelivered += 1;
                     continue;
                 }
-            }
-            if !self
-                .seen
-                .insert((env.from, env.slot_ns, wire::crc32(&env.packet)))
-            {
-                self.stats.duplicates += 1;
-                continue;
             }
             self.stats.accepted += 1;
             out.push((env.packet, env.sent_unix_ns));
@@ -448,6 +453,39 @@ fn now_unix_ns() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
+/// A node's sending side: its envelopes numbered in order.
+struct Outbox {
+    me: u8,
+    seq: u32,
+}
+
+impl Outbox {
+    /// Publishes one envelope of `kind` for slot `slot_ns`, addressed to `to` (markers: to
+    /// no one, the sender's own index).
+    fn send(
+        &mut self,
+        transport: &mut dyn Transport,
+        kind: EnvelopeKind,
+        slot_ns: u64,
+        to: Option<RobotIndex>,
+        packet: Vec<u8>,
+    ) -> anyhow::Result<()> {
+        let env = Envelope {
+            kind,
+            slot_ns,
+            sent_unix_ns: now_unix_ns(),
+            seq: self.seq,
+            from: self.me,
+            to: to.map_or(self.me, RobotIndex::byte),
+            packet,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        transport
+            .publish(&env.encode()?)
+            .context("publishing on the transport")
+    }
+}
+
 /// Drains the transport into the inbox.
 fn pump(transport: &mut dyn Transport, inbox: &mut Inbox) -> anyhow::Result<()> {
     for (from, bytes) in transport.poll()? {
@@ -539,27 +577,15 @@ fn run_node_checked(
     let mut run = RobotRun::new(&data, opts, tag_size, true, None, observer);
     let mut team = Team::new(robots.len(), input.config);
     let mut inbox = Inbox::new(me, &robots, node.channel, node.horizon_s);
-    let me_byte = me.byte();
-    let publish = |transport: &mut dyn Transport, env: &Envelope| -> anyhow::Result<()> {
-        transport
-            .publish(&env.encode()?)
-            .context("publishing on the transport")
+    let mut outbox = Outbox {
+        me: me.byte(),
+        seq: 0,
     };
 
     // Startup: say hello until every peer is heard (or the wait is over).
     let hello_until = Instant::now() + node.startup_timeout;
     loop {
-        publish(
-            transport,
-            &Envelope {
-                kind: EnvelopeKind::Hello,
-                slot_ns: 0,
-                sent_unix_ns: now_unix_ns(),
-                from: me_byte,
-                to: me_byte,
-                packet: Vec::new(),
-            },
-        )?;
+        outbox.send(transport, EnvelopeKind::Hello, 0, None, Vec::new())?;
         pump(transport, &mut inbox)?;
         if inbox.heard_all() || Instant::now() >= hello_until {
             break;
@@ -590,28 +616,20 @@ fn run_node_checked(
         for p in team.node_send(me, slot, &mut run) {
             published += 1;
             published_bytes += p.bytes.len();
-            publish(
+            outbox.send(
                 transport,
-                &Envelope {
-                    kind: EnvelopeKind::Packet,
-                    slot_ns: slot.t_ns,
-                    sent_unix_ns: now_unix_ns(),
-                    from: me_byte,
-                    to: p.to.byte(),
-                    packet: p.bytes,
-                },
+                EnvelopeKind::Packet,
+                slot.t_ns,
+                Some(p.to),
+                p.bytes,
             )?;
         }
-        publish(
+        outbox.send(
             transport,
-            &Envelope {
-                kind: EnvelopeKind::SlotDone,
-                slot_ns: slot.t_ns,
-                sent_unix_ns: now_unix_ns(),
-                from: me_byte,
-                to: me_byte,
-                packet: Vec::new(),
-            },
+            EnvelopeKind::SlotDone,
+            slot.t_ns,
+            None,
+            Vec::new(),
         )?;
         // Wait for the peers that keep up to finish this slot.
         let wait_until = Instant::now() + node.sync_timeout;
@@ -867,6 +885,7 @@ mod tests {
             kind: EnvelopeKind::Packet,
             slot_ns: 123_456_789_000,
             sent_unix_ns: 42,
+            seq: 7,
             from: 1,
             to: 2,
             packet: vec![7; 40],

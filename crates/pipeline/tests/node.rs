@@ -83,57 +83,23 @@ fn nodes_in_lock_step_exchange_what_the_one_process_team_exchanges() {
     let one_dir = ResultsDir::open(&one).unwrap();
     let merges = one_dir.read_merges().unwrap();
     assert!(!merges.is_empty(), "the one-process run merged nothing");
-    // auv0's frame is the team's: its trajectory is the same bits; the associations of both
-    // (frame-free) are the same.
-    // The files up to the first merge are the same bits; after it the fused estimates differ in
-    // the last digits (to be found: see the note of issue #16), so the trajectories are compared
-    // by position.
-    let first_merge = merges[0].timestamp.0;
     let read = |d: &Path, f: &str| std::fs::read_to_string(d.join(f)).unwrap();
-    for r in ["auv0", "auv1"] {
+    // Each node's results are in its own map frame; robot 0's map frame is the team's, so its
+    // files equal the one-process run's byte for byte; auv1's associations and scores too.
+    for (r, files) in [
+        (
+            "auv0",
+            &["trajectory.tum", "covariance.csv", "associations.csv"][..],
+        ),
+        ("auv1", &["associations.csv", "detections.csv"][..]),
+    ] {
         let node_dir = dir.path().join(format!("node-{r}"));
-        let f = format!("{r}/associations.csv");
-        let (a, b) = (read(&one, &f), read(&node_dir, &f));
-        let before = |t: &str| {
-            t.lines()
-                .filter(|l| {
-                    l.split(',')
-                        .next()
-                        .and_then(|x| x.parse::<u64>().ok())
-                        .is_some_and(|x| x < first_merge)
-                })
-                .map(str::to_owned)
-                .collect::<Vec<_>>()
-        };
-        assert!(before(&a).len() > 100);
-        assert_eq!(before(&a), before(&b), "{f} before the first merge");
-        assert_eq!(a.lines().count(), b.lines().count(), "{f}");
+        for f in files {
+            let f = format!("{r}/{f}");
+            assert!(read(&one, &f).lines().count() > 100, "{f}");
+            assert!(read(&one, &f) == read(&node_dir, &f), "{f} differs");
+        }
     }
-    let positions = |t: &str| -> Vec<[f64; 3]> {
-        t.lines()
-            .filter(|l| !l.starts_with('#'))
-            .map(|l| {
-                let v: Vec<f64> = l.split(' ').map(|x| x.parse().unwrap()).collect();
-                [v[1], v[2], v[3]]
-            })
-            .collect()
-    };
-    let (a, b) = (
-        positions(&read(&one, "auv0/trajectory.tum")),
-        positions(&read(&dir.path().join("node-auv0"), "auv0/trajectory.tum")),
-    );
-    assert_eq!(a.len(), b.len());
-    let worst = a
-        .iter()
-        .zip(&b)
-        .map(|(p, q)| {
-            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-        })
-        .fold(0.0, f64::max);
-    assert!(
-        worst < 0.05,
-        "auv0's trajectory is {worst} m from the one-process run's"
-    );
     let parts: Vec<_> = nodes.iter().map(|n| n.part.clone()).collect();
     let assembled = Team::from_parts(2, TeamConfig::default(), &parts);
     assert_eq!(assembled.merges.len(), merges.len());
@@ -177,16 +143,17 @@ fn nodes_in_lock_step_exchange_what_the_one_process_team_exchanges() {
         let me = ["auv0", "auv1"][i];
         let lost = comm.iter().filter(|c| c.to == me && !c.delivered).count() as u64;
         let delivered = comm.iter().filter(|c| c.to == me && c.delivered).count() as u64;
-        // Most packets addressed to it are handled as the links say; a few are counted stale
-        // or duplicate (not yet found why: the note of issue #16), so only bounds are pinned.
-        let handled = n.inbox.accepted + n.inbox.undelivered;
-        assert!(
-            handled <= lost + delivered && 10 * handled >= 8 * (lost + delivered),
-            "{me}: {handled} of {} handled",
-            lost + delivered
-        );
-        assert!(
-            n.inbox.accepted > 0 && n.inbox.accepted <= delivered,
+        // Every packet addressed to it is handled as the links say, once.
+        let st = n.inbox;
+        assert_eq!(
+            (
+                st.packets,
+                st.accepted,
+                st.undelivered,
+                st.stale,
+                st.duplicates
+            ),
+            (lost + delivered, delivered, lost, 0, 0),
             "{me}"
         );
         assert_eq!(n.inbox.corrupt + n.inbox.foreign, 0, "{me}");
@@ -214,6 +181,7 @@ fn a_node_checks_what_arrives() {
         kind: EnvelopeKind::Packet,
         slot_ns: slot_s * 1_000_000_000,
         sent_unix_ns: 1,
+        seq: u32::try_from(slot_s).unwrap(),
         from,
         to: 0,
         packet: packet.to_vec(),

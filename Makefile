@@ -12,10 +12,11 @@ endif
 deps:
 	@bash scripts/install-deps.sh
 
-# `--features rerun`: `nekton view` and `nekton run --rerun` (rerun recordings); a plain
-# `cargo build --release` leaves the rerun SDK out and builds minutes faster.
+# `--features rerun,zenoh`: `nekton view` and `nekton run --rerun` (rerun recordings), `nekton
+# node` and `nekton run --transport zenoh` (one process per robot); a plain
+# `cargo build --release` leaves the rerun SDK and Zenoh out and builds minutes faster.
 build: deps
-	$(CARGO) build --release --locked --features rerun
+	$(CARGO) build --release --locked --features rerun,zenoh
 
 # Generates datasets/demo.toml (three AUVs) with images, runs the pipeline, evaluates, prints the report path.
 demo: build

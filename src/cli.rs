@@ -94,6 +94,10 @@ enum Command {
     },
     /// Run the pipeline (front-end, association, back-end) on a dataset; writes RESULTS/.
     Run(RunArgs),
+    /// Run one robot of a dataset as its own process: it replays its sensor streams as if
+    /// live, runs its front-end and filters, and exchanges map summaries with the team's
+    /// other nodes over Zenoh (needs a build with the `zenoh` feature).
+    Node(crate::node::NodeArgs),
     /// Write a rerun recording (.rrd) of one or more RESULTS/ of a dataset: images,
     /// detections, predicted corners and gates, trajectories, maps, merges, NEES and bytes on
     /// one timeline; open it with `rerun RUN.rrd`.
@@ -126,6 +130,44 @@ struct RunArgs {
     /// The results directory to create.
     #[arg(long)]
     out: PathBuf,
+    #[command(flatten)]
+    pipe: PipelineArgs,
+    /// How the robots of a decentral team run: all in this process (inprocess), or one
+    /// `nekton node` process per robot exchanging over Zenoh on loopback (zenoh; needs a
+    /// build with the `zenoh` feature).
+    #[arg(long, value_enum, default_value = "inprocess")]
+    transport: TransportArg,
+    /// --transport zenoh: Zenoh's own JSON5 config file, handed to every node (join an
+    /// existing Zenoh network; an outside peer can listen on nekton/**).
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+    /// --transport zenoh: replay speed of the nodes, mission seconds per wall second, or max.
+    #[arg(long, default_value = "max")]
+    speed: String,
+    /// --transport zenoh: the team's key (nodes exchange on nekton/<team>/…).
+    #[arg(long, default_value = "nekton")]
+    team: String,
+    /// Also write a rerun recording of the run (as `nekton view` does) to this file, with the
+    /// associator's predictions and gates.
+    #[arg(long, value_name = "RUN.rrd")]
+    rerun: Option<PathBuf>,
+    /// Replace existing results at --out (and an existing --rerun recording).
+    #[arg(long)]
+    force: bool,
+}
+
+/// `--transport`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TransportArg {
+    /// Every robot in this process.
+    Inprocess,
+    /// One `nekton node` process per robot, over Zenoh.
+    Zenoh,
+}
+
+/// The pipeline's settings, shared by `nekton run` and `nekton node`.
+#[derive(clap::Args, Clone)]
+pub(crate) struct PipelineArgs {
     /// Estimator.
     #[arg(long, value_enum, default_value = "seif")]
     backend: BackendArg,
@@ -185,18 +227,19 @@ struct RunArgs {
     /// frame, with the innovation covariance of its gate (--rerun turns it on).
     #[arg(long)]
     predictions: bool,
-    /// Also write a rerun recording of the run (as `nekton view` does) to this file, with the
-    /// associator's predictions and gates.
-    #[arg(long, value_name = "RUN.rrd")]
-    rerun: Option<PathBuf>,
-    /// Replace existing results at --out (and an existing --rerun recording).
-    #[arg(long)]
-    force: bool,
 }
 
 impl RunArgs {
     /// The checked run settings (a bad value is the user's input's fault).
     fn options(&self) -> anyhow::Result<pipeline::RunOptions> {
+        self.pipe.options(self.rerun.is_some())
+    }
+}
+
+impl PipelineArgs {
+    /// The checked run settings (a bad value is the user's input's fault); `rerun`: a
+    /// recording is wanted (it needs the predictions).
+    pub(crate) fn options(&self, rerun: bool) -> anyhow::Result<pipeline::RunOptions> {
         let opts = pipeline::RunOptions {
             frontend: self.frontend.into(),
             backend: self.backend.into(),
@@ -213,7 +256,7 @@ impl RunArgs {
             coupling: !self.no_coupling,
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
-            predictions: self.predictions || self.rerun.is_some(),
+            predictions: self.predictions || rerun,
         };
         // The library's checks, naming the flags.
         opts.validate_named(|setting| match setting {
@@ -227,6 +270,54 @@ impl RunArgs {
             Setting::Mode => "--mode",
         })?;
         Ok(opts)
+    }
+
+    /// The flags that give these settings (a node's command line).
+    pub(crate) fn to_args(&self) -> Vec<String> {
+        fn value(v: &impl clap::ValueEnum) -> String {
+            v.to_possible_value()
+                .map(|p| p.get_name().to_owned())
+                .unwrap_or_default()
+        }
+        let mut a: Vec<String> = vec![
+            "--backend".into(),
+            value(&self.backend),
+            "--association".into(),
+            value(&self.association),
+            "--frontend".into(),
+            value(&self.frontend),
+            "--label-noise-px".into(),
+            self.label_noise_px.to_string(),
+            "--seed".into(),
+            self.seed.to_string(),
+            "--max-active".into(),
+            self.max_active.to_string(),
+            "--mode".into(),
+            value(&self.mode),
+            "--merge".into(),
+            value(&self.merge),
+            "--corrupt-rate".into(),
+            self.corrupt_rate.to_string(),
+            "--coupling-sigma".into(),
+            self.coupling_sigma.to_string(),
+        ];
+        if let Some(t) = self.tag_size {
+            a.extend(["--tag-size".into(), t.to_string()]);
+        }
+        if let Some(t) = self.time_budget_s {
+            a.extend(["--time-budget-s".into(), t.to_string()]);
+        }
+        for (on, flag) in [
+            (self.known_initial_poses, "--known-initial-poses"),
+            (self.roi, "--roi"),
+            (self.no_coupling, "--no-coupling"),
+            (self.predictions, "--predictions"),
+        ] {
+            if on {
+                a.push(flag.into());
+            }
+        }
+        a
     }
 }
 
@@ -541,24 +632,48 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let image_every = if no_images { 0 } else { image_every };
             crate::view::record(&dataset, &results, &out, image_every, force)
         }
+        Command::Node(args) => crate::node::node(&args),
         Command::Run(args) => {
             let opts = args.options()?;
             if let Some(rrd) = &args.rerun {
                 // Before the run, not after it: a long run is not wasted on a refused path.
                 crate::view::check_out(rrd, args.force)?;
             }
-            let summary = pipeline::run(
-                &args.dataset,
-                &args.out,
-                &opts,
-                args.force,
-                &Terminal::default(),
-            )?;
-            let mut stdout = std::io::stdout();
-            for line in &summary.lines {
-                writeln!(stdout, "{line}").context("writing to stdout")?;
+            if args.transport == TransportArg::Zenoh {
+                crate::node::run_zenoh(&crate::node::ZenohRun {
+                    dataset: &args.dataset,
+                    out: &args.out,
+                    pipe: &args.pipe,
+                    zenoh_config: args.zenoh_config.as_deref(),
+                    speed: &args.speed,
+                    team: &args.team,
+                    force: args.force,
+                })?;
+            } else {
+                for (flag, set) in [
+                    ("--zenoh-config", args.zenoh_config.is_some()),
+                    ("--speed", args.speed != "max"),
+                    ("--team", args.team != "nekton"),
+                ] {
+                    if set {
+                        return Err(bad_input(anyhow::anyhow!(
+                            "{flag} is for --transport zenoh"
+                        )));
+                    }
+                }
+                let summary = pipeline::run(
+                    &args.dataset,
+                    &args.out,
+                    &opts,
+                    args.force,
+                    &Terminal::default(),
+                )?;
+                let mut stdout = std::io::stdout();
+                for line in &summary.lines {
+                    writeln!(stdout, "{line}").context("writing to stdout")?;
+                }
+                writeln!(stdout, "results: {}", args.out.display()).context("writing to stdout")?;
             }
-            writeln!(stdout, "results: {}", args.out.display()).context("writing to stdout")?;
             if let Some(rrd) = &args.rerun {
                 crate::view::record(
                     &args.dataset,

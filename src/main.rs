@@ -7,6 +7,7 @@
 mod bench;
 mod cli;
 mod errors;
+mod node;
 mod progress;
 mod view;
 

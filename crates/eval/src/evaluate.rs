@@ -39,7 +39,31 @@ struct RobotWork {
 /// with no timestamp in common with its ground truth.
 pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, EvalError> {
     results.check_matches(dataset)?;
-    let robots: Vec<String> = dataset.robots().to_vec();
+    let mut warnings = Vec::new();
+    // Robots whose run did not finish (a node that died, `nekton run --transport zenoh`): the
+    // manifest says so and why; they are not evaluated.
+    let incomplete: BTreeMap<String, String> = results
+        .manifest()
+        .config
+        .get("incomplete")
+        .and_then(|v| v.as_object())
+        .map(|m| {
+            m.iter()
+                .map(|(r, why)| (r.clone(), why.as_str().unwrap_or_default().to_owned()))
+                .collect()
+        })
+        .unwrap_or_default();
+    for (robot, why) in &incomplete {
+        warnings.push(format!(
+            "{robot}: incomplete in these results ({why}): not evaluated"
+        ));
+    }
+    let robots: Vec<String> = dataset
+        .robots()
+        .iter()
+        .filter(|r| !incomplete.contains_key(*r))
+        .cloned()
+        .collect();
     for robot in &robots {
         if !results.robots().contains(robot) {
             return Err(EvalError::MissingRobot {
@@ -49,7 +73,6 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
             });
         }
     }
-    let mut warnings = Vec::new();
     for extra in results.robots().iter().filter(|r| !robots.contains(r)) {
         warnings.push(format!(
             "results have robot {extra:?}, which the dataset does not: ignored"

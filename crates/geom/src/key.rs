@@ -8,7 +8,20 @@ use std::fmt;
 /// tag id (ids repeat between tags) nor a team-wide name: the dataset's `LandmarkKey`
 /// (`<robot>:<index>`) adds the robot whose map created the landmark, with this key's value as
 /// its index.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(transparent)]
 pub struct MapKey(pub u32);
 
 impl fmt::Display for MapKey {

@@ -6,7 +6,10 @@ use std::fmt;
 /// [`Topology::robots`](crate::topology::Topology::robots)), which the team's per-robot state
 /// is indexed by. At most [`RobotIndex::MAX`]: a packet names its sender and its source in one
 /// byte each, so a team has at most [`MAX_ROBOTS`](crate::wire::MAX_ROBOTS) robots.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[serde(transparent)]
 pub struct RobotIndex(u8);
 
 impl RobotIndex {

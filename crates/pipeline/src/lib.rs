@@ -24,6 +24,7 @@
 //! [`team::run_team`] (decentral or alone) and [`central::run_central`] drive several robots
 //! to a [`team::TeamOutcome`] (what [`run()`] writes as RESULTS/).
 
+pub mod assemble;
 pub mod association;
 pub mod central;
 pub mod detection;
@@ -40,6 +41,8 @@ pub mod render;
 mod run;
 pub mod team;
 pub mod text;
+#[cfg(feature = "zenoh")]
+pub mod zenoh_transport;
 
 pub use error::{Error, Result, bad_input};
 pub use evaluate::{EvalOutput, demo, evaluate, load_scenario};

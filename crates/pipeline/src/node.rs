@@ -26,16 +26,16 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context as _, anyhow};
 use nekton_dataset::{DatasetDir, ResultsManifest, ResultsWriter};
 use nekton_merge::RobotIndex;
-use nekton_merge::team::{LandmarkRef, NodePart, Team};
+use nekton_merge::team::{NodePart, Team};
 use nekton_merge::topology::Topology;
 use nekton_merge::wire;
-use serde_json::{Value, json};
+use serde_json::json;
 
 use crate::error::bad_input;
 use crate::input::{dataset_scenario, load_robot, tag_size};
 use crate::observer::Observer;
 use crate::options::{ModeKind, RunOptions};
-use crate::team::{RobotRun, SolverCounts, TeamInput, robot_outcome};
+use crate::team::{HeldLandmark, RobotRun, SolverCounts, TeamInput, robot_outcome};
 use crate::text::count;
 
 /// The file a node writes beside its robot's results: its part of the team's records.
@@ -223,7 +223,7 @@ impl Envelope {
 }
 
 /// Counters of what a node received.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct InboxStats {
     /// Messages received (all kinds, all addressees).
     pub messages: u64,
@@ -678,23 +678,17 @@ fn run_node_checked(
 
     // The robot's results in its own map frame (the team's frames are known only when every
     // node's part is put together), and its landmarks for the team map.
-    let landmarks: Vec<Value> = run
+    let landmarks: Vec<HeldLandmark> = run
         .nav
         .landmarks()
         .into_iter()
-        .map(|(key, pose, cov)| {
-            let t = pose.translation;
-            let q = pose.rotation;
-            let c: Vec<f64> = cov.fixed_view::<3, 3>(0, 0).iter().copied().collect();
-            json!({
-                "key": key.0,
-                "tag_id": run.book.tag_of(key).unwrap_or(0),
-                "translation": [t.x, t.y, t.z],
-                "rotation_wxyz": [q.w, q.i, q.j, q.k],
-                "position_cov": c,
-                "observed": run.observed.contains(&key),
-                "imported": run.imported.contains(&key),
-            })
+        .map(|(key, pose, cov)| HeldLandmark {
+            key,
+            tag_id: run.book.tag_of(key).unwrap_or(0),
+            pose,
+            position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
+            observed: run.observed.contains(&key),
+            imported: run.imported.contains(&key),
         })
         .collect();
     let report = run.nav_step.finish();
@@ -708,7 +702,7 @@ fn run_node_checked(
             });
     let written = landmarks
         .iter()
-        .filter(|l| l["observed"] == true || l["imported"] == false)
+        .filter(|l| l.observed || !l.imported)
         .count();
     let outcome = robot_outcome(
         &node.robot,
@@ -768,29 +762,16 @@ fn run_node_checked(
         "exact_solves": failures.exact_solves,
         "published": { "packets": published, "bytes": published_bytes,
                        "envelope_overhead_bytes": published * ENVELOPE_OVERHEAD },
-        "received": {
-            "messages": st.messages, "packets": st.packets, "accepted": st.accepted,
-            "undelivered": st.undelivered, "stale": st.stale, "duplicates": st.duplicates,
-            "corrupt": st.corrupt, "foreign": st.foreign,
-        },
+        "received": serde_json::to_value(st)?,
         "sync_timeouts": sync_timeouts,
         "latency_ms": { "median": pick(0.5), "p95": pick(0.95), "max": sorted.last() },
-        "part": part_json(&part),
-        "landmarks": landmarks,
+        "part": serde_json::to_value(&part)?,
+        "landmarks": serde_json::to_value(&landmarks)?,
     });
     let path = writer.staging_path().join(NODE_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&record)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
-    let mut config = serde_json::Map::new();
-    config.insert("backend".into(), opts.backend.name().into());
-    config.insert("association".into(), opts.association.name().into());
-    config.insert("frontend".into(), opts.frontend.name().into());
-    config.insert("label_noise_px".into(), opts.label_noise_px.into());
-    config.insert("seed".into(), opts.seed.into());
-    config.insert("max_active".into(), opts.max_active.into());
-    config.insert("tag_size_m".into(), tag_size.into());
-    config.insert("mode".into(), opts.mode.name().into());
-    config.insert("merge".into(), opts.merge.name().into());
+    let mut config = crate::run::run_config(opts, tag_size);
     config.insert("node".into(), name.into());
     config.insert("team".into(), node.team.clone().into());
     writer
@@ -830,48 +811,6 @@ fn run_node_checked(
         part,
         latency_ms,
         sync_timeouts: sync_timeouts as u64,
-    })
-}
-
-/// A landmark named across the team, as `[robot index, key]`.
-fn lref(l: LandmarkRef) -> Value {
-    json!([l.robot.get(), l.key.0])
-}
-
-fn pose_json(p: &nekton_geom::Pose) -> Value {
-    let t = p.translation;
-    let q = p.rotation;
-    json!({ "translation": [t.x, t.y, t.z], "rotation_wxyz": [q.w, q.i, q.j, q.k] })
-}
-
-/// A node's part of the team's records as JSON (`node.json`'s `part`).
-fn part_json(p: &NodePart) -> Value {
-    json!({
-        "merges": p.merges.iter().map(|m| json!({
-            "t_ns": m.t_ns,
-            "source": m.source.get(),
-            "receiver_from_source": pose_json(&m.receiver_from_source),
-            "covariance": m.covariance.iter().copied().collect::<Vec<f64>>(),
-            "matched": m.matched.iter().map(|(a, b)| json!([lref(*a), lref(*b)])).collect::<Vec<_>>(),
-            "imported": m.imported,
-            "bytes": m.bytes,
-            "held": m.held.iter().map(|k| k.0).collect::<Vec<_>>(),
-        })).collect::<Vec<_>>(),
-        "links": p.links.iter().map(|(s, pose)| json!({
-            "source": s.get(), "me_from_source": pose_json(pose)
-        })).collect::<Vec<_>>(),
-        "equivalences": p.equivalences.iter().map(|(a, b)| json!([lref(*a), lref(*b)])).collect::<Vec<_>>(),
-        "comm": p.comm.iter().map(|c| json!({
-            "t_ns": c.t_ns, "to": c.to.get(), "bytes": c.bytes, "kind": c.kind.as_str(),
-            "delivered": c.delivered,
-        })).collect::<Vec<_>>(),
-        "stats": {
-            "sent": p.stats.sent, "delivered": p.stats.delivered, "corrupt": p.stats.corrupt,
-            "bytes": p.stats.bytes, "fused": p.stats.fused, "imported": p.stats.imported,
-            "summaries": p.stats.summaries, "alignment_tries": p.stats.alignment_tries,
-            "alignments_screened": p.stats.alignments_screened,
-            "alignments_found": p.stats.alignments_found,
-        },
     })
 }
 

@@ -176,6 +176,22 @@ fn run_checked(
     }
     timing.run = Some(run);
     writer.write_timing(&timing)?;
+    let config = run_config(opts, tag_size);
+    let manifest = ResultsManifest {
+        dataset: ds.manifest().scenario.clone(),
+        config,
+    };
+    writer
+        .finish(&manifest)
+        .with_context(|| format!("finishing {}", out.display()))?;
+    Ok(RunSummary { lines })
+}
+
+/// The manifest's `config` for a run with `opts` (tag size `tag_size`, resolved).
+pub(crate) fn run_config(
+    opts: &RunOptions,
+    tag_size: f64,
+) -> serde_json::Map<String, serde_json::Value> {
     let mut config = serde_json::Map::new();
     // The central reference is always the joint EKF.
     let backend = if opts.mode == ModeKind::Central {
@@ -203,14 +219,7 @@ fn run_checked(
         config.insert("coupling".into(), opts.coupling.into());
         config.insert("coupling_sigma_m".into(), opts.coupling_sigma_m.into());
     }
-    let manifest = ResultsManifest {
-        dataset: ds.manifest().scenario.clone(),
-        config,
-    };
-    writer
-        .finish(&manifest)
-        .with_context(|| format!("finishing {}", out.display()))?;
-    Ok(RunSummary { lines })
+    config
 }
 
 /// `nekton detect`: the AprilTag front-end alone on every robot's images; writes RESULTS/ with

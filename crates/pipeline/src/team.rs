@@ -16,7 +16,10 @@ use nekton_dataset::{
 };
 use nekton_geom::{MapKey, Pose, UnionFind};
 use nekton_merge::RobotIndex;
-use nekton_merge::team::{LandmarkRef, MapEntry, Member, MergeMethod, Team, TeamConfig};
+use nekton_merge::team::{
+    CommEvent, LandmarkRef, MapEntry, Member, MergeMethod, MergeRecordOut, Team, TeamConfig,
+    TeamStats,
+};
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::backend::TagObservation;
@@ -555,6 +558,137 @@ fn stepper(d: &RobotData, deadline: Option<Instant>) -> Stepper<'_> {
     s
 }
 
+/// One landmark of a robot's navigation map at the end of a run, in its own map frame.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub(crate) struct HeldLandmark {
+    pub(crate) key: MapKey,
+    pub(crate) tag_id: u32,
+    pub(crate) pose: Pose,
+    pub(crate) position_cov: Matrix3<f64>,
+    /// Measured by the robot itself.
+    pub(crate) observed: bool,
+    /// Imported from another robot's summary.
+    pub(crate) imported: bool,
+}
+
+/// A robot's navigation map at the end of a run.
+pub(crate) struct HeldMap {
+    pub(crate) me: RobotIndex,
+    pub(crate) landmarks: Vec<HeldLandmark>,
+}
+
+/// The team map (map/landmarks.csv): every robot's landmarks in its team's frame (`frames`,
+/// [`Team::frames`]), one row per physical tag per team (landmarks found equal, `equivalences`,
+/// written once, by the first robot that holds one), a robot's imports only where it also
+/// observed them. Also the rows each robot wrote, by robot index.
+pub(crate) fn team_map(
+    names: &[String],
+    frames: &[(RobotIndex, Pose)],
+    equivalences: &[(LandmarkRef, LandmarkRef)],
+    held: &[HeldMap],
+) -> (Vec<MapLandmarkRow>, Vec<usize>) {
+    let mut classes = UnionFind::<LandmarkRef>::default();
+    for (a, b) in equivalences {
+        classes.union(*a, *b);
+    }
+    let mut map = Vec::new();
+    let mut written: BTreeSet<(RobotIndex, LandmarkRef)> = BTreeSet::new();
+    let mut counts = vec![0; names.len()];
+    for h in held {
+        let i = h.me.get();
+        let (root, root_from_me) = frames[i];
+        let rot = root_from_me.rotation.to_rotation_matrix();
+        for l in &h.landmarks {
+            if !l.observed && l.imported {
+                continue;
+            }
+            let class = classes.find(LandmarkRef::new(h.me, l.key));
+            if !written.insert((root, class)) {
+                continue;
+            }
+            counts[i] += 1;
+            let p = root_from_me * l.pose;
+            let c: Matrix3<f64> = rot.matrix() * l.position_cov * rot.matrix().transpose();
+            map.push(MapLandmarkRow {
+                landmark_key: LandmarkKey {
+                    robot: names[i].clone(),
+                    index: l.key.0,
+                },
+                tag_id: TagId(l.tag_id),
+                world_from_tag: p.to_isometry(),
+                position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
+            });
+        }
+    }
+    (map, counts)
+}
+
+/// merges.jsonl and comm.jsonl's records, robots named.
+pub(crate) fn team_records(
+    names: &[String],
+    merges: &[MergeRecordOut],
+    comm: &[CommEvent],
+) -> (Vec<MergeRecord>, Vec<CommRecord>) {
+    let name = |i: RobotIndex| names[i.get()].clone();
+    let key = |l: LandmarkRef| LandmarkKey {
+        robot: name(l.robot),
+        index: l.key.0,
+    };
+    let merges = merges
+        .iter()
+        .map(|m| MergeRecord {
+            timestamp: Nanos(m.t_ns),
+            robots: [name(m.a), name(m.b)],
+            matched: m.matched.iter().map(|(x, y)| [key(*x), key(*y)]).collect(),
+            a_from_b: m.a_from_b.to_isometry(),
+            bytes: m.bytes as u64,
+            received: m.received.iter().map(|x| key(*x)).collect(),
+        })
+        .collect();
+    let comm = comm
+        .iter()
+        .map(|c| CommRecord {
+            timestamp: Nanos(c.t_ns),
+            from: name(c.from),
+            to: name(c.to),
+            bytes: c.bytes as u64,
+            kind: c.kind.as_str().to_owned(),
+            delivered: c.delivered,
+        })
+        .collect();
+    (merges, comm)
+}
+
+/// The run summary's line for the team's exchange.
+pub(crate) fn team_line(
+    names: &[String],
+    frames: &[(RobotIndex, Pose)],
+    st: &TeamStats,
+    merges: usize,
+) -> String {
+    let mut teams: BTreeMap<RobotIndex, Vec<&str>> = BTreeMap::new();
+    for (i, (root, _)) in frames.iter().enumerate() {
+        teams.entry(*root).or_default().push(&names[i]);
+    }
+    let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
+    format!(
+        "team: {} sent ({} delivered, {} dropped as corrupt), {}; {}; {} fused, {} imported; \
+         {} for summaries; {} tried ({} passed the screen, {} found); teams: {}",
+        count(st.sent, "packet"),
+        st.delivered,
+        st.corrupt,
+        count(st.bytes, "byte"),
+        count(merges, "merge"),
+        count(st.fused, "landmark term"),
+        st.imported,
+        count(st.summaries, "own-map read"),
+        count(st.alignment_tries, "alignment"),
+        st.alignments_screened,
+        st.alignments_found,
+        teams.join(", ")
+    )
+}
+
 /// Runs every robot (and the team) over the data; with a `deadline` (the run's time budget) the
 /// filters process no frame after it, and no link slot is exchanged after it.
 pub fn run_team(
@@ -611,44 +745,30 @@ pub fn run_team(
 
     // Each robot's team frame.
     let frames = team.frames();
-    // Landmark classes across the team (matches and imports), for one row per physical tag.
-    let mut classes = UnionFind::<LandmarkRef>::default();
-    for (a, b) in team.equivalences() {
-        classes.union(a, b);
-    }
-    let mut map = Vec::new();
-    let mut written: BTreeSet<(RobotIndex, LandmarkRef)> = BTreeSet::new();
+    let held: Vec<HeldMap> = team
+        .robots()
+        .zip(&mut runs)
+        .map(|(me, r)| HeldMap {
+            me,
+            landmarks: r
+                .nav
+                .landmarks()
+                .into_iter()
+                .map(|(key, pose, cov)| HeldLandmark {
+                    key,
+                    tag_id: r.book.tag_of(key).unwrap_or(0),
+                    pose,
+                    position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
+                    observed: r.observed.contains(&key),
+                    imported: r.imported.contains(&key),
+                })
+                .collect(),
+        })
+        .collect();
+    let (map, written) = team_map(&names, &frames, &team.equivalences(), &held);
     let mut outcomes = Vec::new();
     for (me, mut r) in team.robots().zip(runs) {
         let i = me.get();
-        let (root, root_from_me) = frames[i];
-        let rot = root_from_me.rotation.to_rotation_matrix();
-        // The robot's own landmarks: those it observed (exactly the own-map filter's keys).
-        let own_keys = &r.observed;
-        let landmarks = r.nav.landmarks();
-        let mut count = 0;
-        for (key, pose, cov) in landmarks {
-            if !own_keys.contains(&key) && r.imported.contains(&key) {
-                continue;
-            }
-            let class = classes.find(LandmarkRef::new(me, key));
-            if !written.insert((root, class)) {
-                continue;
-            }
-            count += 1;
-            let p = root_from_me * pose;
-            let c: Matrix3<f64> =
-                rot.matrix() * cov.fixed_view::<3, 3>(0, 0) * rot.matrix().transpose();
-            map.push(MapLandmarkRow {
-                landmark_key: LandmarkKey {
-                    robot: names[i].clone(),
-                    index: key.0,
-                },
-                tag_id: TagId(r.book.tag_of(key).unwrap_or(0)),
-                world_from_tag: p.to_isometry(),
-                position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
-            });
-        }
         let report = r.nav_step.finish();
         let own_report = r.own.as_ref().map(|(_, step)| step.report());
         let guided = guided
@@ -664,69 +784,18 @@ pub fn run_team(
             &names[i],
             &report,
             own_report,
-            &root_from_me,
+            &frames[i].1,
             &mut r.assoc,
             guided,
-            count,
+            written[i],
             failures,
             observer,
         ));
     }
-
-    let name = |i: RobotIndex| names[i.get()].clone();
-    let key = |l: LandmarkRef| LandmarkKey {
-        robot: name(l.robot),
-        index: l.key.0,
-    };
-    let merges: Vec<MergeRecord> = team
-        .merge_records()
-        .into_iter()
-        .map(|m| MergeRecord {
-            timestamp: Nanos(m.t_ns),
-            robots: [name(m.a), name(m.b)],
-            matched: m.matched.iter().map(|(x, y)| [key(*x), key(*y)]).collect(),
-            a_from_b: m.a_from_b.to_isometry(),
-            bytes: m.bytes as u64,
-            received: m.received.iter().map(|x| key(*x)).collect(),
-        })
-        .collect();
-    let comm: Vec<CommRecord> = team
-        .comm
-        .iter()
-        .map(|c| CommRecord {
-            timestamp: Nanos(c.t_ns),
-            from: name(c.from),
-            to: name(c.to),
-            bytes: c.bytes as u64,
-            kind: c.kind.as_str().to_owned(),
-            delivered: c.delivered,
-        })
-        .collect();
+    let (merges, comm) = team_records(&names, &team.merge_records(), &team.comm);
     let mut lines = Vec::new();
     if teamwork {
-        let st = team.stats;
-        let mut teams: BTreeMap<RobotIndex, Vec<&str>> = BTreeMap::new();
-        for (i, (root, _)) in frames.iter().enumerate() {
-            teams.entry(*root).or_default().push(&names[i]);
-        }
-        let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
-        lines.push(format!(
-            "team: {} sent ({} delivered, {} dropped as corrupt), {}; {}; {} fused, {} \
-             imported; {} for summaries; {} \
-             tried ({} passed the screen, {} found); teams: {}",
-            count(st.sent, "packet"),
-            st.delivered,
-            st.corrupt,
-            count(st.bytes, "byte"),
-            count(merges.len(), "merge"),
-            count(st.fused, "landmark term"),
-            st.imported,
-            count(st.summaries, "own-map read"),
-            count(st.alignment_tries, "alignment"),
-            st.alignments_screened,
-            st.alignments_found,
-            teams.join(", ")
-        ));
+        lines.push(team_line(&names, &frames, &team.stats, merges.len()));
     }
     Ok(TeamOutcome {
         robots: outcomes,

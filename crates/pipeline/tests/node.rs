@@ -12,6 +12,7 @@ use std::time::Duration;
 use nekton_dataset::ResultsDir;
 use nekton_merge::RobotIndex;
 use nekton_merge::team::{Team, TeamConfig};
+use nekton_pipeline::assemble::{NodeRun, assemble};
 use nekton_pipeline::node::{
     Envelope, EnvelopeKind, MemoryHub, NodeOptions, NodeSummary, Speed, run_node,
 };
@@ -100,6 +101,70 @@ fn nodes_in_lock_step_exchange_what_the_one_process_team_exchanges() {
             assert!(read(&one, &f) == read(&node_dir, &f), "{f} differs");
         }
     }
+    // The team's RESULTS/ put together from the nodes' are the one-process run's, byte for
+    // byte, but for wall times (timing.csv, timing.json) and the manifest's config.
+    let node_runs: Vec<NodeRun> = ["auv0", "auv1"]
+        .iter()
+        .map(|r| NodeRun {
+            robot: (*r).to_owned(),
+            dir: dir.path().join(format!("node-{r}")),
+            failed: None,
+        })
+        .collect();
+    let team_dir = dir.path().join("team");
+    let summary = assemble(
+        &ds,
+        &node_runs,
+        &team_dir,
+        &labels(),
+        serde_json::Map::new(),
+        false,
+        std::time::Instant::now(),
+    )
+    .unwrap();
+    assert!(summary.lines.iter().any(|l| l.starts_with("team: ")));
+    for f in [
+        "auv0/trajectory.tum",
+        "auv0/covariance.csv",
+        "auv1/associations.csv",
+        "map/landmarks.csv",
+        "merges.jsonl",
+        "comm.jsonl",
+    ] {
+        assert!(read(&one, f) == read(&team_dir, f), "{f} differs");
+    }
+    let team = ResultsDir::open(&team_dir).unwrap();
+    assert!(team.manifest().config.get("incomplete").is_none());
+    let eval_dir = dir.path().join("eval");
+    nekton_pipeline::evaluate(&ds, &[team_dir.clone()], &eval_dir).unwrap();
+    // A node that died: its robot is left out and marked incomplete; the other's results and
+    // what it received of the dead robot's map stay.
+    let mut dead = node_runs.clone();
+    dead[1].failed = Some("was killed by signal 9".into());
+    let partial = dir.path().join("partial");
+    assemble(
+        &ds,
+        &dead,
+        &partial,
+        &labels(),
+        serde_json::Map::new(),
+        false,
+        std::time::Instant::now(),
+    )
+    .unwrap();
+    let p = ResultsDir::open(&partial).unwrap();
+    assert_eq!(p.robots(), ["auv0".to_owned()]);
+    let why = &p.manifest().config["incomplete"]["auv1"];
+    assert!(why.as_str().unwrap().contains("signal 9"), "{why}");
+    assert!(read(&one, "auv0/trajectory.tum") == read(&partial, "auv0/trajectory.tum"));
+    assert!(!p.read_map_landmarks().unwrap().is_empty());
+    let eval_partial = dir.path().join("eval-partial");
+    nekton_pipeline::evaluate(&ds, &[partial], &eval_partial).unwrap();
+    let metrics = read(&eval_partial, "metrics.json");
+    assert!(
+        metrics.contains("auv1: incomplete in these results"),
+        "{metrics}"
+    );
     let parts: Vec<_> = nodes.iter().map(|n| n.part.clone()).collect();
     let assembled = Team::from_parts(2, TeamConfig::default(), &parts);
     assert_eq!(assembled.merges.len(), merges.len());

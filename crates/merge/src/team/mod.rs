@@ -16,6 +16,7 @@ use nalgebra::{Matrix3, Matrix4, Vector3};
 use nekton_geom::{MapKey, Pose};
 use nekton_seif::PositionFusion;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::RobotIndex;
 use crate::align::{AlignConfig, MapPoint};
@@ -148,7 +149,7 @@ pub trait Member: Send {
 }
 
 /// A landmark named across the team: (robot index, that robot's key).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct LandmarkRef {
     /// The robot that mapped it.
     pub robot: RobotIndex,
@@ -164,7 +165,8 @@ impl LandmarkRef {
 }
 
 /// Whose map summary a packet carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum PacketKind {
     /// The sender's own map.
     Map,
@@ -183,7 +185,7 @@ impl PacketKind {
 }
 
 /// One packet on a link (a line of comm.jsonl).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CommEvent {
     /// Slot time, ns.
     pub t_ns: u64,
@@ -213,7 +215,7 @@ pub struct Outgoing {
 
 /// What one robot's team state adds to the team's records, when each robot runs apart
 /// ([`Team::node_part`], put together by [`Team::from_parts`]).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NodePart {
     /// The robot.
     pub me: RobotIndex,
@@ -245,7 +247,7 @@ pub struct Assembled {
 }
 
 /// A receiver aligned a source's map (a line of merges.jsonl, before naming robots).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MergeEvent {
     /// Slot time, ns.
     pub t_ns: u64,
@@ -288,7 +290,7 @@ pub struct MergeRecordOut {
 }
 
 /// Counters for the run summary and tests.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TeamStats {
     /// Packets sent.
     pub sent: usize,

@@ -136,10 +136,10 @@ fn nodes_in_lock_step_exchange_what_the_one_process_team_exchanges() {
     let team = ResultsDir::open(&team_dir).unwrap();
     assert!(team.manifest().config.get("incomplete").is_none());
     let eval_dir = dir.path().join("eval");
-    nekton_pipeline::evaluate(&ds, &[team_dir.clone()], &eval_dir).unwrap();
+    nekton_pipeline::evaluate(&ds, std::slice::from_ref(&team_dir), &eval_dir).unwrap();
     // A node that died: its robot is left out and marked incomplete; the other's results and
     // what it received of the dead robot's map stay.
-    let mut dead = node_runs.clone();
+    let mut dead = node_runs;
     dead[1].failed = Some("was killed by signal 9".into());
     let partial = dir.path().join("partial");
     assemble(

@@ -146,6 +146,22 @@ pub(crate) fn node(args: &NodeArgs) -> anyhow::Result<()> {
     #[cfg(feature = "zenoh")]
     {
         use nekton_pipeline::zenoh_transport::{ZenohSettings, ZenohTransport};
+        // The dataset and robot first: a session is not opened for a node that cannot run.
+        let ds = nekton_dataset::DatasetDir::open(&args.dataset).map_err(bad_input)?;
+        if !ds.robots().contains(&args.robot) {
+            return Err(bad_input(anyhow!(
+                "{}: no robot named {} (the dataset has {})",
+                args.dataset.display(),
+                args.robot,
+                ds.robots().join(", ")
+            )));
+        }
+        if args.out.exists() && !args.force {
+            return Err(bad_input(anyhow!(
+                "{} exists (--force replaces it)",
+                args.out.display()
+            )));
+        }
         let mut transport = ZenohTransport::open(
             &args.robot,
             &args.team,

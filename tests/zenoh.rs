@@ -351,3 +351,63 @@ fn late_nodes_strangers_and_other_teams() {
         "the late node never merged"
     );
 }
+
+#[test]
+fn bad_node_and_transport_arguments_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), "two-auvs");
+    let d = ds.to_str().unwrap();
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    for (args, expected) in [
+        (
+            vec!["node", d, "--robot", "auv9", "--out", o],
+            "no robot named auv9",
+        ),
+        (
+            vec!["node", d, "--robot", "auv0", "--out", o, "--speed", "0"],
+            "--speed \"0\"",
+        ),
+        (
+            vec!["node", d, "--robot", "auv0", "--out", o, "--team", "a/b"],
+            "--team \"a/b\"",
+        ),
+        (
+            vec![
+                "node",
+                d,
+                "--robot",
+                "auv0",
+                "--out",
+                o,
+                "--zenoh-config",
+                "/nonexistent.json5",
+            ],
+            "/nonexistent.json5",
+        ),
+        (
+            vec![
+                "run",
+                d,
+                "--out",
+                o,
+                "--transport",
+                "zenoh",
+                "--mode",
+                "central",
+            ],
+            "--mode decentral",
+        ),
+        (
+            vec!["run", d, "--out", o, "--team", "x"],
+            "--team is for --transport zenoh",
+        ),
+    ] {
+        let r = common::nekton(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(expected), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} left {o}");
+    }
+}

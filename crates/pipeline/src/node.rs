@@ -157,7 +157,7 @@ pub struct Envelope {
     /// The sender's wall clock at publication, Unix ns.
     pub sent_unix_ns: u64,
     /// The sender's count of envelopes before this one: a message the network delivers twice
-    /// has the same number (two packets of one slot may have the same bytes).
+    /// has the same slot and number (two packets of one slot may have the same bytes).
     pub seq: u32,
     /// Sender (robot index of the dataset).
     pub from: u8,
@@ -253,8 +253,9 @@ pub struct Inbox {
     channel: ChannelMode,
     horizon_ns: u64,
     pending: VecDeque<Envelope>,
-    /// `(sender, sequence number)` of the packets received.
-    seen: BTreeSet<(u8, u32)>,
+    /// `(sender, slot, sequence number)` of the packets received within the horizon (a node
+    /// that restarts numbers from 0 again, in slots it then replays).
+    seen: BTreeSet<(u8, u64, u32)>,
     /// Per peer: the latest slot it finished (end-of-slot markers), and whether it has been
     /// heard at all.
     done: Vec<Option<u64>>,
@@ -310,7 +311,7 @@ impl Inbox {
                 if usize::from(env.to) != self.me.get() {
                     return;
                 }
-                if !self.seen.insert((env.from, env.seq)) {
+                if !self.seen.insert((env.from, env.slot_ns, env.seq)) {
                     self.stats.duplicates += 1;
                     return;
                 }
@@ -361,6 +362,9 @@ impl Inbox {
             out.push((env.packet, env.sent_unix_ns));
         }
         self.pending = keep;
+        let horizon = self.horizon_ns;
+        self.seen
+            .retain(|&(_, s, _)| slot_ns.saturating_sub(s) <= horizon);
         out
     }
 }

@@ -6,7 +6,9 @@
 // Test helpers may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::time::Duration;
 
 use nekton_dataset::ResultsDir;
@@ -16,28 +18,9 @@ use nekton_pipeline::assemble::{NodeRun, assemble};
 use nekton_pipeline::node::{
     Envelope, EnvelopeKind, MemoryHub, NodeOptions, NodeSummary, Speed, run_node,
 };
-use nekton_pipeline::{
-    AssociationKind, FrontendKind, Quiet, RunOptions, generate, load_scenario, run,
-};
+use nekton_pipeline::{Quiet, load_scenario, run};
 
-/// `datasets/NAME.toml` generated without images into `dir`.
-fn dataset(dir: &Path, name: &str) -> PathBuf {
-    let toml = PathBuf::from(format!(
-        "{}/../../datasets/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ));
-    let out = dir.join(name);
-    generate(&load_scenario(&toml).unwrap(), &out, false, false, &Quiet).unwrap();
-    out
-}
-
-fn labels() -> RunOptions {
-    RunOptions {
-        frontend: FrontendKind::Labels,
-        association: AssociationKind::Jcbb,
-        ..RunOptions::default()
-    }
-}
+use common::{dataset, labels};
 
 /// Runs `robots` as nodes on threads over one hub, each with `node(robot)`'s settings, into
 /// `dir/node-<robot>`.
@@ -76,7 +59,7 @@ fn fast(robot: &str) -> NodeOptions {
 #[test]
 fn nodes_in_lock_step_exchange_what_the_one_process_team_exchanges() {
     let dir = tempfile::tempdir().unwrap();
-    let ds = dataset(dir.path(), "two-auvs");
+    let ds = dataset(dir.path(), "two-auvs", &[]);
     let one = dir.path().join("one");
     run(&ds, &one, &labels(), false, &Quiet).unwrap();
     let hub = MemoryHub::new();
@@ -279,7 +262,7 @@ fn a_node_checks_what_arrives() {
 #[test]
 fn a_node_whose_peer_never_answers_finishes_alone() {
     let dir = tempfile::tempdir().unwrap();
-    let ds = dataset(dir.path(), "two-auvs");
+    let ds = dataset(dir.path(), "two-auvs", &[]);
     let hub = MemoryHub::new();
     let nodes = run_nodes(&ds, dir.path(), &hub, &["auv0"], &|r| NodeOptions {
         speed: Speed::Max,

@@ -7,42 +7,16 @@
 // Test helpers may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use nekton_dataset::{CommRecord, DatasetDir, MergeRecord, ResultsDir};
 use nekton_eval::Metrics;
-use nekton_pipeline::{
-    AssociationKind, BackendKind, FrontendKind, MergeKind, ModeKind, Quiet, RunOptions, evaluate,
-    generate, load_scenario, run,
-};
+use nekton_pipeline::{BackendKind, MergeKind, ModeKind, Quiet, RunOptions, evaluate, run};
 
-/// `datasets/NAME.toml` with `edits` (old, new) applied, generated without images.
-fn dataset(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let mut text = std::fs::read_to_string(format!(
-        "{}/../../datasets/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap();
-    for (old, new) in edits {
-        assert!(text.contains(old), "{name}.toml has no `{old}`");
-        text = text.replace(old, new);
-    }
-    let toml = dir.join(format!("{name}.toml"));
-    std::fs::write(&toml, text).unwrap();
-    let out = dir.join(name);
-    generate(&load_scenario(&toml).unwrap(), &out, false, false, &Quiet).unwrap();
-    out
-}
-
-/// What `nekton run --frontend labels --association jcbb` runs.
-fn labels() -> RunOptions {
-    RunOptions {
-        frontend: FrontendKind::Labels,
-        association: AssociationKind::Jcbb,
-        ..RunOptions::default()
-    }
-}
+use common::{dataset, labels};
 
 /// Runs `opts` on `ds` into `out` and returns the summary's lines as `nekton run` prints them.
 fn run_lines(ds: &Path, out: &Path, opts: &RunOptions) -> String {

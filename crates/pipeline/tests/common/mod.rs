@@ -32,3 +32,27 @@ pub fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     }
     out
 }
+
+/// `datasets/NAME.toml` with `edits` (old, new) applied, generated without images into `dir`.
+pub fn dataset(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(repo(&format!("datasets/{name}.toml"))).unwrap();
+    for (old, new) in edits {
+        assert!(text.contains(old), "{name}.toml has no `{old}`");
+        text = text.replace(old, new);
+    }
+    let toml = dir.join(format!("{name}.toml"));
+    std::fs::write(&toml, text).unwrap();
+    let out = dir.join(name);
+    let scenario = nekton_pipeline::load_scenario(&toml).unwrap();
+    nekton_pipeline::generate(&scenario, &out, false, false, &nekton_pipeline::Quiet).unwrap();
+    out
+}
+
+/// What `nekton run --frontend labels --association jcbb` runs.
+pub fn labels() -> nekton_pipeline::RunOptions {
+    nekton_pipeline::RunOptions {
+        frontend: nekton_pipeline::FrontendKind::Labels,
+        association: nekton_pipeline::AssociationKind::Jcbb,
+        ..nekton_pipeline::RunOptions::default()
+    }
+}

@@ -34,7 +34,9 @@ struct RobotWork {
 
 /// Computes every metric of `results` against `dataset` (see the crate doc for definitions).
 ///
-/// Errors: results of another dataset (manifest), a dataset robot without results, any file
+/// Robots the manifest's `config.incomplete` names (a node that did not finish) are left out,
+/// with a warning. Errors: results of another dataset (manifest), another dataset robot without
+/// results, any file
 /// that does not read (the reader's `<file>:<line>:<column>: …` passes through), an estimate
 /// with no timestamp in common with its ground truth.
 pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, EvalError> {

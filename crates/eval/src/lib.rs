@@ -4,8 +4,9 @@
 //! # Entry points
 //! - [`evaluate`]`(&DatasetDir, &ResultsDir) -> Result<`[`Metrics`]`, `[`EvalError`]`>`: every
 //!   metric below for one RESULTS/. Errors: RESULTS/ of another dataset (manifest), a dataset
-//!   robot without results ([`EvalError::MissingRobot`]), any file that does not read (the
-//!   reader's `<file>:<line>:<column>: …` passes through as [`EvalError::Dataset`]).
+//!   robot without results ([`EvalError::MissingRobot`]; one the manifest's `config.incomplete`
+//!   names is left out with a warning instead), any file that does not read (the reader's
+//!   `<file>:<line>:<column>: …` passes through as [`EvalError::Dataset`]).
 //! - [`write_report`]`(&[(label, Metrics)], &DatasetDir, &[ResultsDir], out_dir)`: writes
 //!   `metrics.json`, `report.md` and PNG plots into `out_dir`, atomically (sibling
 //!   `<out_dir>.tmp-<pid>`, renamed at the end). [`default_labels`] names runs after their

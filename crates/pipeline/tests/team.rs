@@ -10,7 +10,7 @@
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nekton_dataset::{CommRecord, DatasetDir, MergeRecord, ResultsDir};
 use nekton_eval::Metrics;

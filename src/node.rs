@@ -293,9 +293,12 @@ fn run_zenoh_team(r: &ZenohRun<'_>, opts: &nekton_pipeline::RunOptions) -> anyho
             .args(["--listen", &endpoint(ports[i])])
             .args(["--start-unix-ns", &start_unix_ns.to_string()])
             .args(r.pipe.to_args());
+        // Every node was started here: each waits for all to be up (loading their data), however
+        // long a busy machine takes.
+        cmd.args(["--startup-timeout-s", "60"]);
         if matches!(parse_speed("--speed", r.speed)?, Speed::Max) {
             // Peers that keep up are waited for; at full speed a long wait is a dead peer.
-            cmd.args(["--sync-timeout-s", "5"]);
+            cmd.args(["--sync-timeout-s", "10"]);
         }
         for (j, p) in ports.iter().enumerate() {
             if j != i {

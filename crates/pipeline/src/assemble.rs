@@ -14,7 +14,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context as _, anyhow};
-use nalgebra::Matrix6;
 use nekton_dataset::layout::{
     ASSOCIATIONS, COVARIANCE, DETECTIONS, FRAME_TIMING, PREDICTIONS, TRAJECTORY,
 };
@@ -33,7 +32,9 @@ use crate::node::{InboxStats, NODE_FILE};
 use crate::options::RunOptions;
 use crate::output::{run_timing, stage};
 use crate::run::{RunSummary, run_config};
-use crate::team::{HeldLandmark, HeldMap, TeamInput, team_line, team_map, team_records};
+use crate::team::{
+    HeldLandmark, HeldMap, TeamInput, pose_covariance_rotation, team_line, team_map, team_records,
+};
 use crate::text::count;
 
 /// What `nekton node` wrote to [`NODE_FILE`] that the team's RESULTS/ need (FORMAT.md).
@@ -232,26 +233,6 @@ fn assemble_checked(
         let Some((res, f)) = d else { continue };
         let name = names[i].as_str();
         let root_from_me = frames[i].1;
-        let trajectory: Vec<TumRow> = res
-            .read_trajectory(name)?
-            .into_iter()
-            .map(|r| TumRow {
-                timestamp: r.timestamp,
-                world_from_body: (root_from_me * Pose::from_isometry(&r.world_from_body))
-                    .to_isometry(),
-            })
-            .collect();
-        let mut spin = Matrix6::identity();
-        spin.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(root_from_me.rotation.to_rotation_matrix().matrix());
-        let covariance: Vec<CovarianceRow> = res
-            .read_covariance(name)?
-            .into_iter()
-            .map(|r| CovarianceRow {
-                timestamp: r.timestamp,
-                covariance: spin * r.covariance * spin.transpose(),
-            })
-            .collect();
         let frame_timing = res.read_frame_timing(name)?;
         let detections = res.read_detections(name)?.len();
         if root_from_me == Pose::identity() {
@@ -259,6 +240,24 @@ fn assemble_checked(
             // back may renormalise its quaternion in the last digit).
             copy_robot_files(res, writer.staging_path(), name)?;
         } else {
+            let trajectory: Vec<TumRow> = res
+                .read_trajectory(name)?
+                .into_iter()
+                .map(|r| TumRow {
+                    timestamp: r.timestamp,
+                    world_from_body: (root_from_me * Pose::from_isometry(&r.world_from_body))
+                        .to_isometry(),
+                })
+                .collect();
+            let spin = pose_covariance_rotation(&root_from_me);
+            let covariance: Vec<CovarianceRow> = res
+                .read_covariance(name)?
+                .into_iter()
+                .map(|r| CovarianceRow {
+                    timestamp: r.timestamp,
+                    covariance: spin * r.covariance * spin.transpose(),
+                })
+                .collect();
             writer.write_trajectory(name, &trajectory)?;
             writer.write_covariance(name, &covariance)?;
             copy_robot_files(res, writer.staging_path(), name)?;
@@ -286,7 +285,10 @@ fn assemble_checked(
             "{name}: {}, {}, {}; node: {:.1} s wall, {} CPU, {} published ({}), {} accepted of \
              {} addressed to it ({} not delivered by the links, {} stale, {} duplicates, {} \
              corrupt, {} foreign), publish-to-fuse median {}",
-            count(trajectory.len(), "frame"),
+            count(
+                usize::try_from(f.frames_processed).unwrap_or(usize::MAX),
+                "frame"
+            ),
             count(detections, "detection"),
             count(written[i], "landmark"),
             f.wall_s,

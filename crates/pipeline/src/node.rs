@@ -682,19 +682,7 @@ fn run_node_checked(
 
     // The robot's results in its own map frame (the team's frames are known only when every
     // node's part is put together), and its landmarks for the team map.
-    let landmarks: Vec<HeldLandmark> = run
-        .nav
-        .landmarks()
-        .into_iter()
-        .map(|(key, pose, cov)| HeldLandmark {
-            key,
-            tag_id: run.book.tag_of(key).unwrap_or(0),
-            pose,
-            position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
-            observed: run.observed.contains(&key),
-            imported: run.imported.contains(&key),
-        })
-        .collect();
+    let landmarks: Vec<HeldLandmark> = run.held_landmarks();
     let report = run.nav_step.finish();
     let own_report = run.own.as_ref().map(|(_, step)| step.report());
     let failures = SolverCounts::of(run.nav.as_ref())

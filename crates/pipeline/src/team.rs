@@ -307,6 +307,22 @@ impl<'a> RobotRun<'a> {
         }
     }
 
+    /// Its navigation map at the end of the run, in its own map frame (an exact solve).
+    pub(crate) fn held_landmarks(&mut self) -> Vec<HeldLandmark> {
+        self.nav
+            .landmarks()
+            .into_iter()
+            .map(|(key, pose, cov)| HeldLandmark {
+                key,
+                tag_id: self.book.tag_of(key).unwrap_or(0),
+                pose,
+                position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
+                observed: self.observed.contains(&key),
+                imported: self.imported.contains(&key),
+            })
+            .collect()
+    }
+
     fn entries(&self, landmarks: Vec<(MapKey, Pose, Matrix6<f64>)>) -> Vec<MapEntry> {
         landmarks
             .into_iter()
@@ -500,9 +516,7 @@ pub(crate) fn robot_outcome(
              definite); each left the estimate as it was"
         ));
     }
-    let mut spin = Matrix6::identity();
-    spin.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(frame_from_map.rotation.to_rotation_matrix().matrix());
+    let spin = pose_covariance_rotation(frame_from_map);
     RobotOutcome {
         trajectory: report
             .frames
@@ -547,6 +561,15 @@ pub(crate) fn robot_outcome(
         frames_total: report.frames_total,
         stopped_early: report.stopped_early,
     }
+}
+
+/// The rotation that takes a pose covariance (covariance.csv: position in W, rotation in B)
+/// into the frame `frame_from_map` maps W to: `R Σ Rᵀ` with this `R`.
+pub(crate) fn pose_covariance_rotation(frame_from_map: &Pose) -> Matrix6<f64> {
+    let mut spin = Matrix6::identity();
+    spin.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(frame_from_map.rotation.to_rotation_matrix().matrix());
+    spin
 }
 
 /// A robot's navigation stepper, stopping at `deadline`.
@@ -750,19 +773,7 @@ pub fn run_team(
         .zip(&mut runs)
         .map(|(me, r)| HeldMap {
             me,
-            landmarks: r
-                .nav
-                .landmarks()
-                .into_iter()
-                .map(|(key, pose, cov)| HeldLandmark {
-                    key,
-                    tag_id: r.book.tag_of(key).unwrap_or(0),
-                    pose,
-                    position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
-                    observed: r.observed.contains(&key),
-                    imported: r.imported.contains(&key),
-                })
-                .collect(),
+            landmarks: r.held_landmarks(),
         })
         .collect();
     let (map, written) = team_map(&names, &frames, &team.equivalences(), &held);

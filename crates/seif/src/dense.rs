@@ -40,7 +40,7 @@ impl Llt {
             Default::default(),
         )
         .ok()?;
-        if a.iter().any(|x| !x.is_finite()) {
+        if !a.as_slice().iter().all(|x| x.is_finite()) {
             return None;
         }
         Some(Self { l: a })

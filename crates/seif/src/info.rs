@@ -92,6 +92,25 @@ impl BlockInfo {
             .or_insert_with(|| DMatrix::zeros(dj, di)) += m.transpose();
     }
 
+    /// What an exact solve of Ω_SS δ_S = ξ_S over the blocks S (`inside`, sorted) leaves when δ
+    /// is applied: ξ_S = 0, and ξ_j −= Ω_jb δ_b for each b in S and each block j outside S
+    /// linked to it. (Subtracting Ω_SS δ_S from ξ_S block by block would only leave the
+    /// solve's rounding there, at the cost of a product for every link inside S.) `deltas`
+    /// are (block, δ) for the blocks of S.
+    pub fn apply_solution(&mut self, deltas: &[(usize, DVector<f64>)], inside: &[usize]) {
+        for (b, d) in deltas {
+            self.xi[*b].fill(0.0);
+            for &j in self.off[*b].keys() {
+                if inside.binary_search(&j).is_ok() {
+                    continue;
+                }
+                if let Some(l) = self.off[j].get(b) {
+                    subtract_product(&mut self.xi[j], l, d);
+                }
+            }
+        }
+    }
+
     /// Removes the link between i and j.
     pub fn unlink(&mut self, i: usize, j: usize) {
         self.off[i].remove(&j);
@@ -192,6 +211,39 @@ impl BlockInfo {
     }
 }
 
+/// The largest block dimension (the robot's 15).
+const MAX_BLOCK_DIM: usize = 15;
+
+/// y −= m x, with m x summed column by column as nalgebra's `m * x` sums it (a DMatrix times a
+/// vector is a gemv: y = m₀ x₀, then y = mⱼ xⱼ + y for each later column j), so the result is
+/// the same to the bit.
+fn subtract_product(y: &mut DVector<f64>, m: &DMatrix<f64>, x: &DVector<f64>) {
+    let (rows, cols) = m.shape();
+    assert!(
+        rows <= MAX_BLOCK_DIM && rows == y.len() && cols == x.len(),
+        "block product {rows}x{cols} with vectors of {} and {}",
+        y.len(),
+        x.len()
+    );
+    if cols == 0 {
+        return;
+    }
+    let s = m.as_slice();
+    let mut acc = [0.0; MAX_BLOCK_DIM];
+    for (a, v) in acc.iter_mut().zip(&s[..rows]) {
+        *a = v * x[0];
+    }
+    for (j, col) in s.chunks_exact(rows).enumerate().skip(1) {
+        let xj = x[j];
+        for (a, v) in acc.iter_mut().zip(col) {
+            *a = v * xj + *a;
+        }
+    }
+    for (yi, a) in y.iter_mut().zip(&acc[..rows]) {
+        *yi -= a;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -221,5 +273,36 @@ mod tests {
         assert_eq!(y[0], dense_y.rows(0, 3).clone_owned());
         b.unlink(r, l);
         assert_eq!(b.link_count(), 0);
+    }
+
+    #[test]
+    fn applying_a_solution_zeroes_its_blocks_and_pushes_nalgebras_products_outside() {
+        let mut b = BlockInfo::default();
+        let v = |i: usize, j: usize| ((i * 7 + j * 13) % 17) as f64 / 3.0 - 2.1;
+        let r = b.push(DMatrix::from_fn(15, 15, |i, j| v(i, j) + v(j, i)));
+        let l1 = b.push(DMatrix::from_fn(6, 6, |i, j| v(i + 1, j) + v(j + 1, i)));
+        let l2 = b.push(DMatrix::from_fn(6, 6, |i, j| v(i + 2, j) + v(j + 2, i)));
+        let l3 = b.push(DMatrix::from_fn(6, 6, |i, j| v(i + 3, j) + v(j + 3, i)));
+        b.add(r, l1, &DMatrix::from_fn(15, 6, |i, j| v(i + 3, j) * 0.37));
+        b.add(l1, l2, &DMatrix::from_fn(6, 6, |i, j| v(i, j + 5) * 1.9));
+        b.add(r, l3, &DMatrix::from_fn(15, 6, |i, j| v(i + 4, j) * 0.21));
+        for (k, x) in b.xi.iter_mut().enumerate() {
+            x.iter_mut()
+                .enumerate()
+                .for_each(|(i, e)| *e = v(i, k) * 0.11);
+        }
+        // S = {robot, l1}: l2 (linked to l1) and l3 (linked to the robot) lie outside.
+        let (dr, d1) = (
+            DVector::from_fn(15, |i, _| v(i, 2) * 1e-2),
+            DVector::from_fn(6, |i, _| v(i, 4) * 1e-3 + 0.1),
+        );
+        let mut expect = b.xi.clone();
+        expect[r].fill(0.0);
+        expect[l1].fill(0.0);
+        expect[l2] -= b.link(l2, l1).unwrap() * &d1;
+        expect[l3] -= b.link(l3, r).unwrap() * &dr;
+        b.apply_solution(&[(r, dr), (l1, d1)], &[r, l1]);
+        // To the bit: the products are formed as nalgebra forms them.
+        assert_eq!(b.xi, expect);
     }
 }

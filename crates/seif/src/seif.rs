@@ -4,7 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use nalgebra::{DMatrix, DVector, Matrix6, Vector2};
+use nalgebra::{DMatrix, DVector, Matrix6, Vector2, Vector6};
 use nekton_geom::chi2::CHI2_6DOF_999;
 use nekton_geom::se3::pose_error;
 use nekton_geom::{MapKey, Pose};
@@ -240,24 +240,6 @@ impl Seif {
         }
     }
 
-    /// Applies δ to the means and keeps ξ relative to them: ξ ← ξ − Ω δ.
-    fn apply_delta(&mut self, deltas: &[(usize, DVector<f64>)]) {
-        for (b, d) in deltas {
-            self.retract_block(*b, d);
-        }
-        for (b, d) in deltas {
-            let own = self.info.diag(*b) * d;
-            self.info.xi[*b] -= own;
-            let nbrs: Vec<usize> = self.info.neighbours(*b).collect();
-            for j in nbrs {
-                if let Some(l) = self.info.link(j, *b) {
-                    let c = l * d;
-                    self.info.xi[j] -= c;
-                }
-            }
-        }
-    }
-
     /// Landmark `i` (block i + 1) as the filter stands: its mean and latest marginal (Ω_ii⁻¹
     /// for one never estimated; infinite when Ω_ii is singular).
     fn latest(&self, i: usize) -> (MapKey, Pose, Matrix6<f64>) {
@@ -274,8 +256,9 @@ impl Seif {
         (self.landmarks.key(i), *self.landmarks.mean(i), c)
     }
 
-    /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean and applies δ_S;
-    /// the ξ this pushes onto S's neighbours marks them pending. False (counted) when Ω_SS is
+    /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean and applies δ_S
+    /// (ξ_S = 0 after it, [`BlockInfo::apply_solution`]); the ξ this pushes onto S's neighbours
+    /// marks them pending. False (counted) when Ω_SS is
     /// not positive definite.
     fn solve_over(&mut self, blocks: &[usize]) -> bool {
         let dense = self.info.dense(blocks);
@@ -291,12 +274,16 @@ impl Seif {
             .enumerate()
             .map(|(a, &b)| (b, d.rows(o[a], self.info.dim(b)).clone_owned()))
             .collect();
-        self.apply_delta(&deltas);
-        let inside: BTreeSet<usize> = blocks.iter().copied().collect();
+        for (b, d) in &deltas {
+            self.retract_block(*b, d);
+        }
+        let mut inside = blocks.to_vec();
+        inside.sort_unstable();
+        self.info.apply_solution(&deltas, &inside);
         for &b in blocks {
             self.pending.remove(&b);
             for j in self.info.neighbours(b) {
-                if j != ROBOT && !inside.contains(&j) {
+                if j != ROBOT && inside.binary_search(&j).is_err() {
                     self.pending.insert(j);
                 }
             }
@@ -307,13 +294,11 @@ impl Seif {
     /// Block `j`'s own correction ‖Ω_jj⁻¹ ξ_j‖ (the step a solve of it alone would take); None
     /// when Ω_jj is not positive definite.
     fn own_correction(&self, j: usize) -> Option<f64> {
-        let step = self
-            .info
-            .diag(j)
-            .clone()
-            .cholesky()?
-            .solve(&self.info.xi[j]);
-        Some(step.norm())
+        // Fixed-size: the same factorisation and solve as on the DMatrix (nalgebra's code is
+        // generic over the dimension), without allocating.
+        let omega = Matrix6::from_column_slice(self.info.diag(j).as_slice());
+        let xi = Vector6::from_column_slice(self.info.xi[j].as_slice());
+        Some(omega.cholesky()?.solve(&xi).norm())
     }
 
     /// The pending blocks with the largest own correction ‖Ω_jj⁻¹ ξ_j‖, at most `extra`,
@@ -405,40 +390,21 @@ impl Seif {
     /// (docs/seif.md, "Local marginals"): with ∂ the blocks linked to B outside it (B's Markov
     /// blanket), Σ_BB = Ω_BB⁻¹ + G Σ_∂∂ Gᵀ, G = Ω_BB⁻¹ Ω_B∂, exactly. The approximation is in
     /// Σ_∂∂: the last local joint where both blocks were in it, block-diagonal from each
-    /// block's latest marginal otherwise (Ω_jj⁻¹ for one never estimated). Cost: |B|³ +
-    /// |B|² |∂|, whatever the map. Exact when the blanket is empty (nothing sparsified).
-    /// None (counted) when Ω_BB is not positive definite.
+    /// block's latest marginal otherwise (Ω_jj⁻¹ for one never estimated). The second term is
+    /// formed as Ω_BB⁻¹ (Ω_B∂ Σ_∂∂ Ω_∂B) Ω_BB⁻¹, the middle over Ω_B∂'s non-zero blocks only
+    /// ([`Seif::blanket_information`]). Cost: |B|³ plus the blanket's links, whatever the map.
+    /// Exact when the blanket is empty (nothing sparsified). None (counted) when Ω_BB is not
+    /// positive definite.
     pub fn local_joint(&mut self, blocks: &[usize]) -> Option<DMatrix<f64>> {
         let Some(chol) = Llt::new(self.info.dense(blocks)) else {
             self.failures += 1;
             return None;
         };
         let mut sigma = chol.inverse();
-        let inside: BTreeSet<usize> = blocks.iter().copied().collect();
-        let blanket: Vec<usize> = blocks
-            .iter()
-            .flat_map(|&b| self.info.neighbours(b))
-            .filter(|j| !inside.contains(j))
-            .collect::<BTreeSet<usize>>()
-            .into_iter()
-            .collect();
         let o = self.info.offsets(blocks);
-        if !blanket.is_empty() {
-            self.info.touch(blanket.len());
-            let ob = self.info.offsets(&blanket);
-            let (n, m) = (o[blocks.len()], ob[blanket.len()]);
-            let mut omega_bd = DMatrix::zeros(n, m);
-            for (a, &b) in blocks.iter().enumerate() {
-                for (c, &j) in blanket.iter().enumerate() {
-                    if let Some(l) = self.info.link(b, j) {
-                        omega_bd
-                            .view_mut((o[a], ob[c]), (self.info.dim(b), self.info.dim(j)))
-                            .copy_from(l);
-                    }
-                }
-            }
-            let g = &sigma * omega_bd;
-            sigma += self.spread_of_blanket(&g, &blanket, &ob);
+        if let Some(middle) = self.blanket_information(blocks, &o) {
+            let left = &sigma * middle;
+            sigma += left * &sigma;
         }
         let sigma = (&sigma + sigma.transpose()) * 0.5;
         for (a, &b) in blocks.iter().enumerate() {
@@ -454,48 +420,71 @@ impl Seif {
         Some(sigma)
     }
 
-    /// `G Σ_∂∂ Gᵀ` of [`Seif::local_joint`], with Σ_∂∂ positive semi-definite by construction:
-    /// a principal block of the last joint over the blanket blocks that were in it, and each
-    /// other block's latest marginal on the diagonal. The product follows that structure (the
-    /// dense part once, then one 6×6 block at a time), so its cost is n² m + n l² for n rows of
-    /// G, m blanket dimensions and l of them from the last joint, not n m² (a long ESEIF
-    /// mission's blanket holds hundreds of landmarks).
-    fn spread_of_blanket(&self, g: &DMatrix<f64>, blanket: &[usize], ob: &[usize]) -> DMatrix<f64> {
-        let n = g.nrows();
-        let mut out = DMatrix::zeros(n, n);
-        let mut from_last = vec![false; blanket.len()];
-        if let Some((lb, lj)) = &self.last_joint {
-            let lo = self.info.offsets(lb);
-            let pos: BTreeMap<usize, usize> =
-                lb.iter().enumerate().map(|(a, &b)| (b, lo[a])).collect();
-            let idx: Vec<(usize, usize)> = blanket
-                .iter()
-                .enumerate()
-                .filter_map(|(c, j)| pos.get(j).map(|&p| (c, p)))
-                .collect();
-            if !idx.is_empty() {
-                let l = LANDMARK_DIM * idx.len();
-                let mut g_l = DMatrix::zeros(n, l);
-                let mut s_ll = DMatrix::zeros(l, l);
-                for (a1, &(c1, p1)) in idx.iter().enumerate() {
-                    from_last[c1] = true;
-                    g_l.view_mut((0, LANDMARK_DIM * a1), (n, LANDMARK_DIM))
-                        .copy_from(&g.view((0, ob[c1]), (n, LANDMARK_DIM)));
-                    for (a2, &(_, p2)) in idx.iter().enumerate() {
-                        s_ll.view_mut(
-                            (LANDMARK_DIM * a1, LANDMARK_DIM * a2),
-                            (LANDMARK_DIM, LANDMARK_DIM),
-                        )
-                        .copy_from(&lj.view((p1, p2), (LANDMARK_DIM, LANDMARK_DIM)));
+    /// Ω_B∂ Σ_∂∂ Ω_∂B of [`Seif::local_joint`] over B = `blocks` (offsets `o`), None when B
+    /// has no blanket. Σ_∂∂ is positive semi-definite by construction: a principal block of the
+    /// last joint over the blanket blocks that were in it, and each other block's latest
+    /// marginal on the diagonal. Ω_B∂ is sparse (a blanket block is linked to a few of B's),
+    /// so the product is taken over its non-zero blocks: the part from the last joint as one
+    /// dense product over those blocks' columns, then each other blanket block j adds
+    /// Ω_aj Σ_jj Ω_a'jᵀ for each pair of B's blocks a, a' linked to it. (Forming G = Ω_BB⁻¹ Ω_B∂
+    /// densely first cost |B|² |∂| three times over, and a long mission's blanket holds
+    /// hundreds of landmarks.)
+    fn blanket_information(&self, blocks: &[usize], o: &[usize]) -> Option<DMatrix<f64>> {
+        let mut inside = blocks.to_vec();
+        inside.sort_unstable();
+        // Each blanket block's links into B, (position in B, Ω_bj), in block order.
+        let mut links: BTreeMap<usize, Vec<(usize, &DMatrix<f64>)>> = BTreeMap::new();
+        for (a, &b) in blocks.iter().enumerate() {
+            for j in self.info.neighbours(b) {
+                if inside.binary_search(&j).is_err() {
+                    if let Some(l) = self.info.link(b, j) {
+                        links.entry(j).or_default().push((a, l));
                     }
                 }
-                out += &g_l * s_ll * g_l.transpose();
             }
         }
-        for (c, &j) in blanket.iter().enumerate() {
-            if from_last[c] {
-                continue;
+        if links.is_empty() {
+            return None;
+        }
+        self.info.touch(links.len());
+        let n = o[blocks.len()];
+        let mut out = DMatrix::zeros(n, n);
+        let mut rest: Vec<(usize, &[(usize, &DMatrix<f64>)])> = Vec::new();
+        match &self.last_joint {
+            Some((lb, lj)) => {
+                let lo = self.info.offsets(lb);
+                let pos: BTreeMap<usize, usize> =
+                    lb.iter().enumerate().map(|(a, &b)| (b, lo[a])).collect();
+                let mut from_last: Vec<(usize, &[(usize, &DMatrix<f64>)])> = Vec::new();
+                for (j, l) in &links {
+                    match pos.get(j) {
+                        Some(&p) => from_last.push((p, l)),
+                        None => rest.push((*j, l)),
+                    }
+                }
+                if !from_last.is_empty() {
+                    let l = LANDMARK_DIM * from_last.len();
+                    let mut w = DMatrix::zeros(n, l);
+                    let mut s_ll = DMatrix::zeros(l, l);
+                    for (c1, &(p1, lk)) in from_last.iter().enumerate() {
+                        for &(a, m) in lk {
+                            w.view_mut((o[a], LANDMARK_DIM * c1), (m.nrows(), LANDMARK_DIM))
+                                .copy_from(m);
+                        }
+                        for (c2, &(p2, _)) in from_last.iter().enumerate() {
+                            s_ll.view_mut(
+                                (LANDMARK_DIM * c1, LANDMARK_DIM * c2),
+                                (LANDMARK_DIM, LANDMARK_DIM),
+                            )
+                            .copy_from(&lj.view((p1, p2), (LANDMARK_DIM, LANDMARK_DIM)));
+                        }
+                    }
+                    out += &w * s_ll * w.transpose();
+                }
             }
+            None => rest = links.iter().map(|(j, l)| (*j, l.as_slice())).collect(),
+        }
+        for (j, lk) in rest {
             let d = match &self.marginal[j - 1] {
                 Some(m) => m.clone(),
                 None => self.info.diag(j).clone().cholesky().map_or_else(
@@ -503,11 +492,16 @@ impl Seif {
                     |c| c.inverse(),
                 ),
             };
-            let g_c = g.view((0, ob[c]), (n, LANDMARK_DIM));
-            let g_d = g_c * d;
-            out.gemm(1.0, &g_d, &g_c.transpose(), 1.0);
+            let transposed: Vec<DMatrix<f64>> = lk.iter().map(|(_, m)| m.transpose()).collect();
+            for &(a1, m1) in lk {
+                let md = m1 * &d;
+                for (&(a2, m2), t2) in lk.iter().zip(&transposed) {
+                    out.view_mut((o[a1], o[a2]), (m1.nrows(), m2.nrows()))
+                        .gemm(1.0, &md, t2, 1.0);
+                }
+            }
         }
-        out
+        Some(out)
     }
 
     /// The exact joint marginals of the robot and `keys` by a sparse solve of the whole state
@@ -765,7 +759,7 @@ fn relocalisation_factor(
             &((err(&reloc(&lp, &beta.camera_from_tag)) - err(&reloc(&lmn, &beta.camera_from_tag)))
                 / (2.0 * h)),
         );
-        let mut e = nalgebra::Vector6::zeros();
+        let mut e = Vector6::zeros();
         e[k] = h;
         let zp = beta.camera_from_tag.retract(&e);
         let zm = beta.camera_from_tag.retract(&(-e));

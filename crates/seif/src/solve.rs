@@ -16,7 +16,7 @@ use faer::sparse::linalg::SymbolicSupernodalParams;
 use faer::sparse::linalg::amd;
 use faer::sparse::linalg::cholesky::{simplicial, supernodal};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use faer::{Conj, MatMut, Par};
+use faer::{Conj, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DMatrixView};
 
 use crate::info::BlockInfo;
@@ -282,8 +282,6 @@ impl SparseFactor {
             let (_, w, below) = self.supernode(s);
             let m = below.len();
             let ls = self.node_values(s);
-            let lss = ls.rows(0, w).lower_triangle();
-            let upper = lss.transpose();
             // Z_RR, column-major m × m: column k ∈ R of its supernode K holds Z_ik for K's
             // rows i ≥ k, those in R among them.
             for (a, &i) in below.iter().enumerate() {
@@ -311,20 +309,17 @@ impl SparseFactor {
             }
             let lrs = ls.rows(w, m);
             let y = DMatrixView::from_slice(&zrr, m, m) * lrs;
-            // Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹). The triangular solves cannot fail: `new`
-            // checked every pivot positive and finite (were one to fail: NaN, never a plausible
-            // value).
-            let zsr = upper
-                .solve_upper_triangular(&(-y.transpose()))
-                .unwrap_or_else(|| DMatrix::from_element(w, m, f64::NAN));
-            let middle = DMatrix::identity(w, w) + y.transpose() * lrs;
-            let right = upper
-                .solve_upper_triangular(&middle)
-                .map(|r| r.transpose())
-                .unwrap_or_else(|| DMatrix::from_element(w, w, f64::NAN));
-            let zss = upper
-                .solve_upper_triangular(&right)
-                .unwrap_or_else(|| DMatrix::from_element(w, w, f64::NAN));
+            // Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹), and Z_SS = L_SS⁻ᵀ (I + Yᵀ L_RS) L_SS⁻¹, by
+            // faer's blocked triangular solves with L_SSᵀ (only its upper triangle is read, so
+            // the diagonal block's upper part is never used). They cannot fail: `new` checked
+            // every pivot positive and finite.
+            let upper = ls_upper(&self.values[cp[s]..cp[s + 1]], w, m);
+            let mut zsr = -y.transpose();
+            solve_upper(upper, &mut zsr);
+            let mut middle = DMatrix::identity(w, w) + y.transpose() * lrs;
+            solve_upper(upper, &mut middle);
+            let mut zss = middle.transpose();
+            solve_upper(upper, &mut zss);
             let rows = w + m;
             let out = &mut z[cp[s]..cp[s + 1]];
             for t in 0..w {
@@ -367,6 +362,26 @@ impl SparseFactor {
             })
             .collect()
     }
+}
+
+/// L_SSᵀ of a supernode whose values (column-major, `w` columns of `w + m` rows) are
+/// `values`: an upper-triangular view (the stored diagonal block's lower triangle, transposed).
+fn ls_upper(values: &[f64], w: usize, m: usize) -> MatRef<'_, f64> {
+    MatRef::from_column_major_slice_with_stride(values, w, w, w + m).transpose()
+}
+
+/// X ← U⁻¹ X for an upper-triangular U (faer, one thread: the callers' threads are the
+/// robots).
+fn solve_upper(upper: MatRef<'_, f64>, x: &mut DMatrix<f64>) {
+    let (n, k) = x.shape();
+    if n == 0 || k == 0 {
+        return;
+    }
+    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+        upper,
+        MatMut::from_column_major_slice_mut(x.as_mut_slice(), n, k),
+        Par::Seq,
+    );
 }
 
 /// Solves Ω X = B (B given per block).

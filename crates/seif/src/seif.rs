@@ -22,6 +22,10 @@ use crate::registry::Registry;
 use crate::solve::{SparseFactor, solve};
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, retract_landmark};
 
+/// One blanket block's links into B in [`Seif::blanket_information`]: (blanket block, position
+/// in B, Ω_bj) for each of B's blocks b linked to it.
+type Group<'a> = &'a [(usize, usize, &'a DMatrix<f64>)];
+
 /// Which sparsification keeps Ω sparse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sparsification {
@@ -432,13 +436,15 @@ impl Seif {
     fn blanket_information(&self, blocks: &[usize], o: &[usize]) -> Option<DMatrix<f64>> {
         let mut inside = blocks.to_vec();
         inside.sort_unstable();
-        // Each blanket block's links into B, (position in B, Ω_bj), in block order.
-        let mut links: BTreeMap<usize, Vec<(usize, &DMatrix<f64>)>> = BTreeMap::new();
+        // Each blanket block's links into B: (blanket block, position in B, Ω_bj), by block.
+        // Only landmarks lie outside B (the robot is B's first block), and the robot's links
+        // are to active landmarks, inside B; a link that is not 6 × 6 is taken whole.
+        let mut links: Vec<(usize, usize, &DMatrix<f64>)> = Vec::new();
         for (a, &b) in blocks.iter().enumerate() {
             for j in self.info.neighbours(b) {
                 if inside.binary_search(&j).is_err() {
                     if let Some(l) = self.info.link(b, j) {
-                        links.entry(j).or_default().push((a, l));
+                        links.push((j, a, l));
                     }
                 }
             }
@@ -446,32 +452,34 @@ impl Seif {
         if links.is_empty() {
             return None;
         }
-        self.info.touch(links.len());
+        links.sort_by_key(|&(j, a, _)| (j, a));
+        let groups: Vec<Group<'_>> = links.chunk_by(|x, y| x.0 == y.0).collect();
+        self.info.touch(groups.len());
         let n = o[blocks.len()];
         let mut out = DMatrix::zeros(n, n);
-        let mut rest: Vec<(usize, &[(usize, &DMatrix<f64>)])> = Vec::new();
+        let mut rest: Vec<Group<'_>> = Vec::new();
         match &self.last_joint {
             Some((lb, lj)) => {
                 let lo = self.info.offsets(lb);
                 let pos: BTreeMap<usize, usize> =
                     lb.iter().enumerate().map(|(a, &b)| (b, lo[a])).collect();
-                let mut from_last: Vec<(usize, &[(usize, &DMatrix<f64>)])> = Vec::new();
-                for (j, l) in &links {
-                    match pos.get(j) {
-                        Some(&p) => from_last.push((p, l)),
-                        None => rest.push((*j, l)),
+                let mut last: Vec<(usize, Group<'_>)> = Vec::new();
+                for &g in &groups {
+                    match pos.get(&g[0].0) {
+                        Some(&p) => last.push((p, g)),
+                        None => rest.push(g),
                     }
                 }
-                if !from_last.is_empty() {
-                    let l = LANDMARK_DIM * from_last.len();
+                if !last.is_empty() {
+                    let l = LANDMARK_DIM * last.len();
                     let mut w = DMatrix::zeros(n, l);
                     let mut s_ll = DMatrix::zeros(l, l);
-                    for (c1, &(p1, lk)) in from_last.iter().enumerate() {
-                        for &(a, m) in lk {
+                    for (c1, &(p1, g)) in last.iter().enumerate() {
+                        for &(_, a, m) in g {
                             w.view_mut((o[a], LANDMARK_DIM * c1), (m.nrows(), LANDMARK_DIM))
                                 .copy_from(m);
                         }
-                        for (c2, &(p2, _)) in from_last.iter().enumerate() {
+                        for (c2, &(p2, _)) in last.iter().enumerate() {
                             s_ll.view_mut(
                                 (LANDMARK_DIM * c1, LANDMARK_DIM * c2),
                                 (LANDMARK_DIM, LANDMARK_DIM),
@@ -482,22 +490,34 @@ impl Seif {
                     out += &w * s_ll * w.transpose();
                 }
             }
-            None => rest = links.iter().map(|(j, l)| (*j, l.as_slice())).collect(),
+            None => rest = groups,
         }
-        for (j, lk) in rest {
-            let d = match &self.marginal[j - 1] {
-                Some(m) => m.clone(),
-                None => self.info.diag(j).clone().cholesky().map_or_else(
-                    || DMatrix::zeros(LANDMARK_DIM, LANDMARK_DIM),
-                    |c| c.inverse(),
-                ),
+        for g in rest {
+            let j = g[0].0;
+            let d: Matrix6<f64> = match &self.marginal[j - 1] {
+                Some(m) => Matrix6::from_column_slice(m.as_slice()),
+                None => Matrix6::from_column_slice(self.info.diag(j).as_slice())
+                    .cholesky()
+                    .map_or_else(Matrix6::zeros, |c| c.inverse()),
             };
-            let transposed: Vec<DMatrix<f64>> = lk.iter().map(|(_, m)| m.transpose()).collect();
-            for &(a1, m1) in lk {
-                let md = m1 * &d;
-                for (&(a2, m2), t2) in lk.iter().zip(&transposed) {
-                    out.view_mut((o[a1], o[a2]), (m1.nrows(), m2.nrows()))
-                        .gemm(1.0, &md, t2, 1.0);
+            for &(_, a1, m1) in g {
+                if m1.shape() == (LANDMARK_DIM, LANDMARK_DIM) {
+                    let md = Matrix6::from_column_slice(m1.as_slice()) * d;
+                    for &(_, a2, m2) in g {
+                        let m2 = m2.fixed_view::<LANDMARK_DIM, LANDMARK_DIM>(0, 0);
+                        let mut v = out.fixed_view_mut::<LANDMARK_DIM, LANDMARK_DIM>(o[a1], o[a2]);
+                        v += md * m2.transpose();
+                    }
+                } else {
+                    let md = m1 * DMatrix::from_column_slice(6, 6, d.as_slice());
+                    for &(_, a2, m2) in g {
+                        out.view_mut((o[a1], o[a2]), (m1.nrows(), m2.nrows())).gemm(
+                            1.0,
+                            &md,
+                            &m2.transpose(),
+                            1.0,
+                        );
+                    }
                 }
             }
         }

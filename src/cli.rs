@@ -273,6 +273,7 @@ impl PipelineArgs {
     }
 
     /// The flags that give these settings (a node's command line).
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))]
     pub(crate) fn to_args(&self) -> Vec<String> {
         fn value(v: &impl clap::ValueEnum) -> String {
             v.to_possible_value()

@@ -1,5 +1,7 @@
 //! `nekton node` (one robot as its own process over Zenoh) and `nekton run --transport zenoh`
 //! (one such process per robot on this machine, their RESULTS/ put together).
+// Without the `zenoh` feature only the argument checks and their errors are built.
+#![cfg_attr(not(feature = "zenoh"), allow(unused_imports, dead_code))]
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};

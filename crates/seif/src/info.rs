@@ -236,7 +236,7 @@ fn subtract_product(y: &mut DVector<f64>, m: &DMatrix<f64>, x: &DVector<f64>) {
     for (j, col) in s.chunks_exact(rows).enumerate().skip(1) {
         let xj = x[j];
         for (a, v) in acc.iter_mut().zip(col) {
-            *a = v * xj + *a;
+            *a += v * xj;
         }
     }
     for (yi, a) in y.iter_mut().zip(&acc[..rows]) {

@@ -442,10 +442,10 @@ impl Seif {
         let mut links: Vec<(usize, usize, &DMatrix<f64>)> = Vec::new();
         for (a, &b) in blocks.iter().enumerate() {
             for j in self.info.neighbours(b) {
-                if inside.binary_search(&j).is_err() {
-                    if let Some(l) = self.info.link(b, j) {
-                        links.push((j, a, l));
-                    }
+                if inside.binary_search(&j).is_err()
+                    && let Some(l) = self.info.link(b, j)
+                {
+                    links.push((j, a, l));
                 }
             }
         }

@@ -500,23 +500,27 @@ impl Seif {
                     .cholesky()
                     .map_or_else(Matrix6::zeros, |c| c.inverse()),
             };
+            let square = |m: &DMatrix<f64>| m.shape() == (LANDMARK_DIM, LANDMARK_DIM);
             for &(_, a1, m1) in g {
-                if m1.shape() == (LANDMARK_DIM, LANDMARK_DIM) {
-                    let md = Matrix6::from_column_slice(m1.as_slice()) * d;
-                    for &(_, a2, m2) in g {
-                        let m2 = m2.fixed_view::<LANDMARK_DIM, LANDMARK_DIM>(0, 0);
-                        let mut v = out.fixed_view_mut::<LANDMARK_DIM, LANDMARK_DIM>(o[a1], o[a2]);
-                        v += md * m2.transpose();
-                    }
-                } else {
-                    let md = m1 * DMatrix::from_column_slice(6, 6, d.as_slice());
-                    for &(_, a2, m2) in g {
-                        out.view_mut((o[a1], o[a2]), (m1.nrows(), m2.nrows())).gemm(
-                            1.0,
-                            &md,
-                            &m2.transpose(),
-                            1.0,
-                        );
+                let md = square(m1).then(|| Matrix6::from_column_slice(m1.as_slice()) * d);
+                for &(_, a2, m2) in g {
+                    match md {
+                        Some(md) if square(m2) => {
+                            let m2 = m2.fixed_view::<LANDMARK_DIM, LANDMARK_DIM>(0, 0);
+                            let mut v =
+                                out.fixed_view_mut::<LANDMARK_DIM, LANDMARK_DIM>(o[a1], o[a2]);
+                            v += md * m2.transpose();
+                        }
+                        // A link of the robot's (a B without the whole active set).
+                        _ => {
+                            let d = DMatrix::from_column_slice(6, 6, d.as_slice());
+                            out.view_mut((o[a1], o[a2]), (m1.nrows(), m2.nrows())).gemm(
+                                1.0,
+                                &(m1 * d),
+                                &m2.transpose(),
+                                1.0,
+                            );
+                        }
                     }
                 }
             }
@@ -1277,7 +1281,8 @@ mod tests {
     /// The local joint equals its formula written densely, Ω_BB⁻¹ + G Σ_∂∂ Gᵀ with
     /// G = Ω_BB⁻¹ Ω_B∂ and Σ_∂∂ assembled as documented (the last joint's block for the blanket
     /// blocks it held, each other block's latest marginal or Ω_jj⁻¹ on the diagonal), on a
-    /// blanket with both kinds of block.
+    /// blanket with both kinds of block, with and without robot-linked blanket blocks, and
+    /// with no last joint.
     #[test]
     fn the_local_joint_equals_its_dense_formula() {
         let mut f = shaped_filter();
@@ -1286,56 +1291,74 @@ mod tests {
             let a = DMatrix::from_fn(6, 6, |r, c| ((r * 7 + c * 3 + i) % 5) as f64 * 0.01);
             f.marginal[j - 1] = Some(&a * a.transpose() + DMatrix::identity(6, 6) * 1e-3);
         }
-        // A last joint holding blanket blocks 288–290 of the request below.
+        // A last joint holding blanket blocks 288–290 of the requests below. The second
+        // request leaves out two landmarks linked to the robot: the robot's 15 × 6 links then
+        // reach into the blanket.
         let first: Vec<usize> = std::iter::once(ROBOT).chain(286..=296).collect();
-        f.local_joint(&first).expect("SPD");
-        let blocks: Vec<usize> = std::iter::once(ROBOT)
-            .chain(291..=300)
-            .chain([100])
-            .collect();
-        let inside: BTreeSet<usize> = blocks.iter().copied().collect();
-        let blanket: Vec<usize> = blocks
-            .iter()
-            .flat_map(|&b| f.info.neighbours(b))
-            .filter(|j| !inside.contains(j))
-            .collect::<BTreeSet<usize>>()
-            .into_iter()
-            .collect();
-        assert!(blanket.contains(&288) && blanket.contains(&97) && blanket.contains(&98));
-        let all: Vec<usize> = blocks.iter().chain(&blanket).copied().collect();
-        let full = f.info.dense(&all);
-        let (n, o) = (
-            f.info.offsets(&blocks)[blocks.len()],
-            f.info.offsets(&blanket),
-        );
-        let m = o[blanket.len()];
-        let (last_blocks, last) = f.last_joint.clone().expect("a joint");
-        let lo = f.info.offsets(&last_blocks);
-        let mut s_dd = DMatrix::zeros(m, m);
-        for (c1, j1) in blanket.iter().enumerate() {
-            let p1 = last_blocks.iter().position(|b| b == j1);
-            for (c2, j2) in blanket.iter().enumerate() {
-                let p2 = last_blocks.iter().position(|b| b == j2);
-                let block = match (p1, p2) {
-                    (Some(p1), Some(p2)) => last.view((lo[p1], lo[p2]), (6, 6)).clone_owned(),
-                    _ if c1 == c2 => f.marginal[j1 - 1]
-                        .clone()
-                        .unwrap_or_else(|| f.info.diag(*j1).clone().try_inverse().expect("SPD")),
-                    _ => DMatrix::zeros(6, 6),
-                };
-                s_dd.view_mut((o[c1], o[c2]), (6, 6)).copy_from(&block);
+        // The third has no last joint: every blanket block takes a latest marginal, the
+        // robot-linked ones too.
+        let request = |from: usize| -> Vec<usize> {
+            std::iter::once(ROBOT)
+                .chain(from..=300)
+                .chain([100])
+                .collect()
+        };
+        for (blocks, with_last) in [
+            (request(291), true),
+            (request(293), true),
+            (request(293), false),
+        ] {
+            f.local_joint(&first).expect("SPD");
+            if !with_last {
+                f.last_joint = None;
             }
+            let inside: BTreeSet<usize> = blocks.iter().copied().collect();
+            let blanket: Vec<usize> = blocks
+                .iter()
+                .flat_map(|&b| f.info.neighbours(b))
+                .filter(|j| !inside.contains(j))
+                .collect::<BTreeSet<usize>>()
+                .into_iter()
+                .collect();
+            assert!(blanket.contains(&290) && blanket.contains(&97) && blanket.contains(&98));
+            let all: Vec<usize> = blocks.iter().chain(&blanket).copied().collect();
+            let full = f.info.dense(&all);
+            let (n, o) = (
+                f.info.offsets(&blocks)[blocks.len()],
+                f.info.offsets(&blanket),
+            );
+            let m = o[blanket.len()];
+            let (last_blocks, last) = f
+                .last_joint
+                .clone()
+                .unwrap_or_else(|| (Vec::new(), DMatrix::zeros(0, 0)));
+            let lo = f.info.offsets(&last_blocks);
+            let mut s_dd = DMatrix::zeros(m, m);
+            for (c1, j1) in blanket.iter().enumerate() {
+                let p1 = last_blocks.iter().position(|b| b == j1);
+                for (c2, j2) in blanket.iter().enumerate() {
+                    let p2 = last_blocks.iter().position(|b| b == j2);
+                    let block = match (p1, p2) {
+                        (Some(p1), Some(p2)) => last.view((lo[p1], lo[p2]), (6, 6)).clone_owned(),
+                        _ if c1 == c2 => f.marginal[j1 - 1].clone().unwrap_or_else(|| {
+                            f.info.diag(*j1).clone().try_inverse().expect("SPD")
+                        }),
+                        _ => DMatrix::zeros(6, 6),
+                    };
+                    s_dd.view_mut((o[c1], o[c2]), (6, 6)).copy_from(&block);
+                }
+            }
+            let sigma0 = full
+                .view((0, 0), (n, n))
+                .clone_owned()
+                .try_inverse()
+                .expect("SPD");
+            let g = &sigma0 * full.view((0, n), (n, m));
+            let want = &sigma0 + &g * s_dd * g.transpose();
+            let got = f.local_joint(&blocks).expect("SPD");
+            let err = (&got - &want).norm() / want.norm();
+            assert!(err < 1e-9, "relative error {err:e}");
         }
-        let sigma0 = full
-            .view((0, 0), (n, n))
-            .clone_owned()
-            .try_inverse()
-            .expect("SPD");
-        let g = &sigma0 * full.view((0, n), (n, m));
-        let want = &sigma0 + &g * s_dd * g.transpose();
-        let got = f.local_joint(&blocks).expect("SPD");
-        let err = (&got - &want).norm() / want.norm();
-        assert!(err < 1e-9, "relative error {err:e}");
     }
 
     /// Factorisations that fail are counted by the filter and reported through

@@ -396,7 +396,8 @@ impl Seif {
     /// Σ_∂∂: the last local joint where both blocks were in it, block-diagonal from each
     /// block's latest marginal otherwise (Ω_jj⁻¹ for one never estimated). The second term is
     /// formed as Ω_BB⁻¹ (Ω_B∂ Σ_∂∂ Ω_∂B) Ω_BB⁻¹, the middle over Ω_B∂'s non-zero blocks only
-    /// ([`Seif::blanket_information`]). Cost: |B|³ plus the blanket's links, whatever the map.
+    /// ([`Seif::blanket_information`]). Cost: 2 |B|³ + |B|² l + |B| l² (l: the blanket
+    /// dimensions held in the last joint) plus the blanket's links, whatever the map.
     /// Exact when the blanket is empty (nothing sparsified). None (counted) when Ω_BB is not
     /// positive definite.
     pub fn local_joint(&mut self, blocks: &[usize]) -> Option<DMatrix<f64>> {
@@ -437,8 +438,9 @@ impl Seif {
         let mut inside = blocks.to_vec();
         inside.sort_unstable();
         // Each blanket block's links into B: (blanket block, position in B, Ω_bj), by block.
-        // Only landmarks lie outside B (the robot is B's first block), and the robot's links
-        // are to active landmarks, inside B; a link that is not 6 × 6 is taken whole.
+        // Only landmarks lie outside B (the robot is B's first block); their links to B's
+        // landmarks are 6 × 6 products on the stack, a robot link (15 × 6: a B that leaves out
+        // an active landmark, which the filter's own callers never do) is taken whole.
         let mut links: Vec<(usize, usize, &DMatrix<f64>)> = Vec::new();
         for (a, &b) in blocks.iter().enumerate() {
             for j in self.info.neighbours(b) {

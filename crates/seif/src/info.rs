@@ -72,6 +72,11 @@ impl BlockInfo {
         self.off[i].keys().copied()
     }
 
+    /// The links of `i`: each block linked to it (excluding `i`, ascending) with Ω_ij.
+    pub fn links(&self, i: usize) -> impl Iterator<Item = (usize, &DMatrix<f64>)> + '_ {
+        self.off[i].iter().map(|(&j, m)| (j, m))
+    }
+
     /// Ω_ij for i ≠ j, if linked.
     pub fn link(&self, i: usize, j: usize) -> Option<&DMatrix<f64>> {
         self.off[i].get(&j)

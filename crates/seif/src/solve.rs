@@ -107,36 +107,35 @@ impl SparseFactor {
         let mut vals = Vec::new();
         upper_ptr.push(0usize);
         lower_ptr.push(0usize);
+        let mut earlier: Vec<usize> = Vec::new();
+        let mut later: Vec<(usize, &DMatrix<f64>)> = Vec::new();
         for &bj in &order {
-            let mut earlier: Vec<usize> = Vec::new();
-            let mut later: Vec<usize> = Vec::new();
-            for i in info.neighbours(bj) {
+            earlier.clear();
+            later.clear();
+            for (i, l) in info.links(bj) {
                 if pos[i] < pos[bj] {
                     earlier.push(i);
                 } else {
-                    later.push(i);
+                    later.push((i, l));
                 }
             }
             earlier.sort_unstable_by_key(|&i| pos[i]);
-            later.sort_unstable_by_key(|&i| pos[i]);
+            later.sort_unstable_by_key(|&(i, _)| pos[i]);
             let d = info.diag(bj);
-            for c in 0..dims[bj] {
+            let dj = dims[bj];
+            for c in 0..dj {
                 for &bi in &earlier {
                     upper_rows.extend(offset[bi]..offset[bi] + dims[bi]);
                 }
                 upper_rows.extend(offset[bj]..=offset[bj] + c);
                 upper_ptr.push(upper_rows.len());
-                for r in c..dims[bj] {
-                    lower_rows.push(offset[bj] + r);
-                    vals.push(d[(r, c)]);
-                }
-                for &bi in &later {
-                    // Ω_ij = Ω_jiᵀ: row r of block i, column c of block j is Ω_ji[(c, r)].
-                    let l = info.link(bj, bi).ok_or(SolveError::NotPositiveDefinite)?;
-                    for r in 0..dims[bi] {
-                        lower_rows.push(offset[bi] + r);
-                        vals.push(l[(c, r)]);
-                    }
+                lower_rows.extend(offset[bj] + c..offset[bj] + dj);
+                vals.extend_from_slice(&d.as_slice()[c * dj + c..(c + 1) * dj]);
+                for &(bi, l) in &later {
+                    // Ω_ij = Ω_jiᵀ: row r of block i, column c of block j is Ω_ji[(c, r)],
+                    // column-major at r · dim j + c.
+                    lower_rows.extend(offset[bi]..offset[bi] + dims[bi]);
+                    vals.extend(l.as_slice().iter().skip(c).step_by(dj));
                 }
                 lower_ptr.push(lower_rows.len());
             }
@@ -269,65 +268,135 @@ impl SparseFactor {
     /// one supernode at a time, in L's layout. The columns S of a supernode share the rows R
     /// below it, so with Z L = L⁻ᵀ (upper triangular) read on S's columns:
     /// Z_RS = −Z_RR L_RS L_SS⁻¹ and Z_SS = L_SS⁻ᵀ (I + L_RSᵀ Z_RR L_RS) L_SS⁻¹, with Z_RR
-    /// gathered from the supernodes after S (the pattern is closed: every pair of R lies on
-    /// it) and the rest dense products. Z_SS is stored whole.
+    /// gathered from the supernodes after S and the rest dense products (faer's). The pattern is
+    /// closed (every pair of R lies on it), so R splits into runs, one per later supernode K:
+    /// the rows of R in K's columns, whose Z columns in K hold every row of R at or below them
+    /// (K's diagonal block, then K's pattern, which contains the rows of R beyond K). Each run
+    /// is gathered through one list of positions in K's columns (a merge of R's rows with K's
+    /// pattern), not by a lookup per entry of K's columns. Z_SS is stored whole.
     fn selected_inverse(&self) -> Vec<f64> {
         let ns = self.symbolic.n_supernodes();
         let cp = self.symbolic.col_ptr_for_val();
         let node_of = self.node_of_columns();
         let mut z = vec![0.0; self.values.len()];
-        let mut local = vec![usize::MAX; self.n];
         let mut zrr: Vec<f64> = Vec::new();
+        let mut y: Vec<f64> = Vec::new();
+        let mut middle: Vec<f64> = Vec::new();
+        let mut at: Vec<usize> = Vec::new();
         for s in (0..ns).rev() {
             let (_, w, below) = self.supernode(s);
             let m = below.len();
-            let ls = self.node_values(s);
-            // Z_RR, column-major m × m: column k ∈ R of its supernode K holds Z_ik for K's
-            // rows i ≥ k, those in R among them.
-            for (a, &i) in below.iter().enumerate() {
-                local[i] = a;
-            }
-            zrr.clear();
+            let rows = w + m;
+            // Z_RR, column-major m × m, every entry written.
             zrr.resize(m * m, 0.0);
-            for (a, &k) in below.iter().enumerate() {
-                let kn = node_of[k];
+            let mut a = 0;
+            while a < m {
+                let kn = node_of[below[a]];
                 let (kb, kw, kpat) = self.supernode(kn);
-                let rows = kw + kpat.len();
-                let col = &z[cp[kn] + (k - kb) * rows..cp[kn] + (k - kb + 1) * rows];
-                let in_node = (k - kb..kw).map(|r| (kb + r, col[r]));
-                let in_pattern = kpat.iter().enumerate().map(|(q, &i)| (i, col[kw + q]));
-                for (i, v) in in_node.chain(in_pattern) {
-                    let c = local[i];
-                    if c != usize::MAX {
-                        zrr[a * m + c] = v;
-                        zrr[c * m + a] = v;
+                let krows = kw + kpat.len();
+                let a1 = a + below[a..].partition_point(|&r| r < kb + kw);
+                at.clear();
+                at.extend(below[a..a1].iter().map(|&r| r - kb));
+                let mut q = 0;
+                for &r in &below[a1..] {
+                    while q < kpat.len() && kpat[q] < r {
+                        q += 1;
+                    }
+                    // Closed pattern: r is in K's pattern (usize::MAX would read as zero).
+                    at.push(if q < kpat.len() && kpat[q] == r {
+                        kw + q
+                    } else {
+                        usize::MAX
+                    });
+                }
+                let zk = &z[cp[kn]..cp[kn + 1]];
+                for c in a..a1 {
+                    let col = &zk[(below[c] - kb) * krows..(below[c] - kb + 1) * krows];
+                    for (t, &p) in (c..m).zip(&at[c - a..]) {
+                        let v = if p == usize::MAX { 0.0 } else { col[p] };
+                        zrr[c * m + t] = v;
+                        zrr[t * m + c] = v;
                     }
                 }
+                a = a1;
             }
-            for &i in below {
-                local[i] = usize::MAX;
+            let ls = &self.values[cp[s]..cp[s + 1]];
+            let lrs =
+                MatRef::from_column_major_slice_with_stride(&ls[w.min(ls.len())..], m, w, rows);
+            // Y = Z_RR L_RS (m × w).
+            y.resize(m * w, 0.0);
+            if m > 0 {
+                faer::linalg::matmul::matmul(
+                    MatMut::from_column_major_slice_mut(&mut y, m, w),
+                    faer::Accum::Replace,
+                    MatRef::from_column_major_slice(&zrr, m, m),
+                    lrs,
+                    1.0,
+                    Par::Seq,
+                );
             }
-            let lrs = ls.rows(w, m);
-            let y = DMatrixView::from_slice(&zrr, m, m) * lrs;
+            let yref = MatRef::from_column_major_slice(&y, m, w);
+            // I + Yᵀ L_RS (w × w).
+            middle.clear();
+            middle.resize(w * w, 0.0);
+            for t in 0..w {
+                middle[t * w + t] = 1.0;
+            }
+            if m > 0 {
+                faer::linalg::matmul::matmul(
+                    MatMut::from_column_major_slice_mut(&mut middle, w, w),
+                    faer::Accum::Add,
+                    yref.transpose(),
+                    lrs,
+                    1.0,
+                    Par::Seq,
+                );
+            }
             // Z_SR = −L_SS⁻ᵀ Yᵀ (Z_RS = −Y L_SS⁻¹), and Z_SS = L_SS⁻ᵀ (I + Yᵀ L_RS) L_SS⁻¹, by
             // faer's blocked triangular solves with L_SSᵀ (only its upper triangle is read, so
             // the diagonal block's upper part is never used). They cannot fail: `new` checked
             // every pivot positive and finite.
-            let upper = ls_upper(&self.values[cp[s]..cp[s + 1]], w, m);
-            let mut zsr = -y.transpose();
-            solve_upper(upper, &mut zsr);
-            let mut middle = DMatrix::identity(w, w) + y.transpose() * lrs;
-            solve_upper(upper, &mut middle);
-            let mut zss = middle.transpose();
-            solve_upper(upper, &mut zss);
-            let rows = w + m;
+            let upper = ls_upper(ls, w, m);
             let out = &mut z[cp[s]..cp[s + 1]];
+            {
+                // Z_RS in place: rows w.. of the supernode's columns, solved as Z_SR = (Z_RS)ᵀ.
+                let mut zrs = MatMut::from_column_major_slice_with_stride_mut(
+                    &mut out[w.min(rows * w)..],
+                    m,
+                    w,
+                    rows,
+                );
+                for t in 0..w {
+                    for a in 0..m {
+                        zrs[(a, t)] = -y[t * m + a];
+                    }
+                }
+                if m > 0 && w > 0 {
+                    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+                        upper,
+                        zrs.transpose_mut(),
+                        Par::Seq,
+                    );
+                }
+            }
+            if w > 0 {
+                let mut mid = MatMut::from_column_major_slice_mut(&mut middle, w, w);
+                faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+                    upper,
+                    mid.as_mut(),
+                    Par::Seq,
+                );
+                let mut zss = mid.transpose_mut();
+                faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+                    upper,
+                    zss.as_mut(),
+                    Par::Seq,
+                );
+            }
             for t in 0..w {
                 for u in 0..w {
-                    out[t * rows + u] = 0.5 * (zss[(u, t)] + zss[(t, u)]);
-                }
-                for a in 0..m {
-                    out[t * rows + w + a] = zsr[(t, a)];
+                    // zss = midᵀ: zss[(u, t)] = middle[u * w + t].
+                    out[t * rows + u] = 0.5 * (middle[u * w + t] + middle[t * w + u]);
                 }
             }
         }
@@ -340,25 +409,29 @@ impl SparseFactor {
         let z = self.selected_inverse();
         let cp = self.symbolic.col_ptr_for_val();
         let node_of = self.node_of_columns();
-        // Z_rc for r ≥ c: column c's supernode holds it in its diagonal block or its pattern.
-        let at = |r: usize, c: usize| -> f64 {
-            let kn = node_of[c];
-            let (kb, kw, kpat) = self.supernode(kn);
-            let rows = kw + kpat.len();
-            let col = cp[kn] + (c - kb) * rows;
-            if r < kb + kw {
-                z[col + r - kb]
-            } else {
-                kpat.binary_search(&r).map_or(0.0, |q| z[col + kw + q])
-            }
-        };
         (0..self.dims.len())
             .map(|b| {
-                let o = self.offset[b];
-                DMatrix::from_fn(self.dims[b], self.dims[b], |r, c| {
-                    let (hi, lo) = if r >= c { (r, c) } else { (c, r) };
-                    at(o + hi, o + lo)
-                })
+                let (o, d) = (self.offset[b], self.dims[b]);
+                let mut m = DMatrix::zeros(d, d);
+                for c in 0..d {
+                    // Z_rc for r ≥ c: column c's supernode holds it in its diagonal block or
+                    // its pattern.
+                    let kn = node_of[o + c];
+                    let (kb, kw, kpat) = self.supernode(kn);
+                    let krows = kw + kpat.len();
+                    let col = &z[cp[kn] + (o + c - kb) * krows..cp[kn] + (o + c - kb + 1) * krows];
+                    for r in c..d {
+                        let row = o + r;
+                        let v = if row < kb + kw {
+                            col[row - kb]
+                        } else {
+                            kpat.binary_search(&row).map_or(0.0, |q| col[kw + q])
+                        };
+                        m[(r, c)] = v;
+                        m[(c, r)] = v;
+                    }
+                }
+                m
             })
             .collect()
     }
@@ -368,20 +441,6 @@ impl SparseFactor {
 /// `values`: an upper-triangular view (the stored diagonal block's lower triangle, transposed).
 fn ls_upper(values: &[f64], w: usize, m: usize) -> MatRef<'_, f64> {
     MatRef::from_column_major_slice_with_stride(values, w, w, w + m).transpose()
-}
-
-/// X ← U⁻¹ X for an upper-triangular U (faer, one thread: the callers' threads are the
-/// robots).
-fn solve_upper(upper: MatRef<'_, f64>, x: &mut DMatrix<f64>) {
-    let (n, k) = x.shape();
-    if n == 0 || k == 0 {
-        return;
-    }
-    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
-        upper,
-        MatMut::from_column_major_slice_mut(x.as_mut_slice(), n, k),
-        Par::Seq,
-    );
 }
 
 /// Solves Ω X = B (B given per block).

@@ -100,11 +100,22 @@ impl SparseFactor {
         // P Ω Pᵀ's upper triangle (its pattern: the symbolic analysis reads it) and lower
         // triangle (with values: the numeric factorisation reads it), column by column, rows
         // sorted.
+        // Sized first (a pass over the block links): each triangle holds every diagonal block's
+        // triangle and every link once, d_j d_i scalars.
+        let triangles: usize = dims.iter().map(|&d| d * (d + 1) / 2).sum();
+        let links: usize = (0..nb)
+            .map(|j| {
+                info.neighbours(j)
+                    .filter(|&i| i < j)
+                    .map(|i| dims[i] * dims[j])
+                    .sum::<usize>()
+            })
+            .sum();
         let mut upper_ptr = Vec::with_capacity(n + 1);
-        let mut upper_rows = Vec::new();
+        let mut upper_rows = Vec::with_capacity(triangles + links);
         let mut lower_ptr = Vec::with_capacity(n + 1);
-        let mut lower_rows = Vec::new();
-        let mut vals = Vec::new();
+        let mut lower_rows = Vec::with_capacity(triangles + links);
+        let mut vals = Vec::with_capacity(triangles + links);
         upper_ptr.push(0usize);
         lower_ptr.push(0usize);
         let mut earlier: Vec<usize> = Vec::new();
@@ -273,13 +284,14 @@ impl SparseFactor {
     /// the rows of R in K's columns, whose Z columns in K hold every row of R at or below them
     /// (K's diagonal block, then K's pattern, which contains the rows of R beyond K). Each run
     /// is gathered through one list of positions in K's columns (a merge of R's rows with K's
-    /// pattern), not by a lookup per entry of K's columns. Z_SS is stored whole.
-    fn selected_inverse(&self) -> Vec<f64> {
+    /// pattern), not by a lookup per entry of K's columns. Z_SS is stored whole. In place: Z
+    /// overwrites L supernode by supernode (S's own L is read last by S itself), so the factor
+    /// holds Z afterwards and can no longer solve.
+    fn selected_inverse(&mut self) {
         let ns = self.symbolic.n_supernodes();
-        let cp = self.symbolic.col_ptr_for_val();
         let node_of = self.node_of_columns();
-        let mut z = vec![0.0; self.values.len()];
         let mut zrr: Vec<f64> = Vec::new();
+        let mut zrs: Vec<f64> = Vec::new();
         let mut y: Vec<f64> = Vec::new();
         let mut middle: Vec<f64> = Vec::new();
         let mut at: Vec<usize> = Vec::new();
@@ -309,7 +321,8 @@ impl SparseFactor {
                         usize::MAX
                     });
                 }
-                let zk = &z[cp[kn]..cp[kn + 1]];
+                let cp = self.symbolic.col_ptr_for_val();
+                let zk = &self.values[cp[kn]..cp[kn + 1]];
                 for c in a..a1 {
                     let col = &zk[(below[c] - kb) * krows..(below[c] - kb + 1) * krows];
                     for (t, &p) in (c..m).zip(&at[c - a..]) {
@@ -320,6 +333,7 @@ impl SparseFactor {
                 }
                 a = a1;
             }
+            let cp = self.symbolic.col_ptr_for_val();
             let ls = &self.values[cp[s]..cp[s + 1]];
             let lrs =
                 MatRef::from_column_major_slice_with_stride(&ls[w.min(ls.len())..], m, w, rows);
@@ -357,27 +371,16 @@ impl SparseFactor {
             // the diagonal block's upper part is never used). They cannot fail: `new` checked
             // every pivot positive and finite.
             let upper = ls_upper(ls, w, m);
-            let out = &mut z[cp[s]..cp[s + 1]];
-            {
-                // Z_RS in place: rows w.. of the supernode's columns, solved as Z_SR = (Z_RS)ᵀ.
-                let mut zrs = MatMut::from_column_major_slice_with_stride_mut(
-                    &mut out[w.min(rows * w)..],
-                    m,
-                    w,
-                    rows,
+            zrs.clear();
+            zrs.extend(y.iter().map(|v| -v));
+            if m > 0 && w > 0 {
+                // Z_SR = (Z_RS)ᵀ = −L_SS⁻ᵀ Yᵀ, solved on Z_RS's transpose.
+                let mut x = MatMut::from_column_major_slice_mut(&mut zrs, m, w);
+                faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+                    upper,
+                    x.as_mut().transpose_mut(),
+                    Par::Seq,
                 );
-                for t in 0..w {
-                    for a in 0..m {
-                        zrs[(a, t)] = -y[t * m + a];
-                    }
-                }
-                if m > 0 && w > 0 {
-                    faer::linalg::triangular_solve::solve_upper_triangular_in_place(
-                        upper,
-                        zrs.transpose_mut(),
-                        Par::Seq,
-                    );
-                }
             }
             if w > 0 {
                 let mut mid = MatMut::from_column_major_slice_mut(&mut middle, w, w);
@@ -386,27 +389,29 @@ impl SparseFactor {
                     mid.as_mut(),
                     Par::Seq,
                 );
-                let mut zss = mid.transpose_mut();
                 faer::linalg::triangular_solve::solve_upper_triangular_in_place(
                     upper,
-                    zss.as_mut(),
+                    mid.transpose_mut(),
                     Par::Seq,
                 );
             }
+            let begin = self.symbolic.col_ptr_for_val()[s];
+            let out = &mut self.values[begin..begin + rows * w];
             for t in 0..w {
                 for u in 0..w {
-                    // zss = midᵀ: zss[(u, t)] = middle[u * w + t].
+                    // Z_SS = (the buffer)ᵀ: Z_SS[(u, t)] = middle[u * w + t].
                     out[t * rows + u] = 0.5 * (middle[u * w + t] + middle[t * w + u]);
                 }
+                out[t * rows + w..(t + 1) * rows].copy_from_slice(&zrs[t * m..(t + 1) * m]);
             }
         }
-        z
     }
 
     /// Every block's marginal covariance (the diagonal blocks of Ω⁻¹), from the selected
     /// inverse.
-    pub fn block_marginals(&self) -> Vec<DMatrix<f64>> {
-        let z = self.selected_inverse();
+    pub fn block_marginals(mut self) -> Vec<DMatrix<f64>> {
+        self.selected_inverse();
+        let z = &self.values;
         let cp = self.symbolic.col_ptr_for_val();
         let node_of = self.node_of_columns();
         (0..self.dims.len())
@@ -694,7 +699,9 @@ pub(crate) mod tests {
                     original[factor.offset[b] + i] = o[b] + i;
                 }
             }
-            let z = factor.selected_inverse();
+            let mut factor = factor;
+            factor.selected_inverse();
+            let z = &factor.values;
             let cp = factor.symbolic.col_ptr_for_val();
             let (mut worst, mut count) = (0.0f64, 0usize);
             for s in 0..factor.symbolic.n_supernodes() {

@@ -286,8 +286,9 @@ impl SparseFactor {
     /// is gathered through one list of positions in K's columns (a merge of R's rows with K's
     /// pattern), not by a lookup per entry of K's columns. Z_SS is stored whole. In place: Z
     /// overwrites L supernode by supernode (S's own L is read last by S itself), so the factor
-    /// holds Z afterwards and can no longer solve.
-    fn selected_inverse(&mut self) {
+    /// holds Z afterwards and can no longer solve. Returns the entries of Z the gathers read:
+    /// Σ m (m + 1) / 2 over the supernodes (m = |R|), each entry of Z_RR's lower triangle once.
+    fn selected_inverse(&mut self) -> usize {
         let ns = self.symbolic.n_supernodes();
         let node_of = self.node_of_columns();
         let mut zrr: Vec<f64> = Vec::new();
@@ -295,6 +296,7 @@ impl SparseFactor {
         let mut y: Vec<f64> = Vec::new();
         let mut middle: Vec<f64> = Vec::new();
         let mut at: Vec<usize> = Vec::new();
+        let mut read = 0usize;
         for s in (0..ns).rev() {
             let (_, w, below) = self.supernode(s);
             let m = below.len();
@@ -326,6 +328,7 @@ impl SparseFactor {
                 for c in a..a1 {
                     let col = &zk[(below[c] - kb) * krows..(below[c] - kb + 1) * krows];
                     for (t, &p) in (c..m).zip(&at[c - a..]) {
+                        read += 1;
                         let v = if p == usize::MAX { 0.0 } else { col[p] };
                         zrr[c * m + t] = v;
                         zrr[t * m + c] = v;
@@ -405,6 +408,7 @@ impl SparseFactor {
                 out[t * rows + w..(t + 1) * rows].copy_from_slice(&zrs[t * m..(t + 1) * m]);
             }
         }
+        read
     }
 
     /// Every block's marginal covariance (the diagonal blocks of Ω⁻¹), from the selected
@@ -700,7 +704,15 @@ pub(crate) mod tests {
                 }
             }
             let mut factor = factor;
-            factor.selected_inverse();
+            // The gathers read each entry of every Z_RR's lower triangle once, no more (a
+            // scan of R's columns in their supernodes would read every row below them).
+            let needed: usize = (0..factor.symbolic.n_supernodes())
+                .map(|s| {
+                    let m = factor.supernode(s).2.len();
+                    m * (m + 1) / 2
+                })
+                .sum();
+            assert_eq!(factor.selected_inverse(), needed);
             let z = &factor.values;
             let cp = factor.symbolic.col_ptr_for_val();
             let (mut worst, mut count) = (0.0f64, 0usize);

@@ -412,7 +412,7 @@ impl SparseFactor {
     }
 
     /// Every block's marginal covariance (the diagonal blocks of Ω⁻¹), from the selected
-    /// inverse.
+    /// inverse, which overwrites the factor: solve with it first.
     pub fn block_marginals(mut self) -> Vec<DMatrix<f64>> {
         self.selected_inverse();
         let z = &self.values;

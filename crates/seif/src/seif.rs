@@ -505,6 +505,8 @@ impl Seif {
             let square = |m: &DMatrix<f64>| m.shape() == (LANDMARK_DIM, LANDMARK_DIM);
             for &(_, a1, m1) in g {
                 let md = square(m1).then(|| Matrix6::from_column_slice(m1.as_slice()) * d);
+                // Ω_a1j Σ_jj as a heap matrix, formed once per a1 when a robot link needs it.
+                let mut md_dense: Option<DMatrix<f64>> = None;
                 for &(_, a2, m2) in g {
                     match md {
                         Some(md) if square(m2) => {
@@ -515,10 +517,12 @@ impl Seif {
                         }
                         // A link of the robot's (a B without the whole active set).
                         _ => {
-                            let d = DMatrix::from_column_slice(6, 6, d.as_slice());
+                            let md_dense = md_dense.get_or_insert_with(|| {
+                                m1 * DMatrix::from_column_slice(6, 6, d.as_slice())
+                            });
                             out.view_mut((o[a1], o[a2]), (m1.nrows(), m2.nrows())).gemm(
                                 1.0,
-                                &(m1 * d),
+                                md_dense,
                                 &m2.transpose(),
                                 1.0,
                             );

@@ -291,6 +291,7 @@ impl SparseFactor {
     fn selected_inverse(&mut self) -> usize {
         let ns = self.symbolic.n_supernodes();
         let node_of = self.node_of_columns();
+        let cp = self.symbolic.col_ptr_for_val();
         let mut zrr: Vec<f64> = Vec::new();
         let mut zrs: Vec<f64> = Vec::new();
         let mut y: Vec<f64> = Vec::new();
@@ -323,7 +324,6 @@ impl SparseFactor {
                         usize::MAX
                     });
                 }
-                let cp = self.symbolic.col_ptr_for_val();
                 let zk = &self.values[cp[kn]..cp[kn + 1]];
                 for c in a..a1 {
                     let col = &zk[(below[c] - kb) * krows..(below[c] - kb + 1) * krows];
@@ -336,10 +336,8 @@ impl SparseFactor {
                 }
                 a = a1;
             }
-            let cp = self.symbolic.col_ptr_for_val();
             let ls = &self.values[cp[s]..cp[s + 1]];
-            let lrs =
-                MatRef::from_column_major_slice_with_stride(&ls[w.min(ls.len())..], m, w, rows);
+            let lrs = MatRef::from_column_major_slice_with_stride(&ls[w..], m, w, rows);
             // Y = Z_RR L_RS (m × w).
             y.resize(m * w, 0.0);
             if m > 0 {
@@ -398,8 +396,7 @@ impl SparseFactor {
                     Par::Seq,
                 );
             }
-            let begin = self.symbolic.col_ptr_for_val()[s];
-            let out = &mut self.values[begin..begin + rows * w];
+            let out = &mut self.values[cp[s]..cp[s + 1]];
             for t in 0..w {
                 for u in 0..w {
                     // Z_SS = (the buffer)ᵀ: Z_SS[(u, t)] = middle[u * w + t].

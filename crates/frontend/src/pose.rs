@@ -109,7 +109,6 @@ pub fn estimate_tag_pose(
     let dist = cv::dist_coeffs(camera)?;
     let mut rvecs = cvcore::Vector::<Mat>::new();
     let mut tvecs = cvcore::Vector::<Mat>::new();
-    let mut opencv_errors = Mat::default();
     calib3d::solve_pnp_generic(
         &object,
         &image,
@@ -121,7 +120,9 @@ pub fn estimate_tag_pose(
         calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
         &cvcore::no_array(),
         &cvcore::no_array(),
-        &mut opencv_errors,
+        // No reprojection errors out: OpenCV then skips projecting the corners again per
+        // solution; `solution` computes them itself.
+        &mut cvcore::no_array(),
     )?;
     let mut solutions = Vec::with_capacity(2);
     for (rvec, tvec) in rvecs.iter().zip(tvecs.iter()) {

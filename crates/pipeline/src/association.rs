@@ -13,7 +13,7 @@ use nekton_geom::MapKey;
 use nekton_seif::backend::TagObservation;
 use nekton_seif::measure::CameraRig;
 use nekton_seif::pipeline::{self};
-use nekton_seif::{Backend, Ekf, Seif, SeifConfig, Sparsification};
+use nekton_seif::{Backend, Ekf, Recovery, Seif, SeifConfig, Sparsification};
 
 use crate::detection::*;
 use crate::input::*;
@@ -220,24 +220,81 @@ fn prediction_rows(
         .collect()
 }
 
-/// A filter for one robot, as the options say.
+/// A robot's navigation filter, as the options say ([`make_filter`]).
 pub fn make_backend(opts: &RunOptions, data: &RobotData) -> Box<dyn Backend + Send> {
-    let (nav, p0) =
-        pipeline::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
-    let seif_cfg = |sparsification| SeifConfig {
+    make_filter(opts, data, FilterRole::Navigation)
+}
+
+/// What a robot's filter is for: it picks the SEIF's mean recovery ([`seif_config`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FilterRole {
+    /// The filter the robot navigates and associates with (its trajectory and map are the
+    /// run's results).
+    Navigation,
+    /// A team member's own-map filter, read only by the summaries it sends.
+    OwnMap,
+}
+
+/// Sweeps per frame of a SEIF own-map filter's relaxation (the navigation filter's default is
+/// 2). An own-map filter is read only by its summaries, each an exact solve of its whole state
+/// (mean and every marginal, every `summary_period`: 5 s, 50 frames), so its per-frame means
+/// serve only its own linearisation and sparsification; the propagating sweeps, which carry a
+/// frame's update into the rest of the map, are left to that solve. A SEIF frame relaxes before
+/// and after sparsification; with one sweep the second is skipped (its right-hand side is
+/// zero). Measured on team-8 (1 800 s, labels, docs/seif.md "Merge slots"): 8% less wall time,
+/// joint ATE, DA F1 and map RMSE within the spread of the label-noise seeds. ESEIF keeps its
+/// two: its frame relaxes once, so one sweep saved only 3% of its CPU, and made 2 wrong merge
+/// pairs of 9 153 on team-8 where it had made none.
+pub const OWN_MAP_SWEEPS: usize = 1;
+
+/// The SEIF settings of a run's filter in `role` (`sparsification` as the back-end asks).
+pub fn seif_config(
+    opts: &RunOptions,
+    sparsification: Sparsification,
+    role: FilterRole,
+) -> SeifConfig {
+    let default = SeifConfig::default();
+    let recovery = match (role, sparsification, default.recovery) {
+        (FilterRole::OwnMap, Sparsification::Seif, Recovery::Relaxation { extra, .. }) => {
+            Recovery::Relaxation {
+                sweeps: OWN_MAP_SWEEPS,
+                extra,
+            }
+        }
+        (_, _, recovery) => recovery,
+    };
+    let refresh_frames = match sparsification {
+        Sparsification::Eseif => nekton_seif::seif::ESEIF_REFRESH_FRAMES,
+        _ => default.refresh_frames,
+    };
+    SeifConfig {
         sparsification,
         max_active: opts.max_active,
-        ..SeifConfig::default()
-    };
+        recovery,
+        refresh_frames,
+        ..default
+    }
+}
+
+/// The filter for one robot of a run in `role`.
+pub fn make_filter(
+    opts: &RunOptions,
+    data: &RobotData,
+    role: FilterRole,
+) -> Box<dyn Backend + Send> {
+    let (nav, p0) =
+        pipeline::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
     match opts.backend {
-        BackendKind::Seif => Box::new(Seif::new(seif_cfg(Sparsification::Seif), nav, &p0)),
-        BackendKind::Eseif => {
-            let cfg = SeifConfig {
-                refresh_frames: nekton_seif::seif::ESEIF_REFRESH_FRAMES,
-                ..seif_cfg(Sparsification::Eseif)
-            };
-            Box::new(Seif::new(cfg, nav, &p0))
-        }
+        BackendKind::Seif => Box::new(Seif::new(
+            seif_config(opts, Sparsification::Seif, role),
+            nav,
+            &p0,
+        )),
+        BackendKind::Eseif => Box::new(Seif::new(
+            seif_config(opts, Sparsification::Eseif, role),
+            nav,
+            &p0,
+        )),
         BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
     }
 }
@@ -245,6 +302,60 @@ pub fn make_backend(opts: &RunOptions, data: &RobotData) -> Box<dyn Backend + Se
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A SEIF own-map filter relaxes with [`OWN_MAP_SWEEPS`] sweeps, the navigation filter and
+    /// an ESEIF own-map filter with the default; everything else (ESEIF's refresh, the active
+    /// bound) is the same for both roles.
+    #[test]
+    fn an_own_map_filter_differs_from_the_navigation_filter_only_in_its_sweeps() {
+        let opts = RunOptions {
+            max_active: 7,
+            ..RunOptions::default()
+        };
+        let Recovery::Relaxation {
+            sweeps: default_sweeps,
+            ..
+        } = SeifConfig::default().recovery
+        else {
+            panic!("the default recovery is relaxation");
+        };
+        assert!(OWN_MAP_SWEEPS < default_sweeps);
+        for sparsification in [Sparsification::Seif, Sparsification::Eseif] {
+            let nav = seif_config(&opts, sparsification, FilterRole::Navigation);
+            let own = seif_config(&opts, sparsification, FilterRole::OwnMap);
+            assert_eq!(nav.recovery, SeifConfig::default().recovery);
+            let Recovery::Relaxation { extra, .. } = nav.recovery else {
+                panic!("the default recovery is relaxation");
+            };
+            let own_sweeps = match sparsification {
+                Sparsification::Seif => OWN_MAP_SWEEPS,
+                _ => default_sweeps,
+            };
+            assert_eq!(
+                own.recovery,
+                Recovery::Relaxation {
+                    sweeps: own_sweeps,
+                    extra
+                }
+            );
+            assert_eq!(
+                SeifConfig {
+                    recovery: nav.recovery,
+                    ..own
+                },
+                nav
+            );
+            assert_eq!(nav.max_active, 7);
+            assert_eq!(nav.sparsification, sparsification);
+            assert_eq!(
+                nav.refresh_frames,
+                match sparsification {
+                    Sparsification::Eseif => nekton_seif::seif::ESEIF_REFRESH_FRAMES,
+                    _ => 0,
+                }
+            );
+        }
+    }
 
     /// Keys are handed out densely whoever adds them; an import has a tag but no owner.
     #[test]

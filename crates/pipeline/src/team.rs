@@ -27,7 +27,7 @@ use nekton_seif::pipeline::Stepper;
 use nekton_seif::{Backend, PositionFusion};
 use rayon::prelude::*;
 
-use crate::association::{Associator, KeyBook, make_backend};
+use crate::association::{Associator, FilterRole, KeyBook, make_backend, make_filter};
 use crate::detection::{Detected, detected};
 use crate::error::bad_input;
 use crate::input::RobotData;
@@ -242,7 +242,7 @@ impl<'a> RobotRun<'a> {
                 let mut step = Stepper::new(&d.imu, &d.depth, &d.times);
                 // Only its map is read (summaries): its trajectory's covariance is not.
                 step.without_pose_covariance();
-                (make_backend(opts, d), step)
+                (make_filter(opts, d, FilterRole::OwnMap), step)
             }),
             assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
             book: KeyBook::default(),

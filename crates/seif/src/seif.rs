@@ -265,6 +265,16 @@ impl Seif {
     /// marks them pending. False (counted) when Ω_SS is
     /// not positive definite.
     fn solve_over(&mut self, blocks: &[usize]) -> bool {
+        // A zero right-hand side has the solution zero: nothing to factorise, apply or push.
+        if blocks
+            .iter()
+            .all(|&b| self.info.xi[b].iter().all(|&v| v == 0.0))
+        {
+            for b in blocks {
+                self.pending.remove(b);
+            }
+            return true;
+        }
         let dense = self.info.dense(blocks);
         let xi = self.info.dense_xi(blocks);
         let Some(chol) = Llt::new(dense) else {
@@ -1394,6 +1404,24 @@ mod tests {
         let cov = f.pose_covariance();
         assert!(cov.iter().all(|v| v.is_finite()));
         assert_eq!(f.solver_failures(), 3, "the robot's blanket is fine");
+    }
+
+    /// A relaxation solve with ξ = 0 over its blocks reads no block and moves no mean (the
+    /// solution is zero); with ξ ≠ 0 on one of them it factorises and moves.
+    #[test]
+    fn a_zero_right_hand_side_is_not_solved() {
+        let mut f = shaped_filter();
+        assert!(f.recover_exact().is_some());
+        let blocks: Vec<usize> = (0..12).collect();
+        let (touched, mean) = (f.info.blocks_touched(), *f.landmarks.mean(3));
+        assert!(f.solve_over(&blocks));
+        assert_eq!(f.info.blocks_touched(), touched);
+        assert_eq!(*f.landmarks.mean(3), mean);
+        f.info.xi[4][0] = 1e-3;
+        assert!(f.solve_over(&blocks));
+        assert!(f.info.blocks_touched() > touched);
+        assert_ne!(*f.landmarks.mean(3), mean);
+        assert!(f.info.xi[4].iter().all(|&v| v == 0.0));
     }
 
     #[test]

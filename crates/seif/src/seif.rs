@@ -263,7 +263,8 @@ impl Seif {
     /// Solves Ω_SS δ_S = ξ_S over the blocks S with the rest held at its mean and applies δ_S
     /// (ξ_S = 0 after it, [`BlockInfo::apply_solution`]); the ξ this pushes onto S's neighbours
     /// marks them pending. False (counted) when Ω_SS is
-    /// not positive definite.
+    /// not positive definite. A zero ξ_S is not solved (its solution is zero): nothing is
+    /// read, factorised or moved.
     fn solve_over(&mut self, blocks: &[usize]) -> bool {
         // A zero right-hand side has the solution zero: nothing to factorise, apply or push.
         if blocks

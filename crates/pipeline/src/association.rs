@@ -284,19 +284,12 @@ pub fn make_filter(
 ) -> Box<dyn Backend + Send> {
     let (nav, p0) =
         pipeline::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
-    match opts.backend {
-        BackendKind::Seif => Box::new(Seif::new(
-            seif_config(opts, Sparsification::Seif, role),
-            nav,
-            &p0,
-        )),
-        BackendKind::Eseif => Box::new(Seif::new(
-            seif_config(opts, Sparsification::Eseif, role),
-            nav,
-            &p0,
-        )),
-        BackendKind::Ekf => Box::new(Ekf::new(nav, &p0)),
-    }
+    let sparsification = match opts.backend {
+        BackendKind::Seif => Sparsification::Seif,
+        BackendKind::Eseif => Sparsification::Eseif,
+        BackendKind::Ekf => return Box::new(Ekf::new(nav, &p0)),
+    };
+    Box::new(Seif::new(seif_config(opts, sparsification, role), nav, &p0))
 }
 
 #[cfg(test)]

@@ -107,12 +107,65 @@ pub fn integrate(
     qk.fixed_view_mut::<3, 3>(idx::BA, idx::BA)
         .copy_from(&(i3 * noise.accel_walk.powi(2) * dt));
 
-    motion.phi = fk * motion.phi;
-    motion.q = fk * motion.q * fk.transpose() + qk * noise_scale;
+    let pattern = RowPattern::of(&fk);
+    motion.phi = pattern.times(&fk, &motion.phi);
+    motion.q = pattern.times_transposed(&pattern.times(&fk, &motion.q), &fk) + qk * noise_scale;
 
     nav.p += nav.v * dt + a * (0.5 * dt * dt);
     nav.v += a * dt;
     nav.q *= so3::exp(&wdt);
+}
+
+/// The non-zero columns of each row of an interval's F (a third of its 225 entries: the
+/// identity, the velocity and the attitude blocks), for its products with Φ and Q.
+///
+/// nalgebra forms a fixed-size product entry by entry as y = a₀ b₀, then y = aₖ bₖ + y for
+/// each later k in order. These products run the same sums over F's non-zero entries only: a
+/// skipped term is an exact zero, so the result is the same to the bit (`it_equals_nalgebras_
+/// products_to_the_bit` below), at a third of the multiplications.
+struct RowPattern {
+    cols: [[u8; ROBOT_DIM]; ROBOT_DIM],
+    len: [usize; ROBOT_DIM],
+}
+
+impl RowPattern {
+    fn of(f: &Matrix15) -> Self {
+        let mut p = Self {
+            cols: [[0; ROBOT_DIM]; ROBOT_DIM],
+            len: [0; ROBOT_DIM],
+        };
+        for i in 0..ROBOT_DIM {
+            for k in 0..ROBOT_DIM {
+                if f[(i, k)] != 0.0 {
+                    p.cols[i][p.len[i]] = k as u8;
+                    p.len[i] += 1;
+                }
+            }
+        }
+        p
+    }
+
+    fn row(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        self.cols[i][..self.len[i]].iter().map(|&k| usize::from(k))
+    }
+
+    /// F X.
+    fn times(&self, f: &Matrix15, x: &Matrix15) -> Matrix15 {
+        Matrix15::from_fn(|i, j| {
+            let mut terms = self.row(i).map(|k| f[(i, k)] * x[(k, j)]);
+            let first = terms.next().unwrap_or(0.0);
+            terms.fold(first, |acc, t| t + acc)
+        })
+    }
+
+    /// A Fᵀ.
+    fn times_transposed(&self, a: &Matrix15, f: &Matrix15) -> Matrix15 {
+        Matrix15::from_fn(|i, j| {
+            let mut terms = self.row(j).map(|k| a[(i, k)] * f[(j, k)]);
+            let first = terms.next().unwrap_or(0.0);
+            terms.fold(first, |acc, t| t + acc)
+        })
+    }
 }
 
 #[cfg(test)]
@@ -188,6 +241,44 @@ mod tests {
                     col[i]
                 );
             }
+        }
+    }
+
+    #[test]
+    fn it_equals_nalgebras_products_to_the_bit() {
+        let noise = ImuNoise {
+            gyro: 1e-3,
+            accel: 1e-2,
+            gyro_walk: 1e-4,
+            accel_walk: 1e-3,
+        };
+        // An interval's F: integrating one reading from Φ = I gives F I = F exactly.
+        let mut unit = Motion::identity();
+        let r = ImuReading {
+            t_ns: 0,
+            gyro: Vector3::new(0.3, 0.05, 0.2),
+            accel: Vector3::new(0.05, 0.1, 9.81),
+        };
+        integrate(&mut nav(), &mut unit, &r, 0.005, &noise, 1.0);
+        let fk = unit.phi;
+        assert!(RowPattern::of(&fk).len.iter().sum::<usize>() < 80);
+        // A dense F (every entry non-zero) and one with a zero block and a lone zero.
+        let dense = Matrix15::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.13 - 0.61);
+        let mut holes = dense;
+        holes.fixed_view_mut::<3, 6>(0, 9).fill(0.0);
+        holes[(4, 2)] = 0.0;
+        let x = Matrix15::from_fn(|i, j| ((i * 5 + j * 11) % 13) as f64 * 0.07 - 0.4);
+        let (_, m) = run(nav(), 30);
+        for f in [fk, dense, holes] {
+            let p = RowPattern::of(&f);
+            for y in [x, m.phi, m.q] {
+                assert_eq!(p.times(&f, &y), f * y);
+                assert_eq!(p.times_transposed(&y, &f), y * f.transpose());
+            }
+            assert_eq!(
+                p.times_transposed(&p.times(&f, &m.q), &f),
+                f * m.q * f.transpose()
+            );
         }
     }
 

@@ -140,11 +140,20 @@ impl BlockInfo {
         let o = self.offsets(blocks);
         let n = o[blocks.len()];
         let mut m = DMatrix::zeros(n, n);
+        // The blocks by index with their positions: each block's links among them are found
+        // by one merge of two sorted lists (its links are kept by index), not by a lookup per
+        // pair of blocks.
+        let mut sorted: Vec<(usize, usize)> = blocks.iter().copied().zip(0..).collect();
+        sorted.sort_unstable();
         for (a, &i) in blocks.iter().enumerate() {
             m.view_mut((o[a], o[a]), (self.dims[i], self.dims[i]))
                 .copy_from(&self.diag[i]);
-            for (b, &j) in blocks.iter().enumerate() {
-                if let Some(l) = self.off[i].get(&j) {
+            let mut links = self.off[i].iter().peekable();
+            for &(j, b) in &sorted {
+                while links.next_if(|&(&k, _)| k < j).is_some() {}
+                if let Some(&(&k, l)) = links.peek()
+                    && k == j
+                {
                     m.view_mut((o[a], o[b]), (self.dims[i], self.dims[j]))
                         .copy_from(l);
                 }
@@ -161,16 +170,25 @@ impl BlockInfo {
         for (a, &i) in blocks.iter().enumerate() {
             let di = self.dims[i];
             let d = m.view((o[a], o[a]), (di, di));
-            self.diag[i] = (d + d.transpose()) * 0.5;
+            // (d + dᵀ) / 2 into the block's own storage, as nalgebra forms it elementwise.
+            let diag = &mut self.diag[i];
+            for c in 0..di {
+                for r in 0..di {
+                    diag[(r, c)] = (d[(r, c)] + d[(c, r)]) * 0.5;
+                }
+            }
             for (b, &j) in blocks.iter().enumerate() {
                 if a == b {
                     continue;
                 }
-                let l = m.view((o[a], o[b]), (di, self.dims[j])).clone_owned();
+                let l = m.view((o[a], o[b]), (di, self.dims[j]));
                 if l.iter().all(|v| *v == 0.0) {
                     self.off[i].remove(&j);
+                } else if let Some(kept) = self.off[i].get_mut(&j) {
+                    // An existing link is overwritten in place (no allocation).
+                    kept.copy_from(&l);
                 } else {
-                    self.off[i].insert(j, l);
+                    self.off[i].insert(j, l.clone_owned());
                 }
             }
         }

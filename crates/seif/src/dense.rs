@@ -95,6 +95,53 @@ impl Llt {
     }
 }
 
+/// S + S M S for symmetric S and M (n × n), symmetric: L = S M by one product, then only the
+/// lower triangle of S + L S (the sum is symmetric), mirrored. Half the second product's
+/// multiplications that forming it whole takes.
+pub(crate) fn plus_sandwich(s: &DMatrix<f64>, m: &DMatrix<f64>) -> DMatrix<f64> {
+    use faer::linalg::matmul::triangular::{self, BlockStructure};
+    let n = s.nrows();
+    assert!(
+        s.ncols() == n && m.nrows() == n && m.ncols() == n,
+        "plus_sandwich: S {}x{}, M {}x{}",
+        s.nrows(),
+        s.ncols(),
+        m.nrows(),
+        m.ncols()
+    );
+    let mut out = s.clone();
+    if n == 0 {
+        return out;
+    }
+    let sref = MatRef::from_column_major_slice(s.as_slice(), n, n);
+    let mut left = DMatrix::zeros(n, n);
+    faer::linalg::matmul::matmul(
+        MatMut::from_column_major_slice_mut(left.as_mut_slice(), n, n),
+        faer::Accum::Replace,
+        sref,
+        MatRef::from_column_major_slice(m.as_slice(), n, n),
+        1.0,
+        Par::Seq,
+    );
+    triangular::matmul(
+        MatMut::from_column_major_slice_mut(out.as_mut_slice(), n, n),
+        BlockStructure::TriangularLower,
+        faer::Accum::Add,
+        MatRef::from_column_major_slice(left.as_slice(), n, n),
+        BlockStructure::Rectangular,
+        sref,
+        BlockStructure::Rectangular,
+        1.0,
+        Par::Seq,
+    );
+    for j in 0..n {
+        for i in 0..j {
+            out[(i, j)] = out[(j, i)];
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,6 +166,22 @@ mod tests {
             let v = nalgebra::DVector::from_fn(n, |i, _| i as f64);
             assert!((ours.solve(&v) - theirs.solve(&v)).norm() <= 1e-9 * v.norm());
         }
+    }
+
+    #[test]
+    fn the_sandwich_equals_its_dense_products() {
+        for n in [1, 7, 40, 131] {
+            let s = spd(n);
+            let m = DMatrix::from_fn(n, n, |i, j| ((i * 3 + j * 3 + i * j) % 7) as f64 * 0.02);
+            let want = &s + &s * &m * &s;
+            let got = plus_sandwich(&s, &m);
+            assert!((&got - &want).norm() <= 1e-12 * want.norm(), "n = {n}");
+            assert_eq!(got, got.transpose());
+        }
+        assert_eq!(
+            plus_sandwich(&DMatrix::zeros(0, 0), &DMatrix::zeros(0, 0)).len(),
+            0
+        );
     }
 
     #[test]

@@ -12,7 +12,7 @@ use nekton_geom::{MapKey, Pose};
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
-use crate::dense::Llt;
+use crate::dense::{Llt, plus_sandwich};
 use crate::ekf::POSE_IDX;
 use crate::grid::LandmarkGrid;
 use crate::imu::Motion;
@@ -419,8 +419,7 @@ impl Seif {
         let mut sigma = chol.inverse();
         let o = self.info.offsets(blocks);
         if let Some(middle) = self.blanket_information(blocks, &o) {
-            let left = &sigma * middle;
-            sigma += left * &sigma;
+            sigma = plus_sandwich(&sigma, &middle);
         }
         let sigma = (&sigma + sigma.transpose()) * 0.5;
         for (a, &b) in blocks.iter().enumerate() {

@@ -299,6 +299,38 @@ mod tests {
     }
 
     #[test]
+    fn a_dense_read_in_any_block_order_holds_every_link_among_the_blocks() {
+        let mut b = BlockInfo::default();
+        let v = |i: usize, j: usize| ((i * 7 + j * 13) % 17) as f64 / 3.0 - 2.1;
+        let blocks: Vec<usize> = (0..8)
+            .map(|k| {
+                let d = if k == 0 { 15 } else { 6 };
+                b.push(DMatrix::from_fn(d, d, |i, j| v(i + k, j) + v(j + k, i)))
+            })
+            .collect();
+        for (i, j) in [(0, 3), (0, 5), (1, 2), (2, 7), (3, 4), (5, 6), (6, 7), (1, 7)] {
+            let (di, dj) = (b.dim(blocks[i]), b.dim(blocks[j]));
+            b.add(blocks[i], blocks[j], &DMatrix::from_fn(di, dj, |r, c| v(r + i, c + j)));
+        }
+        // Unsorted, with blocks left out and links to them.
+        let ask = [7, 0, 3, 2, 6];
+        let m = b.dense(&ask);
+        let o = b.offsets(&ask);
+        for (a, &i) in ask.iter().enumerate() {
+            for (c, &j) in ask.iter().enumerate() {
+                let want = if a == c {
+                    b.diag(i).clone()
+                } else {
+                    b.link(i, j)
+                        .cloned()
+                        .unwrap_or_else(|| DMatrix::zeros(b.dim(i), b.dim(j)))
+                };
+                assert_eq!(m.view((o[a], o[c]), (b.dim(i), b.dim(j))), want, "{i}, {j}");
+            }
+        }
+    }
+
+    #[test]
     fn applying_a_solution_zeroes_its_blocks_and_pushes_nalgebras_products_outside() {
         let mut b = BlockInfo::default();
         let v = |i: usize, j: usize| ((i * 7 + j * 13) % 17) as f64 / 3.0 - 2.1;

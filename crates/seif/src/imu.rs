@@ -124,7 +124,7 @@ pub fn integrate(
 /// skipped term is an exact zero, so the result is the same to the bit (`it_equals_nalgebras_
 /// products_to_the_bit` below), at a third of the multiplications.
 struct RowPattern {
-    cols: [[u8; ROBOT_DIM]; ROBOT_DIM],
+    cols: [[usize; ROBOT_DIM]; ROBOT_DIM],
     len: [usize; ROBOT_DIM],
 }
 
@@ -137,7 +137,7 @@ impl RowPattern {
         for i in 0..ROBOT_DIM {
             for k in 0..ROBOT_DIM {
                 if f[(i, k)] != 0.0 {
-                    p.cols[i][p.len[i]] = k as u8;
+                    p.cols[i][p.len[i]] = k;
                     p.len[i] += 1;
                 }
             }
@@ -146,7 +146,7 @@ impl RowPattern {
     }
 
     fn row(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        self.cols[i][..self.len[i]].iter().map(|&k| usize::from(k))
+        self.cols[i][..self.len[i]].iter().copied()
     }
 
     /// F X.

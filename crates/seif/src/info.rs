@@ -308,9 +308,22 @@ mod tests {
                 b.push(DMatrix::from_fn(d, d, |i, j| v(i + k, j) + v(j + k, i)))
             })
             .collect();
-        for (i, j) in [(0, 3), (0, 5), (1, 2), (2, 7), (3, 4), (5, 6), (6, 7), (1, 7)] {
+        for (i, j) in [
+            (0, 3),
+            (0, 5),
+            (1, 2),
+            (2, 7),
+            (3, 4),
+            (5, 6),
+            (6, 7),
+            (1, 7),
+        ] {
             let (di, dj) = (b.dim(blocks[i]), b.dim(blocks[j]));
-            b.add(blocks[i], blocks[j], &DMatrix::from_fn(di, dj, |r, c| v(r + i, c + j)));
+            b.add(
+                blocks[i],
+                blocks[j],
+                &DMatrix::from_fn(di, dj, |r, c| v(r + i, c + j)),
+            );
         }
         // Unsorted, with blocks left out and links to them.
         let ask = [7, 0, 3, 2, 6];

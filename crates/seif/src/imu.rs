@@ -183,13 +183,17 @@ mod tests {
         }
     }
 
-    fn run(mut n: NavState, steps: usize) -> (NavState, Motion) {
-        let noise = ImuNoise {
+    fn noise() -> ImuNoise {
+        ImuNoise {
             gyro: 1e-3,
             accel: 1e-2,
             gyro_walk: 1e-4,
             accel_walk: 1e-3,
-        };
+        }
+    }
+
+    fn run(mut n: NavState, steps: usize) -> (NavState, Motion) {
+        let noise = noise();
         let mut m = Motion::identity();
         for k in 0..steps {
             let t = k as f64 * 0.005;
@@ -246,12 +250,7 @@ mod tests {
 
     #[test]
     fn it_equals_nalgebras_products_to_the_bit() {
-        let noise = ImuNoise {
-            gyro: 1e-3,
-            accel: 1e-2,
-            gyro_walk: 1e-4,
-            accel_walk: 1e-3,
-        };
+        let noise = noise();
         // An interval's F: integrating one reading from Φ = I gives F I = F exactly.
         let mut unit = Motion::identity();
         let r = ImuReading {

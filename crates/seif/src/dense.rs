@@ -96,8 +96,8 @@ impl Llt {
 }
 
 /// S + S M S for symmetric S and M (n × n), symmetric: L = S M by one product, then only the
-/// lower triangle of S + L S (the sum is symmetric), mirrored. Half the second product's
-/// multiplications that forming it whole takes.
+/// lower triangle of S + L S (the sum is symmetric), mirrored: the second product takes half
+/// the multiplications of forming it whole.
 pub(crate) fn plus_sandwich(s: &DMatrix<f64>, m: &DMatrix<f64>) -> DMatrix<f64> {
     use faer::linalg::matmul::triangular::{self, BlockStructure};
     let n = s.nrows();

@@ -86,16 +86,21 @@ impl Llt {
             MemStack::new(&mut mem),
         );
         // Only the lower triangle is written.
-        for j in 0..n {
-            for i in 0..j {
-                out[(i, j)] = out[(j, i)];
-            }
-        }
+        mirror_lower(&mut out);
         out
     }
 }
 
-/// S + S M S for symmetric S and M (n × n), symmetric: L = S M by one product, then only the
+/// Copies a square matrix's lower triangle onto its upper one (exactly symmetric after).
+fn mirror_lower(m: &mut DMatrix<f64>) {
+    for j in 0..m.ncols() {
+        for i in 0..j {
+            m[(i, j)] = m[(j, i)];
+        }
+    }
+}
+
+/// S + S M S for symmetric S and M (n × n), exactly symmetric: L = S M by one product, then only the
 /// lower triangle of S + L S (the sum is symmetric), mirrored: the second product takes half
 /// the multiplications of forming it whole.
 pub(crate) fn plus_sandwich(s: &DMatrix<f64>, m: &DMatrix<f64>) -> DMatrix<f64> {
@@ -134,11 +139,7 @@ pub(crate) fn plus_sandwich(s: &DMatrix<f64>, m: &DMatrix<f64>) -> DMatrix<f64> 
         1.0,
         Par::Seq,
     );
-    for j in 0..n {
-        for i in 0..j {
-            out[(i, j)] = out[(j, i)];
-        }
-    }
+    mirror_lower(&mut out);
     out
 }
 

@@ -107,30 +107,33 @@ pub fn integrate(
     qk.fixed_view_mut::<3, 3>(idx::BA, idx::BA)
         .copy_from(&(i3 * noise.accel_walk.powi(2) * dt));
 
-    let pattern = RowPattern::of(&fk);
-    motion.phi = pattern.times(&fk, &motion.phi);
-    motion.q = pattern.times_transposed(&pattern.times(&fk, &motion.q), &fk) + qk * noise_scale;
+    let f = SparseF::of(&fk);
+    motion.phi = f.times(&motion.phi);
+    motion.q = f.times_transposed(&f.times(&motion.q)) + qk * noise_scale;
 
     nav.p += nav.v * dt + a * (0.5 * dt * dt);
     nav.v += a * dt;
     nav.q *= so3::exp(&wdt);
 }
 
-/// The non-zero columns of each row of an interval's F (a third of its 225 entries: the
-/// identity, the velocity and the attitude blocks), for its products with Φ and Q.
+/// An interval's F (15 × 15, two thirds of it zero: its non-zero entries are the identity,
+/// the velocity and the attitude blocks) with the non-zero columns of each row, for its
+/// products with Φ and Q.
 ///
 /// nalgebra forms a fixed-size product entry by entry as y = a₀ b₀, then y = aₖ bₖ + y for
 /// each later k in order. These products run the same sums over F's non-zero entries only: a
 /// skipped term is an exact zero, so the result is the same to the bit (`it_equals_nalgebras_
 /// products_to_the_bit` below), at a third of the multiplications.
-struct RowPattern {
+struct SparseF<'a> {
+    f: &'a Matrix15,
     cols: [[usize; ROBOT_DIM]; ROBOT_DIM],
     len: [usize; ROBOT_DIM],
 }
 
-impl RowPattern {
-    fn of(f: &Matrix15) -> Self {
+impl<'a> SparseF<'a> {
+    fn of(f: &'a Matrix15) -> Self {
         let mut p = Self {
+            f,
             cols: [[0; ROBOT_DIM]; ROBOT_DIM],
             len: [0; ROBOT_DIM],
         };
@@ -145,26 +148,21 @@ impl RowPattern {
         p
     }
 
-    fn row(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
-        self.cols[i][..self.len[i]].iter().copied()
+    /// Σ over row `i`'s non-zero columns k of `term(k)`, in nalgebra's order.
+    fn row_sum(&self, i: usize, term: impl Fn(usize) -> f64) -> f64 {
+        let mut terms = self.cols[i][..self.len[i]].iter().map(|&k| term(k));
+        let first = terms.next().unwrap_or(0.0);
+        terms.fold(first, |acc, t| t + acc)
     }
 
     /// F X.
-    fn times(&self, f: &Matrix15, x: &Matrix15) -> Matrix15 {
-        Matrix15::from_fn(|i, j| {
-            let mut terms = self.row(i).map(|k| f[(i, k)] * x[(k, j)]);
-            let first = terms.next().unwrap_or(0.0);
-            terms.fold(first, |acc, t| t + acc)
-        })
+    fn times(&self, x: &Matrix15) -> Matrix15 {
+        Matrix15::from_fn(|i, j| self.row_sum(i, |k| self.f[(i, k)] * x[(k, j)]))
     }
 
     /// A Fᵀ.
-    fn times_transposed(&self, a: &Matrix15, f: &Matrix15) -> Matrix15 {
-        Matrix15::from_fn(|i, j| {
-            let mut terms = self.row(j).map(|k| a[(i, k)] * f[(j, k)]);
-            let first = terms.next().unwrap_or(0.0);
-            terms.fold(first, |acc, t| t + acc)
-        })
+    fn times_transposed(&self, a: &Matrix15) -> Matrix15 {
+        Matrix15::from_fn(|i, j| self.row_sum(j, |k| a[(i, k)] * self.f[(j, k)]))
     }
 }
 
@@ -260,7 +258,7 @@ mod tests {
         };
         integrate(&mut nav(), &mut unit, &r, 0.005, &noise, 1.0);
         let fk = unit.phi;
-        assert!(RowPattern::of(&fk).len.iter().sum::<usize>() < 80);
+        assert!(SparseF::of(&fk).len.iter().sum::<usize>() < 80);
         // A dense F (every entry non-zero) and one with a zero block and a lone zero.
         let dense = Matrix15::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.13 - 0.61);
         let mut holes = dense;
@@ -269,15 +267,12 @@ mod tests {
         let x = Matrix15::from_fn(|i, j| ((i * 5 + j * 11) % 13) as f64 * 0.07 - 0.4);
         let (_, m) = run(nav(), 30);
         for f in [fk, dense, holes] {
-            let p = RowPattern::of(&f);
+            let p = SparseF::of(&f);
             for y in [x, m.phi, m.q] {
-                assert_eq!(p.times(&f, &y), f * y);
-                assert_eq!(p.times_transposed(&y, &f), y * f.transpose());
+                assert_eq!(p.times(&y), f * y);
+                assert_eq!(p.times_transposed(&y), y * f.transpose());
             }
-            assert_eq!(
-                p.times_transposed(&p.times(&f, &m.q), &f),
-                f * m.q * f.transpose()
-            );
+            assert_eq!(p.times_transposed(&p.times(&m.q)), f * m.q * f.transpose());
         }
     }
 

@@ -416,12 +416,13 @@ impl Seif {
             self.failures += 1;
             return None;
         };
+        // Both the inverse and the sandwich are exactly symmetric (each mirrors its lower
+        // triangle), so no averaging with the transpose is needed.
         let mut sigma = chol.inverse();
         let o = self.info.offsets(blocks);
         if let Some(middle) = self.blanket_information(blocks, &o) {
             sigma = plus_sandwich(&sigma, &middle);
         }
-        let sigma = (&sigma + sigma.transpose()) * 0.5;
         for (a, &b) in blocks.iter().enumerate() {
             if b != ROBOT {
                 self.marginal[b - 1] = Some(

@@ -9,12 +9,14 @@
 //! which robots are processed does not change the posterior. [`Ekf::relative_position`] couples
 //! two robots (the formation factor, docs/merge.md).
 
+use faer::MatRef;
 use nalgebra::{DMatrix, DVector, Matrix6};
 use nekton_geom::{MapKey, Pose};
 
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
+use crate::dense::sub_symmetric_product;
 use crate::imu::Motion;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
 use crate::registry::Registry;
@@ -28,16 +30,69 @@ pub struct Ekf {
     active: usize,
     /// Landmark index `i` is state slot `i`.
     landmarks: Registry,
+    /// The covariance is `p − U Uᵀ` over `p`'s top-left n × n block (n: the state's
+    /// dimension; `p` keeps room for more landmarks, zero outside the block, so that a new
+    /// landmark does not copy it). U, `u`'s first `k` columns (n rows), holds the Kalman
+    /// updates' factors W (P ← P − W Wᵀ) not yet subtracted from `p`, up to `u`'s
+    /// [`DEFERRED_COLUMNS`] columns, so that several updates (a frame's depth and tags, the
+    /// next frames') pass over the n × n block once ([`Ekf::flush`]).
     p: DMatrix<f64>,
+    u: DMatrix<f64>,
+    k: usize,
+    /// A landmark was added since the last flush: the next update is flushed at once. Its
+    /// prior variance (10⁴ m²) falls by nine orders in that update, and carried in U, each
+    /// later read of p − U Uᵀ would lose those digits again (on `tiny` the landmarks'
+    /// covariances then departed from the information filter's by 2 · 10⁻⁶ relative; flushed
+    /// at once, by 3 · 10⁻⁸).
+    fresh: bool,
     /// Updates not applied because a factorisation failed ([`Backend::solver_failures`]).
     failures: u64,
 }
 
-/// Rows of a stacked measurement: dense H over the whole state, residual, noise variances.
+/// Columns of deferred updates [`Ekf`] holds before it subtracts them from its covariance:
+/// each pass over the n × n matrix then does at least this many multiply-adds per entry (a
+/// pass per update did 1 for a depth reading, where the pass's memory traffic was the cost).
+pub const DEFERRED_COLUMNS: usize = 128;
+
+/// Rows of a stacked measurement: H over the few ranges of the state it touches (zero
+/// elsewhere), residual, noise variances.
 struct Stack {
+    /// (state offset, width, first column in `h`) of each range, disjoint.
+    ranges: Vec<(usize, usize, usize)>,
+    /// H's columns over the ranges, one after the other: rows × Σ widths.
     h: DMatrix<f64>,
     r: DVector<f64>,
     var: DVector<f64>,
+}
+
+impl Stack {
+    /// `rows` zero rows over the ranges (offset, width) of the state, each noise variance
+    /// `var`.
+    fn zeros(ranges: &[(usize, usize)], rows: usize, var: f64) -> Self {
+        let mut at = 0;
+        let ranges: Vec<(usize, usize, usize)> = ranges
+            .iter()
+            .map(|&(o, w)| {
+                at += w;
+                (o, w, at - w)
+            })
+            .collect();
+        Self {
+            ranges,
+            h: DMatrix::zeros(rows, at),
+            r: DVector::zeros(rows),
+            var: DVector::from_element(rows, var),
+        }
+    }
+
+    /// H's column in `h` of the state's offset `o` (which a range holds).
+    fn column(&self, o: usize) -> usize {
+        self.ranges
+            .iter()
+            .find(|&&(ro, w, _)| o >= ro && o < ro + w)
+            .map(|&(ro, _, c)| c + o - ro)
+            .expect("the offset lies in one of the stack's ranges")
+    }
 }
 
 impl Ekf {
@@ -64,6 +119,9 @@ impl Ekf {
             navs: robots.iter().map(|r| r.0).collect(),
             active: 0,
             landmarks: Registry::default(),
+            u: DMatrix::zeros(n, DEFERRED_COLUMNS),
+            k: 0,
+            fresh: false,
             p,
             failures: 0,
         }
@@ -123,50 +181,140 @@ impl Ekf {
         let l = chol.l().transpose();
         let d = (self.navs[b].p - self.navs[a].p).xy();
         let r = l * (offset - d);
-        let mut st = Stack {
-            h: DMatrix::zeros(2, self.dim()),
-            r: DVector::from_column_slice(r.as_slice()),
-            var: DVector::from_element(2, 1.0),
-        };
+        let mut ends = [ROBOT_DIM * a + idx::P, ROBOT_DIM * b + idx::P];
+        ends.sort_unstable();
+        let mut st = Stack::zeros(&[(ends[0], 2), (ends[1], 2)], 2, 1.0);
+        st.r.copy_from_slice(r.as_slice());
         for (robot, sign) in [(a, -1.0), (b, 1.0)] {
-            let o = ROBOT_DIM * robot + idx::P;
+            let c = st.column(ROBOT_DIM * robot + idx::P);
             for i in 0..2 {
                 for j in 0..2 {
-                    st.h[(i, o + j)] = sign * l[(i, j)];
+                    st.h[(i, c + j)] = sign * l[(i, j)];
                 }
             }
         }
         self.apply(&st);
     }
 
+    /// Subtracts the deferred updates from `p` (P ← P − U Uᵀ, exactly symmetric).
+    fn flush(&mut self) {
+        if self.k > 0 {
+            let n = self.u.nrows();
+            let u = MatRef::from_column_major_slice(&self.u.as_slice()[..n * self.k], n, self.k);
+            sub_symmetric_product(&mut self.p, u, u);
+            self.k = 0;
+        }
+        self.fresh = false;
+    }
+
+    /// Room for `extra` more state dimensions, zero: `p` grows by a quarter at least when it
+    /// must (a growing map copies it O(log n) times, not once per landmark), `u` gains zero
+    /// rows (the new dimensions are uncorrelated).
+    fn reserve(&mut self, extra: usize) {
+        let n = self.dim();
+        let need = n + extra;
+        let cap = self.p.nrows();
+        if need > cap {
+            let cap = need.max(cap + cap / 4);
+            let mut p = DMatrix::zeros(cap, cap);
+            p.view_mut((0, 0), (n, n))
+                .copy_from(&self.p.view((0, 0), (n, n)));
+            self.p = p;
+        }
+        let mut u = DMatrix::zeros(need, self.u.ncols());
+        u.view_mut((0, 0), (n, self.k))
+            .copy_from(&self.u.columns(0, self.k));
+        self.u = u;
+        self.fresh = true;
+    }
+
+    /// The covariance's block at (`r`, `c`), `h` × `w`: `p`'s less the deferred updates'.
+    fn block(&self, r: usize, c: usize, h: usize, w: usize) -> DMatrix<f64> {
+        let mut b = self.p.view((r, c), (h, w)).clone_owned();
+        let u = self.u.columns(0, self.k);
+        b.gemm(-1.0, &u.rows(r, h), &u.rows(c, w).transpose(), 1.0);
+        b
+    }
+
+    /// A 6 × 6 diagonal block of the covariance at `o`.
+    fn block6(&self, o: usize) -> Matrix6<f64> {
+        let b = self.block(o, o, LANDMARK_DIM, LANDMARK_DIM);
+        Matrix6::from_column_slice(b.as_slice())
+    }
+
     fn add_landmark(&mut self, key: MapKey, pose: Pose, size_m: f64) -> usize {
         let n = self.dim();
-        let mut p = DMatrix::zeros(n + LANDMARK_DIM, n + LANDMARK_DIM);
-        p.view_mut((0, 0), (n, n)).copy_from(&self.p);
+        self.reserve(LANDMARK_DIM);
         for (i, info) in NEW_LANDMARK_INFO.iter().enumerate() {
-            p[(n + i, n + i)] = 1.0 / info;
+            self.p[(n + i, n + i)] = 1.0 / info;
         }
-        self.p = p;
         self.landmarks.add(key, pose, size_m)
     }
 
+    /// The Kalman update by the stack: with P Hᵀ over H's ranges only (`p`'s columns less the
+    /// deferred updates' U (Uᵀ Hᵀ)), S = H P Hᵀ + R = C Cᵀ and W = P Hᵀ C⁻ᵀ, δ = W C⁻¹ r and
+    /// P ← P − W Wᵀ, deferred: W joins U, and U is subtracted from `p` (the lower triangle,
+    /// mirrored) first when it has no room for W. O(n² m / 2) for m rows in all, and
+    /// O(n (k + m) m) here for k deferred columns; forming P Hᵀ with a dense H was another
+    /// O(n² m), and a pass over `p` per update was bound by memory.
     fn apply(&mut self, st: &Stack) {
         if st.r.is_empty() {
             return;
         }
-        let pht = &self.p * st.h.transpose();
-        let mut s = &st.h * &pht;
-        for i in 0..st.var.len() {
+        let n = self.dim();
+        let m = st.r.len();
+        let mut pht = DMatrix::zeros(n, m);
+        for &(o, w, c) in &st.ranges {
+            pht.gemm(
+                1.0,
+                &self.p.view((0, o), (n, w)),
+                &st.h.columns(c, w).transpose(),
+                1.0,
+            );
+        }
+        let k = self.k;
+        if k > 0 {
+            let u = self.u.columns(0, k);
+            let mut uth = DMatrix::zeros(k, m);
+            for &(o, w, c) in &st.ranges {
+                uth.gemm(
+                    1.0,
+                    &u.rows(o, w).transpose(),
+                    &st.h.columns(c, w).transpose(),
+                    1.0,
+                );
+            }
+            pht.gemm(-1.0, &u, &uth, 1.0);
+        }
+        let mut s = DMatrix::zeros(m, m);
+        for &(o, w, c) in &st.ranges {
+            s.gemm(1.0, &st.h.columns(c, w), &pht.rows(o, w), 1.0);
+        }
+        for i in 0..m {
             s[(i, i)] += st.var[i];
         }
         let Some(chol) = s.cholesky() else {
             self.failures += 1;
             return;
         };
-        let k = chol.solve(&pht.transpose()).transpose();
-        let delta = &k * &st.r;
-        self.p -= &k * pht.transpose();
-        self.p = (&self.p + self.p.transpose()) * 0.5;
+        let Some(c_inv) = chol.l().solve_lower_triangular(&DMatrix::identity(m, m)) else {
+            self.failures += 1;
+            return;
+        };
+        if self.k + m > self.u.ncols() {
+            self.flush();
+            if m > self.u.ncols() {
+                self.u = DMatrix::zeros(n, m);
+            }
+        }
+        // W = P Hᵀ C⁻ᵀ into U's next m columns; δ = W C⁻¹ r.
+        let mut w = self.u.columns_mut(self.k, m);
+        w.gemm(1.0, &pht, &c_inv.transpose(), 0.0);
+        let delta = &w * (c_inv * &st.r);
+        self.k += m;
+        if self.fresh {
+            self.flush();
+        }
         self.retract(&delta);
     }
 
@@ -205,6 +353,12 @@ impl Backend for Ekf {
         let o = self.robot_offset();
         let phi = DMatrix::from_column_slice(ROBOT_DIM, ROBOT_DIM, motion.phi.as_slice());
         let q = DMatrix::from_column_slice(ROBOT_DIM, ROBOT_DIM, motion.q.as_slice());
+        // P = p − U Uᵀ moves to T P Tᵀ + Q (T: Φ on the robot's block): p to T p Tᵀ + Q and U
+        // to T U, Φ on U's robot rows.
+        if self.k > 0 {
+            let ux = &phi * self.u.view((o, 0), (ROBOT_DIM, self.k));
+            self.u.view_mut((o, 0), (ROBOT_DIM, self.k)).copy_from(&ux);
+        }
         let pxx = self.p.view((o, o), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
         let new_xx = &phi * pxx * phi.transpose() + q;
         self.p
@@ -249,18 +403,21 @@ impl Backend for Ekf {
                 rows.push((s, lin));
             }
         }
-        let n = self.dim();
         let ro = self.robot_offset();
-        let m = 8 * rows.len();
-        let mut st = Stack {
-            h: DMatrix::zeros(m, n),
-            r: DVector::zeros(m),
-            var: DVector::from_element(m, noise.corner_px.powi(2)),
-        };
+        let mut ranges = vec![(ro, ROBOT_DIM)];
+        ranges.extend(
+            rows.iter()
+                .map(|(s, _)| (self.landmark_offset(*s), LANDMARK_DIM)),
+        );
+        ranges.sort_unstable();
+        ranges.dedup();
+        let mut st = Stack::zeros(&ranges, 8 * rows.len(), noise.corner_px.powi(2));
+        let cr = st.column(ro);
         for (k, (s, lin)) in rows.iter().enumerate() {
-            st.h.view_mut((8 * k, ro), (8, ROBOT_DIM))
+            st.h.view_mut((8 * k, cr), (8, ROBOT_DIM))
                 .copy_from(&lin.h_robot);
-            st.h.view_mut((8 * k, self.landmark_offset(*s)), (8, LANDMARK_DIM))
+            let cl = st.column(self.landmark_offset(*s));
+            st.h.view_mut((8 * k, cl), (8, LANDMARK_DIM))
                 .copy_from(&lin.h_landmark);
             st.r.rows_mut(8 * k, 8).copy_from(&lin.residual);
         }
@@ -269,22 +426,24 @@ impl Backend for Ekf {
 
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise) {
         let (r, h) = linearise_depth(&self.navs[self.active], depth_m);
-        let mut st = Stack {
-            h: DMatrix::zeros(1, self.dim()),
-            r: DVector::from_element(1, r),
-            var: DVector::from_element(1, noise.depth_m.powi(2)),
-        };
-        st.h.view_mut((0, self.robot_offset()), (1, ROBOT_DIM))
-            .copy_from(&h);
+        let mut st = Stack::zeros(
+            &[(self.robot_offset(), ROBOT_DIM)],
+            1,
+            noise.depth_m.powi(2),
+        );
+        st.h.copy_from(&h);
+        st.r[0] = r;
         self.apply(&st);
     }
 
     fn pose_covariance(&mut self) -> Matrix6<f64> {
         let o = self.robot_offset();
-        Matrix6::from_fn(|i, j| self.p[(o + POSE_IDX[i], o + POSE_IDX[j])])
+        let b = self.block(o, o, ROBOT_DIM, ROBOT_DIM);
+        Matrix6::from_fn(|i, j| b[(POSE_IDX[i], POSE_IDX[j])])
     }
 
     fn landmarks(&mut self) -> Vec<(MapKey, Pose, Matrix6<f64>)> {
+        self.flush();
         (0..self.landmarks.len())
             .map(|s| {
                 let o = self.landmark_offset(s);
@@ -341,18 +500,13 @@ impl Backend for Ekf {
 
     fn joint_marginals(&mut self, keys: &[MapKey]) -> JointMarginals {
         let ro = self.robot_offset();
-        let robot = self.p.view((ro, ro), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let robot = self.block(ro, ro, ROBOT_DIM, ROBOT_DIM);
         let landmarks = keys
             .iter()
             .filter_map(|&k| self.landmarks.index_of(k))
             .map(|s| {
                 let o = self.landmark_offset(s);
-                (
-                    Matrix6::from_fn(|i, j| self.p[(o + i, o + j)]),
-                    self.p
-                        .view((ro, o), (ROBOT_DIM, LANDMARK_DIM))
-                        .clone_owned(),
-                )
+                (self.block6(o), self.block(ro, o, ROBOT_DIM, LANDMARK_DIM))
             })
             .collect();
         JointMarginals { robot, landmarks }
@@ -368,13 +522,15 @@ impl Backend for Ekf {
         // Information form Ω' = Ω + Hᵀ Λ H with H selecting the landmark position, in
         // covariance form without inverting Λ (it may be indefinite):
         // P' = P − P Hᵀ Λ (I + H P Hᵀ Λ)⁻¹ H P, μ' = μ + P' Hᵀ Λ (z − H μ).
+        self.flush();
         for f in fusions {
             let Some(s) = self.landmarks.index_of(f.key) else {
                 continue;
             };
             let o = self.landmark_offset(s);
             let lambda = DMatrix::from_column_slice(3, 3, f.information.as_slice());
-            let pht = self.p.columns(o, 3).clone_owned();
+            let n = self.dim();
+            let pht = self.p.view((0, o), (n, 3)).clone_owned();
             let hpht = pht.rows(o, 3).clone_owned();
             let m = DMatrix::identity(3, 3) + &hpht * &lambda;
             let Some(m_inv) = m.try_inverse() else {
@@ -385,8 +541,12 @@ impl Backend for Ekf {
             let r = f.position - self.landmarks.mean(s).translation;
             let r = DVector::from_column_slice(r.as_slice());
             let delta = &gain * &r;
-            self.p -= &gain * pht.transpose();
-            self.p = (&self.p + self.p.transpose()) * 0.5;
+            // The downdate P Hᵀ Λ M⁻¹ H P is symmetric: its lower triangle, mirrored.
+            sub_symmetric_product(
+                &mut self.p,
+                MatRef::from_column_major_slice(gain.as_slice(), n, 3),
+                MatRef::from_column_major_slice(pht.as_slice(), n, 3),
+            );
             self.retract(&delta);
         }
     }
@@ -397,19 +557,18 @@ impl Ekf {
     pub fn insert_prior_landmarks(&mut self, landmarks: &[(MapKey, Pose, f64)]) {
         let n = self.dim();
         let m = n + LANDMARK_DIM * landmarks.len();
-        let mut p = DMatrix::zeros(m, m);
-        p.view_mut((0, 0), (n, n)).copy_from(&self.p);
+        self.reserve(m - n);
         for i in n..m {
-            p[(i, i)] = 1.0 / NEW_LANDMARK_INFO[(i - n) % LANDMARK_DIM];
+            self.p[(i, i)] = 1.0 / NEW_LANDMARK_INFO[(i - n) % LANDMARK_DIM];
         }
-        self.p = p;
         for &(key, pose, size_m) in landmarks {
             self.landmarks.add(key, pose, size_m);
         }
     }
 
-    /// The full covariance (tests compare it with the SEIF's).
-    pub fn covariance(&self) -> &DMatrix<f64> {
-        &self.p
+    /// The full covariance, deferred updates included (tests compare it with the SEIF's).
+    pub fn covariance(&self) -> DMatrix<f64> {
+        let n = self.dim();
+        self.block(0, 0, n, n)
     }
 }

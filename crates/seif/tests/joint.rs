@@ -152,7 +152,7 @@ fn the_formation_factor_is_the_gaussian_update_of_the_relative_position() {
         let mut motion = nekton_seif::imu::Motion::identity();
         motion.phi[(0, 3)] = 0.5;
         motion.phi[(1, 0)] = 0.25;
-        let before = joint.covariance().clone();
+        let before = joint.covariance();
         joint.select(moving);
         let nav = *joint.nav();
         joint.predict(nav, &motion);
@@ -161,15 +161,16 @@ fn the_formation_factor_is_the_gaussian_update_of_the_relative_position() {
             .view((15 * moving, 15 * other), (15, 15))
             .clone_owned();
         let want = &phi * cross;
-        let got = joint.covariance().view((15 * moving, 15 * other), (15, 15));
+        let after = joint.covariance();
+        let got = after.view((15 * moving, 15 * other), (15, 15));
         assert!((got - &want).abs().max() < 1e-12, "robot {moving} moved");
         assert!(want.abs().max() > 1e-3, "the factor correlated the robots");
-        let sym = joint.covariance().view((15 * other, 15 * moving), (15, 15));
+        let sym = after.view((15 * other, 15 * moving), (15, 15));
         assert!((sym - want.transpose()).abs().max() < 1e-12);
     }
     // An unknown robot or a robot with itself changes nothing.
-    let before = joint.covariance().clone();
+    let before = joint.covariance();
     joint.relative_position(0, 0, offset, &info);
     joint.relative_position(0, 7, offset, &info);
-    assert_eq!(joint.covariance(), &before);
+    assert_eq!(joint.covariance(), before);
 }

@@ -108,19 +108,19 @@ fn mirror_lower_strided(s: &mut [f64], n: usize, ld: usize) {
         let jn = TILE.min(n - j0);
         for i0 in (0..=j0).step_by(TILE) {
             let im = TILE.min(n - i0);
-            // tile[c][r] = entry (j0 + r, i0 + c) of the lower triangle's tile.
-            for (c, col) in tile.iter_mut().enumerate().take(im) {
+            // tile[r][c] = entry (j0 + r, i0 + c) of the lower triangle's tile.
+            for c in 0..im {
                 let at = (i0 + c) * ld + j0;
-                col[..jn].copy_from_slice(&s[at..at + jn]);
+                for (row, &v) in tile.iter_mut().zip(&s[at..at + jn]) {
+                    row[c] = v;
+                }
             }
-            for r in 0..jn {
+            for (r, row) in tile.iter().enumerate().take(jn) {
                 let j = j0 + r;
                 let at = j * ld + i0;
                 // Column j's entries strictly above the diagonal: rows i0 ≤ i < j.
                 let len = im.min(j.saturating_sub(i0));
-                for (c, dst) in s[at..at + len].iter_mut().enumerate() {
-                    *dst = tile[c][r];
-                }
+                s[at..at + len].copy_from_slice(&row[..len]);
             }
         }
     }

@@ -93,51 +93,24 @@ impl Llt {
 
 /// Copies a square matrix's lower triangle onto its upper one (exactly symmetric after).
 fn mirror_lower(m: &mut DMatrix<f64>) {
-    let n = m.nrows();
-    mirror_lower_strided(m.as_mut_slice(), n, n);
-}
-
-/// [`mirror_lower`] on the n × n matrix held column-major in `s` with leading dimension `ld`,
-/// in square tiles: each tile of the lower triangle is read column by column and written to
-/// the upper one column by column, so both stay contiguous (the dense EKF mirrors its whole
-/// covariance, where reading a row at a time missed the cache on every entry).
-fn mirror_lower_strided(s: &mut [f64], n: usize, ld: usize) {
-    const TILE: usize = 32;
-    let mut tile = [[0.0f64; TILE]; TILE];
-    for j0 in (0..n).step_by(TILE) {
-        let jn = TILE.min(n - j0);
-        for i0 in (0..=j0).step_by(TILE) {
-            let im = TILE.min(n - i0);
-            // tile[r][c] = entry (j0 + r, i0 + c) of the lower triangle's tile.
-            for c in 0..im {
-                let at = (i0 + c) * ld + j0;
-                for (row, &v) in tile.iter_mut().zip(&s[at..at + jn]) {
-                    row[c] = v;
-                }
-            }
-            for (r, row) in tile.iter().enumerate().take(jn) {
-                let j = j0 + r;
-                let at = j * ld + i0;
-                // Column j's entries strictly above the diagonal: rows i0 ≤ i < j.
-                let len = im.min(j.saturating_sub(i0));
-                s[at..at + len].copy_from_slice(&row[..len]);
-            }
+    for j in 0..m.ncols() {
+        for i in 0..j {
+            m[(i, j)] = m[(j, i)];
         }
     }
 }
 
-/// P ← P − A Bᵀ on P's top-left n × n block (n: A's and B's rows) for a product known to be
-/// symmetric (A Bᵀ = B Aᵀ in exact arithmetic, as W Wᵀ): its lower triangle by one triangular
-/// product (half the multiplications of the whole), mirrored, so the block is exactly
-/// symmetric after. P may be larger than n × n (the EKF keeps room to grow); the rest is not
-/// touched.
-pub(crate) fn sub_symmetric_product(p: &mut DMatrix<f64>, a: MatRef<'_, f64>, b: MatRef<'_, f64>) {
+/// The lower triangle of P's top-left n × n block (n: A's and B's rows) ← it − A Bᵀ's, for a
+/// product known to be symmetric (A Bᵀ = B Aᵀ in exact arithmetic, as W Wᵀ): one triangular
+/// product, half the multiplications of the whole. Nothing else of P is touched (the dense
+/// EKF keeps only the lower triangle, and room to grow beyond the block).
+pub(crate) fn sub_lower_product(p: &mut DMatrix<f64>, a: MatRef<'_, f64>, b: MatRef<'_, f64>) {
     use faer::linalg::matmul::triangular::{self, BlockStructure};
     let (n, k) = (a.nrows(), a.ncols());
     let ld = p.nrows();
     assert!(
         (b.nrows(), b.ncols()) == (n, k) && ld >= n && p.ncols() >= n,
-        "sub_symmetric_product: P {}x{}, A {n}x{k}, B {}x{}",
+        "sub_lower_product: P {}x{}, A {n}x{k}, B {}x{}",
         p.nrows(),
         p.ncols(),
         b.nrows(),
@@ -157,7 +130,6 @@ pub(crate) fn sub_symmetric_product(p: &mut DMatrix<f64>, a: MatRef<'_, f64>, b:
         -1.0,
         Par::Seq,
     );
-    mirror_lower_strided(p.as_mut_slice(), n, ld);
 }
 
 /// S + S M S for symmetric S and M (n × n), exactly symmetric: L = S M by one product, then only the
@@ -250,63 +222,47 @@ mod tests {
     }
 
     #[test]
-    fn the_symmetric_downdate_equals_its_dense_product() {
-        let w_of = |n: usize, k: usize, s: usize| {
-            DMatrix::from_fn(n, k, |i, j| ((i * 5 + j * 11 + s) % 13) as f64 * 0.05 - 0.3)
+    fn the_lower_downdate_equals_its_dense_product_and_touches_nothing_else() {
+        let w_of = |n: usize, k: usize| {
+            DMatrix::from_fn(n, k, |i, j| ((i * 5 + j * 11) % 13) as f64 * 0.05 - 0.3)
+        };
+        let lower_equal = |got: &DMatrix<f64>, want: &DMatrix<f64>, n: usize| {
+            let mut e = 0.0f64;
+            for j in 0..n {
+                for i in j..n {
+                    e = e.max((got[(i, j)] - want[(i, j)]).abs());
+                }
+            }
+            e <= 1e-12 * want.norm()
         };
         for (n, k) in [(1, 1), (5, 8), (40, 1), (97, 24), (130, 33)] {
             let p = spd(n);
-            let w = w_of(n, k, 0);
-            let want = &p - &w * w.transpose();
-            let mut got = p.clone();
-            sub_symmetric_product(&mut got, r(&w), r(&w));
-            assert!(
-                (&got - &want).norm() <= 1e-12 * want.norm(),
-                "n = {n}, k = {k}"
-            );
-            assert_eq!(got, got.transpose());
-            // A symmetric A Bᵀ that is not a Gram product: A = W G, B = W for symmetric G.
-            let g = spd(k);
-            let a = &w * &g;
-            let want = &p - &a * w.transpose();
-            let mut got = p.clone();
-            sub_symmetric_product(&mut got, r(&a), r(&w));
-            assert!(
-                (&got - &want).norm() <= 1e-12 * want.norm(),
-                "n = {n}, k = {k}"
-            );
-            assert_eq!(got, got.transpose());
-            // On the top-left block of a larger matrix, which keeps the rest.
-            let mut big = DMatrix::from_element(n + 7, n + 7, 3.5);
-            big.view_mut((0, 0), (n, n)).copy_from(&p);
-            sub_symmetric_product(&mut big, r(&w), r(&w));
-            let want = &p - &w * w.transpose();
-            assert!((big.view((0, 0), (n, n)) - &want).norm() <= 1e-12 * want.norm());
-            let rest = (0..n + 7)
-                .flat_map(|j| (0..n + 7).map(move |i| (i, j)))
-                .filter(|&(i, j)| i >= n || j >= n);
-            for (i, j) in rest {
-                assert_eq!(big[(i, j)], 3.5, "({i}, {j}) of n = {n}");
+            let w = w_of(n, k);
+            // A Gram product, and a symmetric A Bᵀ that is not one: A = W G, B = W, G symmetric.
+            let a = &w * spd(k);
+            for (a, want) in [(&w, &p - &w * w.transpose()), (&a, &p - &a * w.transpose())] {
+                // On the top-left block of a larger matrix with its upper triangle marked.
+                let mut big = DMatrix::from_element(n + 7, n + 7, 3.5);
+                for j in 0..n {
+                    for i in j..n {
+                        big[(i, j)] = p[(i, j)];
+                    }
+                }
+                sub_lower_product(&mut big, r(a), r(&w));
+                assert!(lower_equal(&big, &want, n), "n = {n}, k = {k}");
+                for j in 0..n + 7 {
+                    for i in 0..n + 7 {
+                        if i < j || i >= n || j >= n {
+                            assert_eq!(big[(i, j)], 3.5, "({i}, {j}) of n = {n}");
+                        }
+                    }
+                }
             }
         }
         let mut p = spd(4);
         let none = DMatrix::zeros(4, 0);
-        sub_symmetric_product(&mut p, r(&none), r(&none));
+        sub_lower_product(&mut p, r(&none), r(&none));
         assert_eq!(p, spd(4));
-    }
-
-    #[test]
-    fn the_tiled_mirror_copies_every_lower_entry() {
-        for n in [0, 1, 31, 32, 33, 70] {
-            let mut m = DMatrix::from_fn(n, n, |i, j| (i * 1000 + j) as f64);
-            mirror_lower(&mut m);
-            for j in 0..n {
-                for i in 0..n {
-                    let want = (i.max(j) * 1000 + i.min(j)) as f64;
-                    assert_eq!(m[(i, j)], want, "n = {n} ({i}, {j})");
-                }
-            }
-        }
     }
 
     #[test]

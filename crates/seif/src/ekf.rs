@@ -16,7 +16,7 @@ use nekton_geom::{MapKey, Pose};
 use crate::backend::{
     Backend, JointMarginals, MeasurementNoise, NEW_LANDMARK_INFO, PositionFusion, TagObservation,
 };
-use crate::dense::sub_symmetric_product;
+use crate::dense::sub_lower_product;
 use crate::imu::Motion;
 use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
 use crate::registry::Registry;
@@ -31,28 +31,22 @@ pub struct Ekf {
     /// Landmark index `i` is state slot `i`.
     landmarks: Registry,
     /// The covariance is `p − U Uᵀ` over `p`'s top-left n × n block (n: the state's
-    /// dimension; `p` keeps room for more landmarks, zero outside the block, so that a new
-    /// landmark does not copy it). U, `u`'s first `k` columns (n rows), holds the Kalman
-    /// updates' factors W (P ← P − W Wᵀ) not yet subtracted from `p`, up to `u`'s
-    /// [`DEFERRED_COLUMNS`] columns, so that several updates (a frame's depth and tags, the
-    /// next frames') pass over the n × n block once ([`Ekf::flush`]).
+    /// dimension), of which only the lower triangle is kept (the upper one is never read);
+    /// `p` keeps room for more landmarks, zero outside the block, so that a new landmark does
+    /// not copy it. U, `u`'s first `k` columns (n rows), holds the Kalman updates' factors W
+    /// (P ← P − W Wᵀ) not yet subtracted from `p`: the updates since the last frame (a depth
+    /// reading, the frame's tags) are subtracted in one pass over the triangle at the end of
+    /// the frame ([`Ekf::flush`]), so each frame's time holds its own work.
     p: DMatrix<f64>,
     u: DMatrix<f64>,
     k: usize,
-    /// A landmark was added since the last flush: the next update is flushed at once. Its
-    /// prior variance (10⁴ m²) falls by nine orders in that update, and carried in U, each
-    /// later read of p − U Uᵀ would lose those digits again (on `tiny` the landmarks'
-    /// covariances then departed from the information filter's by 2 · 10⁻⁶ relative; flushed
-    /// at once, by 3 · 10⁻⁸).
-    fresh: bool,
     /// Updates not applied because a factorisation failed ([`Backend::solver_failures`]).
     failures: u64,
 }
 
-/// Columns of deferred updates [`Ekf`] holds before it subtracts them from its covariance:
-/// each pass over the n × n matrix then does at least this many multiply-adds per entry (a
-/// pass per update did 1 for a depth reading, where the pass's memory traffic was the cost).
-pub const DEFERRED_COLUMNS: usize = 128;
+/// Columns [`Ekf`] has room for in its deferred updates before it grows them (a frame's tags
+/// take 8 each, a depth reading 1).
+const DEFERRED_COLUMNS: usize = 64;
 
 /// Rows of a stacked measurement: H over the few ranges of the state it touches (zero
 /// elsewhere), residual, noise variances.
@@ -121,7 +115,6 @@ impl Ekf {
             landmarks: Registry::default(),
             u: DMatrix::zeros(n, DEFERRED_COLUMNS),
             k: 0,
-            fresh: false,
             p,
             failures: 0,
         }
@@ -194,17 +187,22 @@ impl Ekf {
             }
         }
         self.apply(&st);
+        self.flush();
     }
 
-    /// Subtracts the deferred updates from `p` (P ← P − U Uᵀ, exactly symmetric).
+    /// Subtracts the deferred updates from `p`'s lower triangle (P ← P − U Uᵀ).
     fn flush(&mut self) {
         if self.k > 0 {
             let n = self.u.nrows();
             let u = MatRef::from_column_major_slice(&self.u.as_slice()[..n * self.k], n, self.k);
-            sub_symmetric_product(&mut self.p, u, u);
+            sub_lower_product(&mut self.p, u, u);
             self.k = 0;
         }
-        self.fresh = false;
+    }
+
+    /// Entry (i, j) of `p` from its lower triangle.
+    fn sym(&self, i: usize, j: usize) -> f64 {
+        self.p[(i.max(j), i.min(j))]
     }
 
     /// Room for `extra` more state dimensions, zero: `p` grows by a quarter at least when it
@@ -225,12 +223,12 @@ impl Ekf {
         u.view_mut((0, 0), (n, self.k))
             .copy_from(&self.u.columns(0, self.k));
         self.u = u;
-        self.fresh = true;
     }
 
-    /// The covariance's block at (`r`, `c`), `h` × `w`: `p`'s less the deferred updates'.
+    /// The covariance's block at (`r`, `c`), `h` × `w`: `p`'s (from its lower triangle) less
+    /// the deferred updates'.
     fn block(&self, r: usize, c: usize, h: usize, w: usize) -> DMatrix<f64> {
-        let mut b = self.p.view((r, c), (h, w)).clone_owned();
+        let mut b = DMatrix::from_fn(h, w, |i, j| self.sym(r + i, c + j));
         let u = self.u.columns(0, self.k);
         b.gemm(-1.0, &u.rows(r, h), &u.rows(c, w).transpose(), 1.0);
         b
@@ -251,12 +249,30 @@ impl Ekf {
         self.landmarks.add(key, pose, size_m)
     }
 
+    /// P's columns `o..o + w` (n × w) from `p`'s lower triangle, less nothing deferred: rows
+    /// above the range are `p`'s rows `o..o + w` transposed, the diagonal block is mirrored.
+    fn columns(&self, o: usize, w: usize) -> DMatrix<f64> {
+        let n = self.dim();
+        let mut out = DMatrix::zeros(n, w);
+        out.rows_mut(0, o)
+            .copy_from(&self.p.view((o, 0), (w, o)).transpose());
+        for j in 0..w {
+            for i in 0..w {
+                out[(o + i, j)] = self.sym(o + i, o + j);
+            }
+        }
+        let below = n - o - w;
+        out.rows_mut(o + w, below)
+            .copy_from(&self.p.view((o + w, o), (below, w)));
+        out
+    }
+
     /// The Kalman update by the stack: with P Hᵀ over H's ranges only (`p`'s columns less the
     /// deferred updates' U (Uᵀ Hᵀ)), S = H P Hᵀ + R = C Cᵀ and W = P Hᵀ C⁻ᵀ, δ = W C⁻¹ r and
-    /// P ← P − W Wᵀ, deferred: W joins U, and U is subtracted from `p` (the lower triangle,
-    /// mirrored) first when it has no room for W. O(n² m / 2) for m rows in all, and
-    /// O(n (k + m) m) here for k deferred columns; forming P Hᵀ with a dense H was another
-    /// O(n² m), and a pass over `p` per update was bound by memory.
+    /// P ← P − W Wᵀ, deferred: W joins U, subtracted at the end of the frame. O(n² m / 2) for
+    /// m rows in all (the flush), and O(n (k + m) m) here for k deferred columns; forming
+    /// P Hᵀ with a dense H was another O(n² m), and a pass over the whole of `p` per update
+    /// (the depth reading's, with one row) was bound by memory.
     fn apply(&mut self, st: &Stack) {
         if st.r.is_empty() {
             return;
@@ -267,7 +283,7 @@ impl Ekf {
         for &(o, w, c) in &st.ranges {
             pht.gemm(
                 1.0,
-                &self.p.view((0, o), (n, w)),
+                &self.columns(o, w),
                 &st.h.columns(c, w).transpose(),
                 1.0,
             );
@@ -302,19 +318,14 @@ impl Ekf {
             return;
         };
         if self.k + m > self.u.ncols() {
-            self.flush();
-            if m > self.u.ncols() {
-                self.u = DMatrix::zeros(n, m);
-            }
+            let cols = (self.k + m).max(2 * self.u.ncols());
+            self.u.resize_horizontally_mut(cols, 0.0);
         }
         // W = P Hᵀ C⁻ᵀ into U's next m columns; δ = W C⁻¹ r.
         let mut w = self.u.columns_mut(self.k, m);
         w.gemm(1.0, &pht, &c_inv.transpose(), 0.0);
         let delta = &w * (c_inv * &st.r);
         self.k += m;
-        if self.fresh {
-            self.flush();
-        }
         self.retract(&delta);
     }
 
@@ -359,25 +370,24 @@ impl Backend for Ekf {
             let ux = &phi * self.u.view((o, 0), (ROBOT_DIM, self.k));
             self.u.view_mut((o, 0), (ROBOT_DIM, self.k)).copy_from(&ux);
         }
-        let pxx = self.p.view((o, o), (ROBOT_DIM, ROBOT_DIM)).clone_owned();
+        let pxx = DMatrix::from_fn(ROBOT_DIM, ROBOT_DIM, |i, j| self.sym(o + i, o + j));
         let new_xx = &phi * pxx * phi.transpose() + q;
         self.p
             .view_mut((o, o), (ROBOT_DIM, ROBOT_DIM))
             .copy_from(&new_xx);
-        // Cross-covariances with everything else (other robots before, landmarks and later
-        // robots after the block): P_xy ← Φ P_xy.
-        for (start, len) in [(0, o), (o + ROBOT_DIM, n - o - ROBOT_DIM)] {
-            if len == 0 {
-                continue;
-            }
-            let pxy = self.p.view((o, start), (ROBOT_DIM, len)).clone_owned();
-            let new_xy = &phi * pxy;
+        // Cross-covariances with everything else, as the lower triangle holds them: P_xy ←
+        // Φ P_xy for the robots before the block (rows of x), P_yx ← P_yx Φᵀ for the
+        // landmarks and later robots after it (columns of x).
+        if o > 0 {
+            let pxy = &phi * self.p.view((o, 0), (ROBOT_DIM, o));
+            self.p.view_mut((o, 0), (ROBOT_DIM, o)).copy_from(&pxy);
+        }
+        let below = n - o - ROBOT_DIM;
+        if below > 0 {
+            let pyx = self.p.view((o + ROBOT_DIM, o), (below, ROBOT_DIM)) * phi.transpose();
             self.p
-                .view_mut((start, o), (len, ROBOT_DIM))
-                .copy_from(&new_xy.transpose());
-            self.p
-                .view_mut((o, start), (ROBOT_DIM, len))
-                .copy_from(&new_xy);
+                .view_mut((o + ROBOT_DIM, o), (below, ROBOT_DIM))
+                .copy_from(&pyx);
         }
         self.navs[self.active] = nav_next;
     }
@@ -422,9 +432,11 @@ impl Backend for Ekf {
             st.r.rows_mut(8 * k, 8).copy_from(&lin.residual);
         }
         self.apply(&st);
+        self.flush();
     }
 
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise) {
+        // Deferred to the next frame's flush (or the next read that needs `p` whole).
         let (r, h) = linearise_depth(&self.navs[self.active], depth_m);
         let mut st = Stack::zeros(
             &[(self.robot_offset(), ROBOT_DIM)],
@@ -450,7 +462,7 @@ impl Backend for Ekf {
                 (
                     self.landmarks.key(s),
                     *self.landmarks.mean(s),
-                    Matrix6::from_fn(|i, j| self.p[(o + i, o + j)]),
+                    Matrix6::from_fn(|i, j| self.sym(o + i, o + j)),
                 )
             })
             .collect()
@@ -530,7 +542,7 @@ impl Backend for Ekf {
             let o = self.landmark_offset(s);
             let lambda = DMatrix::from_column_slice(3, 3, f.information.as_slice());
             let n = self.dim();
-            let pht = self.p.view((0, o), (n, 3)).clone_owned();
+            let pht = self.columns(o, 3);
             let hpht = pht.rows(o, 3).clone_owned();
             let m = DMatrix::identity(3, 3) + &hpht * &lambda;
             let Some(m_inv) = m.try_inverse() else {
@@ -541,8 +553,8 @@ impl Backend for Ekf {
             let r = f.position - self.landmarks.mean(s).translation;
             let r = DVector::from_column_slice(r.as_slice());
             let delta = &gain * &r;
-            // The downdate P Hᵀ Λ M⁻¹ H P is symmetric: its lower triangle, mirrored.
-            sub_symmetric_product(
+            // The downdate P Hᵀ Λ M⁻¹ H P is symmetric: its lower triangle.
+            sub_lower_product(
                 &mut self.p,
                 MatRef::from_column_major_slice(gain.as_slice(), n, 3),
                 MatRef::from_column_major_slice(pht.as_slice(), n, 3),

@@ -40,6 +40,10 @@ pub struct Ekf {
     p: DMatrix<f64>,
     u: DMatrix<f64>,
     k: usize,
+    /// Passes over `p` ([`Ekf::flush`]s that subtracted something) and reallocations of it:
+    /// the costs a test pins without a clock.
+    passes: u64,
+    growths: u64,
     /// Updates not applied because a factorisation failed ([`Backend::solver_failures`]).
     failures: u64,
 }
@@ -115,9 +119,22 @@ impl Ekf {
             landmarks: Registry::default(),
             u: DMatrix::zeros(n, DEFERRED_COLUMNS),
             k: 0,
+            passes: 0,
+            growths: 0,
             p,
             failures: 0,
         }
+    }
+
+    /// Passes over the n × n covariance so far (one per frame: a frame's updates are
+    /// subtracted together).
+    pub fn passes(&self) -> u64 {
+        self.passes
+    }
+
+    /// Times the covariance's storage was reallocated so far (O(log n) as the map grows).
+    pub fn growths(&self) -> u64 {
+        self.growths
     }
 
     /// Number of robots in the state.
@@ -197,6 +214,7 @@ impl Ekf {
             let u = MatRef::from_column_major_slice(&self.u.as_slice()[..n * self.k], n, self.k);
             sub_lower_product(&mut self.p, u, u);
             self.k = 0;
+            self.passes += 1;
         }
     }
 
@@ -218,6 +236,7 @@ impl Ekf {
             p.view_mut((0, 0), (n, n))
                 .copy_from(&self.p.view((0, 0), (n, n)));
             self.p = p;
+            self.growths += 1;
         }
         let mut u = DMatrix::zeros(need, self.u.ncols());
         u.view_mut((0, 0), (n, self.k))

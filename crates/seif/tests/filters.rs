@@ -204,3 +204,48 @@ fn an_imu_gap_is_bridged_and_no_detections_still_dead_reckons() {
         "dead reckoning: rmse {rmse}, NEES {nees}"
     );
 }
+
+/// The dense EKF's costs without a clock: one pass over its covariance per frame (the depth
+/// reading before a frame and the frame's tags are subtracted together), and its storage
+/// reallocated O(log n) times as the map grows, not once per landmark.
+#[test]
+fn the_ekf_passes_over_its_covariance_once_a_frame_and_rarely_grows_it() {
+    let s = scenario("two-auvs", 1);
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    let mut e = ekf(&i);
+    let rep = run(&mut e, &i);
+    let frames = rep.frames.len() as u64;
+    let tagged = i
+        .frames
+        .iter()
+        .filter(|f| !f.observations.is_empty())
+        .count() as u64;
+    assert!(tagged > 100, "{tagged} frames with tags");
+    assert!(
+        e.passes() >= tagged && e.passes() <= frames,
+        "{} passes over {frames} frames ({tagged} with tags)",
+        e.passes()
+    );
+    // A thousand landmarks more, one at a time (as imports arrive), with the covariance kept.
+    let before = e.covariance();
+    let (grown, n0) = (e.growths(), before.nrows());
+    let far = nekton_geom::Pose::new(
+        nalgebra::UnitQuaternion::identity(),
+        nalgebra::Vector3::new(5.0, 5.0, -9.0),
+    );
+    for k in 0..1000 {
+        e.add_landmark_prior(nekton_geom::MapKey(100_000 + k), far, 0.25);
+    }
+    let after = e.covariance();
+    let n = after.nrows();
+    assert_eq!(n, n0 + 6 * 1000);
+    assert_eq!(after.view((0, 0), (n0, n0)), before);
+    assert!(after.view((n0, 0), (n - n0, n0)).iter().all(|&v| v == 0.0));
+    let bound = 1.0 + (n as f64 / n0 as f64).ln() / 1.25f64.ln();
+    let growths = e.growths() - grown;
+    assert!(
+        (growths as f64) <= bound,
+        "{growths} reallocations for 1 000 landmarks (bound {bound:.1})"
+    );
+}

@@ -3,7 +3,8 @@
 //! per-frame solves (100–250 dimensions), where nalgebra's unblocked factorisation was the
 //! largest single cost of a team run (docs/seif.md, "Cost per frame"). One thread because
 //! the callers already run one robot per thread, and so that the result does not depend on
-//! the thread count.
+//! the thread count. Also the dense EKF's downdate of its covariance on one triangle
+//! ([`sub_lower_product`]).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;

@@ -268,8 +268,9 @@ impl Ekf {
         self.landmarks.add(key, pose, size_m)
     }
 
-    /// P's columns `o..o + w` (n × w) from `p`'s lower triangle, less nothing deferred: rows
-    /// above the range are `p`'s rows `o..o + w` transposed, the diagonal block is mirrored.
+    /// `p`'s columns `o..o + w` (n × w, the deferred updates not subtracted) from its lower
+    /// triangle: the rows above the range are `p`'s rows `o..o + w` transposed, the diagonal
+    /// block is mirrored.
     fn columns(&self, o: usize, w: usize) -> DMatrix<f64> {
         let n = self.dim();
         let mut out = DMatrix::zeros(n, w);

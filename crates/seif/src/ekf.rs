@@ -482,7 +482,7 @@ impl Backend for Ekf {
                 (
                     self.landmarks.key(s),
                     *self.landmarks.mean(s),
-                    Matrix6::from_fn(|i, j| self.sym(o + i, o + j)),
+                    self.block6(o),
                 )
             })
             .collect()

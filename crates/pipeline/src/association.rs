@@ -237,7 +237,8 @@ pub enum FilterRole {
 
 /// Sweeps per frame of a SEIF own-map filter's relaxation (the navigation filter's default is
 /// 2). An own-map filter is read only by its summaries, each an exact solve of its whole state
-/// (mean and every marginal, every `summary_period`: 5 s, 50 frames), so its per-frame means
+/// (mean and every marginal, every `summary_period`: 5 s, 50 frames, for a map of up to 500
+/// landmarks, up to 20 s for a larger one: `TeamConfig::summary_period_for`), so its per-frame means
 /// serve only its own linearisation and sparsification; the propagating sweeps, which carry a
 /// frame's update into the rest of the map, are left to that solve. A SEIF frame relaxes before
 /// and after sparsification; with one sweep the second is skipped (its right-hand side is

@@ -51,8 +51,14 @@ pub struct TeamConfig {
     pub known_frames: Option<Vec<Pose>>,
     /// Alignment and gating settings.
     pub align: AlignConfig,
-    /// How often a robot recomputes its own summary, ns.
+    /// How often a robot recomputes its own summary, ns, while its own map holds at most
+    /// `summary_landmarks` landmarks; beyond, the period grows with the map
+    /// ([`TeamConfig::summary_period_for`]).
     pub summary_period_ns: u64,
+    /// The own-map size up to which summaries come every `summary_period_ns`.
+    pub summary_landmarks: usize,
+    /// The longest summary period, ns.
+    pub max_summary_period_ns: u64,
     /// A robot addresses neighbours whose link strength is at least this.
     pub min_strength: f64,
     /// Landmarks whose position standard deviation exceeds this are not sent, metres.
@@ -72,6 +78,29 @@ pub struct TeamConfig {
     pub seed: u64,
 }
 
+impl TeamConfig {
+    /// The summary period of a robot whose last summary read `landmarks` own landmarks:
+    /// `summary_period_ns` up to `summary_landmarks`, then in proportion to the map, at most
+    /// `max_summary_period_ns`. A summary is an exact solve of the own map, O(map); with its
+    /// period in proportion to the map, the summaries' cost per second of mission stays that
+    /// of a `summary_landmarks` map however large the map grows (docs/seif.md, "Merge slots"),
+    /// while the modem (150 B/s, about 5 entries a second) sends a small part of a large
+    /// summary before the next one replaces it anyway.
+    pub fn summary_period_for(&self, landmarks: usize) -> u64 {
+        let scale = landmarks as f64 / self.summary_landmarks.max(1) as f64;
+        if scale <= 1.0 {
+            return self.summary_period_ns;
+        }
+        // Rounded down to whole nanoseconds, and capped: the intent.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let scaled = (self.summary_period_ns as f64 * scale) as u64;
+        scaled.clamp(
+            self.summary_period_ns,
+            self.max_summary_period_ns.max(self.summary_period_ns),
+        )
+    }
+}
+
 impl Default for TeamConfig {
     fn default() -> Self {
         Self {
@@ -81,6 +110,8 @@ impl Default for TeamConfig {
             known_frames: None,
             align: AlignConfig::default(),
             summary_period_ns: 5_000_000_000,
+            summary_landmarks: 500,
+            max_summary_period_ns: 20_000_000_000,
             min_strength: 0.05,
             max_sigma_m: 1.0,
             fusion_sigma_m: 0.05,
@@ -410,6 +441,8 @@ struct RobotState {
     version: u32,
     credit: f64,
     last_summary_ns: Option<u64>,
+    /// Landmarks the last summary read (its own map's size then).
+    last_summary_landmarks: usize,
     next_neighbour: usize,
 }
 
@@ -509,14 +542,7 @@ impl Team {
             .map_or(1.0, |t| slot.t_ns.saturating_sub(t) as f64 * 1e-9);
         self.last_slot_ns = Some(slot.t_ns);
         // The own maps due (an exact solve each) are read in parallel, stored in robot order.
-        let due: Vec<bool> = self
-            .robots()
-            .map(|i| {
-                self.robots[i]
-                    .last_summary_ns
-                    .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_ns)
-            })
-            .collect();
+        let due: Vec<bool> = self.robots().map(|i| self.summary_due(i, slot)).collect();
         self.stats.summaries += due.iter().filter(|&&d| d).count();
         let maps: Vec<Option<Vec<MapEntry>>> = members
             .par_iter_mut()
@@ -567,6 +593,15 @@ impl Team {
         self.slot_index += 1;
     }
 
+    /// Whether robot `i` reads its own map for a summary at `slot`: at its first slot, then
+    /// once the period its last summary's size asks for has passed
+    /// ([`TeamConfig::summary_period_for`]).
+    fn summary_due(&self, i: RobotIndex, slot: &Slot) -> bool {
+        let r = &self.robots[i];
+        r.last_summary_ns
+            .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_for(r.last_summary_landmarks))
+    }
+
     /// Robot `me`'s first half of a slot when each robot runs apart (one process per robot,
     /// `nekton node`): its summary refreshed when due and the packets it sends, returned for
     /// the transport to carry. [`Team::node_receive`] is the second half. Calling
@@ -582,9 +617,7 @@ impl Team {
             .last_slot_ns
             .map_or(1.0, |t| slot.t_ns.saturating_sub(t) as f64 * 1e-9);
         self.last_slot_ns = Some(slot.t_ns);
-        let due = self.robots[me]
-            .last_summary_ns
-            .is_none_or(|t| slot.t_ns >= t + self.cfg.summary_period_ns);
+        let due = self.summary_due(me, slot);
         if due {
             self.stats.summaries += 1;
             let map = member.own_map();

@@ -22,6 +22,7 @@ impl Team {
     pub(super) fn refresh_summary(&mut self, i: RobotIndex, t_ns: u64, own_map: Vec<MapEntry>) {
         let r = &mut self.robots[i];
         r.last_summary_ns = Some(t_ns);
+        r.last_summary_landmarks = own_map.len();
         r.version += 1;
         let version = r.version;
         for e in own_map {

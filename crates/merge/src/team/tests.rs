@@ -30,6 +30,8 @@ struct Fake {
     alive: bool,
     /// How often its navigation map was read exactly (a solve in a real filter).
     nav_reads: usize,
+    /// How often its own map was read for a summary (a solve in a real filter).
+    own_reads: usize,
     /// Whether its map "as the filter stands" ([`Member::nav_map_latest`]) is scrambled (so
     /// a screen on it fails while the exact map would align).
     stale: bool,
@@ -62,6 +64,7 @@ impl Fake {
 
 impl Member for Fake {
     fn own_map(&mut self) -> Vec<MapEntry> {
+        self.own_reads += 1;
         if self.alive {
             self.own.clone()
         } else {
@@ -168,6 +171,7 @@ fn world(
                 next,
                 alive: true,
                 nav_reads: 0,
+                own_reads: 0,
                 stale: false,
             }
         })
@@ -264,6 +268,7 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
             next: f.next,
             alive: true,
             nav_reads: 0,
+            own_reads: 0,
             stale: false,
         })
         .collect();
@@ -867,4 +872,88 @@ fn robots_run_apart_give_what_one_team_gives() {
     let kept: usize = parts[..2].iter().map(|p| p.merges.len()).sum();
     assert_eq!(without.merges.len(), kept);
     assert!(kept < team.merges.len(), "robot 2 aligned nothing");
+}
+
+/// The summary period grows with the own map beyond `summary_landmarks`, in proportion, up to
+/// its cap; below, it is `summary_period_ns`.
+#[test]
+fn the_summary_period_grows_in_proportion_to_the_own_map_up_to_its_cap() {
+    let cfg = TeamConfig {
+        summary_period_ns: 5_000_000_000,
+        summary_landmarks: 500,
+        max_summary_period_ns: 20_000_000_000,
+        ..TeamConfig::default()
+    };
+    assert_eq!(cfg.summary_period_for(0), 5_000_000_000);
+    assert_eq!(cfg.summary_period_for(500), 5_000_000_000);
+    assert_eq!(cfg.summary_period_for(1000), 10_000_000_000);
+    assert_eq!(cfg.summary_period_for(1500), 15_000_000_000);
+    assert_eq!(cfg.summary_period_for(4000), 20_000_000_000);
+    assert_eq!(cfg.summary_period_for(usize::MAX), 20_000_000_000);
+    let mut last = 0;
+    for n in (0..5000).step_by(37) {
+        let p = cfg.summary_period_for(n);
+        assert!(p >= last, "{n} landmarks: {p} ns after {last} ns");
+        last = p;
+    }
+    // A cap below the base period leaves the base period.
+    let capped = TeamConfig {
+        max_summary_period_ns: 1,
+        ..cfg
+    };
+    assert_eq!(capped.summary_period_for(4000), 5_000_000_000);
+}
+
+/// In a team, each robot reads its own map as often as its own map's size asks: a robot with
+/// 3 000 landmarks every 15 s (at 1 000 landmarks a period of 5 s), one with a few dozen every
+/// 5 s, on the same slots; and a robot run apart (`nekton node`) reads as often.
+#[test]
+fn a_large_own_map_is_summarised_less_often_than_a_small_one() {
+    let frames = [frame(0.0, 0.0, 0.0), frame(1.0, 0.0, 5.0)];
+    let (mut fakes, _) = world(11, 3000, &[[0.0, 0.0], [0.0, 0.0]], 40.0, &frames);
+    // Robot 1 keeps only its first 40 landmarks.
+    fakes[1].own.truncate(40);
+    fakes[1].truth.truncate(40);
+    let cfg = TeamConfig {
+        summary_period_ns: 5_000_000_000,
+        summary_landmarks: 1000,
+        max_summary_period_ns: 20_000_000_000,
+        ..TeamConfig::default()
+    };
+    let topo = topology(2, 61, &|_, _, _| Some(true));
+    let mut team = Team::new(2, cfg.clone());
+    run(&mut team, &topo, &mut fakes, None);
+    assert!(
+        fakes[0].own.len() > 2500,
+        "{} landmarks",
+        fakes[0].own.len()
+    );
+    // Slots at 0..=60 s: the large map at 0, 15, 30, 45 and 60 s (its first read is at
+    // 3 000 landmarks already), the small one every 5 s.
+    assert_eq!(fakes[0].own_reads, 5);
+    assert_eq!(fakes[1].own_reads, 13);
+    assert_eq!(team.stats.summaries, 18);
+
+    // The same robots, each on a team of its own (one process per robot).
+    let (mut apart, _) = world(11, 3000, &[[0.0, 0.0], [0.0, 0.0]], 40.0, &frames);
+    apart[1].own.truncate(40);
+    apart[1].truth.truncate(40);
+    let mut teams: Vec<Team> = (0..2).map(|_| Team::new(2, cfg.clone())).collect();
+    for slot in &topo.slots {
+        let mut out = Vec::new();
+        for (i, (t, f)) in teams.iter_mut().zip(apart.iter_mut()).enumerate() {
+            out.push(t.node_send(robot(i), slot, f));
+        }
+        for (i, (t, f)) in teams.iter_mut().zip(apart.iter_mut()).enumerate() {
+            let arrived: Vec<Vec<u8>> = out
+                .iter()
+                .flatten()
+                .filter(|p| p.to == robot(i) && p.delivered)
+                .map(|p| p.bytes.clone())
+                .collect();
+            t.node_receive(robot(i), slot, f, &arrived);
+        }
+    }
+    assert_eq!(apart[0].own_reads, 5);
+    assert_eq!(apart[1].own_reads, 13);
 }

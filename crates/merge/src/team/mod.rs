@@ -83,9 +83,10 @@ impl TeamConfig {
     /// `summary_period_ns` up to `summary_landmarks`, then in proportion to the map, at most
     /// `max_summary_period_ns`. A summary is an exact solve of the own map, O(map); with its
     /// period in proportion to the map, the summaries' cost per second of mission stays that
-    /// of a `summary_landmarks` map however large the map grows (docs/seif.md, "Merge slots"),
-    /// while the modem (150 B/s, about 5 entries a second) sends a small part of a large
-    /// summary before the next one replaces it anyway.
+    /// of a `summary_landmarks` map up to `max_summary_period_ns / summary_period_ns` times
+    /// that size (for a solve linear in the map; docs/seif.md, "Summaries in proportion to the
+    /// map"), while the modem (150 B/s, about 5 entries a second) sends a small part of a
+    /// large summary before the next one replaces it anyway.
     pub fn summary_period_for(&self, landmarks: usize) -> u64 {
         let scale = landmarks as f64 / self.summary_landmarks.max(1) as f64;
         if scale <= 1.0 {

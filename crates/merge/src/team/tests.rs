@@ -229,6 +229,25 @@ fn run(team: &mut Team, topo: &Topology, fakes: &mut [Fake], stop: Option<(usize
     }
 }
 
+/// [`run`] with each robot on a `Team` of its own (one process per robot): every slot,
+/// [`Team::node_send`] for every robot, the delivered packets handed over, then
+/// [`Team::node_receive`].
+fn run_apart(nodes: &mut [Team], topo: &Topology, fakes: &mut [Fake]) {
+    for slot in &topo.slots {
+        let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(); fakes.len()];
+        for (i, (node, fake)) in nodes.iter_mut().zip(fakes.iter_mut()).enumerate() {
+            for p in node.node_send(robot(i), slot, fake) {
+                if p.delivered {
+                    inbox[p.to.get()].push(p.bytes);
+                }
+            }
+        }
+        for (i, (node, fake)) in nodes.iter_mut().zip(fakes.iter_mut()).enumerate() {
+            node.node_receive(robot(i), slot, fake, &inbox[i]);
+        }
+    }
+}
+
 fn cfg() -> TeamConfig {
     TeamConfig {
         summary_period_ns: 5_000_000_000,
@@ -842,19 +861,7 @@ fn robots_run_apart_give_what_one_team_gives() {
 
     let (mut apart, _) = world(4, 180, &centres, 10.0, &frames);
     let mut nodes: Vec<Team> = (0..3).map(|_| Team::new(3, config.clone())).collect();
-    for slot in &topo.slots {
-        let mut inbox: Vec<Vec<Vec<u8>>> = vec![Vec::new(); 3];
-        for (i, (node, fake)) in nodes.iter_mut().zip(apart.iter_mut()).enumerate() {
-            for p in node.node_send(robot(i), slot, fake) {
-                if p.delivered {
-                    inbox[p.to.get()].push(p.bytes);
-                }
-            }
-        }
-        for (i, (node, fake)) in nodes.iter_mut().zip(apart.iter_mut()).enumerate() {
-            node.node_receive(robot(i), slot, fake, &inbox[i]);
-        }
-    }
+    run_apart(&mut nodes, &topo, &mut apart);
     assert!(team.merges.len() >= 2, "{} merges", team.merges.len());
     for (a, b) in together.iter().zip(&apart) {
         assert_eq!(a.nav, b.nav);
@@ -910,10 +917,14 @@ fn the_summary_period_grows_in_proportion_to_the_own_map_up_to_its_cap() {
 #[test]
 fn a_large_own_map_is_summarised_less_often_than_a_small_one() {
     let frames = [frame(0.0, 0.0, 0.0), frame(1.0, 0.0, 5.0)];
-    let (mut fakes, _) = world(11, 3000, &[[0.0, 0.0], [0.0, 0.0]], 40.0, &frames);
     // Robot 1 keeps only its first 40 landmarks.
-    fakes[1].own.truncate(40);
-    fakes[1].truth.truncate(40);
+    let robots = || {
+        let (mut fakes, _) = world(11, 3000, &[[0.0, 0.0], [0.0, 0.0]], 40.0, &frames);
+        fakes[1].own.truncate(40);
+        fakes[1].truth.truncate(40);
+        fakes
+    };
+    let mut fakes = robots();
     let cfg = TeamConfig {
         summary_period_ns: 5_000_000_000,
         summary_landmarks: 1000,
@@ -935,25 +946,9 @@ fn a_large_own_map_is_summarised_less_often_than_a_small_one() {
     assert_eq!(team.stats.summaries, 18);
 
     // The same robots, each on a team of its own (one process per robot).
-    let (mut apart, _) = world(11, 3000, &[[0.0, 0.0], [0.0, 0.0]], 40.0, &frames);
-    apart[1].own.truncate(40);
-    apart[1].truth.truncate(40);
-    let mut teams: Vec<Team> = (0..2).map(|_| Team::new(2, cfg.clone())).collect();
-    for slot in &topo.slots {
-        let mut out = Vec::new();
-        for (i, (t, f)) in teams.iter_mut().zip(apart.iter_mut()).enumerate() {
-            out.push(t.node_send(robot(i), slot, f));
-        }
-        for (i, (t, f)) in teams.iter_mut().zip(apart.iter_mut()).enumerate() {
-            let arrived: Vec<Vec<u8>> = out
-                .iter()
-                .flatten()
-                .filter(|p| p.to == robot(i) && p.delivered)
-                .map(|p| p.bytes.clone())
-                .collect();
-            t.node_receive(robot(i), slot, f, &arrived);
-        }
-    }
+    let mut apart = robots();
+    let mut nodes: Vec<Team> = (0..2).map(|_| Team::new(2, cfg.clone())).collect();
+    run_apart(&mut nodes, &topo, &mut apart);
     assert_eq!(apart[0].own_reads, 5);
     assert_eq!(apart[1].own_reads, 13);
 }

@@ -7,19 +7,27 @@ ifeq ($(XDG_RUNTIME_DIR),)
 export XDG_RUNTIME_DIR := $(shell d=/tmp/nekton-xdg-$$(id -u); mkdir -p $$d && chmod 700 $$d && echo $$d)
 endif
 
-.PHONY: deps build demo test fmt clippy unit
+.PHONY: deps build build-full demo demo-rerun test fmt clippy unit
 
 deps:
 	@bash scripts/install-deps.sh
 
-# `--features rerun,zenoh`: `nekton view` and `nekton run --rerun` (rerun recordings), `nekton
-# node` and `nekton run --transport zenoh` (one process per robot); a plain
-# `cargo build --release` leaves the rerun SDK and Zenoh out and builds minutes faster.
+# What the demo needs: generate, run, eval (no rerun SDK, no Zenoh; they add ~720 crates' worth of
+# minutes to a cold build).
 build: deps
+	$(CARGO) build --release --locked
+
+# Everything: also `nekton view` and `nekton run --rerun` (rerun recordings), `nekton node` and
+# `nekton run --transport zenoh` (one process per robot).
+build-full: deps
 	$(CARGO) build --release --locked --features rerun,zenoh
 
 # Generates datasets/demo.toml (three AUVs) with images, runs the pipeline, evaluates, prints the report path.
 demo: build
+	./target/release/nekton demo --out $(DEMO_OUT)
+
+# The demo with its rerun recording ($(DEMO_OUT)/demo.rrd), from the full build.
+demo-rerun: build-full
 	./target/release/nekton demo --out $(DEMO_OUT)
 
 test: deps fmt clippy unit

@@ -132,7 +132,7 @@ impl NodeArgs {
 fn no_zenoh(what: &str) -> anyhow::Error {
     bad_input(anyhow!(
         "{what} needs Zenoh, and this nekton was built without it (cargo build --release \
-         --features zenoh, or make build)"
+         --features zenoh, or make build-full)"
     ))
 }
 

@@ -1,5 +1,5 @@
 //! `nekton view` and `nekton run --rerun`: rerun recordings, when the binary is built with the
-//! `rerun` feature (the SDK is a large dependency; `make build` and `make test` turn it on).
+//! `rerun` feature (the SDK is a large dependency; `make build-full` and `make test` turn it on).
 
 use std::path::{Path, PathBuf};
 
@@ -61,7 +61,8 @@ fn print_summary(s: &nekton_view::ViewSummary) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The demo's recording (`nekton_view::demo_recording`); nothing without the `rerun` feature.
+/// The demo's recording (`nekton_view::demo_recording`); without the `rerun` feature, one line
+/// saying how to get it.
 pub(crate) fn demo_recording(out: &Path) -> anyhow::Result<()> {
     #[cfg(feature = "rerun")]
     {
@@ -70,8 +71,16 @@ pub(crate) fn demo_recording(out: &Path) -> anyhow::Result<()> {
     }
     #[cfg(not(feature = "rerun"))]
     {
-        let _ = out;
-        Ok(())
+        use std::io::Write as _;
+
+        use anyhow::Context as _;
+
+        writeln!(
+            std::io::stdout(),
+            "rerun recording: not in this build; `make demo-rerun` builds with rerun and writes {}",
+            out.join("demo.rrd").display()
+        )
+        .context("writing to stdout")
     }
 }
 
@@ -89,7 +98,7 @@ pub(crate) fn record(
 #[cfg(not(feature = "rerun"))]
 fn without_rerun() -> anyhow::Error {
     anyhow::Error::new(pipeline::Error::Failed(
-        "this nekton was built without rerun recordings: build it with `cargo build --release --features rerun` (or `make build`)".into(),
+        "this nekton was built without rerun recordings: build it with `cargo build --release --features rerun` (or `make build-full`)".into(),
     ))
 }
 

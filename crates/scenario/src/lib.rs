@@ -15,7 +15,7 @@ pub use schema::{
     Camera, Comm, Depth, Disturbance, Formation, Imu, Jerlov, Layout, PathKind, Robot, Scenario,
     Seabed, TagFamily, Tags, Texture, Water,
 };
-pub use validate::tag_capacity;
+pub use validate::{grid_shape, tag_capacity};
 
 /// Why a scenario could not be loaded. Display is one line.
 #[derive(Debug, thiserror::Error)]

@@ -321,6 +321,16 @@ fn validate_imu_depth(s: &Scenario) -> Result<(), ScenarioError> {
     )
 }
 
+/// The grid layout's columns and rows: the seabed `size_m` at `pitch`, each tag at least
+/// `pitch / 2` inside its edge (the one definition `nekton generate` lays the grid out by and
+/// `validate` counts the capacity with).
+// Saturating float-to-int casts: huge seabeds just give a huge grid.
+#[allow(clippy::cast_possible_truncation)]
+pub fn grid_shape(size_m: [f64; 2], pitch: f64) -> (u64, u64) {
+    let n = |side: f64| (side / pitch).floor().max(0.0) as u64;
+    (n(size_m[0]), n(size_m[1]))
+}
+
 /// The most tags that fit on the seabed at the minimum spacing for the layout.
 // Saturating float-to-int casts are the intent (below).
 #[allow(clippy::cast_possible_truncation)]
@@ -328,8 +338,10 @@ pub fn tag_capacity(s: &Scenario) -> u64 {
     let [sx, sy] = s.seabed.size_m;
     let d = s.tags.min_spacing_m;
     match s.tags.layout {
-        // Saturating float-to-int casts: huge seabeds just give a huge capacity.
-        Layout::Grid => ((sx / d).floor() as u64).saturating_mul((sy / d).floor() as u64),
+        Layout::Grid => {
+            let (nx, ny) = grid_shape(s.seabed.size_m, d);
+            nx.saturating_mul(ny)
+        }
         Layout::Random => {
             let disc = std::f64::consts::PI * d * d / 4.0;
             (RANDOM_PACKING_FRACTION * sx * sy / disc).floor() as u64

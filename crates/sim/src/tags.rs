@@ -99,15 +99,25 @@ fn bridson(rng: &mut impl Rng, half: [f64; 2], spacing: f64) -> Vec<[f64; 2]> {
     points
 }
 
-// Grid counts over the validated seabed and tag count, far inside usize: flooring or rounding
-// up is the intent.
+/// `count` grid points over the seabed (`size_m`, centred on the origin) at `pitch`: the grid of
+/// [`nekton_scenario::grid_shape`] (so its capacity is the one `validate` states), filled as a
+/// centred block of the seabed's aspect (every point when `count` is the capacity), row by row.
+// Grid counts over the validated seabed and tag count, far inside usize: rounding up is the
+// intent.
 #[allow(clippy::cast_possible_truncation)]
-fn grid(half: [f64; 2], pitch: f64, count: usize) -> Vec<[f64; 2]> {
-    let nx = (2.0 * half[0] / pitch).floor() as usize;
-    let ny = (2.0 * half[1] / pitch).floor() as usize;
-    // A block as square as the seabed allows, centred.
-    let cols = ((count as f64).sqrt().ceil() as usize).clamp(1, nx.max(1));
-    let rows = count.div_ceil(cols).min(ny);
+fn grid(size_m: [f64; 2], pitch: f64, count: usize) -> Vec<[f64; 2]> {
+    let (nx, ny) = nekton_scenario::grid_shape(size_m, pitch);
+    let (nx, ny) = (nx as usize, ny as usize);
+    if count == 0 || nx == 0 || ny == 0 {
+        return Vec::new();
+    }
+    let aspect = nx as f64 / ny as f64;
+    let mut cols = ((count as f64 * aspect).sqrt().ceil() as usize).clamp(1, nx);
+    let mut rows = count.div_ceil(cols);
+    if rows > ny {
+        rows = ny;
+        cols = count.div_ceil(rows).min(nx);
+    }
     let x0 = -(cols as f64 - 1.0) * pitch / 2.0;
     let y0 = -(rows as f64 - 1.0) * pitch / 2.0;
     (0..rows)
@@ -163,7 +173,7 @@ pub fn layout(scenario: &Scenario, terrain: &Terrain) -> Result<Vec<Tag>, SimErr
             all
         }
         Layout::Random => Vec::new(),
-        Layout::Grid => grid(half, t.min_spacing_m, count),
+        Layout::Grid => grid(scenario.seabed.size_m, t.min_spacing_m, count),
     };
     if positions.len() < count {
         return Err(SimError::Scenario(format!(
@@ -301,6 +311,46 @@ mod tests {
         for (x, want) in xs.iter().zip([-2.0, 0.0, 2.0]) {
             assert!((x - want).abs() < 0.02, "{xs:?}");
         }
+    }
+
+    /// The grid covers a rectangular seabed at its pitch: its capacity is the one `validate`
+    /// counts (80 × 30 m at 2 m: 40 × 15), whatever the count, and a full grid fills the seabed.
+    #[test]
+    fn grid_capacity_is_the_seabeds_and_validate_agrees() {
+        let on_80_by_30 = |count: u32| {
+            Scenario::from_toml_str(&format!(
+                "seed = 5\n[seabed]\nsize_m = [80.0, 30.0]\n[tags]\ncount = {count}\n\
+                 layout = \"grid\"\nmin_spacing_m = 2.0\n[[robot]]\nname = \"a\"\n\
+                 start = [0.0, 0.0, -5.0, 0.0]\n"
+            ))
+        };
+        for count in [600, 470, 400] {
+            let s = on_80_by_30(count).unwrap();
+            assert_eq!(nekton_scenario::tag_capacity(&s), 600);
+            assert_eq!(lay(&s).len(), count as usize);
+        }
+        let tags = lay(&on_80_by_30(600).unwrap());
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        for t in &tags {
+            let p = t.world_from_tag.translation;
+            for (k, v) in [p.x, p.y].into_iter().enumerate() {
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
+            }
+        }
+        // 40 columns from −39 to 39 m, 15 rows from −14 to 14 m (within mm: tags are raised
+        // along their normals).
+        assert!(
+            (lo[0] + 39.0).abs() < 0.05 && (hi[0] - 39.0).abs() < 0.05,
+            "{lo:?} {hi:?}"
+        );
+        assert!(
+            (lo[1] + 14.0).abs() < 0.05 && (hi[1] - 14.0).abs() < 0.05,
+            "{lo:?} {hi:?}"
+        );
+        // One more is refused by validate, stating the capacity.
+        let e = on_80_by_30(601).unwrap_err().to_string();
+        assert!(e.contains("at most 600 for layout Grid"), "{e}");
     }
 
     #[test]

@@ -49,7 +49,7 @@ pub(crate) fn bench_frontend(dataset: &Path, out: &Path) -> anyhow::Result<Value
         .cloned()
         .ok_or_else(|| anyhow::anyhow!("no robot"))?;
     let camera = nekton_pipeline::input::camera_rig(&ds, &robot)?.camera;
-    let tag_size = nekton_pipeline::input::dataset_scenario(&ds).map_or(0.25, |s| s.tags.size_m);
+    let tag_size = nekton_pipeline::input::dataset_scenario(&ds)?.map_or(0.25, |s| s.tags.size_m);
     let labels = ds
         .read_visible_labels(&robot)
         .map_err(crate::errors::bad_input)?;
@@ -256,15 +256,15 @@ fn bench_roi(
     use nekton_seif::pipeline;
     use nekton_seif::{Backend, Seif, SeifConfig};
 
-    let scenario = nekton_pipeline::input::dataset_scenario(ds);
-    // `nekton run`'s defaults: 0.5 px corner noise, the scenario's depth noise and bias priors.
+    // `nekton run`'s defaults: 0.5 px corner noise, the sensor files' depth noise and bias priors.
     let nekton_pipeline::input::RobotSensors {
         rig,
         imu,
         depth,
         cfg,
         first_imu,
-    } = nekton_pipeline::input::robot_sensors(ds, robot, 0.5, scenario.as_ref())?;
+        ..
+    } = nekton_pipeline::input::robot_sensors(ds, robot, 0.5)?;
     let labels = ds
         .read_visible_labels(robot)
         .map_err(crate::errors::bad_input)?;

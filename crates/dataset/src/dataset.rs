@@ -15,8 +15,8 @@ use crate::rows::{
 use crate::staging::Staging;
 use crate::types::validate_robot_name;
 use crate::yaml::{
-    CameraSensor, ImuSensor, read_camera_sensor, read_imu_sensor, write_camera_sensor,
-    write_imu_sensor,
+    CameraSensor, DepthSensor, ImuSensor, read_camera_sensor, read_depth_sensor, read_imu_sensor,
+    write_camera_sensor, write_depth_sensor, write_imu_sensor,
 };
 
 /// An opened DATASET/ directory whose manifest has been checked.
@@ -113,6 +113,17 @@ impl DatasetDir {
     /// `<robot>/imu0/sensor.yaml`.
     pub fn read_imu_sensor(&self, robot: &str) -> Result<ImuSensor> {
         read_imu_sensor(self.robot_path(robot, IMU0_SENSOR)?)
+    }
+
+    /// `<robot>/depth0/sensor.yaml`, `None` when the dataset has none (the file is optional;
+    /// one that exists and does not parse is an error).
+    pub fn read_depth_sensor(&self, robot: &str) -> Result<Option<DepthSensor>> {
+        let path = self.robot_path(robot, DEPTH0_SENSOR)?;
+        if path.exists() {
+            read_depth_sensor(path).map(Some)
+        } else {
+            Ok(None)
+        }
     }
 
     /// `<robot>/imu0/data.csv`.
@@ -244,6 +255,11 @@ impl DatasetWriter {
         write_imu_sensor(self.robot_path(robot, IMU0_SENSOR)?, sensor)
     }
 
+    /// `<robot>/depth0/sensor.yaml`.
+    pub fn write_depth_sensor(&mut self, robot: &str, sensor: &DepthSensor) -> Result<()> {
+        write_depth_sensor(self.robot_path(robot, DEPTH0_SENSOR)?, sensor)
+    }
+
     /// `<robot>/imu0/data.csv`.
     pub fn write_imu(&mut self, robot: &str, rows: &[ImuRow]) -> Result<()> {
         write_rows(self.robot_path(robot, IMU0_DATA)?, rows)
@@ -338,6 +354,8 @@ mod tests {
             gyroscope_random_walk: 1.9e-5,
             accelerometer_noise_density: 2.0e-3,
             accelerometer_random_walk: 3.0e-3,
+            gyroscope_bias_init_sigma: Some(5e-4),
+            accelerometer_bias_init_sigma: Some(1e-2),
         }
     }
 

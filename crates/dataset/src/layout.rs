@@ -20,6 +20,8 @@ pub const CAM0_IMAGES: &str = "cam0/data";
 pub const IMU0_SENSOR: &str = "imu0/sensor.yaml";
 /// DATASET, per robot: IMU samples.
 pub const IMU0_DATA: &str = "imu0/data.csv";
+/// DATASET, per robot: the depth sensor's noise (optional).
+pub const DEPTH0_SENSOR: &str = "depth0/sensor.yaml";
 /// DATASET, per robot: depth samples.
 pub const DEPTH0_DATA: &str = "depth0/data.csv";
 /// DATASET, per robot: true state (EuRoC ground truth).

@@ -80,6 +80,6 @@ pub use types::{
     RESERVED_ROBOT_NAMES, TagId, validate_robot_name,
 };
 pub use yaml::{
-    CameraSensor, ImuSensor, TRANSFORM_TOL, isometry_from_matrix, read_camera_sensor,
-    read_imu_sensor, write_camera_sensor, write_imu_sensor,
+    CameraSensor, DepthSensor, ImuSensor, TRANSFORM_TOL, isometry_from_matrix, read_camera_sensor,
+    read_depth_sensor, read_imu_sensor, write_camera_sensor, write_depth_sensor, write_imu_sensor,
 };

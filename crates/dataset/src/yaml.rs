@@ -58,6 +58,23 @@ pub struct ImuSensor {
     pub accelerometer_noise_density: f64,
     /// m / s³ / √Hz.
     pub accelerometer_random_walk: f64,
+    /// Standard deviation of the gyroscope's bias at the start, rad / s (optional,
+    /// `gyroscope_bias_init_sigma`; not an EuRoC field).
+    pub gyroscope_bias_init_sigma: Option<f64>,
+    /// Standard deviation of the accelerometer's bias at the start, m / s² (optional,
+    /// `accelerometer_bias_init_sigma`).
+    pub accelerometer_bias_init_sigma: Option<f64>,
+}
+
+/// `<robot>/depth0/sensor.yaml`: the depth (pressure) sensor's noise (optional file).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthSensor {
+    /// Free text (`comment:`).
+    pub comment: String,
+    /// Sample rate, Hz.
+    pub rate_hz: f64,
+    /// Standard deviation of one reading's white noise, metres (`noise_std_m`).
+    pub noise_std_m: f64,
 }
 
 /// Converts a checked homogeneous matrix to an isometry.
@@ -96,6 +113,19 @@ struct ImuYaml {
     gyroscope_random_walk: f64,
     accelerometer_noise_density: f64,
     accelerometer_random_walk: f64,
+    #[serde(default)]
+    gyroscope_bias_init_sigma: Option<f64>,
+    #[serde(default)]
+    accelerometer_bias_init_sigma: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct DepthYaml {
+    sensor_type: String,
+    #[serde(default)]
+    comment: String,
+    rate_hz: f64,
+    noise_std_m: f64,
 }
 
 #[derive(Deserialize)]
@@ -151,15 +181,59 @@ pub fn read_imu_sensor(path: impl AsRef<Path>) -> Result<ImuSensor> {
         gyroscope_random_walk: y.gyroscope_random_walk,
         accelerometer_noise_density: y.accelerometer_noise_density,
         accelerometer_random_walk: y.accelerometer_random_walk,
+        gyroscope_bias_init_sigma: y.gyroscope_bias_init_sigma,
+        accelerometer_bias_init_sigma: y.accelerometer_bias_init_sigma,
     };
     doc.positive("rate_hz", sensor.rate_hz)?;
-    for (name, value) in imu_noise(&sensor) {
-        doc.finite(name, &[value])?;
-        if value < 0.0 {
-            return Err(doc.invalid(name, format!("{name} = {value}: must be ≥ 0")));
-        }
+    for (name, value) in imu_noise(&sensor).into_iter().chain(imu_bias_init(&sensor)) {
+        doc.non_negative(name, value)?;
     }
     Ok(sensor)
+}
+
+/// Reads a depth `sensor.yaml`.
+pub fn read_depth_sensor(path: impl AsRef<Path>) -> Result<DepthSensor> {
+    let path = path.as_ref();
+    let text = read_text(path)?;
+    let y: DepthYaml = parse_yaml(path, &text)?;
+    let doc = Doc { path, text: &text };
+    doc.expect_word("sensor_type", &y.sensor_type, "depth")?;
+    doc.positive("rate_hz", y.rate_hz)?;
+    doc.non_negative("noise_std_m", y.noise_std_m)?;
+    Ok(DepthSensor {
+        comment: y.comment,
+        rate_hz: y.rate_hz,
+        noise_std_m: y.noise_std_m,
+    })
+}
+
+/// Writes a depth `sensor.yaml` (creating parent directories).
+pub fn write_depth_sensor(path: impl AsRef<Path>, sensor: &DepthSensor) -> Result<()> {
+    let path = path.as_ref();
+    let mut out = header("depth", &sensor.comment);
+    out.push_str(&format!(
+        "rate_hz: {}\n\n",
+        yaml_float(path, "rate_hz", sensor.rate_hz)?
+    ));
+    out.push_str("# white noise of one reading (standard deviation)\n");
+    out.push_str(&format!(
+        "noise_std_m: {}\n",
+        yaml_float(path, "noise_std_m", sensor.noise_std_m)?
+    ));
+    write_file(path, out.as_bytes())
+}
+
+fn imu_bias_init(s: &ImuSensor) -> Vec<(&'static str, f64)> {
+    [
+        ("gyroscope_bias_init_sigma", s.gyroscope_bias_init_sigma),
+        (
+            "accelerometer_bias_init_sigma",
+            s.accelerometer_bias_init_sigma,
+        ),
+    ]
+    .into_iter()
+    .filter_map(|(n, v)| Some((n, v?)))
+    .collect()
 }
 
 fn imu_noise(s: &ImuSensor) -> [(&'static str, f64); 4] {
@@ -209,6 +283,13 @@ pub fn write_imu_sensor(path: impl AsRef<Path>, sensor: &ImuSensor) -> Result<()
     ));
     out.push_str("# inertial sensor noise model parameters (static)\n");
     for (name, value) in imu_noise(sensor) {
+        out.push_str(&format!("{name}: {}\n", yaml_float(path, name, value)?));
+    }
+    let init = imu_bias_init(sensor);
+    if !init.is_empty() {
+        out.push_str("\n# standard deviation of the biases at the start\n");
+    }
+    for (name, value) in init {
         out.push_str(&format!("{name}: {}\n", yaml_float(path, name, value)?));
     }
     write_file(path, out.as_bytes())
@@ -334,6 +415,15 @@ impl Doc<'_> {
         }
     }
 
+    fn non_negative(&self, key: &str, value: f64) -> Result<()> {
+        self.finite(key, &[value])?;
+        if value >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(key, format!("{key} = {value}: must be ≥ 0")))
+        }
+    }
+
     /// `T_BS`: 4x4, finite, last row `0 0 0 1`, rotation block orthonormal with det +1.
     fn transform(&self, m: &MatrixYaml) -> Result<Matrix4<f64>> {
         if m.rows != 4 || m.cols != 4 || m.data.len() != 16 {
@@ -419,6 +509,8 @@ mod tests {
             gyroscope_random_walk: 1.9e-5,
             accelerometer_noise_density: 2.0e-3,
             accelerometer_random_walk: 3.0e-3,
+            gyroscope_bias_init_sigma: Some(5e-4),
+            accelerometer_bias_init_sigma: Some(1e-2),
         }
     }
 
@@ -465,6 +557,36 @@ mod tests {
         let imu = read_imu_sensor(&path).unwrap();
         assert_eq!(imu.rate_hz, 200.0);
         assert_eq!(imu.gyroscope_noise_density, 1.6968e-4);
+        // EuRoC has no initial-bias fields: they are optional.
+        assert_eq!(imu.gyroscope_bias_init_sigma, None);
+        assert_eq!(imu.accelerometer_bias_init_sigma, None);
+        // Without them the file written back has none either.
+        let back = dir.path().join("back.yaml");
+        write_imu_sensor(&back, &imu).unwrap();
+        assert!(!fs::read_to_string(&back).unwrap().contains("bias_init"));
+    }
+
+    #[test]
+    fn depth_round_trip_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("depth0/sensor.yaml");
+        let sensor = DepthSensor {
+            comment: "auv0 pressure depth".into(),
+            rate_hz: 10.0,
+            noise_std_m: 0.02,
+        };
+        write_depth_sensor(&path, &sensor).unwrap();
+        assert_eq!(read_depth_sensor(&path).unwrap(), sensor);
+        let text = fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\nsensor_type: depth\n"), "{text}");
+        assert!(text.contains("\nnoise_std_m: 0.02\n"), "{text}");
+        fs::write(&path, text.replace("0.02", "-0.02")).unwrap();
+        let err = read_depth_sensor(&path).unwrap_err().to_string();
+        assert!(err.contains("noise_std_m = -0.02: must be ≥ 0"), "{err}");
+        assert!(err.contains("sensor.yaml"), "{err}");
+        fs::write(&path, "sensor_type: depth\nrate_hz: 10.0\n").unwrap();
+        let err = read_depth_sensor(&path).unwrap_err().to_string();
+        assert!(err.contains("noise_std_m"), "{err}");
     }
 
     #[test]

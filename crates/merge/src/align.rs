@@ -13,7 +13,11 @@
 //! `d² = rᵀ (Σ_a + R Σ_b Rᵀ + σ_extra² I)⁻¹ r < gate`, `r = p_a − T p_b`, made one-to-one
 //! greedily by `d²`. The hypothesis with most inliers (ties: lower total `d²`) is refined by
 //! Gauss–Newton on its inliers, inliers are re-selected, and the 4×4 covariance of
-//! `[tx, ty, tz, ψ]` is the inverse of the final normal matrix `Σᵢ Jᵢᵀ Sᵢ⁻¹ Jᵢ`. Last, negative
+//! `[tx, ty, tz, ψ]` is the inverse of the final normal matrix `Σᵢ Jᵢᵀ Sᵢ⁻¹ Jᵢ` with
+//! `Sᵢ = Σ_a + R Σ_b Rᵀ`, the maps' own covariances: `σ_extra` widens the gates and weights the
+//! fit, and is left out of the stated covariance (with it, the alignment claimed 4–20 cm and
+//! 1.3° on `demo` where its error was a centimetre, and robots in the team frame were
+//! underconfident by 3–8×). Last, negative
 //! evidence: an alignment that puts more of b's tags where a mapped a different tag
 //! ([`conflicts`]) than it has inliers is rejected (a coincidence of a few reused ids: on
 //! team-8's first 500 s, 4 inliers at 174° against 13 conflicts, where every true alignment
@@ -281,8 +285,7 @@ fn distances_agree(
     var > 0.0 && d * d < gate * var
 }
 
-/// Gauss–Newton on `Σ rᵢᵀ Sᵢ⁻¹ rᵢ` over the given matches; returns the parameters and the normal
-/// matrix at them.
+/// Gauss–Newton on `Σ rᵢᵀ Sᵢ⁻¹ rᵢ` over the given matches; returns the parameters.
 fn refine(
     a: &[MapPoint],
     b: &[MapPoint],
@@ -290,28 +293,10 @@ fn refine(
     matched: &[(usize, f64)],
     start: Params,
     extra_var: f64,
-) -> Option<(Params, Matrix4<f64>)> {
+) -> Option<Params> {
     let mut params = start;
-    let normal = |params: &Params| {
-        let r_mat = pose_from(params).rotation_matrix();
-        let t = Vector3::new(params[0], params[1], params[2]);
-        let mut h = Matrix4::zeros();
-        let mut g = Vector4::zeros();
-        for &(c, _) in matched {
-            let (pa, pb) = (&a[cands[c].ia], &b[cands[c].ib]);
-            let r = pa.position - (r_mat * pb.position + t);
-            let s = pa.covariance
-                + r_mat * pb.covariance * r_mat.transpose()
-                + Matrix3::identity() * extra_var;
-            let w = s.try_inverse()?;
-            let j = jacobian(&r_mat, &pb.position);
-            h += j.transpose() * w * j;
-            g += j.transpose() * w * r;
-        }
-        Some((h, g))
-    };
     for _ in 0..10 {
-        let (h, g) = normal(&params)?;
+        let (h, g) = normal_equations(a, b, cands, matched, &params, extra_var)?;
         let step = -h.cholesky()?.solve(&g);
         params += step;
         params[3] = wrap_angle(params[3]);
@@ -319,8 +304,35 @@ fn refine(
             break;
         }
     }
-    let (h, _) = normal(&params)?;
-    params.iter().all(|x| x.is_finite()).then_some((params, h))
+    params.iter().all(|x| x.is_finite()).then_some(params)
+}
+
+/// The weighted least-squares normal equations `(Σᵢ Jᵢᵀ Sᵢ⁻¹ Jᵢ, Σᵢ Jᵢᵀ Sᵢ⁻¹ rᵢ)` of the matched
+/// pairs at `params`, `Sᵢ` the pair's joint covariance plus `extra_var` on the diagonal.
+fn normal_equations(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    cands: &[Candidate],
+    matched: &[(usize, f64)],
+    params: &Params,
+    extra_var: f64,
+) -> Option<(Matrix4<f64>, Vector4<f64>)> {
+    let r_mat = pose_from(params).rotation_matrix();
+    let t = Vector3::new(params[0], params[1], params[2]);
+    let mut h = Matrix4::zeros();
+    let mut g = Vector4::zeros();
+    for &(c, _) in matched {
+        let (pa, pb) = (&a[cands[c].ia], &b[cands[c].ib]);
+        let r = pa.position - (r_mat * pb.position + t);
+        let s = pa.covariance
+            + r_mat * pb.covariance * r_mat.transpose()
+            + Matrix3::identity() * extra_var;
+        let w = s.try_inverse()?;
+        let j = jacobian(&r_mat, &pb.position);
+        h += j.transpose() * w * j;
+        g += j.transpose() * w * r;
+    }
+    Some((h, g))
 }
 
 /// All pairs with equal tag ids, in the order of a, then b.
@@ -420,14 +432,11 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
         return None;
     }
     let mut kept = inliers(a, b, &cands, &pose_from(&params), None, cfg);
-    let mut normal = Matrix4::zeros();
     for _ in 0..4 {
         if kept.len() < min_inliers {
             return None;
         }
-        let (p, h) = refine(a, b, &cands, &kept, params, extra_var)?;
-        params = p;
-        normal = h;
+        params = refine(a, b, &cands, &kept, params, extra_var)?;
         let again = inliers(a, b, &cands, &pose_from(&params), None, cfg);
         let same = again.len() == kept.len() && again.iter().zip(&kept).all(|(x, y)| x.0 == y.0);
         kept = again;
@@ -438,7 +447,9 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
     if kept.len() < min_inliers {
         return None;
     }
-    let covariance = normal.cholesky()?.inverse();
+    // The stated covariance from the maps' own covariances, without the robustness term.
+    let (stated, _) = normal_equations(a, b, &cands, &kept, &params, 0.0)?;
+    let covariance = stated.cholesky()?.inverse();
     let matches = keys(a, b, &cands, &kept);
     let a_from_b = pose_from(&params);
     let conflicts = conflicts(a, b, &a_from_b, cfg.conflict_radius_m);

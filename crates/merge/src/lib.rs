@@ -7,10 +7,12 @@
 //!   modem's byte budget, with a checksum.
 //! - [`align`]: correspondence between two maps whose tag ids repeat (RANSAC over id-matched
 //!   triples, 4-DOF Umeyama, Mahalanobis verification) and the alignment with its covariance.
+//! - [`frame`]: a robot's team frame with the uncertainty of the alignments it is made of.
 //! - [`team`]: the decentral team: who sends what on which slot, and how a receiver aligns,
 //!   matches and fuses without counting any information twice.
 
 pub mod align;
+pub mod frame;
 pub mod robot;
 pub mod team;
 pub mod topology;

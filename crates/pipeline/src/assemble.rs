@@ -32,9 +32,7 @@ use crate::node::{InboxStats, NODE_FILE};
 use crate::options::RunOptions;
 use crate::output::{run_timing, stage};
 use crate::run::{RunSummary, run_config};
-use crate::team::{
-    HeldLandmark, HeldMap, TeamInput, pose_covariance_rotation, team_line, team_map, team_records,
-};
+use crate::team::{HeldLandmark, HeldMap, TeamInput, team_line, team_map, team_records};
 use crate::text::count;
 
 /// What `nekton node` wrote to [`NODE_FILE`] that the team's RESULTS/ need (FORMAT.md).
@@ -161,7 +159,7 @@ fn assemble_checked(
 ) -> anyhow::Result<RunSummary> {
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let names: Vec<String> = ds.robots().to_vec();
-    let scenario = dataset_scenario(&ds);
+    let scenario = dataset_scenario(&ds)?;
     let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
     let input = TeamInput::read(&ds, opts, scenario.as_ref())?;
     let mut lines = Vec::new();
@@ -232,10 +230,10 @@ fn assemble_checked(
     for (i, d) in done.iter().enumerate() {
         let Some((res, f)) = d else { continue };
         let name = names[i].as_str();
-        let root_from_me = frames[i].1;
+        let frame = &frames[i];
         let frame_timing = res.read_frame_timing(name)?;
         let detections = res.read_detections(name)?.len();
-        if root_from_me == Pose::identity() {
+        if frame.root_from_me == Pose::identity() {
             // The node's files are already in its team's frame: as they are (reading a pose
             // back may renormalise its quaternion in the last digit).
             copy_robot_files(res, writer.staging_path(), name)?;
@@ -245,19 +243,35 @@ fn assemble_checked(
                 .into_iter()
                 .map(|r| TumRow {
                     timestamp: r.timestamp,
-                    world_from_body: (root_from_me * Pose::from_isometry(&r.world_from_body))
+                    world_from_body: frame
+                        .pose(&Pose::from_isometry(&r.world_from_body))
                         .to_isometry(),
                 })
                 .collect();
-            let spin = pose_covariance_rotation(&root_from_me);
+            // Each covariance row with the pose it belongs to (the node's own frame).
+            let own_poses: BTreeMap<_, Pose> = res
+                .read_trajectory(name)?
+                .into_iter()
+                .map(|r| (r.timestamp, Pose::from_isometry(&r.world_from_body)))
+                .collect();
             let covariance: Vec<CovarianceRow> = res
                 .read_covariance(name)?
                 .into_iter()
-                .map(|r| CovarianceRow {
-                    timestamp: r.timestamp,
-                    covariance: spin * r.covariance * spin.transpose(),
+                .map(|r| {
+                    let pose = own_poses.get(&r.timestamp).ok_or_else(|| {
+                        bad_input(anyhow!(
+                            "{}: covariance.csv of {name} has a row at {} ns that \
+                             trajectory.tum has no pose for",
+                            res.root().display(),
+                            r.timestamp.0
+                        ))
+                    })?;
+                    Ok(CovarianceRow {
+                        timestamp: r.timestamp,
+                        covariance: frame.pose_covariance(pose, &r.covariance),
+                    })
                 })
-                .collect();
+                .collect::<anyhow::Result<_>>()?;
             writer.write_trajectory(name, &trajectory)?;
             writer.write_covariance(name, &covariance)?;
             copy_robot_files(res, writer.staging_path(), name)?;

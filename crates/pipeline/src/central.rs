@@ -230,8 +230,15 @@ pub fn run_central(
     let mut map = Vec::new();
     let mut owned = vec![0usize; data.len()];
     for (key, pose, cov) in joint.landmarks() {
-        let owner = book.owner_of(key).unwrap_or(names[0]).to_owned();
-        let i = names.iter().position(|n| *n == owner).unwrap_or(0);
+        // Every key came from one robot's associator ([`KeyBook::add`] with its name).
+        let owner = book
+            .owner_of(key)
+            .ok_or_else(|| crate::team::unbooked(key))?
+            .to_owned();
+        let i = names
+            .iter()
+            .position(|n| *n == owner)
+            .ok_or_else(|| crate::team::unbooked(key))?;
         owned[i] += 1;
         let c: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
         map.push(MapLandmarkRow {
@@ -239,7 +246,7 @@ pub fn run_central(
                 robot: owner,
                 index: key.0,
             },
-            tag_id: TagId(book.tag_of(key).unwrap_or(0)),
+            tag_id: TagId(book.tag_of(key).ok_or_else(|| crate::team::unbooked(key))?),
             world_from_tag: pose.to_isometry(),
             position_variance: nalgebra::Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
         });
@@ -247,13 +254,19 @@ pub fn run_central(
     let mut outcomes = Vec::new();
     // One filter for every robot: its solver counts are reported once, with robot 0.
     let failures = crate::team::SolverCounts::of(&joint);
-    for (i, (step, mut assoc)) in steppers.into_iter().zip(assocs).enumerate() {
+    // One filter in the world frame: every robot's frame is its own, known exactly.
+    for ((i, (step, mut assoc)), me) in steppers
+        .into_iter()
+        .zip(assocs)
+        .enumerate()
+        .zip(RobotIndex::first(names.len()))
+    {
         let report = step.finish();
         outcomes.push(robot_outcome(
             names[i],
             &report,
             None,
-            &Pose::identity(),
+            &nekton_merge::team::TeamFrame::own(me),
             &mut assoc,
             None,
             owned[i],

@@ -184,6 +184,16 @@ fn write_robot(
             gyroscope_random_walk: s.imu.gyro_walk,
             accelerometer_noise_density: s.imu.accel_noise,
             accelerometer_random_walk: s.imu.accel_walk,
+            gyroscope_bias_init_sigma: Some(s.imu.gyro_bias_init),
+            accelerometer_bias_init_sigma: Some(s.imu.accel_bias_init),
+        },
+    )?;
+    w.write_depth_sensor(
+        name,
+        &nekton_dataset::DepthSensor {
+            comment: format!("{name} depth (pressure), positive down from the surface"),
+            rate_hz: s.depth.rate_hz,
+            noise_std_m: s.depth.noise_m,
         },
     )?;
     let imu: Vec<ImuRow> = r

@@ -18,11 +18,62 @@ use crate::error::bad_input;
 use crate::observer::Observer;
 use crate::options::*;
 
-/// The dataset's own scenario.toml, if it has a readable one (tag size, sensor priors).
-pub fn dataset_scenario(ds: &DatasetDir) -> Option<Scenario> {
-    ds.read_scenario_toml()
-        .ok()
-        .and_then(|t| Scenario::from_toml_str(&t).ok())
+/// The dataset's own scenario.toml (the tag size, the team's settings), `None` when it has
+/// none (a recording of a user's own); one that exists but does not read or parse is an error
+/// naming it, never quietly ignored.
+pub fn dataset_scenario(ds: &DatasetDir) -> crate::Result<Option<Scenario>> {
+    let path = ds.root().join(nekton_dataset::layout::SCENARIO);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = ds.read_scenario_toml().map_err(bad_input)?;
+    Scenario::from_toml_str(&text)
+        .map(Some)
+        .map_err(|e| {
+            bad_input(anyhow!(
+                "{}: {e} (remove the file to run without it, with --tag-size)",
+                path.display()
+            ))
+        })
+        .map_err(Into::into)
+}
+
+/// Initial gyroscope bias σ (rad/s) when `imu0/sensor.yaml` gives none: the order of a MEMS
+/// gyroscope's turn-on bias (datasets/FORMAT.md).
+pub const DEFAULT_GYRO_BIAS_INIT_SIGMA: f64 = 2e-3;
+/// Initial accelerometer bias σ (m/s²) when `imu0/sensor.yaml` gives none.
+pub const DEFAULT_ACCEL_BIAS_INIT_SIGMA: f64 = 5e-2;
+/// Depth σ (m) when the dataset has no `depth0/sensor.yaml`: a pressure sensor's few-cm noise,
+/// on the cautious side.
+pub const DEFAULT_DEPTH_SIGMA_M: f64 = 0.05;
+
+/// The noise values a robot's filter uses, each with where it came from (the run summary).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseValues {
+    /// Corner σ, pixels, and its source.
+    pub corner_px: (f64, &'static str),
+    /// Depth σ, metres, and its source.
+    pub depth_m: (f64, &'static str),
+    /// Initial gyroscope and accelerometer bias σ and their source.
+    pub bias_init: ((f64, f64), &'static str),
+}
+
+impl NoiseValues {
+    /// One line for the run summary: every value and its source (IMU densities always come
+    /// from `imu0/sensor.yaml`, a required file).
+    pub fn describe(&self) -> String {
+        format!(
+            "corner σ {} px ({}), depth σ {} m ({}), initial bias σ {} rad/s, {} m/s² ({}), IMU \
+             noise densities and random walks (imu0/sensor.yaml)",
+            self.corner_px.0,
+            self.corner_px.1,
+            self.depth_m.0,
+            self.depth_m.1,
+            self.bias_init.0.0,
+            self.bias_init.0.1,
+            self.bias_init.1
+        )
+    }
 }
 
 /// The tag size: the override, else the dataset's scenario, else a bad-input error.
@@ -80,8 +131,10 @@ pub struct RobotData {
     pub imu: Vec<ImuReading>,
     /// Its depth readings: (timestamp ns, depth m).
     pub depth: Vec<(u64, f64)>,
-    /// The filter settings from its sensor files and the scenario's priors.
+    /// The filter settings from its sensor files.
     pub cfg: PipelineConfig,
+    /// The noise values in `cfg` and where each came from.
+    pub noise: NoiseValues,
     /// Each camera frame's timestamp (ns) and detections.
     pub per_frame: Vec<(u64, Vec<Detected>)>,
     /// Each camera frame's timestamp, ns.
@@ -98,7 +151,7 @@ pub struct RobotData {
 }
 
 /// One robot's camera rig, IMU and depth readings, and the pipeline settings from its sensor
-/// files and the scenario's priors.
+/// files.
 pub struct RobotSensors {
     /// The camera.
     pub rig: CameraRig,
@@ -108,25 +161,27 @@ pub struct RobotSensors {
     pub depth: Vec<(u64, f64)>,
     /// The filter settings.
     pub cfg: PipelineConfig,
+    /// The noise values in `cfg` and where each came from.
+    pub noise: NoiseValues,
     /// The first IMU reading.
     pub first_imu: ImuReading,
 }
 
-/// Reads [`RobotSensors`]; `corner_noise_px` is the corner noise the filter assumes.
+/// Reads [`RobotSensors`]; `corner_noise_px` is the corner noise the filter assumes. Every
+/// noise value comes from the robot's sensor files, or a documented default where an optional
+/// one is missing ([`NoiseValues`]), never from the generator's scenario.
 pub fn robot_sensors(
     ds: &DatasetDir,
     robot: &str,
     corner_noise_px: f64,
-    scenario: Option<&Scenario>,
 ) -> crate::Result<RobotSensors> {
-    Ok(read_robot_sensors(ds, robot, corner_noise_px, scenario)?)
+    Ok(read_robot_sensors(ds, robot, corner_noise_px)?)
 }
 
 fn read_robot_sensors(
     ds: &DatasetDir,
     robot: &str,
     corner_noise_px: f64,
-    scenario: Option<&Scenario>,
 ) -> anyhow::Result<RobotSensors> {
     let rig = read_camera_rig(ds, robot)?;
     let imu_sensor = ds.read_imu_sensor(robot).map_err(bad_input)?;
@@ -149,10 +204,14 @@ fn read_robot_sensors(
         .iter()
         .map(|d| (d.timestamp.0, d.depth_m))
         .collect();
-    let depth_noise = scenario.map_or(0.05, |s| s.depth.noise_m.max(1e-3));
+    let depth_noise = match ds.read_depth_sensor(robot).map_err(bad_input)? {
+        Some(d) => (d.noise_std_m.max(1e-3), "depth0/sensor.yaml"),
+        None => (DEFAULT_DEPTH_SIGMA_M, "default: no depth0/sensor.yaml"),
+    };
+    let corner = (corner_noise_px.max(0.1), "--label-noise-px");
     let noise = MeasurementNoise {
-        corner_px: corner_noise_px.max(0.1),
-        depth_m: depth_noise,
+        corner_px: corner.0,
+        depth_m: depth_noise.0,
     };
     let imu_noise = ImuNoise {
         gyro: imu_sensor.gyroscope_noise_density,
@@ -161,16 +220,34 @@ fn read_robot_sensors(
         accel_walk: imu_sensor.accelerometer_random_walk,
     };
     let mut cfg = PipelineConfig::new(noise, imu_noise);
-    if let Some(s) = scenario {
-        cfg.gyro_bias_sigma = s.imu.gyro_bias_init.max(1e-5);
-        cfg.accel_bias_sigma = s.imu.accel_bias_init.max(1e-4);
-    }
+    let bias_init = match (
+        imu_sensor.gyroscope_bias_init_sigma,
+        imu_sensor.accelerometer_bias_init_sigma,
+    ) {
+        (Some(g), Some(a)) => ((g.max(1e-5), a.max(1e-4)), "imu0/sensor.yaml"),
+        (None, None) => (
+            (DEFAULT_GYRO_BIAS_INIT_SIGMA, DEFAULT_ACCEL_BIAS_INIT_SIGMA),
+            "default: not in imu0/sensor.yaml",
+        ),
+        _ => {
+            return Err(bad_input(anyhow!(
+                "{robot}/imu0/sensor.yaml: gyroscope_bias_init_sigma and \
+                 accelerometer_bias_init_sigma go together (give both or neither)"
+            )));
+        }
+    };
+    (cfg.gyro_bias_sigma, cfg.accel_bias_sigma) = bias_init.0;
     Ok(RobotSensors {
         rig,
         imu,
         depth,
         cfg,
         first_imu,
+        noise: NoiseValues {
+            corner_px: corner,
+            depth_m: depth_noise,
+            bias_init,
+        },
     })
 }
 
@@ -180,7 +257,6 @@ pub fn load_robot(
     robot: &str,
     opts: &RunOptions,
     tag_size: f64,
-    scenario: Option<&Scenario>,
     observer: &dyn Observer,
 ) -> crate::Result<RobotData> {
     let RobotSensors {
@@ -189,7 +265,8 @@ pub fn load_robot(
         depth,
         cfg,
         first_imu,
-    } = read_robot_sensors(ds, robot, opts.label_noise_px, scenario)?;
+        noise,
+    } = read_robot_sensors(ds, robot, opts.label_noise_px)?;
     let cam_frames = ds.read_camera_frames(robot).map_err(bad_input)?;
     let guided = opts.roi && opts.frontend == FrontendKind::Apriltag;
     let (
@@ -237,6 +314,7 @@ pub fn load_robot(
         imu,
         depth,
         cfg,
+        noise,
         per_frame,
         times,
         frontend_ms,

@@ -560,7 +560,7 @@ fn run_node_checked(
             robots.join(", ")
         )));
     };
-    let scenario = dataset_scenario(&ds);
+    let scenario = dataset_scenario(&ds)?;
     let input = TeamInput::read(&ds, opts, scenario.as_ref())?;
     let Some(topology) = input.topology.clone() else {
         return Err(bad_input(anyhow!(
@@ -570,14 +570,8 @@ fn run_node_checked(
     };
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
     let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
-    let data = load_robot(
-        &ds,
-        &node.robot,
-        opts,
-        tag_size,
-        scenario.as_ref(),
-        observer,
-    )?;
+    let data = load_robot(&ds, &node.robot, opts, tag_size, observer)?;
+    let noise_line = format!("{}: noise: {}", node.robot, data.noise.describe());
     let mut run = RobotRun::new(&data, opts, tag_size, true, None, observer);
     let mut team = Team::new(robots.len(), input.config);
     let mut inbox = Inbox::new(me, &robots, node.channel, node.horizon_s);
@@ -682,7 +676,7 @@ fn run_node_checked(
 
     // The robot's results in its own map frame (the team's frames are known only when every
     // node's part is put together), and its landmarks for the team map.
-    let landmarks: Vec<HeldLandmark> = run.held_landmarks();
+    let landmarks: Vec<HeldLandmark> = run.held_landmarks()?;
     let report = run.nav_step.finish();
     let own_report = run.own.as_ref().map(|(_, step)| step.report());
     let failures = SolverCounts::of(run.nav.as_ref())
@@ -700,7 +694,7 @@ fn run_node_checked(
         &node.robot,
         &report,
         own_report,
-        &nekton_geom::Pose::identity(),
+        &nekton_merge::team::TeamFrame::own(me),
         &mut run.assoc,
         None,
         written,
@@ -795,6 +789,7 @@ fn run_node_checked(
             "{name}: {:.1} s wall for {mission_s:.1} s of mission",
             wall_s
         ),
+        noise_line,
     ];
     Ok(NodeSummary {
         lines,

@@ -57,7 +57,7 @@ fn run_checked(
         .map(|s| started + Duration::from_secs_f64(s));
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    let scenario = dataset_scenario(&ds);
+    let scenario = dataset_scenario(&ds)?;
     let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
     let robots: Vec<String> = ds.robots().to_vec();
     if robots.len() > nekton_merge::wire::MAX_ROBOTS && opts.mode != ModeKind::Central {
@@ -72,7 +72,7 @@ fn run_checked(
         use rayon::prelude::*;
         robots
             .par_iter()
-            .map(|r| load_robot(&ds, r, opts, tag_size, scenario.as_ref(), observer))
+            .map(|r| load_robot(&ds, r, opts, tag_size, observer))
             .collect::<crate::Result<_>>()?
     };
     let rss_at_filter_start_bytes = proc_status_bytes("VmRSS");
@@ -148,6 +148,7 @@ fn run_checked(
             ));
         }
     }
+    lines.extend(noise_lines(&data));
     if !outcome.team_ms.is_empty() {
         timing
             .stages
@@ -245,7 +246,7 @@ fn detect_checked(
 ) -> anyhow::Result<RunSummary> {
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds).as_ref())?;
+    let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds)?.as_ref())?;
     let opts = RunOptions {
         label_noise_px: 0.0,
         max_active: 1,
@@ -302,4 +303,18 @@ fn detect_checked(
         })
         .with_context(|| format!("finishing {}", out.display()))?;
     Ok(RunSummary { lines })
+}
+
+/// The run summary's lines on the noise values the filters used and where each came from: one
+/// line when every robot's are the same, else one per robot.
+pub(crate) fn noise_lines(data: &[RobotData]) -> Vec<String> {
+    match data.first() {
+        Some(first) if data.iter().all(|d| d.noise == first.noise) => {
+            vec![format!("noise (every robot): {}", first.noise.describe())]
+        }
+        _ => data
+            .iter()
+            .map(|d| format!("noise ({}): {}", d.name, d.noise.describe()))
+            .collect(),
+    }
 }

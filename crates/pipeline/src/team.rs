@@ -18,7 +18,7 @@ use nekton_geom::{MapKey, Pose, UnionFind};
 use nekton_merge::RobotIndex;
 use nekton_merge::team::{
     CommEvent, LandmarkRef, MapEntry, Member, MergeMethod, MergeRecordOut, Team, TeamConfig,
-    TeamStats,
+    TeamFrame, TeamStats,
 };
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
@@ -307,18 +307,22 @@ impl<'a> RobotRun<'a> {
         }
     }
 
-    /// Its navigation map at the end of the run, in its own map frame (an exact solve).
-    pub(crate) fn held_landmarks(&mut self) -> Vec<HeldLandmark> {
+    /// Its navigation map at the end of the run, in its own map frame (an exact solve). Every
+    /// key the filter holds came from its book ([`KeyBook::add`]); one that did not is a bug,
+    /// an error rather than a landmark written with a made-up tag id.
+    pub(crate) fn held_landmarks(&mut self) -> crate::Result<Vec<HeldLandmark>> {
         self.nav
             .landmarks()
             .into_iter()
-            .map(|(key, pose, cov)| HeldLandmark {
-                key,
-                tag_id: self.book.tag_of(key).unwrap_or(0),
-                pose,
-                position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
-                observed: self.observed.contains(&key),
-                imported: self.imported.contains(&key),
+            .map(|(key, pose, cov)| {
+                Ok(HeldLandmark {
+                    key,
+                    tag_id: self.book.tag_of(key).ok_or_else(|| unbooked(key))?,
+                    pose,
+                    position_cov: cov.fixed_view::<3, 3>(0, 0).into_owned(),
+                    observed: self.observed.contains(&key),
+                    imported: self.imported.contains(&key),
+                })
             })
             .collect()
     }
@@ -409,6 +413,14 @@ impl Member for RobotRun<'_> {
     }
 }
 
+/// The error of a filter landmark whose key the association's book never gave out.
+pub(crate) fn unbooked(key: MapKey) -> crate::Error {
+    crate::Error::Failed(format!(
+        "landmark key {} is in the filter but not in the association's book (no tag id): a bug",
+        key.0
+    ))
+}
+
 /// One robot's results, in its team's frame.
 pub struct RobotOutcome {
     /// Pose per frame processed (trajectory.tum).
@@ -495,7 +507,7 @@ pub(crate) fn robot_outcome(
     name: &str,
     report: &nekton_seif::pipeline::RunReport,
     own: Option<&nekton_seif::pipeline::RunReport>,
-    frame_from_map: &Pose,
+    frame: &TeamFrame,
     assoc: &mut Associator,
     guided: Option<(Vec<f64>, usize, usize)>,
     landmarks: usize,
@@ -516,14 +528,13 @@ pub(crate) fn robot_outcome(
              definite); each left the estimate as it was"
         ));
     }
-    let spin = pose_covariance_rotation(frame_from_map);
     RobotOutcome {
         trajectory: report
             .frames
             .iter()
             .map(|f| TumRow {
                 timestamp: Nanos(f.t_ns),
-                world_from_body: (*frame_from_map * f.pose).to_isometry(),
+                world_from_body: frame.pose(&f.pose).to_isometry(),
             })
             .collect(),
         covariance: report
@@ -531,7 +542,7 @@ pub(crate) fn robot_outcome(
             .iter()
             .map(|f| CovarianceRow {
                 timestamp: Nanos(f.t_ns),
-                covariance: spin * f.covariance * spin.transpose(),
+                covariance: frame.pose_covariance(&f.pose, &f.covariance),
             })
             .collect(),
         detections: std::mem::take(&mut assoc.detections),
@@ -563,15 +574,6 @@ pub(crate) fn robot_outcome(
     }
 }
 
-/// The rotation that takes a pose covariance (covariance.csv: position in W, rotation in B)
-/// into the frame `frame_from_map` maps W to: `R Σ Rᵀ` with this `R`.
-pub(crate) fn pose_covariance_rotation(frame_from_map: &Pose) -> Matrix6<f64> {
-    let mut spin = Matrix6::identity();
-    spin.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(frame_from_map.rotation.to_rotation_matrix().matrix());
-    spin
-}
-
 /// A robot's navigation stepper, stopping at `deadline`.
 fn stepper(d: &RobotData, deadline: Option<Instant>) -> Stepper<'_> {
     let mut s = Stepper::new(&d.imu, &d.depth, &d.times);
@@ -601,12 +603,12 @@ pub(crate) struct HeldMap {
 }
 
 /// The team map (map/landmarks.csv): every robot's landmarks in its team's frame (`frames`,
-/// [`Team::frames`]), one row per physical tag per team (landmarks found equal, `equivalences`,
+/// [`Team::frames`], the frame's uncertainty added to their variances), one row per physical tag per team (landmarks found equal, `equivalences`,
 /// written once, by the first robot that holds one), a robot's imports only where it also
 /// observed them. Also the rows each robot wrote, by robot index.
 pub(crate) fn team_map(
     names: &[String],
-    frames: &[(RobotIndex, Pose)],
+    frames: &[TeamFrame],
     equivalences: &[(LandmarkRef, LandmarkRef)],
     held: &[HeldMap],
 ) -> (Vec<MapLandmarkRow>, Vec<usize>) {
@@ -619,8 +621,8 @@ pub(crate) fn team_map(
     let mut counts = vec![0; names.len()];
     for h in held {
         let i = h.me.get();
-        let (root, root_from_me) = frames[i];
-        let rot = root_from_me.rotation.to_rotation_matrix();
+        let frame = &frames[i];
+        let root = frame.root;
         for l in &h.landmarks {
             if !l.observed && l.imported {
                 continue;
@@ -630,8 +632,8 @@ pub(crate) fn team_map(
                 continue;
             }
             counts[i] += 1;
-            let p = root_from_me * l.pose;
-            let c: Matrix3<f64> = rot.matrix() * l.position_cov * rot.matrix().transpose();
+            let p = frame.pose(&l.pose);
+            let c = frame.position_covariance(&l.pose.translation, &l.position_cov);
             map.push(MapLandmarkRow {
                 landmark_key: LandmarkKey {
                     robot: names[i].clone(),
@@ -685,13 +687,13 @@ pub(crate) fn team_records(
 /// The run summary's line for the team's exchange.
 pub(crate) fn team_line(
     names: &[String],
-    frames: &[(RobotIndex, Pose)],
+    frames: &[TeamFrame],
     st: &TeamStats,
     merges: usize,
 ) -> String {
     let mut teams: BTreeMap<RobotIndex, Vec<&str>> = BTreeMap::new();
-    for (i, (root, _)) in frames.iter().enumerate() {
-        teams.entry(*root).or_default().push(&names[i]);
+    for (i, f) in frames.iter().enumerate() {
+        teams.entry(f.root).or_default().push(&names[i]);
     }
     let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
     format!(
@@ -771,11 +773,13 @@ pub fn run_team(
     let held: Vec<HeldMap> = team
         .robots()
         .zip(&mut runs)
-        .map(|(me, r)| HeldMap {
-            me,
-            landmarks: r.held_landmarks(),
+        .map(|(me, r)| {
+            Ok(HeldMap {
+                me,
+                landmarks: r.held_landmarks()?,
+            })
         })
-        .collect();
+        .collect::<crate::Result<_>>()?;
     let (map, written) = team_map(&names, &frames, &team.equivalences(), &held);
     let mut outcomes = Vec::new();
     for (me, mut r) in team.robots().zip(runs) {
@@ -795,7 +799,7 @@ pub fn run_team(
             &names[i],
             &report,
             own_report,
-            &frames[i].1,
+            &frames[i],
             &mut r.assoc,
             guided,
             written[i],

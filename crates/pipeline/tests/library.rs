@@ -458,6 +458,74 @@ fn errors_say_whether_the_input_was_bad() {
     assert!(!e.is_bad_input(), "{e}");
 }
 
+/// The filters' noise comes from the sensor files, and the summary says from where: a dataset
+/// as generated names `depth0/sensor.yaml` and `imu0/sensor.yaml`; without its scenario.toml
+/// it runs (with the tag size given) on the same values; without the optional depth file and
+/// bias fields it runs on the documented defaults and says so; a scenario.toml that does not
+/// parse is an error naming it, not a silent default.
+#[test]
+fn noise_values_come_from_the_sensor_files_and_the_summary_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tiny(tmp.path());
+    let noise_line = |out: &str, opts: &RunOptions| -> String {
+        let summary = run(&ds, &tmp.path().join(out), opts, false, &Quiet).unwrap();
+        let lines: Vec<String> = summary
+            .lines
+            .into_iter()
+            .filter(|l| l.starts_with("noise"))
+            .collect();
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        lines[0].clone()
+    };
+    let opts = labels(BackendKind::Seif);
+    let generated = noise_line("a", &opts);
+    assert!(
+        generated.contains("depth σ 0.02 m (depth0/sensor.yaml)"),
+        "{generated}"
+    );
+    assert!(
+        generated.contains("initial bias σ 0.0005 rad/s, 0.01 m/s² (imu0/sensor.yaml)"),
+        "{generated}"
+    );
+
+    let scenario = ds.join("scenario.toml");
+    let text = std::fs::read_to_string(&scenario).unwrap();
+    std::fs::write(&scenario, "name = \"tiny\"\nseed = \n").unwrap();
+    let e = run(&ds, &tmp.path().join("b"), &opts, false, &Quiet).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    assert!(e.message().contains("scenario.toml"), "{e}");
+
+    std::fs::remove_file(&scenario).unwrap();
+    let e = run(&ds, &tmp.path().join("c"), &opts, false, &Quiet).unwrap_err();
+    assert!(e.message().contains("--tag-size"), "{e}");
+    let sized = RunOptions {
+        tag_size_m: Some(0.25),
+        ..labels(BackendKind::Seif)
+    };
+    assert_eq!(noise_line("d", &sized), generated);
+
+    std::fs::remove_file(ds.join("auv0/depth0/sensor.yaml")).unwrap();
+    let imu = ds.join("auv0/imu0/sensor.yaml");
+    let yaml = std::fs::read_to_string(&imu).unwrap();
+    let euroc: String = yaml
+        .lines()
+        .filter(|l| !l.contains("bias_init"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&imu, euroc).unwrap();
+    let defaults = noise_line("e", &sized);
+    assert!(
+        defaults.contains("depth σ 0.05 m (default: no depth0/sensor.yaml)"),
+        "{defaults}"
+    );
+    assert!(
+        defaults
+            .contains("initial bias σ 0.002 rad/s, 0.05 m/s² (default: not in imu0/sensor.yaml)"),
+        "{defaults}"
+    );
+    std::fs::write(&scenario, text).unwrap();
+}
+
 /// The public stages drive a robot as [`run`] does: load it, run it alone, and the outcome
 /// holds what RESULTS/ then says (a pose per frame, the map's rows, the same poses).
 #[test]
@@ -467,9 +535,9 @@ fn the_public_stages_drive_a_robot_as_run_does() {
     let ds = tiny(tmp.path());
     let opts = labels(BackendKind::Seif);
     let dir = nekton_dataset::DatasetDir::open(&ds).unwrap();
-    let scenario = input::dataset_scenario(&dir).unwrap();
+    let scenario = input::dataset_scenario(&dir).unwrap().unwrap();
     let size = scenario.tags.size_m;
-    let data = vec![input::load_robot(&dir, "auv0", &opts, size, Some(&scenario), &Quiet).unwrap()];
+    let data = vec![input::load_robot(&dir, "auv0", &opts, size, &Quiet).unwrap()];
     assert_eq!(data[0].per_frame.len(), 101);
     let team_input = team::TeamInput::read(&dir, &opts, Some(&scenario)).unwrap();
     let out = team::run_team(&data, &opts, size, team_input, None, &Quiet).unwrap();

@@ -547,3 +547,51 @@ fn eseif_relocalisation_does_not_teleport_the_robot() {
         assert_eq!(r.solver_failures, 0, "{robot}");
     }
 }
+
+/// The team frame's covariance holds the alignments' uncertainty (`merge::frame`): with the
+/// dense EKF on `demo` (labels, no images) over four seeds, every robot's pose ANEES in the team
+/// frame averages inside [3, 12] (χ²₆: 6; measured auv0 8.9, auv1 8.7, auv2 7.0; the labels
+/// front-end's EKF is itself about 1.5× overconfident, root robot included), and the merged
+/// robots' average is within 1.5× of the root's. At commit 9e1744d, the alignment's uncertainty
+/// left out, the merged robots' were 95 and 77 against the root's 9.6 on seed 5; with the
+/// alignment stated with the 5 cm robustness floor they fall under 3 (0.75–1.8). The landmarks'
+/// ANEES (χ²₃: 3) averages inside [1.5, 9] (measured 5.9).
+#[test]
+fn team_frame_covariances_hold_the_alignment_uncertainty() {
+    let tmp = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        backend: BackendKind::Ekf,
+        ..labels()
+    };
+    let mut pose: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut landmark = Vec::new();
+    for seed in [1, 2, 3, 4] {
+        let dir = tmp.path().join(format!("seed{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let ds = dataset(&dir, "demo", &[("seed = 5", &format!("seed = {seed}"))]);
+        let out = dir.join("ekf");
+        let lines = run_lines(&ds, &out, &opts);
+        assert!(
+            lines.contains("teams: auv0+auv1+auv2"),
+            "seed {seed}: {lines}"
+        );
+        let m = eval(&ds, &out, &dir.join("report"));
+        for (robot, r) in &m.robots {
+            pose.entry(robot.clone())
+                .or_default()
+                .push(r.pose_nees.as_ref().unwrap().anees);
+        }
+        landmark.push(m.map.landmark_nees.as_ref().unwrap().anees);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let root = mean(&pose["auv0"]);
+    for (robot, v) in &pose {
+        let m = mean(v);
+        assert!((3.0..12.0).contains(&m), "{robot}: pose ANEES {v:?}");
+        assert!(m <= 1.5 * root, "{robot}: pose ANEES {v:?}, auv0 {root}");
+    }
+    assert!(
+        (1.5..9.0).contains(&mean(&landmark)),
+        "landmark ANEES {landmark:?}"
+    );
+}

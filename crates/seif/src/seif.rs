@@ -2,6 +2,7 @@
 //! 2004) or ESEIF marginalise-and-relocalise (Walter, Eustice & Leonard 2007), mean recovery by
 //! block relaxation over the active set, exact solves on demand.
 
+use std::cell::Cell;
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector2, Vector6};
@@ -126,8 +127,9 @@ pub struct Seif {
     /// The last local joint covariance (its blocks, robot first, and the matrix).
     last_joint: Option<(Vec<usize>, DMatrix<f64>)>,
     grid: LandmarkGrid,
-    /// Factorisations that failed (see [`Backend::solver_failures`]).
-    failures: u64,
+    /// Factorisations that failed (see [`Backend::solver_failures`]); a cell, so that a
+    /// computation that only reads the filter counts its failures too.
+    failures: Cell<u64>,
     /// Counters for reports.
     pub stats: SeifStats,
 }
@@ -148,6 +150,9 @@ pub struct SeifStats {
     /// to the bound by SEIF sparsification instead (so the active set, and the per-frame cost,
     /// stay bounded).
     pub eseif_fallbacks: u64,
+    /// Fused landmarks whose marginal could not take a term (a retraction larger than the
+    /// approximate marginal held), computed afresh by the local marginals instead.
+    pub marginals_recomputed: u64,
 }
 
 /// The pending set of the propagating sweeps keeps at most this many times `extra` blocks (the
@@ -184,7 +189,7 @@ impl Seif {
             marginal: Vec::new(),
             last_joint: None,
             grid: LandmarkGrid::default(),
-            failures: 0,
+            failures: Cell::new(0),
             stats: SeifStats::default(),
         }
     }
@@ -223,6 +228,11 @@ impl Seif {
         self.marginal.push(None);
         self.grid.set(key, &pose.translation);
         b
+    }
+
+    /// Counts one failed factorisation ([`Backend::solver_failures`]).
+    fn fail(&self) {
+        self.failures.set(self.failures.get() + 1);
     }
 
     /// Blocks read or written by the filter's sub-matrix operations and solves since it was
@@ -279,7 +289,7 @@ impl Seif {
         let dense = self.info.dense(blocks);
         let xi = self.info.dense_xi(blocks);
         let Some(chol) = Llt::new(dense) else {
-            self.failures += 1;
+            self.fail();
             return false;
         };
         let d = chol.solve(&xi);
@@ -338,7 +348,7 @@ impl Seif {
     pub fn recover_exact(&mut self) -> Option<SparseFactor> {
         self.stats.exact_solves += 1;
         let Ok(factor) = SparseFactor::new(&self.info) else {
-            self.failures += 1;
+            self.fail();
             return None;
         };
         let xi: Vec<DMatrix<f64>> = self
@@ -413,7 +423,7 @@ impl Seif {
     /// positive definite.
     pub fn local_joint(&mut self, blocks: &[usize]) -> Option<DMatrix<f64>> {
         let Some(chol) = Llt::new(self.info.dense(blocks)) else {
-            self.failures += 1;
+            self.fail();
             return None;
         };
         // Both the inverse and the sandwich are exactly symmetric (each mirrors its lower
@@ -509,9 +519,17 @@ impl Seif {
             let j = g[0].0;
             let d: Matrix6<f64> = match &self.marginal[j - 1] {
                 Some(m) => Matrix6::from_column_slice(m.as_slice()),
+                // A block whose Ω_jj is not positive definite has no covariance to give: it
+                // adds nothing (counted).
                 None => Matrix6::from_column_slice(self.info.diag(j).as_slice())
                     .cholesky()
-                    .map_or_else(Matrix6::zeros, |c| c.inverse()),
+                    .map_or_else(
+                        || {
+                            self.fail();
+                            Matrix6::zeros()
+                        },
+                        |c| c.inverse(),
+                    ),
             };
             let square = |m: &DMatrix<f64>| m.shape() == (LANDMARK_DIM, LANDMARK_DIM);
             for &(_, a1, m1) in g {
@@ -669,6 +687,16 @@ impl Seif {
     /// ESEIF: marginalises the robot, then relocalises it from observation `beta` of landmark
     /// block `lb` (its information was not applied).
     fn relocalise(&mut self, rig: &CameraRig, lb: usize, beta: &TagObservation) {
+        // New pose from the landmark and the PnP pose; a PnP pose whose covariance is singular
+        // gives no information to relocalise with (counted, the observation dropped, the
+        // filter as it was).
+        let RelocalisationFactor { pose, jl, jz } =
+            relocalisation_factor(rig, self.landmarks.mean(lb - 1), beta);
+        let r = jz * beta.camera_from_tag_cov * jz.transpose();
+        let Some(w) = r.try_inverse() else {
+            self.fail();
+            return;
+        };
         let active = self.active();
         let mut b = vec![ROBOT];
         b.extend(&active);
@@ -677,13 +705,21 @@ impl Seif {
         // held fixed): constant time, unlike the global marginal.
         let Some(local) = Llt::new(dense.clone()) else {
             // Counted like every failed factorisation; the reserved observation is dropped.
-            self.failures += 1;
+            self.fail();
             return;
         };
         let cov = local
             .inverse()
             .view((0, 0), (ROBOT_DIM, ROBOT_DIM))
             .clone_owned();
+        // The old state's local marginal, inflated, is kept as a prior on the whole new state
+        // (pose included): one tag's PnP constrains the pose poorly along the tilt–translation
+        // ambiguity, and without the prior the pose would jump to it. Inverted before anything
+        // changes: a singular one is counted and the observation dropped.
+        let Some(prior) = (&cov * self.config.eseif_inflation).try_inverse() else {
+            self.fail();
+            return;
+        };
         // Marginalise the robot over (x, active).
         let xi = self.info.dense_xi(&b);
         let x_idx: Vec<usize> = (0..ROBOT_DIM).collect();
@@ -694,11 +730,6 @@ impl Seif {
             self.info.unlink(ROBOT, l);
         }
         self.note_passive(&active);
-        // New pose from the landmark and the PnP pose.
-        let RelocalisationFactor { pose, jl, jz } =
-            relocalisation_factor(rig, self.landmarks.mean(lb - 1), beta);
-        let r = jz * beta.camera_from_tag_cov * jz.transpose();
-        let w = r.try_inverse().unwrap_or_else(Matrix6::identity);
         // Robot info: pose rows from the factor, [v, bg, ba] from the inflated marginal.
         let mut omega_x = DMatrix::zeros(ROBOT_DIM, ROBOT_DIM);
         for i in 0..6 {
@@ -706,21 +737,14 @@ impl Seif {
                 omega_x[(POSE_IDX[i], POSE_IDX[j])] = w[(i, j)];
             }
         }
-        // The old state's local marginal, inflated, is kept as a prior on the whole new state
-        // (pose included): one tag's PnP constrains the pose poorly along the tilt–translation
-        // ambiguity, and without the prior the pose would jump to it.
         let old = self.nav.pose();
-        let mut prior_xi = DVector::zeros(ROBOT_DIM);
-        let sub = &cov * self.config.eseif_inflation;
-        if let Some(inv) = sub.try_inverse() {
-            omega_x += &inv;
-            let e = pose_error(&old, &pose);
-            let mut d = DVector::zeros(ROBOT_DIM);
-            for (k, &i) in POSE_IDX.iter().enumerate() {
-                d[i] = e[k];
-            }
-            prior_xi = inv * d;
+        omega_x += &prior;
+        let e = pose_error(&old, &pose);
+        let mut d = DVector::zeros(ROBOT_DIM);
+        for (k, &i) in POSE_IDX.iter().enumerate() {
+            d[i] = e[k];
         }
+        let prior_xi = prior * d;
         let mut link = DMatrix::zeros(ROBOT_DIM, LANDMARK_DIM);
         let wjl = -(w * jl);
         for i in 0..6 {
@@ -871,7 +895,7 @@ impl Backend for Seif {
         // A failed factorisation leaves the filter where it was (the interval's motion is not
         // applied); it is counted and reported, never silent.
         let Some(chol) = oxx.cholesky() else {
-            self.failures += 1;
+            self.fail();
             return;
         };
         let sigma_c = chol.inverse();
@@ -883,7 +907,7 @@ impl Backend for Seif {
         let l = -(&phi * &sigma_c * &oxa);
         let p_new = &phi * &sigma_c * phi.transpose() + q;
         let Some(w) = p_new.cholesky().map(|c| c.inverse()) else {
-            self.failures += 1;
+            self.fail();
             return;
         };
         let mut out = DMatrix::zeros(nx + na, nx + na);
@@ -1097,7 +1121,7 @@ impl Backend for Seif {
     }
 
     fn solver_failures(&self) -> u64 {
-        self.failures
+        self.failures.get()
     }
 
     fn exact_solves(&self) -> u64 {
@@ -1190,14 +1214,39 @@ impl Backend for Seif {
         // are solved over the robot, the active set and the fused landmarks with the largest
         // corrections (at most FUSION_BLOCKS); the rest, and the neighbours, are left to the
         // relaxation's propagating sweeps.
+        let mut recompute = Vec::new();
         for (&b, omega) in &added {
             if let Some(m) = &self.marginal[b - 1] {
                 let updated = Llt::new(m.clone())
                     .map(|c| c.inverse() + omega)
                     .and_then(Llt::new)
                     .map(|c| c.inverse());
-                self.marginal[b - 1] = updated;
+                // A term that takes back more than the marginal holds (a retraction of
+                // information that an approximate marginal never had: Σ⁻¹ + Λ indefinite) is
+                // not applied to it; the marginal is computed afresh from Ω as it now stands,
+                // by the local marginals (never left to the conditional Ω_jj⁻¹).
+                match updated {
+                    Some(u) => self.marginal[b - 1] = Some(u),
+                    None => recompute.push(b),
+                }
             }
+        }
+        for b in recompute {
+            self.stats.marginals_recomputed += 1;
+            // The last local joint is the robot's (the next frame's Σ_∂∂ comes from it): kept.
+            // Over the robot and the active set too (the local marginals' blocks always hold
+            // the robot; a landmark linked to it has it in its blanket otherwise).
+            let last = self.last_joint.take();
+            let mut blocks = vec![ROBOT];
+            blocks.extend(self.active());
+            if !blocks.contains(&b) {
+                blocks.push(b);
+            }
+            if self.local_joint(&blocks).is_none() {
+                // Counted by local_joint; nothing to take its place.
+                self.marginal[b - 1] = None;
+            }
+            self.last_joint = last;
         }
         let mut scored: Vec<(f64, usize)> = added
             .keys()
@@ -1405,6 +1454,45 @@ mod tests {
         let cov = f.pose_covariance();
         assert!(cov.iter().all(|v| v.is_finite()));
         assert_eq!(f.solver_failures(), 3, "the robot's blanket is fine");
+    }
+
+    /// The former silent fallbacks: a blanket landmark whose Ω_jj is not positive definite (it
+    /// had given Σ_jj = 0 unseen) is counted; a fused landmark whose marginal cannot take its
+    /// term (it had become `None`, read later as the conditional Ω_jj⁻¹) has its marginal
+    /// computed afresh, and counted in the stats.
+    #[test]
+    fn blanket_and_fusion_fallbacks_are_counted() {
+        let mut f = shaped_filter();
+        let _ = f.pose_covariance();
+        assert_eq!(f.solver_failures(), 0);
+        let mut inside = vec![ROBOT];
+        inside.extend(f.active());
+        let blanket = inside
+            .iter()
+            .flat_map(|&b| f.info.neighbours(b).collect::<Vec<_>>())
+            .find(|j| !inside.contains(j))
+            .expect("a blanket block");
+        f.marginal[blanket - 1] = None;
+        f.info
+            .add(blanket, blanket, &(DMatrix::identity(6, 6) * -1e12));
+        let _ = f.pose_covariance();
+        assert_eq!(f.solver_failures(), 1, "blanket block without a covariance");
+
+        let mut f = shaped_filter();
+        let key = MapKey(7);
+        let b = f.block_of(key).expect("landmark 7");
+        let before = DMatrix::identity(6, 6) * 0.01;
+        f.marginal[b - 1] = Some(before.clone());
+        f.fuse_positions(&[PositionFusion {
+            key,
+            position: nalgebra::Vector3::zeros(),
+            // Takes back more than the marginal holds (Σ⁻¹ + Λ is indefinite), less than Ω has.
+            information: nalgebra::Matrix3::identity() * -150.0,
+        }]);
+        assert_eq!(f.stats.marginals_recomputed, 1, "fusion marginal");
+        // Computed afresh from Ω (which still holds its prior's information), not kept.
+        let after = f.marginal[b - 1].as_ref();
+        assert!(after.is_some_and(|m| m != &before && m.clone().cholesky().is_some()));
     }
 
     /// A relaxation solve with ξ = 0 over its blocks reads no block and moves no mean (the

@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::RobotIndex;
 use crate::align::{AlignConfig, MapPoint};
+pub use crate::frame::TeamFrame;
 use crate::topology::Slot;
 use crate::wire::LandmarkEntry;
 
@@ -253,8 +254,9 @@ pub struct NodePart {
     pub me: RobotIndex,
     /// Its alignments (it is the receiver of each), in order.
     pub merges: Vec<MergeEvent>,
-    /// Its latest alignment to each source it aligned: `(source, T_me_source)`.
-    pub links: Vec<(RobotIndex, Pose)>,
+    /// Its latest alignment to each source it aligned: `(source, T_me_source, covariance of
+    /// [tx, ty, tz, yaw])`.
+    pub links: Vec<(RobotIndex, Pose, Matrix4<f64>)>,
     /// The landmark equivalences its matching and imports found ([`Team::equivalences`]).
     pub equivalences: Vec<(LandmarkRef, LandmarkRef)>,
     /// The packets it sent.
@@ -267,7 +269,7 @@ pub struct NodePart {
 #[derive(Debug, Clone)]
 pub struct Assembled {
     /// [`Team::frames`].
-    pub frames: Vec<(RobotIndex, Pose)>,
+    pub frames: Vec<TeamFrame>,
     /// [`Team::merge_records`].
     pub merges: Vec<MergeRecordOut>,
     /// [`Team::equivalences`].
@@ -681,7 +683,7 @@ impl Team {
             links: r
                 .link
                 .iter()
-                .filter_map(|(s, l)| l.as_ref().map(|l| (s, l.me_from_source)))
+                .filter_map(|(s, l)| l.as_ref().map(|l| (s, l.me_from_source, l.covariance)))
                 .collect(),
             equivalences: self.equivalences_of(me),
             comm: self.comm.iter().filter(|c| c.from == me).cloned().collect(),
@@ -700,11 +702,11 @@ impl Team {
         parts.sort_by_key(|p| p.me);
         let mut stats = TeamStats::default();
         for p in &parts {
-            for &(s, pose) in &p.links {
+            for &(s, pose, covariance) in &p.links {
                 if s.get() < n {
                     team.robots[p.me].link[s] = Some(Link {
                         me_from_source: pose,
-                        covariance: Matrix4::zeros(),
+                        covariance,
                         inliers: 0,
                         source_size: 0,
                     });

@@ -1,30 +1,37 @@
 //! Records: each robot's team frame at the end, the merge records of merges.jsonl and the
 //! landmark equivalences across the team.
 
-use nalgebra::Matrix3;
-use nekton_geom::{MapKey, Pose, UnionFind};
+use nalgebra::{Matrix3, Matrix4};
+use nekton_geom::{MapKey, UnionFind};
 
 use super::*;
+use crate::frame::{Chain, TeamFrame};
 
 impl Team {
-    /// Each robot's team at the end and `T_root_robot`: merges taken in order, the team with
-    /// the lower-indexed root absorbing the other (so a team's frame is its first-named
-    /// member's), with each pair's latest alignment estimate.
-    pub fn frames(&self) -> Vec<(RobotIndex, Pose)> {
-        let mut frame: Vec<(RobotIndex, Pose)> =
-            self.robots().map(|i| (i, Pose::identity())).collect();
+    /// Each robot's team at the end, `T_root_robot` and that frame's covariance: merges taken
+    /// in order, the team with the lower-indexed root absorbing the other (so a team's frame is
+    /// its first-named member's), with each pair's latest alignment estimate and its
+    /// covariance (alignments taken as independent; one reached by two paths counted once).
+    pub fn frames(&self) -> Vec<TeamFrame> {
+        let mut frame: Vec<(RobotIndex, Chain)> =
+            self.robots().map(|i| (i, Chain::identity())).collect();
+        let mut covariances: Vec<Matrix4<f64>> = Vec::new();
         for m in &self.merges {
             let (a, b) = (m.receiver, m.source);
             let Some(link) = self.robots[a].link[b] else {
                 continue;
             };
-            let (ra, ta) = frame[a.get()];
-            let (rb, tb) = frame[b.get()];
+            let (ra, rb) = (frame[a.get()].0, frame[b.get()].0);
             if ra == rb {
                 continue;
             }
+            let alignment = Chain::alignment(covariances.len(), link.me_from_source);
+            covariances.push(link.covariance);
             // T_ra_rb = T_ra_a · T_a_b · T_rb_b⁻¹.
-            let ra_rb = ta * link.me_from_source * tb.inverse();
+            let ra_rb = frame[a.get()]
+                .1
+                .then(&alignment)
+                .then(&frame[b.get()].1.inverse());
             let (keep, moving, keep_from_moving) = if ra < rb {
                 (ra, rb, ra_rb)
             } else {
@@ -32,11 +39,18 @@ impl Team {
             };
             for f in &mut frame {
                 if f.0 == moving {
-                    *f = (keep, keep_from_moving * f.1);
+                    *f = (keep, keep_from_moving.then(&f.1));
                 }
             }
         }
         frame
+            .into_iter()
+            .map(|(root, chain)| TeamFrame {
+                root,
+                root_from_me: chain.pose,
+                covariance: chain.covariance(&covariances),
+            })
+            .collect()
     }
 
     /// The merge events as written to merges.jsonl: robots `[a, b]` ordered so that the first

@@ -646,8 +646,11 @@ fn information_travels_over_several_hops() {
     );
     // One team, in A's frame.
     let f = team.frames();
-    assert!(f.iter().all(|(root, _)| *root == robot(0)), "{f:?}");
-    let c_in_a = f[2].1;
+    assert!(f.iter().all(|t| t.root == robot(0)), "{f:?}");
+    // The root's frame is known exactly; the others carry their alignments' uncertainty.
+    assert_eq!(f[0].covariance, Matrix4::zeros());
+    assert!(f[2].covariance[(0, 0)] > 0.0 && f[2].covariance[(3, 3)] > 0.0);
+    let c_in_a = f[2].root_from_me;
     let expect = frames[0].inverse() * frames[2];
     assert!((c_in_a.translation - expect.translation).norm() < 1e-6);
 

@@ -30,7 +30,7 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, UnitQuaternion, Vector3, Vector4};
-use nekton_geom::chi2::CHI2_3DOF_99;
+use nekton_geom::chi2::{CHI2_2DOF_99, CHI2_3DOF_99};
 use nekton_geom::{MapKey, Pose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -67,6 +67,10 @@ pub struct AlignConfig {
     /// Metres; below half the tags' spacing, so a true alignment with errors under that
     /// spacing has none.
     pub conflict_radius_m: f64,
+    /// An alignment is refused when a distinct hypothesis (another transform) has, beyond the
+    /// three matches every hypothesis starts from, at least this fraction of its support
+    /// beyond three: the pattern repeats, and more of the maps must tell which is right.
+    pub ambiguity_ratio: f64,
 }
 
 impl Default for AlignConfig {
@@ -78,6 +82,7 @@ impl Default for AlignConfig {
             seed: 0,
             extra_sigma_m: 0.05,
             conflict_radius_m: 0.3,
+            ambiguity_ratio: 0.5,
         }
     }
 }
@@ -355,6 +360,154 @@ fn params_of(pose: &Pose) -> Params {
     Vector4::new(t.x, t.y, t.z, yaw_of(&pose.rotation))
 }
 
+/// Whether matches `c1`, `c2` agree on their relative geometry in both maps: under the 4-DOF
+/// transform the horizontal distance and the height difference are invariant, so their
+/// differences between the maps, over their variances (both points of both maps, plus the
+/// robustness term), must pass χ²₂ 99 %.
+fn pairwise_consistent(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    c1: Candidate,
+    c2: Candidate,
+    extra_var: f64,
+) -> bool {
+    let da = a[c1.ia].position - a[c2.ia].position;
+    let db = b[c1.ib].position - b[c2.ib].position;
+    let (ha, hb) = (da.xy().norm(), db.xy().norm());
+    let ca = a[c1.ia].covariance + a[c2.ia].covariance;
+    let cb = b[c1.ib].covariance + b[c2.ib].covariance;
+    let along = |d: &Vector3<f64>, h: f64, c: &Matrix3<f64>| {
+        if h > 1e-9 {
+            let u = Vector3::new(d.x / h, d.y / h, 0.0);
+            u.dot(&(c * u))
+        } else {
+            c[(0, 0)].max(c[(1, 1)])
+        }
+    };
+    let var_h = along(&da, ha, &ca) + along(&db, hb, &cb) + 4.0 * extra_var;
+    let var_z = ca[(2, 2)] + cb[(2, 2)] + 4.0 * extra_var;
+    let (eh, ez) = (ha - hb, da.z - db.z);
+    var_h > 0.0 && var_z > 0.0 && eh * eh / var_h + ez * ez / var_z < CHI2_2DOF_99
+}
+
+/// The largest set of `kept` matches that are pairwise consistent ([`pairwise_consistent`]):
+/// the maximum clique of their consistency graph (Bron–Kerbosch with pivoting, over at most
+/// [`PCM_EXACT`] matches; above that, greedily by degree). Returned in `kept`'s order.
+fn max_consistent(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    cands: &[Candidate],
+    kept: &[(usize, f64)],
+    extra_var: f64,
+) -> Vec<(usize, f64)> {
+    let n = kept.len();
+    let mut adj = vec![vec![false; n]; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            let ok = pairwise_consistent(a, b, cands[kept[i].0], cands[kept[j].0], extra_var);
+            adj[i][j] = ok;
+            adj[j][i] = ok;
+        }
+    }
+    if adj
+        .iter()
+        .enumerate()
+        .all(|(i, row)| row.iter().enumerate().all(|(j, &x)| x || i == j))
+    {
+        return kept.to_vec();
+    }
+    let clique = if n <= PCM_EXACT {
+        max_clique(&adj)
+    } else {
+        greedy_clique(&adj)
+    };
+    clique.into_iter().map(|i| kept[i]).collect()
+}
+
+/// Matches above which [`max_consistent`] is greedy rather than exact.
+const PCM_EXACT: usize = 64;
+
+/// A maximum clique of `adj` (symmetric, at most 64 vertices), ascending; the first found
+/// among equals (deterministic).
+fn max_clique(adj: &[Vec<bool>]) -> Vec<usize> {
+    let n = adj.len();
+    let nb: Vec<u64> = (0..n)
+        .map(|i| {
+            (0..n)
+                .filter(|&j| adj[i][j])
+                .fold(0u64, |m, j| m | (1 << j))
+        })
+        .collect();
+    fn expand(nb: &[u64], r: u64, mut p: u64, mut x: u64, best: &mut u64) {
+        if p == 0 {
+            if x == 0 && r.count_ones() > best.count_ones() {
+                *best = r;
+            }
+            return;
+        }
+        if r.count_ones() + p.count_ones() <= best.count_ones() {
+            return;
+        }
+        let pivot = (p | x).trailing_zeros() as usize;
+        let mut candidates = p & !nb[pivot];
+        while candidates != 0 {
+            let v = candidates.trailing_zeros() as usize;
+            candidates &= candidates - 1;
+            expand(nb, r | (1 << v), p & nb[v], x & nb[v], best);
+            p &= !(1 << v);
+            x |= 1 << v;
+        }
+    }
+    let all = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+    let mut best = 0u64;
+    expand(&nb, 0, all, 0, &mut best);
+    (0..n).filter(|&i| best & (1 << i) != 0).collect()
+}
+
+/// A large clique of `adj` by repeatedly taking the vertex with most neighbours among those
+/// left that are adjacent to every vertex taken.
+fn greedy_clique(adj: &[Vec<bool>]) -> Vec<usize> {
+    let n = adj.len();
+    let mut left: Vec<usize> = (0..n).collect();
+    let mut taken = Vec::new();
+    while !left.is_empty() {
+        let degree = |v: usize| left.iter().filter(|&&u| adj[v][u]).count();
+        let Some(&v) = left
+            .iter()
+            .max_by_key(|&&v| (degree(v), std::cmp::Reverse(v)))
+        else {
+            break;
+        };
+        taken.push(v);
+        left.retain(|&u| u != v && adj[v][u]);
+    }
+    taken.sort_unstable();
+    taken
+}
+
+/// Whether a distinct hypothesis has, beyond the three matches every hypothesis has by
+/// construction, at least `cfg.ambiguity_ratio` of the final alignment's support beyond three:
+/// the ratio test of place recognition, on RANSAC's own hypotheses. Distinct: it puts the
+/// centroid of b's matched points more than three times `cfg.conflict_radius_m` from where the
+/// final transform `params` puts it, or differs in yaw by more than 20° (a shift by a tag
+/// spacing, a turn by a quarter on a grid).
+fn ambiguous(
+    scored: &[(usize, Params)],
+    params: &Params,
+    centroid_b: &Vector3<f64>,
+    inliers: usize,
+    cfg: &AlignConfig,
+) -> bool {
+    let extra = inliers.saturating_sub(3) as f64;
+    let here = pose_from(params).transform_point(centroid_b);
+    scored.iter().any(|(n, p)| {
+        let moved = (pose_from(p).transform_point(centroid_b) - here).norm();
+        let dyaw = wrap_angle(p[3] - params[3]).abs();
+        let distinct = moved > 3.0 * cfg.conflict_radius_m || dyaw > 20f64.to_radians();
+        distinct && *n > 3 && (n - 3) as f64 >= cfg.ambiguity_ratio * extra
+    })
+}
+
 fn keys(
     a: &[MapPoint],
     b: &[MapPoint],
@@ -384,6 +537,8 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
     let gate = cfg.chi2_gate;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut best: Option<(usize, f64, Params)> = None;
+    // Every scored hypothesis: (inliers, parameters), for the ambiguity test.
+    let mut scored: Vec<(usize, Params)> = Vec::new();
     let mut hypotheses = 0;
     let mut agree_1: Vec<usize> = Vec::new();
     for _ in 0..cfg.ransac_iterations {
@@ -418,6 +573,7 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
         hypotheses += 1;
         let params = params_of(&pose);
         let kept = inliers(a, b, &cands, &pose, None, cfg);
+        scored.push((kept.len(), params));
         let total: f64 = kept.iter().map(|k| k.1).sum();
         let better = match best {
             None => true,
@@ -444,7 +600,28 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
             break;
         }
     }
+    // Pairwise consistency (PCM, Mangelson et al. 2018): every two matches must agree on their
+    // relative geometry in both maps; only the largest set that agrees throughout is kept.
+    let consistent = max_consistent(a, b, &cands, &kept, extra_var);
+    if consistent.len() < kept.len() {
+        kept = consistent;
+        if kept.len() < min_inliers {
+            return None;
+        }
+        params = refine(a, b, &cands, &kept, params, extra_var)?;
+    }
     if kept.len() < min_inliers {
+        return None;
+    }
+    // Ambiguity: a distinct hypothesis (another transform) with comparable support beyond its
+    // minimal sample means the pattern repeats (a grid with few ids): refuse, and wait for
+    // more of the maps.
+    let centroid_b = kept
+        .iter()
+        .map(|&(c, _)| b[cands[c].ib].position)
+        .sum::<Vector3<f64>>()
+        / kept.len() as f64;
+    if ambiguous(&scored, &params, &centroid_b, kept.len(), cfg) {
         return None;
     }
     // The stated covariance from the maps' own covariances, without the robustness term.
@@ -934,10 +1111,17 @@ mod tests {
                 covariance: p.covariance,
             })
             .collect();
+        // Negative evidence alone (the ambiguity test, which refuses it too, left out).
         let loose = AlignConfig {
+            conflict_radius_m: 0.0,
+            ambiguity_ratio: f64::INFINITY,
+            ..AlignConfig::default()
+        };
+        let unsure = AlignConfig {
             conflict_radius_m: 0.0,
             ..AlignConfig::default()
         };
+        assert!(align(&a, &fake, &unsure).is_none(), "ambiguous");
         let coincidence = align(&a, &fake, &loose).unwrap();
         let against = conflicts(&a, &fake, &coincidence.a_from_b, 0.3);
         println!(
@@ -969,15 +1153,127 @@ mod tests {
                     .collect();
             none_wrong += usize::from(align(&s.a, &wrong, &AlignConfig { seed, ..cfg }).is_none());
         }
-        // A chance consensus of min_inliers wrong pairs is possible but must stay rare.
-        assert!(
-            none_unrelated >= usize::try_from(seeds).unwrap() * 95 / 100,
-            "{none_unrelated}/{seeds} unrelated maps refused"
-        );
-        assert!(
-            none_wrong >= usize::try_from(seeds).unwrap() * 95 / 100,
-            "{none_wrong}/{seeds} relabelled maps refused"
-        );
+        // A chance consensus of a few wrong pairs: pairwise consistency, negative evidence and
+        // the ambiguity test refuse every one (before them, up to 5 in 100 were allowed).
+        let seeds = usize::try_from(seeds).unwrap();
+        assert_eq!(none_unrelated, seeds, "unrelated maps refused");
+        assert_eq!(none_wrong, seeds, "relabelled maps refused");
+    }
+
+    /// The exact maximum clique against brute force on small random graphs; the greedy one is a
+    /// clique.
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn max_clique_is_maximum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..200 {
+            let n = rng.random_range(1..12);
+            let p = rng.random_range(0.2..0.95);
+            let mut adj = vec![vec![false; n]; n];
+            for i in 0..n {
+                for j in i + 1..n {
+                    let e = rng.random_bool(p);
+                    adj[i][j] = e;
+                    adj[j][i] = e;
+                }
+            }
+            let is_clique = |set: &[usize]| {
+                set.iter()
+                    .all(|&i| set.iter().all(|&j| i == j || adj[i][j]))
+            };
+            let best = (0u32..1 << n)
+                .filter(|m| is_clique(&(0..n).filter(|&i| m & (1 << i) != 0).collect::<Vec<_>>()))
+                .map(u32::count_ones)
+                .max()
+                .unwrap();
+            let c = max_clique(&adj);
+            assert!(is_clique(&c));
+            assert_eq!(u32::try_from(c.len()).unwrap(), best);
+            assert!(is_clique(&greedy_clique(&adj)));
+        }
+    }
+
+    /// PCM: a match whose point sits a metre from where its relative geometry to the others
+    /// says is dropped; the rest agree pairwise and stay.
+    #[test]
+    fn pairwise_consistency_drops_the_match_that_disagrees() {
+        let t = yaw_pose(3.0, -2.0, 0.1, 0.8);
+        let pts: Vec<Vector3<f64>> = (0..6)
+            .map(|k| Vector3::new(f64::from(k) * 1.7, f64::from(k % 3) * 2.1, -10.0))
+            .collect();
+        let cov = Matrix3::identity() * 0.02f64.powi(2);
+        let a: Vec<MapPoint> = pts
+            .iter()
+            .enumerate()
+            .map(|(k, p)| MapPoint {
+                key: MapKey(u32::try_from(k).unwrap()),
+                tag_id: u32::try_from(k).unwrap(),
+                position: *p,
+                covariance: cov,
+            })
+            .collect();
+        let b: Vec<MapPoint> = a
+            .iter()
+            .map(|p| MapPoint {
+                key: MapKey(p.key.0 + 100),
+                position: t.inverse().transform_point(&p.position)
+                    + if p.key.0 == 4 {
+                        Vector3::new(1.0, 0.0, 0.0)
+                    } else {
+                        Vector3::zeros()
+                    },
+                ..*p
+            })
+            .collect();
+        let cands = candidates(&a, &b);
+        let kept: Vec<(usize, f64)> = (0..cands.len()).map(|c| (c, 0.0)).collect();
+        let consistent = max_consistent(&a, &b, &cands, &kept, 0.0);
+        let left: Vec<u32> = consistent
+            .iter()
+            .map(|&(c, _)| a[cands[c].ia].key.0)
+            .collect();
+        assert_eq!(left, vec![0, 1, 2, 3, 5]);
+    }
+
+    /// Perceptual aliasing: tags on a 2 m grid whose ids repeat with period two in x and y. Map b
+    /// holds a patch of it; every shift by two cells fits as well as the true one, so the
+    /// alignment is refused as ambiguous (and negative evidence cannot tell: the shifted patch
+    /// sits on tags of its own ids). With ids reused without a period the same patch aligns.
+    #[test]
+    fn a_repeating_pattern_is_refused_as_ambiguous() {
+        let grid = |id: &dyn Fn(usize, usize) -> u32| -> Vec<MapPoint> {
+            (0..10)
+                .flat_map(|i| (0..10).map(move |j| (i, j)))
+                .map(|(i, j)| MapPoint {
+                    key: MapKey(u32::try_from(i * 10 + j).unwrap()),
+                    tag_id: id(i, j),
+                    position: Vector3::new(i as f64 * 2.0, j as f64 * 2.0, -10.0),
+                    covariance: Matrix3::identity() * 0.02f64.powi(2),
+                })
+                .collect()
+        };
+        let t = yaw_pose(-7.0, 3.0, 0.0, 1.1);
+        let patch = |a: &[MapPoint]| -> Vec<MapPoint> {
+            a.iter()
+                .filter(|p| {
+                    (6.0..=12.0).contains(&p.position.x) && (4.0..=10.0).contains(&p.position.y)
+                })
+                .map(|p| MapPoint {
+                    key: MapKey(p.key.0 + 1000),
+                    position: t.inverse().transform_point(&p.position),
+                    ..*p
+                })
+                .collect()
+        };
+        let periodic = grid(&|i, j| u32::try_from((i % 2) * 2 + j % 2).unwrap());
+        assert!(align(&periodic, &patch(&periodic), &AlignConfig::default()).is_none());
+        // Ids drawn at random from 40 (each used about 2.5 times), with no period.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let ids: Vec<u32> = (0..100).map(|_| rng.random_range(0..40)).collect();
+        let unique = grid(&|i, j| ids[i * 10 + j]);
+        let al = align(&unique, &patch(&unique), &AlignConfig::default()).unwrap();
+        assert_eq!(al.inliers, 16);
+        assert!((al.a_from_b.translation - t.translation).norm() < 0.05);
     }
 
     #[test]

@@ -21,7 +21,11 @@
 //! evidence: an alignment that puts more of b's tags where a mapped a different tag
 //! ([`conflicts`]) than it has inliers is rejected (a coincidence of a few reused ids: on
 //! team-8's first 500 s, 4 inliers at 174° against 13 conflicts, where every true alignment
-//! had none).
+//! had none). Then three tests that a repeating pattern cannot pass: pairwise consistency
+//! (PCM: only the maximum clique of matches that agree pairwise on their relative geometry is
+//! kept, [`max_consistent`]), an ambiguity ratio against RANSAC's distinct hypotheses
+//! ([`ambiguous`]), and the expected number of such alignments between unrelated maps given
+//! their id reuse ([`chance_alignments`], at most `max_chance`).
 //!
 //! What is approximated: the points of one map are treated as independent (a SLAM map's
 //! landmarks are correlated through the robot's pose; `extra_sigma_m` absorbs part of that), and
@@ -71,6 +75,11 @@ pub struct AlignConfig {
     /// three matches every hypothesis starts from, at least this fraction of its support
     /// beyond three: the pattern repeats, and more of the maps must tell which is right.
     pub ambiguity_ratio: f64,
+    /// Most expected alignments as strong as the one found among unrelated maps
+    /// ([`chance_alignments`]): above it the matches are what the maps' id reuse gives by
+    /// chance (a grid with few ids), and the alignment waits for more of the maps. Default
+    /// 0.1, between the measured false (≥ 7.4) and true (≤ 0.015) alignments.
+    pub max_chance: f64,
 }
 
 impl Default for AlignConfig {
@@ -83,6 +92,7 @@ impl Default for AlignConfig {
             extra_sigma_m: 0.05,
             conflict_radius_m: 0.3,
             ambiguity_ratio: 0.5,
+            max_chance: 0.1,
         }
     }
 }
@@ -486,12 +496,16 @@ fn greedy_clique(adj: &[Vec<bool>]) -> Vec<usize> {
 }
 
 /// Whether a distinct hypothesis has, beyond the three matches every hypothesis has by
-/// construction, at least `cfg.ambiguity_ratio` of the final alignment's support beyond three:
-/// the ratio test of place recognition, on RANSAC's own hypotheses. Distinct: it puts the
-/// centroid of b's matched points more than three times `cfg.conflict_radius_m` from where the
-/// final transform `params` puts it, or differs in yaw by more than 20° (a shift by a tag
-/// spacing, a turn by a quarter on a grid).
+/// construction, at least `cfg.ambiguity_ratio` of the final alignment's support beyond three,
+/// and would itself pass the negative-evidence test (no more [`conflicts`] than matches): the
+/// ratio test of place recognition, on RANSAC's own hypotheses. Distinct: it puts the centroid
+/// of b's matched points more than three times `cfg.conflict_radius_m` from where the final
+/// transform `params` puts it, or differs in yaw by more than 20° (a shift by a tag spacing, a
+/// turn by a quarter on a grid). Without the conflict condition, large maps on a grid with few
+/// ids always had a rival: a quarter turn puts every landed tag on a tag, a sixth of them with
+/// the same id (`aliased-strip`: 18 such matches against the true 29, with 60 conflicts).
 fn ambiguous(
+    (a, b): (&[MapPoint], &[MapPoint]),
     scored: &[(usize, Params)],
     params: &Params,
     centroid_b: &Vector3<f64>,
@@ -501,10 +515,14 @@ fn ambiguous(
     let extra = inliers.saturating_sub(3) as f64;
     let here = pose_from(params).transform_point(centroid_b);
     scored.iter().any(|(n, p)| {
-        let moved = (pose_from(p).transform_point(centroid_b) - here).norm();
+        let rival = pose_from(p);
+        let moved = (rival.transform_point(centroid_b) - here).norm();
         let dyaw = wrap_angle(p[3] - params[3]).abs();
         let distinct = moved > 3.0 * cfg.conflict_radius_m || dyaw > 20f64.to_radians();
-        distinct && *n > 3 && (n - 3) as f64 >= cfg.ambiguity_ratio * extra
+        distinct
+            && *n > 3
+            && (n - 3) as f64 >= cfg.ambiguity_ratio * extra
+            && conflicts(a, b, &rival, cfg.conflict_radius_m) <= *n
     })
 }
 
@@ -621,7 +639,7 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
         .map(|&(c, _)| b[cands[c].ib].position)
         .sum::<Vector3<f64>>()
         / kept.len() as f64;
-    if ambiguous(&scored, &params, &centroid_b, kept.len(), cfg) {
+    if ambiguous((a, b), &scored, &params, &centroid_b, kept.len(), cfg) {
         return None;
     }
     // The stated covariance from the maps' own covariances, without the robustness term.
@@ -633,6 +651,9 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
     if conflicts > matches.len() {
         return None;
     }
+    if chance_alignments(a, b, cands.len(), matches.len(), conflicts) > cfg.max_chance {
+        return None;
+    }
     Some(Alignment {
         a_from_b,
         covariance: (covariance + covariance.transpose()) * 0.5,
@@ -640,6 +661,66 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
         matches,
         hypotheses,
     })
+}
+
+/// The expected number of alignments with `matches` matches and `conflicts` conflicts among
+/// the hypotheses two unrelated maps offer: how likely the id agreement is by chance.
+///
+/// Under the null hypothesis (the maps share nothing), a point of b that a transform puts on a
+/// landmark of a carries that landmark's id with probability `p`, the maps' id-collision rate:
+/// the fraction of pairs of distinct landmarks within either map that share an id, with 20
+/// pairs at tag36h11's rate (one in 587) as a prior, so that maps without a repeat get a small
+/// `p`, not zero. A hypothesis is fixed by two candidate pairs (4-DOF), so
+/// there are at most `candidates²` of them, and each of its other `matches + conflicts − 2`
+/// landed points agrees by chance as a binomial draw. The expected count is
+/// `candidates² · P[Bin(matches + conflicts − 2, p) ≥ matches − 2]` (a union bound: many
+/// hypotheses coincide, so it overstates). Measured with the labels front-end: every false
+/// alignment RANSAC found on `aliased` (a 1.5 m grid with 6 ids, 10 seeds) scored 7.4 to 317;
+/// every one of the 150 found on `four-auvs-reuse` (100 ids thrice each, 6 seeds, all true)
+/// 0.015 or less, most of them 4 matches on maps of 20–40 landmarks.
+pub fn chance_alignments(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    candidates: usize,
+    matches: usize,
+    conflicts: usize,
+) -> f64 {
+    /// Pairs of landmarks in `m` with equal ids, and all pairs.
+    fn collisions(m: &[MapPoint]) -> (f64, f64) {
+        let mut count: BTreeMap<u32, f64> = BTreeMap::new();
+        for p in m {
+            *count.entry(p.tag_id).or_default() += 1.0;
+        }
+        let same: f64 = count.values().map(|c| c * (c - 1.0) / 2.0).sum();
+        let n = m.len() as f64;
+        (same, n * (n - 1.0) / 2.0)
+    }
+    // The prior: PRIOR_PAIRS pairs at tag36h11's rate, one collision in 587.
+    const PRIOR_PAIRS: f64 = 20.0;
+    let ((sa, na), (sb, nb)) = (collisions(a), collisions(b));
+    let p = (sa + sb + PRIOR_PAIRS / 587.0) / (na + nb + PRIOR_PAIRS);
+    let trials = (matches + conflicts).saturating_sub(2);
+    let successes = matches.saturating_sub(2);
+    let hypotheses = (candidates as f64).powi(2);
+    hypotheses * binomial_tail(trials, successes, p)
+}
+
+/// `P[Bin(n, p) ≥ k]`, summed in log space.
+fn binomial_tail(n: usize, k: usize, p: f64) -> f64 {
+    if k == 0 {
+        return 1.0;
+    }
+    if k > n {
+        return 0.0;
+    }
+    let ln_choose =
+        |n: usize, j: usize| -> f64 { (1..=j).map(|i| ((n - j + i) as f64 / i as f64).ln()).sum() };
+    let p = p.clamp(1e-300, 1.0 - 1e-12);
+    let (lp, lq) = (p.ln(), (-p).ln_1p());
+    (k..=n)
+        .map(|j| (ln_choose(n, j) + j as f64 * lp + (n - j) as f64 * lq).exp())
+        .sum::<f64>()
+        .min(1.0)
 }
 
 /// Negative evidence against an alignment `a_from_b`: the points of `b` it puts within
@@ -1111,17 +1192,24 @@ mod tests {
                 covariance: p.covariance,
             })
             .collect();
-        // Negative evidence alone (the ambiguity test, which refuses it too, left out).
+        // Negative evidence alone (the ambiguity and chance tests, which refuse it too, left
+        // out).
         let loose = AlignConfig {
             conflict_radius_m: 0.0,
             ambiguity_ratio: f64::INFINITY,
+            max_chance: f64::INFINITY,
             ..AlignConfig::default()
         };
         let unsure = AlignConfig {
-            conflict_radius_m: 0.0,
-            ..AlignConfig::default()
+            ambiguity_ratio: AlignConfig::default().ambiguity_ratio,
+            ..loose
         };
         assert!(align(&a, &fake, &unsure).is_none(), "ambiguous");
+        let by_chance = AlignConfig {
+            max_chance: AlignConfig::default().max_chance,
+            ..loose
+        };
+        assert!(align(&a, &fake, &by_chance).is_none(), "50 ids: chance");
         let coincidence = align(&a, &fake, &loose).unwrap();
         let against = conflicts(&a, &fake, &coincidence.a_from_b, 0.3);
         println!(
@@ -1158,6 +1246,45 @@ mod tests {
         let seeds = usize::try_from(seeds).unwrap();
         assert_eq!(none_unrelated, seeds, "unrelated maps refused");
         assert_eq!(none_wrong, seeds, "relabelled maps refused");
+    }
+
+    /// Few ids on a grid: four matches are what chance gives; a hundred ids: five are not.
+    #[test]
+    fn chance_alignments_tell_id_reuse_from_evidence() {
+        let point = |k: u64, tag_id: u32, x: f64, y: f64| MapPoint {
+            key: MapKey(u32::try_from(k).unwrap()),
+            tag_id,
+            position: Vector3::new(x, y, -10.0),
+            covariance: Matrix3::identity() * 1e-3,
+        };
+        let map = |n: usize, ids: u32| -> Vec<MapPoint> {
+            (0..n)
+                .map(|i| {
+                    let (x, y) = ((i % 4) as f64 * 1.5, (i / 4) as f64 * 1.5);
+                    point(i as u64, (i as u32 * 7) % ids, x, y)
+                })
+                .collect()
+        };
+        let count = |a: &[MapPoint], b: &[MapPoint]| candidates(a, b).len();
+        // 12 landmarks, 6 ids twice each in both maps.
+        let (a, b) = (map(12, 6), map(12, 6));
+        let aliased = chance_alignments(&a, &b, count(&a, &b), 4, 0);
+        assert!(aliased > 1.0, "{aliased}");
+        assert!(chance_alignments(&a, &b, count(&a, &b), 4, 4) > aliased);
+        // 30 landmarks whose ids repeat only by the seeds' draw: ids 0..100 thrice over 300.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut reused = |n: usize| -> Vec<MapPoint> {
+            (0..n)
+                .map(|i| point(i as u64, rng.random_range(0..100), i as f64, 0.0))
+                .collect()
+        };
+        let (a, b) = (reused(30), reused(30));
+        let five = chance_alignments(&a, &b, count(&a, &b), 5, 0);
+        assert!(five < 1e-3, "{five}");
+        assert!(chance_alignments(&a, &b, count(&a, &b), 6, 0) < five);
+        // Unique ids: no collision, only the prior.
+        let unique: Vec<MapPoint> = (0..8).map(|i| point(i, i as u32, i as f64, 0.0)).collect();
+        assert!(chance_alignments(&unique, &unique, 8, 4, 0) < 1e-3);
     }
 
     /// The exact maximum clique against brute force on small random graphs; the greedy one is a

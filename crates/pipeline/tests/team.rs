@@ -595,3 +595,43 @@ fn team_frame_covariances_hold_the_alignment_uncertainty() {
         "landmark ANEES {landmark:?}"
     );
 }
+
+/// Perceptual aliasing (`aliased`: 240 tags on a 1.5 m grid with 6 ids, two robots surveying
+/// disjoint halves in acoustic range): nothing is shared, so no merge may happen. On seeds 1,
+/// 4 and 6 pairwise consistency and the ambiguity ratio alone let 4–35 wrong pairs through
+/// (measured); the chance test refuses them. Where the surveys share a strip
+/// (`aliased-strip`), the robots still merge there, on correct pairs only.
+#[test]
+fn aliased_grid_refuses_strangers_and_merges_a_shared_strip() {
+    let tmp = tempfile::tempdir().unwrap();
+    for seed in [1, 4, 6] {
+        let dir = tmp.path().join(format!("aliased-{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let seeded = format!("seed = {seed}\n");
+        let ds = dataset(&dir, "aliased", &[("seed = 17\n", &seeded)]);
+        let out = dir.join("run");
+        let lines = run_lines(&ds, &out, &labels());
+        assert!(lines.contains("teams: auv0, auv1"), "seed {seed}: {lines}");
+        assert!(merges(&out).is_empty(), "seed {seed}: {:?}", merges(&out));
+        assert!(
+            comm(&out).iter().any(|c| c.delivered),
+            "seed {seed}: in range"
+        );
+    }
+    for seed in [1, 2] {
+        let dir = tmp.path().join(format!("strip-{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let seeded = format!("seed = {seed}\n");
+        let ds = dataset(&dir, "aliased-strip", &[("seed = 17\n", &seeded)]);
+        let out = dir.join("run");
+        run_lines(&ds, &out, &labels());
+        let m = eval(&ds, &out, &dir.join("report"));
+        let mg = &m.merges;
+        assert!(mg.pairs >= 30, "seed {seed}: {mg:?}");
+        assert_eq!(mg.correct_pairs, mg.pairs, "seed {seed}: {mg:?}");
+        assert!(mg.recall.unwrap() >= 0.95, "seed {seed}: {mg:?}");
+        assert_eq!(m.robots["auv1"].frame_of, "auv0");
+        let joint = joint_ate(&m);
+        assert!(joint < 0.05, "seed {seed}: joint ATE {joint}");
+    }
+}

@@ -1251,17 +1251,17 @@ mod tests {
     /// Few ids on a grid: four matches are what chance gives; a hundred ids: five are not.
     #[test]
     fn chance_alignments_tell_id_reuse_from_evidence() {
-        let point = |k: u64, tag_id: u32, x: f64, y: f64| MapPoint {
-            key: MapKey(u32::try_from(k).unwrap()),
+        let point = |k: u32, tag_id: u32, x: f64, y: f64| MapPoint {
+            key: MapKey(k),
             tag_id,
             position: Vector3::new(x, y, -10.0),
             covariance: Matrix3::identity() * 1e-3,
         };
-        let map = |n: usize, ids: u32| -> Vec<MapPoint> {
+        let map = |n: u32, ids: u32| -> Vec<MapPoint> {
             (0..n)
                 .map(|i| {
-                    let (x, y) = ((i % 4) as f64 * 1.5, (i / 4) as f64 * 1.5);
-                    point(i as u64, (i as u32 * 7) % ids, x, y)
+                    let (x, y) = (f64::from(i % 4) * 1.5, f64::from(i / 4) * 1.5);
+                    point(i, (i * 7) % ids, x, y)
                 })
                 .collect()
         };
@@ -1273,9 +1273,9 @@ mod tests {
         assert!(chance_alignments(&a, &b, count(&a, &b), 4, 4) > aliased);
         // 30 landmarks whose ids repeat only by the seeds' draw: ids 0..100 thrice over 300.
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let mut reused = |n: usize| -> Vec<MapPoint> {
+        let mut reused = |n: u32| -> Vec<MapPoint> {
             (0..n)
-                .map(|i| point(i as u64, rng.random_range(0..100), i as f64, 0.0))
+                .map(|i| point(i, rng.random_range(0..100), f64::from(i), 0.0))
                 .collect()
         };
         let (a, b) = (reused(30), reused(30));
@@ -1283,7 +1283,7 @@ mod tests {
         assert!(five < 1e-3, "{five}");
         assert!(chance_alignments(&a, &b, count(&a, &b), 6, 0) < five);
         // Unique ids: no collision, only the prior.
-        let unique: Vec<MapPoint> = (0..8).map(|i| point(i, i as u32, i as f64, 0.0)).collect();
+        let unique: Vec<MapPoint> = (0..8).map(|i| point(i, i, f64::from(i), 0.0)).collect();
         assert!(chance_alignments(&unique, &unique, 8, 4, 0) < 1e-3);
     }
 

@@ -1,4 +1,9 @@
 //! A DATASET/ directory: [`DatasetDir`] to read one, [`DatasetWriter`] to write one atomically.
+//! The streams of recorded datasets (format version 3) are in [`recorded`].
+
+mod recorded;
+
+pub use recorded::{LandmarkKind, Stream};
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -7,7 +12,9 @@ use crate::csv::{TableRow, read_rows, write_rows};
 use crate::error::{Error, Result};
 use crate::fsutil::{read_text, write_file};
 use crate::layout::*;
-use crate::manifest::{DatasetManifest, read_dataset_manifest_version, write_dataset_manifest};
+use crate::manifest::{
+    DatasetManifest, Recording, read_dataset_manifest_version, write_dataset_manifest_with,
+};
 use crate::rows::{
     CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, TumRow, VisibleRow,
     VisibleRowV1,
@@ -26,23 +33,32 @@ pub struct DatasetDir {
     manifest: DatasetManifest,
     /// The format version its manifest declares (files are read in that version's layout).
     version: u64,
+    /// The manifest's `recording`: set for a recorded (imported) dataset.
+    recording: Option<Recording>,
 }
 
 impl DatasetDir {
     /// Opens a dataset: reads `manifest.json` and checks its format, version and robot names.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let root = path.as_ref().to_path_buf();
-        let (manifest, version) = read_dataset_manifest_version(root.join(MANIFEST))?;
+        let read = read_dataset_manifest_version(root.join(MANIFEST))?;
         Ok(Self {
             root,
-            manifest,
-            version,
+            manifest: read.manifest,
+            version: read.version,
+            recording: read.recording,
         })
     }
 
-    /// The format version the dataset was written in (1 or 2).
+    /// The format version the dataset was written in (1, 2 or 3).
     pub fn format_version(&self) -> u64 {
         self.version
+    }
+
+    /// Where a recorded (imported) dataset came from, its time epoch and link model; `None`
+    /// for a generated dataset.
+    pub fn recording(&self) -> Option<&Recording> {
+        self.recording.as_ref()
     }
 
     /// The directory.
@@ -75,7 +91,19 @@ impl DatasetDir {
     }
 
     fn robot_rows<R: TableRow>(&self, robot: &str, file: &str) -> Result<Vec<R>> {
-        read_rows(self.robot_path(robot, file)?)
+        self.robot_file(robot, file, read_rows)
+    }
+
+    /// Reads `<robot>/<file>` with `read`; a file missing because the robot has no such
+    /// stream at all says so and lists the streams it has.
+    fn robot_file<T>(
+        &self,
+        robot: &str,
+        file: &str,
+        read: impl FnOnce(PathBuf) -> Result<T>,
+    ) -> Result<T> {
+        let path = self.robot_path(robot, file)?;
+        read(path).map_err(|e| self.explain_missing(robot, file, e))
     }
 
     /// `scenario.toml`, as text (this crate does not interpret it).
@@ -83,9 +111,10 @@ impl DatasetDir {
         read_text(&self.root.join(SCENARIO))
     }
 
-    /// `world/landmarks.csv`.
+    /// `world/landmarks.csv` of a dataset with tags (a file of point landmarks is an error
+    /// saying so: read it with [`read_point_landmarks`](Self::read_point_landmarks)).
     pub fn read_landmarks(&self) -> Result<Vec<LandmarkRow>> {
-        read_rows(self.root.join(WORLD_LANDMARKS))
+        read_rows(self.root.join(WORLD_LANDMARKS)).map_err(recorded::explain_landmark_kind)
     }
 
     /// `comm/links.csv`.
@@ -95,7 +124,7 @@ impl DatasetDir {
 
     /// `<robot>/cam0/sensor.yaml`.
     pub fn read_camera_sensor(&self, robot: &str) -> Result<CameraSensor> {
-        read_camera_sensor(self.robot_path(robot, CAM0_SENSOR)?)
+        self.robot_file(robot, CAM0_SENSOR, read_camera_sensor)
     }
 
     /// `<robot>/cam0/data.csv`.
@@ -112,7 +141,7 @@ impl DatasetDir {
 
     /// `<robot>/imu0/sensor.yaml`.
     pub fn read_imu_sensor(&self, robot: &str) -> Result<ImuSensor> {
-        read_imu_sensor(self.robot_path(robot, IMU0_SENSOR)?)
+        self.robot_file(robot, IMU0_SENSOR, read_imu_sensor)
     }
 
     /// `<robot>/depth0/sensor.yaml`, `None` when the dataset has none (the file is optional;
@@ -289,6 +318,24 @@ impl DatasetWriter {
     /// (replacing an existing one if the writer was created with `force`). Every robot written
     /// to must be listed in `manifest.robots`.
     pub fn finish(self, manifest: &DatasetManifest) -> Result<DatasetDir> {
+        self.finish_with(manifest, None)
+    }
+
+    /// [`finish`](Self::finish) for a recorded (imported) dataset: the manifest also gets its
+    /// `recording`.
+    pub fn finish_recorded(
+        self,
+        manifest: &DatasetManifest,
+        recording: &Recording,
+    ) -> Result<DatasetDir> {
+        self.finish_with(manifest, Some(recording))
+    }
+
+    fn finish_with(
+        self,
+        manifest: &DatasetManifest,
+        recording: Option<&Recording>,
+    ) -> Result<DatasetDir> {
         let manifest_path = self.staging.path().join(MANIFEST);
         if let Some(robot) = self
             .robots_written
@@ -300,7 +347,7 @@ impl DatasetWriter {
                 format!("robot {robot:?} has files but is not listed in the manifest's robots"),
             ));
         }
-        write_dataset_manifest(&manifest_path, manifest)?;
+        write_dataset_manifest_with(&manifest_path, manifest, recording)?;
         let root = self.staging.commit()?;
         DatasetDir::open(root)
     }
@@ -465,7 +512,7 @@ mod tests {
         let labels = ds.read_visible_labels("auv1").unwrap();
         assert_eq!(labels.len(), 1);
         assert_eq!(labels[0].in_image_fraction, 0.5);
-        assert_eq!(ds.format_version(), 2);
+        assert_eq!(ds.format_version(), 3);
     }
 
     /// A version-1 dataset (no `in_image_fraction` column) still opens, and its labels read as
@@ -479,7 +526,7 @@ mod tests {
         let manifest = fs::read_to_string(dest.join(MANIFEST)).unwrap();
         fs::write(
             dest.join(MANIFEST),
-            manifest.replace("\"version\": 2", "\"version\": 1"),
+            manifest.replace("\"version\": 3", "\"version\": 1"),
         )
         .unwrap();
         let labels = dest.join("auv0").join(LABELS_VISIBLE);
@@ -493,7 +540,7 @@ mod tests {
         assert_eq!(ds.format_version(), 1);
         row.in_image_fraction = 1.0;
         assert_eq!(ds.read_visible_labels("auv0").unwrap(), [row]);
-        // A version-2 reader would refuse the 13-column file: the version decides the layout.
+        // A version-2 (or 3) reader would refuse the 13-column file: the version decides the layout.
         fs::write(dest.join(MANIFEST), manifest).unwrap();
         let msg = DatasetDir::open(&dest)
             .unwrap()

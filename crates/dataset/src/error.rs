@@ -42,6 +42,17 @@ pub enum ErrorKind {
     /// A file the format requires is absent.
     #[error("missing file")]
     MissingFile,
+    /// A per-robot file is absent because the robot has no such stream at all (a recorded
+    /// dataset without a camera or an IMU, say).
+    #[error("missing file: {robot} has no {stream} stream (it has {present})")]
+    MissingStream {
+        /// The robot.
+        robot: String,
+        /// The stream's directory, e.g. `cam0/`.
+        stream: String,
+        /// The stream directories it has, e.g. `odom0/, rb0/, groundtruth/`, or `none`.
+        present: String,
+    },
     /// The first line of a CSV file is not the header the format fixes.
     #[error("wrong header: expected {expected:?}, found {found:?}")]
     WrongHeader {

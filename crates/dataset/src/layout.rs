@@ -24,6 +24,10 @@ pub const IMU0_DATA: &str = "imu0/data.csv";
 pub const DEPTH0_SENSOR: &str = "depth0/sensor.yaml";
 /// DATASET, per robot: depth samples.
 pub const DEPTH0_DATA: &str = "depth0/data.csv";
+/// DATASET, per robot: planar wheel odometry (format version 3, recorded datasets).
+pub const ODOM0_DATA: &str = "odom0/data.csv";
+/// DATASET, per robot: range–bearing readings (format version 3, recorded datasets).
+pub const RB0_DATA: &str = "rb0/data.csv";
 /// DATASET, per robot: true state (EuRoC ground truth).
 pub const GROUNDTRUTH_DATA: &str = "groundtruth/data.csv";
 /// DATASET, per robot: true `T_W_B` at every camera frame.

@@ -1,5 +1,5 @@
-//! Readers and writers for Nekton's DATASET/ (format version 2; version 1 is read too) and
-//! RESULTS/ (version 1) directories.
+//! Readers and writers for Nekton's DATASET/ (format version 3; versions 1 and 2 are read too)
+//! and RESULTS/ (version 1) directories, and the importers of recorded datasets ([`import`]).
 //!
 //! This crate owns the on-disk formats of `shared/DESIGN.md` — a contract with outside tools
 //! (EuRoC CSV headers, TUM trajectories, Kalibr/EuRoC `sensor.yaml`) — and nothing else: it
@@ -20,7 +20,13 @@
 //!   <robot>/groundtruth/data.csv          timing.json
 //!   <robot>/groundtruth/trajectory.tum
 //!   <robot>/labels/visible.csv
+//!   <robot>/odom0/data.csv     (version 3, recorded datasets)
+//!   <robot>/rb0/data.csv       (version 3, recorded datasets)
 //! ```
+//! In version 3 the camera, IMU and depth streams are optional (a recorded dataset has
+//! odometry and range–bearing instead) and `world/landmarks.csv` may hold points
+//! ([`PointLandmarkRow`]); [`DatasetDir::streams`] says what a robot has, and a reader of a
+//! stream it lacks says so ([`ErrorKind::MissingStream`]).
 //! File names are in [`layout`]. Each CSV/TUM file has a row type implementing [`TableRow`],
 //! read and written by the generic [`read_rows`] / [`write_rows`]; the YAML and JSON files have
 //! a reader and a writer function each. [`DatasetDir`] / [`ResultsDir`] open a directory (checking
@@ -41,13 +47,14 @@
 //! `<path>: <message>`, e.g.
 //! ```text
 //! DATASET/auv0/imu0/data.csv:12:5: field `a_RS_S_x [m s^-2]`: value "NaN" is not finite
-//! DATASET/manifest.json: unsupported format version 3 (this build reads version 1 or 2)
+//! DATASET/manifest.json: unsupported format version 4 (this build reads version 1, 2 or 3)
 //! ```
 
 pub mod csv;
 mod dataset;
 mod error;
 mod fsutil;
+pub mod import;
 mod json;
 pub mod layout;
 mod manifest;
@@ -58,22 +65,22 @@ mod types;
 mod yaml;
 
 pub use csv::{Dialect, Fields, RowWriter, TableRow, TimeOrder, read_rows, write_rows};
-pub use dataset::{DatasetDir, DatasetWriter};
+pub use dataset::{DatasetDir, DatasetWriter, LandmarkKind, Stream};
 pub use error::{Error, ErrorKind, Location, Result};
 pub use json::{
     CommRecord, MergeRecord, PerFrameMs, RobotFrames, RunTiming, StageTiming, Timing, read_comm,
     read_merges, read_timing, write_comm, write_merges, write_timing,
 };
 pub use manifest::{
-    DATASET_FORMAT, DATASET_VERSION, DatasetManifest, RESULTS_FORMAT, RESULTS_VERSION,
-    ResultsManifest, check_results_match_dataset, read_dataset_manifest, read_results_manifest,
-    write_dataset_manifest, write_results_manifest,
+    DATASET_FORMAT, DATASET_VERSION, DatasetManifest, LinkModel, RESULTS_FORMAT, RESULTS_VERSION,
+    Recording, ResultsManifest, check_results_match_dataset, read_dataset_manifest,
+    read_results_manifest, write_dataset_manifest, write_results_manifest,
 };
 pub use results::{ResultsDir, ResultsWriter};
 pub use rows::{
     AssociationRow, CameraFrameRow, CovarianceRow, DepthRow, DetectionRow, FrameTimingRow,
-    GroundTruthRow, ImuRow, LandmarkRow, LinkRow, MapLandmarkRow, PredictionRow, TumRow,
-    VisibleRow,
+    GroundTruthRow, ImuRow, LandmarkRow, LinkRow, MapLandmarkRow, OdometryRow, PointLandmarkRow,
+    PredictionRow, RangeBearingRow, Subject, TumRow, VisibleRow,
 };
 pub use types::{
     AssociationTarget, LandmarkId, LandmarkKey, Nanos, ParseKeyError, QUATERNION_NORM_TOL,

@@ -10,10 +10,12 @@ use crate::fsutil::{read_text, write_file};
 use crate::types::validate_robot_name;
 
 /// The DATASET/ format version this build writes. Version 2 added `in_image_fraction` to
-/// `labels/visible.csv` and rows for tags cut by the image edge; version 1 is still read.
-pub const DATASET_VERSION: u64 = 2;
+/// `labels/visible.csv` and rows for tags cut by the image edge; version 3 added the streams of
+/// recorded data (`odom0/`, `rb0/`, point landmarks, the manifest's `recording`) and made the
+/// camera and IMU streams optional. Versions 1 and 2 are still read.
+pub const DATASET_VERSION: u64 = 3;
 /// The DATASET/ versions this build reads.
-const DATASET_VERSIONS_READ: (&[u64], &str) = (&[1, 2], "1 or 2");
+const DATASET_VERSIONS_READ: (&[u64], &str) = (&[1, 2, 3], "1, 2 or 3");
 /// The RESULTS/ format version this build reads and writes.
 pub const RESULTS_VERSION: u64 = 1;
 /// The RESULTS/ versions this build reads.
@@ -35,6 +37,42 @@ pub struct DatasetManifest {
     pub generator: String,
 }
 
+/// Where a recorded (imported) dataset came from: DATASET/`manifest.json`'s `recording`
+/// (format version 3; absent from generated datasets).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Recording {
+    /// The recording, in words (e.g. `MR.CLAM dataset 6 (Leung et al., IJRR 2011)`).
+    pub source: String,
+    /// The importer that converted it (e.g. `mrclam`).
+    pub importer: String,
+    /// The source clock's time of this dataset's t = 0: Unix time, nanoseconds. Every
+    /// `timestamp [ns]` is nanoseconds after it.
+    pub epoch_unix_ns: u64,
+    /// The link model that `comm/links.csv` was drawn from (the recording has no links).
+    pub links: LinkModel,
+}
+
+/// The link model behind a recorded dataset's `comm/links.csv`: per slot and ordered robot
+/// pair, D = 1 / (1 + exp((r − range_m) / falloff_m)) at the robots' true distance r, and the
+/// packet delivered with probability (1 − packet_loss) · D (as the generator's `[comm]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LinkModel {
+    /// Range where D = 0.5, metres.
+    pub range_m: f64,
+    /// Width of the logistic fall-off, metres.
+    pub falloff_m: f64,
+    /// Loss independent of range, in [0, 1).
+    pub packet_loss: f64,
+    /// Link bandwidth, bits per second.
+    pub bandwidth_bps: f64,
+    /// Largest message per slot, bytes.
+    pub max_message_bytes: u32,
+    /// Slot length, seconds.
+    pub slot_s: f64,
+    /// Seed of the loss draws (stream `comm.links`).
+    pub seed: u64,
+}
+
 /// RESULTS/`manifest.json` (format and version are implied: [`RESULTS_FORMAT`],
 /// [`RESULTS_VERSION`]).
 #[derive(Clone, Debug, PartialEq)]
@@ -52,6 +90,8 @@ struct DatasetWire {
     scenario: String,
     robots: Vec<String>,
     generator: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    recording: Option<Recording>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -64,28 +104,57 @@ struct ResultsWire {
 
 /// Reads DATASET/`manifest.json`: checks format, version and robot names.
 pub fn read_dataset_manifest(path: impl AsRef<Path>) -> Result<DatasetManifest> {
-    read_dataset_manifest_version(path).map(|(m, _)| m)
+    read_dataset_manifest_version(path).map(|m| m.manifest)
 }
 
-/// [`read_dataset_manifest`], with the format version the file declares.
-pub(crate) fn read_dataset_manifest_version(
-    path: impl AsRef<Path>,
-) -> Result<(DatasetManifest, u64)> {
+/// What [`read_dataset_manifest_version`] found: the manifest, its format version and, in a
+/// recorded dataset, its `recording`.
+pub(crate) struct ManifestRead {
+    /// The manifest.
+    pub(crate) manifest: DatasetManifest,
+    /// The format version the file declares.
+    pub(crate) version: u64,
+    /// `recording`, when present (version 3 only).
+    pub(crate) recording: Option<Recording>,
+}
+
+/// [`read_dataset_manifest`], with the format version the file declares and its `recording`.
+pub(crate) fn read_dataset_manifest_version(path: impl AsRef<Path>) -> Result<ManifestRead> {
     let path = path.as_ref();
     let wire: DatasetWire = read_manifest(path, DATASET_FORMAT, DATASET_VERSIONS_READ)?;
-    let version = wire.version;
+    if wire.recording.is_some() && wire.version < 3 {
+        return Err(Error::invalid(
+            path,
+            format!(
+                "`recording` needs format version 3, the file says {}",
+                wire.version
+            ),
+        ));
+    }
     let manifest = DatasetManifest {
         scenario: wire.scenario,
         robots: wire.robots,
         generator: wire.generator,
     };
     check_robots(&manifest.robots).map_err(|m| Error::invalid(path, m))?;
-    Ok((manifest, version))
+    Ok(ManifestRead {
+        manifest,
+        version: wire.version,
+        recording: wire.recording,
+    })
 }
 
 /// Writes DATASET/`manifest.json` (pretty-printed, keys in a fixed order).
 pub fn write_dataset_manifest(path: impl AsRef<Path>, manifest: &DatasetManifest) -> Result<()> {
-    let path = path.as_ref();
+    write_dataset_manifest_with(path.as_ref(), manifest, None)
+}
+
+/// [`write_dataset_manifest`] with a recorded dataset's `recording`.
+pub(crate) fn write_dataset_manifest_with(
+    path: &Path,
+    manifest: &DatasetManifest,
+    recording: Option<&Recording>,
+) -> Result<()> {
     check_robots(&manifest.robots).map_err(|m| Error::invalid(path, m))?;
     let wire = DatasetWire {
         format: DATASET_FORMAT.to_string(),
@@ -93,6 +162,7 @@ pub fn write_dataset_manifest(path: impl AsRef<Path>, manifest: &DatasetManifest
         scenario: manifest.scenario.clone(),
         robots: manifest.robots.clone(),
         generator: manifest.generator.clone(),
+        recording: recording.cloned(),
     };
     write_json(path, &wire)
 }
@@ -226,7 +296,11 @@ mod tests {
         assert_eq!(read_dataset_manifest(&path).unwrap(), dataset());
         let value: Value = serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(value["format"], "nekton-dataset");
-        assert_eq!(value["version"], 2);
+        assert_eq!(value["version"], 3);
+        assert!(
+            value.get("recording").is_none(),
+            "generated datasets have none"
+        );
         assert_eq!(value["robots"][1], "auv1");
     }
 
@@ -255,13 +329,13 @@ mod tests {
     #[test]
     fn rejects_unknown_version() {
         let msg = manifest_error(
-            r#"{"format": "nekton-dataset", "version": 3, "scenario": "s", "robots": [], "generator": "g"}"#,
+            r#"{"format": "nekton-dataset", "version": 4, "scenario": "s", "robots": [], "generator": "g"}"#,
         );
         assert!(
-            msg.contains("manifest.json: unsupported format version 3"),
+            msg.contains("manifest.json: unsupported format version 4"),
             "{msg}"
         );
-        assert!(msg.contains("reads version 1 or 2"), "{msg}");
+        assert!(msg.contains("reads version 1, 2 or 3"), "{msg}");
         let msg = manifest_error(r#"{"format": "nekton-dataset"}"#);
         assert!(
             msg.contains("unsupported format version <missing>"),

@@ -1,6 +1,7 @@
 //! The typed rows of every CSV and TUM file, each implementing [`TableRow`](crate::TableRow).
 
 mod dataset;
+mod recorded;
 mod results;
 mod tum;
 
@@ -8,6 +9,7 @@ pub(crate) use dataset::VisibleRowV1;
 pub use dataset::{
     CameraFrameRow, DepthRow, GroundTruthRow, ImuRow, LandmarkRow, LinkRow, VisibleRow,
 };
+pub use recorded::{OdometryRow, PointLandmarkRow, RangeBearingRow, Subject};
 pub use results::{
     AssociationRow, CovarianceRow, DetectionRow, FrameTimingRow, MapLandmarkRow, PredictionRow,
 };

@@ -2,6 +2,9 @@
 //! (`tests/data/mrclam6-120s`, see its README_DATA.md): what it writes, named and timed as
 //! FORMAT.md says, and the same bytes every time.
 
+// Helpers too: a failure is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -21,7 +24,7 @@ const ODOMETRY: [usize; 5] = [7599, 8974, 9353, 6776, 6702];
 const LANDMARK_READINGS: [usize; 5] = [54, 288, 708, 192, 729];
 const ROBOT_READINGS: [usize; 5] = [0, 144, 175, 108, 134];
 const TRUTH: [usize; 5] = [8156, 8334, 8052, 7128, 6910];
-/// The excerpt starts at Unix 1248444230.000 s, where robots 1 and 3 both have odometry.
+/// The excerpt starts at Unix 1248444230.000 s, the first odometry sample of robots 3 and 5.
 const EPOCH_UNIX_NS: u64 = 1_248_444_230_000_000_000;
 
 fn import_excerpt(out: &Path) -> nekton_dataset::import::mrclam::Summary {

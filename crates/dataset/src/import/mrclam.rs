@@ -22,10 +22,14 @@
 //! - repeated timestamps of odometry or ground truth are merged, the later row kept.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+mod summary;
+
+use summary::format_seconds;
+pub use summary::{RobotSummary, Summary};
 
 use super::links::{self, Track};
 use super::source::{Line, Table};
@@ -161,215 +165,6 @@ impl Options {
     }
 }
 
-/// What the import wrote and dropped, per robot.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct RobotSummary {
-    /// The robot's name (`robotN`).
-    pub name: String,
-    /// Its barcode, when Barcodes.dat has one.
-    pub barcode: Option<u32>,
-    /// Its span, dataset ns: where it has both odometry and ground truth.
-    pub span: (u64, u64),
-    /// Source odometry from first to last sample, seconds.
-    pub odometry_s: f64,
-    /// Source ground truth from first to last row, seconds.
-    pub truth_s: f64,
-    /// `odom0/data.csv` rows.
-    pub odometry: usize,
-    /// `rb0/data.csv` rows of landmarks.
-    pub landmark_readings: usize,
-    /// `rb0/data.csv` rows of other robots.
-    pub robot_readings: usize,
-    /// `groundtruth/trajectory.tum` rows.
-    pub truth: usize,
-    /// Odometry samples with the timestamp of the previous one, merged into it (later kept).
-    pub odometry_repeats: usize,
-    /// Odometry samples outside the span (outside the ground truth), dropped.
-    pub odometry_outside_truth: usize,
-    /// Ground-truth rows with the timestamp of the previous one (later kept).
-    pub truth_repeats: usize,
-    /// Ground-truth rows before the epoch, dropped.
-    pub truth_before_epoch: usize,
-    /// Readings with a barcode in no row of Barcodes.dat, dropped, by barcode.
-    pub unknown_barcodes: BTreeMap<u32, usize>,
-    /// Readings before the robot's first odometry sample, dropped.
-    pub before_odometry: usize,
-    /// Readings outside the robot's ground truth (and after its first odometry), dropped.
-    pub outside_truth: usize,
-    /// Readings after the robot's last odometry sample (inside its ground truth), dropped.
-    pub after_odometry: usize,
-    /// Readings of another robot outside that robot's span, dropped.
-    pub subject_outside_span: usize,
-    /// Readings of a subject that is neither a robot nor a landmark with ground truth, or of
-    /// the robot itself, dropped.
-    pub subject_without_truth: usize,
-}
-
-/// What the import did: the counts of every pitfall, written as one line each by
-/// [`Summary::lines`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct Summary {
-    /// The dataset's name.
-    pub name: String,
-    /// Where it was written.
-    pub out: PathBuf,
-    /// Landmarks written.
-    pub landmarks: usize,
-    /// The epoch: Unix ns of t = 0.
-    pub epoch_unix_ns: u64,
-    /// The robot whose first odometry sample is the epoch.
-    pub epoch_robot: String,
-    /// Per robot, in dataset order.
-    pub robots: Vec<RobotSummary>,
-    /// `comm/links.csv` rows, and of those delivered.
-    pub links: (usize, usize),
-    /// The link model used.
-    pub link_model: LinkModel,
-}
-
-impl Summary {
-    fn total(&self, f: impl Fn(&RobotSummary) -> usize) -> String {
-        let total: usize = self.robots.iter().map(&f).sum();
-        let per: Vec<String> = self
-            .robots
-            .iter()
-            .map(|r| format!("{} {}", r.name, f(r)))
-            .collect();
-        format!("{total} ({})", per.join(", "))
-    }
-
-    /// The summary, one line per count (what `nekton import mrclam` prints).
-    pub fn lines(&self) -> Vec<String> {
-        let mut unknown: BTreeMap<u32, usize> = BTreeMap::new();
-        for r in &self.robots {
-            for (&barcode, &n) in &r.unknown_barcodes {
-                *unknown.entry(barcode).or_default() += n;
-            }
-        }
-        let unknown_list: Vec<String> = unknown.iter().map(|(b, n)| format!("{b} ×{n}")).collect();
-        let barcodes: Vec<String> = self
-            .robots
-            .iter()
-            .filter_map(|r| r.barcode.map(|b| format!("{b} = {}", r.name)))
-            .collect();
-        let epoch = Nanos(self.epoch_unix_ns);
-        let mut lines = vec![
-            format!(
-                "{}: {} robots ({}), {} landmarks",
-                self.out.display(),
-                self.robots.len(),
-                self.robots
-                    .iter()
-                    .map(|r| r.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                self.landmarks
-            ),
-            format!(
-                "epoch (t = 0): Unix {} s, {}'s first odometry sample; times read as exact \
-                 decimals to ns, no float rounding",
-                format_seconds(epoch),
-                self.epoch_robot
-            ),
-            format!("odometry samples written: {}", self.total(|r| r.odometry)),
-            format!(
-                "landmark readings written: {}",
-                self.total(|r| r.landmark_readings)
-            ),
-            format!(
-                "readings of robots kept as robot subjects (barcodes {}): {}",
-                barcodes.join(", "),
-                self.total(|r| r.robot_readings)
-            ),
-            format!(
-                "ground-truth poses written (z = 0): {}",
-                self.total(|r| r.truth)
-            ),
-            format!(
-                "unknown barcodes dropped: {} ({})",
-                self.total(|r| r.unknown_barcodes.values().sum()),
-                if unknown_list.is_empty() {
-                    "none".to_string()
-                } else {
-                    format!("barcodes {}", unknown_list.join(", "))
-                }
-            ),
-            format!(
-                "readings before the robot's first odometry sample dropped: {}",
-                self.total(|r| r.before_odometry)
-            ),
-            format!(
-                "readings outside the robot's ground truth dropped: {}",
-                self.total(|r| r.outside_truth)
-            ),
-            format!(
-                "readings after the robot's last odometry sample dropped: {}",
-                self.total(|r| r.after_odometry)
-            ),
-            format!(
-                "readings of a robot outside its span (odometry and ground truth) dropped: {}",
-                self.total(|r| r.subject_outside_span)
-            ),
-            format!(
-                "readings of subjects without ground truth dropped: {}",
-                self.total(|r| r.subject_without_truth)
-            ),
-            format!(
-                "odometry samples outside the ground truth dropped: {}",
-                self.total(|r| r.odometry_outside_truth)
-            ),
-            format!(
-                "odometry samples with a repeated timestamp merged (later kept): {}",
-                self.total(|r| r.odometry_repeats)
-            ),
-            format!(
-                "ground-truth rows before the epoch dropped: {}",
-                self.total(|r| r.truth_before_epoch)
-            ),
-            format!(
-                "ground-truth rows with a repeated timestamp merged (later kept): {}",
-                self.total(|r| r.truth_repeats)
-            ),
-        ];
-        for r in &self.robots {
-            let span_s = (r.span.1 - r.span.0) as f64 * 1e-9;
-            // Odometry and ground truth start and end within a second of each other normally.
-            if span_s < r.odometry_s - 1.0 {
-                lines.push(format!(
-                    "short ground truth: {} has ground truth for {span_s:.1} s of its {:.1} s of \
-                     odometry ({:.1} s of ground truth in all); the rest is dropped",
-                    r.name, r.odometry_s, r.truth_s
-                ));
-            }
-        }
-        let m = &self.link_model;
-        lines.push(format!(
-            "links drawn from true distances: {} of {} slot rows delivered (range {} m, fall-off \
-             {} m, loss {}, {} bit/s, {}-byte messages, {} s slots, seed {})",
-            self.links.1,
-            self.links.0,
-            m.range_m,
-            m.falloff_m,
-            m.packet_loss,
-            m.bandwidth_bps,
-            m.max_message_bytes,
-            m.slot_s,
-            m.seed
-        ));
-        lines
-    }
-}
-
-impl fmt::Display for Summary {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.lines().join("\n"))
-    }
-}
-
-fn format_seconds(t: Nanos) -> String {
-    format!("{}.{:09}", t.0 / 1_000_000_000, t.0 % 1_000_000_000)
-}
-
 /// One robot's source files, parsed (Unix ns times).
 struct SourceRobot {
     number: u32,
@@ -427,26 +222,7 @@ pub fn import(dir: &Path, out: &Path, options: &Options) -> Result<Summary> {
     for robot in &mut robots {
         robot.summary.barcode = barcodes.get(&robot.number).copied();
     }
-    let epoch_robot = robots
-        .iter()
-        .min_by_key(|r| r.odometry.first().map(|o| o.0))
-        .ok_or_else(|| Error::invalid(dir, "no RobotN_Odometry.dat files"))?;
-    let epoch = epoch_robot.odometry.first().map_or(0, |o| o.0);
-    let epoch_robot = epoch_robot.name.clone();
-    let spans: BTreeMap<u32, (u64, u64)> = robots
-        .iter()
-        .map(|r| {
-            r.span().map(|s| (r.number, s)).ok_or_else(|| {
-                Error::invalid(
-                    dir,
-                    format!(
-                        "{}: its odometry and ground truth do not overlap in time",
-                        r.name
-                    ),
-                )
-            })
-        })
-        .collect::<Result<_>>()?;
+    let (epoch, epoch_robot, spans) = epoch_and_spans(dir, &robots)?;
     let names: BTreeMap<u32, String> = robots.iter().map(|r| (r.number, r.name.clone())).collect();
 
     let point_rows: Vec<PointLandmarkRow> = landmarks
@@ -461,32 +237,17 @@ pub fn import(dir: &Path, out: &Path, options: &Options) -> Result<Summary> {
         .collect();
     writer.write_point_landmarks(&point_rows)?;
 
-    let mut truth_xy: Vec<Vec<(u64, f64, f64)>> = Vec::new();
-    for robot in &mut robots {
-        let span = spans[&robot.number];
-        robot.summary.span = (span.0 - epoch, span.1 - epoch);
-        let tum = convert_truth(robot, epoch);
-        truth_xy.push(
-            tum.iter()
-                .map(|r| {
-                    let p = r.world_from_body.translation.vector;
-                    (r.timestamp.0, p.x, p.y)
-                })
-                .collect(),
-        );
-        writer.write_groundtruth_tum(&robot.name, &tum)?;
-        let odometry = convert_odometry(robot, span, epoch);
-        writer.write_odometry(&robot.name, &odometry)?;
-        let context = Context {
-            by_barcode: &by_barcode,
-            landmarks: &landmarks,
-            spans: &spans,
-            names: &names,
-            epoch,
-        };
-        let readings = convert_readings(robot, span, &context);
-        writer.write_range_bearing(&robot.name, &readings)?;
-    }
+    let context = Context {
+        by_barcode: &by_barcode,
+        landmarks: &landmarks,
+        spans: &spans,
+        names: &names,
+        epoch,
+    };
+    let truth_xy: Vec<Vec<(u64, f64, f64)>> = robots
+        .iter_mut()
+        .map(|robot| write_robot(&mut writer, robot, &context))
+        .collect::<Result<_>>()?;
 
     let tracks: Vec<Track<'_>> = robots
         .iter()
@@ -527,6 +288,56 @@ pub fn import(dir: &Path, out: &Path, options: &Options) -> Result<Summary> {
         ),
         link_model: options.links.clone(),
     })
+}
+
+/// Each robot's span by subject number: Unix ns, inclusive.
+type Spans = BTreeMap<u32, (u64, u64)>;
+
+/// The epoch (the earliest odometry sample), the robot it is from, and every robot's span.
+fn epoch_and_spans(dir: &Path, robots: &[SourceRobot]) -> Result<(u64, String, Spans)> {
+    let first = robots
+        .iter()
+        .min_by_key(|r| r.odometry.first().map(|o| o.0))
+        .ok_or_else(|| Error::invalid(dir, "no RobotN_Odometry.dat files"))?;
+    let epoch = first.odometry.first().map_or(0, |o| o.0);
+    let spans = robots
+        .iter()
+        .map(|r| {
+            r.span().map(|s| (r.number, s)).ok_or_else(|| {
+                Error::invalid(
+                    dir,
+                    format!(
+                        "{}: its odometry and ground truth do not overlap in time",
+                        r.name
+                    ),
+                )
+            })
+        })
+        .collect::<Result<_>>()?;
+    Ok((epoch, first.name.clone(), spans))
+}
+
+/// Writes one robot's ground truth, odometry and readings; returns its true `(t, x, y)`.
+fn write_robot(
+    writer: &mut DatasetWriter,
+    robot: &mut SourceRobot,
+    cx: &Context<'_>,
+) -> Result<Vec<(u64, f64, f64)>> {
+    let span = cx.spans[&robot.number];
+    robot.summary.span = (span.0 - cx.epoch, span.1 - cx.epoch);
+    let tum = convert_truth(robot, cx.epoch);
+    writer.write_groundtruth_tum(&robot.name, &tum)?;
+    let odometry = convert_odometry(robot, span, cx.epoch);
+    writer.write_odometry(&robot.name, &odometry)?;
+    let readings = convert_readings(robot, span, cx);
+    writer.write_range_bearing(&robot.name, &readings)?;
+    Ok(tum
+        .iter()
+        .map(|r| {
+            let p = r.world_from_body.translation.vector;
+            (r.timestamp.0, p.x, p.y)
+        })
+        .collect())
 }
 
 /// The source directory's name, as a dataset name.
@@ -737,7 +548,7 @@ fn convert_odometry(robot: &mut SourceRobot, span: (u64, u64), epoch: u64) -> Ve
 struct Context<'a> {
     by_barcode: &'a BTreeMap<u32, u32>,
     landmarks: &'a BTreeMap<u32, (f64, f64, f64, f64)>,
-    spans: &'a BTreeMap<u32, (u64, u64)>,
+    spans: &'a Spans,
     names: &'a BTreeMap<u32, String>,
     epoch: u64,
 }

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
+use nekton_dataset::import::mrclam::{self, LinkSetting, Options as MrclamOptions};
 use nekton_pipeline::{self as pipeline, Setting};
 
 use crate::errors::{bad_input, check_budget, load_scenario};
@@ -50,6 +51,12 @@ enum Command {
         /// Override the scenario's seed (Monte Carlo runs of one scenario).
         #[arg(long)]
         seed: Option<u64>,
+    },
+    /// Convert a recorded dataset into a DATASET/ (format version 3: odometry, range–bearing,
+    /// ground truth, point landmarks, and links drawn from the true distances).
+    Import {
+        #[command(subcommand)]
+        what: ImportWhat,
     },
     /// Evaluate RESULTS against their dataset's truth; several RESULTS give one comparison.
     Eval {
@@ -422,6 +429,81 @@ impl From<MergeArg> for pipeline::MergeKind {
 }
 
 #[derive(Subcommand)]
+enum ImportWhat {
+    /// MR.CLAM (UTIAS Multi-Robot Cooperative Localization and Mapping, Leung et al. 2011):
+    /// a directory of Barcodes.dat, Landmark_Groundtruth.dat and RobotN_*.dat files. Prints
+    /// what it wrote and every pitfall it dropped or merged, one count a line.
+    Mrclam(MrclamArgs),
+}
+
+/// `nekton import mrclam`'s arguments (the link model's defaults: `Options::default()`).
+#[derive(clap::Args)]
+struct MrclamArgs {
+    /// The MR.CLAM directory (e.g. MRCLAM_Dataset6/).
+    dir: PathBuf,
+    /// The dataset directory to create.
+    #[arg(long)]
+    out: PathBuf,
+    /// Link range, metres: where the drawn link's strength D is 0.5.
+    #[arg(long, default_value_t = MrclamOptions::default().links.range_m)]
+    range_m: f64,
+    /// Width of the link strength's logistic fall-off around --range-m, metres.
+    #[arg(long, default_value_t = MrclamOptions::default().links.falloff_m)]
+    falloff_m: f64,
+    /// Packet loss independent of range: delivered with probability (1 − loss) · D.
+    #[arg(long, default_value_t = MrclamOptions::default().links.packet_loss)]
+    loss: f64,
+    /// Seed of the loss draws.
+    #[arg(long, default_value_t = MrclamOptions::default().links.seed)]
+    seed: u64,
+    /// Link bandwidth, bits per second (recorded in the manifest for the run).
+    #[arg(long, default_value_t = MrclamOptions::default().links.bandwidth_bps)]
+    bandwidth_bps: f64,
+    /// Largest message per slot, bytes (recorded in the manifest for the run).
+    #[arg(long, default_value_t = MrclamOptions::default().links.max_message_bytes)]
+    max_message_bytes: u32,
+    /// Link slot length, seconds.
+    #[arg(long, default_value_t = MrclamOptions::default().links.slot_s)]
+    slot_s: f64,
+    /// The dataset's name (default: the source directory's name).
+    #[arg(long)]
+    name: Option<String>,
+    /// Replace an existing dataset at --out.
+    #[arg(long)]
+    force: bool,
+}
+
+impl MrclamArgs {
+    /// The importer's options, checked, naming the flags.
+    fn options(&self) -> anyhow::Result<MrclamOptions> {
+        let options = MrclamOptions {
+            name: self.name.clone(),
+            links: nekton_dataset::LinkModel {
+                range_m: self.range_m,
+                falloff_m: self.falloff_m,
+                packet_loss: self.loss,
+                bandwidth_bps: self.bandwidth_bps,
+                max_message_bytes: self.max_message_bytes,
+                slot_s: self.slot_s,
+                seed: self.seed,
+            },
+            force: self.force,
+        };
+        options
+            .validate_named(|setting| match setting {
+                LinkSetting::Range => "--range-m",
+                LinkSetting::Falloff => "--falloff-m",
+                LinkSetting::Loss => "--loss",
+                LinkSetting::Bandwidth => "--bandwidth-bps",
+                LinkSetting::MaxMessageBytes => "--max-message-bytes",
+                LinkSetting::Slot => "--slot-s",
+            })
+            .map_err(bad_input)?;
+        Ok(options)
+    }
+}
+
+#[derive(Subcommand)]
 enum BenchWhat {
     /// SEIF and ESEIF step time at 100, 1 000, 10 000 landmarks; dense EKF at 100 and 1 000.
     Seif {
@@ -538,6 +620,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 writeln!(stdout, "{line}").context("writing to stdout")?;
             }
             writeln!(stdout, "results: {}", out.display()).context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Import {
+            what: ImportWhat::Mrclam(args),
+        } => {
+            let options = args.options()?;
+            let summary = mrclam::import(&args.dir, &args.out, &options).map_err(bad_input)?;
+            let mut stdout = std::io::stdout();
+            for line in summary.lines() {
+                writeln!(stdout, "{line}").context("writing to stdout")?;
+            }
             Ok(())
         }
         Command::Eval {

@@ -123,7 +123,7 @@ fn rippled_seabed() -> crate::SeabedMesh {
     })
 }
 
-fn sample(texture: SeabedTexture, path: &str) {
+fn sample(texture: SeabedTexture) -> RenderedFrame {
     let camera = PinholeRadtan::from_hfov(640, 480, 80.0, [-0.12, 0.02, 0.0, 0.0]);
     let mut scene = Scene::new(camera, rippled_seabed());
     scene.texture = texture;
@@ -150,18 +150,85 @@ fn sample(texture: SeabedTexture, path: &str) {
             ..tag_on_seabed(1, 3, 0.25, 0.0, 0.0, 0.0)
         },
     ];
-    let frame = renderer(&scene)
+    renderer(&scene)
         .render(&camera_down(0.0, 0.0, SEABED_Z + 2.5), 0)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let png = frame.rgb.encode_png().unwrap_or_else(|e| panic!("{e}"));
-    std::fs::write(path, png).unwrap_or_else(|e| panic!("{path}: {e}"));
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Grey levels (mean of the channels) of the pixels whose id-buffer value `pick` accepts.
+fn grey_where(frame: &RenderedFrame, pick: impl Fn(u32) -> bool) -> Vec<f64> {
+    let mut out = Vec::new();
+    for y in 0..frame.rgb.height {
+        for x in 0..frame.rgb.width {
+            if pick(frame.ids.id(x, y)) {
+                let p = frame.rgb.pixel(x, y);
+                out.push(p.iter().map(|&c| f64::from(c)).sum::<f64>() / 3.0);
+            }
+        }
+    }
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    // An index into a non-empty slice, rounded down.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let i = ((sorted.len() - 1) as f64 * q) as usize;
+    sorted[i]
+}
+
+fn stddev(v: &[f64]) -> f64 {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// The three seabed textures with two tags on rippled relief, 2.5 m up: both tags are imaged
+/// whole with their black and white cells apart (the dark decile of a tag's square at least 60
+/// grey levels below its bright decile), the seabed has texture (a grey-level spread of at least
+/// 3 around it), and the textures differ from each other. `NEKTON_SAMPLE_DIR=DIR` also writes
+/// the PNGs there for a person to look at.
 #[test]
-fn sample_images_for_a_person_to_look_at() {
-    sample(SeabedTexture::Sand, "/tmp/nekton-render-sample.png");
-    sample(SeabedTexture::Rock, "/tmp/nekton-render-sample-rock.png");
-    sample(SeabedTexture::Mud, "/tmp/nekton-render-sample-mud.png");
+fn sample_images_show_tags_and_textures() {
+    let textures = [
+        ("sand", SeabedTexture::Sand),
+        ("rock", SeabedTexture::Rock),
+        ("mud", SeabedTexture::Mud),
+    ];
+    let mut seabeds = Vec::new();
+    for (name, texture) in textures {
+        let frame = sample(texture);
+        for landmark in [0, 1] {
+            let tag = grey_where(&frame, |id| id == landmark + 1);
+            assert!(tag.len() > 1500, "{name}: tag {landmark} has {} px", tag.len());
+            let (dark, bright) = (quantile(&tag, 0.1), quantile(&tag, 0.9));
+            assert!(
+                bright - dark >= 60.0,
+                "{name}: tag {landmark} dark {dark}, bright {bright}"
+            );
+        }
+        let seabed = grey_where(&frame, |id| id == 0);
+        let spread = stddev(&seabed);
+        assert!(spread >= 3.0, "{name}: seabed grey spread {spread}");
+        if let Some(dir) = std::env::var_os("NEKTON_SAMPLE_DIR") {
+            let path = std::path::Path::new(&dir).join(format!("nekton-render-sample-{name}.png"));
+            let png = frame.rgb.encode_png().unwrap_or_else(|e| panic!("{e}"));
+            std::fs::write(&path, png).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+        seabeds.push((name, frame.rgb));
+    }
+    for (i, (a, ra)) in seabeds.iter().enumerate() {
+        for (b, rb) in &seabeds[i + 1..] {
+            let diff = ra
+                .data
+                .iter()
+                .zip(&rb.data)
+                .map(|(&x, &y)| f64::from(x.abs_diff(y)))
+                .sum::<f64>()
+                / ra.data.len() as f64;
+            assert!(diff >= 2.0, "{a} and {b} differ by {diff} grey levels on average");
+        }
+    }
 }
 
 #[test]

@@ -9,7 +9,7 @@ mod common;
 use std::fs;
 use std::path::Path;
 
-use common::{FakeRun, fake_results, generate, handmade_dataset};
+use common::{FakeRun, fake_results, fake_results_injected, generate, handmade_dataset};
 use nekton_dataset::{DatasetDir, ResultsDir};
 use nekton_eval::{EvalError, Metrics, default_labels, evaluate, write_report};
 
@@ -82,9 +82,26 @@ fn injected_association_errors_lower_the_scores() {
         p_false_detection: 0.2,
         ..FakeRun::default()
     };
-    let results = fake_results(&dataset, &tmp.path().join("RESULTS"), &run);
+    let (results, injected) = fake_results_injected(&dataset, &tmp.path().join("RESULTS"), &run);
     let m = evaluate(&dataset, &results).unwrap();
     let da = &m.robots["auv0"].data_association["id"];
+    let inj = &injected["auv0"];
+    // Exactly what was injected: a rejected re-observation is a missed one, a false detection
+    // given a key is a wrong association, a re-observation given a new key a false landmark.
+    assert_eq!(da.true_detections, inj.true_detections, "{da:?} {inj:?}");
+    assert_eq!(da.false_detections, inj.false_detections, "{da:?} {inj:?}");
+    assert_eq!(da.missed_reobservations, inj.rejected, "{da:?} {inj:?}");
+    assert_eq!(
+        da.rejects,
+        inj.rejected + inj.false_rejected,
+        "{da:?} {inj:?}"
+    );
+    assert_eq!(da.false_new_landmarks, inj.false_new, "{da:?} {inj:?}");
+    assert_eq!(
+        da.wrong_associations,
+        inj.wrong + inj.false_detections - inj.false_rejected,
+        "{da:?} {inj:?}"
+    );
     assert!(da.false_detections > 5, "{da:?}");
     assert!(da.wrong_associations > 5, "{da:?}");
     assert!(da.missed_reobservations > 0, "{da:?}");
@@ -105,9 +122,18 @@ fn overconfident_covariance_shows_in_the_nees() {
         covariance_scale: 0.1,
         ..FakeRun::default()
     };
-    let results = fake_results(&dataset, &tmp.path().join("RESULTS"), &run);
+    let (results, injected) = fake_results_injected(&dataset, &tmp.path().join("RESULTS"), &run);
     let m = evaluate(&dataset, &results).unwrap();
     let nees = m.robots["auv0"].pose_nees.as_ref().unwrap();
+    // Exactly the mean NEES of the injected errors under the covariance written.
+    let inj = &injected["auv0"].nees;
+    assert_eq!(nees.count, inj.len());
+    let expected = inj.iter().sum::<f64>() / inj.len() as f64;
+    assert!(
+        (nees.anees - expected).abs() < 1e-9 * expected,
+        "{} vs {expected}",
+        nees.anees
+    );
     // Covariance 10× too small ⇒ NEES ≈ 60.
     assert!(nees.anees > 30.0, "{nees:?}");
     assert!(!nees.anees_in_bounds);

@@ -55,6 +55,8 @@ fn shipped_scenarios_are_valid() {
     assert_eq!(
         names,
         [
+            ("aliased".to_owned(), 2),
+            ("aliased-strip".to_owned(), 2),
             ("demo".to_owned(), 3),
             ("formation".to_owned(), 3),
             ("four-auvs-reuse".to_owned(), 4),

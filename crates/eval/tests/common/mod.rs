@@ -211,6 +211,35 @@ impl Default for FakeRun {
 /// Writes a FAKE RESULTS/ for `dataset` at `dest` (see the module doc). With two or more
 /// robots, every robot merges into the first at its first delivered link to it.
 pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> ResultsDir {
+    fake_results_injected(dataset, dest, run).0
+}
+
+/// What [`fake_results_injected`] put into one robot's results, to compare the evaluation with.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct Injected {
+    /// Re-observations associated with another existing key.
+    pub wrong: usize,
+    /// Re-observations rejected.
+    pub rejected: usize,
+    /// Re-observations given a new key.
+    pub false_new: usize,
+    /// False detections (rejected or given a new key).
+    pub false_detections: usize,
+    /// Of those, rejected.
+    pub false_rejected: usize,
+    /// True detections written (whatever their association).
+    pub true_detections: usize,
+    /// Per pose: the NEES of the injected error under the covariance written.
+    pub nees: Vec<f64>,
+}
+
+/// [`fake_results`], and per robot what it injected.
+pub fn fake_results_injected(
+    dataset: &DatasetDir,
+    dest: &Path,
+    run: &FakeRun,
+) -> (ResultsDir, BTreeMap<String, Injected>) {
+    let mut injected: BTreeMap<String, Injected> = BTreeMap::new();
     let mut rng = ChaCha8Rng::seed_from_u64(run.seed);
     let robots = dataset.robots().to_vec();
     let links = dataset.read_links().unwrap();
@@ -258,6 +287,7 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
     // Per robot: (time a key was first used, physical tag) for the merge pairs.
     let mut keys_of: BTreeMap<String, Vec<(Nanos, LandmarkId, LandmarkKey)>> = BTreeMap::new();
     for robot in &robots {
+        let inj = injected.entry(robot.clone()).or_default();
         let map_from_world = world_from_map(&start_of(&frame_of[robot])).inverse();
         let gt = dataset.read_groundtruth_tum(robot).unwrap();
         let t0 = gt[0].timestamp.as_secs_f64();
@@ -281,6 +311,7 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
             let n = Vector6::<f64>::from_fn(|_, _| StandardNormal.sample(&mut rng));
             white = rho * white + (1.0 - rho * rho).sqrt() * n;
             let e = p.map(f64::sqrt) * white;
+            inj.nees.push(white.norm_squared() / run.covariance_scale);
             let truth = map_from_world * Pose::from_isometry(&row.world_from_body);
             let dp = e.fixed_rows::<3>(0).into_owned();
             let dtheta = e.fixed_rows::<3>(3).into_owned();
@@ -367,11 +398,14 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
                     Some(key) => {
                         let u: f64 = rng.random();
                         if u < run.p_reject {
+                            inj.rejected += 1;
                             AssociationTarget::Reject
                         } else if u < run.p_reject + run.p_wrong && key_of.len() > 1 {
+                            inj.wrong += 1;
                             let other = key_of.values().copied().find(|&o| o != key).unwrap();
                             own(other)
                         } else if u < run.p_reject + run.p_wrong + run.p_false_new {
+                            inj.false_new += 1;
                             next_key += 1;
                             AssociationTarget::New(next_key - 1)
                         } else {
@@ -379,6 +413,7 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
                         }
                     }
                 };
+                inj.true_detections += 1;
                 push(
                     l.tag_id.0,
                     corners,
@@ -388,8 +423,10 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
                 );
             }
             if rng.random::<f64>() < run.p_false_detection {
+                inj.false_detections += 1;
                 let c = Vector2::new(rng.random_range(50.0..590.0), rng.random_range(50.0..430.0));
                 let target = if rng.random::<bool>() {
+                    inj.false_rejected += 1;
                     AssociationTarget::Reject
                 } else {
                     next_key += 1;
@@ -484,9 +521,11 @@ pub fn fake_results(dataset: &DatasetDir, dest: &Path, run: &FakeRun) -> Results
     let mut config = serde_json::Map::new();
     config.insert("fixture".into(), "fake results from truth + noise".into());
     config.insert("method".into(), run.method.clone().into());
-    w.finish(&ResultsManifest {
-        dataset: dataset.manifest().scenario.clone(),
-        config,
-    })
-    .unwrap()
+    let results = w
+        .finish(&ResultsManifest {
+            dataset: dataset.manifest().scenario.clone(),
+            config,
+        })
+        .unwrap();
+    (results, injected)
 }

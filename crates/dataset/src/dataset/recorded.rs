@@ -233,12 +233,7 @@ mod tests {
             epoch_unix_ns: 1_248_444_187_156_000_000,
             links: LinkModel {
                 range_m: 5.0,
-                falloff_m: 0.5,
-                packet_loss: 0.1,
-                bandwidth_bps: 1200.0,
-                max_message_bytes: 192,
-                slot_s: 1.0,
-                seed: 0,
+                ..crate::import::mrclam::Options::default().links
             },
         }
     }

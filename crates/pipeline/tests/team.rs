@@ -92,7 +92,7 @@ fn two_auvs_merge_into_one_frame() {
     let run = eval(&ds, &dec, &tmp.path().join("report"));
     let mg = &run.merges;
     assert!(mg.pairs >= 4, "{mg:?}");
-    assert!(mg.precision.unwrap() >= 0.95, "{mg:?}");
+    assert_eq!(mg.correct_pairs, mg.pairs, "{mg:?}");
     assert!(mg.recall.unwrap() >= 0.9, "{mg:?}");
     assert_eq!(run.robots["auv1"].frame_of, "auv0");
     let joint = joint_ate(&run);
@@ -458,7 +458,7 @@ fn decentral_matches_central_and_counts_nothing_twice() {
 }
 
 /// Ambiguous ids (`four-auvs-reuse`, every id on three tags), 60 s: the geometric merge's
-/// correspondences are right (precision ≥ 0.95) and complete for what was received (recall
+/// correspondences are all right (precision 1) and complete for what was received (recall
 /// over received summaries ≥ 0.9); trusting ids, measured beside it, is worse on both and wrecks
 /// the map.
 #[test]
@@ -480,7 +480,7 @@ fn ambiguous_ids_geometric_merge_against_trusting_ids() {
     let n = eval(&ds, &id, &tmp.path().join("ri"));
     let (gm, nm) = (&g.merges, &n.merges);
     assert!(gm.pairs >= 40, "{gm:?}");
-    assert!(gm.precision.unwrap() >= 0.95, "{gm:?}");
+    assert_eq!(gm.correct_pairs, gm.pairs, "{gm:?}");
     assert!(gm.recall_received.unwrap() >= 0.9, "{gm:?}");
     assert!(
         nm.precision.unwrap() < gm.precision.unwrap() - 0.1,

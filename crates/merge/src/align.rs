@@ -505,7 +505,7 @@ fn greedy_clique(adj: &[Vec<bool>]) -> Vec<usize> {
 /// ids always had a rival: a quarter turn puts every landed tag on a tag, a sixth of them with
 /// the same id (`aliased-strip`: 18 such matches against the true 29, with 60 conflicts).
 fn ambiguous(
-    (a, b): (&[MapPoint], &[MapPoint]),
+    (grid, b): (&ConflictGrid<'_>, &[MapPoint]),
     scored: &[(usize, Params)],
     params: &Params,
     centroid_b: &Vector3<f64>,
@@ -522,7 +522,7 @@ fn ambiguous(
         distinct
             && *n > 3
             && (n - 3) as f64 >= cfg.ambiguity_ratio * extra
-            && conflicts(a, b, &rival, cfg.conflict_radius_m) <= *n
+            && grid.count(b, &rival) <= *n
     })
 }
 
@@ -639,7 +639,8 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
         .map(|&(c, _)| b[cands[c].ib].position)
         .sum::<Vector3<f64>>()
         / kept.len() as f64;
-    if ambiguous((a, b), &scored, &params, &centroid_b, kept.len(), cfg) {
+    let grid = ConflictGrid::new(a, cfg.conflict_radius_m);
+    if ambiguous((&grid, b), &scored, &params, &centroid_b, kept.len(), cfg) {
         return None;
     }
     // The stated covariance from the maps' own covariances, without the robustness term.
@@ -647,7 +648,7 @@ pub fn align(a: &[MapPoint], b: &[MapPoint], cfg: &AlignConfig) -> Option<Alignm
     let covariance = stated.cholesky()?.inverse();
     let matches = keys(a, b, &cands, &kept);
     let a_from_b = pose_from(&params);
-    let conflicts = conflicts(a, b, &a_from_b, cfg.conflict_radius_m);
+    let conflicts = grid.count(b, &a_from_b);
     if conflicts > matches.len() {
         return None;
     }
@@ -729,39 +730,72 @@ fn binomial_tail(n: usize, k: usize, p: f64) -> f64 {
 /// spacing, the same place holds the same tag). A grid of `radius` cells over `a` in x–y;
 /// O(|a| + |b|).
 pub fn conflicts(a: &[MapPoint], b: &[MapPoint], a_from_b: &Pose, radius: f64) -> usize {
-    if radius <= 0.0 || a.is_empty() {
-        return 0;
+    ConflictGrid::new(a, radius).count(b, a_from_b)
+}
+
+/// [`conflicts`] against one map `a` under many transforms: its grid is built once.
+struct ConflictGrid<'m> {
+    a: &'m [MapPoint],
+    radius: f64,
+    /// Indices into `a` by grid cell.
+    cells: BTreeMap<(i64, i64), Vec<usize>>,
+}
+
+impl<'m> ConflictGrid<'m> {
+    fn new(a: &'m [MapPoint], radius: f64) -> Self {
+        let mut grid = Self {
+            a,
+            radius,
+            cells: BTreeMap::new(),
+        };
+        if radius > 0.0 {
+            for (i, p) in a.iter().enumerate() {
+                let c = grid.cell(&p.position);
+                grid.cells.entry(c).or_default().push(i);
+            }
+        }
+        grid
     }
-    // A grid cell, not a value: a coordinate beyond ±2^63 cells saturating into the edge cell
-    // is fine, the distance test decides.
-    #[allow(clippy::cast_possible_truncation)]
-    let cell = |p: &Vector3<f64>| ((p.x / radius).floor() as i64, (p.y / radius).floor() as i64);
-    let mut grid: BTreeMap<(i64, i64), Vec<usize>> = BTreeMap::new();
-    for (i, p) in a.iter().enumerate() {
-        grid.entry(cell(&p.position)).or_default().push(i);
+
+    fn cell(&self, p: &Vector3<f64>) -> (i64, i64) {
+        // A grid cell, not a value: a coordinate beyond ±2^63 cells saturating into the edge
+        // cell is fine, the distance test decides.
+        #[allow(clippy::cast_possible_truncation)]
+        let c = (
+            (p.x / self.radius).floor() as i64,
+            (p.y / self.radius).floor() as i64,
+        );
+        c
     }
-    let r2 = radius * radius;
-    b.iter()
-        .filter(|q| {
-            let p = a_from_b.transform_point(&q.position);
-            let (cx, cy) = cell(&p);
-            let (mut other, mut own) = (false, false);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for &i in grid.get(&(cx + dx, cy + dy)).into_iter().flatten() {
-                        if (a[i].position - p).norm_squared() <= r2 {
-                            if a[i].tag_id == q.tag_id {
-                                own = true;
-                            } else {
-                                other = true;
+
+    /// The points of `b` in conflict under `a_from_b`.
+    fn count(&self, b: &[MapPoint], a_from_b: &Pose) -> usize {
+        if self.radius <= 0.0 || self.a.is_empty() {
+            return 0;
+        }
+        let r2 = self.radius * self.radius;
+        b.iter()
+            .filter(|q| {
+                let p = a_from_b.transform_point(&q.position);
+                let (cx, cy) = self.cell(&p);
+                let (mut other, mut own) = (false, false);
+                for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        for &i in self.cells.get(&(cx + dx, cy + dy)).into_iter().flatten() {
+                            if (self.a[i].position - p).norm_squared() <= r2 {
+                                if self.a[i].tag_id == q.tag_id {
+                                    own = true;
+                                } else {
+                                    other = true;
+                                }
                             }
                         }
                     }
                 }
-            }
-            other && !own
-        })
-        .count()
+                other && !own
+            })
+            .count()
+    }
 }
 
 /// Matches under a known alignment (known initial poses, or landmarks arriving after

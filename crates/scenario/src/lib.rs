@@ -17,6 +17,12 @@ pub use schema::{
 };
 pub use validate::{grid_shape, tag_capacity};
 
+/// Acoustic link strength D ∈ (0, 1) at `range_m`: logistic, 0.5 at `half_range_m`, falling
+/// off over `falloff_m` (`[comm]`'s `range_m` and `falloff_m`; a recorded dataset's link model).
+pub fn link_strength(range_m: f64, half_range_m: f64, falloff_m: f64) -> f64 {
+    1.0 / (1.0 + ((range_m - half_range_m) / falloff_m).exp())
+}
+
 /// Why a scenario could not be loaded. Display is one line.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {

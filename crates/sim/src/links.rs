@@ -27,7 +27,7 @@ pub struct LinkSample {
 /// Link strength D at range `range_m`.
 pub fn strength(scenario: &Scenario, range_m: f64) -> f64 {
     let c = &scenario.comm;
-    1.0 / (1.0 + ((range_m - c.range_m) / c.falloff_m).exp())
+    nekton_scenario::link_strength(range_m, c.range_m, c.falloff_m)
 }
 
 /// Draws every ordered pair's link for one slot from robot positions.

@@ -37,7 +37,7 @@ impl Track<'_> {
 
 /// Link strength D at `range_m`.
 pub(crate) fn strength(model: &LinkModel, range_m: f64) -> f64 {
-    1.0 / (1.0 + ((range_m - model.range_m) / model.falloff_m).exp())
+    nekton_scenario::link_strength(range_m, model.range_m, model.falloff_m)
 }
 
 /// Slot length in ns (the model's `slot_s` is checked to be at least a millisecond).

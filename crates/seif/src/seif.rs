@@ -130,6 +130,11 @@ pub struct Seif {
     /// Factorisations that failed (see [`Backend::solver_failures`]); a cell, so that a
     /// computation that only reads the filter counts its failures too.
     failures: Cell<u64>,
+    /// The diagonal of the initial robot covariance: the most uncertain ESEIF's carried-over
+    /// velocity and biases are allowed to become ([`Seif::relocalise`]).
+    initial_variance: Vec<f64>,
+    /// The frame of the last ESEIF relocalisation.
+    last_relocalisation: Option<u64>,
     /// Counters for reports.
     pub stats: SeifStats,
 }
@@ -172,12 +177,16 @@ impl Seif {
     /// A filter at `nav` with robot covariance `p0`.
     pub fn new(config: SeifConfig, nav: NavState, p0: &DMatrix<f64>) -> Self {
         let mut info = BlockInfo::default();
-        let omega0 = p0
-            .clone()
-            .try_inverse()
-            .unwrap_or_else(|| DMatrix::identity(ROBOT_DIM, ROBOT_DIM));
+        // A singular initial covariance is counted as a failed factorisation (and the robot
+        // starts with unit information): the run summary then warns.
+        let (omega0, failed) = match Llt::new(p0.clone()) {
+            Some(c) => (c.inverse(), 0),
+            None => (DMatrix::identity(ROBOT_DIM, ROBOT_DIM), 1),
+        };
         info.push(omega0);
         Self {
+            initial_variance: p0.diagonal().iter().copied().collect(),
+            last_relocalisation: None,
             config,
             nav,
             landmarks: Registry::default(),
@@ -189,7 +198,7 @@ impl Seif {
             marginal: Vec::new(),
             last_joint: None,
             grid: LandmarkGrid::default(),
-            failures: Cell::new(0),
+            failures: Cell::new(failed),
             stats: SeifStats::default(),
         }
     }
@@ -629,9 +638,16 @@ impl Seif {
         let x_idx: Vec<usize> = (0..nx).collect();
         let m0_idx: Vec<usize> = (nx + n_plus..n).collect();
         let x_m0_idx: Vec<usize> = x_idx.iter().chain(&m0_idx).copied().collect();
-        let omega1 = marginalise(&omega0, &m0_idx);
-        let omega2 = marginalise(&omega0, &x_m0_idx);
-        let omega3 = marginalise(&omega0, &x_idx);
+        // A block that is not positive definite cannot be marginalised: counted, and the
+        // links are kept this frame (the active set over its bound until the next).
+        let (Some(omega1), Some(omega2), Some(omega3)) = (
+            marginalise(&omega0, &m0_idx),
+            marginalise(&omega0, &x_m0_idx),
+            marginalise(&omega0, &x_idx),
+        ) else {
+            self.fail();
+            return;
+        };
         let mut tilde = omega3 + omega1 - omega2;
         // The marginalised rows are exactly zero in theory; make them so.
         for &i in &x_idx {
@@ -648,21 +664,28 @@ impl Seif {
         self.stats.deactivated += m0.len() as u64;
     }
 
-    /// ESEIF: the observation to relocalise from — the best-known landmark seen in this frame
-    /// whose PnP-implied robot pose agrees with the current estimate (Mahalanobis distance
-    /// under the PnP's and the robot's local pose covariance within χ²₆ 99.9%). A tag whose PnP
-    /// is off (its tilt is poorly determined) would otherwise teleport the robot: relocalising
-    /// replaces the robot's pose by that one observation. None: no relocalisation this frame
-    /// (the active set is then cut back to its bound by SEIF sparsification: `eseif_fallbacks`).
-    fn relocalisation_source<'o>(
+    /// ESEIF: the observations to relocalise from (indices into `observations`) — the known
+    /// landmarks seen in this frame whose PnP-implied robot pose agrees with the current
+    /// estimate (Mahalanobis distance under the PnP's and the robot's local pose covariance
+    /// within χ²₆ 99.9 %), best-known first, at most half of `max_active` (room for the
+    /// landmarks the next frames bring, before the next relocalisation). A tag whose PnP is off (its
+    /// tilt is poorly determined) or that was associated wrongly would otherwise pull the
+    /// relocalised pose: after relocalising, these observations are all the new pose knows.
+    /// Empty: no relocalisation this frame (the active set is then cut back to its bound by
+    /// SEIF sparsification: `eseif_fallbacks`).
+    fn relocalisation_sources(
         &self,
         rig: &CameraRig,
-        observations: &'o [TagObservation],
-    ) -> Option<(usize, &'o TagObservation)> {
-        let mut candidates: Vec<(usize, &TagObservation)> = observations
+        observations: &[TagObservation],
+    ) -> Vec<usize> {
+        let mut candidates: Vec<(usize, usize)> = observations
             .iter()
-            .filter_map(|o| self.block_of(o.key).map(|b| (b, o)))
+            .enumerate()
+            .filter_map(|(i, o)| self.block_of(o.key).map(|b| (b, i)))
             .collect();
+        if candidates.is_empty() {
+            return Vec::new();
+        }
         // Best-known first (stable: ties keep the frame's order).
         candidates.sort_by(|a, b| {
             self.info
@@ -672,31 +695,54 @@ impl Seif {
         });
         let mut blocks = vec![ROBOT];
         blocks.extend(self.active());
-        let local = Llt::new(self.info.dense(&blocks))?.inverse();
+        let Some(local) = Llt::new(self.info.dense(&blocks)) else {
+            self.fail();
+            return Vec::new();
+        };
+        let local = local.inverse();
         let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
         let current = self.nav.pose();
-        candidates.into_iter().find(|&(lb, o)| {
-            let f = relocalisation_factor(rig, self.landmarks.mean(lb - 1), o);
-            let e = pose_error(&f.pose, &current);
-            let r = f.jz * o.camera_from_tag_cov * f.jz.transpose() + sigma;
-            r.try_inverse()
-                .is_some_and(|w| (e.transpose() * w * e)[(0, 0)] <= RELOCALISATION_GATE)
-        })
+        let consecutive = self.last_relocalisation == Some(self.frame - 1);
+        candidates
+            .into_iter()
+            .filter(|&(lb, i)| {
+                let o = &observations[i];
+                let (pose, jz) = relocalisation_pose(rig, self.landmarks.mean(lb - 1), o);
+                let e = pose_error(&pose, &current);
+                let r = jz * o.camera_from_tag_cov * jz.transpose() + sigma;
+                r.try_inverse()
+                    .is_some_and(|w| (e.transpose() * w * e)[(0, 0)] <= RELOCALISATION_GATE)
+            })
+            .map(|(_, i)| i)
+            .enumerate()
+            // All of them, but for the second best-known when the robot was relocalised in
+            // the previous frame too: that one then updates the old state first, which is what
+            // carries the velocity (the pose difference across the frame). With all of them
+            // reserved in consecutive frames, a robot knows its velocity only from the carried
+            // prior and never learns it again.
+            .filter(|&(k, _)| k != 1 || !consecutive)
+            .map(|(_, i)| i)
+            .take((self.config.max_active / 2).max(1))
+            .collect()
     }
 
-    /// ESEIF: marginalises the robot, then relocalises it from observation `beta` of landmark
-    /// block `lb` (its information was not applied).
-    fn relocalise(&mut self, rig: &CameraRig, lb: usize, beta: &TagObservation) {
-        // New pose from the landmark and the PnP pose; a PnP pose whose covariance is singular
-        // gives no information to relocalise with (counted, the observation dropped, the
-        // filter as it was).
-        let RelocalisationFactor { pose, jl, jz } =
-            relocalisation_factor(rig, self.landmarks.mean(lb - 1), beta);
-        let r = jz * beta.camera_from_tag_cov * jz.transpose();
-        let Some(w) = r.try_inverse() else {
-            self.fail();
-            return;
-        };
+    /// ESEIF's marginalise-and-relocalise (Walter, Eustice & Leonard 2007): the robot is
+    /// marginalised out (exactly: its links to the active landmarks become links among them),
+    /// and a new robot state starts with no information on its pose and, on its velocity and
+    /// biases, their marginal from the old state's local covariance, inflated by
+    /// `eseif_inflation` and uncorrelated with the map. The caller then applies the reserved
+    /// observations to it, which relocalise the pose and become the new active set.
+    ///
+    /// The pose's own marginal is not carried over: it is the information the marginalisation
+    /// has just put into the map, and keeping it as a prior counted it twice at every
+    /// relocalisation (on long-survey the landmarks' variances came out a thousand times too
+    /// small; docs/seif.md, "ESEIF"). Velocity and biases are carried because the frame's
+    /// observations say nothing about them; their errors are nearly independent of the map
+    /// (a velocity comes from pose differences, in which a landmark's error cancels), which the
+    /// inflation covers.
+    ///
+    /// False (counted, the filter as it was) when a factorisation fails.
+    fn relocalise(&mut self) -> bool {
         let active = self.active();
         let mut b = vec![ROBOT];
         b.extend(&active);
@@ -704,63 +750,64 @@ impl Seif {
         // Covariance of the robot from its neighbourhood (robot + active landmarks, the rest
         // held fixed): constant time, unlike the global marginal.
         let Some(local) = Llt::new(dense.clone()) else {
-            // Counted like every failed factorisation; the reserved observation is dropped.
             self.fail();
-            return;
+            return false;
         };
-        let cov = local
-            .inverse()
-            .view((0, 0), (ROBOT_DIM, ROBOT_DIM))
-            .clone_owned();
-        // The old state's local marginal, inflated, is kept as a prior on the whole new state
-        // (pose included): one tag's PnP constrains the pose poorly along the tilt–translation
-        // ambiguity, and without the prior the pose would jump to it. Inverted before anything
-        // changes: a singular one is counted and the observation dropped.
-        let Some(prior) = (&cov * self.config.eseif_inflation).try_inverse() else {
+        let cov = local.inverse();
+        let vb: Vec<usize> = (0..ROBOT_DIM).filter(|i| !POSE_IDX.contains(i)).collect();
+        // The correlation dropped here was built since the last relocalisation: the full
+        // inflation after INFLATION_RAMP_FRAMES or more, proportionally less before (a robot
+        // relocalised in every frame would otherwise inflate geometrically, by the whole
+        // factor each frame).
+        let since = self
+            .last_relocalisation
+            .map_or(INFLATION_RAMP_FRAMES, |f| self.frame - f)
+            .min(INFLATION_RAMP_FRAMES);
+        let inflation =
+            1.0 + (self.config.eseif_inflation - 1.0) * since as f64 / INFLATION_RAMP_FRAMES as f64;
+        let mut carried =
+            DMatrix::from_fn(vb.len(), vb.len(), |i, j| cov[(vb[i], vb[j])]) * inflation;
+        // Never less known than at the start: a robot relocalised in every frame would
+        // otherwise inflate its biases' variance geometrically (they are barely observed
+        // within a frame), and lose them. Rows and columns scaled alike (D C D), so the
+        // matrix stays positive definite.
+        let scale: Vec<f64> = vb
+            .iter()
+            .enumerate()
+            .map(|(a, &i)| (self.initial_variance[i] / carried[(a, a)]).sqrt().min(1.0))
+            .collect();
+        for a in 0..vb.len() {
+            for c in 0..vb.len() {
+                carried[(a, c)] *= scale[a] * scale[c];
+            }
+        }
+        let Some(carried_info) = Llt::new(carried).map(|c| c.inverse()) else {
             self.fail();
-            return;
+            return false;
         };
-        // Marginalise the robot over (x, active).
         let xi = self.info.dense_xi(&b);
         let x_idx: Vec<usize> = (0..ROBOT_DIM).collect();
-        let (m, v) = marginalise_with_xi(&dense, &xi, &x_idx);
+        let Some((m, v)) = marginalise_with_xi(&dense, &xi, &x_idx) else {
+            self.fail();
+            return false;
+        };
         self.info.set_dense(&b, &m);
         self.info.set_dense_xi(&b, &v);
         for &l in &active {
             self.info.unlink(ROBOT, l);
         }
         self.note_passive(&active);
-        // Robot info: pose rows from the factor, [v, bg, ba] from the inflated marginal.
         let mut omega_x = DMatrix::zeros(ROBOT_DIM, ROBOT_DIM);
-        for i in 0..6 {
-            for j in 0..6 {
-                omega_x[(POSE_IDX[i], POSE_IDX[j])] = w[(i, j)];
+        for (a, &i) in vb.iter().enumerate() {
+            for (c, &j) in vb.iter().enumerate() {
+                omega_x[(i, j)] = carried_info[(a, c)];
             }
         }
-        let old = self.nav.pose();
-        omega_x += &prior;
-        let e = pose_error(&old, &pose);
-        let mut d = DVector::zeros(ROBOT_DIM);
-        for (k, &i) in POSE_IDX.iter().enumerate() {
-            d[i] = e[k];
-        }
-        let prior_xi = prior * d;
-        let mut link = DMatrix::zeros(ROBOT_DIM, LANDMARK_DIM);
-        let wjl = -(w * jl);
-        for i in 0..6 {
-            for j in 0..6 {
-                link[(POSE_IDX[i], j)] = wjl[(i, j)];
-            }
-        }
-        let ll = jl.transpose() * w * jl;
         self.info.set_dense(&[ROBOT], &omega_x);
-        self.info.xi[ROBOT].copy_from(&prior_xi);
-        self.info.add(ROBOT, lb, &link);
-        self.info
-            .add(lb, lb, &DMatrix::from_column_slice(6, 6, ll.as_slice()));
-        self.nav.p = pose.translation;
-        self.nav.q = pose.rotation;
+        self.info.xi[ROBOT].fill(0.0);
         self.stats.relocalisations += 1;
+        self.last_relocalisation = Some(self.frame);
+        true
     }
 
     fn apply_tag(&mut self, rig: &CameraRig, o: &TagObservation, noise: &MeasurementNoise) {
@@ -789,72 +836,51 @@ impl Seif {
     }
 }
 
+/// Frames since the last relocalisation after which ESEIF's carried-over velocity and biases
+/// get the whole of `eseif_inflation` ([`Seif::relocalise`]).
+const INFLATION_RAMP_FRAMES: u64 = 10;
+
 /// χ²₆ at 99.9%: the gate of a relocalisation source.
 const RELOCALISATION_GATE: f64 = CHI2_6DOF_999;
 
-/// The robot pose one tag observation implies, with its Jacobians with respect to the
-/// landmark `[δt, δφ]` and the PnP pose (right perturbations), in the `[δp, δθ]` of
-/// [`pose_error`] (`[p − p₀; log(R₀ᵀ R)]` of `p` against `p₀`).
-struct RelocalisationFactor {
-    pose: Pose,
-    jl: Matrix6<f64>,
-    jz: Matrix6<f64>,
-}
-
-fn relocalisation_factor(
-    rig: &CameraRig,
-    lm: &Pose,
-    beta: &TagObservation,
-) -> RelocalisationFactor {
-    let reloc = |l: &Pose, z: &Pose| *l * z.inverse() * rig.body_from_camera.inverse();
-    let pose = reloc(lm, &beta.camera_from_tag);
-    let err = |p: &Pose| pose_error(p, &pose);
+/// The robot pose one tag observation implies, with its Jacobian with respect to the PnP pose
+/// (right perturbation), in the `[δp, δθ]` of [`pose_error`] (`[p − p₀; log(R₀ᵀ R)]` of `p`
+/// against `p₀`): the relocalisation gate's test.
+fn relocalisation_pose(rig: &CameraRig, lm: &Pose, beta: &TagObservation) -> (Pose, Matrix6<f64>) {
+    let reloc = |z: &Pose| *lm * z.inverse() * rig.body_from_camera.inverse();
+    let pose = reloc(&beta.camera_from_tag);
     let h = 1e-6;
-    let mut jl = Matrix6::zeros();
     let mut jz = Matrix6::zeros();
     for k in 0..6 {
-        let mut d = DVector::zeros(6);
-        d[k] = h;
-        let (mut lp, mut lmn) = (*lm, *lm);
-        retract_landmark(&mut lp, d.as_view());
-        d[k] = -h;
-        retract_landmark(&mut lmn, d.as_view());
-        jl.set_column(
-            k,
-            &((err(&reloc(&lp, &beta.camera_from_tag)) - err(&reloc(&lmn, &beta.camera_from_tag)))
-                / (2.0 * h)),
-        );
         let mut e = Vector6::zeros();
         e[k] = h;
         let zp = beta.camera_from_tag.retract(&e);
         let zm = beta.camera_from_tag.retract(&(-e));
         jz.set_column(
             k,
-            &((err(&reloc(lm, &zp)) - err(&reloc(lm, &zm))) / (2.0 * h)),
+            &((pose_error(&reloc(&zp), &pose) - pose_error(&reloc(&zm), &pose)) / (2.0 * h)),
         );
     }
-    RelocalisationFactor { pose, jl, jz }
+    (pose, jz)
 }
 
 /// Marginalises the indices `out` of a dense information matrix (Schur complement), leaving
-/// zeros in their rows and columns.
-fn marginalise(m: &DMatrix<f64>, out: &[usize]) -> DMatrix<f64> {
-    marginalise_with_xi(m, &DVector::zeros(m.nrows()), out).0
+/// zeros in their rows and columns; None when their block is not positive definite.
+fn marginalise(m: &DMatrix<f64>, out: &[usize]) -> Option<DMatrix<f64>> {
+    marginalise_with_xi(m, &DVector::zeros(m.nrows()), out).map(|(m, _)| m)
 }
 
 fn marginalise_with_xi(
     m: &DMatrix<f64>,
     xi: &DVector<f64>,
     out: &[usize],
-) -> (DMatrix<f64>, DVector<f64>) {
+) -> Option<(DMatrix<f64>, DVector<f64>)> {
     let n = m.nrows();
     let keep: Vec<usize> = (0..n).filter(|i| !out.contains(i)).collect();
     let moo = DMatrix::from_fn(out.len(), out.len(), |i, j| m[(out[i], out[j])]);
     let mko = DMatrix::from_fn(keep.len(), out.len(), |i, j| m[(keep[i], out[j])]);
     let xo = DVector::from_fn(out.len(), |i, _| xi[out[i]]);
-    let Some(chol) = moo.cholesky() else {
-        return (m.clone(), xi.clone());
-    };
+    let chol = moo.cholesky()?;
     let sol = chol.solve(&mko.transpose());
     let corr = &mko * &sol;
     let xcorr = sol.transpose() * xo;
@@ -866,7 +892,7 @@ fn marginalise_with_xi(
             res[(i, j)] = m[(i, j)] - corr[(a, b)];
         }
     }
-    (res, rxi)
+    Some((res, rxi))
 }
 
 impl Backend for Seif {
@@ -933,7 +959,7 @@ impl Backend for Seif {
         noise: &MeasurementNoise,
     ) {
         self.frame += 1;
-        let mut reserved: Option<(usize, &TagObservation)> = None;
+        let mut reserved: Vec<usize> = Vec::new();
         if self.config.sparsification == Sparsification::Eseif {
             let active: BTreeSet<usize> = self.active().into_iter().collect();
             let mut touched = active;
@@ -944,23 +970,27 @@ impl Backend for Seif {
                 );
             }
             if touched.len() > self.config.max_active {
-                reserved = self.relocalisation_source(rig, observations);
+                reserved = self.relocalisation_sources(rig, observations);
             }
         }
-        for o in observations {
-            if reserved.is_some_and(|(_, r)| std::ptr::eq(r, o)) {
-                continue;
+        for (i, o) in observations.iter().enumerate() {
+            if !reserved.contains(&i) {
+                self.apply_tag(rig, o, noise);
             }
-            self.apply_tag(rig, o, noise);
         }
-        if let Some((lb, beta)) = reserved {
+        let mut relocalised = false;
+        if !reserved.is_empty() {
             self.recover();
-            self.relocalise(rig, lb, beta);
-            self.last_seen[lb - 1] = self.frame;
+            // Relocalised or not (a failed factorisation, counted), the reserved observations
+            // are applied: to the new robot they are its pose, to the old one an update.
+            relocalised = self.relocalise();
+            for &i in &reserved {
+                self.apply_tag(rig, &observations[i], noise);
+            }
         }
         let over = self.info.neighbours(ROBOT).count() > self.config.max_active;
         let eseif_fallback =
-            self.config.sparsification == Sparsification::Eseif && reserved.is_none() && over;
+            self.config.sparsification == Sparsification::Eseif && !relocalised && over;
         if self.config.sparsification == Sparsification::Seif || eseif_fallback {
             self.recover();
             let mut active = self.active();

@@ -249,3 +249,56 @@ fn the_ekf_passes_over_its_covariance_once_a_frame_and_rarely_grows_it() {
         "{growths} reallocations for 1 000 landmarks (bound {bound:.1})"
     );
 }
+
+/// ESEIF's relocalisation starts the new robot with no information on its pose (only the
+/// frame's reserved observations give it one), so the map it builds is as uncertain as the
+/// EKF's. It used to carry the old pose's local marginal over as a prior: information the
+/// marginalisation had just put into the map, counted twice at every relocalisation. On 300 s
+/// of long-survey the landmarks' variances then came out about a thousand times smaller than
+/// the EKF's (landmark ANEES 2.7·10⁴, pose 6.9·10³). Here (150 s, seed 6, oracle association):
+/// the median ratio of ESEIF's landmark position variance to the EKF's was 0.002 before, 0.47
+/// after; pose ANEES 12.9 before, 0.70 after (EKF 3.37).
+#[test]
+fn eseif_maps_are_as_uncertain_as_the_ekfs_on_a_long_survey() {
+    let mut s = scenario("long-survey", 6);
+    s.duration_s = 150.0;
+    let sim = nekton_sim::simulate(&s, &|_| {}).unwrap();
+    let i = inputs(&s, &sim, &sim.robots[0]);
+    let mut e = ekf(&i);
+    let mut es = seif(
+        &i,
+        SeifConfig {
+            sparsification: Sparsification::Eseif,
+            ..SeifConfig::default()
+        },
+    );
+    let re = run(&mut e, &i);
+    let rs = run(&mut es, &i);
+    let (ekf_nees, ekf_rmse) = score(&i, &sim.robots[0], &re);
+    let (eseif_nees, eseif_rmse) = score(&i, &sim.robots[0], &rs);
+    let le = e.landmarks();
+    let ls = es.landmarks();
+    let mut ratios: Vec<f64> = le
+        .iter()
+        .filter_map(|(k, _, ce)| {
+            let (_, _, cs) = ls.iter().find(|(ks, _, _)| ks == k)?;
+            let tr = |c: &nalgebra::Matrix6<f64>| c[(0, 0)] + c[(1, 1)] + c[(2, 2)];
+            Some(tr(cs) / tr(ce))
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    println!(
+        "{} landmarks, ESEIF/EKF position variance median {median:.3} (min {:.3}); pose ANEES EKF {ekf_nees:.2} ESEIF {eseif_nees:.2}; rmse {ekf_rmse:.4} / {eseif_rmse:.4} m; {:?}",
+        ratios.len(),
+        ratios[0],
+        es.stats
+    );
+    assert!(es.stats.relocalisations >= 10, "{:?}", es.stats);
+    assert!(ratios.len() >= 50, "{} landmarks", ratios.len());
+    assert!((0.3..=3.0).contains(&median), "variance ratio {median}");
+    assert!(
+        eseif_nees < 2.0 * ekf_nees.max(6.0),
+        "ESEIF pose ANEES {eseif_nees}"
+    );
+}

@@ -227,7 +227,10 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
         let _ = f.pose_covariance();
         assert!(
             cfg.sparsification == Sparsification::Off || f.active_count() <= cfg.max_active,
-            "frame {frame}: active set"
+            "frame {frame}: active set {} {:?} failures {}",
+            f.active_count(),
+            f.stats,
+            f.solver_failures()
         );
         frames.push((f.landmark_count(), f.blocks_touched() - before));
     }

@@ -116,6 +116,15 @@ pub struct RobotFrames {
     /// (read as 0).
     #[serde(default)]
     pub exact_solves: u64,
+    /// ESEIF marginalise-and-relocalise steps of its filters. Absent in files written before
+    /// it existed (read as 0).
+    #[serde(default)]
+    pub relocalisations: u64,
+    /// ESEIF frames over the active bound with no consistent tag to relocalise from, cut back
+    /// by SEIF sparsification instead (overconfident; warned). Absent in files written before
+    /// it existed (read as 0).
+    #[serde(default)]
+    pub sparsification_fallbacks: u64,
 }
 
 /// The timing of one stage.
@@ -496,6 +505,8 @@ mod tests {
                 frames_total: 101,
                 solver_failures: 2,
                 exact_solves: 7,
+                relocalisations: 5,
+                sparsification_fallbacks: 1,
             },
         )]);
         timing.run = Some(RunTiming {

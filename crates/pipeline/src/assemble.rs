@@ -56,6 +56,12 @@ pub struct NodeFile {
     pub solver_failures: u64,
     /// Whole-map solves of its filters.
     pub exact_solves: u64,
+    /// ESEIF relocalisations of its filters (0 when absent).
+    #[serde(default)]
+    pub relocalisations: u64,
+    /// ESEIF frames sparsified as SEIF would (0 when absent).
+    #[serde(default)]
+    pub sparsification_fallbacks: u64,
     /// What it published.
     pub published: Published,
     /// What it received.
@@ -292,6 +298,8 @@ fn assemble_checked(
                 frames_total: f.frames_total,
                 solver_failures: f.solver_failures,
                 exact_solves: f.exact_solves,
+                relocalisations: f.relocalisations,
+                sparsification_fallbacks: f.sparsification_fallbacks,
             },
         );
         let r = &f.received;

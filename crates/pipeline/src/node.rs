@@ -746,6 +746,8 @@ fn run_node_checked(
         "imu_gaps": outcome.imu_gaps,
         "solver_failures": failures.failures,
         "exact_solves": failures.exact_solves,
+        "relocalisations": failures.relocalisations,
+        "sparsification_fallbacks": failures.sparsification_fallbacks,
         "published": { "packets": published, "bytes": published_bytes,
                        "envelope_overhead_bytes": published * ENVELOPE_OVERHEAD },
         "received": serde_json::to_value(st)?,

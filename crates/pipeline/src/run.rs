@@ -130,6 +130,8 @@ fn run_checked(
                 frames_total: r.frames_total as u64,
                 solver_failures: r.solver.failures,
                 exact_solves: r.solver.exact_solves,
+                relocalisations: r.solver.relocalisations,
+                sparsification_fallbacks: r.solver.sparsification_fallbacks,
             },
         );
         lines.push(format!(
@@ -145,6 +147,14 @@ fn run_checked(
             lines.push(format!(
                 "{}: {} failed factorisations (estimate left as it was each time)",
                 d.name, r.solver.failures
+            ));
+        }
+        if r.solver.relocalisations > 0 || r.solver.sparsification_fallbacks > 0 {
+            lines.push(format!(
+                "{}: ESEIF relocalised {}, sparsified as SEIF (no consistent tag) {}",
+                d.name,
+                count(r.solver.relocalisations, "time"),
+                count(r.solver.sparsification_fallbacks, "frame")
             ));
         }
     }

@@ -470,13 +470,19 @@ pub struct TeamOutcome {
 }
 
 /// A robot's filters' solver counters: failed factorisations ([`Backend::solver_failures`],
-/// warned) and whole-map solves ([`Backend::exact_solves`]).
+/// warned), whole-map solves ([`Backend::exact_solves`]), ESEIF relocalisations and the
+/// frames it cut back by SEIF sparsification instead ([`Backend::sparsification_fallbacks`],
+/// warned).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SolverCounts {
     /// Failed factorisations (each left the estimate as it was).
     pub failures: u64,
     /// Whole-map solves.
     pub exact_solves: u64,
+    /// ESEIF relocalisations.
+    pub relocalisations: u64,
+    /// ESEIF frames sparsified as SEIF would (no consistent tag to relocalise from).
+    pub sparsification_fallbacks: u64,
 }
 
 impl SolverCounts {
@@ -485,6 +491,8 @@ impl SolverCounts {
         Self {
             failures: b.solver_failures(),
             exact_solves: b.exact_solves(),
+            relocalisations: b.relocalisations(),
+            sparsification_fallbacks: b.sparsification_fallbacks(),
         }
     }
 }
@@ -495,6 +503,8 @@ impl std::ops::Add for SolverCounts {
         Self {
             failures: self.failures + o.failures,
             exact_solves: self.exact_solves + o.exact_solves,
+            relocalisations: self.relocalisations + o.relocalisations,
+            sparsification_fallbacks: self.sparsification_fallbacks + o.sparsification_fallbacks,
         }
     }
 }
@@ -526,6 +536,13 @@ pub(crate) fn robot_outcome(
         observer.warning(&format!(
             "{name}: {solver_failures} factorisations failed (information matrix not positive \
              definite); each left the estimate as it was"
+        ));
+    }
+    if solver.sparsification_fallbacks > 0 {
+        observer.warning(&format!(
+            "{name}: ESEIF cut the active set back by SEIF sparsification in {} frames (no tag \
+             of the frame consistent enough to relocalise from); that step is overconfident",
+            solver.sparsification_fallbacks
         ));
     }
     RobotOutcome {

@@ -500,9 +500,11 @@ fn ambiguous_ids_geometric_merge_against_trusting_ids() {
     );
 }
 
-/// ESEIF relocalisation keeps the old state's (inflated) marginal as a prior: on
-/// `four-auvs-reuse` (40 s, alone) one tag's PnP once moved auv2 by 0.54 m sideways, after which
-/// every detection became a new landmark (235 for 14 tags, ATE 5.8 m, 100 s of dense solves).
+/// ESEIF relocalises from several gated tags' corners at the current estimate: on
+/// `four-auvs-reuse` (40 s, alone) one tag's PnP, without a prior, once moved auv2 by 0.54 m
+/// sideways, after which every detection became a new landmark (235 for 14 tags, ATE 5.8 m,
+/// 100 s of dense solves). timing.json and the summary count the relocalisations and the frames
+/// cut back by SEIF sparsification instead.
 #[test]
 fn eseif_relocalisation_does_not_teleport_the_robot() {
     let tmp = tempfile::tempdir().unwrap();
@@ -545,6 +547,14 @@ fn eseif_relocalisation_does_not_teleport_the_robot() {
             r.exact_solves
         );
         assert_eq!(r.solver_failures, 0, "{robot}");
+        assert!(r.relocalisations > 0, "{robot}: no relocalisation");
+        assert!(
+            text.contains(&format!(
+                "{robot}: ESEIF relocalised {} time",
+                r.relocalisations
+            )),
+            "{robot}\n{text}"
+        );
     }
 }
 

@@ -98,6 +98,16 @@ pub trait Backend {
     fn exact_solves(&self) -> u64 {
         0
     }
+    /// ESEIF marginalise-and-relocalise steps so far (0 for the other filters).
+    fn relocalisations(&self) -> u64 {
+        0
+    }
+    /// ESEIF frames over the active bound with no consistent tag to relocalise from, cut back
+    /// to the bound by SEIF sparsification instead: the one step of ESEIF that approximates
+    /// like SEIF (overconfident), counted and warned (0 for the other filters).
+    fn sparsification_fallbacks(&self) -> u64 {
+        0
+    }
     /// The mean of one landmark.
     fn landmark_mean(&self, key: MapKey) -> Option<Pose>;
     /// Keys of (at least) the landmarks whose mean lies in the map-frame x–y box `[lo, hi]`,

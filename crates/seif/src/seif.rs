@@ -1158,6 +1158,14 @@ impl Backend for Seif {
         self.stats.exact_solves
     }
 
+    fn relocalisations(&self) -> u64 {
+        self.stats.relocalisations
+    }
+
+    fn sparsification_fallbacks(&self) -> u64 {
+        self.stats.eseif_fallbacks
+    }
+
     fn landmark_mean(&self, key: MapKey) -> Option<Pose> {
         self.landmarks
             .index_of(key)

@@ -668,7 +668,8 @@ impl Seif {
     /// landmarks seen in this frame whose PnP-implied robot pose agrees with the current
     /// estimate (Mahalanobis distance under the PnP's and the robot's local pose covariance
     /// within χ²₆ 99.9 %), best-known first, at most half of `max_active` (room for the
-    /// landmarks the next frames bring, before the next relocalisation). A tag whose PnP is off (its
+    /// landmarks the next frames bring, before the next relocalisation), and at least
+    /// [`MIN_RELOCALISATION_TAGS`] of them, or none. A tag whose PnP is off (its
     /// tilt is poorly determined) or that was associated wrongly would otherwise pull the
     /// relocalised pose: after relocalising, these observations are all the new pose knows.
     /// Empty: no relocalisation this frame (the active set is then cut back to its bound by
@@ -703,7 +704,7 @@ impl Seif {
         let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
         let current = self.nav.pose();
         let consecutive = self.last_relocalisation == Some(self.frame - 1);
-        candidates
+        let reserved: Vec<usize> = candidates
             .into_iter()
             .filter(|&(lb, i)| {
                 let o = &observations[i];
@@ -722,8 +723,15 @@ impl Seif {
             // prior and never learns it again.
             .filter(|&(k, _)| k != 1 || !consecutive)
             .map(|(_, i)| i)
-            .take((self.config.max_active / 2).max(1))
-            .collect()
+            .take((self.config.max_active / 2).max(MIN_RELOCALISATION_TAGS))
+            .collect();
+        // One small tag's corners constrain the pose poorly along the tilt–translation
+        // ambiguity, and after relocalising they are all the pose knows: on long-survey (seed
+        // 1, t = 377 s) one tag moved the robot 0.66 m, and its velocity then ran away.
+        if reserved.len() < MIN_RELOCALISATION_TAGS {
+            return Vec::new();
+        }
+        reserved
     }
 
     /// ESEIF's marginalise-and-relocalise (Walter, Eustice & Leonard 2007): the robot is
@@ -835,6 +843,9 @@ impl Seif {
         self.info.xi[lb] += hl.transpose() * &r * w;
     }
 }
+
+/// Fewest tags ESEIF relocalises from ([`Seif::relocalisation_sources`]).
+const MIN_RELOCALISATION_TAGS: usize = 2;
 
 /// Frames since the last relocalisation after which ESEIF's carried-over velocity and biases
 /// get the whole of `eseif_inflation` ([`Seif::relocalise`]).

@@ -335,7 +335,7 @@ fn eseif_keeps_its_active_bound_on_a_long_line() {
     );
     assert!(f.stats.relocalisations > 0, "{:?}", f.stats);
     // ESEIF drifts more than SEIF on this line, where it relocalises in most frames (measured
-    // 7.3 m after 332 m, 228 relocalisations; 9.8 m when it relocalised from one tag's PnP with
+    // 4.0 m after 332 m, 240 relocalisations; 9.8 m when it relocalised from one tag's PnP with
     // the old pose as a prior; SEIF 0.95 m): bounded at 5% of the distance, a divergence breaks
     // it.
     assert!(err < 0.05 * frames.len() as f64, "robot {err} m off");

@@ -475,3 +475,100 @@ fn relaxation_fusion_is_a_bounded_local_step() {
     );
     assert!(s1 < s0);
 }
+
+/// ESEIF relocalises only from two or more of the frame's tags (one small tag's corners leave
+/// the pose loose along the tilt–translation ambiguity, and after relocalising they are all it
+/// knows). A robot hovering 2.5 m over four tags, `max_active` 3: a frame that sees one known
+/// tag among new ones is cut back by SEIF sparsification instead (`eseif_fallbacks`); a frame
+/// that sees the four known tags relocalises from two of them.
+#[test]
+fn eseif_relocalises_from_two_tags_or_none() {
+    let rig = CameraRig {
+        camera: PinholeRadtan::from_hfov(640, 480, 80.0, [0.0; 4]),
+        body_from_camera: body_from_camera_down(Vector3::new(0.1, 0.0, -0.05)),
+    };
+    let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    // Keys 0–3 on a square; every other key somewhere on a ring around it.
+    let tag = |key: u32| {
+        let (x, y) = if key < 4 {
+            (f64::from(key % 2) - 0.5, f64::from(key / 2) - 0.5)
+        } else {
+            let a = f64::from(key) * 0.7;
+            (1.1 * a.cos(), 0.8 * a.sin())
+        };
+        Pose::new(down, Vector3::new(x, y, -12.0))
+    };
+    let nav0 = NavState {
+        p: Vector3::new(0.0, 0.0, -9.5),
+        v: Vector3::zeros(),
+        q: UnitQuaternion::identity(),
+        bg: Vector3::zeros(),
+        ba: Vector3::zeros(),
+    };
+    let noise = MeasurementNoise {
+        corner_px: 0.5,
+        depth_m: 0.02,
+    };
+    let imu = ImuNoise {
+        gyro: 1.7e-4,
+        accel: 2e-3,
+        gyro_walk: 1.9e-5,
+        accel_walk: 3e-3,
+    };
+    let level = ImuReading {
+        t_ns: 0,
+        gyro: Vector3::zeros(),
+        accel: Vector3::new(0.0, 0.0, 9.81),
+    };
+    let cfg = SeifConfig {
+        sparsification: Sparsification::Eseif,
+        max_active: 3,
+        ..SeifConfig::default()
+    };
+    let mut f = Seif::new(cfg, nav0, &DMatrix::from_diagonal_element(15, 15, 1e-6));
+    let camera_from_world = (nav0.pose() * rig.body_from_camera).inverse();
+    let observe = |keys: &[u32]| -> Vec<TagObservation> {
+        keys.iter()
+            .map(|&key| {
+                let t = tag(key);
+                let corners = rig.predict(&nav0, &t, 0.25).unwrap();
+                assert!(corners.iter().all(|c| rig.camera.in_image(c, 0.0)), "{key}");
+                TagObservation {
+                    key: MapKey(key),
+                    size_m: 0.25,
+                    corners,
+                    camera_from_tag: camera_from_world * t,
+                    camera_from_tag_cov: Matrix6::identity() * 1e-4,
+                }
+            })
+            .collect()
+    };
+    let mut frame = |f: &mut Seif, keys: &[u32]| {
+        let mut nav = *f.nav();
+        let mut motion = Motion::identity();
+        for _ in 0..20 {
+            integrate(&mut nav, &mut motion, &level, 0.005, &imu, 1.0);
+        }
+        f.predict(nav, &motion);
+        f.update_frame(&rig, &observe(keys), &noise);
+        assert!(f.active_count() <= 3, "{} active", f.active_count());
+    };
+    frame(&mut f, &[3]);
+    // One known tag (3) and three new ones in each frame.
+    for k in 0..5 {
+        frame(&mut f, &[3, 10 + 3 * k, 11 + 3 * k, 12 + 3 * k]);
+    }
+    assert_eq!(f.stats.relocalisations, 0, "{:?}", f.stats);
+    assert!(f.stats.eseif_fallbacks >= 4, "{:?}", f.stats);
+    // Four known tags (0–3; 0–2 seen twice first, so that they are known).
+    frame(&mut f, &[0, 1, 2]);
+    frame(&mut f, &[0, 1, 2]);
+    let before = f.stats.eseif_fallbacks;
+    frame(&mut f, &[0, 1, 2, 3]);
+    assert_eq!(f.stats.relocalisations, 1, "{:?}", f.stats);
+    assert_eq!(f.stats.eseif_fallbacks, before, "{:?}", f.stats);
+    assert_eq!(f.active_count(), 2, "relocalised from two tags");
+    assert_eq!(f.solver_failures(), 0);
+    let err = (f.nav().p - nav0.p).norm();
+    assert!(err < 0.02, "{err} m off");
+}

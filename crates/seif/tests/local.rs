@@ -543,7 +543,7 @@ fn eseif_relocalises_from_two_tags_or_none() {
             })
             .collect()
     };
-    let mut frame = |f: &mut Seif, keys: &[u32]| {
+    let frame = |f: &mut Seif, keys: &[u32]| {
         let mut nav = *f.nav();
         let mut motion = Motion::identity();
         for _ in 0..20 {

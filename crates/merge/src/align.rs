@@ -1282,6 +1282,90 @@ mod tests {
         assert_eq!(none_wrong, seeds, "relabelled maps refused");
     }
 
+    /// team-8's documented false merge, rebuilt (docs/seif.md, "Cost per frame"): auv5 aligned
+    /// auv4's map 54 m and 76° off on five id-matched pairs, all on landmarks it had imported
+    /// from auv6, whose sparse coverage left the conflict test nothing to see. Here: map a is
+    /// 75 tags of its own survey plus 5 imported ones, far from it and alone in their region;
+    /// map b is 80 tags of its own, five of which sit, under the false transform, on the
+    /// imported tags with their ids; under it every other tag of b lands where a has none, so
+    /// it has no conflict. Ids come from a pool of 40, each about twice in each map (team-8:
+    /// about 8 times in a robot's map of its 587). Pairwise consistency and the conflict test
+    /// accept it (as they did); the chance test refuses it (0.42 expected chance alignments
+    /// this strong, against the bound 0.1), and so does the default configuration.
+    #[test]
+    fn the_54_m_76_degree_false_merge_of_team_8_is_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(54);
+        let false_t = yaw_pose(30.0, 45.0, 0.0, 76f64.to_radians());
+        assert!((false_t.translation.norm() - 54.1).abs() < 0.1);
+        let cov = Matrix3::identity() * 0.035f64.powi(2);
+        let point = |k: u32, tag_id: u32, x: f64, y: f64| MapPoint {
+            key: MapKey(k),
+            tag_id,
+            position: Vector3::new(x, y, -10.0),
+            covariance: cov,
+        };
+        let mut b = Vec::new();
+        for k in 0..80u32 {
+            let (id, x, y) = (
+                rng.random_range(0..40),
+                rng.random_range(0.0..20.0),
+                rng.random_range(0.0..20.0),
+            );
+            b.push(point(1000 + k, id, x, y));
+        }
+        // a's own survey, well away from where the false transform puts b.
+        let mut a = Vec::new();
+        for k in 0..75u32 {
+            let (id, x, y) = (
+                rng.random_range(0..40),
+                rng.random_range(-80.0..-50.0),
+                rng.random_range(0.0..20.0),
+            );
+            a.push(point(k, id, x, y));
+        }
+        // The five imported tags: exactly where five of b's tags fall, with their ids.
+        for (n, k) in [3usize, 17, 31, 52, 68].into_iter().enumerate() {
+            let q = &mut b[k];
+            q.position.x += 0.3;
+            let at = false_t.transform_point(&q.position);
+            a.push(MapPoint {
+                key: MapKey(500 + u32::try_from(n).unwrap()),
+                tag_id: q.tag_id,
+                position: at + Vector3::new(0.02, -0.01, 0.0),
+                covariance: cov,
+            });
+        }
+        assert_eq!(conflicts(&a, &b, &false_t, 0.3), 0);
+        let loose = AlignConfig {
+            ambiguity_ratio: f64::INFINITY,
+            max_chance: f64::INFINITY,
+            ..AlignConfig::default()
+        };
+        let accepted = align(&a, &b, &loose).expect("PCM and the conflict test accept it");
+        let e = params_of(&(accepted.a_from_b.inverse() * false_t));
+        println!(
+            "false alignment: {} inliers, {:.3} m and {:.4} rad from the planted transform",
+            accepted.inliers,
+            e.xyz().norm(),
+            e[3]
+        );
+        assert!(accepted.inliers >= 5, "{}", accepted.inliers);
+        assert!(e.xyz().norm() < 0.2 && e[3].abs() < 0.01, "{e:?}");
+        let n = candidates(&a, &b).len();
+        let chance = chance_alignments(&a, &b, n, accepted.inliers, 0);
+        println!("expected chance alignments {chance:.2}");
+        assert!(
+            chance > AlignConfig::default().max_chance,
+            "chance {chance}"
+        );
+        let chance_only = AlignConfig {
+            max_chance: AlignConfig::default().max_chance,
+            ..loose
+        };
+        assert!(align(&a, &b, &chance_only).is_none(), "the chance test");
+        assert!(align(&a, &b, &AlignConfig::default()).is_none());
+    }
+
     /// Few ids on a grid: four matches are what chance gives; a hundred ids: five are not.
     #[test]
     fn chance_alignments_tell_id_reuse_from_evidence() {

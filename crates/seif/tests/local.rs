@@ -138,6 +138,33 @@ fn seif_local_marginals_track_the_exact_ones() {
     );
 }
 
+/// The corner and depth noise the synthetic surveys below draw and their filters assume.
+const NOISE: MeasurementNoise = MeasurementNoise {
+    corner_px: 0.5,
+    depth_m: 0.02,
+};
+
+/// The motion update of one 0.1 s frame from `nav` with a level IMU that reads no acceleration
+/// (20 readings at 200 Hz): the propagated mean and its preintegration.
+fn level_motion(mut nav: NavState) -> (NavState, Motion) {
+    let imu = ImuNoise {
+        gyro: 1.7e-4,
+        accel: 2e-3,
+        gyro_walk: 1.9e-5,
+        accel_walk: 3e-3,
+    };
+    let level = ImuReading {
+        t_ns: 0,
+        gyro: Vector3::zeros(),
+        accel: Vector3::new(0.0, 0.0, 9.81),
+    };
+    let mut motion = Motion::identity();
+    for _ in 0..20 {
+        integrate(&mut nav, &mut motion, &level, 0.005, &imu, 1.0);
+    }
+    (nav, motion)
+}
+
 /// A straight survey over a line of tags three abreast, 1 m apart, at 10 m/s (1 m a frame),
 /// 2.5 m above them: every frame sees about 15 tags, 3 of them new, and the map grows by 3
 /// landmarks a frame until it holds `until` landmarks. Each frame does what the pipeline does
@@ -166,31 +193,12 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
         bg: Vector3::zeros(),
         ba: Vector3::zeros(),
     };
-    let noise = MeasurementNoise {
-        corner_px: 0.5,
-        depth_m: 0.02,
-    };
-    let imu = ImuNoise {
-        gyro: 1.7e-4,
-        accel: 2e-3,
-        gyro_walk: 1.9e-5,
-        accel_walk: 3e-3,
-    };
-    let level = ImuReading {
-        t_ns: 0,
-        gyro: Vector3::zeros(),
-        accel: Vector3::new(0.0, 0.0, 9.81),
-    };
     let mut f = Seif::new(cfg, truth(0), &DMatrix::from_diagonal_element(15, 15, 1e-6));
     let mut frames = Vec::new();
     let mut frame = 0;
     while f.landmark_count() < until {
         frame += 1;
-        let mut nav = *f.nav();
-        let mut motion = Motion::identity();
-        for _ in 0..20 {
-            integrate(&mut nav, &mut motion, &level, 0.005, &imu, 1.0);
-        }
+        let (nav, motion) = level_motion(*f.nav());
         let before = f.blocks_touched();
         f.predict(nav, &motion);
         let now = truth(frame);
@@ -223,7 +231,7 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
             nalgebra::Vector2::new(now.p.x + 5.0, 5.0),
         );
         let _ = f.joint_marginals(&keys);
-        f.update_frame(&rig, &observations, &noise);
+        f.update_frame(&rig, &observations, &NOISE);
         let _ = f.pose_covariance();
         assert!(
             cfg.sparsification == Sparsification::Off || f.active_count() <= cfg.max_active,
@@ -505,21 +513,6 @@ fn eseif_relocalises_from_two_tags_or_none() {
         bg: Vector3::zeros(),
         ba: Vector3::zeros(),
     };
-    let noise = MeasurementNoise {
-        corner_px: 0.5,
-        depth_m: 0.02,
-    };
-    let imu = ImuNoise {
-        gyro: 1.7e-4,
-        accel: 2e-3,
-        gyro_walk: 1.9e-5,
-        accel_walk: 3e-3,
-    };
-    let level = ImuReading {
-        t_ns: 0,
-        gyro: Vector3::zeros(),
-        accel: Vector3::new(0.0, 0.0, 9.81),
-    };
     let cfg = SeifConfig {
         sparsification: Sparsification::Eseif,
         max_active: 3,
@@ -544,13 +537,9 @@ fn eseif_relocalises_from_two_tags_or_none() {
             .collect()
     };
     let frame = |f: &mut Seif, keys: &[u32]| {
-        let mut nav = *f.nav();
-        let mut motion = Motion::identity();
-        for _ in 0..20 {
-            integrate(&mut nav, &mut motion, &level, 0.005, &imu, 1.0);
-        }
+        let (nav, motion) = level_motion(*f.nav());
         f.predict(nav, &motion);
-        f.update_frame(&rig, &observe(keys), &noise);
+        f.update_frame(&rig, &observe(keys), &NOISE);
         assert!(f.active_count() <= 3, "{} active", f.active_count());
     };
     frame(&mut f, &[3]);

@@ -396,6 +396,9 @@ enum ModeArg {
     Decentral,
     /// Each robot alone: no messages, no merges.
     Alone,
+    /// Each robot on its motion model alone, no measurement updates (recorded datasets:
+    /// the baseline).
+    DeadReckoning,
     /// The reference: one joint EKF over all robots and one map (known initial poses).
     Central,
 }
@@ -405,6 +408,7 @@ impl From<ModeArg> for pipeline::ModeKind {
         match a {
             ModeArg::Decentral => Self::Decentral,
             ModeArg::Alone => Self::Alone,
+            ModeArg::DeadReckoning => Self::DeadReckoning,
             ModeArg::Central => Self::Central,
         }
     }

@@ -33,7 +33,8 @@ pub use nekton_geom::se3::pose_error;
 /// Summary of a NEES series.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NeesSummary {
-    /// Degrees of freedom of one NEES value (6 for a pose, 3 for a position).
+    /// Degrees of freedom of one NEES value (6 for a pose, 3 for a position; 3 and 2 for a
+    /// planar pose and a point in the plane).
     pub dof: usize,
     /// Number of values averaged.
     pub count: usize,
@@ -54,17 +55,29 @@ pub struct NeesSummary {
 }
 
 impl NeesSummary {
-    /// Summary of `values` of `dof` degrees of freedom (3 or 6); `None` when empty.
+    /// Summary of `values` of `dof` degrees of freedom (2 and 3 for a position, 3 and 6 for a
+    /// pose); `None` when empty.
     pub fn from_values(values: &[f64], dof: usize) -> Option<Self> {
         if values.is_empty() {
             return None;
         }
         let n = values.len();
         let anees = values.iter().sum::<f64>() / n as f64;
-        let single = if dof == 3 {
-            POSITION_BOUNDS_95
-        } else {
-            POSE_FRAME_BOUNDS_95
+        let single = match dof {
+            3 => POSITION_BOUNDS_95,
+            6 => POSE_FRAME_BOUNDS_95,
+            // Even degrees of freedom have an exact closed form.
+            d if d % 2 == 0 => {
+                let half = u32::try_from(d / 2).unwrap_or(u32::MAX);
+                [
+                    nekton_geom::chi2::quantile_even(0.025, half),
+                    nekton_geom::chi2::quantile_even(0.975, half),
+                ]
+            }
+            d => [
+                chi2_quantile_wilson_hilferty(d as f64, -Z_975),
+                chi2_quantile_wilson_hilferty(d as f64, Z_975),
+            ],
         };
         let inside = values
             .iter()

@@ -12,7 +12,9 @@ use crate::consistency::{NeesSummary, nees, pose_error};
 use crate::data_association::{
     DaMetrics, LabelledDetection, label_detections, map_keys, score_merges, score_robot,
 };
-use crate::frames::{Transform, pose_at, team_frames, trajectory_from_rows, world_from_map};
+use crate::frames::{
+    Transform, pose_at, resample, team_frames, trajectory_from_rows, world_from_map,
+};
 use crate::metrics::*;
 use crate::{
     AssociateOptions, Delta, ErrorStats, EvalError, RpeOptions, Trajectory, associate, ate, rpe,
@@ -24,6 +26,119 @@ pub const OSPA_C_M: f64 = 1.0;
 pub const OSPA_P: f64 = 2.0;
 /// Largest time difference at which a covariance row is paired with a true pose.
 const COVARIANCE_TIME_TOL: Nanos = Nanos(10_000_000);
+
+/// Longest gap in a recorded ground truth across which a pose is interpolated.
+const RECORDED_TRUTH_GAP: Nanos = Nanos(100_000_000);
+
+/// The pose error's planar components, `[δx, δy, δψ]` of `[δp, δθ]`.
+const PLANAR_POSE: [usize; 3] = [0, 1, 5];
+
+/// Whether the dataset is a recorded one (every robot has `odom0/` and `rb0/`, no camera):
+/// planar poses (NEES over x, y, yaw), point landmarks (NEES over x, y), readings labelled by
+/// their subject.
+pub(crate) fn is_recorded(dataset: &DatasetDir) -> bool {
+    use nekton_dataset::Stream;
+    !dataset.robots().is_empty()
+        && dataset.robots().iter().all(|r| {
+            dataset.has_stream(r, Stream::Odom0)
+                && dataset.has_stream(r, Stream::Rb0)
+                && !dataset.has_stream(r, Stream::Cam0)
+        })
+}
+
+/// A recorded robot's true pose where its estimate starts, at its first odometry sample (the
+/// estimator's map frame is its pose then).
+fn recorded_start(dataset: &DatasetDir, robot: &str) -> Result<Pose, EvalError> {
+    let odometry = dataset.read_odometry(robot)?;
+    let t0 = odometry
+        .first()
+        .map(|o| o.timestamp)
+        .ok_or_else(|| EvalError::Robot {
+            robot: robot.to_owned(),
+            message: "odom0/data.csv has no rows".into(),
+        })?;
+    let rows = dataset.read_groundtruth_tum(robot)?;
+    // Interpolated, else the nearest pose within the gap (a start just before the truth's).
+    let nearest: BTreeMap<Nanos, Pose> = rows
+        .iter()
+        .map(|r| (r.timestamp, Pose::from_isometry(&r.world_from_body)))
+        .collect();
+    resample(&rows, &[t0], RECORDED_TRUTH_GAP)
+        .first()
+        .map(|r| Pose::from_isometry(&r.world_from_body))
+        .or_else(|| pose_at(&nearest, t0, RECORDED_TRUTH_GAP))
+        .ok_or_else(|| EvalError::Robot {
+            robot: robot.to_owned(),
+            message: format!(
+                "groundtruth/trajectory.tum has no poses within 0.1 s on either side of the first \
+                 odometry sample ({} s)",
+                t0.as_secs_f64()
+            ),
+        })
+}
+
+/// A recorded robot's landmark readings labelled by their subject (the truth), with their
+/// associations; and the landmarks it read.
+fn label_readings(
+    dataset: &DatasetDir,
+    results: &ResultsDir,
+    robot: &str,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<LabelledDetection>, BTreeSet<LandmarkId>), EvalError> {
+    use nekton_dataset::{AssociationTarget, Subject};
+    let associations: BTreeMap<(Nanos, u32), _> = results
+        .read_associations(robot)?
+        .into_iter()
+        .map(|a| ((a.timestamp, a.detection), a))
+        .collect();
+    let mut out = Vec::new();
+    let mut seen = BTreeSet::new();
+    let mut index: (Nanos, u32) = (Nanos(u64::MAX), 0);
+    let mut unassociated = 0;
+    for row in dataset.read_range_bearing(robot)? {
+        index = if index.0 == row.timestamp {
+            (row.timestamp, index.1 + 1)
+        } else {
+            (row.timestamp, 0)
+        };
+        let Subject::Landmark(id) = row.subject else {
+            continue;
+        };
+        let a = associations.get(&index);
+        if a.is_none() {
+            unassociated += 1;
+        }
+        seen.insert(id);
+        let (key, is_new) = match a.map(|a| &a.landmark_key) {
+            Some(AssociationTarget::Existing(k)) => (Some(k.clone()), false),
+            Some(AssociationTarget::New(k)) => (
+                Some(LandmarkKey {
+                    robot: robot.to_owned(),
+                    index: *k,
+                }),
+                true,
+            ),
+            _ => (None, false),
+        };
+        out.push(LabelledDetection {
+            robot: robot.to_owned(),
+            timestamp: row.timestamp,
+            detection: index.1,
+            label: Some(id),
+            whole: true,
+            key,
+            is_new,
+            has_association: a.is_some(),
+            method: a.map(|a| a.method.clone()).unwrap_or_default(),
+        });
+    }
+    if unassociated > 0 {
+        warnings.push(format!(
+            "{robot}: {unassociated} landmark readings of rb0/data.csv have no row in associations.csv (outside the odometry: not used), counted as rejects"
+        ));
+    }
+    Ok((out, seen))
+}
 
 /// Per robot, what the later (joint) steps need.
 struct RobotWork {
@@ -84,13 +199,19 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
     let merges = results.read_merges()?;
     let frame_of = team_frames(&robots, &merges);
     let mut world_from_start: BTreeMap<String, Pose> = BTreeMap::new();
+    let recorded = is_recorded(dataset);
     for robot in &robots {
-        let gt = dataset.read_groundtruth(robot)?;
-        let first = gt.first().ok_or_else(|| EvalError::Robot {
-            robot: robot.clone(),
-            message: "groundtruth/data.csv has no rows".into(),
-        })?;
-        world_from_start.insert(robot.clone(), Pose::from_isometry(&first.world_from_body));
+        let start = if recorded {
+            recorded_start(dataset, robot)?
+        } else {
+            let gt = dataset.read_groundtruth(robot)?;
+            let first = gt.first().ok_or_else(|| EvalError::Robot {
+                robot: robot.clone(),
+                message: "groundtruth/data.csv has no rows".into(),
+            })?;
+            Pose::from_isometry(&first.world_from_body)
+        };
+        world_from_start.insert(robot.clone(), start);
     }
     let world_from_map_of = |robot: &str| -> Pose {
         let frame = frame_of.get(robot).map_or(robot, String::as_str);
@@ -102,7 +223,12 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
     // Data association first: the key mapping is shared by every robot and by the map.
     let mut all_detections: Vec<LabelledDetection> = Vec::new();
     let mut labels_seen: BTreeSet<LandmarkId> = BTreeSet::new();
-    for robot in &robots {
+    for robot in robots.iter().filter(|_| recorded) {
+        let (labelled, seen) = label_readings(dataset, results, robot, &mut warnings)?;
+        labels_seen.extend(seen);
+        all_detections.extend(labelled);
+    }
+    for robot in robots.iter().filter(|_| !recorded) {
         let labels = dataset.read_visible_labels(robot)?;
         // The tags the team could have mapped: seen whole at least once (a tag only ever cut by
         // the image edge gives no corners to map it from).
@@ -146,8 +272,17 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
     for robot in &robots {
         let w_m = world_from_map_of(robot);
         let m_w = w_m.inverse();
-        let gt_rows = dataset.read_groundtruth_tum(robot)?;
         let est_rows = results.read_trajectory(robot)?;
+        let gt_rows = if recorded {
+            let times: Vec<Nanos> = est_rows.iter().map(|r| r.timestamp).collect();
+            resample(
+                &dataset.read_groundtruth_tum(robot)?,
+                &times,
+                RECORDED_TRUTH_GAP,
+            )
+        } else {
+            dataset.read_groundtruth_tum(robot)?
+        };
         let truth_world = trajectory_from_rows(&gt_rows)?;
         if let (Some(a), Some(b)) = (truth_world.stamps().first(), truth_world.stamps().last()) {
             t_min = t_min.min(*a);
@@ -203,7 +338,16 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
         for row in results.read_covariance(robot)? {
             let value = est_by_t.get(&row.timestamp).and_then(|est| {
                 let truth = pose_at(&truth_by_t, row.timestamp, COVARIANCE_TIME_TOL)?;
-                nees(&pose_error(&truth, est), &row.covariance)
+                let e = pose_error(&truth, est);
+                if recorded {
+                    // Planar: x, y and yaw.
+                    let i = PLANAR_POSE;
+                    let e3 = Vector3::from_fn(|r, _| e[i[r]]);
+                    let c3 = Matrix3::from_fn(|r, c| row.covariance[(i[r], i[c])]);
+                    nees(&e3, &c3)
+                } else {
+                    nees(&e, &row.covariance)
+                }
             });
             match value {
                 Some(v) => {
@@ -272,7 +416,7 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
                 ate_known_start: known.stats,
                 rpe_1m: rpe_over(1.0),
                 rpe_5m: rpe_over(5.0),
-                pose_nees: NeesSummary::from_values(&nees_v, 6),
+                pose_nees: NeesSummary::from_values(&nees_v, if recorded { 3 } else { 6 }),
                 nees_skipped_frames: skipped,
                 data_association: da,
             },
@@ -407,11 +551,20 @@ fn map_metrics(
     world_from_map_of: &dyn Fn(&str) -> Pose,
     warnings: &mut Vec<String>,
 ) -> Result<MapMetrics, EvalError> {
-    let truth: BTreeMap<LandmarkId, Vector3<f64>> = dataset
-        .read_landmarks()?
-        .into_iter()
-        .map(|l| (l.landmark, l.world_from_tag.translation.vector))
-        .collect();
+    let recorded = is_recorded(dataset);
+    let truth: BTreeMap<LandmarkId, Vector3<f64>> = if recorded {
+        dataset
+            .read_point_landmarks()?
+            .into_iter()
+            .map(|l| (l.landmark, l.position))
+            .collect()
+    } else {
+        dataset
+            .read_landmarks()?
+            .into_iter()
+            .map(|l| (l.landmark, l.world_from_tag.translation.vector))
+            .collect()
+    };
     let map = results.read_map_landmarks()?;
     let mut est_matched = Vec::new();
     let mut truth_matched = Vec::new();
@@ -440,7 +593,17 @@ fn map_metrics(
         // one frame this is a rigid motion of all of them, which the fit absorbs.
         est_matched.push(p_world);
         truth_matched.push(*p_true_w);
-        match nees(&e, &Matrix3::from_diagonal(&row.position_variance)) {
+        let value = if recorded {
+            // Points in the robots' plane: x and y.
+            let v = &row.position_variance;
+            nees(
+                &nalgebra::Vector2::new(e.x, e.y),
+                &nalgebra::Matrix2::new(v.x, 0.0, 0.0, v.y),
+            )
+        } else {
+            nees(&e, &Matrix3::from_diagonal(&row.position_variance))
+        };
+        match value {
             Some(v) => nees_values.push(v),
             None => nees_skipped += 1,
         }
@@ -515,7 +678,7 @@ fn map_metrics(
             localisation_m: o.localisation,
             cardinality_m: o.cardinality,
         },
-        landmark_nees: NeesSummary::from_values(&nees_values, 3),
+        landmark_nees: NeesSummary::from_values(&nees_values, if recorded { 2 } else { 3 }),
     })
 }
 

@@ -72,6 +72,39 @@ pub fn pose_at(rows: &BTreeMap<Nanos, Pose>, t: Nanos, tol: Nanos) -> Option<Pos
     best.map(|(_, p)| p)
 }
 
+/// `rows` (a true trajectory, in time order) resampled at `times`: each pose interpolated
+/// between the rows on either side (linear in position, slerp in rotation) where they lie at
+/// most `max_gap` apart, exact where a row has the time; times outside, or in a longer gap,
+/// are left out. For recorded ground truth, whose rate is uneven (MR.CLAM's Vicon: 30–100 Hz),
+/// so that every estimated pose is compared at its own time.
+pub fn resample(rows: &[TumRow], times: &[Nanos], max_gap: Nanos) -> Vec<TumRow> {
+    let mut out = Vec::new();
+    let mut k = 0;
+    for &t in times {
+        while k + 1 < rows.len() && rows[k + 1].timestamp <= t {
+            k += 1;
+        }
+        let Some(a) = rows.get(k) else { break };
+        if a.timestamp == t {
+            out.push(a.clone());
+            continue;
+        }
+        let Some(b) = rows.get(k + 1) else { continue };
+        if a.timestamp > t || b.timestamp.0 - a.timestamp.0 > max_gap.0 {
+            continue;
+        }
+        let f = (t.0 - a.timestamp.0) as f64 / (b.timestamp.0 - a.timestamp.0) as f64;
+        let (pa, pb) = (&a.world_from_body, &b.world_from_body);
+        let translation = pa.translation.vector.lerp(&pb.translation.vector, f);
+        let rotation = pa.rotation.slerp(&pb.rotation, f);
+        out.push(TumRow {
+            timestamp: t,
+            world_from_body: nalgebra::Isometry3::from_parts(translation.into(), rotation),
+        });
+    }
+    out
+}
+
 /// A rigid transform as written in metrics.json.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Transform {
@@ -140,6 +173,22 @@ mod tests {
         assert_eq!(f["b"], "a");
         assert_eq!(f["c"], "a");
         assert_eq!(f["d"], "d");
+    }
+
+    #[test]
+    fn resampling_interpolates_inside_short_gaps_only() {
+        let row = |t: u64, x: f64, yaw: f64| TumRow {
+            timestamp: Nanos(t),
+            world_from_body: Isometry3::new(Vector3::new(x, 0.0, 0.0), Vector3::z() * yaw),
+        };
+        let rows = [row(0, 0.0, 0.0), row(100, 1.0, 0.2), row(1000, 5.0, 0.2)];
+        let times = [Nanos(0), Nanos(25), Nanos(100), Nanos(500), Nanos(2000)];
+        let out = resample(&rows, &times, Nanos(200));
+        let stamps: Vec<u64> = out.iter().map(|r| r.timestamp.0).collect();
+        // 500 lies in a 900 ns gap (over 200), 2000 after the end.
+        assert_eq!(stamps, [0, 25, 100]);
+        assert!((out[1].world_from_body.translation.vector.x - 0.25).abs() < 1e-12);
+        assert!((out[1].world_from_body.rotation.angle() - 0.05).abs() < 1e-12);
     }
 
     #[test]

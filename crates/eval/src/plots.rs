@@ -90,11 +90,20 @@ pub(crate) fn write_plots(
         message: format!("cannot draw: {message}"),
     };
     register_font().map_err(|m| fail("*.png", m))?;
-    let truth_tags: Vec<(nekton_dataset::LandmarkId, Vector3<f64>)> = dataset
-        .read_landmarks()?
-        .into_iter()
-        .map(|l| (l.landmark, l.world_from_tag.translation.vector))
-        .collect();
+    let truth_tags: Vec<(nekton_dataset::LandmarkId, Vector3<f64>)> =
+        if crate::evaluate::is_recorded(dataset) {
+            dataset
+                .read_point_landmarks()?
+                .into_iter()
+                .map(|l| (l.landmark, l.position))
+                .collect()
+        } else {
+            dataset
+                .read_landmarks()?
+                .into_iter()
+                .map(|l| (l.landmark, l.world_from_tag.translation.vector))
+                .collect()
+        };
     // Each robot's true path and the tags it saw whole, read once for the team and own plots.
     let mut truths = Vec::new();
     let mut seen_by = Vec::new();
@@ -247,11 +256,22 @@ fn true_path(dataset: &DatasetDir, robot: &str) -> Result<Vec<(f64, f64)>, EvalE
         .collect())
 }
 
-/// The tags a robot saw whole in some frame (the ones it could map).
+/// The tags a robot saw whole in some frame (the ones it could map); a recorded robot's, the
+/// landmarks it read.
 fn seen_whole(
     dataset: &DatasetDir,
     robot: &str,
 ) -> Result<BTreeSet<nekton_dataset::LandmarkId>, EvalError> {
+    if crate::evaluate::is_recorded(dataset) {
+        return Ok(dataset
+            .read_range_bearing(robot)?
+            .into_iter()
+            .filter_map(|r| match r.subject {
+                nekton_dataset::Subject::Landmark(id) => Some(id),
+                nekton_dataset::Subject::Robot(_) => None,
+            })
+            .collect());
+    }
     Ok(dataset
         .read_visible_labels(robot)?
         .iter()

@@ -285,12 +285,22 @@ pub fn make_filter(
 ) -> Box<dyn Backend + Send> {
     let (nav, p0) =
         pipeline::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
+    filter_at(opts, role, nav, &p0)
+}
+
+/// The filter of `opts.backend` in `role`, started at `nav` with covariance `p0` (15 × 15).
+pub fn filter_at(
+    opts: &RunOptions,
+    role: FilterRole,
+    nav: nekton_seif::NavState,
+    p0: &nalgebra::DMatrix<f64>,
+) -> Box<dyn Backend + Send> {
     let sparsification = match opts.backend {
         BackendKind::Seif => Sparsification::Seif,
         BackendKind::Eseif => Sparsification::Eseif,
-        BackendKind::Ekf => return Box::new(Ekf::new(nav, &p0)),
+        BackendKind::Ekf => return Box::new(Ekf::new(nav, p0)),
     };
-    Box::new(Seif::new(seif_config(opts, sparsification, role), nav, &p0))
+    Box::new(Seif::new(seif_config(opts, sparsification, role), nav, p0))
 }
 
 #[cfg(test)]

@@ -167,7 +167,7 @@ pub fn run_central(
     let mut steppers: Vec<Stepper<'_>> = data
         .iter()
         .map(|d| {
-            let mut s = Stepper::new(&d.imu, &d.depth, &d.times);
+            let mut s = Stepper::new(d.cfg.imu, &d.imu, &d.depth, &d.times);
             if let Some(deadline) = deadline {
                 s.set_deadline(deadline);
             }

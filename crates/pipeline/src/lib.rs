@@ -37,6 +37,7 @@ mod observer;
 mod options;
 pub mod output;
 pub mod predict;
+pub mod recorded;
 pub mod render;
 mod run;
 pub mod team;

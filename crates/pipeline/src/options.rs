@@ -147,6 +147,9 @@ pub enum ModeKind {
     Decentral,
     /// Each robot alone: no messages, no merges.
     Alone,
+    /// Each robot on its motion model alone (no measurement updates): the baseline a
+    /// recorded dataset's table starts from.
+    DeadReckoning,
     /// The reference: one joint EKF over all robots and one map, every measurement at once
     /// (known initial poses), with the formation coupling where the scenario flies one.
     Central,
@@ -167,6 +170,7 @@ impl ModeKind {
         match self {
             Self::Decentral => "decentral",
             Self::Alone => "alone",
+            Self::DeadReckoning => "dead-reckoning",
             Self::Central => "central",
         }
     }

@@ -57,6 +57,15 @@ fn run_checked(
         .map(|s| started + Duration::from_secs_f64(s));
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
+    if crate::recorded::is_recorded(&ds) {
+        return run_recorded(&ds, writer, opts, started, observer);
+    }
+    if opts.mode == ModeKind::DeadReckoning {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: --mode dead-reckoning is for recorded datasets (odom0/, rb0/)",
+            ds.root().display()
+        )));
+    }
     let scenario = dataset_scenario(&ds)?;
     let tag_size = tag_size(&ds, opts.tag_size_m, scenario.as_ref())?;
     let robots: Vec<String> = ds.robots().to_vec();
@@ -195,6 +204,97 @@ fn run_checked(
     writer
         .finish(&manifest)
         .with_context(|| format!("finishing {}", out.display()))?;
+    Ok(RunSummary { lines })
+}
+
+/// [`run`] on a recorded dataset ([`crate::recorded`]).
+fn run_recorded(
+    ds: &DatasetDir,
+    mut writer: ResultsWriter,
+    opts: &RunOptions,
+    started: Instant,
+    observer: &dyn Observer,
+) -> anyhow::Result<RunSummary> {
+    let rss_at_filter_start_bytes = proc_status_bytes("VmRSS");
+    let filters_started_s = started.elapsed().as_secs_f64();
+    let run = crate::recorded::run_recorded(ds, opts, observer)?;
+    let mut timing = Timing::default();
+    let mut robot_frames = BTreeMap::new();
+    let mut lines = Vec::new();
+    for r in &run.robots {
+        writer.write_trajectory(&r.name, &r.trajectory)?;
+        writer.write_covariance(&r.name, &r.covariance)?;
+        writer.write_detections(&r.name, &[])?;
+        writer.write_associations(&r.name, &r.associations)?;
+        let rows: Vec<nekton_dataset::FrameTimingRow> = r
+            .trajectory
+            .iter()
+            .zip(&r.observe_ms)
+            .zip(&r.backend_ms)
+            .zip(&r.map_size)
+            .map(|(((row, &observe), &backend), &(landmarks, active))| {
+                nekton_dataset::FrameTimingRow {
+                    timestamp: row.timestamp,
+                    frontend_ms: 0.0,
+                    association_ms: observe,
+                    backend_ms: backend,
+                    landmarks: landmarks as u64,
+                    active: active as u64,
+                }
+            })
+            .collect();
+        writer.write_frame_timing(&r.name, &rows)?;
+        timing
+            .stages
+            .insert(format!("{}/backend", r.name), stage(&r.backend_ms));
+        robot_frames.insert(
+            r.name.clone(),
+            RobotFrames {
+                frames_processed: r.trajectory.len() as u64,
+                frames_total: r.frames_total as u64,
+                solver_failures: r.solver.failures,
+                exact_solves: r.solver.exact_solves,
+                relocalisations: r.solver.relocalisations,
+                sparsification_fallbacks: r.solver.sparsification_fallbacks,
+            },
+        );
+        if r.solver.failures > 0 {
+            lines.push(format!(
+                "{}: {} failed factorisations (estimate left as it was each time)",
+                r.name, r.solver.failures
+            ));
+        }
+        if r.solver.sparsification_fallbacks > 0 {
+            lines.push(format!(
+                "{}: ESEIF sparsified as SEIF (no pose measurement to relocalise from) {}",
+                r.name,
+                count(r.solver.sparsification_fallbacks, "frame")
+            ));
+        }
+    }
+    lines.extend(run.lines);
+    writer.write_map_landmarks(&run.map)?;
+    writer.write_merges(&[])?;
+    writer.write_comm(&[])?;
+    timing.run = Some(run_timing(
+        [started.elapsed().as_secs_f64(), filters_started_s],
+        opts.time_budget_s,
+        false,
+        robot_frames,
+        rss_at_filter_start_bytes,
+    ));
+    writer.write_timing(&timing)?;
+    let mut config = run_config(opts, 0.0);
+    config.remove("tag_size_m");
+    config.remove("label_noise_px");
+    config.remove("frontend");
+    config.insert("input".into(), "recorded: odom0/, rb0/".into());
+    writer
+        .finish(&ResultsManifest {
+            dataset: ds.manifest().scenario.clone(),
+            config,
+        })
+        .with_context(|| format!("finishing {}", ds.root().display()))?;
     Ok(RunSummary { lines })
 }
 

@@ -239,7 +239,7 @@ impl<'a> RobotRun<'a> {
             nav: make_backend(opts, d),
             nav_step: stepper(d, deadline),
             own: teamwork.then(|| {
-                let mut step = Stepper::new(&d.imu, &d.depth, &d.times);
+                let mut step = Stepper::new(d.cfg.imu, &d.imu, &d.depth, &d.times);
                 // Only its map is read (summaries): its trajectory's covariance is not.
                 step.without_pose_covariance();
                 (make_filter(opts, d, FilterRole::OwnMap), step)
@@ -593,7 +593,7 @@ pub(crate) fn robot_outcome(
 
 /// A robot's navigation stepper, stopping at `deadline`.
 fn stepper(d: &RobotData, deadline: Option<Instant>) -> Stepper<'_> {
-    let mut s = Stepper::new(&d.imu, &d.depth, &d.times);
+    let mut s = Stepper::new(d.cfg.imu, &d.imu, &d.depth, &d.times);
     if let Some(deadline) = deadline {
         s.set_deadline(deadline);
     }

@@ -5,6 +5,7 @@ use nekton_geom::{MapKey, Pose};
 
 use crate::imu::Motion;
 use crate::measure::CameraRig;
+use crate::model::LandmarkMeasurement;
 use crate::state::NavState;
 
 /// One associated tag detection of a frame.
@@ -47,6 +48,13 @@ pub trait Backend {
         observations: &[TagObservation],
         noise: &MeasurementNoise,
     );
+    /// Readings of landmarks by any [`LandmarkMeasurement`] model, one sensor frame (new keys
+    /// add landmarks at the reading's [`LandmarkMeasurement::initial_landmark`]), then
+    /// sparsification and mean recovery as after [`Backend::update_frame`]. Without a camera,
+    /// the SEIF keeps the most recently read landmarks active; ESEIF has no pose measurement to
+    /// relocalise from and cuts the active set back by SEIF sparsification (counted in
+    /// [`Backend::sparsification_fallbacks`]).
+    fn update_readings(&mut self, readings: &[&dyn LandmarkMeasurement]);
     /// A depth reading (positive down).
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise);
     /// Marginal covariance of the robot pose error `[δp, δθ]`.

@@ -18,7 +18,8 @@ use crate::backend::{
 };
 use crate::dense::sub_lower_product;
 use crate::imu::Motion;
-use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
+use crate::measure::{CameraRig, linearise_depth};
+use crate::model::{LandmarkMeasurement, TagCorners};
 use crate::registry::Registry;
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, idx, retract_landmark};
 
@@ -260,9 +261,20 @@ impl Ekf {
     }
 
     fn add_landmark(&mut self, key: MapKey, pose: Pose, size_m: f64) -> usize {
+        self.add_landmark_with(key, pose, size_m, &NEW_LANDMARK_INFO)
+    }
+
+    /// Adds a landmark with the diagonal prior information `info`.
+    fn add_landmark_with(
+        &mut self,
+        key: MapKey,
+        pose: Pose,
+        size_m: f64,
+        info: &[f64; LANDMARK_DIM],
+    ) -> usize {
         let n = self.dim();
         self.reserve(LANDMARK_DIM);
-        for (i, info) in NEW_LANDMARK_INFO.iter().enumerate() {
+        for (i, info) in info.iter().enumerate() {
             self.p[(n + i, n + i)] = 1.0 / info;
         }
         self.landmarks.add(key, pose, size_m)
@@ -418,18 +430,33 @@ impl Backend for Ekf {
         observations: &[TagObservation],
         noise: &MeasurementNoise,
     ) {
+        let corners: Vec<TagCorners<'_>> = observations
+            .iter()
+            .map(|observation| TagCorners {
+                rig,
+                observation,
+                noise,
+            })
+            .collect();
+        let readings: Vec<&dyn LandmarkMeasurement> = corners
+            .iter()
+            .map(|c| c as &dyn LandmarkMeasurement)
+            .collect();
+        self.update_readings(&readings);
+    }
+
+    fn update_readings(&mut self, readings: &[&dyn LandmarkMeasurement]) {
         let mut rows = Vec::new();
-        for o in observations {
+        for m in readings {
             let nav = self.navs[self.active];
-            let s = match self.landmarks.index_of(o.key) {
+            let s = match self.landmarks.index_of(m.key()) {
                 Some(s) => s,
                 None => {
-                    let pose = tag_pose_from_observation(rig, &nav, &o.camera_from_tag);
-                    self.add_landmark(o.key, pose, o.size_m)
+                    let pose = m.initial_landmark(&nav);
+                    self.add_landmark_with(m.key(), pose, m.size_m(), &m.new_landmark_information())
                 }
             };
-            if let Some(lin) = rig.linearise_tag(&nav, self.landmarks.mean(s), o.size_m, &o.corners)
-            {
+            if let Some(lin) = m.linearise(&nav, self.landmarks.mean(s)) {
                 rows.push((s, lin));
             }
         }
@@ -441,15 +468,20 @@ impl Backend for Ekf {
         );
         ranges.sort_unstable();
         ranges.dedup();
-        let mut st = Stack::zeros(&ranges, 8 * rows.len(), noise.corner_px.powi(2));
+        let m: usize = rows.iter().map(|(_, lin)| lin.residual.len()).sum();
+        let mut st = Stack::zeros(&ranges, m, 0.0);
         let cr = st.column(ro);
-        for (k, (s, lin)) in rows.iter().enumerate() {
-            st.h.view_mut((8 * k, cr), (8, ROBOT_DIM))
+        let mut at = 0;
+        for (s, lin) in &rows {
+            let k = lin.residual.len();
+            st.h.view_mut((at, cr), (k, ROBOT_DIM))
                 .copy_from(&lin.h_robot);
             let cl = st.column(self.landmark_offset(*s));
-            st.h.view_mut((8 * k, cl), (8, LANDMARK_DIM))
+            st.h.view_mut((at, cl), (k, LANDMARK_DIM))
                 .copy_from(&lin.h_landmark);
-            st.r.rows_mut(8 * k, 8).copy_from(&lin.residual);
+            st.r.rows_mut(at, k).copy_from(&lin.residual);
+            st.var.rows_mut(at, k).fill(lin.sigma.powi(2));
+            at += k;
         }
         self.apply(&st);
         self.flush();

@@ -16,6 +16,7 @@ pub mod grid;
 pub mod imu;
 pub mod info;
 pub mod measure;
+pub mod model;
 pub mod pipeline;
 pub mod registry;
 pub mod seif;
@@ -24,5 +25,6 @@ pub mod state;
 
 pub use backend::{Backend, MeasurementNoise, PositionFusion, TagObservation};
 pub use ekf::Ekf;
+pub use model::{LandmarkMeasurement, MotionModel};
 pub use seif::{Recovery, Seif, SeifConfig, Sparsification};
 pub use state::NavState;

@@ -1,5 +1,6 @@
-//! Drives an estimator through one robot's data in time order: IMU propagation to each event,
-//! depth updates, camera frames with their associated tag observations.
+//! Drives an estimator through one robot's data in time order: propagation by its motion model
+//! ([`MotionModel`]: the IMU, wheel odometry) to each event, depth updates, sensor frames
+//! ([`Sensor`]: camera frames with their associated tag observations, range–bearing readings).
 
 use std::time::Instant;
 
@@ -7,8 +8,9 @@ use nalgebra::{DMatrix, Matrix6, UnitQuaternion, Vector3};
 use nekton_geom::Pose;
 
 use crate::backend::{Backend, MeasurementNoise, TagObservation};
-use crate::imu::{ImuNoise, ImuReading, Motion, integrate};
+use crate::imu::{ImuNoise, ImuReading, Motion};
 use crate::measure::CameraRig;
+use crate::model::{LandmarkMeasurement, MotionModel, RangeBearing, RangeBearingNoise};
 use crate::state::{NavState, ROBOT_DIM, idx};
 
 /// Observations of one camera frame.
@@ -140,15 +142,19 @@ pub fn initial_state(
     (nav, p0)
 }
 
-/// IMU integration state between events.
-struct Propagator<'a> {
-    imu: &'a [ImuReading],
+/// A frame's observation callback: `observe(i, backend)` once the filter is at frame `i`.
+pub type Observe<'a, O> = dyn FnMut(usize, &mut dyn Backend) -> Vec<O> + 'a;
+
+/// Motion integration state between events.
+struct Propagator<'a, M: MotionModel> {
+    model: M,
+    readings: &'a [M::Reading],
     nominal_ns: u64,
     k: usize,
     t_ns: u64,
 }
 
-impl Propagator<'_> {
+impl<M: MotionModel> Propagator<'_, M> {
     /// Integrates from the current time to `t_ns`.
     fn to(
         &mut self,
@@ -158,27 +164,91 @@ impl Propagator<'_> {
         gaps: &mut Vec<(u64, u64)>,
     ) -> Motion {
         let mut motion = Motion::identity();
+        let time = |r: &M::Reading| M::time_ns(r);
         while self.t_ns < t_ns {
-            while self.k + 1 < self.imu.len() && self.imu[self.k + 1].t_ns <= self.t_ns {
+            while self.k + 1 < self.readings.len() && time(&self.readings[self.k + 1]) <= self.t_ns
+            {
                 self.k += 1;
             }
-            let reading = self.imu[self.k];
-            let next = self.imu.get(self.k + 1).map_or(u64::MAX, |r| r.t_ns);
-            let interval = next.saturating_sub(reading.t_ns);
+            let reading = self.readings[self.k];
+            let start = time(&reading);
+            let next = self.readings.get(self.k + 1).map_or(u64::MAX, time);
+            let interval = next.saturating_sub(start);
             let gap = interval as f64 > cfg.gap_factor * self.nominal_ns as f64;
-            if gap && (gaps.last().is_none_or(|g| g.0 != reading.t_ns)) {
-                gaps.push((
-                    reading.t_ns,
-                    interval.min(t_ns.saturating_sub(reading.t_ns)),
-                ));
+            if gap && (gaps.last().is_none_or(|g| g.0 != start)) {
+                gaps.push((start, interval.min(t_ns.saturating_sub(start))));
             }
             let end = next.min(t_ns);
             let dt = (end - self.t_ns) as f64 * 1e-9;
             let scale = if gap { cfg.gap_inflation } else { 1.0 };
-            integrate(nav, &mut motion, &reading, dt, &cfg.imu, scale);
+            self.model.integrate(nav, &mut motion, &reading, dt, scale);
             self.t_ns = end;
         }
         motion
+    }
+}
+
+/// A sensor whose frames update an estimator: the camera (tag observations, through
+/// [`Backend::update_frame`]) or a range–bearing sensor (through [`Backend::update_readings`]).
+pub trait Sensor {
+    /// One associated observation of a frame.
+    type Observation;
+    /// The frame's update of `backend`.
+    fn update(
+        &self,
+        backend: &mut dyn Backend,
+        observations: &[Self::Observation],
+        noise: &MeasurementNoise,
+    );
+}
+
+impl Sensor for CameraRig {
+    type Observation = TagObservation;
+
+    fn update(
+        &self,
+        backend: &mut dyn Backend,
+        observations: &[TagObservation],
+        noise: &MeasurementNoise,
+    ) {
+        backend.update_frame(self, observations, noise);
+    }
+}
+
+/// One associated range–bearing reading of a point landmark.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointObservation {
+    /// The landmark it was associated with (a new key adds a landmark).
+    pub key: nekton_geom::MapKey,
+    /// Range, metres.
+    pub range_m: f64,
+    /// Bearing about z_B from x_B, radians.
+    pub bearing_rad: f64,
+}
+
+impl Sensor for RangeBearingNoise {
+    type Observation = PointObservation;
+
+    fn update(
+        &self,
+        backend: &mut dyn Backend,
+        observations: &[PointObservation],
+        _: &MeasurementNoise,
+    ) {
+        let readings: Vec<RangeBearing> = observations
+            .iter()
+            .map(|o| RangeBearing {
+                key: o.key,
+                range_m: o.range_m,
+                bearing_rad: o.bearing_rad,
+                noise: *self,
+            })
+            .collect();
+        let refs: Vec<&dyn LandmarkMeasurement> = readings
+            .iter()
+            .map(|r| r as &dyn LandmarkMeasurement)
+            .collect();
+        backend.update_readings(&refs);
     }
 }
 
@@ -221,7 +291,7 @@ pub fn run_with(
     progress: &dyn Fn(f64),
     observe: &mut dyn FnMut(usize, &mut dyn Backend) -> Vec<TagObservation>,
 ) -> RunReport {
-    let mut stepper = Stepper::new(imu, depth, frame_times);
+    let mut stepper = Stepper::new(cfg.imu, imu, depth, frame_times);
     stepper.step_until(backend, rig, cfg, u64::MAX, progress, observe);
     stepper.finish()
 }
@@ -236,8 +306,9 @@ pub fn run_with(
 /// frames, so every frame it reports was processed whole, and once stopped it processes
 /// nothing more.
 #[derive(Debug)]
-pub struct Stepper<'a> {
-    imu: &'a [ImuReading],
+pub struct Stepper<'a, M: MotionModel = ImuNoise> {
+    model: M,
+    readings: &'a [M::Reading],
     depth: &'a [(u64, f64)],
     frame_times: &'a [u64],
     nominal_ns: u64,
@@ -253,14 +324,20 @@ pub struct Stepper<'a> {
     stopped: bool,
 }
 
-impl<'a> Stepper<'a> {
-    /// A stepper at the first IMU time.
-    pub fn new(imu: &'a [ImuReading], depth: &'a [(u64, f64)], frame_times: &'a [u64]) -> Self {
-        let nominal_ns = if imu.len() > 1 {
-            let mut d: Vec<u64> = imu
+impl<'a, M: MotionModel> Stepper<'a, M> {
+    /// A stepper at the first motion reading's time (IMU readings: `model` is the IMU's noise;
+    /// wheel odometry: the odometry's).
+    pub fn new(
+        model: M,
+        readings: &'a [M::Reading],
+        depth: &'a [(u64, f64)],
+        frame_times: &'a [u64],
+    ) -> Self {
+        let nominal_ns = if readings.len() > 1 {
+            let mut d: Vec<u64> = readings
                 .windows(2)
                 .take(100)
-                .map(|w| w[1].t_ns - w[0].t_ns)
+                .map(|w| M::time_ns(&w[1]) - M::time_ns(&w[0]))
                 .collect();
             d.sort_unstable();
             d[d.len() / 2].max(1)
@@ -268,13 +345,14 @@ impl<'a> Stepper<'a> {
             1
         };
         Self {
-            imu,
+            model,
+            readings,
             depth,
             frame_times,
             nominal_ns,
             k: 0,
-            t_ns: imu.first().map_or(0, |r| r.t_ns),
-            first_ns: imu.first().map(|r| r.t_ns),
+            t_ns: readings.first().map_or(0, M::time_ns),
+            first_ns: readings.first().map(M::time_ns),
             di: 0,
             fi: 0,
             report: RunReport {
@@ -339,15 +417,17 @@ impl<'a> Stepper<'a> {
         self.stopped
     }
 
-    /// Processes every depth reading and frame with a time ≤ `until_ns`.
-    pub fn step_until(
+    /// Processes every depth reading and frame with a time ≤ `until_ns`: each frame's
+    /// observations, from `observe` once the filter has been propagated to it, update the
+    /// filter through `sensor`.
+    pub fn step_until<S: Sensor>(
         &mut self,
         backend: &mut dyn Backend,
-        rig: &CameraRig,
+        sensor: &S,
         cfg: &PipelineConfig,
         until_ns: u64,
         progress: &dyn Fn(f64),
-        observe: &mut dyn FnMut(usize, &mut dyn Backend) -> Vec<TagObservation>,
+        observe: &mut Observe<'_, S::Observation>,
     ) {
         let Some(first_ns) = self.first_ns else {
             return;
@@ -357,7 +437,8 @@ impl<'a> Stepper<'a> {
         }
         let (depth, frame_times) = (self.depth, self.frame_times);
         let mut prop = Propagator {
-            imu: self.imu,
+            model: self.model,
+            readings: self.readings,
             nominal_ns: self.nominal_ns,
             k: self.k,
             t_ns: self.t_ns,
@@ -392,7 +473,7 @@ impl<'a> Stepper<'a> {
             let observations = observe(fi, backend);
             let observe_ms = start.elapsed().as_secs_f64() * 1e3;
             let start = Instant::now();
-            backend.update_frame(rig, &observations, &cfg.noise);
+            sensor.update(backend, &observations, &cfg.noise);
             let pose = backend.nav().pose();
             let covariance = if self.pose_covariance {
                 backend.pose_covariance()

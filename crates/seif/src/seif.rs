@@ -18,7 +18,8 @@ use crate::ekf::POSE_IDX;
 use crate::grid::LandmarkGrid;
 use crate::imu::Motion;
 use crate::info::BlockInfo;
-use crate::measure::{CameraRig, linearise_depth, tag_pose_from_observation};
+use crate::measure::{CameraRig, linearise_depth};
+use crate::model::{LandmarkMeasurement, TagCorners};
 use crate::registry::Registry;
 use crate::solve::{SparseFactor, solve};
 use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, retract_landmark};
@@ -226,11 +227,20 @@ impl Seif {
     }
 
     fn add_landmark(&mut self, key: MapKey, pose: Pose, size_m: f64) -> usize {
+        self.add_landmark_with(key, pose, size_m, &NEW_LANDMARK_INFO)
+    }
+
+    /// Adds a landmark with the diagonal prior information `info`.
+    fn add_landmark_with(
+        &mut self,
+        key: MapKey,
+        pose: Pose,
+        size_m: f64,
+        info: &[f64; LANDMARK_DIM],
+    ) -> usize {
         let b = self
             .info
-            .push(DMatrix::from_diagonal(&DVector::from_row_slice(
-                &NEW_LANDMARK_INFO,
-            )));
+            .push(DMatrix::from_diagonal(&DVector::from_row_slice(info)));
         let i = self.landmarks.add(key, pose, size_m);
         debug_assert_eq!(i + 1, b, "landmark index i is block i + 1");
         self.last_seen.push(self.frame);
@@ -819,28 +829,77 @@ impl Seif {
     }
 
     fn apply_tag(&mut self, rig: &CameraRig, o: &TagObservation, noise: &MeasurementNoise) {
-        let lb = match self.block_of(o.key) {
+        self.apply_measurement(&TagCorners {
+            rig,
+            observation: o,
+            noise,
+        });
+    }
+
+    /// One reading's update (a new key adds its landmark first).
+    fn apply_measurement(&mut self, m: &dyn LandmarkMeasurement) {
+        let lb = match self.block_of(m.key()) {
             Some(b) => b,
             None => {
-                let pose = tag_pose_from_observation(rig, &self.nav, &o.camera_from_tag);
-                self.add_landmark(o.key, pose, o.size_m)
+                let pose = m.initial_landmark(&self.nav);
+                self.add_landmark_with(m.key(), pose, m.size_m(), &m.new_landmark_information())
             }
         };
         self.last_seen[lb - 1] = self.frame;
-        let Some(lin) =
-            rig.linearise_tag(&self.nav, self.landmarks.mean(lb - 1), o.size_m, &o.corners)
-        else {
+        let Some(lin) = m.linearise(&self.nav, self.landmarks.mean(lb - 1)) else {
             return;
         };
-        let w = 1.0 / noise.corner_px.powi(2);
-        let hx = DMatrix::from_column_slice(8, ROBOT_DIM, lin.h_robot.as_slice());
-        let hl = DMatrix::from_column_slice(8, LANDMARK_DIM, lin.h_landmark.as_slice());
-        let r = DVector::from_column_slice(lin.residual.as_slice());
-        self.info.add(ROBOT, ROBOT, &(hx.transpose() * &hx * w));
-        self.info.add(lb, lb, &(hl.transpose() * &hl * w));
-        self.info.add(ROBOT, lb, &(hx.transpose() * &hl * w));
-        self.info.xi[ROBOT] += hx.transpose() * &r * w;
-        self.info.xi[lb] += hl.transpose() * &r * w;
+        let w = 1.0 / lin.sigma.powi(2);
+        let (hx, hl, r) = (&lin.h_robot, &lin.h_landmark, &lin.residual);
+        self.info.add(ROBOT, ROBOT, &(hx.transpose() * hx * w));
+        self.info.add(lb, lb, &(hl.transpose() * hl * w));
+        self.info.add(ROBOT, lb, &(hx.transpose() * hl * w));
+        self.info.xi[ROBOT] += hx.transpose() * r * w;
+        self.info.xi[lb] += hl.transpose() * r * w;
+    }
+
+    /// Cuts the active set back after a frame's updates: by SEIF sparsification for the SEIF
+    /// (landmarks out of `rig`'s view, or every landmark without a camera, and not seen for
+    /// `out_of_view_frames`, beyond `max_active`), and for ESEIF when it did not relocalise and
+    /// is over its bound (counted); then the frame's refresh or mean recovery.
+    fn end_frame(&mut self, rig: Option<&CameraRig>, relocalised: bool) {
+        let over = self.info.neighbours(ROBOT).count() > self.config.max_active;
+        let eseif_fallback =
+            self.config.sparsification == Sparsification::Eseif && !relocalised && over;
+        if self.config.sparsification == Sparsification::Seif || eseif_fallback {
+            self.recover();
+            let mut active = self.active();
+            // Most recently seen first; ties by block index (deterministic).
+            active.sort_by_key(|&b| (std::cmp::Reverse(self.last_seen[b - 1]), b));
+            let (mut keep, mut drop) = (Vec::new(), Vec::new());
+            for b in active {
+                // A landmark has left the field of view when its predicted corners are no
+                // longer all inside the image (a missed detection of a tag in view keeps it).
+                // The ESEIF fallback only cuts the active set back to its bound.
+                let size = self.landmarks.size(b - 1);
+                let in_view = eseif_fallback
+                    || rig.is_some_and(|rig| {
+                        rig.predict(&self.nav, self.landmarks.mean(b - 1), size)
+                            .is_some_and(|c| c.iter().all(|p| rig.camera.in_image(p, 0.0)))
+                    });
+                let recent = self.frame - self.last_seen[b - 1] <= self.config.out_of_view_frames;
+                if (in_view || recent) && keep.len() < self.config.max_active {
+                    keep.push(b);
+                } else {
+                    drop.push(b);
+                }
+            }
+            if eseif_fallback {
+                self.stats.eseif_fallbacks += 1;
+            }
+            self.sparsify(&drop, &keep);
+        }
+        let refresh = self.config.refresh_frames;
+        if refresh > 0 && self.frame.is_multiple_of(refresh) {
+            let _ = self.refresh();
+        } else {
+            self.recover();
+        }
     }
 }
 
@@ -999,42 +1058,15 @@ impl Backend for Seif {
                 self.apply_tag(rig, &observations[i], noise);
             }
         }
-        let over = self.info.neighbours(ROBOT).count() > self.config.max_active;
-        let eseif_fallback =
-            self.config.sparsification == Sparsification::Eseif && !relocalised && over;
-        if self.config.sparsification == Sparsification::Seif || eseif_fallback {
-            self.recover();
-            let mut active = self.active();
-            // Most recently seen first; ties by block index (deterministic).
-            active.sort_by_key(|&b| (std::cmp::Reverse(self.last_seen[b - 1]), b));
-            let (mut keep, mut drop) = (Vec::new(), Vec::new());
-            for b in active {
-                // A landmark has left the field of view when its predicted corners are no
-                // longer all inside the image (a missed detection of a tag in view keeps it).
-                // The ESEIF fallback only cuts the active set back to its bound.
-                let size = self.landmarks.size(b - 1);
-                let in_view = eseif_fallback
-                    || rig
-                        .predict(&self.nav, self.landmarks.mean(b - 1), size)
-                        .is_some_and(|c| c.iter().all(|p| rig.camera.in_image(p, 0.0)));
-                let recent = self.frame - self.last_seen[b - 1] <= self.config.out_of_view_frames;
-                if (in_view || recent) && keep.len() < self.config.max_active {
-                    keep.push(b);
-                } else {
-                    drop.push(b);
-                }
-            }
-            if eseif_fallback {
-                self.stats.eseif_fallbacks += 1;
-            }
-            self.sparsify(&drop, &keep);
+        self.end_frame(Some(rig), relocalised);
+    }
+
+    fn update_readings(&mut self, readings: &[&dyn LandmarkMeasurement]) {
+        self.frame += 1;
+        for m in readings {
+            self.apply_measurement(*m);
         }
-        let refresh = self.config.refresh_frames;
-        if refresh > 0 && self.frame.is_multiple_of(refresh) {
-            let _ = self.refresh();
-        } else {
-            self.recover();
-        }
+        self.end_frame(None, false);
     }
 
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise) {

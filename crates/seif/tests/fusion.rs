@@ -31,7 +31,7 @@ fn run_in_two(
     act: &dyn Fn(&mut dyn Backend),
 ) -> RunReport {
     let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
-    let mut stepper = Stepper::new(&i.imu, &i.depth, &times);
+    let mut stepper = Stepper::new(i.cfg.imu, &i.imu, &i.depth, &times);
     let mut observe = |k: usize, _: &mut dyn Backend| i.frames[k].observations.clone();
     stepper.step_until(backend, &i.rig, &i.cfg, half, &|_| {}, &mut observe);
     assert!(!stepper.done());

@@ -36,7 +36,7 @@ fn run_joint(joint: &mut Ekf, inputs: &[Inputs], grid: &[u64]) -> Vec<RunReport>
     let mut steppers: Vec<Stepper<'_>> = inputs
         .iter()
         .zip(&times)
-        .map(|(i, t)| Stepper::new(&i.imu, &i.depth, t))
+        .map(|(i, t)| Stepper::new(i.cfg.imu, &i.imu, &i.depth, t))
         .collect();
     for &until in grid.iter().chain([u64::MAX].iter()) {
         for (k, (st, i)) in steppers.iter_mut().zip(inputs).enumerate() {

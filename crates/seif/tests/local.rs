@@ -32,7 +32,7 @@ fn stepped(
     check: &mut dyn FnMut(&mut Seif, &[MapKey], usize),
 ) {
     let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
-    let mut step = Stepper::new(&i.imu, &i.depth, &times);
+    let mut step = Stepper::new(i.cfg.imu, &i.imu, &i.depth, &times);
     let mut seen = BTreeSet::new();
     let mut k = 0;
     while !step.done() {

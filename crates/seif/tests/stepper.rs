@@ -24,7 +24,7 @@ fn tiny() -> Inputs {
 fn stepped(i: &Inputs, setup: &dyn Fn(&mut Stepper<'_>), pause: Duration) -> RunReport {
     let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
     let mut backend = ekf(i);
-    let mut stepper = Stepper::new(&i.imu, &i.depth, &times);
+    let mut stepper = Stepper::new(i.cfg.imu, &i.imu, &i.depth, &times);
     setup(&mut stepper);
     let mut observe = |k: usize, _: &mut dyn Backend| {
         std::thread::sleep(pause);
@@ -104,7 +104,7 @@ fn skipping_the_pose_covariance_leaves_the_estimate_unchanged() {
     let times: Vec<u64> = i.frames.iter().map(|f| f.t_ns).collect();
     let report = |with: bool| {
         let mut backend = seif(&i, nekton_seif::SeifConfig::default());
-        let mut stepper = Stepper::new(&i.imu, &i.depth, &times);
+        let mut stepper = Stepper::new(i.cfg.imu, &i.imu, &i.depth, &times);
         if !with {
             stepper.without_pose_covariance();
         }

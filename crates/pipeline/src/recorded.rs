@@ -485,7 +485,7 @@ pub(crate) fn run_recorded(
                 );
                 observer.done(&r.name);
                 let report = step.finish();
-                let map = map_rows(filter.as_mut(), &book, &r.name, &Pose::identity());
+                let map = map_rows(filter.as_mut(), &book, &r.name);
                 let outcome = outcome(
                     r,
                     &report,
@@ -621,18 +621,31 @@ fn run_central(
     for r in robots {
         observer.done(&r.name);
     }
+    // Each robot's results in its own start frame (eval's map frame of that robot), the
+    // landmarks in their creator's: the joint filter's frame is the first robot's, and every
+    // robot's start is known exactly in it.
+    let own_from_common: Vec<Pose> = common_from_start
+        .iter()
+        .map(|c| planar_frame(c).inverse())
+        .collect();
     for (key, pose, cov) in joint.landmarks() {
         let owner = book
             .owner_of(key)
             .ok_or_else(|| crate::team::unbooked(key))?;
-        let c = cov.fixed_view::<3, 3>(0, 0).into_owned();
+        let k = robots
+            .iter()
+            .position(|r| r.name == owner)
+            .ok_or_else(|| crate::team::unbooked(key))?;
+        let frame = own_from_common[k];
+        let r = frame.rotation.to_rotation_matrix().into_inner();
+        let c = r * cov.fixed_view::<3, 3>(0, 0) * r.transpose();
         map.push(MapLandmarkRow {
             landmark_key: LandmarkKey {
                 robot: owner.to_owned(),
                 index: key.0,
             },
             tag_id: TagId(book.tag_of(key).ok_or_else(|| crate::team::unbooked(key))?),
-            world_from_tag: pose.to_isometry(),
+            world_from_tag: (frame * pose).to_isometry(),
             position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
         });
     }
@@ -649,7 +662,7 @@ fn run_central(
             } else {
                 crate::team::SolverCounts::default()
             };
-            outcome(r, &step.finish(), assoc, counts, &Pose::identity())
+            outcome(r, &step.finish(), assoc, counts, &own_from_common[k])
         })
         .collect();
     Ok((outcomes, map))
@@ -667,26 +680,19 @@ fn planar_frame(world_from_start: &Pose) -> Pose {
 }
 
 /// The filter's landmarks as map rows, keys named by the robot that made them.
-fn map_rows(
-    filter: &mut dyn Backend,
-    book: &KeyBook,
-    robot: &str,
-    frame: &Pose,
-) -> Vec<MapLandmarkRow> {
+fn map_rows(filter: &mut dyn Backend, book: &KeyBook, robot: &str) -> Vec<MapLandmarkRow> {
     filter
         .landmarks()
         .into_iter()
         .filter_map(|(key, pose, cov)| {
-            let c = cov.fixed_view::<3, 3>(0, 0).into_owned();
-            let r = frame.rotation.to_rotation_matrix().into_inner();
-            let c = r * c * r.transpose();
+            let c = cov.fixed_view::<3, 3>(0, 0);
             Some(MapLandmarkRow {
                 landmark_key: LandmarkKey {
                     robot: robot.to_owned(),
                     index: key.0,
                 },
                 tag_id: TagId(book.tag_of(key)?),
-                world_from_tag: (*frame * pose).to_isometry(),
+                world_from_tag: pose.to_isometry(),
                 position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
             })
         })
@@ -713,9 +719,15 @@ fn outcome(
         covariance: report
             .frames
             .iter()
-            .map(|f| CovarianceRow {
-                timestamp: Nanos(f.t_ns),
-                covariance: f.covariance,
+            .map(|f| {
+                // Position rotated into `frame`; the rotation is a right perturbation in B.
+                let mut spin = nalgebra::Matrix6::identity();
+                spin.fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(frame.rotation.to_rotation_matrix().matrix());
+                CovarianceRow {
+                    timestamp: Nanos(f.t_ns),
+                    covariance: spin * f.covariance * spin.transpose(),
+                }
             })
             .collect(),
         readings: assoc.associations.len(),

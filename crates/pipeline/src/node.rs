@@ -35,7 +35,7 @@ use crate::error::bad_input;
 use crate::input::{dataset_scenario, load_robot, tag_size};
 use crate::observer::Observer;
 use crate::options::{ModeKind, RunOptions};
-use crate::team::{HeldLandmark, RobotRun, SolverCounts, TeamInput, robot_outcome};
+use crate::team::{HeldLandmark, RobotRun, TeamInput, robot_outcome};
 use crate::text::count;
 
 /// The file a node writes beside its robot's results: its part of the team's records.
@@ -611,7 +611,7 @@ fn run_node_checked(
                 std::thread::sleep(Duration::from_nanos((due - now).min(2_000_000)));
             }
         }
-        for p in team.node_send(me, slot, &mut run) {
+        for p in team.node_send(me, slot, &mut run.filters) {
             published += 1;
             published_bytes += p.bytes.len();
             outbox.send(
@@ -663,7 +663,7 @@ fn run_node_checked(
         }
         let arrived = inbox.take(slot.t_ns, &topology);
         let packets: Vec<Vec<u8>> = arrived.iter().map(|(b, _)| b.clone()).collect();
-        team.node_receive(me, slot, &mut run, &packets);
+        team.node_receive(me, slot, &mut run.filters, &packets);
         let fused = now_unix_ns();
         latency_ms.extend(
             arrived
@@ -676,16 +676,10 @@ fn run_node_checked(
 
     // The robot's results in its own map frame (the team's frames are known only when every
     // node's part is put together), and its landmarks for the team map.
-    let landmarks: Vec<HeldLandmark> = run.held_landmarks()?;
+    let landmarks: Vec<HeldLandmark> = run.filters.held_landmarks()?;
     let report = run.nav_step.finish();
-    let own_report = run.own.as_ref().map(|(_, step)| step.report());
-    let failures = SolverCounts::of(run.nav.as_ref())
-        + run
-            .own
-            .as_ref()
-            .map_or_else(SolverCounts::default, |(own, _)| {
-                SolverCounts::of(own.as_ref())
-            });
+    let own_report = run.own_step.as_ref().map(|s| s.report());
+    let failures = run.filters.solver_counts();
     let written = landmarks
         .iter()
         .filter(|l| l.observed || !l.imported)

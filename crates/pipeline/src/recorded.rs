@@ -26,10 +26,14 @@ use nekton_seif::pipeline::{PipelineConfig, PointObservation, Stepper};
 use nekton_seif::{Backend, Ekf, MeasurementNoise, NavState};
 use std::collections::BTreeMap;
 
+use nekton_merge::RobotIndex;
+use nekton_merge::team::{Member, Team, TeamFrame};
+
 use crate::association::{FilterRole, KeyBook, filter_at};
 use crate::error::bad_input;
 use crate::observer::Observer;
 use crate::options::*;
+use crate::team::{HeldMap, TeamFilters, TeamInput, team_line, team_map, team_records};
 
 /// Frames between readings: one every 0.25 s.
 pub const FRAME_PERIOD_NS: u64 = 250_000_000;
@@ -54,9 +58,6 @@ pub const RANGE_BEARING_NOISE: RangeBearingNoise = RangeBearingNoise {
 
 /// χ²₂ at 99 %: the individual gate of a reading against its landmark (`nn`, `jcbb`).
 pub const CHI2_2DOF_99: f64 = nekton_geom::chi2::CHI2_2DOF_99;
-
-/// χ²₂ at 99.9999 %: a reading whose landmark is farther than this is a new landmark.
-pub const CHI2_2DOF_999999: f64 = 27.631_021_115_928_547;
 
 /// Whether the dataset is a recorded one: every robot has `odom0/` and `rb0/` and no camera.
 pub fn is_recorded(ds: &DatasetDir) -> bool {
@@ -161,9 +162,12 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
 ///   the readings' correlation through the robot's uncertainty (landmark–landmark
 ///   cross-covariances left out, as the image path's block-diagonal default does).
 ///
-/// With `nn` and `jcbb`, a reading of an unknown id is new, one whose landmark lies beyond
-/// χ²₂ 99.9999 % is new too (a duplicate: the rule of the image path, where ids repeat), one in
-/// between, or jointly incompatible, is rejected.
+/// With `nn` and `jcbb`, a reading of an id the map does not hold is a new landmark; one that
+/// fails its gate, or is jointly incompatible, is rejected. Unlike tags (whose ids repeat, so
+/// that a same-id candidate far beyond the gate means another tag), a point landmark's code is
+/// unique (datasets/FORMAT.md): a reading far from its landmark is an outlier or a lost robot,
+/// never a second landmark. Where the map holds several keys with the reading's id (imported
+/// and own copies before a merge finds them equal), the first by key is its candidate.
 struct RangeBearingAssociator {
     robot: String,
     method: AssociationKind,
@@ -240,7 +244,6 @@ impl RangeBearingAssociator {
                 decided.push(match (k, &lins[i]) {
                     (None, _) => Decided::New,
                     (Some(k), Some((_, _, d2))) if chosen.contains(&i) => Decided::Pair(*k, *d2),
-                    (Some(_), Some((_, _, d2))) if *d2 > CHI2_2DOF_999999 => Decided::New,
                     (Some(_), Some((_, _, d2))) => Decided::Reject(*d2),
                     // Not evaluable (S not positive definite, on the robot's axis): neither
                     // matched nor ruled out.
@@ -392,6 +395,9 @@ pub(crate) struct RecordedOutcome {
 pub(crate) struct RecordedRun {
     pub(crate) robots: Vec<RecordedOutcome>,
     pub(crate) map: Vec<MapLandmarkRow>,
+    pub(crate) merges: Vec<nekton_dataset::MergeRecord>,
+    pub(crate) comm: Vec<nekton_dataset::CommRecord>,
+    pub(crate) team_ms: Vec<f64>,
     pub(crate) lines: Vec<String>,
 }
 
@@ -413,22 +419,119 @@ fn config() -> PipelineConfig {
 /// Gauge of a robot's map frame: its start, σ 1 mm and 1 mrad.
 const GAUGE_SIGMA: f64 = 1e-3;
 
+/// A robot's filter at its own start (the map frame's origin), with the planar prior.
+fn start_filter(opts: &RunOptions, role: FilterRole) -> Box<dyn Backend + Send> {
+    let nav = NavState {
+        p: Vector3::zeros(),
+        v: Vector3::zeros(),
+        q: nalgebra::UnitQuaternion::identity(),
+        bg: Vector3::zeros(),
+        ba: Vector3::zeros(),
+    };
+    filter_at(opts, role, nav, &planar_initial_covariance(GAUGE_SIGMA))
+}
+
+/// One recorded robot while the run goes: its filters (a team member's, [`TeamFilters`]), their
+/// steppers over its odometry and frames, and its association.
+struct RecordedMember<'a> {
+    robot: &'a RecordedRobot,
+    filters: TeamFilters,
+    nav_step: Stepper<'a, OdometryNoise>,
+    own_step: Option<Stepper<'a, OdometryNoise>>,
+    assoc: RangeBearingAssociator,
+    observations: Vec<Vec<PointObservation>>,
+    dead_reckoning: bool,
+}
+
+impl<'a> RecordedMember<'a> {
+    fn new(robot: &'a RecordedRobot, opts: &RunOptions, teamwork: bool) -> Self {
+        Self {
+            robot,
+            filters: TeamFilters::new(
+                start_filter(opts, FilterRole::Navigation),
+                teamwork.then(|| start_filter(opts, FilterRole::OwnMap)),
+                0.0,
+            ),
+            nav_step: Stepper::new(ODOMETRY_NOISE, &robot.odometry, &[], &robot.times),
+            own_step: teamwork.then(|| {
+                let mut step = Stepper::new(ODOMETRY_NOISE, &robot.odometry, &[], &robot.times);
+                step.without_pose_covariance();
+                step
+            }),
+            assoc: RangeBearingAssociator {
+                robot: robot.name.clone(),
+                method: opts.association,
+                associations: Vec::new(),
+                rejected: 0,
+            },
+            observations: Vec::new(),
+            dead_reckoning: opts.mode == ModeKind::DeadReckoning,
+        }
+    }
+
+    /// Processes its frames up to `until_ns` (the own-map filter replays the navigation
+    /// filter's observations).
+    fn advance(&mut self, until_ns: u64, cfg: &PipelineConfig, observer: &dyn Observer) {
+        let Self {
+            robot,
+            filters,
+            nav_step,
+            own_step,
+            assoc,
+            observations,
+            dead_reckoning,
+        } = self;
+        filters.nav_map = None;
+        let TeamFilters {
+            nav,
+            own,
+            book,
+            observed,
+            ..
+        } = filters;
+        let mut observe = |i: usize, b: &mut dyn Backend| {
+            let o = if *dead_reckoning {
+                Vec::new()
+            } else {
+                let (t, readings) = &robot.frames[i];
+                assoc.observe(book, *t, readings, b)
+            };
+            observed.extend(o.iter().map(|x| x.key));
+            observations.push(o.clone());
+            o
+        };
+        nav_step.step_until(
+            nav.as_mut(),
+            &RANGE_BEARING_NOISE,
+            cfg,
+            until_ns,
+            &|f| observer.progress(&robot.name, f),
+            &mut observe,
+        );
+        if let (Some(filter), Some(step)) = (own, own_step) {
+            let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
+            step.step_until(
+                filter.as_mut(),
+                &RANGE_BEARING_NOISE,
+                cfg,
+                until_ns,
+                &|_| {},
+                &mut replay,
+            );
+        }
+    }
+}
+
 /// Runs every robot of a recorded dataset.
 pub(crate) fn run_recorded(
     ds: &DatasetDir,
     opts: &RunOptions,
     observer: &dyn Observer,
 ) -> anyhow::Result<RecordedRun> {
-    if opts.mode == ModeKind::Decentral {
+    if opts.roi || opts.frontend != FrontendKind::Apriltag {
         return Err(bad_input(anyhow!(
-            "{}: a recorded dataset (odom0/, rb0/) runs with --mode alone, central or \
-             dead-reckoning; decentral map merging of point landmarks is not built yet",
+            "{}: a recorded dataset has no images: --frontend and --roi do not apply",
             ds.root().display()
-        )));
-    }
-    if opts.frontend != FrontendKind::Apriltag && opts.frontend != FrontendKind::Labels {
-        return Err(bad_input(anyhow!(
-            "unsupported front-end for a recorded dataset"
         )));
     }
     let robots: Vec<RecordedRobot> = {
@@ -439,86 +542,25 @@ pub(crate) fn run_recorded(
             .collect::<anyhow::Result<_>>()?
     };
     let cfg = config();
-    let dead_reckoning = opts.mode == ModeKind::DeadReckoning;
-    let mut lines = Vec::new();
-    let (outcomes, map) = if opts.mode == ModeKind::Central {
+    let mut run = if opts.mode == ModeKind::Central {
         run_central(ds, &robots, opts, &cfg, observer)?
     } else {
-        use rayon::prelude::*;
-        let results: Vec<(RecordedOutcome, Vec<MapLandmarkRow>)> = robots
-            .par_iter()
-            .map(|r| {
-                let mut filter = filter_at(
-                    opts,
-                    FilterRole::Navigation,
-                    NavState {
-                        p: Vector3::zeros(),
-                        v: Vector3::zeros(),
-                        q: nalgebra::UnitQuaternion::identity(),
-                        bg: Vector3::zeros(),
-                        ba: Vector3::zeros(),
-                    },
-                    &planar_initial_covariance(GAUGE_SIGMA),
-                );
-                let mut book = KeyBook::default();
-                let mut assoc = RangeBearingAssociator {
-                    robot: r.name.clone(),
-                    method: opts.association,
-                    associations: Vec::new(),
-                    rejected: 0,
-                };
-                let mut step = Stepper::new(ODOMETRY_NOISE, &r.odometry, &[], &r.times);
-                let mut observe = |i: usize, b: &mut dyn Backend| {
-                    if dead_reckoning {
-                        return Vec::new();
-                    }
-                    let (t, readings) = &r.frames[i];
-                    assoc.observe(&mut book, *t, readings, b)
-                };
-                step.step_until(
-                    filter.as_mut(),
-                    &RANGE_BEARING_NOISE,
-                    &cfg,
-                    u64::MAX,
-                    &|f| observer.progress(&r.name, f),
-                    &mut observe,
-                );
-                observer.done(&r.name);
-                let report = step.finish();
-                let map = map_rows(filter.as_mut(), &book, &r.name);
-                let outcome = outcome(
-                    r,
-                    &report,
-                    assoc,
-                    crate::team::SolverCounts::of(filter.as_ref()),
-                    &Pose::identity(),
-                );
-                (outcome, map)
-            })
-            .collect();
-        let mut map = Vec::new();
-        let mut outcomes = Vec::new();
-        for (o, m) in results {
-            outcomes.push(o);
-            map.extend(m);
-        }
-        (outcomes, map)
+        run_team(ds, &robots, opts, &cfg, observer)?
     };
-    for o in &outcomes {
-        lines.push(format!(
-            "{}: {} frames, {} landmark readings ({} rejected), {} readings of robots not used, \
-             {} landmarks",
-            o.name,
-            o.trajectory.len(),
-            o.readings,
-            o.rejected,
-            o.robot_readings,
-            map.iter()
-                .filter(|m| m.landmark_key.robot == o.name)
-                .count()
-        ));
+    for o in &run.robots {
+        run.lines.insert(
+            0,
+            format!(
+                "{}: {}, {} landmark readings ({} rejected), {} readings of robots not used",
+                o.name,
+                crate::text::count(o.trajectory.len(), "frame"),
+                o.readings,
+                o.rejected,
+                o.robot_readings,
+            ),
+        );
     }
-    lines.push(format!(
+    run.lines.push(format!(
         "noise (every robot, stated defaults): odometry {} m/s/√Hz and {} rad/s/√Hz, range {} m, \
          bearing {} rad",
         ODOMETRY_NOISE.v_density,
@@ -526,11 +568,111 @@ pub(crate) fn run_recorded(
         RANGE_BEARING_NOISE.range_m,
         RANGE_BEARING_NOISE.bearing_rad
     ));
+    Ok(run)
+}
+
+/// Alone, dead reckoning and decentral: each robot its own filters; in decentral mode the team
+/// exchanges map summaries over `comm/links.csv` and merges as on the image path
+/// ([`nekton_merge::team::Team`]), and each robot's results are in its team's frame.
+fn run_team(
+    ds: &DatasetDir,
+    robots: &[RecordedRobot],
+    opts: &RunOptions,
+    cfg: &PipelineConfig,
+    observer: &dyn Observer,
+) -> anyhow::Result<RecordedRun> {
+    // Known initial poses come from the ground truth here (a recording has no scenario).
+    let read_opts = RunOptions {
+        known_initial_poses: false,
+        ..opts.clone()
+    };
+    let mut input = TeamInput::read(ds, &read_opts, None)?;
+    if let Some(rec) = ds.recording() {
+        input.config.max_message_bytes = rec.links.max_message_bytes as usize;
+        input.config.bandwidth_bps = rec.links.bandwidth_bps;
+    }
+    if opts.known_initial_poses && input.topology.is_some() {
+        let starts = true_starts(ds, robots)?;
+        input.config.known_frames = Some(starts.iter().map(planar_frame).collect());
+    }
+    let teamwork = input.topology.is_some();
+    let mut members: Vec<RecordedMember<'_>> = robots
+        .iter()
+        .map(|r| RecordedMember::new(r, opts, teamwork))
+        .collect();
+    let advance = |members: &mut Vec<RecordedMember<'_>>, t: u64| {
+        use rayon::prelude::*;
+        members
+            .par_iter_mut()
+            .for_each(|m| m.advance(t, cfg, observer));
+    };
+    let names: Vec<String> = robots.iter().map(|r| r.name.clone()).collect();
+    let mut team = Team::new(robots.len(), input.config);
+    let mut team_ms = Vec::new();
+    if let Some(topology) = &input.topology {
+        for slot in &topology.slots {
+            advance(&mut members, slot.t_ns);
+            let start = std::time::Instant::now();
+            let mut dyns: Vec<&mut dyn Member> = members
+                .iter_mut()
+                .map(|m| &mut m.filters as &mut dyn Member)
+                .collect();
+            team.slot(slot, &mut dyns);
+            team_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    advance(&mut members, u64::MAX);
+    for r in robots {
+        observer.done(&r.name);
+    }
+    let frames = team.frames();
+    let held: Vec<HeldMap> = team
+        .robots()
+        .zip(&mut members)
+        .map(|(me, m)| {
+            Ok(HeldMap {
+                me,
+                landmarks: m.filters.held_landmarks()?,
+            })
+        })
+        .collect::<crate::Result<_>>()?;
+    let (map, _) = team_map(&names, &frames, &team.equivalences(), &held);
+    let outcomes = members
+        .into_iter()
+        .zip(&frames)
+        .map(|(m, frame)| {
+            let solver = m.filters.solver_counts();
+            outcome(m.robot, &m.nav_step.finish(), m.assoc, solver, frame)
+        })
+        .collect();
+    let (merges, comm) = team_records(&names, &team.merge_records(), &team.comm);
+    let mut lines = Vec::new();
+    if teamwork {
+        lines.push(team_line(&names, &frames, &team.stats, merges.len()));
+    }
     Ok(RecordedRun {
         robots: outcomes,
         map,
+        merges,
+        comm,
+        team_ms,
         lines,
     })
+}
+
+/// Each robot's true pose at its first odometry sample (the nearest ground-truth row).
+fn true_starts(ds: &DatasetDir, robots: &[RecordedRobot]) -> anyhow::Result<Vec<Pose>> {
+    robots
+        .iter()
+        .map(|r| {
+            let gt = ds.read_groundtruth_tum(&r.name).map_err(bad_input)?;
+            let t0 = r.odometry[0].t_ns;
+            gt.iter()
+                .min_by_key(|g| g.timestamp.0.abs_diff(t0))
+                .map(|g| Pose::from_isometry(&g.world_from_body))
+                .ok_or_else(|| bad_input(anyhow!("{}/groundtruth/trajectory.tum: no rows", r.name)))
+        })
+        .collect()
 }
 
 /// The joint EKF over every robot, each started at its true initial pose relative to the first
@@ -542,17 +684,8 @@ fn run_central(
     opts: &RunOptions,
     cfg: &PipelineConfig,
     observer: &dyn Observer,
-) -> anyhow::Result<(Vec<RecordedOutcome>, Vec<MapLandmarkRow>)> {
-    let mut starts = Vec::new();
-    for r in robots {
-        let gt = ds.read_groundtruth_tum(&r.name).map_err(bad_input)?;
-        let t0 = r.odometry[0].t_ns;
-        let start = gt
-            .iter()
-            .min_by_key(|g| g.timestamp.0.abs_diff(t0))
-            .ok_or_else(|| bad_input(anyhow!("{}/groundtruth/trajectory.tum: no rows", r.name)))?;
-        starts.push(Pose::from_isometry(&start.world_from_body));
-    }
+) -> anyhow::Result<RecordedRun> {
+    let starts = true_starts(ds, robots)?;
     let world_from_map = planar_frame(&starts[0]);
     let common_from_start: Vec<Pose> = starts
         .iter()
@@ -662,10 +795,24 @@ fn run_central(
             } else {
                 crate::team::SolverCounts::default()
             };
-            outcome(r, &step.finish(), assoc, counts, &own_from_common[k])
+            let frame = TeamFrame {
+                root_from_me: own_from_common[k],
+                ..TeamFrame::own(RobotIndex::from_byte(0))
+            };
+            outcome(r, &step.finish(), assoc, counts, &frame)
         })
         .collect();
-    Ok((outcomes, map))
+    Ok(RecordedRun {
+        robots: outcomes,
+        map,
+        merges: Vec::new(),
+        comm: Vec::new(),
+        team_ms: Vec::new(),
+        lines: vec![format!(
+            "central: one joint EKF over {}, started at their true initial poses",
+            crate::text::count(robots.len(), "robot")
+        )],
+    })
 }
 
 /// The planar frame a robot's start defines: its x, y and heading (eval's map frame).
@@ -679,32 +826,12 @@ fn planar_frame(world_from_start: &Pose) -> Pose {
     )
 }
 
-/// The filter's landmarks as map rows, keys named by the robot that made them.
-fn map_rows(filter: &mut dyn Backend, book: &KeyBook, robot: &str) -> Vec<MapLandmarkRow> {
-    filter
-        .landmarks()
-        .into_iter()
-        .filter_map(|(key, pose, cov)| {
-            let c = cov.fixed_view::<3, 3>(0, 0);
-            Some(MapLandmarkRow {
-                landmark_key: LandmarkKey {
-                    robot: robot.to_owned(),
-                    index: key.0,
-                },
-                tag_id: TagId(book.tag_of(key)?),
-                world_from_tag: pose.to_isometry(),
-                position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
-            })
-        })
-        .collect()
-}
-
 fn outcome(
     r: &RecordedRobot,
     report: &nekton_seif::pipeline::RunReport,
     assoc: RangeBearingAssociator,
     solver: crate::team::SolverCounts,
-    frame: &Pose,
+    frame: &TeamFrame,
 ) -> RecordedOutcome {
     RecordedOutcome {
         name: r.name.clone(),
@@ -713,21 +840,15 @@ fn outcome(
             .iter()
             .map(|f| TumRow {
                 timestamp: Nanos(f.t_ns),
-                world_from_body: (*frame * f.pose).to_isometry(),
+                world_from_body: frame.pose(&f.pose).to_isometry(),
             })
             .collect(),
         covariance: report
             .frames
             .iter()
-            .map(|f| {
-                // Position rotated into `frame`; the rotation is a right perturbation in B.
-                let mut spin = nalgebra::Matrix6::identity();
-                spin.fixed_view_mut::<3, 3>(0, 0)
-                    .copy_from(frame.rotation.to_rotation_matrix().matrix());
-                CovarianceRow {
-                    timestamp: Nanos(f.t_ns),
-                    covariance: spin * f.covariance * spin.transpose(),
-                }
+            .map(|f| CovarianceRow {
+                timestamp: Nanos(f.t_ns),
+                covariance: frame.pose_covariance(&f.pose, &f.covariance),
             })
             .collect(),
         readings: assoc.associations.len(),

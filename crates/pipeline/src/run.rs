@@ -273,9 +273,12 @@ fn run_recorded(
         }
     }
     lines.extend(run.lines);
+    if !run.team_ms.is_empty() {
+        timing.stages.insert("merge".into(), stage(&run.team_ms));
+    }
     writer.write_map_landmarks(&run.map)?;
-    writer.write_merges(&[])?;
-    writer.write_comm(&[])?;
+    writer.write_merges(&run.merges)?;
+    writer.write_comm(&run.comm)?;
     timing.run = Some(run_timing(
         [started.elapsed().as_secs_f64(), filters_started_s],
         opts.time_budget_s,

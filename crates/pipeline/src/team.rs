@@ -203,15 +203,27 @@ impl Guided {
 /// One robot's filters and association while the run goes.
 pub(crate) struct RobotRun<'a> {
     pub(crate) data: &'a RobotData,
+    /// Its filters and keys: what the team reads and writes ([`Member`]).
+    pub(crate) filters: TeamFilters,
+    /// The navigation filter's stepper.
+    pub(crate) nav_step: Stepper<'a>,
+    /// The own-map filter's (a team member's).
+    pub(crate) own_step: Option<Stepper<'a>>,
+    pub(crate) assoc: Associator,
+    pub(crate) observations: Vec<Vec<TagObservation>>,
+    pub(crate) observer: &'a dyn Observer,
+}
+
+/// A team member's filters, whatever its sensors: the navigation filter, the own-map filter,
+/// their keys, and which landmarks it measured and imported. The team reads and writes it
+/// through [`Member`].
+pub(crate) struct TeamFilters {
     /// The filter it navigates with: own measurements plus fused summaries.
     pub(crate) nav: Box<dyn Backend + Send>,
-    pub(crate) nav_step: Stepper<'a>,
     /// Its own map: the same measurements, nothing received (what it may send).
-    pub(crate) own: Option<(Box<dyn Backend + Send>, Stepper<'a>)>,
-    pub(crate) assoc: Associator,
+    pub(crate) own: Option<Box<dyn Backend + Send>>,
     /// The keys of its navigation filter (own landmarks and imports).
     pub(crate) book: KeyBook,
-    pub(crate) observations: Vec<Vec<TagObservation>>,
     /// Every landmark key its own measurements touched.
     pub(crate) observed: BTreeSet<MapKey>,
     pub(crate) imported: BTreeSet<MapKey>,
@@ -220,90 +232,25 @@ pub(crate) struct RobotRun<'a> {
     /// changes nothing (ξ is zero after the first), so reusing it is exact, and a slot then
     /// pays one solve per receiver instead of one per source it hears from.
     pub(crate) nav_map: Option<Vec<MapEntry>>,
-    pub(crate) observer: &'a dyn Observer,
+    /// Side of an imported landmark (the tag size; 0 for a point).
+    pub(crate) import_size_m: f64,
 }
 
-impl<'a> RobotRun<'a> {
-    /// Robot `d`'s filters (with the own-map filter when it is part of a team), stopping at
-    /// `deadline`.
+impl TeamFilters {
+    /// The filters of a robot (`own`: a team member's own-map filter).
     pub(crate) fn new(
-        d: &'a RobotData,
-        opts: &RunOptions,
-        tag_size: f64,
-        teamwork: bool,
-        deadline: Option<Instant>,
-        observer: &'a dyn Observer,
+        nav: Box<dyn Backend + Send>,
+        own: Option<Box<dyn Backend + Send>>,
+        import_size_m: f64,
     ) -> Self {
-        RobotRun {
-            data: d,
-            nav: make_backend(opts, d),
-            nav_step: stepper(d, deadline),
-            own: teamwork.then(|| {
-                let mut step = Stepper::new(d.cfg.imu, &d.imu, &d.depth, &d.times);
-                // Only its map is read (summaries): its trajectory's covariance is not.
-                step.without_pose_covariance();
-                (make_filter(opts, d, FilterRole::OwnMap), step)
-            }),
-            assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
+        Self {
+            nav,
+            own,
             book: KeyBook::default(),
-            observations: Vec::new(),
             observed: BTreeSet::new(),
             imported: BTreeSet::new(),
             nav_map: None,
-            observer,
-        }
-    }
-
-    pub(crate) fn advance(&mut self, until_ns: u64, mut guided: Option<&mut Guided>) {
-        self.nav_map = None;
-        let Self {
-            data,
-            nav,
-            nav_step,
-            own,
-            assoc,
-            book,
-            observations,
-            observed,
-            observer,
-            ..
-        } = self;
-        let mut observe = |i: usize, b: &mut dyn Backend| {
-            let (t, dets) = &data.per_frame[i];
-            let o = match guided.as_deref_mut() {
-                Some(g) => {
-                    let found = g.detect(data, book, assoc.tag_size(), i, b, *observer);
-                    assoc.observe(book, &data.rig, *t, &found, b)
-                }
-                None => assoc.observe(book, &data.rig, *t, dets, b),
-            };
-            observed.extend(o.iter().map(|x| x.key));
-            observations.push(o.clone());
-            o
-        };
-        nav_step.step_until(
-            nav.as_mut(),
-            &data.rig,
-            &data.cfg,
-            until_ns,
-            &|f| observer.progress(&data.name, f),
-            &mut observe,
-        );
-        if let Some((filter, step)) = own {
-            // The own-map filter replays the navigation filter's frames: no further than it
-            // went when its time budget stopped it.
-            if nav_step.stopped_early() {
-                step.set_frame_limit(nav_step.frames_done());
-            }
-            let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
-            step.step_until(
-                filter.as_mut(),
-                &data.rig,
-                &data.cfg,
-                until_ns,
-                &|_| {},
-                &mut replay,
-            );
+            import_size_m,
         }
     }
 
@@ -327,6 +274,15 @@ impl<'a> RobotRun<'a> {
             .collect()
     }
 
+    /// The solver counters of its filters.
+    pub(crate) fn solver_counts(&self) -> SolverCounts {
+        SolverCounts::of(self.nav.as_ref())
+            + self
+                .own
+                .as_ref()
+                .map_or_else(SolverCounts::default, |own| SolverCounts::of(own.as_ref()))
+    }
+
     fn entries(&self, landmarks: Vec<(MapKey, Pose, Matrix6<f64>)>) -> Vec<MapEntry> {
         landmarks
             .into_iter()
@@ -342,10 +298,99 @@ impl<'a> RobotRun<'a> {
     }
 }
 
-impl Member for RobotRun<'_> {
+impl<'a> RobotRun<'a> {
+    /// Robot `d`'s filters (with the own-map filter when it is part of a team), stopping at
+    /// `deadline`.
+    pub(crate) fn new(
+        d: &'a RobotData,
+        opts: &RunOptions,
+        tag_size: f64,
+        teamwork: bool,
+        deadline: Option<Instant>,
+        observer: &'a dyn Observer,
+    ) -> Self {
+        RobotRun {
+            data: d,
+            filters: TeamFilters::new(
+                make_backend(opts, d),
+                teamwork.then(|| make_filter(opts, d, FilterRole::OwnMap)),
+                tag_size,
+            ),
+            nav_step: stepper(d, deadline),
+            own_step: teamwork.then(|| {
+                let mut step = Stepper::new(d.cfg.imu, &d.imu, &d.depth, &d.times);
+                // Only its map is read (summaries): its trajectory's covariance is not.
+                step.without_pose_covariance();
+                step
+            }),
+            assoc: Associator::new(&d.name, opts, d.cfg.noise.corner_px, tag_size),
+            observations: Vec::new(),
+            observer,
+        }
+    }
+
+    pub(crate) fn advance(&mut self, until_ns: u64, mut guided: Option<&mut Guided>) {
+        let Self {
+            data,
+            filters,
+            nav_step,
+            own_step,
+            assoc,
+            observations,
+            observer,
+        } = self;
+        filters.nav_map = None;
+        let TeamFilters {
+            nav,
+            own,
+            book,
+            observed,
+            ..
+        } = filters;
+        let mut observe = |i: usize, b: &mut dyn Backend| {
+            let (t, dets) = &data.per_frame[i];
+            let o = match guided.as_deref_mut() {
+                Some(g) => {
+                    let found = g.detect(data, book, assoc.tag_size(), i, b, *observer);
+                    assoc.observe(book, &data.rig, *t, &found, b)
+                }
+                None => assoc.observe(book, &data.rig, *t, dets, b),
+            };
+            observed.extend(o.iter().map(|x| x.key));
+            observations.push(o.clone());
+            o
+        };
+        nav_step.step_until(
+            nav.as_mut(),
+            &data.rig,
+            &data.cfg,
+            until_ns,
+            &|f| observer.progress(&data.name, f),
+            &mut observe,
+        );
+        if let (Some(filter), Some(step)) = (own, own_step) {
+            // The own-map filter replays the navigation filter's frames: no further than it
+            // went when its time budget stopped it.
+            if nav_step.stopped_early() {
+                step.set_frame_limit(nav_step.frames_done());
+            }
+            let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
+            step.step_until(
+                filter.as_mut(),
+                &data.rig,
+                &data.cfg,
+                until_ns,
+                &|_| {},
+                &mut replay,
+            );
+        }
+    }
+}
+
+impl Member for TeamFilters {
     fn own_map(&mut self) -> Vec<MapEntry> {
         let landmarks = match &mut self.own {
-            Some((filter, _)) => filter.landmarks(),
+            Some(filter) => filter.landmarks(),
             None => Vec::new(),
         };
         self.entries(landmarks)
@@ -397,8 +442,7 @@ impl Member for RobotRun<'_> {
     fn import(&mut self, tag_id: u32, pose: Pose) -> MapKey {
         self.nav_map = None;
         let key = self.book.add(tag_id, None);
-        self.nav
-            .add_landmark_prior(key, pose, self.assoc.tag_size());
+        self.nav.add_landmark_prior(key, pose, self.import_size_m);
         self.imported.insert(key);
         key
     }
@@ -774,8 +818,10 @@ pub fn run_team(
                 break;
             }
             let start = Instant::now();
-            let mut members: Vec<&mut dyn Member> =
-                runs.iter_mut().map(|r| r as &mut dyn Member).collect();
+            let mut members: Vec<&mut dyn Member> = runs
+                .iter_mut()
+                .map(|r| &mut r.filters as &mut dyn Member)
+                .collect();
             team.slot(slot, &mut members);
             team_ms.push(start.elapsed().as_secs_f64() * 1e3);
         }
@@ -793,7 +839,7 @@ pub fn run_team(
         .map(|(me, r)| {
             Ok(HeldMap {
                 me,
-                landmarks: r.held_landmarks()?,
+                landmarks: r.filters.held_landmarks()?,
             })
         })
         .collect::<crate::Result<_>>()?;
@@ -802,16 +848,11 @@ pub fn run_team(
     for (me, mut r) in team.robots().zip(runs) {
         let i = me.get();
         let report = r.nav_step.finish();
-        let own_report = r.own.as_ref().map(|(_, step)| step.report());
+        let own_report = r.own_step.as_ref().map(Stepper::report);
         let guided = guided
             .get_mut(i)
             .map(|g| (std::mem::take(&mut g.ms), g.skipped, g.full_frames));
-        let failures = SolverCounts::of(r.nav.as_ref())
-            + r.own
-                .as_ref()
-                .map_or_else(SolverCounts::default, |(own, _)| {
-                    SolverCounts::of(own.as_ref())
-                });
+        let failures = r.filters.solver_counts();
         outcomes.push(robot_outcome(
             &names[i],
             &report,

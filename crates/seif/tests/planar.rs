@@ -1,0 +1,251 @@
+//! The filter core with the planar models plugged in (wheel odometry, range–bearing to point
+//! landmarks): on data drawn from exactly the noise the models state, the EKF and the SEIF are
+//! consistent (pose NEES over x, y, yaw inside its bounds over several seeds), and the SEIF with
+//! every landmark active matches the EKF. What the real data (MR.CLAM) shows beyond this is the
+//! data's, not the core's.
+
+#![allow(clippy::unwrap_used)]
+
+use nalgebra::{DMatrix, UnitQuaternion, Vector3};
+use nekton_geom::se3::pose_error;
+use nekton_geom::{MapKey, Pose};
+use nekton_seif::model::{
+    OdometryNoise, OdometryReading, RangeBearing, RangeBearingNoise, planar_initial_covariance,
+    wrap_angle,
+};
+use nekton_seif::pipeline::{PipelineConfig, PointObservation, Stepper};
+use nekton_seif::seif::{Recovery, Sparsification};
+use nekton_seif::{Backend, Ekf, MeasurementNoise, NavState, Seif, SeifConfig};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+const ODOMETRY: OdometryNoise = OdometryNoise {
+    v_density: 0.03,
+    w_density: 0.05,
+};
+const SENSOR: RangeBearingNoise = RangeBearingNoise {
+    range_m: 0.1,
+    bearing_rad: 0.03,
+};
+const DT_NS: u64 = 20_000_000;
+const FRAME_EVERY: usize = 10;
+const STEPS: usize = 3000;
+const MAX_RANGE_M: f64 = 4.0;
+
+fn start() -> NavState {
+    NavState {
+        p: Vector3::zeros(),
+        v: Vector3::zeros(),
+        q: UnitQuaternion::identity(),
+        bg: Vector3::zeros(),
+        ba: Vector3::zeros(),
+    }
+}
+
+fn landmarks() -> Vec<Vector3<f64>> {
+    [
+        (2.0, 1.0),
+        (-1.5, 2.5),
+        (0.5, 4.0),
+        (3.0, 3.5),
+        (-2.0, -0.5),
+        (1.0, -1.5),
+    ]
+    .iter()
+    .map(|&(x, y)| Vector3::new(x, y, 0.0))
+    .collect()
+}
+
+/// A robot driving loops (0.3 m/s, turning at a rate that varies slowly): the true poses, the
+/// odometry it reports (true rates plus white noise of the stated density, held over each
+/// interval) and its readings of the landmarks within range.
+struct Run {
+    truth: Vec<(u64, Pose)>,
+    odometry: Vec<OdometryReading>,
+    frames: Vec<(u64, Vec<PointObservation>)>,
+}
+
+fn simulate(seed: u64) -> Run {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut n = move || -> f64 { StandardNormal.sample(&mut rng) };
+    let dt = DT_NS as f64 * 1e-9;
+    let model = OdometryNoise {
+        v_density: 0.0,
+        w_density: 0.0,
+    };
+    let mut nav = start();
+    let mut out = Run {
+        truth: Vec::new(),
+        odometry: Vec::new(),
+        frames: Vec::new(),
+    };
+    let lms = landmarks();
+    for k in 0..STEPS {
+        let t = k as u64 * DT_NS;
+        let (v, w) = (0.3, 0.25 + 0.2 * (k as f64 * 0.004).sin());
+        // Reported rates: the true ones plus noise whose integral over dt has variance
+        // density² dt (rate noise of variance density² / dt).
+        out.odometry.push(OdometryReading {
+            t_ns: t,
+            v: v + n() * ODOMETRY.v_density / dt.sqrt(),
+            w: w + n() * ODOMETRY.w_density / dt.sqrt(),
+        });
+        if k > 0 && k % FRAME_EVERY == 0 {
+            let mut readings = Vec::new();
+            for (i, l) in lms.iter().enumerate() {
+                let Some((r, b)) = RangeBearing::predict(&nav, l) else {
+                    continue;
+                };
+                if r < MAX_RANGE_M {
+                    readings.push(PointObservation {
+                        key: MapKey(i as u32),
+                        range_m: r + n() * SENSOR.range_m,
+                        bearing_rad: wrap_angle(b + n() * SENSOR.bearing_rad),
+                    });
+                }
+            }
+            out.truth.push((t, nav.pose()));
+            out.frames.push((t, readings));
+        }
+        let mut m = nekton_seif::imu::Motion::identity();
+        nekton_seif::MotionModel::integrate(
+            &model,
+            &mut nav,
+            &mut m,
+            &OdometryReading { t_ns: t, v, w },
+            dt,
+            1.0,
+        );
+    }
+    out
+}
+
+fn cfg() -> PipelineConfig {
+    let imu = nekton_seif::imu::ImuNoise {
+        gyro: 0.0,
+        accel: 0.0,
+        gyro_walk: 0.0,
+        accel_walk: 0.0,
+    };
+    PipelineConfig::new(
+        MeasurementNoise {
+            corner_px: 1.0,
+            depth_m: 1.0,
+        },
+        imu,
+    )
+}
+
+/// Planar pose NEES (x, y, yaw) of every frame, and the final pose.
+fn run(filter: &mut dyn Backend, data: &Run) -> (Vec<f64>, Pose) {
+    let times: Vec<u64> = data.frames.iter().map(|f| f.0).collect();
+    let mut step = Stepper::new(ODOMETRY, &data.odometry, &[], &times);
+    let mut observe = |i: usize, _: &mut dyn Backend| data.frames[i].1.clone();
+    step.step_until(filter, &SENSOR, &cfg(), u64::MAX, &|_| {}, &mut observe);
+    let report = step.finish();
+    assert_eq!(report.frames.len(), data.frames.len());
+    let nees: Vec<f64> = report
+        .frames
+        .iter()
+        .zip(&data.truth)
+        .map(|(f, (t, truth))| {
+            assert_eq!(f.t_ns, *t);
+            let e = pose_error(truth, &f.pose);
+            let i = [0, 1, 5];
+            let e3 = Vector3::from_fn(|r, _| e[i[r]]);
+            let c3 = nalgebra::Matrix3::from_fn(|r, c| f.covariance[(i[r], i[c])]);
+            e3.dot(&c3.cholesky().unwrap().solve(&e3))
+        })
+        .collect();
+    (nees, report.frames.last().unwrap().pose)
+}
+
+fn p0() -> DMatrix<f64> {
+    planar_initial_covariance(1e-3)
+}
+
+#[test]
+fn planar_slam_is_consistent_when_the_data_has_the_models_noise() {
+    let seeds = 12;
+    let mut all = Vec::new();
+    let mut per_seed = Vec::new();
+    for seed in 0..seeds {
+        let data = simulate(seed);
+        let mut ekf = Ekf::new(start(), &p0());
+        let (nees, _) = run(&mut ekf, &data);
+        assert_eq!(ekf.landmark_count(), landmarks().len());
+        per_seed.push(nees.iter().sum::<f64>() / nees.len() as f64);
+        all.extend(nees);
+    }
+    let anees = all.iter().sum::<f64>() / all.len() as f64;
+    eprintln!("planar EKF ANEES {anees:.3}, per seed {per_seed:.2?}");
+    // Frames within one run are correlated, so the χ² bounds of independent values are far too
+    // narrow; the per-seed ANEES of a consistent 3-dof filter scatter around 3. EKF-SLAM is
+    // also known to grow overconfident in heading (the linearisation at changing estimates
+    // gains spurious yaw information: Huang, Mourikis & Roumeliotis 2008), so one seed of twelve
+    // may run away (seed 9: 15).
+    let mut sorted = per_seed.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = 0.5 * (sorted[5] + sorted[6]);
+    assert!(
+        (2.0..=4.0).contains(&median),
+        "planar EKF median ANEES {median:.2} (per seed {per_seed:.2?})"
+    );
+    assert!(
+        per_seed.iter().filter(|&&a| a > 9.0).count() <= 1,
+        "planar EKF per-seed ANEES {per_seed:.2?}"
+    );
+    assert!(anees < 5.0, "planar EKF ANEES {anees:.2}");
+    // Without landmarks it is odometry only, and still consistent: its covariance grows as the
+    // error does.
+    let mut dr = Vec::new();
+    for seed in 0..seeds {
+        let mut data = simulate(100 + seed);
+        for f in &mut data.frames {
+            f.1.clear();
+        }
+        let mut ekf = Ekf::new(start(), &p0());
+        dr.extend(run(&mut ekf, &data).0);
+    }
+    let dr_anees = dr.iter().sum::<f64>() / dr.len() as f64;
+    eprintln!("dead-reckoning ANEES {dr_anees:.3}");
+    assert!(
+        (2.0..=4.2).contains(&dr_anees),
+        "dead-reckoning ANEES {dr_anees:.2}"
+    );
+}
+
+#[test]
+fn the_seif_with_nothing_sparsified_matches_the_ekf_on_planar_data() {
+    let data = simulate(7);
+    let mut ekf = Ekf::new(start(), &p0());
+    let (nees_ekf, end_ekf) = run(&mut ekf, &data);
+    let config = SeifConfig {
+        sparsification: Sparsification::Seif,
+        max_active: 50,
+        recovery: Recovery::Exact,
+        // No landmark leaves the active set: nothing is sparsified.
+        out_of_view_frames: u64::MAX / 2,
+        ..SeifConfig::default()
+    };
+    let mut seif = Seif::new(config, start(), &p0());
+    let (nees_seif, end_seif) = run(&mut seif, &data);
+    let d = pose_error(&end_ekf, &end_seif);
+    assert!(d.norm() < 1e-6, "end poses differ by {d}");
+    let (a, b) = (
+        nees_ekf.iter().sum::<f64>() / nees_ekf.len() as f64,
+        nees_seif.iter().sum::<f64>() / nees_seif.len() as f64,
+    );
+    assert!((a - b).abs() < 1e-3 * a, "ANEES EKF {a} SEIF {b}");
+    // Both mapped every landmark, each near the truth.
+    for (key, pose, _) in seif.landmarks() {
+        let truth = landmarks()[key.0 as usize];
+        assert!(
+            (pose.translation - truth).xy().norm() < 0.5,
+            "landmark {key:?} at {:?}",
+            pose.translation
+        );
+        assert!(pose.translation.z.abs() < 0.01, "off the plane");
+    }
+}

@@ -61,6 +61,16 @@ fn bad_input_is_one_line_and_exit_2() {
         rep.to_str().unwrap(),
     ]);
     assert!(e.contains("tiny") && e.contains("two-auvs"), "{e}");
+    // Dead reckoning is a recorded dataset's baseline; an image dataset says so.
+    let e = bad(&[
+        "run",
+        two.to_str().unwrap(),
+        "--out",
+        tmp.path().join("dr").to_str().unwrap(),
+        "--mode",
+        "dead-reckoning",
+    ]);
+    assert!(e.contains("dead-reckoning is for recorded datasets"), "{e}");
     // A truncated CSV in RESULTS.
     let traj = res.join("auv0/covariance.csv");
     let text = std::fs::read_to_string(&traj).unwrap();

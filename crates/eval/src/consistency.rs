@@ -128,6 +128,30 @@ mod tests {
     }
 
     #[test]
+    fn single_value_bounds_are_the_chi2_quantiles_of_their_dof() {
+        // χ²₂: −2 ln(1 − p) exactly; χ²₃ and χ²₆ from the tables.
+        let two = NeesSummary::from_values(&[1.0], 2)
+            .unwrap()
+            .single_bounds_95;
+        assert!((two[0] - -2.0 * (0.975f64).ln()).abs() < 1e-9, "{two:?}");
+        assert!((two[1] - -2.0 * (0.025f64).ln()).abs() < 1e-9, "{two:?}");
+        let three = NeesSummary::from_values(&[1.0], 3)
+            .unwrap()
+            .single_bounds_95;
+        assert_eq!(three, POSITION_BOUNDS_95);
+        let six = NeesSummary::from_values(&[1.0], 6)
+            .unwrap()
+            .single_bounds_95;
+        assert_eq!(six, POSE_FRAME_BOUNDS_95);
+        // χ²₅ (odd, not tabled): Wilson–Hilferty, within 5 % of 0.8312 and 1 % of 12.833.
+        let five = NeesSummary::from_values(&[1.0], 5)
+            .unwrap()
+            .single_bounds_95;
+        assert!((five[0] / 0.8312 - 1.0).abs() < 0.05, "{five:?}");
+        assert!((five[1] / 12.833 - 1.0).abs() < 0.01, "{five:?}");
+    }
+
+    #[test]
     fn a_perfectly_calibrated_synthetic_run_averages_six() {
         // Errors drawn from the very covariance the run reports, by a right perturbation of the
         // truth: ANEES ≈ 6, inside its bounds, and ~95 % of frames inside the per-frame bounds.

@@ -866,3 +866,127 @@ fn outcome(
         solver,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nekton_seif::pipeline::Sensor;
+
+    /// An EKF at the origin that has mapped landmark 7 at (3, 0) and landmark 8 at (0, 2) from
+    /// readings, then `method`'s decisions on a frame of readings.
+    fn decide(method: AssociationKind, readings: &[Reading]) -> (Vec<AssociationRow>, usize) {
+        let mut filter = Ekf::new(
+            NavState {
+                p: Vector3::zeros(),
+                v: Vector3::zeros(),
+                q: nalgebra::UnitQuaternion::identity(),
+                bg: Vector3::zeros(),
+                ba: Vector3::zeros(),
+            },
+            &planar_initial_covariance(GAUGE_SIGMA),
+        );
+        let mut book = KeyBook::default();
+        let mut first = RangeBearingAssociator {
+            robot: "r".into(),
+            method: AssociationKind::Id,
+            associations: Vec::new(),
+            rejected: 0,
+        };
+        let seen = [
+            Reading {
+                index: 0,
+                landmark: 7,
+                range_m: 3.0,
+                bearing_rad: 0.0,
+            },
+            Reading {
+                index: 1,
+                landmark: 8,
+                range_m: 2.0,
+                bearing_rad: std::f64::consts::FRAC_PI_2,
+            },
+        ];
+        for _ in 0..5 {
+            let obs = first.observe(&mut book, 0, &seen, &mut filter);
+            RANGE_BEARING_NOISE.update(&mut filter, &obs, &config().noise);
+        }
+        let mut assoc = RangeBearingAssociator {
+            robot: "r".into(),
+            method,
+            associations: Vec::new(),
+            rejected: 0,
+        };
+        let obs = assoc.observe(&mut book, 1, readings, &mut filter);
+        assert_eq!(obs.len() + assoc.rejected, readings.len());
+        (assoc.associations, assoc.rejected)
+    }
+
+    fn reading(index: u32, landmark: u32, range_m: f64, bearing_rad: f64) -> Reading {
+        Reading {
+            index,
+            landmark,
+            range_m,
+            bearing_rad,
+        }
+    }
+
+    #[test]
+    fn nn_and_jcbb_reject_an_outlier_that_id_takes() {
+        // Landmark 7 read 1.5 m long (10 σ), landmark 8 as mapped, landmark 9 for the first time.
+        let frame = [
+            reading(0, 7, 4.5, 0.0),
+            reading(1, 8, 2.02, std::f64::consts::FRAC_PI_2),
+            reading(2, 9, 1.0, -1.0),
+        ];
+        let key = |k: u32| {
+            AssociationTarget::Existing(LandmarkKey {
+                robot: "r".into(),
+                index: k,
+            })
+        };
+        let (id, rejected) = decide(AssociationKind::Id, &frame);
+        assert_eq!(rejected, 0);
+        assert_eq!(id[0].landmark_key, key(0));
+        assert_eq!(id[1].landmark_key, key(1));
+        assert_eq!(id[2].landmark_key, AssociationTarget::New(2));
+        for method in [AssociationKind::Nn, AssociationKind::Jcbb] {
+            let (rows, rejected) = decide(method, &frame);
+            assert_eq!(rejected, 1, "{method:?}");
+            // Far beyond the gate, and still not a second landmark 7: codes are unique.
+            assert_eq!(
+                rows[0].landmark_key,
+                AssociationTarget::Reject,
+                "{method:?}"
+            );
+            assert!(rows[0].score > 50.0, "{method:?}: d² {}", rows[0].score);
+            assert_eq!(rows[1].landmark_key, key(1), "{method:?}");
+            assert!(rows[1].score < CHI2_2DOF_99);
+            assert_eq!(
+                rows[2].landmark_key,
+                AssociationTarget::New(2),
+                "{method:?}"
+            );
+            // The row names the reading's index among its timestamp's rows.
+            assert_eq!(
+                rows.iter().map(|r| r.detection).collect::<Vec<_>>(),
+                [0, 1, 2]
+            );
+        }
+    }
+
+    #[test]
+    fn jcbb_drops_the_pairing_that_is_jointly_incompatible() {
+        // Both readings pass their own gate, each off by about 3 σ in opposite bearings: the
+        // robot's heading cannot explain both at once, so the joint test keeps one.
+        let s = RANGE_BEARING_NOISE.bearing_rad;
+        let frame = [
+            reading(0, 7, 3.0, 3.2 * s),
+            reading(1, 8, 2.0, std::f64::consts::FRAC_PI_2 - 3.2 * s),
+        ];
+        let (nn, nn_rejected) = decide(AssociationKind::Nn, &frame);
+        let (jcbb, jcbb_rejected) = decide(AssociationKind::Jcbb, &frame);
+        assert_eq!(nn_rejected, 0, "{nn:?}");
+        assert!(nn.iter().all(|r| r.score < CHI2_2DOF_99));
+        assert_eq!(jcbb_rejected, 1, "{jcbb:?}");
+    }
+}

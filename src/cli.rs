@@ -234,6 +234,10 @@ pub(crate) struct PipelineArgs {
     /// frame, with the innovation covariance of its gate (--rerun turns it on).
     #[arg(long)]
     predictions: bool,
+    /// Central mode on a recorded dataset (odom0/, rb0/): fuse the robots' range-bearing
+    /// readings of each other as joint factors (without it they are counted, not used).
+    #[arg(long)]
+    robot_readings: bool,
 }
 
 impl RunArgs {
@@ -264,6 +268,7 @@ impl PipelineArgs {
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
             predictions: self.predictions || rerun,
+            robot_readings: self.robot_readings,
         };
         // The library's checks, naming the flags.
         opts.validate_named(|setting| match setting {
@@ -320,6 +325,7 @@ impl PipelineArgs {
             (self.roi, "--roi"),
             (self.no_coupling, "--no-coupling"),
             (self.predictions, "--predictions"),
+            (self.robot_readings, "--robot-readings"),
         ] {
             if on {
                 a.push(flag.into());

@@ -7,6 +7,9 @@
 //! wrong pair, central is the most accurate, and no covariance is more than a stated factor
 //! overconfident.
 
+// Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
+#![allow(clippy::unwrap_used)]
+
 use std::path::Path;
 
 mod common;
@@ -74,6 +77,12 @@ fn the_mrclam_excerpt_runs_in_every_mode_and_slam_beats_dead_reckoning() {
     let alone = run_and_eval(tmp.path(), dataset, "alone", &["--mode", "alone"]);
     let decentral = run_and_eval(tmp.path(), dataset, "decentral", &[]);
     let central = run_and_eval(tmp.path(), dataset, "central", &["--mode", "central"]);
+    let r2r = run_and_eval(
+        tmp.path(),
+        dataset,
+        "r2r",
+        &["--mode", "central", "--robot-readings"],
+    );
 
     // Dead reckoning: the odometry alone drifts (measured 0.38–0.64 m per robot, mean 0.50)
     // and its stated noise covers it (ANEES 0.12–0.37: pessimistic, never overconfident).
@@ -134,6 +143,16 @@ fn the_mrclam_excerpt_runs_in_every_mode_and_slam_beats_dead_reckoning() {
     );
     // Point landmarks are scored in the plane.
     assert_eq!(central["map"]["landmark_nees"]["dof"], 2);
+
+    // The robots' readings of each other as joint factors (554 fused, 7 refused by the gate):
+    // measured 0.20 m jointly against 0.29 m without, and a less overconfident filter (pose
+    // ANEES at most 7.3 against 11.3).
+    let r2r_ate = f(&r2r["joint"]["ate_known_start"]["rmse"]);
+    assert!(
+        r2r_ate < 0.8 * central_ate,
+        "robot readings {r2r_ate} against {central_ate}"
+    );
+    assert!(max_anees(&r2r) < max_anees(&central));
 }
 
 #[test]
@@ -161,6 +180,16 @@ fn recorded_runs_are_deterministic_and_refuse_what_does_not_apply() {
             "{file}"
         );
     }
+    // Robot readings outside central mode: one line, exit 2.
+    let refused = nekton(&[
+        "run",
+        dataset,
+        "--out",
+        tmp.path().join("d").to_str().unwrap(),
+        "--robot-readings",
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--mode central"));
     // Image options on a recording: one line, exit 2.
     let out = tmp.path().join("c");
     let refused = nekton(&[

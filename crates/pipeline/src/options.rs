@@ -111,6 +111,9 @@ pub struct RunOptions {
     /// frame, with the innovation covariance its gate used (what a viewer draws as the
     /// predicted corners and their gates). Off by default: it is for looking at a run.
     pub predictions: bool,
+    /// Central mode on a recorded dataset: fuse each robot's range–bearing readings of the
+    /// other robots as joint factors (off: they are counted and not used).
+    pub robot_readings: bool,
 }
 
 /// The spread of the formation error central mode assumes by default, metres.
@@ -136,6 +139,7 @@ impl Default for RunOptions {
             coupling_sigma_m: DEFAULT_COUPLING_SIGMA_M,
             time_budget_s: None,
             predictions: false,
+            robot_readings: false,
         }
     }
 }

@@ -18,6 +18,7 @@ use nekton_dataset::{
     Nanos, Stream, Subject, TagId, TumRow,
 };
 use nekton_geom::{MapKey, Pose};
+use nekton_seif::ekf::RobotReading;
 use nekton_seif::model::{
     LandmarkMeasurement, Linearised, OdometryNoise, OdometryReading, RangeBearing,
     RangeBearingNoise, planar_initial_covariance,
@@ -82,12 +83,15 @@ struct Reading {
 }
 
 /// One robot's recorded inputs.
+#[derive(Clone)]
 pub struct RecordedRobot {
     name: String,
     odometry: Vec<OdometryReading>,
     frames: Vec<(u64, Vec<Reading>)>,
     times: Vec<u64>,
-    /// Readings of other robots (not used).
+    /// Readings of other robots within its odometry: (time, robot, range, bearing).
+    robot_rows: Vec<(u64, String, f64, f64)>,
+    /// Readings of other robots in all.
     robot_readings: usize,
 }
 
@@ -111,6 +115,7 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
     let (t0, t1) = (first.t_ns, last.t_ns);
     let mut by_time: BTreeMap<u64, Vec<Reading>> = BTreeMap::new();
     let mut robot_readings = 0;
+    let mut robot_rows = Vec::new();
     let mut index: (u64, u32) = (u64::MAX, 0);
     for row in ds.read_range_bearing(robot).map_err(bad_input)? {
         let t = row.timestamp.0;
@@ -120,7 +125,12 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
             (t, 0)
         };
         match row.subject {
-            Subject::Robot(_) => robot_readings += 1,
+            Subject::Robot(other) => {
+                robot_readings += 1;
+                if t >= t0 && t <= t1 {
+                    robot_rows.push((t, other, row.range_m, row.bearing_rad));
+                }
+            }
             Subject::Landmark(id) => {
                 if t >= t0 && t <= t1 {
                     by_time.entry(t).or_default().push(Reading {
@@ -150,9 +160,44 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
         odometry,
         frames,
         times,
+        robot_rows,
         robot_readings,
     })
 }
+
+/// `robots` with a frame at every robot-to-robot reading, for both robots (so that both states
+/// are at the reading's time when it is fused).
+fn with_robot_reading_frames(robots: &[RecordedRobot]) -> Vec<RecordedRobot> {
+    let mut extra: Vec<Vec<u64>> = vec![Vec::new(); robots.len()];
+    for (a, r) in robots.iter().enumerate() {
+        for (t, other, _, _) in &r.robot_rows {
+            extra[a].push(*t);
+            if let Some(b) = robots.iter().position(|x| &x.name == other) {
+                extra[b].push(*t);
+            }
+        }
+    }
+    robots
+        .iter()
+        .zip(extra)
+        .map(|(r, extra)| {
+            let (t0, t1) = (r.odometry[0].t_ns, r.odometry[r.odometry.len() - 1].t_ns);
+            let mut frames: BTreeMap<u64, Vec<Reading>> = r.frames.iter().cloned().collect();
+            for t in extra.into_iter().filter(|t| *t > t0 && *t <= t1) {
+                frames.entry(t).or_default();
+            }
+            RecordedRobot {
+                times: frames.keys().copied().collect(),
+                frames: frames.into_iter().collect(),
+                ..r.clone()
+            }
+        })
+        .collect()
+}
+
+/// Step of the central run's turns when robot readings are fused: both robots' states are
+/// within it of the reading's time.
+const ROBOT_READING_STEP_NS: u64 = 20_000_000;
 
 /// Data association of range–bearing readings (ids are the decoded barcodes):
 /// - `id` trusts them;
@@ -534,6 +579,11 @@ pub(crate) fn run_recorded(
             ds.root().display()
         )));
     }
+    if opts.robot_readings && opts.mode != ModeKind::Central {
+        return Err(bad_input(anyhow!(
+            "--robot-readings is for --mode central (decentral robots do not exchange them yet)"
+        )));
+    }
     let robots: Vec<RecordedRobot> = {
         use rayon::prelude::*;
         ds.robots()
@@ -551,7 +601,7 @@ pub(crate) fn run_recorded(
         run.lines.insert(
             0,
             format!(
-                "{}: {}, {} landmark readings ({} rejected), {} readings of robots not used",
+                "{}: {}, {} landmark readings ({} rejected), {} readings of robots",
                 o.name,
                 crate::text::count(o.trajectory.len(), "frame"),
                 o.readings,
@@ -581,9 +631,15 @@ fn run_team(
     cfg: &PipelineConfig,
     observer: &dyn Observer,
 ) -> anyhow::Result<RecordedRun> {
-    // Known initial poses come from the ground truth here (a recording has no scenario).
+    // Known initial poses come from the ground truth here (a recording has no scenario);
+    // dead reckoning has no team (no map to exchange).
     let read_opts = RunOptions {
         known_initial_poses: false,
+        mode: if opts.mode == ModeKind::DeadReckoning {
+            ModeKind::Alone
+        } else {
+            opts.mode
+        },
         ..opts.clone()
     };
     let mut input = TeamInput::read(ds, &read_opts, None)?;
@@ -677,7 +733,8 @@ fn true_starts(ds: &DatasetDir, robots: &[RecordedRobot]) -> anyhow::Result<Vec<
 
 /// The joint EKF over every robot, each started at its true initial pose relative to the first
 /// robot's (the known initial poses of the image path's central reference); results in the
-/// first robot's start frame.
+/// first robot's start frame, joined by merges.jsonl records as the image path's central run
+/// writes them (datasets/FORMAT.md).
 fn run_central(
     ds: &DatasetDir,
     robots: &[RecordedRobot],
@@ -686,6 +743,13 @@ fn run_central(
     observer: &dyn Observer,
 ) -> anyhow::Result<RecordedRun> {
     let starts = true_starts(ds, robots)?;
+    let augmented;
+    let robots = if opts.robot_readings {
+        augmented = with_robot_reading_frames(robots);
+        augmented.as_slice()
+    } else {
+        robots
+    };
     let world_from_map = planar_frame(&starts[0]);
     let common_from_start: Vec<Pose> = starts
         .iter()
@@ -728,11 +792,29 @@ fn run_central(
         .copied()
         .unwrap_or(0);
     let start = robots.iter().map(|r| r.odometry[0].t_ns).min().unwrap_or(0);
-    // Robots take turns in steps of one frame period, so that the joint filter's map is every
-    // robot's up to about the same time.
+    // Robots take turns in steps of one frame period (of 20 ms when robot readings are
+    // fused), so that the joint filter's map is every robot's up to about the same time.
+    let period = if opts.robot_readings {
+        ROBOT_READING_STEP_NS
+    } else {
+        FRAME_PERIOD_NS
+    };
+    let mut readings: Vec<(u64, usize, usize, f64, f64)> = Vec::new();
+    if opts.robot_readings {
+        for (a, r) in robots.iter().enumerate() {
+            for (t, other, range_m, bearing_rad) in &r.robot_rows {
+                if let Some(b) = robots.iter().position(|x| &x.name == other) {
+                    readings.push((*t, a, b, *range_m, *bearing_rad));
+                }
+            }
+        }
+        readings.sort_by_key(|x| (x.0, x.1, x.2));
+    }
+    let gate = (opts.association != AssociationKind::Id).then_some(CHI2_2DOF_99);
+    let (mut next, mut applied, mut gated, mut unusable) = (0, 0usize, 0usize, 0usize);
     let mut until = start;
     while until <= end {
-        until += FRAME_PERIOD_NS;
+        until += period;
         for (k, r) in robots.iter().enumerate() {
             joint.select(k);
             let assoc = &mut assocs[k];
@@ -749,39 +831,59 @@ fn run_central(
                 &mut observe,
             );
         }
+        // The step's robot-to-robot readings, each a joint factor on both robots.
+        while next < readings.len() && readings[next].0 <= until {
+            let (_, a, b, range_m, bearing_rad) = readings[next];
+            let m = RangeBearing {
+                key: MapKey(u32::MAX),
+                range_m,
+                bearing_rad,
+                noise: RANGE_BEARING_NOISE,
+            };
+            match joint.robot_reading(a, b, &m, gate) {
+                RobotReading::Applied(_) => applied += 1,
+                RobotReading::Gated(_) => gated += 1,
+                RobotReading::NotApplicable => unusable += 1,
+            }
+            next += 1;
+        }
     }
     let mut map = Vec::new();
     for r in robots {
         observer.done(&r.name);
     }
-    // Each robot's results in its own start frame (eval's map frame of that robot), the
-    // landmarks in their creator's: the joint filter's frame is the first robot's, and every
-    // robot's start is known exactly in it.
-    let own_from_common: Vec<Pose> = common_from_start
-        .iter()
-        .map(|c| planar_frame(c).inverse())
-        .collect();
+    // One filter in the first robot's frame, where every robot's start is known exactly: the
+    // results stay in it (as the image path's central reference writes them), with one
+    // frame-join record per other robot at its first frame (the known transform, nothing
+    // matched or sent).
     for (key, pose, cov) in joint.landmarks() {
         let owner = book
             .owner_of(key)
             .ok_or_else(|| crate::team::unbooked(key))?;
-        let k = robots
-            .iter()
-            .position(|r| r.name == owner)
-            .ok_or_else(|| crate::team::unbooked(key))?;
-        let frame = own_from_common[k];
-        let r = frame.rotation.to_rotation_matrix().into_inner();
-        let c = r * cov.fixed_view::<3, 3>(0, 0) * r.transpose();
+        let c = cov.fixed_view::<3, 3>(0, 0);
         map.push(MapLandmarkRow {
             landmark_key: LandmarkKey {
                 robot: owner.to_owned(),
                 index: key.0,
             },
             tag_id: TagId(book.tag_of(key).ok_or_else(|| crate::team::unbooked(key))?),
-            world_from_tag: (frame * pose).to_isometry(),
+            world_from_tag: pose.to_isometry(),
             position_variance: Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]),
         });
     }
+    let merges = robots
+        .iter()
+        .enumerate()
+        .skip(1)
+        .map(|(k, r)| nekton_dataset::MergeRecord {
+            timestamp: Nanos(r.times.first().copied().unwrap_or(0)),
+            robots: [robots[0].name.clone(), r.name.clone()],
+            matched: Vec::new(),
+            a_from_b: planar_frame(&common_from_start[k]).to_isometry(),
+            bytes: 0,
+            received: Vec::new(),
+        })
+        .collect();
     let solver = crate::team::SolverCounts::of(&joint);
     let outcomes = robots
         .iter()
@@ -795,22 +897,32 @@ fn run_central(
             } else {
                 crate::team::SolverCounts::default()
             };
-            let frame = TeamFrame {
-                root_from_me: own_from_common[k],
-                ..TeamFrame::own(RobotIndex::from_byte(0))
-            };
-            outcome(r, &step.finish(), assoc, counts, &frame)
+            outcome(
+                r,
+                &step.finish(),
+                assoc,
+                counts,
+                &TeamFrame::own(RobotIndex::from_byte(0)),
+            )
         })
         .collect();
     Ok(RecordedRun {
         robots: outcomes,
         map,
-        merges: Vec::new(),
+        merges,
         comm: Vec::new(),
         team_ms: Vec::new(),
         lines: vec![format!(
-            "central: one joint EKF over {}, started at their true initial poses",
-            crate::text::count(robots.len(), "robot")
+            "central: one joint EKF over {}, started at their true initial poses; {}",
+            crate::text::count(robots.len(), "robot"),
+            if opts.robot_readings {
+                format!(
+                    "robot-to-robot readings: {applied} fused, {gated} refused by the χ²₂ 99 % \
+                     gate, {unusable} not usable"
+                )
+            } else {
+                "robot-to-robot readings not used (--robot-readings fuses them)".to_owned()
+            }
         )],
     })
 }

@@ -60,6 +60,12 @@ fn run_checked(
     if crate::recorded::is_recorded(&ds) {
         return run_recorded(&ds, writer, opts, started, observer);
     }
+    if opts.robot_readings {
+        return Err(bad_input(anyhow::anyhow!(
+            "{}: --robot-readings is for recorded datasets (odom0/, rb0/)",
+            ds.root().display()
+        )));
+    }
     if opts.mode == ModeKind::DeadReckoning {
         return Err(bad_input(anyhow::anyhow!(
             "{}: --mode dead-reckoning is for recorded datasets (odom0/, rb0/)",

@@ -208,6 +208,49 @@ impl Ekf {
         self.flush();
     }
 
+    /// Robot `a`'s reading `m` of robot `b` (a relative measurement, Dong & Luo's coupling
+    /// between robots): `m` is linearised with robot `a` as the reader and robot `b`'s position
+    /// as the landmark, and its landmark position columns act on `b`'s δp (a landmark's δt and
+    /// a robot's δp are both additive positions in M). One EKF update of both robots and
+    /// everything correlated with them. Returns whether it was applied (not for an unknown
+    /// robot, `a == b`, or a reading that cannot be linearised). With a `gate`, a reading
+    /// whose innovation's squared Mahalanobis distance exceeds it is not applied.
+    pub fn robot_reading(
+        &mut self,
+        a: usize,
+        b: usize,
+        m: &dyn LandmarkMeasurement,
+        gate: Option<f64>,
+    ) -> RobotReading {
+        if a == b || a >= self.navs.len() || b >= self.navs.len() {
+            return RobotReading::NotApplicable;
+        }
+        let other = Pose::new(self.navs[b].q, self.navs[b].p);
+        let Some(lin) = m.linearise(&self.navs[a], &other) else {
+            return RobotReading::NotApplicable;
+        };
+        let rows = lin.residual.len();
+        let (oa, ob) = (ROBOT_DIM * a, ROBOT_DIM * b + idx::P);
+        let mut ranges = [(oa, ROBOT_DIM), (ob, 3)];
+        ranges.sort_unstable();
+        let mut st = Stack::zeros(&ranges, rows, lin.sigma.powi(2));
+        let ca = st.column(oa);
+        st.h.view_mut((0, ca), (rows, ROBOT_DIM))
+            .copy_from(&lin.h_robot);
+        let cb = st.column(ob);
+        st.h.view_mut((0, cb), (rows, 3))
+            .copy_from(&lin.h_landmark.columns(0, 3));
+        st.r.copy_from(&lin.residual);
+        let d2 = self.apply_gated(&st, gate);
+        self.flush();
+        match (gate, d2) {
+            (None, _) => RobotReading::Applied(0.0),
+            (Some(g), Some(d2)) if d2 <= g => RobotReading::Applied(d2),
+            (Some(_), Some(d2)) => RobotReading::Gated(d2),
+            (Some(_), None) => RobotReading::NotApplicable,
+        }
+    }
+
     /// Subtracts the deferred updates from `p`'s lower triangle (P ← P − U Uᵀ).
     fn flush(&mut self) {
         if self.k > 0 {
@@ -306,8 +349,15 @@ impl Ekf {
     /// P Hᵀ with a dense H was another O(n² m), and a pass over the whole of `p` per update
     /// (the depth reading's, with one row) was bound by memory.
     fn apply(&mut self, st: &Stack) {
+        let _ = self.apply_gated(st, None);
+    }
+
+    /// [`Ekf::apply`], refused when `gate` is given and the innovation's squared Mahalanobis
+    /// distance `rᵀ S⁻¹ r` exceeds it; returns that distance when a gate was given (None when
+    /// not, or when S was not positive definite: counted as a failure).
+    fn apply_gated(&mut self, st: &Stack, gate: Option<f64>) -> Option<f64> {
         if st.r.is_empty() {
-            return;
+            return None;
         }
         let n = self.dim();
         let m = st.r.len();
@@ -343,11 +393,17 @@ impl Ekf {
         }
         let Some(chol) = s.cholesky() else {
             self.failures += 1;
-            return;
+            return None;
         };
+        let d2 = gate.map(|_| st.r.dot(&chol.solve(&st.r)));
+        if let (Some(d2), Some(gate)) = (d2, gate)
+            && (d2.is_nan() || d2 > gate)
+        {
+            return d2.is_finite().then_some(d2);
+        }
         let Some(c_inv) = chol.l().solve_lower_triangular(&DMatrix::identity(m, m)) else {
             self.failures += 1;
-            return;
+            return None;
         };
         if self.k + m > self.u.ncols() {
             let cols = (self.k + m).max(2 * self.u.ncols());
@@ -359,6 +415,7 @@ impl Ekf {
         let delta = &w * (c_inv * &st.r);
         self.k += m;
         self.retract(&delta);
+        d2
     }
 
     fn retract(&mut self, delta: &DVector<f64>) {
@@ -370,6 +427,18 @@ impl Ekf {
             retract_landmark(l, delta.rows(base + LANDMARK_DIM * i, LANDMARK_DIM));
         }
     }
+}
+
+/// What [`Ekf::robot_reading`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RobotReading {
+    /// Applied; the innovation's squared Mahalanobis distance (0 without a gate).
+    Applied(f64),
+    /// Refused by the gate, with that distance.
+    Gated(f64),
+    /// Not applied: an unknown robot, a robot reading itself, a reading that cannot be
+    /// linearised, or an innovation covariance that is not positive definite (counted).
+    NotApplicable,
 }
 
 /// Indices of the pose part `[δp, δθ]` in the robot error state.

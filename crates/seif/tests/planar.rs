@@ -99,7 +99,7 @@ fn simulate(seed: u64) -> Run {
                 };
                 if r < MAX_RANGE_M {
                     readings.push(PointObservation {
-                        key: MapKey(i as u32),
+                        key: MapKey(u32::try_from(i).unwrap()),
                         range_m: r + n() * SENSOR.range_m,
                         bearing_rad: wrap_angle(b + n() * SENSOR.bearing_rad),
                     });
@@ -248,4 +248,53 @@ fn the_seif_with_nothing_sparsified_matches_the_ekf_on_planar_data() {
         );
         assert!(pose.translation.z.abs() < 0.01, "off the plane");
     }
+}
+
+#[test]
+fn a_robot_reading_another_moves_the_uncertain_one_and_the_gate_refuses_an_outlier() {
+    use nekton_seif::ekf::RobotReading;
+    let a = start();
+    let b = NavState {
+        p: Vector3::new(2.0, 0.0, 0.0),
+        ..start()
+    };
+    // Robot a known to 1 mm, robot b to 1 m in x and y.
+    let mut pb = p0();
+    pb[(0, 0)] = 1.0;
+    pb[(1, 1)] = 1.0;
+    let reading = |range_m: f64| RangeBearing {
+        key: MapKey(u32::MAX),
+        range_m,
+        bearing_rad: 0.0,
+        noise: SENSOR,
+    };
+    let mut joint = Ekf::joint(&[(a, p0()), (b, pb.clone())]);
+    let gate = Some(nekton_geom::chi2::CHI2_2DOF_99);
+    // A reading 10 m long is 8 m off a 1 m uncertainty: refused, nothing moves.
+    let far = joint.robot_reading(0, 1, &reading(10.0), gate);
+    assert!(
+        matches!(far, RobotReading::Gated(d2) if d2 > 50.0),
+        "{far:?}"
+    );
+    joint.select(1);
+    assert_eq!(joint.nav().p, b.p);
+    // A reading of 2.5 m: b moves most of the 0.5 m (σ 1 m against the reading's 0.1 m),
+    // a (1 mm) barely, and b's x variance falls to about the reading's.
+    let near = joint.robot_reading(0, 1, &reading(2.5), gate);
+    assert!(
+        matches!(near, RobotReading::Applied(d2) if d2 < 1.0),
+        "{near:?}"
+    );
+    joint.select(1);
+    let moved = joint.nav().p.x - 2.0;
+    assert!((moved - 0.5 / 1.01).abs() < 0.01, "b moved {moved}");
+    let var_x = joint.pose_covariance()[(0, 0)];
+    assert!((var_x - 0.01 / 1.01).abs() < 1e-3, "b's x variance {var_x}");
+    joint.select(0);
+    assert!(joint.nav().p.norm() < 1e-5, "a moved to {}", joint.nav().p);
+    // A robot does not read itself.
+    assert_eq!(
+        joint.robot_reading(1, 1, &reading(1.0), None),
+        RobotReading::NotApplicable
+    );
 }

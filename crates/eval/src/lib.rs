@@ -53,6 +53,13 @@
 //!   (after the fit) and all tags some robot saw.
 //! - **Communication**: messages and bytes sent/delivered, per robot, per kind, per second
 //!   (over the ground-truth time span).
+//! - **Recorded datasets** (every robot has `odom0/` and `rb0/`, no camera: `nekton import
+//!   mrclam`): the known-start frame is the truth at the robot's first odometry sample (its
+//!   estimator's start); the truth is interpolated at every estimated time (linear and slerp
+//!   across gaps up to 0.1 s: the recording's Vicon rate is uneven); pose NEES is planar, over
+//!   `[δx, δy, δψ]` (3 DOF), landmark NEES over x, y (2 DOF), each with exact χ² single-value
+//!   bounds; each landmark reading of `rb0/data.csv` is a detection labelled by its subject, and
+//!   every landmark some robot read is one it could map.
 //!
 //! # metrics.json
 //! Objects have sorted keys (`BTreeMap`s, written through `serde_json::Value`); a metric that

@@ -294,10 +294,18 @@ fn run_recorded(
     ));
     writer.write_timing(&timing)?;
     let mut config = run_config(opts, 0.0);
-    config.remove("tag_size_m");
-    config.remove("label_noise_px");
-    config.remove("frontend");
-    config.insert("input".into(), "recorded: odom0/, rb0/".into());
+    for image_only in [
+        "tag_size_m",
+        "label_noise_px",
+        "frontend",
+        "roi",
+        "coupling",
+        "coupling_sigma_m",
+    ] {
+        config.remove(image_only);
+    }
+    config.insert("input".into(), "recorded".into());
+    config.insert("robot_readings".into(), opts.robot_readings.into());
     writer
         .finish(&ResultsManifest {
             dataset: ds.manifest().scenario.clone(),

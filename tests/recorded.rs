@@ -91,16 +91,15 @@ fn the_mrclam_excerpt_runs_in_every_mode_and_slam_beats_dead_reckoning() {
     assert!(max_anees(&dr) < 3.0, "dead reckoning {}", max_anees(&dr));
     assert_eq!(dr["map"]["landmarks"], 0);
 
-    // Each robot alone with its landmarks: measured mean 0.26 m (0.13–0.38), half of dead
-    // reckoning; its planar pose ANEES 1.3–11.9 (the most overconfident, robot2, 4× the 3 of a
-    // consistent filter).
+    // Each robot alone with its landmarks: measured mean 0.28 m (0.13–0.45), 0.56 of dead
+    // reckoning; its planar pose ANEES 1.0–5.6 (3 for a consistent filter).
     let alone_ate = mean_ate(&alone);
     assert!(
         alone_ate < 0.7 * dr_ate,
         "alone {alone_ate} against {dr_ate}"
     );
     assert!(
-        max_anees(&alone) < 20.0,
+        max_anees(&alone) < 10.0,
         "alone ANEES {}",
         max_anees(&alone)
     );
@@ -108,8 +107,8 @@ fn the_mrclam_excerpt_runs_in_every_mode_and_slam_beats_dead_reckoning() {
     assert_eq!(f(&alone["joint"]["data_association"]["precision"]), 1.0);
 
     // The decentral team: summaries over the modelled acoustic links, merges into one team with
-    // no wrong landmark pair (measured: 35 merges, 273 pairs), one SE(3) fit of the team's
-    // paths 0.43 m, map 0.28 m.
+    // no wrong landmark pair (measured: 28 merges, 210 pairs), one SE(3) fit of the team's
+    // paths 0.41 m, map 0.20 m, pose ANEES 0.9–5.3.
     let merges = &decentral["merges"];
     assert!(f(&merges["merges"]) >= 10.0, "{merges}");
     assert_eq!(f(&merges["precision"]), 1.0, "{merges}");
@@ -122,13 +121,14 @@ fn the_mrclam_excerpt_runs_in_every_mode_and_slam_beats_dead_reckoning() {
     assert!(team_ate < 0.7, "decentral joint ATE {team_ate}");
     assert!(f(&decentral["map"]["rmse_se3_m"]) < 0.45);
     assert!(
-        max_anees(&decentral) < 15.0,
+        max_anees(&decentral) < 10.0,
         "decentral {}",
         max_anees(&decentral)
     );
     assert!(f(&decentral["comm"]["bytes_sent"]) > 0.0);
 
-    // Central (one joint EKF, known starts): measured 0.29 m jointly, map 0.06 m.
+    // Central (one joint EKF, known starts): measured 0.29 m jointly, map 0.06 m, pose ANEES
+    // 0.6–11.3.
     let central_ate = f(&central["joint"]["ate_known_start"]["rmse"]);
     let dr_joint = f(&dr["joint"]["ate_known_start"]["rmse"]);
     assert!(

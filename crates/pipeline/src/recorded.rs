@@ -203,9 +203,10 @@ const ROBOT_READING_STEP_NS: u64 = 20_000_000;
 /// - `id` trusts them;
 /// - `nn` pairs a reading with its id's landmark when the innovation passes χ²₂ 99 %;
 /// - `jcbb` takes, over the frame's individually compatible pairings, the largest set whose
-///   stacked innovation passes the joint gate χ²_{2k} 99 % (ties: the smaller joint d²), with
-///   the readings' correlation through the robot's uncertainty (landmark–landmark
-///   cross-covariances left out, as the image path's block-diagonal default does).
+///   stacked innovation passes the joint gate χ²_{2k} 99 % (ties: the smaller joint d²), under
+///   the filter's joint covariance of the robot and the landmarks read
+///   ([`Backend::joint_covariance`], landmark–landmark blocks included). A filter that cannot
+///   form it leaves every known reading unevaluated: rejected.
 ///
 /// With `nn` and `jcbb`, a reading of an id the map does not hold is a new landmark; one that
 /// fails its gate, or is jointly incompatible, is rejected. Unlike tags (whose ids repeat, so
@@ -252,12 +253,21 @@ impl RangeBearingAssociator {
                 None => Decided::New,
             }));
         } else {
-            let marginals = filter.joint_marginals(&keys);
+            // One joint covariance of the robot and every landmark read (cross-covariances
+            // included) serves the individual and the joint tests.
+            let mut unique: Vec<MapKey> = Vec::new();
+            for k in &keys {
+                if !unique.contains(k) {
+                    unique.push(*k);
+                }
+            }
+            let cov = filter.joint_covariance(&unique);
             let nav = *filter.nav();
-            let mut lins: Vec<Option<(usize, Linearised, f64)>> = Vec::new();
+            let mut lins: Vec<Option<(DMatrix<f64>, Linearised, f64)>> = Vec::new();
             for (r, k) in readings.iter().zip(&known) {
                 let lin = k.and_then(|k| {
-                    let a = keys.iter().position(|x| *x == k)?;
+                    let cov = cov.as_ref()?;
+                    let a = unique.iter().position(|x| *x == k)?;
                     let mean = filter.landmark_mean(k)?;
                     let lin = RangeBearing {
                         key: k,
@@ -266,10 +276,12 @@ impl RangeBearingAssociator {
                         noise: RANGE_BEARING_NOISE,
                     }
                     .linearise(&nav, &mean)?;
-                    let (ll, xl) = &marginals.landmarks[a];
-                    let ll = DMatrix::from_column_slice(6, 6, ll.as_slice());
-                    let d2 = lin.mahalanobis(&marginals.robot, &ll, xl)?;
-                    Some((a, lin, d2))
+                    // The reading's Jacobian over [robot, landmarks read].
+                    let mut j = DMatrix::zeros(lin.residual.len(), cov.nrows());
+                    j.columns_mut(0, 15).copy_from(&lin.h_robot);
+                    j.columns_mut(15 + 6 * a, 6).copy_from(&lin.h_landmark);
+                    let d2 = joint_d2(&[(&j, &lin)], cov)?;
+                    Some((j, lin, d2))
                 });
                 lins.push(lin);
             }
@@ -280,11 +292,11 @@ impl RangeBearingAssociator {
                         .is_some_and(|(_, _, d2)| *d2 < CHI2_2DOF_99)
                 })
                 .collect();
-            let chosen: Vec<usize> = if self.method == AssociationKind::Jcbb {
-                jointly_compatible(&compatible, &lins, &marginals)
-            } else {
-                compatible
+            let chosen: Vec<usize> = match (&cov, self.method) {
+                (Some(cov), AssociationKind::Jcbb) => jointly_compatible(&compatible, &lins, cov),
+                _ => compatible,
             };
+
             for (i, k) in known.iter().enumerate() {
                 decided.push(match (k, &lins[i]) {
                     (None, _) => Decided::New,
@@ -337,13 +349,13 @@ impl RangeBearingAssociator {
 }
 
 /// The largest subset of `compatible` (readings with an individually gated pairing) whose
-/// stacked innovation passes χ²_{2k} 99 %, ties by the smaller joint d²; exhaustive (a frame
-/// has a handful of readings, at most [`JCBB_MAX_READINGS`] are searched jointly, the rest by
-/// their individual gate).
+/// stacked innovation passes χ²_{2k} 99 % under the joint covariance `cov`, ties by the smaller
+/// joint d²; exhaustive (a frame has a handful of readings; at most [`JCBB_MAX_READINGS`] are
+/// searched jointly, the rest by their individual gate).
 fn jointly_compatible(
     compatible: &[usize],
-    lins: &[Option<(usize, Linearised, f64)>],
-    marginals: &nekton_seif::backend::JointMarginals,
+    lins: &[Option<(DMatrix<f64>, Linearised, f64)>],
+    cov: &DMatrix<f64>,
 ) -> Vec<usize> {
     if compatible.len() <= 1 {
         return compatible.to_vec();
@@ -355,12 +367,18 @@ fn jointly_compatible(
             .filter(|b| mask & (1 << b) != 0)
             .map(|b| searched[b])
             .collect();
-        let Some(d2) = joint_d2(&set, lins, marginals) else {
+        let Some(rows) = set
+            .iter()
+            .map(|&i| lins[i].as_ref().map(|(j, l, _)| (j, l)))
+            .collect::<Option<Vec<_>>>()
+        else {
+            continue;
+        };
+        let Some(d2) = joint_d2(&rows, cov) else {
             continue;
         };
         let half = u32::try_from(set.len()).unwrap_or(u32::MAX);
-        let gate = nekton_geom::chi2::quantile_even(0.99, half);
-        if d2 > gate {
+        if d2 > nekton_geom::chi2::quantile_even(0.99, half) {
             continue;
         }
         let better = best
@@ -378,43 +396,23 @@ fn jointly_compatible(
 /// Most readings of one frame searched jointly (2^n subsets).
 const JCBB_MAX_READINGS: usize = 8;
 
-/// The joint d² of the pairings `set`.
-fn joint_d2(
-    set: &[usize],
-    lins: &[Option<(usize, Linearised, f64)>],
-    marginals: &nekton_seif::backend::JointMarginals,
-) -> Option<f64> {
-    let items: Vec<&(usize, Linearised, f64)> = set
-        .iter()
-        .map(|&i| lins[i].as_ref())
-        .collect::<Option<_>>()?;
-    let m: usize = items.iter().map(|(_, l, _)| l.residual.len()).sum();
-    let mut s = DMatrix::zeros(m, m);
+/// The squared Mahalanobis distance of the stacked innovation of `rows` (each the reading's
+/// Jacobian over the joint state of `cov` and its linearisation): `rᵀ S⁻¹ r` with
+/// `S = J Σ Jᵀ + diag(σ²)`; None when S is not positive definite.
+fn joint_d2(rows: &[(&DMatrix<f64>, &Linearised)], cov: &DMatrix<f64>) -> Option<f64> {
+    let m: usize = rows.iter().map(|(_, l)| l.residual.len()).sum();
+    let mut j = DMatrix::zeros(m, cov.nrows());
     let mut r = nalgebra::DVector::zeros(m);
-    let mut oi = 0;
-    for (i, (ai, li, _)) in items.iter().enumerate() {
-        let (lli, xli) = &marginals.landmarks[*ai];
-        let ni = li.residual.len();
-        r.rows_mut(oi, ni).copy_from(&li.residual);
-        let mut oj = 0;
-        for (j, (aj, lj, _)) in items.iter().enumerate() {
-            let nj = lj.residual.len();
-            let (_, xlj) = &marginals.landmarks[*aj];
-            let mut block = &li.h_robot * &marginals.robot * lj.h_robot.transpose()
-                + &li.h_robot * xlj * lj.h_landmark.transpose()
-                + &li.h_landmark * xli.transpose() * lj.h_robot.transpose();
-            if ai == aj {
-                let ll = DMatrix::from_column_slice(6, 6, lli.as_slice());
-                block += &li.h_landmark * ll * lj.h_landmark.transpose();
-            }
-            if i == j {
-                block += DMatrix::identity(ni, ni) * li.sigma.powi(2);
-            }
-            s.view_mut((oi, oj), (ni, nj)).copy_from(&block);
-            oj += nj;
-        }
-        oi += ni;
+    let mut noise = nalgebra::DVector::zeros(m);
+    let mut at = 0;
+    for (ji, li) in rows {
+        let k = li.residual.len();
+        j.rows_mut(at, k).copy_from(ji);
+        r.rows_mut(at, k).copy_from(&li.residual);
+        noise.rows_mut(at, k).fill(li.sigma.powi(2));
+        at += k;
     }
+    let s = &j * cov * j.transpose() + DMatrix::from_diagonal(&noise);
     let chol = s.cholesky()?;
     let d2 = r.dot(&chol.solve(&r));
     d2.is_finite().then_some(d2)

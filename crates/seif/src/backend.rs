@@ -51,7 +51,8 @@ pub trait Backend {
     /// Readings of landmarks by any [`LandmarkMeasurement`] model, one sensor frame (new keys
     /// add landmarks at the reading's [`LandmarkMeasurement::initial_landmark`]), then
     /// sparsification and mean recovery as after [`Backend::update_frame`]. Without a camera,
-    /// the SEIF keeps the most recently read landmarks active; ESEIF has no pose measurement to
+    /// the SEIF sparsifies only beyond its active bound (the least recently read first), since
+    /// nothing says a landmark left the view; ESEIF has no pose measurement to
     /// relocalise from and cuts the active set back by SEIF sparsification (counted in
     /// [`Backend::sparsification_fallbacks`]).
     fn update_readings(&mut self, readings: &[&dyn LandmarkMeasurement]);
@@ -129,6 +130,15 @@ pub trait Backend {
     /// `keys` (existing landmarks only), the landmark's (6 × 6) and its cross-covariance with
     /// the robot (15 × 6).
     fn joint_marginals(&mut self, keys: &[MapKey]) -> JointMarginals;
+    /// The joint covariance of the robot (15) and the landmarks `keys` (6 each, in that
+    /// order), cross-covariances between the landmarks included: what a joint compatibility
+    /// test over several landmarks needs ([`Backend::joint_marginals`] has only the
+    /// robot–landmark blocks). None when a key is unknown, when the filter cannot form it
+    /// (the default), or when its factorisation fails (counted).
+    fn joint_covariance(&mut self, keys: &[MapKey]) -> Option<nalgebra::DMatrix<f64>> {
+        let _ = keys;
+        None
+    }
     /// Adds landmark `key` at `pose` with only the weak prior (a landmark known from another
     /// robot's map, before its information is fused); nothing when the key exists.
     fn add_landmark_prior(&mut self, key: MapKey, pose: Pose, size_m: f64);

@@ -645,6 +645,27 @@ impl Backend for Ekf {
         JointMarginals { robot, landmarks }
     }
 
+    fn joint_covariance(&mut self, keys: &[MapKey]) -> Option<DMatrix<f64>> {
+        let mut offsets = vec![(self.robot_offset(), ROBOT_DIM)];
+        for k in keys {
+            let s = self.landmarks.index_of(*k)?;
+            offsets.push((self.landmark_offset(s), LANDMARK_DIM));
+        }
+        let n: usize = offsets.iter().map(|(_, w)| w).sum();
+        let mut out = DMatrix::zeros(n, n);
+        let mut r = 0;
+        for &(oi, wi) in &offsets {
+            let mut c = 0;
+            for &(oj, wj) in &offsets {
+                out.view_mut((r, c), (wi, wj))
+                    .copy_from(&self.block(oi, oj, wi, wj));
+                c += wj;
+            }
+            r += wi;
+        }
+        Some(out)
+    }
+
     fn add_landmark_prior(&mut self, key: MapKey, pose: Pose, size_m: f64) {
         if !self.landmarks.contains(key) {
             self.add_landmark(key, pose, size_m);

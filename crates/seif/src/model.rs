@@ -154,29 +154,6 @@ pub struct Linearised {
     pub sigma: f64,
 }
 
-impl Linearised {
-    /// The innovation's Mahalanobis distance² given the joint covariance of the robot
-    /// (15 × 15), the landmark (6 × 6) and their cross-covariance (15 × 6): the association
-    /// gate's test; None when the innovation covariance is not positive definite.
-    pub fn mahalanobis(
-        &self,
-        robot: &DMatrix<f64>,
-        landmark: &DMatrix<f64>,
-        cross: &DMatrix<f64>,
-    ) -> Option<f64> {
-        let (hx, hl) = (&self.h_robot, &self.h_landmark);
-        let m = self.residual.len();
-        let s = hx * robot * hx.transpose()
-            + hl * landmark * hl.transpose()
-            + hx * cross * hl.transpose()
-            + hl * cross.transpose() * hx.transpose()
-            + DMatrix::identity(m, m) * self.sigma.powi(2);
-        let chol = s.cholesky()?;
-        let d2 = self.residual.dot(&chol.solve(&self.residual));
-        d2.is_finite().then_some(d2)
-    }
-}
-
 /// One reading of one landmark: what an estimator's measurement update needs.
 pub trait LandmarkMeasurement {
     /// The landmark read (a new key adds a landmark).

@@ -859,9 +859,11 @@ impl Seif {
     }
 
     /// Cuts the active set back after a frame's updates: by SEIF sparsification for the SEIF
-    /// (landmarks out of `rig`'s view, or every landmark without a camera, and not seen for
-    /// `out_of_view_frames`, beyond `max_active`), and for ESEIF when it did not relocalise and
-    /// is over its bound (counted); then the frame's refresh or mean recovery.
+    /// (with a camera, `rig`: landmarks out of its view and not seen for `out_of_view_frames`,
+    /// and any beyond `max_active`, the least recently seen first; without one, where nothing
+    /// says a landmark left the view, only those beyond `max_active`), and for ESEIF when it did
+    /// not relocalise and is over its bound (counted); then the frame's refresh or mean
+    /// recovery.
     fn end_frame(&mut self, rig: Option<&CameraRig>, relocalised: bool) {
         let over = self.info.neighbours(ROBOT).count() > self.config.max_active;
         let eseif_fallback =
@@ -875,10 +877,12 @@ impl Seif {
             for b in active {
                 // A landmark has left the field of view when its predicted corners are no
                 // longer all inside the image (a missed detection of a tag in view keeps it).
-                // The ESEIF fallback only cuts the active set back to its bound.
+                // The ESEIF fallback, and a sensor without a field of view (no camera), only
+                // cut the active set back to its bound: a landmark not read lately may still
+                // be in view, and each sparsification costs consistency.
                 let size = self.landmarks.size(b - 1);
                 let in_view = eseif_fallback
-                    || rig.is_some_and(|rig| {
+                    || rig.is_none_or(|rig| {
                         rig.predict(&self.nav, self.landmarks.mean(b - 1), size)
                             .is_some_and(|c| c.iter().all(|p| rig.camera.in_image(p, 0.0)))
                     });
@@ -1254,6 +1258,31 @@ impl Backend for Seif {
             })
             .collect();
         JointMarginals { robot, landmarks }
+    }
+
+    /// From the same bounded local computation as [`Backend::joint_marginals`].
+    fn joint_covariance(&mut self, keys: &[MapKey]) -> Option<DMatrix<f64>> {
+        let requested: Vec<usize> = keys
+            .iter()
+            .map(|k| self.block_of(*k))
+            .collect::<Option<_>>()?;
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        for &b in &requested {
+            if !blocks.contains(&b) {
+                blocks.push(b);
+            }
+        }
+        let sigma = self.local_joint(&blocks)?;
+        let o = self.info.offsets(&blocks);
+        let mut index: Vec<usize> = (0..ROBOT_DIM).collect();
+        for b in &requested {
+            let a = blocks.iter().position(|x| x == b)?;
+            index.extend(o[a]..o[a] + LANDMARK_DIM);
+        }
+        Some(DMatrix::from_fn(index.len(), index.len(), |i, j| {
+            sigma[(index[i], index[j])]
+        }))
     }
 
     fn add_landmark_prior(&mut self, key: MapKey, pose: Pose, size_m: f64) {

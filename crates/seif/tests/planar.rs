@@ -217,7 +217,7 @@ fn planar_slam_is_consistent_when_the_data_has_the_models_noise() {
 }
 
 #[test]
-fn the_seif_with_nothing_sparsified_matches_the_ekf_on_planar_data() {
+fn the_seif_under_its_active_bound_matches_the_ekf_on_planar_data() {
     let data = simulate(7);
     let mut ekf = Ekf::new(start(), &p0());
     let (nees_ekf, end_ekf) = run(&mut ekf, &data);
@@ -225,8 +225,8 @@ fn the_seif_with_nothing_sparsified_matches_the_ekf_on_planar_data() {
         sparsification: Sparsification::Seif,
         max_active: 50,
         recovery: Recovery::Exact,
-        // No landmark leaves the active set: nothing is sparsified.
-        out_of_view_frames: u64::MAX / 2,
+        // The default out-of-view rule: without a camera a landmark not read lately is not
+        // sparsified while the active set is under its bound, so nothing is.
         ..SeifConfig::default()
     };
     let mut seif = Seif::new(config, start(), &p0());
@@ -238,6 +238,37 @@ fn the_seif_with_nothing_sparsified_matches_the_ekf_on_planar_data() {
         nees_seif.iter().sum::<f64>() / nees_seif.len() as f64,
     );
     assert!((a - b).abs() < 1e-3 * a, "ANEES EKF {a} SEIF {b}");
+    // Their joint covariances of the robot and every landmark (what range-bearing JCBB tests
+    // with) agree too, cross-covariances between landmarks included, and hold the same
+    // robot-landmark blocks as the joint marginals.
+    let keys: Vec<MapKey> = (0..6).map(MapKey).collect();
+    let a = ekf.joint_covariance(&keys).unwrap();
+    let b = seif.joint_covariance(&keys).unwrap();
+    assert_eq!(a.shape(), (15 + 6 * keys.len(), 15 + 6 * keys.len()));
+    assert!(
+        (&a - &b).abs().max() < 1e-6 * a.abs().max(),
+        "joint covariances differ"
+    );
+    let m = ekf.joint_marginals(&keys[2..3]);
+    let ll = a.view((15 + 12, 15 + 12), (6, 6)).clone_owned();
+    assert!(
+        (ll - DMatrix::from_column_slice(6, 6, m.landmarks[0].0.as_slice()))
+            .abs()
+            .max()
+            < 1e-12
+    );
+    assert!(
+        (a.view((0, 15 + 12), (15, 6)) - &m.landmarks[0].1)
+            .abs()
+            .max()
+            < 1e-12
+    );
+    let off = a.view((15, 15 + 6), (6, 6)).abs().max();
+    assert!(off > 1e-4, "landmarks 0 and 1 are correlated ({off})");
+    assert!(
+        ekf.joint_covariance(&[MapKey(99)]).is_none(),
+        "an unknown key"
+    );
     // Both mapped every landmark, each near the truth.
     for (key, pose, _) in seif.landmarks() {
         let truth = landmarks()[key.0 as usize];

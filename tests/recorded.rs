@@ -180,6 +180,50 @@ fn recorded_runs_are_deterministic_and_refuse_what_does_not_apply() {
             "{file}"
         );
     }
+    // A robot's own noise values from its optional sensor files, named in the summary.
+    std::fs::write(
+        ds.join("robot2/rb0/sensor.yaml"),
+        "sensor_type: range_bearing\nrange_noise_std_m: 0.3\nbearing_noise_std_rad: 0.1\n",
+    )
+    .unwrap();
+    std::fs::write(
+        ds.join("robot2/odom0/sensor.yaml"),
+        "sensor_type: odometry\nv_noise_density: 0.1\nw_noise_density: 0.2\n",
+    )
+    .unwrap();
+    let own = tmp.path().join("own");
+    let summary = ok(&["run", dataset, "--out", own.to_str().unwrap()]);
+    assert!(
+        summary.contains(
+            "noise (robot2): odometry 0.1 m/s/√Hz and 0.2 rad/s/√Hz (odom0/sensor.yaml), \
+             range 0.3 m and bearing 0.1 rad (rb0/sensor.yaml)"
+        ) && summary.contains("noise (robot1): odometry 0.05 m/s/√Hz and 0.1 rad/s/√Hz (default)"),
+        "{summary}"
+    );
+    assert_ne!(
+        std::fs::read(own.join("robot2/covariance.csv")).unwrap(),
+        std::fs::read(a.join("robot2/covariance.csv")).unwrap()
+    );
+    // A bad value in one: one line naming the file and the field, exit 2.
+    std::fs::write(
+        ds.join("robot2/rb0/sensor.yaml"),
+        "sensor_type: range_bearing\nrange_noise_std_m: -1\nbearing_noise_std_rad: 0.1\n",
+    )
+    .unwrap();
+    let refused = nekton(&[
+        "run",
+        dataset,
+        "--out",
+        tmp.path().join("e").to_str().unwrap(),
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        stderr.contains("robot2/rb0/sensor.yaml:2") && stderr.contains("range_noise_std_m"),
+        "{stderr}"
+    );
+    std::fs::remove_file(ds.join("robot2/rb0/sensor.yaml")).unwrap();
+    std::fs::remove_file(ds.join("robot2/odom0/sensor.yaml")).unwrap();
     // Robot readings outside central mode: one line, exit 2.
     let refused = nekton(&[
         "run",

@@ -28,6 +28,10 @@ pub const DEPTH0_DATA: &str = "depth0/data.csv";
 pub const ODOM0_DATA: &str = "odom0/data.csv";
 /// DATASET, per robot: range–bearing readings (format version 3, recorded datasets).
 pub const RB0_DATA: &str = "rb0/data.csv";
+/// DATASET, per robot: the odometry's noise (optional).
+pub const ODOM0_SENSOR: &str = "odom0/sensor.yaml";
+/// DATASET, per robot: the range–bearing sensor's noise (optional).
+pub const RB0_SENSOR: &str = "rb0/sensor.yaml";
 /// DATASET, per robot: true state (EuRoC ground truth).
 pub const GROUNDTRUTH_DATA: &str = "groundtruth/data.csv";
 /// DATASET, per robot: true `T_W_B` at every camera frame.

@@ -87,6 +87,8 @@ pub use types::{
     RESERVED_ROBOT_NAMES, TagId, validate_robot_name,
 };
 pub use yaml::{
-    CameraSensor, DepthSensor, ImuSensor, TRANSFORM_TOL, isometry_from_matrix, read_camera_sensor,
-    read_depth_sensor, read_imu_sensor, write_camera_sensor, write_depth_sensor, write_imu_sensor,
+    CameraSensor, DepthSensor, ImuSensor, OdometrySensor, RangeBearingSensor, TRANSFORM_TOL,
+    isometry_from_matrix, read_camera_sensor, read_depth_sensor, read_imu_sensor,
+    read_odometry_sensor, read_range_bearing_sensor, write_camera_sensor, write_depth_sensor,
+    write_imu_sensor,
 };

@@ -77,6 +77,28 @@ pub struct DepthSensor {
     pub noise_std_m: f64,
 }
 
+/// A planar wheel odometry's `sensor.yaml` (`odom0/`, optional; format version 3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OdometrySensor {
+    /// Free text (`comment:`).
+    pub comment: String,
+    /// White-noise density of the forward velocity, m/s/√Hz (`v_noise_density`).
+    pub v_noise_density: f64,
+    /// White-noise density of the turn rate, rad/s/√Hz (`w_noise_density`).
+    pub w_noise_density: f64,
+}
+
+/// A range–bearing sensor's `sensor.yaml` (`rb0/`, optional; format version 3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeBearingSensor {
+    /// Free text (`comment:`).
+    pub comment: String,
+    /// Standard deviation of a range, metres (`range_noise_std_m`).
+    pub range_noise_std_m: f64,
+    /// Standard deviation of a bearing, radians (`bearing_noise_std_rad`).
+    pub bearing_noise_std_rad: f64,
+}
+
 /// Converts a checked homogeneous matrix to an isometry.
 pub fn isometry_from_matrix(m: &Matrix4<f64>) -> Isometry3<f64> {
     let rotation = Rotation3::from_matrix_unchecked(m.fixed_view::<3, 3>(0, 0).into_owned());
@@ -126,6 +148,26 @@ struct DepthYaml {
     comment: String,
     rate_hz: f64,
     noise_std_m: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OdometryYaml {
+    sensor_type: String,
+    #[serde(default)]
+    comment: String,
+    v_noise_density: f64,
+    w_noise_density: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RangeBearingYaml {
+    sensor_type: String,
+    #[serde(default)]
+    comment: String,
+    range_noise_std_m: f64,
+    bearing_noise_std_rad: f64,
 }
 
 #[derive(Deserialize)]
@@ -204,6 +246,38 @@ pub fn read_depth_sensor(path: impl AsRef<Path>) -> Result<DepthSensor> {
         comment: y.comment,
         rate_hz: y.rate_hz,
         noise_std_m: y.noise_std_m,
+    })
+}
+
+/// Reads an odometry `sensor.yaml` (`sensor_type: odometry`; both densities > 0).
+pub fn read_odometry_sensor(path: impl AsRef<Path>) -> Result<OdometrySensor> {
+    let path = path.as_ref();
+    let text = read_text(path)?;
+    let y: OdometryYaml = parse_yaml(path, &text)?;
+    let doc = Doc { path, text: &text };
+    doc.expect_word("sensor_type", &y.sensor_type, "odometry")?;
+    doc.positive("v_noise_density", y.v_noise_density)?;
+    doc.positive("w_noise_density", y.w_noise_density)?;
+    Ok(OdometrySensor {
+        comment: y.comment,
+        v_noise_density: y.v_noise_density,
+        w_noise_density: y.w_noise_density,
+    })
+}
+
+/// Reads a range–bearing `sensor.yaml` (`sensor_type: range_bearing`; both σ > 0).
+pub fn read_range_bearing_sensor(path: impl AsRef<Path>) -> Result<RangeBearingSensor> {
+    let path = path.as_ref();
+    let text = read_text(path)?;
+    let y: RangeBearingYaml = parse_yaml(path, &text)?;
+    let doc = Doc { path, text: &text };
+    doc.expect_word("sensor_type", &y.sensor_type, "range_bearing")?;
+    doc.positive("range_noise_std_m", y.range_noise_std_m)?;
+    doc.positive("bearing_noise_std_rad", y.bearing_noise_std_rad)?;
+    Ok(RangeBearingSensor {
+        comment: y.comment,
+        range_noise_std_m: y.range_noise_std_m,
+        bearing_noise_std_rad: y.bearing_noise_std_rad,
     })
 }
 

@@ -39,7 +39,8 @@ use crate::team::{HeldMap, TeamFilters, TeamInput, team_line, team_map, team_rec
 /// Frames between readings: one every 0.25 s.
 pub const FRAME_PERIOD_NS: u64 = 250_000_000;
 
-/// The noise values the recorded path assumes: stated, not fitted to the ground truth.
+/// The noise values the recorded path assumes where a robot has no `odom0/sensor.yaml` or
+/// `rb0/sensor.yaml`: stated, not fitted to the ground truth.
 ///
 /// MR.CLAM's odometry is the *commanded* forward and turn rates (README_DATA.md), which the
 /// robots follow with lag and slip: 0.05 m/s/√Hz and 0.1 rad/s/√Hz give σ = 0.16 m and 0.32 rad
@@ -93,6 +94,12 @@ pub struct RecordedRobot {
     robot_rows: Vec<(u64, String, f64, f64)>,
     /// Readings of other robots in all.
     robot_readings: usize,
+    /// Its odometry's noise (`odom0/sensor.yaml`, else [`ODOMETRY_NOISE`]).
+    odometry_noise: OdometryNoise,
+    /// Its range–bearing sensor's (`rb0/sensor.yaml`, else [`RANGE_BEARING_NOISE`]).
+    sensor_noise: RangeBearingNoise,
+    /// Where each came from, for the run summary.
+    noise_source: String,
 }
 
 /// Reads one robot's odometry and readings.
@@ -113,6 +120,36 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
         )));
     };
     let (t0, t1) = (first.t_ns, last.t_ns);
+    let (odometry_noise, odometry_source) =
+        match ds.read_odometry_sensor(robot).map_err(bad_input)? {
+            Some(s) => (
+                OdometryNoise {
+                    v_density: s.v_noise_density,
+                    w_density: s.w_noise_density,
+                },
+                "odom0/sensor.yaml",
+            ),
+            None => (ODOMETRY_NOISE, "default"),
+        };
+    let (sensor_noise, sensor_source) =
+        match ds.read_range_bearing_sensor(robot).map_err(bad_input)? {
+            Some(s) => (
+                RangeBearingNoise {
+                    range_m: s.range_noise_std_m,
+                    bearing_rad: s.bearing_noise_std_rad,
+                },
+                "rb0/sensor.yaml",
+            ),
+            None => (RANGE_BEARING_NOISE, "default"),
+        };
+    let noise_source = format!(
+        "odometry {} m/s/√Hz and {} rad/s/√Hz ({odometry_source}), range {} m and bearing {} rad \
+         ({sensor_source})",
+        odometry_noise.v_density,
+        odometry_noise.w_density,
+        sensor_noise.range_m,
+        sensor_noise.bearing_rad
+    );
     let mut by_time: BTreeMap<u64, Vec<Reading>> = BTreeMap::new();
     let mut robot_readings = 0;
     let mut robot_rows = Vec::new();
@@ -162,6 +199,9 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
         times,
         robot_rows,
         robot_readings,
+        odometry_noise,
+        sensor_noise,
+        noise_source,
     })
 }
 
@@ -216,6 +256,7 @@ const ROBOT_READING_STEP_NS: u64 = 20_000_000;
 /// and own copies before a merge finds them equal), the first by key is its candidate.
 struct RangeBearingAssociator {
     robot: String,
+    noise: RangeBearingNoise,
     method: AssociationKind,
     associations: Vec<AssociationRow>,
     rejected: usize,
@@ -273,7 +314,7 @@ impl RangeBearingAssociator {
                         key: k,
                         range_m: r.range_m,
                         bearing_rad: r.bearing_rad,
-                        noise: RANGE_BEARING_NOISE,
+                        noise: self.noise,
                     }
                     .linearise(&nav, &mean)?;
                     // The reading's Jacobian over [robot, landmarks read].
@@ -495,14 +536,16 @@ impl<'a> RecordedMember<'a> {
                 teamwork.then(|| start_filter(opts, FilterRole::OwnMap)),
                 0.0,
             ),
-            nav_step: Stepper::new(ODOMETRY_NOISE, &robot.odometry, &[], &robot.times),
+            nav_step: Stepper::new(robot.odometry_noise, &robot.odometry, &[], &robot.times),
             own_step: teamwork.then(|| {
-                let mut step = Stepper::new(ODOMETRY_NOISE, &robot.odometry, &[], &robot.times);
+                let mut step =
+                    Stepper::new(robot.odometry_noise, &robot.odometry, &[], &robot.times);
                 step.without_pose_covariance();
                 step
             }),
             assoc: RangeBearingAssociator {
                 robot: robot.name.clone(),
+                noise: robot.sensor_noise,
                 method: opts.association,
                 associations: Vec::new(),
                 rejected: 0,
@@ -545,7 +588,7 @@ impl<'a> RecordedMember<'a> {
         };
         nav_step.step_until(
             nav.as_mut(),
-            &RANGE_BEARING_NOISE,
+            &robot.sensor_noise,
             cfg,
             until_ns,
             &|f| observer.progress(&robot.name, f),
@@ -555,7 +598,7 @@ impl<'a> RecordedMember<'a> {
             let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
             step.step_until(
                 filter.as_mut(),
-                &RANGE_BEARING_NOISE,
+                &robot.sensor_noise,
                 cfg,
                 until_ns,
                 &|_| {},
@@ -608,14 +651,17 @@ pub(crate) fn run_recorded(
             ),
         );
     }
-    run.lines.push(format!(
-        "noise (every robot, stated defaults): odometry {} m/s/√Hz and {} rad/s/√Hz, range {} m, \
-         bearing {} rad",
-        ODOMETRY_NOISE.v_density,
-        ODOMETRY_NOISE.w_density,
-        RANGE_BEARING_NOISE.range_m,
-        RANGE_BEARING_NOISE.bearing_rad
-    ));
+    match robots.first() {
+        Some(first) if robots.iter().all(|r| r.noise_source == first.noise_source) => run
+            .lines
+            .push(format!("noise (every robot): {}", first.noise_source)),
+        _ => {
+            for r in &robots {
+                run.lines
+                    .push(format!("noise ({}): {}", r.name, r.noise_source));
+            }
+        }
+    }
     Ok(run)
 }
 
@@ -771,12 +817,13 @@ fn run_central(
     let mut joint = Ekf::joint(&initial);
     let mut steppers: Vec<Stepper<'_, OdometryNoise>> = robots
         .iter()
-        .map(|r| Stepper::new(ODOMETRY_NOISE, &r.odometry, &[], &r.times))
+        .map(|r| Stepper::new(r.odometry_noise, &r.odometry, &[], &r.times))
         .collect();
     let mut assocs: Vec<RangeBearingAssociator> = robots
         .iter()
         .map(|r| RangeBearingAssociator {
             robot: r.name.clone(),
+            noise: r.sensor_noise,
             method: opts.association,
             associations: Vec::new(),
             rejected: 0,
@@ -822,7 +869,7 @@ fn run_central(
             };
             steppers[k].step_until(
                 &mut joint,
-                &RANGE_BEARING_NOISE,
+                &r.sensor_noise,
                 cfg,
                 until,
                 &|f| observer.progress(&r.name, f),
@@ -836,7 +883,8 @@ fn run_central(
                 key: MapKey(u32::MAX),
                 range_m,
                 bearing_rad,
-                noise: RANGE_BEARING_NOISE,
+                // The reader's sensor.
+                noise: robots[a].sensor_noise,
             };
             match joint.robot_reading(a, b, &m, gate) {
                 RobotReading::Applied(_) => applied += 1,
@@ -998,6 +1046,7 @@ mod tests {
         let mut book = KeyBook::default();
         let mut first = RangeBearingAssociator {
             robot: "r".into(),
+            noise: RANGE_BEARING_NOISE,
             method: AssociationKind::Id,
             associations: Vec::new(),
             rejected: 0,
@@ -1022,6 +1071,7 @@ mod tests {
         }
         let mut assoc = RangeBearingAssociator {
             robot: "r".into(),
+            noise: RANGE_BEARING_NOISE,
             method,
             associations: Vec::new(),
             rejected: 0,

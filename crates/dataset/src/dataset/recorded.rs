@@ -114,6 +114,29 @@ impl DatasetDir {
         read_rows(self.root.join(WORLD_LANDMARKS)).map_err(explain_landmark_kind)
     }
 
+    /// `<robot>/odom0/sensor.yaml`, None when the file is absent (it is optional).
+    pub fn read_odometry_sensor(&self, robot: &str) -> Result<Option<crate::OdometrySensor>> {
+        let path = self.robot_path(robot, ODOM0_SENSOR)?;
+        if path.exists() {
+            crate::read_odometry_sensor(path).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// `<robot>/rb0/sensor.yaml`, None when the file is absent (it is optional).
+    pub fn read_range_bearing_sensor(
+        &self,
+        robot: &str,
+    ) -> Result<Option<crate::RangeBearingSensor>> {
+        let path = self.robot_path(robot, RB0_SENSOR)?;
+        if path.exists() {
+            crate::read_range_bearing_sensor(path).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
     /// `<robot>/odom0/data.csv`.
     pub fn read_odometry(&self, robot: &str) -> Result<Vec<OdometryRow>> {
         self.robot_rows(robot, ODOM0_DATA)

@@ -7,7 +7,7 @@ ifeq ($(XDG_RUNTIME_DIR),)
 export XDG_RUNTIME_DIR := $(shell d=/tmp/nekton-xdg-$$(id -u); mkdir -p $$d && chmod 700 $$d && echo $$d)
 endif
 
-.PHONY: deps build build-full demo demo-rerun test fmt clippy unit
+.PHONY: deps build build-full demo demo-rerun test fmt clippy unit fuzz
 
 deps:
 	@bash scripts/install-deps.sh
@@ -44,3 +44,12 @@ unit:
 	else \
 		$(CARGO) test --workspace --all-features --locked --no-fail-fast; \
 	fi
+
+# Fuzzing on stable Rust: each reader of outside input (crates/dataset/tests/fuzz.rs) for
+# FUZZ_SECONDS seconds, and the packet decoder (crates/merge/src/wire.rs) on FUZZ_CASES random
+# packets. `make test` runs a fixed slice of both.
+FUZZ_SECONDS ?= 60
+FUZZ_CASES ?= 200000
+fuzz: deps
+	NEKTON_FUZZ_SECONDS=$(FUZZ_SECONDS) $(CARGO) test --release -p nekton-dataset --test fuzz -- --nocapture --test-threads 1
+	PROPTEST_CASES=$(FUZZ_CASES) $(CARGO) test --release -p nekton-merge --lib random_bytes_never_panic -- --nocapture

@@ -778,7 +778,10 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
+        // 256 cases in the test suite; `make fuzz` sets PROPTEST_CASES for a longer run.
+        #![proptest_config(ProptestConfig::with_cases(
+            std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(256)
+        ))]
 
         #[test]
         fn round_trip_within_quantisation(p in arb_packet()) {

@@ -10,7 +10,7 @@
 //! for `NEKTON_FUZZ_SECONDS` when that is set (`make fuzz`); it prints its executions.
 
 // Helpers too: a failure is a test failure.
-#![allow(clippy::unwrap_used)]
+#![allow(clippy::unwrap_used, clippy::print_stderr)]
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -46,6 +46,25 @@ pub(crate) fn is_recorded(dataset: &DatasetDir) -> bool {
         })
 }
 
+/// Every landmark's true position: a tag's centre, or a recorded dataset's point.
+pub(crate) fn true_landmark_positions(
+    dataset: &DatasetDir,
+) -> Result<Vec<(LandmarkId, Vector3<f64>)>, EvalError> {
+    Ok(if is_recorded(dataset) {
+        dataset
+            .read_point_landmarks()?
+            .into_iter()
+            .map(|l| (l.landmark, l.position))
+            .collect()
+    } else {
+        dataset
+            .read_landmarks()?
+            .into_iter()
+            .map(|l| (l.landmark, l.world_from_tag.translation.vector))
+            .collect()
+    })
+}
+
 /// A recorded robot's true pose where its estimate starts, at its first odometry sample (the
 /// estimator's map frame is its pose then).
 fn recorded_start(dataset: &DatasetDir, robot: &str) -> Result<Pose, EvalError> {
@@ -552,19 +571,8 @@ fn map_metrics(
     warnings: &mut Vec<String>,
 ) -> Result<MapMetrics, EvalError> {
     let recorded = is_recorded(dataset);
-    let truth: BTreeMap<LandmarkId, Vector3<f64>> = if recorded {
-        dataset
-            .read_point_landmarks()?
-            .into_iter()
-            .map(|l| (l.landmark, l.position))
-            .collect()
-    } else {
-        dataset
-            .read_landmarks()?
-            .into_iter()
-            .map(|l| (l.landmark, l.world_from_tag.translation.vector))
-            .collect()
-    };
+    let truth: BTreeMap<LandmarkId, Vector3<f64>> =
+        true_landmark_positions(dataset)?.into_iter().collect();
     let map = results.read_map_landmarks()?;
     let mut est_matched = Vec::new();
     let mut truth_matched = Vec::new();

@@ -91,19 +91,7 @@ pub(crate) fn write_plots(
     };
     register_font().map_err(|m| fail("*.png", m))?;
     let truth_tags: Vec<(nekton_dataset::LandmarkId, Vector3<f64>)> =
-        if crate::evaluate::is_recorded(dataset) {
-            dataset
-                .read_point_landmarks()?
-                .into_iter()
-                .map(|l| (l.landmark, l.position))
-                .collect()
-        } else {
-            dataset
-                .read_landmarks()?
-                .into_iter()
-                .map(|l| (l.landmark, l.world_from_tag.translation.vector))
-                .collect()
-        };
+        crate::evaluate::true_landmark_positions(dataset)?;
     // Each robot's true path and the tags it saw whole, read once for the team and own plots.
     let mut truths = Vec::new();
     let mut seen_by = Vec::new();

@@ -991,24 +991,11 @@ fn outcome(
     solver: crate::team::SolverCounts,
     frame: &TeamFrame,
 ) -> RecordedOutcome {
+    let (trajectory, covariance) = crate::team::frame_rows(report, frame);
     RecordedOutcome {
         name: r.name.clone(),
-        trajectory: report
-            .frames
-            .iter()
-            .map(|f| TumRow {
-                timestamp: Nanos(f.t_ns),
-                world_from_body: frame.pose(&f.pose).to_isometry(),
-            })
-            .collect(),
-        covariance: report
-            .frames
-            .iter()
-            .map(|f| CovarianceRow {
-                timestamp: Nanos(f.t_ns),
-                covariance: frame.pose_covariance(&f.pose, &f.covariance),
-            })
-            .collect(),
+        trajectory,
+        covariance,
         readings: assoc.associations.len(),
         rejected: assoc.rejected,
         associations: assoc.associations,

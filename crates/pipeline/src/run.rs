@@ -10,9 +10,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
-use nekton_dataset::{
-    DatasetDir, DetectionRow, ResultsManifest, ResultsWriter, RobotFrames, Timing,
-};
+use nekton_dataset::{DatasetDir, DetectionRow, ResultsManifest, ResultsWriter, Timing};
 
 use crate::detection::{detection_rows, run_frontend};
 use crate::error::bad_input;
@@ -140,14 +138,7 @@ fn run_checked(
         };
         robot_frames.insert(
             d.name.clone(),
-            RobotFrames {
-                frames_processed: r.trajectory.len() as u64,
-                frames_total: r.frames_total as u64,
-                solver_failures: r.solver.failures,
-                exact_solves: r.solver.exact_solves,
-                relocalisations: r.solver.relocalisations,
-                sparsification_fallbacks: r.solver.sparsification_fallbacks,
-            },
+            r.solver.robot_frames(r.trajectory.len(), r.frames_total),
         );
         lines.push(format!(
             "{}: {}, {}, {}, {} skipped, {} bridged",
@@ -255,14 +246,7 @@ fn run_recorded(
             .insert(format!("{}/backend", r.name), stage(&r.backend_ms));
         robot_frames.insert(
             r.name.clone(),
-            RobotFrames {
-                frames_processed: r.trajectory.len() as u64,
-                frames_total: r.frames_total as u64,
-                solver_failures: r.solver.failures,
-                exact_solves: r.solver.exact_solves,
-                relocalisations: r.solver.relocalisations,
-                sparsification_fallbacks: r.solver.sparsification_fallbacks,
-            },
+            r.solver.robot_frames(r.trajectory.len(), r.frames_total),
         );
         if r.solver.failures > 0 {
             lines.push(format!(

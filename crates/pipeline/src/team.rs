@@ -530,6 +530,23 @@ pub struct SolverCounts {
 }
 
 impl SolverCounts {
+    /// timing.json's entry for a robot that processed `processed` of `total` frames with
+    /// these counts.
+    pub(crate) fn robot_frames(
+        &self,
+        processed: usize,
+        total: usize,
+    ) -> nekton_dataset::RobotFrames {
+        nekton_dataset::RobotFrames {
+            frames_processed: processed as u64,
+            frames_total: total as u64,
+            solver_failures: self.failures,
+            exact_solves: self.exact_solves,
+            relocalisations: self.relocalisations,
+            sparsification_fallbacks: self.sparsification_fallbacks,
+        }
+    }
+
     /// The counters of `b`.
     pub fn of(b: &dyn Backend) -> Self {
         Self {
@@ -589,23 +606,10 @@ pub(crate) fn robot_outcome(
             solver.sparsification_fallbacks
         ));
     }
+    let (trajectory, covariance) = frame_rows(report, frame);
     RobotOutcome {
-        trajectory: report
-            .frames
-            .iter()
-            .map(|f| TumRow {
-                timestamp: Nanos(f.t_ns),
-                world_from_body: frame.pose(&f.pose).to_isometry(),
-            })
-            .collect(),
-        covariance: report
-            .frames
-            .iter()
-            .map(|f| CovarianceRow {
-                timestamp: Nanos(f.t_ns),
-                covariance: frame.pose_covariance(&f.pose, &f.covariance),
-            })
-            .collect(),
+        trajectory,
+        covariance,
         detections: std::mem::take(&mut assoc.detections),
         associations: std::mem::take(&mut assoc.associations),
         predictions: assoc.predictions.take(),
@@ -633,6 +637,31 @@ pub(crate) fn robot_outcome(
         frames_total: report.frames_total,
         stopped_early: report.stopped_early,
     }
+}
+
+/// trajectory.tum's and covariance.csv's rows of a run's frames, expressed in `frame` (the
+/// robot's team frame: poses moved, covariances rotated and the frame's uncertainty added).
+pub(crate) fn frame_rows(
+    report: &nekton_seif::pipeline::RunReport,
+    frame: &TeamFrame,
+) -> (Vec<TumRow>, Vec<CovarianceRow>) {
+    let trajectory = report
+        .frames
+        .iter()
+        .map(|f| TumRow {
+            timestamp: Nanos(f.t_ns),
+            world_from_body: frame.pose(&f.pose).to_isometry(),
+        })
+        .collect();
+    let covariance = report
+        .frames
+        .iter()
+        .map(|f| CovarianceRow {
+            timestamp: Nanos(f.t_ns),
+            covariance: frame.pose_covariance(&f.pose, &f.covariance),
+        })
+        .collect();
+    (trajectory, covariance)
 }
 
 /// A robot's navigation stepper, stopping at `deadline`.

@@ -6,7 +6,8 @@
 //! Seeds: the MR.CLAM excerpt (tests/data/mrclam6-120s) imported into a dataset (odometry,
 //! range–bearing, TUM truth, point landmarks, links, manifest), the excerpt's own `.dat` files
 //! (the importer), and the sensor YAMLs, merges.jsonl, comm.jsonl and timing.json this crate
-//! writes. Each target runs `NEKTON_FUZZ_CASES` cases (default 64: the test suite's slice), or
+//! writes, and the repository's scenario files (whose errors the CLI prefixes with the path).
+//! Each target runs `NEKTON_FUZZ_CASES` cases (default 64: the test suite's slice), or
 //! for `NEKTON_FUZZ_SECONDS` when that is set (`make fuzz`); it prints its executions.
 
 // Helpers too: a failure is a test failure.
@@ -84,6 +85,19 @@ fn apply(seed: &[u8], edits: &[Edit]) -> Vec<u8> {
 /// Runs `check` on mutations of `seed` written to `path`, for the configured cases or time;
 /// returns the executions.
 fn fuzz(name: &str, seed: &[u8], path: &Path, check: &dyn Fn(&Path) -> Result<()>) -> u64 {
+    fuzz_with(name, seed, path, true, &|p| {
+        check(p).map_err(|e| e.to_string())
+    })
+}
+
+/// [`fuzz`] for any reader whose error displays: one line, naming the file when `names_file`.
+fn fuzz_with(
+    name: &str,
+    seed: &[u8],
+    path: &Path,
+    names_file: bool,
+    check: &dyn Fn(&Path) -> std::result::Result<(), String>,
+) -> u64 {
     let seconds: Option<f64> = std::env::var("NEKTON_FUZZ_SECONDS")
         .ok()
         .and_then(|s| s.parse().ok());
@@ -109,9 +123,8 @@ fn fuzz(name: &str, seed: &[u8], path: &Path, check: &dyn Fn(&Path) -> Result<()
         let result = runner.run(&prop::collection::vec(edit(), 1..8), |edits| {
             executions.set(executions.get() + 1);
             fs::write(path, apply(seed, &edits)).unwrap();
-            if let Err(e) = check(path) {
-                let msg = e.to_string();
-                if msg.contains('\n') || !msg.contains(&file) {
+            if let Err(msg) = check(path) {
+                if msg.contains('\n') || (names_file && !msg.contains(&file)) {
                     return Err(TestCaseError::fail(format!(
                         "{name}: the error is not one line naming {file}: {msg:?}"
                     )));
@@ -335,5 +348,25 @@ fn the_mrclam_importer_survives_mutated_dat_files() {
             },
         );
         fs::write(src.join(file), &seed).unwrap();
+    }
+}
+
+#[test]
+fn scenario_toml_survives_mutation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenarios = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
+    for name in ["demo.toml", "four-auvs-reuse.toml"] {
+        let seed = fs::read(scenarios.join(name)).unwrap();
+        fuzz_with(
+            &format!("scenario {name}"),
+            &seed,
+            &tmp.path().join(name),
+            false,
+            &|p| {
+                nekton_scenario::Scenario::load(p)
+                    .map(drop)
+                    .map_err(|e| e.to_string())
+            },
+        );
     }
 }

@@ -608,6 +608,16 @@ mod tests {
     }
 
     #[test]
+    fn a_count_beyond_the_bytes_is_truncated_before_anything_is_decoded() {
+        let mut bytes = encode(&packet(1)).unwrap();
+        bytes[HEADER_ONLY - 1] = u8::MAX;
+        assert!(matches!(
+            decode(&bytes),
+            Err(WireError::Truncated { have, need }) if have == bytes.len() && need == encoded_len(255)
+        ));
+    }
+
+    #[test]
     fn decode_errors() {
         let bytes = encode(&packet(2)).unwrap();
         for len in 0..bytes.len() {
@@ -813,7 +823,11 @@ mod tests {
                 b[0] = MAGIC;
                 b[1] = FORMAT_VERSION;
             }
-            let _ = decode(&b);
+            // What decodes holds no more entries than its bytes carry: the count field cannot
+            // make the decoder allocate beyond the packet's size.
+            if let Ok(p) = decode(&b) {
+                prop_assert_eq!(encoded_len(p.landmarks.len()), b.len());
+            }
         }
 
         #[test]

@@ -123,12 +123,12 @@ fn fuzz_with(
         let result = runner.run(&prop::collection::vec(edit(), 1..8), |edits| {
             executions.set(executions.get() + 1);
             fs::write(path, apply(seed, &edits)).unwrap();
-            if let Err(msg) = check(path) {
-                if msg.contains('\n') || (names_file && !msg.contains(&file)) {
-                    return Err(TestCaseError::fail(format!(
-                        "{name}: the error is not one line naming {file}: {msg:?}"
-                    )));
-                }
+            if let Err(msg) = check(path)
+                && (msg.contains('\n') || (names_file && !msg.contains(&file)))
+            {
+                return Err(TestCaseError::fail(format!(
+                    "{name}: the error is not one line naming {file}: {msg:?}"
+                )));
             }
             Ok(())
         });

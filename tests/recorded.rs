@@ -126,6 +126,12 @@ fn the_mrclam_excerpt_runs_in_every_mode_and_slam_beats_dead_reckoning() {
         max_anees(&decentral)
     );
     assert!(f(&decentral["comm"]["bytes_sent"]) > 0.0);
+    // Its report draws the planar NEES against its own bounds (3 DOF, not the 6 of a pose).
+    let report = std::fs::read_to_string(tmp.path().join("decentral-report/report.md")).unwrap();
+    assert!(
+        report.contains("the planar pose (x, y, yaw: 3 DOF)") && report.contains("0.22 to 9.35"),
+        "{report}"
+    );
 
     // Central (one joint EKF, known starts): measured 0.29 m jointly, map 0.06 m, pose ANEES
     // 0.6–11.3.

@@ -179,17 +179,21 @@ pub(crate) fn write_plots(
         let file = format!("nees_{}.png", slug(robot));
         let title = format!("{robot}: pose consistency (NEES) over time");
         if nees_over_time(&dir.join(&file), &title, robot, runs).map_err(|e| fail(&file, e))? {
+            let (dof, [b0, b1]) = pose_nees_dof(robot, runs);
+            let what = if dof == 6 {
+                "the 6-DOF pose".to_owned()
+            } else {
+                format!("the planar pose (x, y, yaw: {dof} DOF)")
+            };
             plots.push(Plot {
                 file,
                 title,
                 caption: format!(
-                    "Normalised estimation error squared of the 6-DOF pose at every frame (log scale): the \
+                    "Normalised estimation error squared of {what} at every frame (log scale): the \
                      squared error weighted by the inverse of the covariance the filter reported. A consistent \
                      filter stays mostly inside the grey band (95% per-frame χ² bounds, {b0:.2} to {b1:.2}) \
-                     around 6; values far above mean the filter is overconfident (its covariance is too small). \
+                     around {dof}; values far above mean the filter is overconfident (its covariance is too small). \
                      The legend gives the mean (ANEES) and the share of frames inside the band.",
-                    b0 = POSE_FRAME_BOUNDS_95[0],
-                    b1 = POSE_FRAME_BOUNDS_95[1],
                 ),
             });
         }
@@ -626,6 +630,14 @@ fn ate_over_time(
     Ok(true)
 }
 
+/// The degrees of freedom of `robot`'s pose NEES and their per-frame 95 % bounds, as its
+/// metrics state them (6 for a pose in 3-D, 3 for a planar one), 6 when no run has them.
+fn pose_nees_dof(robot: &str, runs: &[(String, Metrics)]) -> (usize, [f64; 2]) {
+    runs.iter()
+        .find_map(|(_, m)| m.robots.get(robot)?.pose_nees.as_ref())
+        .map_or((6, POSE_FRAME_BOUNDS_95), |n| (n.dof, n.single_bounds_95))
+}
+
 fn nees_over_time(
     path: &Path,
     title: &str,
@@ -666,7 +678,7 @@ fn nees_over_time(
         .y_label_formatter(&|v| format!("{v}"))
         .draw()
         .map_err(pe)?;
-    let [b0, b1] = POSE_FRAME_BOUNDS_95;
+    let (dof, [b0, b1]) = pose_nees_dof(robot, runs);
     chart
         .draw_series(std::iter::once(Rectangle::new(
             [(t0, b0), (t1, b1)],
@@ -674,7 +686,7 @@ fn nees_over_time(
         )))
         .map_err(pe)?
         .label(format!(
-            "95% per-frame bounds ({b0:.2} to {b1:.2}, χ², 6 DOF)"
+            "95% per-frame bounds ({b0:.2} to {b1:.2}, χ², {dof} DOF)"
         ))
         .legend(|(x, y)| {
             Rectangle::new(
@@ -684,13 +696,13 @@ fn nees_over_time(
         });
     chart
         .draw_series(DashedLineSeries::new(
-            [(t0, 6.0), (t1, 6.0)],
+            [(t0, dof as f64), (t1, dof as f64)],
             8,
             5,
             GREY.stroke_width(2),
         ))
         .map_err(pe)?
-        .label("expected mean (6)")
+        .label(format!("expected mean ({dof})"))
         .legend(legend_line(GREY, true));
     for (i, label, m) in &series {
         let s = &m.series[robot];

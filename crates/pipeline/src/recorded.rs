@@ -94,6 +94,8 @@ pub struct RecordedRobot {
     robot_rows: Vec<(u64, String, f64, f64)>,
     /// Readings of other robots in all.
     robot_readings: usize,
+    /// Landmark readings outside its odometry's time span (not used).
+    outside: usize,
     /// Its odometry's noise (`odom0/sensor.yaml`, else [`ODOMETRY_NOISE`]).
     odometry_noise: OdometryNoise,
     /// Its range–bearing sensor's (`rb0/sensor.yaml`, else [`RANGE_BEARING_NOISE`]).
@@ -153,6 +155,7 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
     let mut by_time: BTreeMap<u64, Vec<Reading>> = BTreeMap::new();
     let mut robot_readings = 0;
     let mut robot_rows = Vec::new();
+    let mut outside = 0;
     let mut index: (u64, u32) = (u64::MAX, 0);
     for row in ds.read_range_bearing(robot).map_err(bad_input)? {
         let t = row.timestamp.0;
@@ -176,6 +179,8 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
                         range_m: row.range_m,
                         bearing_rad: row.bearing_rad,
                     });
+                } else {
+                    outside += 1;
                 }
             }
         }
@@ -185,7 +190,8 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
         .take_while(|t| *t <= t1)
         .filter(|t| *t > t0)
         .collect();
-    times.extend(by_time.keys().copied().filter(|t| *t > t0));
+    // Every reading time is a frame (one at the first odometry sample too).
+    times.extend(by_time.keys().copied());
     times.sort_unstable();
     times.dedup();
     let frames = times
@@ -199,6 +205,7 @@ fn load(ds: &DatasetDir, robot: &str) -> anyhow::Result<RecordedRobot> {
         times,
         robot_rows,
         robot_readings,
+        outside,
         odometry_noise,
         sensor_noise,
         noise_source,
@@ -638,19 +645,25 @@ pub(crate) fn run_recorded(
     } else {
         run_team(ds, &robots, opts, &cfg, observer)?
     };
-    for o in &run.robots {
-        run.lines.insert(
-            0,
+    let mut lines: Vec<String> = run
+        .robots
+        .iter()
+        .zip(&robots)
+        .map(|(o, r)| {
             format!(
-                "{}: {}, {} landmark readings ({} rejected), {} readings of robots",
+                "{}: {}, {} landmark readings ({} rejected, {} outside the odometry not used), {} \
+                 readings of robots",
                 o.name,
                 crate::text::count(o.trajectory.len(), "frame"),
                 o.readings,
                 o.rejected,
+                r.outside,
                 o.robot_readings,
-            ),
-        );
-    }
+            )
+        })
+        .collect();
+    lines.append(&mut run.lines);
+    run.lines = lines;
     match robots.first() {
         Some(first) if robots.iter().all(|r| r.noise_source == first.noise_source) => run
             .lines

@@ -540,6 +540,15 @@ enum BenchWhat {
         #[arg(long)]
         out: PathBuf,
     },
+    /// A recorded dataset (nekton import mrclam) in every mode against dead reckoning and
+    /// central in the same run: wall time, real-time factor, filter time per frame, accuracy.
+    Recorded {
+        /// The recorded dataset.
+        dataset: PathBuf,
+        /// Where to write the JSON.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The whole pipeline (labels, JCBB) per back-end as the map grows: frame time by map
     /// size, real-time factor, peak memory; the dense EKF under a time budget.
     Pipeline {
@@ -680,6 +689,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let s = load_scenario(&scenario)?;
             let report = crate::bench::bench_merge(&s, &out)?;
+            let text = serde_json::to_string_pretty(&report["ratios"])?;
+            writeln!(std::io::stdout(), "{}\n{text}", out.display())
+                .context("writing to stdout")?;
+            Ok(())
+        }
+        Command::Bench {
+            what: BenchWhat::Recorded { dataset, out },
+        } => {
+            let report = crate::bench::bench_recorded(&dataset, &out)?;
             let text = serde_json::to_string_pretty(&report["ratios"])?;
             writeln!(std::io::stdout(), "{}\n{text}", out.display())
                 .context("writing to stdout")?;

@@ -339,3 +339,56 @@ fn bench_pipeline_bad_input_exits_2() {
         );
     }
 }
+
+#[test]
+fn bench_recorded_compares_every_mode_on_the_mrclam_excerpt() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("mrclam6");
+    common::ok(&[
+        "import",
+        "mrclam",
+        "tests/data/mrclam6-120s",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    let j = bench(&["recorded", ds.to_str().unwrap()]);
+    assert_eq!(j["bench"], "recorded");
+    assert_eq!(j["robots"], 5);
+    assert_eq!(j["rows"].as_array().unwrap().len(), 7);
+    for name in [
+        "dead_reckoning",
+        "alone_seif",
+        "decentral_seif",
+        "decentral_eseif",
+        "decentral_ekf",
+        "central",
+        "central_robot_readings",
+    ] {
+        let row = rows_named(&j, name);
+        assert!(
+            positive(&row["wall_s"]) && positive(&row["realtime_factor"]),
+            "{row}"
+        );
+        assert!(positive(&row["robot_ate_mean_m"]), "{row}");
+    }
+    assert_eq!(rows_named(&j, "decentral_seif")["merge_precision"], 1.0);
+    // The accuracy ratios are deterministic (the excerpt, measured: 1.52, 0.57, 0.68); the
+    // real-time factor is a measurement, only required to be there.
+    let r = &j["ratios"];
+    assert!(
+        r["decentral_over_central_joint_ate"].as_f64().unwrap() < 2.0,
+        "{r}"
+    );
+    assert!(
+        r["central_over_dead_reckoning_joint_ate"].as_f64().unwrap() < 0.7,
+        "{r}"
+    );
+    assert!(
+        r["robot_readings_over_central_joint_ate"].as_f64().unwrap() < 0.8,
+        "{r}"
+    );
+    assert!(positive(&r["slowest_realtime_factor"]), "{r}");
+    // An image dataset is refused.
+    let o = nekton(&["bench", "recorded", "datasets", "--out", "x.json"]);
+    assert!(!o.status.success());
+}

@@ -17,11 +17,13 @@ use serde_json::{Value, json};
 mod frontend;
 mod merge;
 mod pipeline;
+mod recorded;
 mod render;
 
 pub(crate) use frontend::bench_frontend;
 pub(crate) use merge::bench_merge;
 pub(crate) use pipeline::{DEFAULT_EKF_BUDGET_S, PipelineBench, bench_pipeline, summary_table};
+pub(crate) use recorded::bench_recorded;
 pub(crate) use render::bench_render;
 
 /// Landmarks in view of the benchmark camera (a 5 × 4 grid under it).

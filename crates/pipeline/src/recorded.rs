@@ -1,15 +1,21 @@
 //! `nekton run` on a recorded dataset (format 3: `odom0/` wheel odometry and `rb0/`
 //! range–bearing readings of point landmarks, as `nekton import mrclam` writes): each robot's
 //! odometry through the planar motion model and its readings through the range–bearing model,
-//! into the same estimators (SEIF, ESEIF, EKF) that the image path drives, and the same
-//! RESULTS/ files.
+//! into the same estimators (SEIF, ESEIF, EKF), association methods, team and merging that the
+//! image path drives, and the same RESULTS/ files.
 //!
 //! A frame is each time a robot has readings, and every [`FRAME_PERIOD_NS`] between them (so the
-//! trajectory has poses where the robot sees nothing). Readings of other robots are counted
-//! and not used (robot-to-robot factors are not built yet). Modes: `alone` (each robot its own
-//! map, from its own start), `dead-reckoning` (odometry only: the baseline), and `central`
-//! (one joint EKF over every robot and one map, robots started at their true initial poses
-//! relative to the first robot's, as the image path's central reference is).
+//! trajectory has poses where the robot sees nothing). Modes:
+//! - `alone`: each robot its own map, from its own start;
+//! - `dead-reckoning`: odometry only, the baseline;
+//! - `decentral`: each robot its own filters, map summaries exchanged over `comm/links.csv` and
+//!   merged by [`nekton_merge::team::Team`];
+//! - `central`: one joint EKF over every robot and one map, robots started at their true initial
+//!   poses relative to the first robot's (as the image path's central reference is); with
+//!   `--robot-readings` the robots' readings of each other are joint factors
+//!   ([`Ekf::robot_reading`]). Otherwise readings of other robots are counted and not used.
+
+use std::collections::BTreeMap;
 
 use anyhow::anyhow;
 use nalgebra::{DMatrix, Vector3};
@@ -18,6 +24,8 @@ use nekton_dataset::{
     Nanos, Stream, Subject, TagId, TumRow,
 };
 use nekton_geom::{MapKey, Pose};
+use nekton_merge::RobotIndex;
+use nekton_merge::team::{Member, Team, TeamFrame};
 use nekton_seif::ekf::RobotReading;
 use nekton_seif::model::{
     LandmarkMeasurement, Linearised, OdometryNoise, OdometryReading, RangeBearing,
@@ -25,10 +33,6 @@ use nekton_seif::model::{
 };
 use nekton_seif::pipeline::{PipelineConfig, PointObservation, Stepper};
 use nekton_seif::{Backend, Ekf, MeasurementNoise, NavState};
-use std::collections::BTreeMap;
-
-use nekton_merge::RobotIndex;
-use nekton_merge::team::{Member, Team, TeamFrame};
 
 use crate::association::{FilterRole, KeyBook, filter_at};
 use crate::error::bad_input;

@@ -25,7 +25,7 @@ use nekton_dataset::{
 };
 use nekton_geom::{MapKey, Pose};
 use nekton_merge::RobotIndex;
-use nekton_merge::team::{Member, Team, TeamFrame};
+use nekton_merge::team::{Team, TeamFrame};
 use nekton_seif::ekf::RobotReading;
 use nekton_seif::model::{
     LandmarkMeasurement, Linearised, OdometryNoise, OdometryReading, RangeBearing,
@@ -38,7 +38,7 @@ use crate::association::{FilterRole, KeyBook, filter_at};
 use crate::error::bad_input;
 use crate::observer::Observer;
 use crate::options::*;
-use crate::team::{HeldMap, TeamFilters, TeamInput, team_line, team_map, team_records};
+use crate::team::{TeamFilters, TeamInput, final_team_map, run_slots, team_line, team_records};
 
 /// Frames between readings: one every 0.25 s.
 pub const FRAME_PERIOD_NS: u64 = 250_000_000;
@@ -725,35 +725,24 @@ fn run_team(
     };
     let names: Vec<String> = robots.iter().map(|r| r.name.clone()).collect();
     let mut team = Team::new(robots.len(), input.config);
-    let mut team_ms = Vec::new();
-    if let Some(topology) = &input.topology {
-        for slot in &topology.slots {
-            advance(&mut members, slot.t_ns);
-            let start = std::time::Instant::now();
-            let mut dyns: Vec<&mut dyn Member> = members
-                .iter_mut()
-                .map(|m| &mut m.filters as &mut dyn Member)
-                .collect();
-            team.slot(slot, &mut dyns);
-            team_ms.push(start.elapsed().as_secs_f64() * 1e3);
-        }
-    }
-    advance(&mut members, u64::MAX);
+    let team_ms = run_slots(
+        &mut team,
+        input.topology.as_ref(),
+        &mut members,
+        None,
+        &mut |members, t| advance(members, t),
+        |m| &mut m.filters,
+    );
     for r in robots {
         observer.done(&r.name);
     }
     let frames = team.frames();
-    let held: Vec<HeldMap> = team
-        .robots()
-        .zip(&mut members)
-        .map(|(me, m)| {
-            Ok(HeldMap {
-                me,
-                landmarks: m.filters.held_landmarks()?,
-            })
-        })
-        .collect::<crate::Result<_>>()?;
-    let (map, _) = team_map(&names, &frames, &team.equivalences(), &held);
+    let (map, _) = final_team_map(
+        &names,
+        &team,
+        &frames,
+        members.iter_mut().map(|m| &mut m.filters),
+    )?;
     let outcomes = members
         .into_iter()
         .zip(&frames)

@@ -692,6 +692,59 @@ pub(crate) struct HeldMap {
     pub(crate) landmarks: Vec<HeldLandmark>,
 }
 
+/// Drives a team over its link slots: every robot advanced to each slot (`advance`), then the
+/// slot's exchange among their filters (`filters`), until `deadline` (no slot after it); then
+/// every robot to the end. Returns each slot's exchange time, ms. Without a topology (alone)
+/// the robots only run to the end.
+pub(crate) fn run_slots<R>(
+    team: &mut Team,
+    topology: Option<&Topology>,
+    runs: &mut Vec<R>,
+    deadline: Option<Instant>,
+    advance: &mut dyn FnMut(&mut Vec<R>, u64),
+    filters: fn(&mut R) -> &mut TeamFilters,
+) -> Vec<f64> {
+    let mut team_ms = Vec::new();
+    if let Some(topology) = topology {
+        for slot in &topology.slots {
+            advance(runs, slot.t_ns);
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                break;
+            }
+            let start = Instant::now();
+            let mut members: Vec<&mut dyn Member> = runs
+                .iter_mut()
+                .map(|r| filters(r) as &mut dyn Member)
+                .collect();
+            team.slot(slot, &mut members);
+            team_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    advance(runs, u64::MAX);
+    team_ms
+}
+
+/// The team map at the end of a run ([`team_map`] over every member's held landmarks, in
+/// robot order) and the rows each robot wrote.
+pub(crate) fn final_team_map<'f>(
+    names: &[String],
+    team: &Team,
+    frames: &[TeamFrame],
+    filters: impl Iterator<Item = &'f mut TeamFilters>,
+) -> crate::Result<(Vec<MapLandmarkRow>, Vec<usize>)> {
+    let held: Vec<HeldMap> = team
+        .robots()
+        .zip(filters)
+        .map(|(me, f)| {
+            Ok(HeldMap {
+                me,
+                landmarks: f.held_landmarks()?,
+            })
+        })
+        .collect::<crate::Result<_>>()?;
+    Ok(team_map(names, frames, &team.equivalences(), &held))
+}
+
 /// The team map (map/landmarks.csv): every robot's landmarks in its team's frame (`frames`,
 /// [`Team::frames`], the frame's uncertainty added to their variances), one row per physical tag per team (landmarks found equal, `equivalences`,
 /// written once, by the first robot that holds one), a robot's imports only where it also
@@ -839,40 +892,26 @@ pub fn run_team(
     };
     let names: Vec<String> = data.iter().map(|d| d.name.clone()).collect();
     let mut team = Team::new(data.len(), input.config);
-    let mut team_ms = Vec::new();
-    if let Some(topology) = &input.topology {
-        for slot in &topology.slots {
-            advance(&mut runs, &mut guided, slot.t_ns);
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                break;
-            }
-            let start = Instant::now();
-            let mut members: Vec<&mut dyn Member> = runs
-                .iter_mut()
-                .map(|r| &mut r.filters as &mut dyn Member)
-                .collect();
-            team.slot(slot, &mut members);
-            team_ms.push(start.elapsed().as_secs_f64() * 1e3);
-        }
-    }
-    advance(&mut runs, &mut guided, u64::MAX);
+    let team_ms = run_slots(
+        &mut team,
+        input.topology.as_ref(),
+        &mut runs,
+        deadline,
+        &mut |runs, t| advance(runs, &mut guided, t),
+        |r| &mut r.filters,
+    );
     for d in data {
         observer.done(&d.name);
     }
 
     // Each robot's team frame.
     let frames = team.frames();
-    let held: Vec<HeldMap> = team
-        .robots()
-        .zip(&mut runs)
-        .map(|(me, r)| {
-            Ok(HeldMap {
-                me,
-                landmarks: r.filters.held_landmarks()?,
-            })
-        })
-        .collect::<crate::Result<_>>()?;
-    let (map, written) = team_map(&names, &frames, &team.equivalences(), &held);
+    let (map, written) = final_team_map(
+        &names,
+        &team,
+        &frames,
+        runs.iter_mut().map(|r| &mut r.filters),
+    )?;
     let mut outcomes = Vec::new();
     for (me, mut r) in team.robots().zip(runs) {
         let i = me.get();

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
-use nekton_dataset::{DatasetDir, ResultsDir};
+use nekton_dataset::ResultsDir;
 use nekton_scenario::Scenario;
 use serde_json::{Value, json};
 
@@ -83,18 +83,7 @@ fn measure(
     results: &Path,
     duration_s: f64,
 ) -> anyhow::Result<Value> {
-    nekton_pipeline::run(
-        dataset,
-        results,
-        &options(method),
-        true,
-        &crate::progress::Terminal::default(),
-    )?;
-    let ds = DatasetDir::open(dataset)?;
-    let res = ResultsDir::open(results)?;
-    let metrics = serde_json::to_value(
-        nekton_eval::evaluate(&ds, &res).with_context(|| format!("evaluating {name}"))?,
-    )?;
+    let (metrics, ds, res) = super::run_and_evaluate(name, &options(method), dataset, results)?;
     let robots = ds.robots().len().max(1) as f64;
     let comm = res.read_comm()?;
     let bytes: u64 = comm.iter().map(|c| c.bytes).sum();

@@ -41,6 +41,33 @@ pub(crate) fn machine() -> Value {
     })
 }
 
+/// `nekton run` of `dataset` into `results` with `opts`, then `nekton eval`'s metrics of it
+/// (as JSON) with the dataset and results directories: one measured row of a bench.
+pub(crate) fn run_and_evaluate(
+    name: &str,
+    opts: &nekton_pipeline::RunOptions,
+    dataset: &Path,
+    results: &Path,
+) -> anyhow::Result<(
+    Value,
+    nekton_dataset::DatasetDir,
+    nekton_dataset::ResultsDir,
+)> {
+    nekton_pipeline::run(
+        dataset,
+        results,
+        opts,
+        true,
+        &crate::progress::Terminal::default(),
+    )?;
+    let ds = nekton_dataset::DatasetDir::open(dataset)?;
+    let res = nekton_dataset::ResultsDir::open(results)?;
+    let metrics = serde_json::to_value(
+        nekton_eval::evaluate(&ds, &res).with_context(|| format!("evaluating {name}"))?,
+    )?;
+    Ok((metrics, ds, res))
+}
+
 // q is in [0, 1], so the rounded rank is in 0..sorted.len(): nothing truncates.
 #[allow(clippy::cast_possible_truncation)]
 pub(crate) fn quantile(sorted: &[f64], q: f64) -> f64 {

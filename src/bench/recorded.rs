@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
-use nekton_dataset::{DatasetDir, ResultsDir};
+use nekton_dataset::DatasetDir;
 use nekton_pipeline::{BackendKind, ModeKind, RunOptions};
 use serde_json::{Value, json};
 
@@ -67,18 +67,7 @@ fn measure(
     results: &Path,
     duration_s: f64,
 ) -> anyhow::Result<Value> {
-    nekton_pipeline::run(
-        dataset,
-        results,
-        opts,
-        true,
-        &crate::progress::Terminal::default(),
-    )?;
-    let ds = DatasetDir::open(dataset)?;
-    let res = ResultsDir::open(results)?;
-    let metrics = serde_json::to_value(
-        nekton_eval::evaluate(&ds, &res).with_context(|| format!("evaluating {name}"))?,
-    )?;
+    let (metrics, _, res) = super::run_and_evaluate(name, opts, dataset, results)?;
     let timing = res.read_timing()?;
     let wall_s = timing.run.as_ref().map_or(f64::NAN, |r| r.wall_s);
     // The slowest robot's per-frame filter time.
@@ -123,7 +112,7 @@ fn measure(
 /// afterwards) and writes the JSON to `out`.
 pub(crate) fn bench_recorded(dataset: &Path, out: &Path) -> anyhow::Result<Value> {
     let ds = DatasetDir::open(dataset)?;
-    if !nekton_pipeline::recorded::is_recorded(&ds) {
+    if !ds.is_recorded() {
         anyhow::bail!(
             "{}: bench recorded needs a recorded dataset (odom0/, rb0/: nekton import mrclam)",
             dataset.display()

@@ -147,9 +147,20 @@ impl DatasetDir {
     /// `<robot>/depth0/sensor.yaml`, `None` when the dataset has none (the file is optional;
     /// one that exists and does not parse is an error).
     pub fn read_depth_sensor(&self, robot: &str) -> Result<Option<DepthSensor>> {
-        let path = self.robot_path(robot, DEPTH0_SENSOR)?;
+        self.optional_sensor(robot, DEPTH0_SENSOR, read_depth_sensor)
+    }
+
+    /// An optional per-robot `sensor.yaml` (`file`, a layout constant) read by `read`: `None`
+    /// when absent, an error when it exists and does not parse.
+    pub(crate) fn optional_sensor<T>(
+        &self,
+        robot: &str,
+        file: &str,
+        read: fn(PathBuf) -> Result<T>,
+    ) -> Result<Option<T>> {
+        let path = self.robot_path(robot, file)?;
         if path.exists() {
-            read_depth_sensor(path).map(Some)
+            read(path).map(Some)
         } else {
             Ok(None)
         }

@@ -33,24 +33,11 @@ const RECORDED_TRUTH_GAP: Nanos = Nanos(100_000_000);
 /// The pose error's planar components, `[δx, δy, δψ]` of `[δp, δθ]`.
 const PLANAR_POSE: [usize; 3] = [0, 1, 5];
 
-/// Whether the dataset is a recorded one (every robot has `odom0/` and `rb0/`, no camera):
-/// planar poses (NEES over x, y, yaw), point landmarks (NEES over x, y), readings labelled by
-/// their subject.
-pub(crate) fn is_recorded(dataset: &DatasetDir) -> bool {
-    use nekton_dataset::Stream;
-    !dataset.robots().is_empty()
-        && dataset.robots().iter().all(|r| {
-            dataset.has_stream(r, Stream::Odom0)
-                && dataset.has_stream(r, Stream::Rb0)
-                && !dataset.has_stream(r, Stream::Cam0)
-        })
-}
-
 /// Every landmark's true position: a tag's centre, or a recorded dataset's point.
 pub(crate) fn true_landmark_positions(
     dataset: &DatasetDir,
 ) -> Result<Vec<(LandmarkId, Vector3<f64>)>, EvalError> {
-    Ok(if is_recorded(dataset) {
+    Ok(if dataset.is_recorded() {
         dataset
             .read_point_landmarks()?
             .into_iter()
@@ -218,7 +205,7 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
     let merges = results.read_merges()?;
     let frame_of = team_frames(&robots, &merges);
     let mut world_from_start: BTreeMap<String, Pose> = BTreeMap::new();
-    let recorded = is_recorded(dataset);
+    let recorded = dataset.is_recorded();
     for robot in &robots {
         let start = if recorded {
             recorded_start(dataset, robot)?
@@ -570,7 +557,7 @@ fn map_metrics(
     world_from_map_of: &dyn Fn(&str) -> Pose,
     warnings: &mut Vec<String>,
 ) -> Result<MapMetrics, EvalError> {
-    let recorded = is_recorded(dataset);
+    let recorded = dataset.is_recorded();
     let truth: BTreeMap<LandmarkId, Vector3<f64>> =
         true_landmark_positions(dataset)?.into_iter().collect();
     let map = results.read_map_landmarks()?;

@@ -254,7 +254,7 @@ fn seen_whole(
     dataset: &DatasetDir,
     robot: &str,
 ) -> Result<BTreeSet<nekton_dataset::LandmarkId>, EvalError> {
-    if crate::evaluate::is_recorded(dataset) {
+    if dataset.is_recorded() {
         return Ok(dataset
             .read_range_bearing(robot)?
             .into_iter()

@@ -21,8 +21,9 @@ use anyhow::anyhow;
 use nalgebra::{DMatrix, Vector3};
 use nekton_dataset::{
     AssociationRow, AssociationTarget, CovarianceRow, DatasetDir, LandmarkKey, MapLandmarkRow,
-    Nanos, Stream, Subject, TagId, TumRow,
+    Nanos, Subject, TagId, TumRow,
 };
+use nekton_eval::frames::world_from_map;
 use nekton_geom::{MapKey, Pose};
 use nekton_merge::RobotIndex;
 use nekton_merge::team::{Team, TeamFrame};
@@ -64,16 +65,6 @@ pub const RANGE_BEARING_NOISE: RangeBearingNoise = RangeBearingNoise {
 
 /// χ²₂ at 99 %: the individual gate of a reading against its landmark (`nn`, `jcbb`).
 pub const CHI2_2DOF_99: f64 = nekton_geom::chi2::CHI2_2DOF_99;
-
-/// Whether the dataset is a recorded one: every robot has `odom0/` and `rb0/` and no camera.
-pub fn is_recorded(ds: &DatasetDir) -> bool {
-    !ds.robots().is_empty()
-        && ds.robots().iter().all(|r| {
-            ds.has_stream(r, Stream::Odom0)
-                && ds.has_stream(r, Stream::Rb0)
-                && !ds.has_stream(r, Stream::Cam0)
-        })
-}
 
 /// One range–bearing reading of a point landmark.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -710,7 +701,7 @@ fn run_team(
     }
     if opts.known_initial_poses && input.topology.is_some() {
         let starts = true_starts(ds, robots)?;
-        input.config.known_frames = Some(starts.iter().map(planar_frame).collect());
+        input.config.known_frames = Some(starts.iter().map(world_from_map).collect());
     }
     let teamwork = input.topology.is_some();
     let mut members: Vec<RecordedMember<'_>> = robots
@@ -800,10 +791,10 @@ fn run_central(
     } else {
         robots
     };
-    let world_from_map = planar_frame(&starts[0]);
+    let world_from_first = world_from_map(&starts[0]);
     let common_from_start: Vec<Pose> = starts
         .iter()
-        .map(|s| world_from_map.inverse() * *s)
+        .map(|s| world_from_first.inverse() * *s)
         .collect();
     let initial: Vec<(NavState, DMatrix<f64>)> = common_from_start
         .iter()
@@ -931,7 +922,7 @@ fn run_central(
             timestamp: Nanos(r.times.first().copied().unwrap_or(0)),
             robots: [robots[0].name.clone(), r.name.clone()],
             matched: Vec::new(),
-            a_from_b: planar_frame(&common_from_start[k]).to_isometry(),
+            a_from_b: world_from_map(&common_from_start[k]).to_isometry(),
             bytes: 0,
             received: Vec::new(),
         })
@@ -977,17 +968,6 @@ fn run_central(
             }
         )],
     })
-}
-
-/// The planar frame a robot's start defines: its x, y and heading (eval's map frame).
-fn planar_frame(world_from_start: &Pose) -> Pose {
-    let forward = world_from_start.rotation * Vector3::x();
-    let yaw = forward.y.atan2(forward.x);
-    let p = world_from_start.translation;
-    Pose::new(
-        nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-        Vector3::new(p.x, p.y, 0.0),
-    )
 }
 
 fn outcome(

@@ -55,7 +55,7 @@ fn run_checked(
         .map(|s| started + Duration::from_secs_f64(s));
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    if crate::recorded::is_recorded(&ds) {
+    if ds.is_recorded() {
         return run_recorded(&ds, writer, opts, started, observer);
     }
     if opts.robot_readings {

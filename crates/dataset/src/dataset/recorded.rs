@@ -79,6 +79,18 @@ impl DatasetDir {
             .collect())
     }
 
+    /// Whether this is a recorded dataset: every robot has `odom0/` and `rb0/` and no camera
+    /// (what `nekton import` writes; `nekton run` and `nekton eval` then take the planar,
+    /// point-landmark path).
+    pub fn is_recorded(&self) -> bool {
+        !self.robots().is_empty()
+            && self.robots().iter().all(|r| {
+                self.has_stream(r, Stream::Odom0)
+                    && self.has_stream(r, Stream::Rb0)
+                    && !self.has_stream(r, Stream::Cam0)
+            })
+    }
+
     /// Whether `robot` has `stream` (an unknown robot has none).
     pub fn has_stream(&self, robot: &str, stream: Stream) -> bool {
         self.robot_path(robot, stream.dir())
@@ -116,12 +128,7 @@ impl DatasetDir {
 
     /// `<robot>/odom0/sensor.yaml`, None when the file is absent (it is optional).
     pub fn read_odometry_sensor(&self, robot: &str) -> Result<Option<crate::OdometrySensor>> {
-        let path = self.robot_path(robot, ODOM0_SENSOR)?;
-        if path.exists() {
-            crate::read_odometry_sensor(path).map(Some)
-        } else {
-            Ok(None)
-        }
+        self.optional_sensor(robot, ODOM0_SENSOR, crate::read_odometry_sensor)
     }
 
     /// `<robot>/rb0/sensor.yaml`, None when the file is absent (it is optional).
@@ -129,12 +136,7 @@ impl DatasetDir {
         &self,
         robot: &str,
     ) -> Result<Option<crate::RangeBearingSensor>> {
-        let path = self.robot_path(robot, RB0_SENSOR)?;
-        if path.exists() {
-            crate::read_range_bearing_sensor(path).map(Some)
-        } else {
-            Ok(None)
-        }
+        self.optional_sensor(robot, RB0_SENSOR, crate::read_range_bearing_sensor)
     }
 
     /// `<robot>/odom0/data.csv`.

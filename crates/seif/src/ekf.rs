@@ -442,14 +442,7 @@ pub enum RobotReading {
 }
 
 /// Indices of the pose part `[δp, δθ]` in the robot error state.
-pub(crate) const POSE_IDX: [usize; 6] = [
-    idx::P,
-    idx::P + 1,
-    idx::P + 2,
-    idx::TH,
-    idx::TH + 1,
-    idx::TH + 2,
-];
+pub(crate) use crate::model::POSE_DIMS as POSE_IDX;
 
 impl Backend for Ekf {
     fn name(&self) -> &'static str {

@@ -172,7 +172,27 @@ pub trait LandmarkMeasurement {
     fn size_m(&self) -> f64 {
         0.0
     }
+    /// The robot error-state indices a set of these readings determines: what an ESEIF
+    /// relocalisation from them restarts with no information (the rest is carried over). The
+    /// whole pose `[δp, δθ]` unless the model reads less of it.
+    fn pose_dims(&self) -> &'static [usize] {
+        &POSE_DIMS
+    }
 }
+
+/// The pose part `[δp, δθ]` of the robot error state: what tag corners determine.
+pub const POSE_DIMS: [usize; 6] = [
+    idx::P,
+    idx::P + 1,
+    idx::P + 2,
+    idx::TH,
+    idx::TH + 1,
+    idx::TH + 2,
+];
+
+/// The planar pose (x, y, yaw) of the robot error state: what range–bearing readings to points
+/// on the robots' plane determine.
+pub const PLANAR_POSE_DIMS: [usize; 3] = [idx::P, idx::P + 1, idx::TH + 2];
 
 /// A tag's four corners in the camera ([`CameraRig::linearise_tag`]), σ = `noise.corner_px`.
 #[derive(Debug, Clone, Copy)]
@@ -308,6 +328,10 @@ impl LandmarkMeasurement for RangeBearing {
         let mut info = NEW_LANDMARK_INFO;
         info[2] = POINT_PLANE_SIGMA_M.powi(-2);
         info
+    }
+
+    fn pose_dims(&self) -> &'static [usize] {
+        &PLANAR_POSE_DIMS
     }
 }
 

@@ -6,7 +6,7 @@ use std::cell::Cell;
 use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::{DMatrix, DVector, Matrix6, Vector2, Vector6};
-use nekton_geom::chi2::CHI2_6DOF_999;
+use nekton_geom::chi2::{CHI2_6DOF_999, quantile_even};
 use nekton_geom::se3::pose_error;
 use nekton_geom::{MapKey, Pose};
 
@@ -681,7 +681,7 @@ impl Seif {
     /// estimate (Mahalanobis distance under the PnP's and the robot's local pose covariance
     /// within χ²₆ 99.9 %), best-known first, at most half of `max_active` (room for the
     /// landmarks the next frames bring, before the next relocalisation), and at least
-    /// [`MIN_RELOCALISATION_TAGS`] of them, or none. A tag whose PnP is off (its
+    /// [`MIN_RELOCALISATION_SOURCES`] of them, or none. A tag whose PnP is off (its
     /// tilt is poorly determined) or that was associated wrongly would otherwise pull the
     /// relocalised pose: after relocalising, these observations are all the new pose knows.
     /// Empty: no relocalisation this frame (the active set is then cut back to its bound by
@@ -715,35 +715,99 @@ impl Seif {
         let local = local.inverse();
         let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
         let current = self.nav.pose();
-        let consecutive = self.last_relocalisation == Some(self.frame - 1);
-        let reserved: Vec<usize> = candidates
-            .into_iter()
-            .filter(|&(lb, i)| {
-                let o = &observations[i];
-                let (pose, jz) = relocalisation_pose(rig, self.landmarks.mean(lb - 1), o);
-                let e = pose_error(&pose, &current);
-                let r = jz * o.camera_from_tag_cov * jz.transpose() + sigma;
-                r.try_inverse()
-                    .is_some_and(|w| (e.transpose() * w * e)[(0, 0)] <= RELOCALISATION_GATE)
-            })
-            .map(|(_, i)| i)
+        let passed = candidates.into_iter().filter(|&(lb, i)| {
+            let o = &observations[i];
+            let (pose, jz) = relocalisation_pose(rig, self.landmarks.mean(lb - 1), o);
+            let e = pose_error(&pose, &current);
+            let r = jz * o.camera_from_tag_cov * jz.transpose() + sigma;
+            r.try_inverse()
+                .is_some_and(|w| (e.transpose() * w * e)[(0, 0)] <= RELOCALISATION_GATE)
+        });
+        self.choose_sources(passed.map(|(_, i)| i))
+    }
+
+    /// ESEIF on readings of any [`LandmarkMeasurement`] (range–bearing to points): the
+    /// relocalisation sources as [`Seif::relocalisation_sources`] chooses them among tags, with
+    /// each reading's own innovation gate in place of the PnP pose's: its whitened residual
+    /// against `H_x Σ_x H_xᵀ + H_l Σ_l H_lᵀ + σ² I` within χ² at 99.9 % for its rows, `Σ_x`
+    /// the robot's local covariance and `Σ_l` the landmark's latest marginal (their
+    /// correlation left out, which widens the gate where they drifted together). One reading
+    /// of a point does not determine a pose; [`MIN_RELOCALISATION_SOURCES`] of distinct points
+    /// do (x, y and yaw from two ranges and bearings).
+    fn reading_relocalisation_sources(&self, readings: &[&dyn LandmarkMeasurement]) -> Vec<usize> {
+        let mut candidates: Vec<(usize, usize)> = readings
+            .iter()
             .enumerate()
-            // All of them, but for the second best-known when the robot was relocalised in
-            // the previous frame too: that one then updates the old state first, which is what
-            // carries the velocity (the pose difference across the frame). With all of them
-            // reserved in consecutive frames, a robot knows its velocity only from the carried
-            // prior and never learns it again.
+            .filter_map(|(i, m)| self.block_of(m.key()).map(|b| (b, i)))
+            .collect();
+        if candidates.len() < MIN_RELOCALISATION_SOURCES {
+            return Vec::new();
+        }
+        candidates.sort_by(|a, b| {
+            self.info
+                .diag(b.0)
+                .trace()
+                .total_cmp(&self.info.diag(a.0).trace())
+        });
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        let Some(local) = Llt::new(self.info.dense(&blocks)) else {
+            self.fail();
+            return Vec::new();
+        };
+        let sigma_x = local
+            .inverse()
+            .view((0, 0), (ROBOT_DIM, ROBOT_DIM))
+            .into_owned();
+        let passed = candidates.into_iter().filter(|&(lb, i)| {
+            let Some(lin) = readings[i].linearise(&self.nav, self.landmarks.mean(lb - 1)) else {
+                return false;
+            };
+            let (_, _, sigma_l) = self.latest(lb - 1);
+            let sigma_l = DMatrix::from_fn(LANDMARK_DIM, LANDMARK_DIM, |a, b| sigma_l[(a, b)]);
+            let rows = lin.residual.len();
+            let s = &lin.h_robot * &sigma_x * lin.h_robot.transpose()
+                + &lin.h_landmark * sigma_l * lin.h_landmark.transpose()
+                + DMatrix::identity(rows, rows) * lin.sigma.powi(2);
+            s.cholesky().is_some_and(|c| {
+                lin.residual.dot(&c.solve(&lin.residual)) <= reading_relocalisation_gate(rows)
+            })
+        });
+        self.choose_sources(passed.map(|(_, i)| i))
+    }
+
+    /// The sources among the gated candidates (best-known first): all of them, but for the
+    /// second best-known when the robot was relocalised in the previous frame too, at most
+    /// half of `max_active`, and none when fewer than [`MIN_RELOCALISATION_SOURCES`] remain.
+    fn choose_sources(&self, passed: impl Iterator<Item = usize>) -> Vec<usize> {
+        let consecutive = self.last_relocalisation == Some(self.frame - 1);
+        let reserved: Vec<usize> = passed
+            .enumerate()
+            // The second best-known then updates the old state first, which is what carries
+            // the velocity (the pose difference across the frame). With all of them reserved
+            // in consecutive frames, a robot knows its velocity only from the carried prior
+            // and never learns it again.
             .filter(|&(k, _)| k != 1 || !consecutive)
             .map(|(_, i)| i)
-            .take((self.config.max_active / 2).max(MIN_RELOCALISATION_TAGS))
+            .take((self.config.max_active / 2).max(MIN_RELOCALISATION_SOURCES))
             .collect();
         // One small tag's corners constrain the pose poorly along the tilt–translation
         // ambiguity, and after relocalising they are all the pose knows: on long-survey (seed
         // 1, t = 377 s) one tag moved the robot 0.66 m, and its velocity then ran away.
-        if reserved.len() < MIN_RELOCALISATION_TAGS {
+        if reserved.len() < MIN_RELOCALISATION_SOURCES {
             return Vec::new();
         }
         reserved
+    }
+
+    /// Whether this frame's readings of `keys` would take the active set over its bound (a
+    /// new landmark counts once per reading).
+    fn over_bound_with(&self, keys: impl Iterator<Item = MapKey>) -> bool {
+        let mut touched: BTreeSet<usize> = self.active().into_iter().collect();
+        for key in keys {
+            touched.insert(self.block_of(key).unwrap_or(usize::MAX - key.0 as usize));
+        }
+        touched.len() > self.config.max_active
     }
 
     /// ESEIF's marginalise-and-relocalise (Walter, Eustice & Leonard 2007): the robot is
@@ -762,7 +826,7 @@ impl Seif {
     /// inflation covers.
     ///
     /// False (counted, the filter as it was) when a factorisation fails.
-    fn relocalise(&mut self) -> bool {
+    fn relocalise(&mut self, pose_dims: &[usize]) -> bool {
         let active = self.active();
         let mut b = vec![ROBOT];
         b.extend(&active);
@@ -774,7 +838,7 @@ impl Seif {
             return false;
         };
         let cov = local.inverse();
-        let vb: Vec<usize> = (0..ROBOT_DIM).filter(|i| !POSE_IDX.contains(i)).collect();
+        let vb: Vec<usize> = (0..ROBOT_DIM).filter(|i| !pose_dims.contains(i)).collect();
         // The correlation dropped here was built since the last relocalisation: the full
         // inflation after INFLATION_RAMP_FRAMES or more, proportionally less before (a robot
         // relocalised in every frame would otherwise inflate geometrically, by the whole
@@ -909,8 +973,9 @@ impl Seif {
     }
 }
 
-/// Fewest tags ESEIF relocalises from ([`Seif::relocalisation_sources`]).
-const MIN_RELOCALISATION_TAGS: usize = 2;
+/// Fewest tags or readings ESEIF relocalises from ([`Seif::relocalisation_sources`],
+/// [`Seif::reading_relocalisation_sources`]).
+const MIN_RELOCALISATION_SOURCES: usize = 2;
 
 /// Frames since the last relocalisation after which ESEIF's carried-over velocity and biases
 /// get the whole of `eseif_inflation` ([`Seif::relocalise`]).
@@ -918,6 +983,12 @@ const INFLATION_RAMP_FRAMES: u64 = 10;
 
 /// χ²₆ at 99.9%: the gate of a relocalisation source.
 const RELOCALISATION_GATE: f64 = CHI2_6DOF_999;
+
+/// χ² at 99.9 % for a reading of `rows` rows: the gate of a reading as a relocalisation source.
+/// An odd count takes the next even count's quantile (a slightly wider gate).
+fn reading_relocalisation_gate(rows: usize) -> f64 {
+    u32::try_from(rows.div_ceil(2)).map_or(f64::INFINITY, |half| quantile_even(0.999, half))
+}
 
 /// The robot pose one tag observation implies, with its Jacobian with respect to the PnP pose
 /// (right perturbation), in the `[δp, δθ]` of [`pose_error`] (`[p − p₀; log(R₀ᵀ R)]` of `p`
@@ -1036,18 +1107,10 @@ impl Backend for Seif {
     ) {
         self.frame += 1;
         let mut reserved: Vec<usize> = Vec::new();
-        if self.config.sparsification == Sparsification::Eseif {
-            let active: BTreeSet<usize> = self.active().into_iter().collect();
-            let mut touched = active;
-            for o in observations {
-                touched.insert(
-                    self.block_of(o.key)
-                        .unwrap_or(usize::MAX - o.key.0 as usize),
-                );
-            }
-            if touched.len() > self.config.max_active {
-                reserved = self.relocalisation_sources(rig, observations);
-            }
+        if self.config.sparsification == Sparsification::Eseif
+            && self.over_bound_with(observations.iter().map(|o| o.key))
+        {
+            reserved = self.relocalisation_sources(rig, observations);
         }
         for (i, o) in observations.iter().enumerate() {
             if !reserved.contains(&i) {
@@ -1059,7 +1122,7 @@ impl Backend for Seif {
             self.recover();
             // Relocalised or not (a failed factorisation, counted), the reserved observations
             // are applied: to the new robot they are its pose, to the old one an update.
-            relocalised = self.relocalise();
+            relocalised = self.relocalise(&POSE_IDX);
             for &i in &reserved {
                 self.apply_tag(rig, &observations[i], noise);
             }
@@ -1069,10 +1132,28 @@ impl Backend for Seif {
 
     fn update_readings(&mut self, readings: &[&dyn LandmarkMeasurement]) {
         self.frame += 1;
-        for m in readings {
-            self.apply_measurement(*m);
+        let mut reserved: Vec<usize> = Vec::new();
+        if self.config.sparsification == Sparsification::Eseif
+            && self.over_bound_with(readings.iter().map(|m| m.key()))
+        {
+            reserved = self.reading_relocalisation_sources(readings);
         }
-        self.end_frame(None, false);
+        for (i, m) in readings.iter().enumerate() {
+            if !reserved.contains(&i) {
+                self.apply_measurement(*m);
+            }
+        }
+        let mut relocalised = false;
+        if let Some(&first) = reserved.first() {
+            self.recover();
+            // As for tags: the reserved readings are applied either way, and a relocalisation
+            // restarts only the pose dimensions they determine.
+            relocalised = self.relocalise(readings[first].pose_dims());
+            for &i in &reserved {
+                self.apply_measurement(readings[i]);
+            }
+        }
+        self.end_frame(None, relocalised);
     }
 
     fn update_depth(&mut self, depth_m: f64, noise: &MeasurementNoise) {

@@ -281,6 +281,52 @@ fn the_seif_under_its_active_bound_matches_the_ekf_on_planar_data() {
     }
 }
 
+/// ESEIF with an active bound at what a frame reads: it relocalises from two or more of the
+/// frame's range–bearing readings (x, y and yaw restarted from them, the rest carried), rarely
+/// falls back to SEIF sparsification, and stays within 2× of the EKF's consistency on data with
+/// the models' noise.
+#[test]
+fn eseif_relocalises_from_range_bearing_readings_and_stays_consistent() {
+    let config = SeifConfig {
+        sparsification: Sparsification::Eseif,
+        max_active: 4,
+        ..SeifConfig::default()
+    };
+    let (mut eseif_nees, mut ekf_nees) = (Vec::new(), Vec::new());
+    let (mut relocalisations, mut fallbacks) = (0, 0);
+    for seed in 0..6 {
+        let data = simulate(200 + seed);
+        let mut eseif = Seif::new(config.clone(), start(), &p0());
+        let (nees, _) = run(&mut eseif, &data);
+        eseif_nees.push(nees.iter().sum::<f64>() / nees.len() as f64);
+        relocalisations += eseif.relocalisations();
+        fallbacks += eseif.sparsification_fallbacks();
+        assert_eq!(eseif.landmark_count(), landmarks().len(), "seed {seed}");
+        let mut ekf = Ekf::new(start(), &p0());
+        let (nees, _) = run(&mut ekf, &data);
+        ekf_nees.push(nees.iter().sum::<f64>() / nees.len() as f64);
+    }
+    eprintln!(
+        "planar ESEIF per-seed ANEES {eseif_nees:.2?} (EKF {ekf_nees:.2?}), \
+         {relocalisations} relocalisations, {fallbacks} fallbacks"
+    );
+    assert!(relocalisations >= 100, "{relocalisations} relocalisations");
+    assert!(
+        fallbacks * 4 <= relocalisations,
+        "{fallbacks} fallbacks for {relocalisations} relocalisations"
+    );
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        0.5 * (v[2] + v[3])
+    };
+    let (e, k) = (median(&mut eseif_nees), median(&mut ekf_nees));
+    // Measured: 3.28 against the EKF's 2.17 (SEIF sparsification at the same bound: 3.96).
+    assert!(
+        (1.5..=4.5).contains(&e) && e <= 2.0 * k,
+        "ESEIF median ANEES {e:.2} (EKF {k:.2})"
+    );
+}
+
 #[test]
 fn a_robot_reading_another_moves_the_uncertain_one_and_the_gate_refuses_an_outlier() {
     use nekton_seif::ekf::RobotReading;

@@ -296,7 +296,7 @@ fn eseif_relocalises_from_range_bearing_readings_and_stays_consistent() {
     let (mut relocalisations, mut fallbacks) = (0, 0);
     for seed in 0..6 {
         let data = simulate(200 + seed);
-        let mut eseif = Seif::new(config.clone(), start(), &p0());
+        let mut eseif = Seif::new(config, start(), &p0());
         let (nees, _) = run(&mut eseif, &data);
         eseif_nees.push(nees.iter().sum::<f64>() / nees.len() as f64);
         relocalisations += eseif.relocalisations();

@@ -57,12 +57,13 @@ print("| " + " | ".join(cells) + " |")
 PY
 done <<'RUNS'
 dead-reckoning|dead reckoning|--mode dead-reckoning
-alone|alone (SEIF)|--mode alone
+alone|alone (ESEIF, default)|--mode alone
+alone-seif|alone (SEIF)|--mode alone --backend seif
 alone-ekf|alone (EKF)|--mode alone --backend ekf
-decentral|decentral (SEIF, default)|--mode decentral
-decentral-eseif|decentral (ESEIF)|--mode decentral --backend eseif
+decentral|decentral (ESEIF, default)|--mode decentral
+decentral-seif|decentral (SEIF)|--mode decentral --backend seif
 decentral-ekf|decentral (EKF)|--mode decentral --backend ekf
-decentral-known|decentral, known starts (SEIF)|--mode decentral --known-initial-poses
+decentral-known|decentral, known starts (SEIF)|--mode decentral --backend seif --known-initial-poses
 decentral-ekf-known|decentral, known starts (EKF)|--mode decentral --backend ekf --known-initial-poses
 central|central (joint EKF, known starts)|--mode central
 central-r2r|central + robot-to-robot readings|--mode central --robot-readings

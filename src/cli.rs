@@ -176,7 +176,7 @@ enum TransportArg {
 #[derive(clap::Args, Clone)]
 pub(crate) struct PipelineArgs {
     /// Estimator.
-    #[arg(long, value_enum, default_value = "seif")]
+    #[arg(long, value_enum, default_value = "eseif")]
     backend: BackendArg,
     /// Data association: jcbb (ids as evidence, one frame's detections matched jointly),
     /// nn (gated nearest neighbour) or id (trust ids: the naive baseline, wrong when ids repeat).

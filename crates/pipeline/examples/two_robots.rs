@@ -12,7 +12,7 @@ pub fn two_robots(out: &Path) -> nekton_pipeline::Result<EvalOutput> {
     let scenario = nekton_pipeline::load_scenario(&scenario_file)?;
     let (dataset, results) = (out.join("dataset"), out.join("results"));
     nekton_pipeline::generate(&scenario, &dataset, true, false, &Quiet)?;
-    // `nekton run`'s defaults (JCBB, SEIF, decentral, geometric merging) on the labels.
+    // `nekton run`'s defaults (JCBB, ESEIF, decentral, geometric merging) on the labels.
     let options = RunOptions {
         frontend: FrontendKind::Labels,
         ..RunOptions::default()

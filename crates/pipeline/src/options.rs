@@ -124,7 +124,7 @@ impl Default for RunOptions {
     fn default() -> Self {
         Self {
             frontend: FrontendKind::Apriltag,
-            backend: BackendKind::Seif,
+            backend: BackendKind::Eseif,
             association: AssociationKind::Jcbb,
             label_noise_px: 0.5,
             seed: 0,

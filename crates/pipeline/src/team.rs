@@ -601,8 +601,9 @@ pub(crate) fn robot_outcome(
     }
     if solver.sparsification_fallbacks > 0 {
         observer.warning(&format!(
-            "{name}: ESEIF cut the active set back by SEIF sparsification in {} frames (no tag \
-             of the frame consistent enough to relocalise from); that step is overconfident",
+            "{name}: ESEIF cut the active set back by SEIF sparsification in {} frames (fewer than \
+             two of the frame's known tags or readings consistent enough to relocalise from); \
+             that step is overconfident",
             solver.sparsification_fallbacks
         ));
     }

@@ -184,13 +184,13 @@ fn generate_run_eval_on_tiny_with_images() {
         .unwrap()
         .count();
     assert_eq!(images, 101, "one PNG per frame");
-    // The defaults: AprilTag front-end, SEIF, JCBB.
+    // The defaults: AprilTag front-end, ESEIF, JCBB.
     let opts = RunOptions::default();
     assert_eq!(
         (opts.frontend, opts.backend, opts.association),
         (
             FrontendKind::Apriltag,
-            BackendKind::Seif,
+            BackendKind::Eseif,
             AssociationKind::Jcbb
         )
     );

@@ -1,15 +1,23 @@
 #!/usr/bin/env bash
-# Regenerates the measured numbers of README.md's "Two commands" and "Real path" sections:
-#   1. `make demo`'s printed output (the README's sample output), on a fresh out/ directory;
+# Regenerates the measured numbers README.md quotes from the demo and the real path:
+#   1. `make demo`'s printed summary (README's sample output), on a fresh out directory, also
+#      written to tests/data/demo-summary.txt (tests/demo.rs holds the demo and README to it);
 #   2. four-auvs-reuse with images, run with the AprilTag front-end and with the labels
-#      front-end (both with the defaults: JCBB, SEIF, decentral, geometric merge), evaluated in
-#      one report; a Markdown table of both side by side;
-#   3. the demo's data association scored against version-1-style labels (tags whole in the
-#      image only), i.e. what the evaluation reported before labels listed tags cut by the edge.
-# Everything is stamped with the commit it ran at. Prints Markdown on stdout; takes ~10 minutes
-# on 2 cores after the release build. Usage: scripts/readme-numbers.sh [OUT_DIR]
+#      front-end (both with the defaults: JCBB, ESEIF, decentral, geometric merge), evaluated in
+#      one report; a Markdown table of both side by side.
+# Everything is stamped with the commit it ran at. Prints Markdown on stdout; takes ~3 minutes
+# on 2 cores after the release build.
+# With --check it writes nothing in the repository: it fails (exit 1, naming each line) unless
+# the demo prints tests/data/demo-summary.txt exactly, README quotes that file, and every row
+# of the four-auvs-reuse table but its wall time is in README as printed.
+# Usage: scripts/readme-numbers.sh [--check] [OUT_DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+check=false
+if [[ ${1:-} == --check ]]; then
+  check=true
+  shift
+fi
 out=${1:-out/readme}
 commit=$(git rev-parse --short HEAD)
 dirty=$(git status --porcelain --untracked-files=no | head -1)
@@ -26,37 +34,13 @@ echo
 start=$(date +%s%N)
 $bin demo --out "$out/demo" > "$out/demo.txt" 2> "$out/demo.err"
 end=$(date +%s%N)
+# The summary as README quotes it: the out directory written as out/demo, without the
+# recording's line (it depends on the build's features).
+grep -v '^rerun recording:' "$out/demo.txt" | sed "s|$out/demo|out/demo|g" > "$out/demo-summary.txt"
 echo '```'
 cat "$out/demo.txt"
 echo '```'
 printf '\n`nekton demo` wall time: %d s.\n\n' "$(( (end - start) / 1000000000 ))"
-
-# The demo's results against labels without the edge tags (what version-1 labels held).
-python3 - "$out/demo/dataset" "$out/demo-v1" <<'PY'
-import json, os, shutil, sys
-src, dst = sys.argv[1], sys.argv[2]
-shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.png"))
-for robot in json.load(open(os.path.join(dst, "manifest.json")))["robots"]:
-    path = os.path.join(dst, robot, "labels", "visible.csv")
-    lines = open(path).read().splitlines()
-    keep = [lines[0]] + [l for l in lines[1:] if float(l.split(",")[-1]) >= 1.0]
-    open(path, "w").write("\n".join(keep) + "\n")
-PY
-$bin eval "$out/demo-v1" "$out/demo/results" --out "$out/demo-v1-report" > /dev/null
-python3 - "$out/demo/report/metrics.json" "$out/demo-v1-report/metrics.json" <<'PY'
-import json, sys
-def da(path):
-    m = json.load(open(path))
-    run = m["runs"][m["order"][0]]
-    return run["joint"]["data_association"]
-now, before = da(sys.argv[1]), da(sys.argv[2])
-print("| demo data association | labels with edge tags (format 2) | whole tags only (format 1 rule) |")
-print("| --- | ---: | ---: |")
-for key in ["detections", "true_detections", "false_detections", "precision", "recall", "f1"]:
-    f = lambda v: f"{v:.4f}" if isinstance(v, float) else str(v)
-    print(f"| {key} | {f(now[key])} | {f(before[key])} |")
-print()
-PY
 
 echo '### four-auvs-reuse, AprilTag vs labels front-end'
 echo
@@ -69,7 +53,7 @@ for fe in apriltag labels; do
   echo "$(( (e - s) / 1000000 ))" > "$out/4a-$fe.wall"
 done
 $bin eval "$ds" "$out/4a-apriltag" "$out/4a-labels" --out "$out/4a-report" > /dev/null
-python3 - "$out" <<'PY'
+python3 - "$out" <<'PY' | tee "$out/4a-table.md"
 import json, sys
 out = sys.argv[1]
 m = json.load(open(f"{out}/4a-report/metrics.json"))
@@ -105,3 +89,35 @@ print("| --- | " + " | ".join("---:" for _ in cols) + " |")
 for name, fn in rows:
     print(f"| {name} | " + " | ".join(f(fn(c)) for c in cols) + " |")
 PY
+
+if ! $check; then
+  cp "$out/demo-summary.txt" tests/data/demo-summary.txt
+  exit 0
+fi
+status=0
+if ! diff -u tests/data/demo-summary.txt "$out/demo-summary.txt" >&2; then
+  echo "check: the demo's summary is not tests/data/demo-summary.txt" >&2
+  status=1
+fi
+python3 - "$out" <<'PY' || status=1
+import sys
+out = sys.argv[1]
+readme = open("README.md").read()
+summary = open("tests/data/demo-summary.txt").read()
+bad = 0
+if "```\n" + summary not in readme:
+    print("check: README's demo block is not tests/data/demo-summary.txt", file=sys.stderr)
+    bad = 1
+table = [l for l in open(f"{out}/4a-table.md").read().splitlines() if l.startswith("| ")]
+for line in table:
+    if line.startswith("| run wall time") or line.startswith("| ---"):
+        continue
+    if line not in readme.splitlines():
+        print(f"check: README lacks the four-auvs-reuse row: {line}", file=sys.stderr)
+        bad = 1
+sys.exit(bad)
+PY
+if [[ $status == 0 ]]; then
+  echo "check: README's demo summary and four-auvs-reuse table are what this commit prints" >&2
+fi
+exit $status

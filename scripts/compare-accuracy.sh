@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Accuracy of two nekton binaries on the same data: generates tiny, two-auvs and
 # four-auvs-reuse without images (once, with the first binary), runs each binary with the
-# labels front-end and the defaults (JCBB, SEIF, decentral), evaluates both in one report and
+# labels front-end and the defaults (JCBB, ESEIF, decentral), evaluates both in one report and
 # prints a Markdown table of joint ATE, DA F1, map RMSE and run wall time per scenario.
 # Usage: scripts/compare-accuracy.sh OLD_BIN NEW_BIN OUT_DIR [BACKEND]
 set -euo pipefail
-old=$1 new=$2 out=$3 backend=${4:-seif}
+old=$1 new=$2 out=$3 backend=${4:-eseif}
 mkdir -p "$out"
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp/nekton-xdg-$(id -u)}
 mkdir -p "$XDG_RUNTIME_DIR"

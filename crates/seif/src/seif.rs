@@ -28,6 +28,9 @@ use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, retract_landmark};
 /// in B, Ω_bj) for each of B's blocks b linked to it.
 type Group<'a> = &'a [(usize, usize, &'a DMatrix<f64>)];
 
+/// A relocalisation candidate: (the landmark's block, the reading's index in its frame).
+type Candidate = (usize, usize);
+
 /// Which sparsification keeps Ω sparse.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sparsification {
@@ -691,28 +694,11 @@ impl Seif {
         rig: &CameraRig,
         observations: &[TagObservation],
     ) -> Vec<usize> {
-        let mut candidates: Vec<(usize, usize)> = observations
-            .iter()
-            .enumerate()
-            .filter_map(|(i, o)| self.block_of(o.key).map(|b| (b, i)))
-            .collect();
-        if candidates.is_empty() {
-            return Vec::new();
-        }
-        // Best-known first (stable: ties keep the frame's order).
-        candidates.sort_by(|a, b| {
-            self.info
-                .diag(b.0)
-                .trace()
-                .total_cmp(&self.info.diag(a.0).trace())
-        });
-        let mut blocks = vec![ROBOT];
-        blocks.extend(self.active());
-        let Some(local) = Llt::new(self.info.dense(&blocks)) else {
-            self.fail();
+        let Some((candidates, local)) =
+            self.source_candidates(observations.iter().map(|o| o.key), 1)
+        else {
             return Vec::new();
         };
-        let local = local.inverse();
         let sigma = Matrix6::from_fn(|i, j| local[(POSE_IDX[i], POSE_IDX[j])]);
         let current = self.nav.pose();
         let passed = candidates.into_iter().filter(|&(lb, i)| {
@@ -735,30 +721,12 @@ impl Seif {
     /// of a point does not determine a pose; [`MIN_RELOCALISATION_SOURCES`] of distinct points
     /// do (x, y and yaw from two ranges and bearings).
     fn reading_relocalisation_sources(&self, readings: &[&dyn LandmarkMeasurement]) -> Vec<usize> {
-        let mut candidates: Vec<(usize, usize)> = readings
-            .iter()
-            .enumerate()
-            .filter_map(|(i, m)| self.block_of(m.key()).map(|b| (b, i)))
-            .collect();
-        if candidates.len() < MIN_RELOCALISATION_SOURCES {
-            return Vec::new();
-        }
-        candidates.sort_by(|a, b| {
-            self.info
-                .diag(b.0)
-                .trace()
-                .total_cmp(&self.info.diag(a.0).trace())
-        });
-        let mut blocks = vec![ROBOT];
-        blocks.extend(self.active());
-        let Some(local) = Llt::new(self.info.dense(&blocks)) else {
-            self.fail();
+        let Some((candidates, local)) =
+            self.source_candidates(readings.iter().map(|m| m.key()), MIN_RELOCALISATION_SOURCES)
+        else {
             return Vec::new();
         };
-        let sigma_x = local
-            .inverse()
-            .view((0, 0), (ROBOT_DIM, ROBOT_DIM))
-            .into_owned();
+        let sigma_x = local.view((0, 0), (ROBOT_DIM, ROBOT_DIM)).into_owned();
         let passed = candidates.into_iter().filter(|&(lb, i)| {
             let Some(lin) = readings[i].linearise(&self.nav, self.landmarks.mean(lb - 1)) else {
                 return false;
@@ -774,6 +742,37 @@ impl Seif {
             })
         });
         self.choose_sources(passed.map(|(_, i)| i))
+    }
+
+    /// The frame's readings of known landmarks, as (block, index among `keys`), best-known
+    /// first (stable: ties keep the frame's order), with the covariance of the robot's
+    /// neighbourhood (robot and active landmarks, the rest held fixed); None when fewer than
+    /// `min` are known or the neighbourhood's factorisation fails (counted).
+    fn source_candidates(
+        &self,
+        keys: impl Iterator<Item = MapKey>,
+        min: usize,
+    ) -> Option<(Vec<Candidate>, DMatrix<f64>)> {
+        let mut candidates: Vec<Candidate> = keys
+            .enumerate()
+            .filter_map(|(i, key)| self.block_of(key).map(|b| (b, i)))
+            .collect();
+        if candidates.len() < min.max(1) {
+            return None;
+        }
+        candidates.sort_by(|a, b| {
+            self.info
+                .diag(b.0)
+                .trace()
+                .total_cmp(&self.info.diag(a.0).trace())
+        });
+        let mut blocks = vec![ROBOT];
+        blocks.extend(self.active());
+        let Some(local) = Llt::new(self.info.dense(&blocks)) else {
+            self.fail();
+            return None;
+        };
+        Some((candidates, local.inverse()))
     }
 
     /// The sources among the gated candidates (best-known first): all of them, but for the

@@ -811,12 +811,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn print_eval(e: &pipeline::EvalOutput) -> anyhow::Result<()> {
-    let mut stdout = std::io::stdout();
-    writeln!(stdout, "report: {}", e.report_md.display()).context("writing to stdout")?;
-    for line in &e.summary {
-        writeln!(stdout, "  {line}").context("writing to stdout")?;
-    }
-    Ok(())
+    write!(std::io::stdout(), "{}", e.printed(&e.report_md)).context("writing to stdout")
 }
 
 /// A panic is a bug, but the user still gets one line and a non-zero exit, not a backtrace.

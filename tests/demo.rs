@@ -6,20 +6,10 @@
 // Test helpers outside #[test] functions may unwrap: a failure there is a test failure.
 #![allow(clippy::unwrap_used)]
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
-
-/// What `nekton demo --out out/demo` prints before its recording line.
-fn printed(e: &nekton_pipeline::EvalOutput) -> String {
-    let mut text = "report: out/demo/report/report.md\n".to_owned();
-    for line in &e.summary {
-        writeln!(text, "  {line}").unwrap();
-    }
-    text
 }
 
 #[test]
@@ -38,7 +28,8 @@ fn the_demo_prints_the_summary_readme_quotes() {
     )
     .unwrap();
     assert_eq!(
-        printed(&e),
+        // What `nekton demo --out out/demo` prints before its recording line.
+        e.printed(Path::new("out/demo/report/report.md")),
         expected,
         "the demo's summary changed: run scripts/readme-numbers.sh and say why in the commit"
     );

@@ -23,6 +23,20 @@ pub struct EvalOutput {
     pub summary: Vec<String>,
 }
 
+impl EvalOutput {
+    /// What `nekton eval` and `nekton demo` print: the report's path, shown as `report_shown`,
+    /// then the summary lines indented by two spaces, each ending in a newline.
+    pub fn printed(&self, report_shown: &Path) -> String {
+        let mut text = format!("report: {}\n", report_shown.display());
+        for line in &self.summary {
+            text.push_str("  ");
+            text.push_str(line);
+            text.push('\n');
+        }
+        text
+    }
+}
+
 fn num(v: &Value) -> String {
     v.as_f64()
         .map_or_else(|| "n/a".to_owned(), |x| format!("{x:.4}"))

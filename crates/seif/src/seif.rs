@@ -1147,7 +1147,10 @@ impl Backend for Seif {
             self.recover();
             // As for tags: the reserved readings are applied either way, and a relocalisation
             // restarts only the pose dimensions they determine.
-            relocalised = self.relocalise(readings[first].pose_dims());
+            let dims = readings[first].pose_dims();
+            // A frame's readings come from one sensor: every source determines the same dims.
+            debug_assert!(reserved.iter().all(|&i| readings[i].pose_dims() == dims));
+            relocalised = self.relocalise(dims);
             for &i in &reserved {
                 self.apply_measurement(readings[i]);
             }

@@ -44,6 +44,7 @@ mod albedo;
 pub mod bench;
 mod cast;
 mod cull;
+pub mod effects;
 mod frame;
 pub mod gpu;
 mod hash;
@@ -63,6 +64,7 @@ mod testdata;
 mod tests;
 
 pub use albedo::{ALBEDO_ALTITUDE_M, ALBEDO_MAX_SIDE, AlbedoLayout};
+pub use effects::{AutoExposure, Caustics, Effects, MarineSnow, MotionBlur, Particle, Shot};
 pub use frame::{
     IdImage, RenderedFrame, RgbImage, projected_tag_area, tag_visible_fractions, visible_fraction,
 };

@@ -42,6 +42,33 @@ pub(crate) struct Vertex {
     material: u32,
     /// Row-major data bits of the tag (low, high word).
     bits: [u32; 2],
+    /// The tag's fouled cells (`TagQuad::fouled_cells`, four words low first).
+    cover: [u32; 4],
+}
+
+impl Vertex {
+    /// A corner of a marine-snow particle's billboard (`vs_snow`): `uv` in units of the
+    /// particle's radius, and where a surface has its normal, `look`: its alpha, albedo and
+    /// stretch (the capsule's half-length over the radius; 0 for a disc).
+    pub fn snow(pos: [f32; 3], uv: [f32; 2], look: [f32; 3]) -> Self {
+        Self {
+            pos,
+            normal: look,
+            uv,
+            material: 0,
+            bits: [0; 2],
+            cover: [0; 4],
+        }
+    }
+}
+
+/// The four 32-bit words of a 128-bit mask, low first.
+fn words4(v: u128) -> [u32; 4] {
+    // Keeping the low 64 bits is the intent (the high ones are the next two words).
+    #[allow(clippy::cast_possible_truncation)]
+    let [a, b] = words(v as u64);
+    let [c, d] = words((v >> 64) as u64);
+    [a, b, c, d]
 }
 
 /// Per-frame uniforms of the scene pass (layout of `Frame` in `scene.wgsl`).
@@ -61,6 +88,10 @@ pub(crate) struct SceneUniforms {
     pub intrinsics: [f32; 4],
     pub distortion: [f32; 4],
     pub target: [f32; 4],
+    /// The caustics' wave components (`kx, ky, amplitude, phase`).
+    pub waves: [[f32; 4]; 4],
+    pub sun: [f32; 4],
+    pub caustic: [f32; 4],
 }
 
 /// Per-frame uniforms of the remap pass (layout of `Remap` in `remap.wgsl`).
@@ -127,6 +158,7 @@ pub(crate) fn build_geometry(scene: &Scene) -> Geometry {
             uv: [0.0; 2],
             material: 0,
             bits: [0; 2],
+            cover: [0; 4],
         })
         .collect();
     let refined = SeabedMesh {
@@ -161,6 +193,7 @@ pub(crate) fn build_geometry(scene: &Scene) -> Geometry {
                     uv: [gpu_f32(u), gpu_f32(v)],
                     material: tag.landmark + 1,
                     bits: words(mask),
+                    cover: words4(tag.fouled_cells),
                 });
             }
         }
@@ -224,10 +257,18 @@ pub(crate) struct Targets {
     pub lut: Target,
     pub output: Target,
     pub output_ids: Target,
+    /// With motion blur: the exposure's sum of the sub-frames' radiance (scene size).
+    pub accum: Option<Target>,
 }
 
 impl Targets {
-    pub fn new(gpu: &Gpu, layout: &RemapLayout, out_size: [u32; 2], supersample: u32) -> Self {
+    pub fn new(
+        gpu: &Gpu,
+        layout: &RemapLayout,
+        out_size: [u32; 2],
+        supersample: u32,
+        motion_blur: bool,
+    ) -> Self {
         let scene_size = out_size.map(|n| n * supersample);
         use wgpu::TextureUsages as U;
         let sampled = U::RENDER_ATTACHMENT | U::TEXTURE_BINDING;
@@ -269,6 +310,8 @@ impl Targets {
                 ID_FORMAT,
                 U::RENDER_ATTACHMENT | U::COPY_SRC,
             ),
+            accum: motion_blur
+                .then(|| target(gpu, "exposure sum", scene_size, RADIANCE_FORMAT, sampled)),
         }
     }
 }
@@ -285,6 +328,11 @@ fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages) -> wgpu::BindGrou
         count: None,
     }
 }
+
+/// Bytes between the scene uniforms of successive sub-frames of one frame (motion blur) in the
+/// uniform buffer: the struct rounded up to the offset alignment every adapter accepts.
+pub(crate) const SCENE_UNIFORM_STRIDE: u64 =
+    (size_of::<SceneUniforms>() as u64).div_ceil(256) * 256;
 
 fn texture_entry(binding: u32, sample_type: wgpu::TextureSampleType) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
@@ -369,7 +417,10 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
         vertex: wgpu::VertexState {
             module: &module,
             entry_point: Some(vertex_entry),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                ..Default::default()
+            },
             buffers,
         },
         primitive: wgpu::PrimitiveState::default(),
@@ -393,24 +444,34 @@ fn pipeline(gpu: &Gpu, desc: PassDesc<'_>) -> Pass {
     }
 }
 
-/// The scene pass's two pipelines (same shader module source, one fragment entry point each).
+/// The scene pass's pipelines (same shader module source, one fragment entry point each).
 pub(crate) struct ScenePass {
     pub seabed: Pass,
     pub tags: Pass,
+    /// Marine-snow particles that hide what is behind them (id 0 written).
+    pub snow_opaque: Pass,
+    /// Particles smaller than a texel, blended by their coverage (ids left alone).
+    pub snow_faint: Pass,
 }
 
-/// The scene pass: the seabed (its albedo sampled from the baked texture) and then the tags,
-/// into the wide radiance + id targets.
-pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) -> ScenePass {
-    let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32x2];
+/// The scene pass: the seabed (its albedo sampled from the baked texture), then the tags, then
+/// the marine snow, into the wide radiance + id targets. The uniforms are bound with a dynamic
+/// offset, one [`SCENE_UNIFORM_STRIDE`] per sub-frame.
+pub(crate) fn scene_pass(
+    gpu: &Gpu,
+    uniforms: &wgpu::Buffer,
+    albedo: &Albedo,
+    caustics: bool,
+) -> ScenePass {
+    let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32x2, 5 => Uint32x4];
     let buffers = [Some(wgpu::VertexBufferLayout {
         array_stride: size_of::<Vertex>() as u64,
         step_mode: wgpu::VertexStepMode::Vertex,
         attributes: &attributes,
     })];
-    let depth = wgpu::DepthStencilState {
+    let depth = |write: bool| wgpu::DepthStencilState {
         format: DEPTH_FORMAT,
-        depth_write_enabled: Some(true),
+        depth_write_enabled: Some(write),
         depth_compare: Some(wgpu::CompareFunction::Less),
         stencil: wgpu::StencilState::default(),
         bias: wgpu::DepthBiasState::default(),
@@ -418,7 +479,16 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) ->
     let stages = wgpu::ShaderStages::VERTEX_FRAGMENT;
     let targets = colour_targets(RADIANCE_FORMAT);
     let entries = [
-        uniform_entry(0, stages),
+        wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: stages,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: true,
+                min_binding_size: wgpu::BufferSize::new(size_of::<SceneUniforms>() as u64),
+            },
+            count: None,
+        },
         texture_entry(1, wgpu::TextureSampleType::Float { filterable: true }),
         wgpu::BindGroupLayoutEntry {
             binding: 2,
@@ -428,20 +498,31 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) ->
         },
     ];
     let resources = [
-        uniforms.as_entire_binding(),
+        wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer: uniforms,
+            offset: 0,
+            size: wgpu::BufferSize::new(size_of::<SceneUniforms>() as u64),
+        }),
         wgpu::BindingResource::TextureView(&albedo.view),
         wgpu::BindingResource::Sampler(&albedo.sampler),
     ];
+    let keep_ids = Some(wgpu::ColorTargetState {
+        format: ID_FORMAT,
+        blend: None,
+        write_mask: wgpu::ColorWrites::empty(),
+    });
     // The seabed leaves the ids alone: they are cleared to 0 and it is drawn first.
-    let seabed_targets = [
-        targets[0].clone(),
-        Some(wgpu::ColorTargetState {
-            format: ID_FORMAT,
-            blend: None,
-            write_mask: wgpu::ColorWrites::empty(),
-        }),
-    ];
-    let make = |vertex_entry, fragment_entry, targets: &[Option<wgpu::ColorTargetState>]| {
+    let seabed_targets = [targets[0].clone(), keep_ids.clone()];
+    let blended = Some(wgpu::ColorTargetState {
+        format: RADIANCE_FORMAT,
+        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+        write_mask: wgpu::ColorWrites::ALL,
+    });
+    let constants = [("CAUSTICS", f64::from(u8::from(caustics)))];
+    let make = |vertex_entry,
+                fragment_entry,
+                targets: &[Option<wgpu::ColorTargetState>],
+                depth_write: bool| {
         pipeline(
             gpu,
             PassDesc {
@@ -449,19 +530,66 @@ pub(crate) fn scene_pass(gpu: &Gpu, uniforms: &wgpu::Buffer, albedo: &Albedo) ->
                 source: include_str!("shaders/scene.wgsl"),
                 vertex_entry,
                 fragment_entry,
-                constants: &[],
+                constants: &constants,
                 entries: &entries,
                 resources: &resources,
                 buffers: &buffers,
                 targets,
-                depth: Some(depth.clone()),
+                depth: Some(depth(depth_write)),
             },
         )
     };
     ScenePass {
-        seabed: make("vs_seabed", "fs_seabed", &seabed_targets),
-        tags: make("vs_main", "fs_tag", &targets),
+        seabed: make("vs_seabed", "fs_seabed", &seabed_targets, true),
+        tags: make("vs_main", "fs_tag", &targets, true),
+        snow_opaque: make(
+            "vs_snow",
+            "fs_snow",
+            &[blended.clone(), Some(ID_FORMAT.into())],
+            false,
+        ),
+        snow_faint: make("vs_snow", "fs_snow", &[blended, keep_ids], false),
     }
+}
+
+/// Motion blur's accumulation: one sub-frame's scene radiance times `1 / samples`, added to
+/// the exposure's sum.
+pub(crate) fn accumulate_pass(gpu: &Gpu, targets: &Targets, samples: u32) -> Pass {
+    let additive = wgpu::BlendComponent {
+        src_factor: wgpu::BlendFactor::One,
+        dst_factor: wgpu::BlendFactor::One,
+        operation: wgpu::BlendOperation::Add,
+    };
+    pipeline(
+        gpu,
+        PassDesc {
+            label: "accumulate",
+            source: concat!(
+                include_str!("shaders/fullscreen.wgsl"),
+                include_str!("shaders/accumulate.wgsl")
+            ),
+            vertex_entry: "vs_main",
+            fragment_entry: "fs_accumulate",
+            constants: &[("WEIGHT", 1.0 / f64::from(samples))],
+            entries: &[texture_entry(
+                0,
+                wgpu::TextureSampleType::Float { filterable: false },
+            )],
+            resources: &[wgpu::BindingResource::TextureView(
+                &targets.scene_radiance.view,
+            )],
+            buffers: &[],
+            targets: &[Some(wgpu::ColorTargetState {
+                format: RADIANCE_FORMAT,
+                blend: Some(wgpu::BlendState {
+                    color: additive,
+                    alpha: additive,
+                }),
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+            depth: None,
+        },
+    )
 }
 
 /// The remap pass (the sensor): scene targets (box-averaged when supersampled, vignetting from the LUT)
@@ -482,7 +610,14 @@ pub(crate) fn remap_pass(
     let resources = [
         uniforms.as_entire_binding(),
         wgpu::BindingResource::TextureView(&targets.lut.view),
-        wgpu::BindingResource::TextureView(&targets.scene_radiance.view),
+        // The exposure's sum with motion blur, the one scene image without.
+        wgpu::BindingResource::TextureView(
+            &targets
+                .accum
+                .as_ref()
+                .unwrap_or(&targets.scene_radiance)
+                .view,
+        ),
         wgpu::BindingResource::TextureView(&targets.scene_ids.view),
     ];
     pipeline(

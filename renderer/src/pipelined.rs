@@ -13,9 +13,7 @@ use std::collections::BTreeMap;
 use std::panic::AssertUnwindSafe;
 use std::sync::mpsc;
 
-use nekton_geom::Pose;
-
-use crate::{RenderError, RenderedFrame, Renderer};
+use crate::{RenderError, RenderedFrame, Renderer, Shot};
 
 /// A good `queue_depth` for [`Renderer::render_pipelined`]: two frames per rayon thread, so
 /// every thread has the next frame ready when it finishes one.
@@ -74,7 +72,7 @@ impl<T, E> Reorder<T, E> {
 }
 
 impl Renderer {
-    /// Renders `frames` (pose, frame index) in order with double-buffered readback, runs
+    /// Renders `frames` (shots, or (pose, frame index) pairs) in order with double-buffered readback, runs
     /// `encode` on each finished frame on the rayon pool with at most `queue_depth` (≥ 1)
     /// frames between readback and `sink`, and hands the results to `sink` in the order of
     /// `frames`. Stops at the first error in that order, after every earlier frame reached
@@ -87,7 +85,8 @@ impl Renderer {
         mut sink: impl FnMut(T) -> Result<(), E>,
     ) -> Result<(), E>
     where
-        I: IntoIterator<Item = (Pose, u64)>,
+        I: IntoIterator,
+        I::Item: Into<Shot>,
         T: Send,
         E: From<RenderError> + Send,
     {

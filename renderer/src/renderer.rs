@@ -13,10 +13,13 @@ use crate::RenderError;
 use crate::albedo::{Albedo, AlbedoLayout};
 use crate::cast::{gpu_f32, words};
 use crate::cull::{Frustum, Tile, visible_ranges};
+use crate::effects::{SNOW_MIN_RADIUS_TEXELS, Shot, caustic_waves, refracted_sun};
 use crate::frame::{IdImage, RenderedFrame, RgbImage, tag_visible_fractions};
 use crate::gpu::Gpu;
 use crate::hash::{frame_seed, pcg};
-use crate::pipeline::{self, Pass, RemapUniforms, ScenePass, SceneUniforms, Targets};
+use crate::pipeline::{
+    self, Pass, RemapUniforms, SCENE_UNIFORM_STRIDE, ScenePass, SceneUniforms, Targets, Vertex,
+};
 use crate::readback::{padded_bytes_per_row, unpad_rows};
 use crate::remap::RemapLayout;
 use crate::scene::{LAMP_INTENSITY_PER_W, LAMP_VEIL_PER_INTENSITY, Scene};
@@ -27,6 +30,14 @@ const NEAR_M: f64 = 0.02;
 const TAG_DEPTH_PULL_M: f64 = 0.01;
 /// Frames in flight in a [`FrameStream`].
 const SLOTS: usize = 2;
+/// Margin around the wide image within which marine snow is still placed, texels (a particle
+/// centred just outside may reach in).
+const SNOW_MARGIN_TEXELS: f64 = 8.0;
+/// The caustics' focus floor: `1 / |det J|` is capped at its inverse.
+const CAUSTIC_FOCUS_FLOOR: f64 = 0.08;
+/// Growth of the floor per metre of refracted ray: the sun's disc (0.53°, 0.40° in water)
+/// smears a focus over 7 mm per metre of path, a fraction of the pattern's cells.
+const CAUSTIC_FOCUS_PER_M: f64 = 0.02;
 
 /// Staging buffers of one frame in flight.
 struct Slot {
@@ -62,6 +73,10 @@ pub struct Renderer {
     tag_tiles: Vec<Tile>,
     slots: Vec<Slot>,
     padded_row: u32,
+    /// Motion blur's accumulation pass.
+    accumulate_pass: Option<Pass>,
+    /// Marine snow's billboards (grown as needed).
+    snow_vertices: Option<wgpu::Buffer>,
 }
 
 impl Renderer {
@@ -85,7 +100,8 @@ impl Renderer {
                 scene.supersample, scene_size[0], scene_size[1]
             )));
         }
-        let targets = Targets::new(&gpu, &layout, out_size, scene.supersample);
+        let blur = scene.effects.motion_blur;
+        let targets = Targets::new(&gpu, &layout, out_size, scene.supersample, blur.is_some());
         let uniform = |label, size: usize| {
             gpu.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -94,7 +110,11 @@ impl Renderer {
                 mapped_at_creation: false,
             })
         };
-        let scene_uniforms = uniform("scene uniforms", size_of::<SceneUniforms>());
+        let sub_frames = blur.map_or(1, |b| b.samples);
+        let scene_uniforms = uniform(
+            "scene uniforms",
+            usize::try_from(SCENE_UNIFORM_STRIDE * u64::from(sub_frames)).unwrap_or(usize::MAX),
+        );
         let remap_uniforms = uniform("remap uniforms", size_of::<RemapUniforms>());
         let pipeline::Geometry {
             vertices: vertex_data,
@@ -147,7 +167,13 @@ impl Renderer {
             })
             .collect();
         let albedo = Albedo::bake(&gpu, scene);
-        let scene_pass = pipeline::scene_pass(&gpu, &scene_uniforms, &albedo);
+        let scene_pass = pipeline::scene_pass(
+            &gpu,
+            &scene_uniforms,
+            &albedo,
+            scene.effects.caustics.is_some(),
+        );
+        let accumulate_pass = blur.map(|b| pipeline::accumulate_pass(&gpu, &targets, b.samples));
         let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets, scene.supersample);
         gpu.check()?;
         Ok(Self {
@@ -166,6 +192,8 @@ impl Renderer {
             indices,
             slots,
             padded_row,
+            accumulate_pass,
+            snow_vertices: None,
         })
     }
 
@@ -198,15 +226,20 @@ impl Renderer {
         (&self.gpu, &self.albedo)
     }
 
-    /// Renders one frame from `world_from_camera` (T_W_C, OpenCV camera frame) and reads it
-    /// back. `frame_index` selects the noise stream.
+    /// Renders one instantaneous frame from `world_from_camera` (T_W_C, OpenCV camera frame)
+    /// at time 0 and reads it back. `frame_index` selects the noise stream.
     pub fn render(
         &mut self,
         world_from_camera: &Pose,
         frame_index: u64,
     ) -> Result<RenderedFrame, RenderError> {
+        self.render_shot(&Shot::still(*world_from_camera, frame_index))
+    }
+
+    /// Renders one [`Shot`] and reads it back.
+    pub fn render_shot(&mut self, shot: &Shot) -> Result<RenderedFrame, RenderError> {
         let mut stream = self.stream();
-        let first = stream.submit(world_from_camera, frame_index)?;
+        let first = stream.submit_shot(shot)?;
         let rest = stream.finish()?;
         first
             .into_iter()
@@ -223,20 +256,22 @@ impl Renderer {
         }
     }
 
-    /// Renders `frames` (pose, frame index) in order, handing each finished frame to `sink`
-    /// while the next one renders; at most two frames are held at any time.
+    /// Renders `frames` (shots, or (pose, frame index) pairs for instantaneous frames at time
+    /// 0) in order, handing each finished frame to `sink` while the next one renders; at most
+    /// two frames are held at any time.
     pub fn render_sequence<I, E>(
         &mut self,
         frames: I,
         mut sink: impl FnMut(RenderedFrame) -> Result<(), E>,
     ) -> Result<(), E>
     where
-        I: IntoIterator<Item = (Pose, u64)>,
+        I: IntoIterator,
+        I::Item: Into<Shot>,
         E: From<RenderError>,
     {
         let mut stream = self.stream();
-        for (pose, index) in frames {
-            if let Some(done) = stream.submit(&pose, index)? {
+        for shot in frames {
+            if let Some(done) = stream.submit_shot(&shot.into())? {
                 sink(done)?;
             }
         }
@@ -252,7 +287,9 @@ impl Renderer {
         tag_visible_fractions(&self.scene.camera, &self.scene.tags, frame)
     }
 
-    fn scene_uniforms(&self, world_from_camera: &Pose) -> SceneUniforms {
+    /// The scene pass's uniforms for a camera at `world_from_camera` at time `time_s`, the
+    /// exposure times `gain`.
+    fn scene_uniforms(&self, world_from_camera: &Pose, time_s: f64, gain: f64) -> SceneUniforms {
         let s = &self.scene;
         let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
         let [w, h] = self.layout.wide_size.map(f64::from);
@@ -280,7 +317,7 @@ impl Renderer {
         let axis = world_from_camera.transform_vector(&Vector3::z());
         let intensity = s.lamp.power_w * LAMP_INTENSITY_PER_W;
         let w = &s.water;
-        let exposure = s.sensor.exposure;
+        let exposure = s.sensor.exposure * gain;
         let sun = s.ambient.surface_irradiance;
         let camera_depth = (-eye.z).max(0.0);
         let veil: [f64; 3] = std::array::from_fn(|c| {
@@ -314,12 +351,137 @@ impl Renderer {
                 let [tw, th] = self.scene_size().map(|n| n as f32);
                 [tw, th, gpu_f32(self.layout.radial_r2_max), gpu_f32(NEAR_M)]
             },
+            waves: s.effects.caustics.map_or([[0.0; 4]; 4], |c| {
+                caustic_waves(&c, time_s).map(|w| w.map(gpu_f32))
+            }),
+            sun: s.effects.caustics.map_or([0.0; 4], |c| {
+                let ([dx, dy], path) = refracted_sun(&c);
+                let bend = 1.0 - 1.0 / crate::effects::WATER_REFRACTIVE_INDEX;
+                [dx, dy, path, bend].map(gpu_f32)
+            }),
+            caustic: [
+                CAUSTIC_FOCUS_FLOOR,
+                CAUSTIC_FOCUS_PER_M,
+                // The diffuse share of the downwelling light grows with depth as the direct
+                // sunlight is scattered out of the beam (green channel's attenuation).
+                w.attenuation_per_m[1],
+                0.0,
+            ]
+            .map(gpu_f32),
         }
     }
 
-    fn remap_uniforms(&self, frame_index: u64) -> RemapUniforms {
+    /// The marine snow [`Renderer::render`] draws from `world_from_camera` (for tests).
+    #[cfg(test)]
+    pub(crate) fn snow_in_view(&self, world_from_camera: &Pose) -> Vec<crate::Particle> {
+        let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
+        self.scene.effects.marine_snow.map_or_else(Vec::new, |s| {
+            s.particles_in_view(
+                world_from_camera,
+                [fx, fy, cx, cy],
+                self.layout.wide_size.map(f64::from),
+                SNOW_MARGIN_TEXELS,
+            )
+        })
+    }
+
+    /// The auto-exposure's gain for `shot` (1 without auto-exposure or metering).
+    fn gain(&self, shot: &Shot) -> f64 {
+        let s = &self.scene;
+        match (s.effects.auto_exposure, shot.metered_range_m) {
+            (Some(a), Some(d)) => a.gain(d, s.water.attenuation_per_m[1]),
+            _ => 1.0,
+        }
+    }
+
+    /// The marine snow in view from `world_from_camera` as billboards facing the camera: the
+    /// opaque ones first, then the faint ones (smaller than [`SNOW_MIN_RADIUS_TEXELS`], drawn
+    /// at it with their coverage as alpha), and how many vertices are opaque. With motion blur
+    /// each sub-frame stands for `1 / samples` of the exposure, so each particle is drawn as the
+    /// capsule it sweeps in that time (the camera moving by `sweep`, rotation left out), its
+    /// light spread over the capsule: the sub-frames add up to a continuous streak.
+    fn snow_billboards(&self, world_from_camera: &Pose, sweep: Vector3<f64>) -> (Vec<Vertex>, u32) {
+        let Some(snow) = self.scene.effects.marine_snow else {
+            return (Vec::new(), 0);
+        };
+        let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
+        let particles = snow.particles_in_view(
+            world_from_camera,
+            [fx, fy, cx, cy],
+            self.layout.wide_size.map(f64::from),
+            SNOW_MARGIN_TEXELS,
+        );
+        let camera_from_world = world_from_camera.inverse();
+        let eye = world_from_camera.translation;
+        let right = world_from_camera.transform_vector(&Vector3::x());
+        let (mut opaque, mut faint) = (Vec::new(), Vec::new());
+        let f = fx.min(fy);
+        for p in particles {
+            let z = camera_from_world.transform_point(&p.centre).z;
+            let radius = f * 0.5 * p.diameter_m / z;
+            let drawn = radius.max(SNOW_MIN_RADIUS_TEXELS);
+            let half = drawn * z / f;
+            // The sweep across the line of sight, and the capsule's axes.
+            let ray = (p.centre - eye).normalize();
+            let across = sweep - ray * ray.dot(&sweep);
+            let (along, stretch) = match across.try_normalize(1e-12) {
+                Some(a) => (a, 0.5 * across.norm() / half),
+                None => (right, 0.0),
+            };
+            let side = ray.cross(&along);
+            let alpha = (radius / drawn).powi(2) / (1.0 + 4.0 * stretch / std::f64::consts::PI);
+            let corner = |a: f64, b: f64| {
+                let q = p.centre + (along * a + side * b) * half;
+                Vertex::snow(
+                    [q.x, q.y, q.z].map(gpu_f32),
+                    [a, b].map(gpu_f32),
+                    [alpha, snow.albedo, stretch].map(gpu_f32),
+                )
+            };
+            let l = 1.0 + stretch;
+            let quad = [
+                corner(-l, -1.0),
+                corner(l, -1.0),
+                corner(l, 1.0),
+                corner(-l, -1.0),
+                corner(l, 1.0),
+                corner(-l, 1.0),
+            ];
+            if alpha >= 1.0 {
+                opaque.extend(quad);
+            } else {
+                faint.extend(quad);
+            }
+        }
+        let split = crate::cast::index_u32(opaque.len());
+        opaque.extend(faint);
+        (opaque, split)
+    }
+
+    /// Uploads `billboards` into the snow vertex buffer (grown when too small).
+    fn upload_snow(&mut self, billboards: &[Vertex]) {
+        let bytes: &[u8] = bytemuck::cast_slice(billboards);
+        let size = bytes.len() as u64;
+        if self.snow_vertices.as_ref().is_none_or(|b| b.size() < size) {
+            self.snow_vertices = Some(self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("marine snow"),
+                size: size.next_power_of_two().max(4096),
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }));
+        }
+        if let Some(buffer) = &self.snow_vertices {
+            self.gpu.queue.write_buffer(buffer, 0, bytes);
+        }
+    }
+
+    /// The sensor pass's uniforms for frame `frame_index` at auto-exposure gain `exposure_gain`.
+    fn remap_uniforms(&self, frame_index: u64, exposure_gain: f64) -> RemapUniforms {
         let s = &self.scene;
         let (read, gain) = s.sensor.noise_model();
+        // Gain above 1 amplifies the read noise and the shot noise's DN per electron.
+        let amplified = exposure_gain.max(1.0);
+        let (read, gain) = (read * amplified, gain * amplified);
         let seed = frame_seed(s.seed, frame_index);
         let [low, high] = words(seed);
         RemapUniforms {
@@ -333,66 +495,149 @@ impl Renderer {
         }
     }
 
+    /// The sub-frames of `shot` in drawing order, each a camera pose and a time: the exposure's
+    /// poses with the middle one (the frame's own) last, so that its ids are the ones kept; one
+    /// sub-frame without motion blur.
+    fn sub_frames(&self, shot: &Shot) -> Vec<(Pose, f64)> {
+        let Some(blur) = self.scene.effects.motion_blur else {
+            return vec![(shot.world_from_camera, shot.time_s)];
+        };
+        let n = shot.exposure_path.len();
+        let mid = n / 2;
+        let time =
+            |k: usize| shot.time_s + blur.exposure_s * (k as f64 / (n - 1).max(1) as f64 - 0.5);
+        (0..n)
+            .filter(|&k| k != mid)
+            .chain([mid])
+            .map(|k| (shot.exposure_path[k], time(k)))
+            .collect()
+    }
+
     /// Encodes and submits one frame into `slot`'s staging buffers and starts mapping them.
-    fn submit(&mut self, slot: usize, world_from_camera: &Pose, frame_index: u64) -> InFlight {
-        let scene_u = self.scene_uniforms(world_from_camera);
-        let remap_u = self.remap_uniforms(frame_index);
+    /// `shot` has been checked ([`FrameStream::submit_shot`]).
+    fn submit(&mut self, slot: usize, shot: &Shot) -> InFlight {
+        let gain = self.gain(shot);
+        let sub_frames = self.sub_frames(shot);
+        let remap_u = self.remap_uniforms(shot.frame_index, gain);
+        let sweep = match shot.exposure_path.as_slice() {
+            [first, .., last] => {
+                (last.translation - first.translation) / (shot.exposure_path.len() as f64)
+            }
+            _ => Vector3::zeros(),
+        };
+        let (snow, opaque_snow) = self.snow_billboards(&shot.world_from_camera, sweep);
+        if !snow.is_empty() {
+            self.upload_snow(&snow);
+        }
+        let uniforms: Vec<SceneUniforms> = sub_frames
+            .iter()
+            .map(|(pose, t)| self.scene_uniforms(pose, *t, gain))
+            .collect();
         let queue = &self.gpu.queue;
-        queue.write_buffer(&self.scene_uniforms, 0, bytemuck::bytes_of(&scene_u));
+        for (k, u) in uniforms.iter().enumerate() {
+            queue.write_buffer(
+                &self.scene_uniforms,
+                SCENE_UNIFORM_STRIDE * k as u64,
+                bytemuck::bytes_of(u),
+            );
+        }
         queue.write_buffer(&self.remap_uniforms, 0, bytemuck::bytes_of(&remap_u));
         let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
-        let clear = scene_u.veil;
-        let veil = wgpu::Color {
-            r: f64::from(clear[0]),
-            g: f64::from(clear[1]),
-            b: f64::from(clear[2]),
-            a: 1.0,
-        };
         let t = &self.targets;
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene"),
-                color_attachments: &[
-                    attachment(&t.scene_radiance.view, veil),
-                    attachment(&t.scene_ids.view, wgpu::Color::TRANSPARENT),
-                ],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &t.depth.view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
+        let snow_count = crate::cast::index_u32(snow.len());
+        for (k, ((pose, _), scene_u)) in sub_frames.iter().zip(&uniforms).enumerate() {
+            let offset = u32::try_from(SCENE_UNIFORM_STRIDE * k as u64).unwrap_or(u32::MAX);
+            let clear = scene_u.veil;
+            let veil = wgpu::Color {
+                r: f64::from(clear[0]),
+                g: f64::from(clear[1]),
+                b: f64::from(clear[2]),
+                a: 1.0,
+            };
+            {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("scene"),
+                    color_attachments: &[
+                        attachment(&t.scene_radiance.view, veil),
+                        attachment(&t.scene_ids.view, wgpu::Color::TRANSPARENT),
+                    ],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &t.depth.view,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(1.0),
+                            store: wgpu::StoreOp::Discard,
+                        }),
+                        stencil_ops: None,
                     }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            // Seabed first (the tiles in view), then the tags in view: the same order as one draw of
-            // everything, so depth ties resolve the same way.
-            let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
-            let frustum = Frustum::new(
-                world_from_camera,
-                [fx, fy, cx, cy],
-                self.layout.wide_size.map(f64::from),
-                NEAR_M,
-            );
-            let seabed = visible_ranges(&self.tiles, &frustum);
-            let tags = visible_ranges(&self.tag_tiles, &frustum);
-            let draws = [
-                (&self.scene_pass.seabed, seabed),
-                (&self.scene_pass.tags, tags),
-            ];
-            for (p, ranges) in draws {
-                if ranges.iter().any(|r| !r.is_empty()) {
-                    pass.set_pipeline(&p.pipeline);
-                    pass.set_bind_group(0, &p.bind_group, &[]);
-                    for range in ranges.into_iter().filter(|r| !r.is_empty()) {
-                        pass.draw_indexed(range, 0, 0..1);
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_vertex_buffer(0, self.vertices.slice(..));
+                pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+                // Seabed first (the tiles in view), then the tags in view: the same order as one
+                // draw of everything, so depth ties resolve the same way.
+                let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
+                let frustum = Frustum::new(
+                    pose,
+                    [fx, fy, cx, cy],
+                    self.layout.wide_size.map(f64::from),
+                    NEAR_M,
+                );
+                let seabed = visible_ranges(&self.tiles, &frustum);
+                let tags = visible_ranges(&self.tag_tiles, &frustum);
+                let draws = [
+                    (&self.scene_pass.seabed, seabed),
+                    (&self.scene_pass.tags, tags),
+                ];
+                for (p, ranges) in draws {
+                    if ranges.iter().any(|r| !r.is_empty()) {
+                        pass.set_pipeline(&p.pipeline);
+                        pass.set_bind_group(0, &p.bind_group, &[offset]);
+                        for range in ranges.into_iter().filter(|r| !r.is_empty()) {
+                            pass.draw_indexed(range, 0, 0..1);
+                        }
                     }
                 }
+                // The snow last, in front of what it hides (depth tested, not written).
+                if let (Some(buffer), true) = (&self.snow_vertices, snow_count > 0) {
+                    pass.set_vertex_buffer(0, buffer.slice(..));
+                    let parts = [
+                        (&self.scene_pass.snow_opaque, 0..opaque_snow),
+                        (&self.scene_pass.snow_faint, opaque_snow..snow_count),
+                    ];
+                    for (p, range) in parts.into_iter().filter(|(_, r)| !r.is_empty()) {
+                        pass.set_pipeline(&p.pipeline);
+                        pass.set_bind_group(0, &p.bind_group, &[offset]);
+                        pass.draw(range, 0..1);
+                    }
+                }
+            }
+            if let (Some(accumulate), Some(accum)) = (&self.accumulate_pass, &t.accum) {
+                let load = if k == 0 {
+                    wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT)
+                } else {
+                    wgpu::LoadOp::Load
+                };
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("accumulate"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &accum.view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load,
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&accumulate.pipeline);
+                pass.set_bind_group(0, &accumulate.bind_group, &[]);
+                pass.draw(0..3, 0..1);
             }
         }
         {
@@ -429,7 +674,7 @@ impl Renderer {
                 texture.size(),
             );
         }
-        let submission = queue.submit([encoder.finish()]);
+        let submission = self.gpu.queue.submit([encoder.finish()]);
         let (sender, mapped) = mpsc::channel();
         for buffer in [&s.colour, &s.ids] {
             let sender = sender.clone();
@@ -440,8 +685,8 @@ impl Renderer {
         }
         InFlight {
             slot,
-            frame_index,
-            world_from_camera: *world_from_camera,
+            frame_index: shot.frame_index,
+            world_from_camera: shot.world_from_camera,
             submission,
             mapped,
         }
@@ -453,7 +698,7 @@ impl Renderer {
         world_from_camera: &Pose,
         frame_index: u64,
     ) -> Result<InFlight, RenderError> {
-        let f = self.submit(0, world_from_camera, frame_index);
+        let f = self.submit(0, &Shot::still(*world_from_camera, frame_index));
         self.wait(&f)?;
         Ok(f)
     }
@@ -546,16 +791,37 @@ pub struct FrameStream<'r> {
 }
 
 impl FrameStream<'_> {
-    /// Submits a frame; returns the previous one once it is read back (`None` for the first).
+    /// Submits an instantaneous frame at time 0; returns the previous one once it is read back
+    /// (`None` for the first).
     pub fn submit(
         &mut self,
         world_from_camera: &Pose,
         frame_index: u64,
     ) -> Result<Option<RenderedFrame>, RenderError> {
+        self.submit_shot(&Shot::still(*world_from_camera, frame_index))
+    }
+
+    /// Submits a [`Shot`]; returns the previous frame once it is read back (`None` for the
+    /// first). A shot needs `motion_blur.samples` exposure poses when the scene has motion
+    /// blur and none when it has not.
+    pub fn submit_shot(&mut self, shot: &Shot) -> Result<Option<RenderedFrame>, RenderError> {
+        let samples = self
+            .renderer
+            .scene
+            .effects
+            .motion_blur
+            .map_or(0, |b| b.samples as usize);
+        if shot.exposure_path.len() != samples {
+            return Err(RenderError::Scene(format!(
+                "frame {}: {} exposure poses, the scene's motion blur needs {samples}",
+                shot.frame_index,
+                shot.exposure_path.len()
+            )));
+        }
         // Invariant: fewer than SLOTS frames in flight between calls, so a slot is free.
         let busy: Vec<usize> = self.in_flight.iter().map(|f| f.slot).collect();
         let slot = (0..SLOTS).find(|s| !busy.contains(s)).unwrap_or(0);
-        let f = self.renderer.submit(slot, world_from_camera, frame_index);
+        let f = self.renderer.submit(slot, shot);
         self.in_flight.push_back(f);
         if self.in_flight.len() == SLOTS {
             return self.collect_oldest();

@@ -4,6 +4,7 @@
 use nekton_geom::{PinholeRadtan, Pose};
 
 use crate::RenderError;
+use crate::effects::Effects;
 use crate::tag36h11::TAG36H11_CODE_COUNT;
 use crate::water::WaterOptics;
 
@@ -49,6 +50,11 @@ pub struct TagQuad {
     pub size_m: f64,
     /// T_W_T (apriltag frame: z into the tag, so the printed side faces −z_T).
     pub world_from_tag: Pose,
+    /// Cells covered by sediment or growth: bit `10 r + c` for the cell in row `r`, column `c`
+    /// of the 10 × 10 cells of the tag with its white ring (row 0 and column 0 are the ring's
+    /// top and left, in the tag's own `u`, `v`). A covered cell shows sediment and id 0, so
+    /// the id buffer's visible pixels leave it out. 0: clean.
+    pub fouled_cells: u128,
 }
 
 /// Sunlight from the surface (z = 0), attenuated with depth by `β^D`.
@@ -156,6 +162,8 @@ pub struct Scene {
     pub supersample: u32,
     /// Seed of the image noise; frame `k` draws from a stream derived from `(seed, k)`.
     pub seed: u64,
+    /// Marine snow, motion blur, caustics, auto-exposure; none by default.
+    pub effects: Effects,
 }
 
 impl Scene {
@@ -175,6 +183,7 @@ impl Scene {
             sensor: Sensor::default(),
             supersample: 1,
             seed: 0,
+            effects: Effects::default(),
         }
     }
 
@@ -265,6 +274,14 @@ impl Scene {
         if !(s.gamma.is_finite() && s.gamma > 0.0) {
             return bad(format!("sensor.gamma = {}: must be > 0", s.gamma));
         }
-        Ok(())
+        if let Some(t) = self.tags.iter().find(|t| t.fouled_cells >> 100 != 0) {
+            return bad(format!(
+                "tag of landmark {}: fouled_cells has bits past the 100 cells",
+                t.landmark
+            ));
+        }
+        self.effects
+            .validate()
+            .or_else(|e| bad(format!("effects.{e}")))
     }
 }

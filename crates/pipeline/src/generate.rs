@@ -73,6 +73,11 @@ fn generate_checked(
     let mut sim = nekton_sim::simulate(scenario, &|f| observer.progress("simulate", f))
         .map_err(|e| bad_input(anyhow::anyhow!("scenario: {e}")))?;
     observer.done("simulate");
+    if !images && !scenario.effects.is_clean() {
+        observer.warning(
+            "the scenario's [effects] act on the images only: without them the labels are those of clean water",
+        );
+    }
     if images {
         crate::render::render_images(&mut writer, scenario, &mut sim, observer)?;
     }

@@ -34,6 +34,11 @@ pub struct Scenario {
     pub formation: Formation,
     /// Disturbances acting on the vehicles.
     pub disturbance: Disturbance,
+    /// What makes real imagery harder (marine snow, motion blur, caustics, fouling,
+    /// auto-exposure); none unless its table is present. Left out of the written scenario when
+    /// empty, so datasets of scenarios without it are unchanged.
+    #[serde(skip_serializing_if = "Effects::is_clean")]
+    pub effects: Effects,
     /// The robots, `[[robot]]` in TOML. At least one.
     #[serde(rename = "robot")]
     pub robots: Vec<Robot>,
@@ -54,6 +59,7 @@ impl Default for Scenario {
             comm: Comm::default(),
             formation: Formation::default(),
             disturbance: Disturbance::default(),
+            effects: Effects::default(),
             robots: Vec::new(),
         }
     }
@@ -378,6 +384,146 @@ impl Default for Disturbance {
         Self {
             current_mps: 0.03,
             roll_pitch_deg: 1.0,
+        }
+    }
+}
+
+/// `[effects]`: image effects of real seabed surveys, each off unless its sub-table is
+/// present (`[effects.marine_snow]` with no keys turns marine snow on at its defaults). They act
+/// on the rendered images: a dataset generated with `--no-images` has none of them.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Effects {
+    /// Marine snow in the water column.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub marine_snow: Option<MarineSnow>,
+    /// Motion blur over the exposure.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion_blur: Option<MotionBlur>,
+    /// Sunlight caustics on the seabed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub caustics: Option<Caustics>,
+    /// Sediment and growth over the tags.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fouling: Option<Fouling>,
+    /// Auto-exposure following the lamp's return.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub auto_exposure: Option<AutoExposure>,
+}
+
+impl Effects {
+    /// No effect is on.
+    pub fn is_clean(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+/// `[effects.marine_snow]`: aggregates fixed in the water, lit by the lamp and the sun.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MarineSnow {
+    /// Particles per litre with a diameter in `diameter_mm`, in [0, 1000]. Alldredge & Silver
+    /// (1988) report aggregates of 0.5 mm and larger from below 1 to over 100 per litre.
+    /// Default `1.0`.
+    pub per_litre: f64,
+    /// Smallest and largest diameter, millimetres, 0 < min ≤ max ≤ 50. Default `[0.5, 5.0]`.
+    pub diameter_mm: [f64; 2],
+    /// Exponent of the number size spectrum `n(D) ∝ D^(−slope)`, in (1, 6]; measured slopes
+    /// are 2–4 (Jackson et al. 1997). Default `3.0`.
+    pub slope: f64,
+    /// Reflectance of a particle, in (0, 1]. Default `0.5`.
+    pub albedo: f64,
+}
+
+impl Default for MarineSnow {
+    fn default() -> Self {
+        Self {
+            per_litre: 1.0,
+            diameter_mm: [0.5, 5.0],
+            slope: 3.0,
+            albedo: 0.5,
+        }
+    }
+}
+
+/// `[effects.motion_blur]`: the exposure integrated over the vehicle's motion (sub-frame poses
+/// from the trajectory).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionBlur {
+    /// Exposure time, milliseconds, in (0, 500] and at most the frame period. Default `20.0`.
+    pub exposure_ms: f64,
+    /// Poses the exposure is sampled at, odd, in [3, 15]. Default `7`.
+    pub samples: u32,
+}
+
+impl Default for MotionBlur {
+    fn default() -> Self {
+        Self {
+            exposure_ms: 20.0,
+            samples: 7,
+        }
+    }
+}
+
+/// `[effects.caustics]`: sunlight focused by surface waves, moving over the seabed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Caustics {
+    /// Sun elevation above the horizon, degrees, in [10, 90]. Default `60.0`.
+    pub sun_elevation_deg: f64,
+    /// Amplitude of the dominant surface wave, metres, in [0, wavelength_m / 10]. Default
+    /// `0.02` (a light chop).
+    pub wave_amplitude_m: f64,
+    /// Wavelength of the dominant surface wave, metres, in (0, 200]. Default `1.0`.
+    pub wavelength_m: f64,
+}
+
+impl Default for Caustics {
+    fn default() -> Self {
+        Self {
+            sun_elevation_deg: 60.0,
+            wave_amplitude_m: 0.02,
+            wavelength_m: 1.0,
+        }
+    }
+}
+
+/// `[effects.fouling]`: sediment or growth covering part of some tags.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Fouling {
+    /// Share of the tags that are fouled, in [0, 1]. Default `0.5`.
+    pub tag_share: f64,
+    /// A fouled tag has a fraction of its 100 cells (tag and white ring) covered drawn
+    /// uniformly from (0, max_fraction], in (0, 1]. Default `0.3`.
+    pub max_fraction: f64,
+}
+
+impl Default for Fouling {
+    fn default() -> Self {
+        Self {
+            tag_share: 0.5,
+            max_fraction: 0.3,
+        }
+    }
+}
+
+/// `[effects.auto_exposure]`: a gain that follows the lamp's return from the seabed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutoExposure {
+    /// Range to the seabed at which the gain is 1, metres, in (0, 100]. Default `2.5`.
+    pub reference_range_m: f64,
+    /// Largest gain (and inverse of the smallest), in [1, 64]. Default `8.0`.
+    pub max_gain: f64,
+}
+
+impl Default for AutoExposure {
+    fn default() -> Self {
+        Self {
+            reference_range_m: 2.5,
+            max_gain: 8.0,
         }
     }
 }

@@ -180,7 +180,103 @@ fn validate(s: &Scenario) -> Result<(), ScenarioError> {
         s.disturbance.roll_pitch_deg,
         Interval::closed(0.0, 20.0),
     )?;
+    validate_effects(s)?;
     validate_robots(s)
+}
+
+fn validate_effects(s: &Scenario) -> Result<(), ScenarioError> {
+    let e = &s.effects;
+    if let Some(m) = &e.marine_snow {
+        check(
+            "effects.marine_snow.per_litre",
+            m.per_litre,
+            Interval::closed(0.0, 1000.0),
+        )?;
+        check_each(
+            "effects.marine_snow.diameter_mm",
+            m.diameter_mm,
+            Interval::open_closed(0.0, 50.0),
+        )?;
+        if m.diameter_mm[0] > m.diameter_mm[1] {
+            return Err(invalid(
+                "effects.marine_snow.diameter_mm",
+                format!(
+                    "= {:?}: the smallest must not exceed the largest",
+                    m.diameter_mm
+                ),
+            ));
+        }
+        check(
+            "effects.marine_snow.slope",
+            m.slope,
+            Interval::open_closed(1.0, 6.0),
+        )?;
+        check(
+            "effects.marine_snow.albedo",
+            m.albedo,
+            Interval::open_closed(0.0, 1.0),
+        )?;
+    }
+    if let Some(b) = &e.motion_blur {
+        let period_ms = 1000.0 / s.camera.rate_hz;
+        check(
+            "effects.motion_blur.exposure_ms",
+            b.exposure_ms,
+            Interval::open_closed(0.0, period_ms.min(500.0)),
+        )?;
+        check_u32("effects.motion_blur.samples", b.samples, 3, 15)?;
+        if b.samples % 2 == 0 {
+            return Err(invalid(
+                "effects.motion_blur.samples",
+                format!(
+                    "= {}: must be odd (the middle sample is the frame's pose)",
+                    b.samples
+                ),
+            ));
+        }
+    }
+    if let Some(c) = &e.caustics {
+        check(
+            "effects.caustics.sun_elevation_deg",
+            c.sun_elevation_deg,
+            Interval::closed(10.0, 90.0),
+        )?;
+        check(
+            "effects.caustics.wavelength_m",
+            c.wavelength_m,
+            Interval::open_closed(0.0, 200.0),
+        )?;
+        check(
+            "effects.caustics.wave_amplitude_m",
+            c.wave_amplitude_m,
+            Interval::closed(0.0, c.wavelength_m / 10.0),
+        )?;
+    }
+    if let Some(f) = &e.fouling {
+        check(
+            "effects.fouling.tag_share",
+            f.tag_share,
+            Interval::closed(0.0, 1.0),
+        )?;
+        check(
+            "effects.fouling.max_fraction",
+            f.max_fraction,
+            Interval::open_closed(0.0, 1.0),
+        )?;
+    }
+    if let Some(a) = &e.auto_exposure {
+        check(
+            "effects.auto_exposure.reference_range_m",
+            a.reference_range_m,
+            Interval::open_closed(0.0, 100.0),
+        )?;
+        check(
+            "effects.auto_exposure.max_gain",
+            a.max_gain,
+            Interval::closed(1.0, 64.0),
+        )?;
+    }
+    Ok(())
 }
 
 fn validate_seabed(s: &Scenario) -> Result<(), ScenarioError> {

@@ -1,6 +1,7 @@
 //! Renderer tests on the real adapter (lavapipe here and in CI). A missing adapter fails them:
 //! the renderer is a required part of dataset generation, not an optional one.
 
+mod effects;
 mod geometry;
 mod optics;
 mod pipelined;
@@ -70,6 +71,7 @@ pub(super) fn tag_on_seabed(
         tag_id,
         size_m,
         world_from_tag: Pose::new(rotation, Vector3::new(x, y, SEABED_Z + CLEARANCE_M)),
+        fouled_cells: 0,
     }
 }
 

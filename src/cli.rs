@@ -52,6 +52,29 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Where the front-end sees the tags: renders short passes over a grid of altitude, tag
+    /// size, water type, speed with exposure and marine snow (the scenario gives the rest),
+    /// runs AprilTag on them and writes envelope.json with recall, false detections, corner
+    /// error, pixels on the tag and the tag-pose σ per cell, and a recall heat map per tag
+    /// size with the recall = 0.95 contour.
+    Envelope {
+        /// The base scenario TOML (seabed, camera, lamp, sensor noise, other effects).
+        scenario: PathBuf,
+        /// The directory to create.
+        #[arg(long)]
+        out: PathBuf,
+        /// The grid, TOML (keys altitude_m, tag_size_m, jerlov, speed_mps, exposure_ms,
+        /// marine_snow_per_litre, frames; README). Default: 4 altitudes x 2 tag sizes x 5
+        /// water types, 10 frames each.
+        #[arg(long)]
+        grid: Option<PathBuf>,
+        /// Keep each cell's dataset under OUT/cells/.
+        #[arg(long)]
+        keep_cells: bool,
+        /// Replace an existing directory at --out.
+        #[arg(long)]
+        force: bool,
+    },
     /// Convert a recorded dataset into a DATASET/ (format version 3: odometry, range–bearing,
     /// ground truth, point landmarks, and links drawn from the true distances).
     Import {
@@ -95,6 +118,10 @@ enum Command {
         /// Tag size in metres (default: the dataset's scenario.toml).
         #[arg(long)]
         tag_size: Option<f64>,
+        /// Also detect on the image's grey opening of this radius (marine snow removed); 0 =
+        /// off (as for nekton run).
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        despeckle_px: u32,
         /// Replace existing results at --out.
         #[arg(long)]
         force: bool,
@@ -219,6 +246,11 @@ pub(crate) struct PipelineArgs {
     /// prediction is poor.
     #[arg(long)]
     roi: bool,
+    /// AprilTag front-end: also detect on the image's grey opening of this radius (bright
+    /// specks and streaks narrower than 2 N + 1 pixels removed: marine snow), keeping the tags
+    /// found only there; 0 = off. Doubles the detector's time.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    despeckle_px: u32,
     /// Central mode: ignore the formation coupling (the uncoupled baseline).
     #[arg(long)]
     no_coupling: bool,
@@ -264,6 +296,7 @@ impl PipelineArgs {
             known_initial_poses: self.known_initial_poses,
             corrupt_rate: self.corrupt_rate,
             roi: self.roi,
+            despeckle_px: self.despeckle_px,
             coupling: !self.no_coupling,
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
@@ -280,6 +313,7 @@ impl PipelineArgs {
             Setting::TimeBudget => "--time-budget-s",
             Setting::Roi => "--roi",
             Setting::Mode => "--mode",
+            Setting::Despeckle => "--despeckle-px",
         })?;
         Ok(opts)
     }
@@ -626,14 +660,58 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .context("writing to stdout")?;
             Ok(())
         }
+        Command::Envelope {
+            scenario,
+            out,
+            grid,
+            keep_cells,
+            force,
+        } => {
+            let s = load_scenario(&scenario)?;
+            let grid = match grid {
+                Some(path) => pipeline::envelope::Grid::load(&path)?,
+                None => pipeline::envelope::Grid::default(),
+            };
+            let summary = pipeline::envelope::envelope(
+                &s,
+                &grid,
+                &out,
+                force,
+                keep_cells,
+                &Terminal::default(),
+            )?;
+            let mut stdout = std::io::stdout();
+            for line in &summary.lines {
+                writeln!(stdout, "{line}").context("writing to stdout")?;
+            }
+            writeln!(
+                stdout,
+                "{} cells: {}",
+                summary.envelope.cells.len(),
+                out.join("envelope.json").display()
+            )
+            .context("writing to stdout")?;
+            Ok(())
+        }
         Command::Detect {
             dataset,
             out,
             tag_size,
+            despeckle_px,
             force,
         } => {
             pipeline::check_tag_size("--tag-size", tag_size)?;
-            let summary = pipeline::detect(&dataset, &out, tag_size, force, &Terminal::default())?;
+            let options = pipeline::RunOptions {
+                tag_size_m: tag_size,
+                despeckle_px,
+                ..pipeline::RunOptions::default()
+            };
+            options.validate_named(|s| match s {
+                Setting::TagSize => "--tag-size",
+                Setting::Despeckle => "--despeckle-px",
+                _ => s.field(),
+            })?;
+            let summary = pipeline::detect(&dataset, &out, &options, force, &Terminal::default())?;
             let mut stdout = std::io::stdout();
             for line in &summary.lines {
                 writeln!(stdout, "{line}").context("writing to stdout")?;

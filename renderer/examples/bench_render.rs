@@ -6,7 +6,7 @@
 
 use nalgebra::Vector3;
 use nekton_geom::{PinholeRadtan, Pose, body_from_camera_down};
-use nekton_renderer::{Renderer, Scene, SeabedMesh, bench};
+use nekton_renderer::{Renderer, Scene, SeabedMesh, Shot, bench};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -42,10 +42,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut renderer = Renderer::new(&scene)?;
     let setup_ms = start.elapsed().as_secs_f64() * 1e3;
     let albedo = *renderer.albedo_layout();
-    let poses: Vec<Pose> = (0..30)
+    let poses: Vec<Shot> = (0..30u32)
         .map(|k| {
             let t = Vector3::new(-0.4 * half + 0.02 * half * f64::from(k), 0.0, -7.5);
-            Pose::from_translation(t) * body_from_camera_down(Vector3::zeros())
+            let pose = Pose::from_translation(t) * body_from_camera_down(Vector3::zeros());
+            Shot::still(pose, u64::from(k))
         })
         .collect();
     bench::time_frames(&mut renderer, &poses[..3])?; // warm-up

@@ -3,9 +3,7 @@
 
 use std::time::Instant;
 
-use nekton_geom::Pose;
-
-use crate::{RenderError, RenderedFrame, Renderer};
+use crate::{RenderError, RenderedFrame, Renderer, Shot};
 
 /// Milliseconds spent on each stage of one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,11 +27,10 @@ impl FrameTiming {
 /// and times every stage; returns the frame too (the PNG bytes are discarded).
 pub fn time_frame(
     renderer: &mut Renderer,
-    pose: &Pose,
-    frame_index: u64,
+    shot: &Shot,
 ) -> Result<(FrameTiming, RenderedFrame), RenderError> {
     let start = Instant::now();
-    let in_flight = renderer.submit_and_wait(pose, frame_index)?;
+    let in_flight = renderer.submit_and_wait(shot)?;
     let rendered = Instant::now();
     let frame = renderer.read_back(&in_flight)?;
     let read = Instant::now();
@@ -49,15 +46,14 @@ pub fn time_frame(
     Ok((timing, frame))
 }
 
-/// [`time_frame`] for each pose in turn; `frame_index` of pose `k` is `k`.
+/// [`time_frame`] for each shot in turn.
 pub fn time_frames(
     renderer: &mut Renderer,
-    poses: &[Pose],
+    shots: &[Shot],
 ) -> Result<Vec<FrameTiming>, RenderError> {
-    poses
+    shots
         .iter()
-        .zip(0..)
-        .map(|(pose, k)| time_frame(renderer, pose, k).map(|(t, _)| t))
+        .map(|shot| time_frame(renderer, shot).map(|(t, _)| t))
         .collect()
 }
 
@@ -83,17 +79,17 @@ impl PipelinedTiming {
     }
 }
 
-/// Renders and PNG-encodes each pose through [`Renderer::render_pipelined`] with
-/// `queue_depth` and times the whole sequence; `frame_index` of pose `k` is `k`.
+/// Renders and PNG-encodes each shot through [`Renderer::render_pipelined`] with
+/// `queue_depth` and times the whole sequence.
 pub fn time_pipelined(
     renderer: &mut Renderer,
-    poses: &[Pose],
+    shots: &[Shot],
     queue_depth: usize,
 ) -> Result<PipelinedTiming, RenderError> {
     let start = Instant::now();
     let mut frames = 0;
     renderer.render_pipelined(
-        poses.iter().copied().zip(0..),
+        shots.iter().cloned(),
         queue_depth,
         |frame| frame.rgb.encode_png(),
         |png| {

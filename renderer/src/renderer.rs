@@ -495,6 +495,23 @@ impl Renderer {
         }
     }
 
+    /// A shot has the exposure poses the scene's motion blur needs (none without it).
+    fn check_shot(&self, shot: &Shot) -> Result<(), RenderError> {
+        let samples = self
+            .scene
+            .effects
+            .motion_blur
+            .map_or(0, |b| b.samples as usize);
+        if shot.exposure_path.len() == samples {
+            return Ok(());
+        }
+        Err(RenderError::Scene(format!(
+            "frame {}: {} exposure poses, the scene's motion blur needs {samples}",
+            shot.frame_index,
+            shot.exposure_path.len()
+        )))
+    }
+
     /// The sub-frames of `shot` in drawing order, each a camera pose and a time: the exposure's
     /// poses with the middle one (the frame's own) last, so that its ids are the ones kept; one
     /// sub-frame without motion blur.
@@ -693,12 +710,9 @@ impl Renderer {
     }
 
     /// Submits one frame outside any stream and waits until the GPU has finished it.
-    pub(crate) fn submit_and_wait(
-        &mut self,
-        world_from_camera: &Pose,
-        frame_index: u64,
-    ) -> Result<InFlight, RenderError> {
-        let f = self.submit(0, &Shot::still(*world_from_camera, frame_index));
+    pub(crate) fn submit_and_wait(&mut self, shot: &Shot) -> Result<InFlight, RenderError> {
+        self.check_shot(shot)?;
+        let f = self.submit(0, shot);
         self.wait(&f)?;
         Ok(f)
     }

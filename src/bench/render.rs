@@ -3,7 +3,6 @@
 use std::path::Path;
 use std::time::Instant;
 
-use nekton_geom::Pose;
 use serde_json::{Value, json};
 
 use super::{machine, quantile, write_json};
@@ -30,12 +29,11 @@ pub(crate) fn bench_render(
         .robots
         .first()
         .ok_or_else(|| anyhow::anyhow!("the scenario has no robot"))?;
-    let poses: Vec<Pose> = robot
-        .frames
-        .iter()
-        .take(RENDER_FRAMES)
-        .map(|f| f.world_from_body * sim.body_from_camera)
-        .collect();
+    // The shots `generate` renders (sub-frame poses with motion blur, metering with
+    // auto-exposure).
+    let mut shots =
+        nekton_pipeline::render::robot_shots(&scene, &sim.terrain, robot, &sim.body_from_camera, 0);
+    shots.truncate(RENDER_FRAMES);
     let mut frontend = nekton_frontend::Frontend::new(
         sim.camera,
         nekton_frontend::FrontendConfig {
@@ -47,8 +45,8 @@ pub(crate) fn bench_render(
     // both sides of the ratio see the same load on a shared machine.
     let mut timings = Vec::new();
     let mut fe_ms = Vec::new();
-    for (pose, k) in poses.iter().zip(0..) {
-        let (timing, frame) = nekton_renderer::bench::time_frame(&mut renderer, pose, k)?;
+    for shot in &shots {
+        let (timing, frame) = nekton_renderer::bench::time_frame(&mut renderer, shot)?;
         timings.push(timing);
         let rgb = image::RgbImage::from_raw(frame.rgb.width, frame.rgb.height, frame.rgb.data)
             .ok_or_else(|| anyhow::anyhow!("rendered frame has the wrong size"))?;
@@ -59,7 +57,7 @@ pub(crate) fn bench_render(
     }
     let pipelined = nekton_renderer::bench::time_pipelined(
         &mut renderer,
-        &poses,
+        &shots,
         nekton_renderer::default_queue_depth(),
     )?;
     let sorted = |mut v: Vec<f64>| {

@@ -161,6 +161,7 @@ pub use metrics::{
     AlignedAte, CommMetrics, JointMetrics, METRICS_FORMAT, METRICS_VERSION, MapMetrics, Metrics,
     OspaMetrics, RobotComm, RobotMetrics, RobotSeries,
 };
+pub use plots::{HeatMap, heat_map};
 pub use report::{REPORT_FORMAT, ReportFiles, default_labels, write_report};
 pub use rpe::{
     DEFAULT_REL_DELTA_TOL, Delta, RpeOptions, RpeResult, pairs_by_index, pairs_by_path, rpe,

@@ -918,3 +918,163 @@ fn bytes_over_time(path: &Path, title: &str, runs: &[(String, Metrics)]) -> Resu
     root.present().map_err(pe)?;
     Ok(true)
 }
+
+/// A heat map of values in [0, 1] over a grid (columns `xs`, rows `ys`), with a contour line
+/// through each row's crossing of a level ([`heat_map`]).
+#[derive(Debug, Clone, Copy)]
+pub struct HeatMap<'a> {
+    /// Title.
+    pub title: &'a str,
+    /// What the columns are.
+    pub x_label: &'a str,
+    /// Column values, ascending (drawn evenly spaced).
+    pub xs: &'a [f64],
+    /// What the rows are.
+    pub y_label: &'a str,
+    /// Row names, top to bottom.
+    pub ys: &'a [String],
+    /// `values[row][column]`; `None` is drawn grey.
+    pub values: &'a [Vec<Option<f64>>],
+    /// Per row, the x (in `xs`' units, between them linearly) where the level is crossed;
+    /// `None`: not reached in that row.
+    pub contour: &'a [Option<f64>],
+    /// The contour's legend.
+    pub contour_label: &'a str,
+}
+
+/// Colour of `v` in [0, 1]: dark purple through teal to yellow (viridis's anchors).
+fn viridis(v: f64) -> RGBColor {
+    const ANCHORS: [(f64, [f64; 3]); 5] = [
+        (0.0, [68.0, 1.0, 84.0]),
+        (0.25, [59.0, 82.0, 139.0]),
+        (0.5, [33.0, 145.0, 140.0]),
+        (0.75, [94.0, 201.0, 98.0]),
+        (1.0, [253.0, 231.0, 37.0]),
+    ];
+    let v = v.clamp(0.0, 1.0);
+    let k = ANCHORS.iter().position(|a| a.0 >= v).unwrap_or(4).max(1);
+    let ((a, ca), (b, cb)) = (ANCHORS[k - 1], ANCHORS[k]);
+    let t = (v - a) / (b - a);
+    // Channel values in [0, 255]: rounding to a byte is the intent.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let c = |i: usize| (ca[i] + t * (cb[i] - ca[i])).round() as u8;
+    RGBColor(c(0), c(1), c(2))
+}
+
+/// Draws `h` into the PNG at `path`: one cell per value with the value written in it, and the
+/// contour as a white line through the rows' crossings (at column positions interpolated
+/// between the `xs`).
+pub fn heat_map(path: &Path, h: &HeatMap<'_>) -> Result<(), EvalError> {
+    let fail = |message: String| EvalError::Report {
+        path: path.to_path_buf(),
+        message: format!("cannot draw: {message}"),
+    };
+    register_font().map_err(fail)?;
+    draw_heat_map(path, h).map_err(fail)
+}
+
+fn draw_heat_map(path: &Path, h: &HeatMap<'_>) -> Result<(), String> {
+    let (nx, ny) = (h.xs.len(), h.ys.len());
+    let side = |n: usize| u32::try_from(n.max(1)).unwrap_or(u32::MAX / 256);
+    let root = root(path, (160 + 110 * side(nx), 150 + 70 * side(ny)))?;
+    let xs = h.xs.to_vec();
+    let ys = h.ys.to_vec();
+    let mut chart = chart_builder(&root, h.title, 70)
+        .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64)
+        .map_err(pe)?;
+    let x_name = move |v: &f64| {
+        let k = v.floor();
+        // A column index of a small grid: the cast is exact.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let i = k as usize;
+        if (v - k - 0.5).abs() < 1e-6 && i < xs.len() {
+            format!("{}", xs[i])
+        } else {
+            String::new()
+        }
+    };
+    let y_name = move |v: &f64| {
+        let k = v.floor();
+        // A row index of a small grid, counted from the top: the cast is exact.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let i = ys.len().saturating_sub(1 + k as usize);
+        if (v - k - 0.5).abs() < 1e-6 && i < ys.len() {
+            ys[i].clone()
+        } else {
+            String::new()
+        }
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_labels(2 * nx + 1)
+        .y_labels(2 * ny + 1)
+        .x_label_formatter(&x_name)
+        .y_label_formatter(&y_name)
+        .x_desc(h.x_label)
+        .y_desc(h.y_label)
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .draw()
+        .map_err(pe)?;
+    for (row, values) in h.values.iter().enumerate() {
+        let y = (ny - 1 - row) as f64;
+        for (col, v) in values.iter().enumerate() {
+            let x = col as f64;
+            let fill = v.map_or(RGBColor(200, 200, 200), viridis);
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x, y), (x + 1.0, y + 1.0)],
+                    fill.filled(),
+                )))
+                .map_err(pe)?;
+            let text = v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+            let ink = if v.is_some_and(|v| v > 0.6) {
+                BLACK
+            } else {
+                WHITE
+            };
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    text,
+                    (x + 0.33, y + 0.62),
+                    (FONT, 18).into_font().color(&ink),
+                )))
+                .map_err(pe)?;
+        }
+    }
+    // Column position of an x value: linear between the columns' centres.
+    let column = |a: f64| -> f64 {
+        let k = h.xs.iter().rposition(|&x| x <= a).unwrap_or(0);
+        match (h.xs.get(k), h.xs.get(k + 1)) {
+            (Some(&x0), Some(&x1)) if x1 > x0 => k as f64 + 0.5 + (a - x0) / (x1 - x0),
+            _ => k as f64 + 0.5,
+        }
+    };
+    let points: Vec<(f64, f64)> = h
+        .contour
+        .iter()
+        .enumerate()
+        .filter_map(|(row, a)| a.map(|a| (column(a), (ny - 1 - row) as f64 + 0.5)))
+        .collect();
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            points.clone(),
+            WHITE.stroke_width(4),
+        )))
+        .map_err(pe)?
+        .label(h.contour_label)
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(4)));
+    chart
+        .draw_series(points.iter().map(|&p| Circle::new(p, 5, WHITE.filled())))
+        .map_err(pe)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 16))
+        .draw()
+        .map_err(pe)?;
+    root.present().map_err(pe)
+}

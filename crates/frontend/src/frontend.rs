@@ -29,6 +29,12 @@ pub struct FrontendConfig {
     /// Side of the tags' black square, metres (default 0.25, the scenario's default
     /// `tags.size_m`).
     pub tag_size_m: f64,
+    /// Radius of the bright-speck filter, pixels; 0 = off (the default). When set, the
+    /// detector also runs on the image's opening ([`GrayImage::opened`]: marine snow and its
+    /// streaks removed) and the tags found only there are added. The opening alone would
+    /// erase the white cells of tags whose cells are narrower than `2 r + 1` pixels; run on
+    /// both, small tags are found in the raw image. It doubles the detector's time.
+    pub despeckle_radius_px: u32,
 }
 
 impl Default for FrontendConfig {
@@ -39,6 +45,7 @@ impl Default for FrontendConfig {
             pose: PoseConfig::default(),
             rejection: RejectionConfig::default(),
             tag_size_m: 0.25,
+            despeckle_radius_px: 0,
         }
     }
 }
@@ -146,7 +153,7 @@ impl Frontend {
     /// [`FrontendError::Apriltag`] when a library call fails.
     pub fn process(&mut self, image: &GrayImage) -> Result<FrameOutput> {
         self.begin_frame(image)?;
-        let detections = self.detector.detect(image)?;
+        let detections = self.detect_full(image)?;
         self.measure_all(image, detections)
     }
 
@@ -157,7 +164,7 @@ impl Frontend {
     /// As [`Frontend::process`].
     pub fn process_rois(&mut self, image: &GrayImage, rois: &[Roi]) -> Result<FrameOutput> {
         self.begin_frame(image)?;
-        let detections = self.detect_rois(image, rois)?;
+        let detections = self.detect_rois_despeckled(image, rois)?;
         self.measure_all(image, detections)
     }
 
@@ -179,16 +186,16 @@ impl Frontend {
         let plan = planner.plan(predictions, width, height);
         let (detections, full_frame) = match &plan {
             Plan::FullFrame(reason) => {
-                let detections = self.detector.detect(image)?;
+                let detections = self.detect_full(image)?;
                 planner.record(&plan, predictions, &detections, width, height);
                 (detections, Some(*reason))
             }
             Plan::Rois(rois) => {
-                let detections = self.detect_rois(image, rois)?;
+                let detections = self.detect_rois_despeckled(image, rois)?;
                 let missed = planner.record(&plan, predictions, &detections, width, height);
                 if missed && planner.config().retry_missing {
                     let retry = Plan::FullFrame(FullFrameReason::MissedTag);
-                    let detections = self.detector.detect(image)?;
+                    let detections = self.detect_full(image)?;
                     planner.record(&retry, predictions, &detections, width, height);
                     (detections, Some(FullFrameReason::MissedTag))
                 } else {
@@ -205,6 +212,35 @@ impl Frontend {
             full_frame,
             roi_area_px,
         })
+    }
+
+    /// The detector over the whole image; with `despeckle_radius_px`, also over its opening,
+    /// keeping the tags only the opening found ([`with_despeckled`]).
+    fn detect_full(&mut self, image: &GrayImage) -> Result<Vec<Detection>> {
+        let raw = self.detector.detect(image)?;
+        match self.config.despeckle_radius_px {
+            0 => Ok(raw),
+            r => {
+                let opened = self.detector.detect(&image.opened(r))?;
+                Ok(with_despeckled(raw, opened))
+            }
+        }
+    }
+
+    /// [`Frontend::detect_rois`], and with `despeckle_radius_px` also over the opening.
+    fn detect_rois_despeckled(
+        &mut self,
+        image: &GrayImage,
+        rois: &[Roi],
+    ) -> Result<Vec<Detection>> {
+        let raw = self.detect_rois(image, rois)?;
+        match self.config.despeckle_radius_px {
+            0 => Ok(raw),
+            r => {
+                let opened = self.detect_rois(&image.opened(r), rois)?;
+                Ok(with_despeckled(raw, opened))
+            }
+        }
     }
 
     /// [`detect_in_rois`] with this front-end's detector, and a coarse one of the regions'
@@ -296,6 +332,30 @@ impl Frontend {
             pose,
         }))
     }
+}
+
+/// `raw`'s detections, and those of `opened` that no raw detection of the same id lies on
+/// (centres closer than half the tag's shortest side), in the detector's order (id, then
+/// centre).
+fn with_despeckled(raw: Vec<Detection>, opened: Vec<Detection>) -> Vec<Detection> {
+    let mut out = raw;
+    let extra: Vec<Detection> = opened
+        .into_iter()
+        .filter(|o| {
+            !out.iter().any(|d| {
+                d.id == o.id
+                    && (d.centre - o.centre).norm() < 0.5 * d.min_side_px().min(o.min_side_px())
+            })
+        })
+        .collect();
+    out.extend(extra);
+    out.sort_by(|a, b| {
+        a.id.0
+            .cmp(&b.id.0)
+            .then(a.centre.x.total_cmp(&b.centre.x))
+            .then(a.centre.y.total_cmp(&b.centre.y))
+    });
+    out
 }
 
 #[cfg(test)]

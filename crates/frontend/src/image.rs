@@ -47,6 +47,35 @@ impl GrayImage {
         })
     }
 
+    /// The grey-level opening of the image by a `(2 radius + 1)²` square (its minimum filter,
+    /// then its maximum filter; separable, the border replicated): bright features narrower
+    /// than the square in some direction (marine-snow specks, the streaks motion blur draws
+    /// of them) are removed, and dark or wider bright regions (tag cells at least the square's
+    /// side) are kept exactly where they are axis-aligned. `radius = 0` is the image itself.
+    pub fn opened(&self, radius: u32) -> Self {
+        if radius == 0 {
+            return self.clone();
+        }
+        let w = self.width as usize;
+        let mut data = self.contiguous().into_owned();
+        let mut scratch = vec![0u8; data.len()];
+        // A (2r + 1)² square is r 3 × 3 squares in succession.
+        for _ in 0..radius {
+            filter3(&data, &mut scratch, w, u8::min);
+            std::mem::swap(&mut data, &mut scratch);
+        }
+        for _ in 0..radius {
+            filter3(&data, &mut scratch, w, u8::max);
+            std::mem::swap(&mut data, &mut scratch);
+        }
+        Self {
+            width: self.width,
+            height: self.height,
+            stride: w,
+            data,
+        }
+    }
+
     /// An image whose pixel `(x, y)` is `f(x, y)`, stride = width (tests and synthetic frames).
     ///
     /// # Errors
@@ -153,6 +182,36 @@ impl GrayImage {
     }
 }
 
+/// `out` = the 3 × 3 minimum (or maximum: `take`) of `src` (rows of `w` bytes), the border
+/// replicated: the rows first, then the columns, each over contiguous slices.
+fn filter3(src: &[u8], out: &mut [u8], w: usize, take: impl Fn(u8, u8) -> u8 + Copy) {
+    let mut rows = vec![0u8; src.len()];
+    for (row, dst) in src.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        dst[0] = take(row[0], row[1.min(w - 1)]);
+        if w > 2 {
+            for (d, win) in dst[1..w - 1].iter_mut().zip(row.windows(3)) {
+                *d = take(take(win[0], win[1]), win[2]);
+            }
+        }
+        if w > 1 {
+            dst[w - 1] = take(row[w - 2], row[w - 1]);
+        }
+    }
+    let h = src.len() / w;
+    for y in 0..h {
+        let (up, down) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let dst = &mut out[y * w..(y + 1) * w];
+        let (a, b, c) = (
+            &rows[up * w..(up + 1) * w],
+            &rows[y * w..(y + 1) * w],
+            &rows[down * w..(down + 1) * w],
+        );
+        for (((d, &p), &q), &r) in dst.iter_mut().zip(a).zip(b).zip(c) {
+            *d = take(take(p, q), r);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -215,5 +274,82 @@ mod tests {
         assert!(GrayImage::decode(b"not an image").is_err());
         let missing = GrayImage::open(Path::new("/nonexistent/frame.png"));
         assert!(matches!(missing, Err(FrontendError::ImageRead { .. })));
+    }
+
+    /// The opening by brute force: the max over the square of the min over the square.
+    fn opened_reference(img: &GrayImage, r: i64) -> Vec<u8> {
+        let (w, h) = (i64::from(img.width()), i64::from(img.height()));
+        let px = |data: &dyn Fn(i64, i64) -> u8, x: i64, y: i64| {
+            data(x.clamp(0, w - 1), y.clamp(0, h - 1))
+        };
+        let src = |x: i64, y: i64| {
+            let (x, y) = (u32::try_from(x).unwrap_or(0), u32::try_from(y).unwrap_or(0));
+            img.get(x, y).unwrap_or(0)
+        };
+        let eroded: Vec<u8> = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                (-r..=r)
+                    .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+                    .map(|(dx, dy)| px(&src, x + dx, y + dy))
+                    .min()
+                    .unwrap_or(0)
+            })
+            .collect();
+        let er = |x: i64, y: i64| eroded[usize::try_from(y * w + x).unwrap_or(0)];
+        (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                (-r..=r)
+                    .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+                    .map(|(dx, dy)| px(&er, x + dx, y + dy))
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn opening_removes_specks_narrower_than_its_square_and_keeps_the_rest() {
+        // Dark ground, a 2 x 2 bright speck, a 1-px bright streak, a 5 x 5 bright cell, and a
+        // 1-px dark line (dark features survive an opening).
+        let img = GrayImage::from_fn(40, 30, |x, y| {
+            let speck = (5..7).contains(&x) && (5..7).contains(&y);
+            let streak = x == 20 && (2..28).contains(&y);
+            let cell = (30..35).contains(&x) && (10..15).contains(&y);
+            if speck || streak || cell {
+                220
+            } else if y == 25 {
+                0
+            } else {
+                40
+            }
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        let open = img.opened(1);
+        assert_eq!(open.get(5, 5), Some(40), "speck removed");
+        assert_eq!(open.get(20, 15), Some(40), "streak removed");
+        for y in 10..15 {
+            for x in 30..35 {
+                assert_eq!(open.get(x, y), Some(220), "cell kept at ({x}, {y})");
+            }
+        }
+        assert_eq!(open.get(29, 12), Some(40), "cell not grown");
+        assert_eq!(open.get(10, 25), Some(0), "dark line kept");
+        assert_eq!(img.opened(0), img);
+        // Against the definition, on a noisy image, at radius 1 and 2.
+        let mut state = 7u32;
+        let noisy = GrayImage::from_fn(23, 17, |_, _| {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 24) as u8
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        for r in [1, 2] {
+            let got = noisy.opened(r);
+            assert_eq!(
+                got.contiguous().into_owned(),
+                opened_reference(&noisy, i64::from(r))
+            );
+        }
     }
 }

@@ -147,6 +147,7 @@ pub(crate) fn run_frontend(
         FrontendKind::Apriltag => {
             let config = FrontendConfig {
                 tag_size_m: tag_size,
+                despeckle_radius_px: opts.despeckle_px,
                 ..FrontendConfig::default()
             };
             let mut fe = Frontend::new(rig.camera, config)?;

@@ -28,6 +28,7 @@ pub mod assemble;
 pub mod association;
 pub mod central;
 pub mod detection;
+pub mod envelope;
 mod error;
 pub mod evaluate;
 pub mod generate;
@@ -40,6 +41,7 @@ pub mod predict;
 pub mod recorded;
 pub mod render;
 mod run;
+pub mod score;
 pub mod team;
 pub mod text;
 #[cfg(feature = "zenoh")]

@@ -100,6 +100,10 @@ pub struct RunOptions {
     /// Prediction-guided AprilTag detection (regions of interest around the filter's predicted
     /// corners; full frame periodically and when the prediction is poor).
     pub roi: bool,
+    /// AprilTag front-end: also detect on the image's grey opening of this radius, pixels
+    /// (marine snow removed; `nekton_frontend::FrontendConfig::despeckle_radius_px`), in
+    /// 0..=4; 0 = off.
+    pub despeckle_px: u32,
     /// Central mode: apply the formation coupling (where the scenario flies a formation).
     pub coupling: bool,
     /// Central mode: spread of the formation error, metres.
@@ -135,6 +139,7 @@ impl Default for RunOptions {
             known_initial_poses: false,
             corrupt_rate: 0.0,
             roi: false,
+            despeckle_px: 0,
             coupling: true,
             coupling_sigma_m: DEFAULT_COUPLING_SIGMA_M,
             time_budget_s: None,
@@ -225,6 +230,8 @@ pub enum Setting {
     Roi,
     /// [`RunOptions::mode`].
     Mode,
+    /// [`RunOptions::despeckle_px`].
+    Despeckle,
 }
 
 impl Setting {
@@ -239,6 +246,7 @@ impl Setting {
             Self::TimeBudget => "time_budget_s",
             Self::Roi => "roi",
             Self::Mode => "mode",
+            Self::Despeckle => "despeckle_px",
         }
     }
 }
@@ -291,6 +299,13 @@ impl RunOptions {
             ));
         }
         check_tag_size(name(Setting::TagSize), self.tag_size_m)?;
+        if self.despeckle_px > 4 {
+            return bad(format!(
+                "{} = {}: must be in 0..=4",
+                name(Setting::Despeckle),
+                self.despeckle_px
+            ));
+        }
         if let Some(b) = self.time_budget_s {
             check_budget(name(Setting::TimeBudget), b)?;
         }
@@ -374,6 +389,7 @@ mod tests {
             Setting::MaxActive => "--max-active",
             Setting::Roi => "--roi",
             Setting::Mode => "--mode",
+            Setting::Despeckle => "--despeckle-px",
             _ => "--other",
         };
         let zero = RunOptions {

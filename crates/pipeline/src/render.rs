@@ -193,6 +193,37 @@ fn shot(
     }
 }
 
+/// The shots of robot `k`'s frames (its index is the noise stream's high word): the recorded
+/// camera poses in clean water, [`shot`] with effects.
+pub fn robot_shots(
+    scene: &Scene,
+    terrain: &Terrain,
+    robot: &nekton_sim::RobotSim,
+    body_from_camera: &Pose,
+    k: usize,
+) -> Vec<Shot> {
+    robot
+        .frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let index = ((k as u64) << 32) | i as u64;
+            if scene.effects == Effects::default() {
+                // Clean water: the frame's recorded pose, as before the effects existed.
+                return Shot::still(f.world_from_body * *body_from_camera, index);
+            }
+            shot(
+                scene,
+                terrain,
+                &robot.trajectory,
+                body_from_camera,
+                f.t_ns,
+                index,
+            )
+        })
+        .collect()
+}
+
 /// File name of a frame's image.
 pub fn image_name(t_ns: u64) -> String {
     format!("{t_ns}.png")
@@ -214,26 +245,7 @@ pub(crate) fn render_images(
     let body_from_camera = sim.body_from_camera;
     for (k, robot) in sim.robots.iter_mut().enumerate() {
         let name = robot.name.clone();
-        let shots: Vec<Shot> = robot
-            .frames
-            .iter()
-            .enumerate()
-            .map(|(i, f)| {
-                let index = ((k as u64) << 32) | i as u64;
-                if scene.effects == Effects::default() {
-                    // Clean water: the frame's recorded pose, as before the effects existed.
-                    return Shot::still(f.world_from_body * body_from_camera, index);
-                }
-                shot(
-                    &scene,
-                    &sim.terrain,
-                    &robot.trajectory,
-                    &body_from_camera,
-                    f.t_ns,
-                    index,
-                )
-            })
-            .collect();
+        let shots = robot_shots(&scene, &sim.terrain, robot, &body_from_camera, k);
         let frames = &mut robot.frames;
         // PNG encoding and the visible fractions run on the rayon pool while the next frames
         // render; files and labels are written here, in frame order.

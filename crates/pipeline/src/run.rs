@@ -326,6 +326,10 @@ pub(crate) fn run_config(
     );
     config.insert("corrupt_rate".into(), opts.corrupt_rate.into());
     config.insert("roi".into(), opts.roi.into());
+    // Only when on: results of runs without it keep their manifest byte for byte.
+    if opts.despeckle_px > 0 {
+        config.insert("despeckle_px".into(), opts.despeckle_px.into());
+    }
     config.insert("time_budget_s".into(), opts.time_budget_s.into());
     if opts.mode == ModeKind::Central {
         config.insert("coupling".into(), opts.coupling.into());
@@ -335,38 +339,42 @@ pub(crate) fn run_config(
 }
 
 /// `nekton detect`: the AprilTag front-end alone on every robot's images; writes RESULTS/ with
-/// each robot's `detections.csv` (and `timing.json`) to `out`. The tag size is `tag_size_m`,
-/// else the dataset's scenario.toml.
+/// each robot's `detections.csv`, `timing.json` and `detection.json` (the front-end against the
+/// labels, [`crate::score`]) to `out`. Of `options` it uses the tag size (else the dataset's
+/// scenario.toml's) and `despeckle_px`.
 pub fn detect(
     dataset: &Path,
     out: &Path,
-    tag_size_m: Option<f64>,
+    options: &RunOptions,
     force: bool,
     observer: &dyn Observer,
 ) -> crate::Result<RunSummary> {
-    check_tag_size("tag_size_m", tag_size_m)?;
-    Ok(detect_checked(dataset, out, tag_size_m, force, observer)?)
+    options.validate()?;
+    Ok(detect_checked(dataset, out, options, force, observer)?)
 }
 
 fn detect_checked(
     dataset: &Path,
     out: &Path,
-    tag_size_m: Option<f64>,
+    options: &RunOptions,
     force: bool,
     observer: &dyn Observer,
 ) -> anyhow::Result<RunSummary> {
     let ds = DatasetDir::open(dataset).map_err(bad_input)?;
     let mut writer = ResultsWriter::create(out, force).map_err(bad_input)?;
-    let tag_size = tag_size(&ds, tag_size_m, dataset_scenario(&ds)?.as_ref())?;
+    let tag_size = tag_size(&ds, options.tag_size_m, dataset_scenario(&ds)?.as_ref())?;
     let opts = RunOptions {
         label_noise_px: 0.0,
         max_active: 1,
         tag_size_m: Some(tag_size),
         mode: ModeKind::Alone,
+        despeckle_px: options.despeckle_px,
         ..RunOptions::default()
     };
     let mut lines = Vec::new();
     let mut timing = Timing::default();
+    let mut scores = serde_json::Map::new();
+    let mut team = crate::score::DetectionTally::default();
     for robot in ds.robots() {
         let rig = camera_rig(&ds, robot)?;
         let frames = ds.read_camera_frames(robot).map_err(bad_input)?;
@@ -391,22 +399,44 @@ fn detect_checked(
             .iter()
             .map(|(_, d)| d.iter().filter(|x| x.pose.is_some()).count())
             .sum();
+        // Scored against the dataset's exact labels (every generated dataset has them).
+        let labels = ds.read_visible_labels(robot).map_err(bad_input)?;
+        let image = (rig.camera.width, rig.camera.height);
+        let mut tally = crate::score::DetectionTally::default();
+        tally.add_robot(&labels, &f.per_frame, image);
+        team.add_robot(&labels, &f.per_frame, image);
+        let score = tally.finish();
         lines.push(format!(
-            "{robot}: {}, {} ({accepted} accepted), {} skipped",
+            "{robot}: {}, {} ({accepted} accepted), {} skipped; {}",
             count(frames.len(), "frame"),
             count(rows.len(), "detection"),
-            count(f.skipped_frames, "frame")
+            count(f.skipped_frames, "frame"),
+            score.line()
         ));
+        scores.insert(robot.clone(), serde_json::to_value(&score)?);
         writer.write_detections(robot, &rows)?;
         timing
             .stages
             .insert(format!("{robot}/frontend"), stage(&f.frontend_ms));
     }
     writer.write_timing(&timing)?;
+    let team = team.finish();
+    if ds.robots().len() > 1 {
+        lines.push(format!("all robots: {}", team.line()));
+    }
+    let report = serde_json::json!({"robots": scores, "all": team});
+    std::fs::write(
+        writer.staging_path().join("detection.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )
+    .context("writing detection.json")?;
     let mut config = serde_json::Map::new();
     config.insert("command".into(), "detect".into());
     config.insert("frontend".into(), "apriltag".into());
     config.insert("tag_size_m".into(), tag_size.into());
+    if opts.despeckle_px > 0 {
+        config.insert("despeckle_px".into(), opts.despeckle_px.into());
+    }
     writer
         .finish(&ResultsManifest {
             dataset: ds.manifest().scenario.clone(),

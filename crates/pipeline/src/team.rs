@@ -148,9 +148,10 @@ pub(crate) struct Guided {
 }
 
 impl Guided {
-    fn new(data: &RobotData, tag_size: f64) -> anyhow::Result<Self> {
+    fn new(data: &RobotData, tag_size: f64, despeckle_px: u32) -> anyhow::Result<Self> {
         let config = nekton_frontend::FrontendConfig {
             tag_size_m: tag_size,
+            despeckle_radius_px: despeckle_px,
             ..nekton_frontend::FrontendConfig::default()
         };
         Ok(Self {
@@ -875,7 +876,7 @@ pub fn run_team(
         .collect();
     let mut guided: Vec<Guided> = if opts.roi && !data.iter().any(|d| d.images.is_empty()) {
         data.iter()
-            .map(|d| Guided::new(d, tag_size))
+            .map(|d| Guided::new(d, tag_size, opts.despeckle_px))
             .collect::<anyhow::Result<_>>()?
     } else {
         Vec::new()

@@ -197,11 +197,24 @@ fn generate_run_eval_on_tiny_with_images() {
     run(&ds, &res, &opts, false, &Quiet).unwrap();
     // The front-end alone.
     let det = tmp.path().join("det");
-    let printed = detect(&ds, &det, None, false, &Quiet).unwrap().lines;
+    let printed = detect(&ds, &det, &RunOptions::default(), false, &Quiet)
+        .unwrap()
+        .lines;
     assert!(
         printed.iter().any(|l| l.contains("auv0: 101 frames")),
         "{printed:?}"
     );
+    // Scored against the labels: on clean renders every whole tag is found, nothing false.
+    assert!(
+        printed[0].contains("recall 1.000 of 289 whole tags, 0 false detections"),
+        "{printed:?}"
+    );
+    let score: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(det.join("detection.json")).unwrap())
+            .unwrap();
+    assert_eq!(score["all"]["found"], score["all"]["whole_tags"]);
+    assert_eq!(score["robots"]["auv0"]["false_detections"], 0);
+    assert!(score["all"]["corner_rms_px"].as_f64().unwrap() < 0.3);
     let rows = std::fs::read_to_string(det.join("auv0/detections.csv"))
         .unwrap()
         .lines()

@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Tiles 8-bit RGB PNGs (as `nekton generate` writes them) into one contact sheet, row by row.
 
-Usage: scripts/contact-sheet.py OUT.png COLUMNS IMAGE.png...
+Usage: scripts/contact-sheet.py OUT.png COLUMNS [--half] IMAGE.png...
+
+--half averages each 2 x 2 block (a quarter of the pixels, for documentation).
 
 Standard library and numpy only (no imaging package): PNG decoding handles the five row
 filters of 8-bit RGB images, non-interlaced, which is what the renderer writes.
@@ -77,7 +79,19 @@ def main():
     if len(sys.argv) < 4:
         sys.exit(__doc__)
     out, columns, paths = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+    half = paths[0] == "--half"
+    if half:
+        paths = paths[1:]
     images = [read_png(p) for p in paths]
+    if half:
+        images = [
+            im[: im.shape[0] // 2 * 2, : im.shape[1] // 2 * 2]
+            .reshape(im.shape[0] // 2, 2, im.shape[1] // 2, 2, 3)
+            .mean(axis=(1, 3))
+            .round()
+            .astype(np.uint8)
+            for im in images
+        ]
     h, w, _ = images[0].shape
     gap = 4
     rows = (len(images) + columns - 1) // columns

@@ -195,3 +195,40 @@ fn demo_of_a_bad_scenario_is_one_line_and_exit_2() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn envelope_with_a_bad_grid_or_despeckle_is_one_line_and_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let grid = tmp.path().join("grid.toml");
+    std::fs::write(&grid, "altitude_m = []\n").unwrap();
+    let out = tmp.path().join("env");
+    let scenario = repo("datasets/tiny.toml");
+    let o = nekton(&[
+        "envelope",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--grid",
+        grid.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(
+        lines[0].contains("grid.toml") && lines[0].contains("altitude_m"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+    let o = nekton(&[
+        "detect",
+        "no/such/dataset",
+        "--out",
+        out.to_str().unwrap(),
+        "--despeckle-px",
+        "9",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--despeckle-px = 9"), "{stderr}");
+}

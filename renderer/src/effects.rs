@@ -309,15 +309,17 @@ impl MarineSnow {
     /// The particles in view of a camera at `world_from_camera` whose undistorted (wide)
     /// pinhole image has intrinsics `[fx, fy, cx, cy]` and size `size` (texels), with `margin`
     /// texels around it, that project at least [`SNOW_MIN_DIAMETER_TEXELS`] wide and lie beyond
-    /// [`SNOW_NEAR_M`]. Each size class is placed in its own cells up to the range at which its
-    /// largest particles still project that wide, so the field is the same whatever the pose
-    /// (fixed in the water) and the work grows with the volume in view, not with the scene.
+    /// [`SNOW_NEAR_M`], above `floor_z` (the seabed's lowest point: nothing below it is seen).
+    /// Each size class is placed in its own cells up to the range at which its largest
+    /// particles still project that wide, so the field is the same whatever the pose (fixed in
+    /// the water) and the work grows with the volume in view, not with the scene.
     pub fn particles_in_view(
         &self,
         world_from_camera: &Pose,
         intrinsics: [f64; 4],
         size: [f64; 2],
         margin: f64,
+        floor_z: f64,
     ) -> Vec<Particle> {
         let [fx, fy, cx, cy] = intrinsics;
         let camera_from_world = world_from_camera.inverse();
@@ -348,12 +350,42 @@ impl MarineSnow {
                 min = min.inf(&p);
                 max = max.sup(&p);
             }
+            min.z = min.z.max(floor_z);
+            if min.z > max.z {
+                continue;
+            }
             // Cell indices of a bounded box: flooring is the intent.
             #[allow(clippy::cast_possible_truncation)]
             let cell = |v: f64| (v / SNOW_CELL_M).floor() as i64;
+            // A cell is searched only if it may reach into the frustum: its centre within its
+            // half-diagonal of each side plane and of the near and far depths.
+            let slopes = [
+                (-margin - cx) / fx,
+                (size[0] + margin - cx) / fx,
+                (-margin - cy) / fy,
+                (size[1] + margin - cy) / fy,
+            ];
+            let norms = slopes.map(|a| (1.0 + a * a).sqrt());
+            let half_diagonal = 0.5 * 3f64.sqrt() * SNOW_CELL_M;
+            let may_reach = |c: &Vector3<f64>| {
+                let p = camera_from_world.transform_point(c);
+                let r = half_diagonal;
+                p.z + r >= SNOW_NEAR_M
+                    && p.z - r <= reach
+                    && (slopes[0] * p.z - p.x) / norms[0] <= r
+                    && (p.x - slopes[1] * p.z) / norms[1] <= r
+                    && (slopes[2] * p.z - p.y) / norms[2] <= r
+                    && (p.y - slopes[3] * p.z) / norms[3] <= r
+            };
             for iz in cell(min.z)..=cell(max.z) {
                 for iy in cell(min.y)..=cell(max.y) {
                     for ix in cell(min.x)..=cell(max.x) {
+                        let centre =
+                            Vector3::new(ix as f64 + 0.5, iy as f64 + 0.5, iz as f64 + 0.5)
+                                * SNOW_CELL_M;
+                        if !may_reach(&centre) {
+                            continue;
+                        }
                         let mut rng = Mix::new(self.seed, [class as i64, ix, iy, iz]);
                         for _ in 0..rng.poisson(mean) {
                             let centre = Vector3::new(
@@ -363,7 +395,8 @@ impl MarineSnow {
                             );
                             let diameter_m = power_law(a, b, self.slope, rng.unit());
                             let p = camera_from_world.transform_point(&centre);
-                            if p.z < SNOW_NEAR_M
+                            if centre.z < floor_z
+                                || p.z < SNOW_NEAR_M
                                 || fx.min(fy) * diameter_m / p.z < SNOW_MIN_DIAMETER_TEXELS
                             {
                                 continue;
@@ -468,8 +501,8 @@ mod tests {
     #[test]
     fn the_field_is_fixed_in_the_water_and_its_density_is_the_scenes() {
         let s = snow(2000.0);
-        let a = s.particles_in_view(&down(0.0), K, SIZE, 0.0);
-        let b = s.particles_in_view(&down(0.3), K, SIZE, 0.0);
+        let a = s.particles_in_view(&down(0.0), K, SIZE, 0.0, f64::NEG_INFINITY);
+        let b = s.particles_in_view(&down(0.3), K, SIZE, 0.0, f64::NEG_INFINITY);
         assert!(!a.is_empty());
         // Particles seen from both poses are the same particles.
         let shared = a.iter().filter(|p| b.contains(p)).count();

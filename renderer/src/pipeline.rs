@@ -552,11 +552,11 @@ pub(crate) fn scene_pass(
     }
 }
 
-/// Motion blur's accumulation: one sub-frame's scene radiance times `1 / samples`, added to
-/// the exposure's sum.
-pub(crate) fn accumulate_pass(gpu: &Gpu, targets: &Targets, samples: u32) -> Pass {
+/// Motion blur's accumulation: one sub-frame's scene radiance times the blend constant (the
+/// sub-frame's weight, `1 / sub-frames`), added to the exposure's sum.
+pub(crate) fn accumulate_pass(gpu: &Gpu, targets: &Targets) -> Pass {
     let additive = wgpu::BlendComponent {
-        src_factor: wgpu::BlendFactor::One,
+        src_factor: wgpu::BlendFactor::Constant,
         dst_factor: wgpu::BlendFactor::One,
         operation: wgpu::BlendOperation::Add,
     };
@@ -570,7 +570,7 @@ pub(crate) fn accumulate_pass(gpu: &Gpu, targets: &Targets, samples: u32) -> Pas
             ),
             vertex_entry: "vs_main",
             fragment_entry: "fs_accumulate",
-            constants: &[("WEIGHT", 1.0 / f64::from(samples))],
+            constants: &[],
             entries: &[texture_entry(
                 0,
                 wgpu::TextureSampleType::Float { filterable: false },

@@ -30,6 +30,11 @@ const NEAR_M: f64 = 0.02;
 const TAG_DEPTH_PULL_M: f64 = 0.01;
 /// Frames in flight in a [`FrameStream`].
 const SLOTS: usize = 2;
+/// Largest image motion between successive sub-frames of motion blur, scene texels. Each
+/// sub-frame is point-sampled, so a blurred edge is a staircase of sub-frame edges: on `tiny`
+/// at 30 ms (2.5 px of blur) the detector's corner RMS is 0.55 px with 5 sub-frames (0.62 px
+/// apart), 0.39 with 7 (0.42 px) and 0.38 with 15.
+const SUB_FRAME_SPACING_TEXELS: f64 = 0.5;
 /// Margin around the wide image within which marine snow is still placed, texels (a particle
 /// centred just outside may reach in).
 const SNOW_MARGIN_TEXELS: f64 = 8.0;
@@ -77,6 +82,10 @@ pub struct Renderer {
     accumulate_pass: Option<Pass>,
     /// Marine snow's billboards (grown as needed).
     snow_vertices: Option<wgpu::Buffer>,
+    /// The seabed's lowest point, m: no particle below it can be seen.
+    seabed_floor_z: f64,
+    /// The seabed's highest point, m.
+    seabed_top_z: f64,
 }
 
 impl Renderer {
@@ -173,7 +182,7 @@ impl Renderer {
             &albedo,
             scene.effects.caustics.is_some(),
         );
-        let accumulate_pass = blur.map(|b| pipeline::accumulate_pass(&gpu, &targets, b.samples));
+        let accumulate_pass = blur.map(|_| pipeline::accumulate_pass(&gpu, &targets));
         let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets, scene.supersample);
         gpu.check()?;
         Ok(Self {
@@ -194,6 +203,18 @@ impl Renderer {
             padded_row,
             accumulate_pass,
             snow_vertices: None,
+            seabed_floor_z: scene
+                .seabed
+                .vertices
+                .iter()
+                .map(|v| v[2])
+                .fold(f64::INFINITY, f64::min),
+            seabed_top_z: scene
+                .seabed
+                .vertices
+                .iter()
+                .map(|v| v[2])
+                .fold(f64::NEG_INFINITY, f64::max),
         })
     }
 
@@ -381,6 +402,7 @@ impl Renderer {
                 [fx, fy, cx, cy],
                 self.layout.wide_size.map(f64::from),
                 SNOW_MARGIN_TEXELS,
+                self.seabed_floor_z,
             )
         })
     }
@@ -410,6 +432,7 @@ impl Renderer {
             [fx, fy, cx, cy],
             self.layout.wide_size.map(f64::from),
             SNOW_MARGIN_TEXELS,
+            self.seabed_floor_z,
         );
         let camera_from_world = world_from_camera.inverse();
         let eye = world_from_camera.translation;
@@ -512,22 +535,84 @@ impl Renderer {
         )))
     }
 
-    /// The sub-frames of `shot` in drawing order, each a camera pose and a time: the exposure's
-    /// poses with the middle one (the frame's own) last, so that its ids are the ones kept; one
-    /// sub-frame without motion blur.
+    /// The sub-frames of `shot` in drawing order, each a camera pose and a time: as many (odd,
+    /// at least 3, at most the path's) as keep successive sub-frames within
+    /// [`SUB_FRAME_SPACING_TEXELS`] of each other ([`Renderer::blur_texels`]), evenly over the
+    /// exposure (interpolated between the path's poses) and with the middle one (the frame's
+    /// own) drawn last so that its ids are the ones kept; one sub-frame without motion blur.
     fn sub_frames(&self, shot: &Shot) -> Vec<(Pose, f64)> {
         let Some(blur) = self.scene.effects.motion_blur else {
             return vec![(shot.world_from_camera, shot.time_s)];
         };
-        let n = shot.exposure_path.len();
-        let mid = n / 2;
-        let time =
-            |k: usize| shot.time_s + blur.exposure_s * (k as f64 / (n - 1).max(1) as f64 - 0.5);
-        (0..n)
-            .filter(|&k| k != mid)
-            .chain([mid])
-            .map(|k| (shot.exposure_path[k], time(k)))
-            .collect()
+        let path = &shot.exposure_path;
+        let all = path.len();
+        // Sub-frame counts are small: the casts are exact.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let wanted = (self.blur_texels(path) / SUB_FRAME_SPACING_TEXELS).ceil() as usize + 1;
+        let n = (wanted | 1).clamp(3, all);
+        let mid = (n - 1) / 2;
+        // Sub-frame j at the fraction j / (n − 1) of the exposure: between two of the path's
+        // evenly spaced poses, interpolated (the motion is smooth over a few milliseconds).
+        let at = |j: usize| -> (Pose, f64) {
+            let f = j as f64 * (all - 1) as f64 / (n - 1) as f64;
+            // A position along a short path: flooring is the intent.
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let k = (f.floor() as usize).min(all - 2);
+            let t = f - k as f64;
+            let (a, b) = (path[k], path[k + 1]);
+            let pose = Pose::new(
+                a.rotation.slerp(&b.rotation, t),
+                a.translation + (b.translation - a.translation) * t,
+            );
+            let pose = if 2 * j == n - 1 {
+                shot.world_from_camera
+            } else {
+                pose
+            };
+            (
+                pose,
+                shot.time_s + blur.exposure_s * (f / (all - 1) as f64 - 0.5),
+            )
+        };
+        (0..n).filter(|&j| j != mid).chain([mid]).map(at).collect()
+    }
+
+    /// How many sub-frames [`Renderer::render_shot`] draws for `shot` (for tests: the cost of
+    /// motion blur, pinned without a clock).
+    #[cfg(test)]
+    pub(crate) fn sub_frame_count(&self, shot: &Shot) -> usize {
+        self.sub_frames(shot).len()
+    }
+
+    /// How far the seabed moves in the image over an exposure path, scene texels: the largest
+    /// displacement, first pose to last, of the image corners' and centre's rays cut by the
+    /// plane of the seabed's highest point (the nearest, which moves the most), in the wide
+    /// pinhole.
+    fn blur_texels(&self, path: &[Pose]) -> f64 {
+        let (Some(first), Some(last)) = (path.first(), path.last()) else {
+            return 0.0;
+        };
+        let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
+        let [w, h] = self.layout.wide_size.map(f64::from);
+        let mid = path[path.len() / 2];
+        let mut most: f64 = 0.0;
+        for (u, v) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (cx, cy)] {
+            let ray = mid.transform_vector(&Vector3::new((u - cx) / fx, (v - cy) / fy, 1.0));
+            if ray.z >= -1e-6 {
+                return f64::INFINITY;
+            }
+            let d = (self.seabed_top_z - mid.translation.z) / ray.z;
+            let point = mid.translation + ray * d.max(0.0);
+            let pixel = |pose: &Pose| {
+                let p = pose.inverse().transform_point(&point);
+                (p.z > 1e-6).then(|| (fx * p.x / p.z, fy * p.y / p.z))
+            };
+            match (pixel(first), pixel(last)) {
+                (Some(a), Some(b)) => most = most.max((a.0 - b.0).hypot(a.1 - b.1)),
+                _ => return f64::INFINITY,
+            }
+        }
+        most
     }
 
     /// Encodes and submits one frame into `slot`'s staging buffers and starts mapping them.
@@ -536,10 +621,9 @@ impl Renderer {
         let gain = self.gain(shot);
         let sub_frames = self.sub_frames(shot);
         let remap_u = self.remap_uniforms(shot.frame_index, gain);
+        // The camera's motion in one sub-frame's share of the exposure.
         let sweep = match shot.exposure_path.as_slice() {
-            [first, .., last] => {
-                (last.translation - first.translation) / (shot.exposure_path.len() as f64)
-            }
+            [first, .., last] => (last.translation - first.translation) / (sub_frames.len() as f64),
             _ => Vector3::zeros(),
         };
         let (snow, opaque_snow) = self.snow_billboards(&shot.world_from_camera, sweep);
@@ -654,6 +738,13 @@ impl Renderer {
                 });
                 pass.set_pipeline(&accumulate.pipeline);
                 pass.set_bind_group(0, &accumulate.bind_group, &[]);
+                let weight = 1.0 / sub_frames.len() as f64;
+                pass.set_blend_constant(wgpu::Color {
+                    r: weight,
+                    g: weight,
+                    b: weight,
+                    a: weight,
+                });
                 pass.draw(0..3, 0..1);
             }
         }

@@ -337,3 +337,34 @@ fn formation_offsets_default_to_start_differences() {
         "explicit kept"
     );
 }
+
+#[test]
+fn effects_are_off_unless_asked_for_and_left_out_of_a_clean_scenarios_toml() {
+    let clean = Scenario::from_toml_str(MINIMAL).unwrap();
+    assert!(clean.effects.is_clean());
+    let text = clean.to_toml_string().unwrap();
+    assert!(!text.contains("effects"), "{text}");
+    // An empty sub-table turns an effect on at its documented defaults, and round-trips.
+    let s = Scenario::from_toml_str(&format!(
+        "{MINIMAL}\n[effects.caustics]\n[effects.fouling]\n"
+    ))
+    .unwrap();
+    assert_eq!(s.effects.caustics, Some(schema::Caustics::default()));
+    assert_eq!(s.effects.fouling, Some(schema::Fouling::default()));
+    assert_eq!(s.effects.marine_snow, None);
+    let again = Scenario::from_toml_str(&s.to_toml_string().unwrap()).unwrap();
+    assert_eq!(again, s);
+    let d = schema::Caustics::default();
+    assert_eq!(
+        (d.sun_elevation_deg, d.wave_amplitude_m, d.wavelength_m),
+        (60.0, 0.02, 1.0)
+    );
+    let e = err(&format!(
+        "{MINIMAL}\n[effects.caustics]\nwave_amplitude_m = 0.5\n"
+    ));
+    assert!(e.contains("effects.caustics.wave_amplitude_m = 0.5"), "{e}");
+    let e = err(&format!(
+        "{MINIMAL}\n[effects.auto_exposure]\nmax_gain = 0.5\n"
+    ));
+    assert!(e.contains("effects.auto_exposure.max_gain"), "{e}");
+}

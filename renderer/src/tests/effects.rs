@@ -132,6 +132,23 @@ fn motion_blur_spreads_an_edge_over_speed_times_exposure_and_keeps_the_middle_id
     let blurred = render(&scene, &shot);
     let still = render(&still_scene, &Shot::still(at(0.0), 0));
     assert_eq!(blurred.ids, still.ids, "ids are the middle pose's");
+    // The sub-frames drawn: as many as keep successive ones within half a texel (8 px: all
+    // 9), and 3 when the camera does not move.
+    let r = renderer(&scene);
+    assert_eq!(r.sub_frame_count(&shot), 9);
+    let short = Shot {
+        exposure_path: (0..9)
+            .map(|k| at(0.3 * speed * exposure * (f64::from(k) / 8.0 - 0.5)))
+            .collect(),
+        ..shot
+    };
+    // 0.3 x 8 = 2.4 px: 5 half-texel steps need 6 sub-frames, rounded up to odd.
+    assert_eq!(r.sub_frame_count(&short), 7);
+    let resting = Shot {
+        exposure_path: vec![at(0.0); 9],
+        ..shot
+    };
+    assert_eq!(r.sub_frame_count(&resting), 3);
     // Down the image column through the tag's centre: the edge from the white ring (rows
     // 21-41) to the black border (rows 41-61), and the width over which the profile falls
     // from 5 % to 95 % of the way.

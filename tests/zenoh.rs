@@ -76,6 +76,32 @@ fn spawn_node(
         .unwrap()
 }
 
+/// The two text files have the same lines and fields, numbers within `tol` (absolute, or
+/// relative to the larger), everything else equal.
+fn same_numbers(a: &Path, b: &Path, tol: f64) {
+    let (ta, tb) = (
+        std::fs::read_to_string(a).unwrap(),
+        std::fs::read_to_string(b).unwrap(),
+    );
+    assert_eq!(ta.lines().count(), tb.lines().count(), "{}", a.display());
+    for (k, (la, lb)) in ta.lines().zip(tb.lines()).enumerate() {
+        let split = |l: &str| -> Vec<String> { l.split([',', ' ']).map(str::to_owned).collect() };
+        let (fa, fb) = (split(la), split(lb));
+        assert_eq!(fa.len(), fb.len(), "{}:{}", a.display(), k + 1);
+        for (x, y) in fa.iter().zip(&fb) {
+            match (x.parse::<f64>(), y.parse::<f64>()) {
+                (Ok(u), Ok(v)) => assert!(
+                    (u - v).abs() <= tol * u.abs().max(v.abs()).max(1.0),
+                    "{}:{}: {u} vs {v}",
+                    a.display(),
+                    k + 1
+                ),
+                _ => assert_eq!(x, y, "{}:{}", a.display(), k + 1),
+            }
+        }
+    }
+}
+
 fn node_json(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("node.json")).unwrap()).unwrap()
 }
@@ -125,9 +151,27 @@ fn three_nodes_over_zenoh_give_the_in_process_team() {
         assert_eq!(n["sync_timeouts"], 0, "{r}");
         assert!(n["latency_ms"]["median"].as_f64().unwrap() >= 0.0);
     }
+    // The same packets at the same slots: the same estimates. The associations byte for byte;
+    // the trajectories and covariances to 1e-9 (a node's filter reaches the same numbers by
+    // another order of arithmetic: 2e-13 apart on this run).
+    for r in ["auv0", "auv1", "auv2"] {
+        for f in ["associations.csv", "detections.csv"] {
+            let (x, y) = (one.join(r).join(f), many.join(r).join(f));
+            assert!(
+                std::fs::read(&x).unwrap() == std::fs::read(&y).unwrap(),
+                "{r}/{f} differs between the in-process team and the Zenoh nodes"
+            );
+        }
+        for f in ["trajectory.tum", "covariance.csv"] {
+            same_numbers(&one.join(r).join(f), &many.join(r).join(f), 1e-9);
+        }
+    }
     let a = joint_ate(&ds, &one, &dir.path().join("e1"));
     let b = joint_ate(&ds, &many, &dir.path().join("e2"));
-    assert!(b <= 1.5 * a, "joint ATE over Zenoh {b} m, in process {a} m");
+    assert!(
+        (a - b).abs() <= 1e-9,
+        "joint ATE over Zenoh {b} m, in process {a} m"
+    );
     assert!(
         !many.with_extension("nodes").exists(),
         "the nodes' work is left"

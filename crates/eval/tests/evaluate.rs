@@ -40,10 +40,13 @@ fn handmade_run_metrics_are_as_constructed() {
         p_false_detection: 0.0,
         ..FakeRun::default()
     };
-    let results = fake_results(&dataset, &tmp.path().join("RESULTS"), &run);
+    let (results, injected) = fake_results_injected(&dataset, &tmp.path().join("RESULTS"), &run);
+    let inj = &injected["auv0"];
     let m = evaluate(&dataset, &results).unwrap();
     let r = &m.robots["auv0"];
     assert_eq!(r.matched_poses, 101);
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     // Perfect association: every score is 1 and nothing is counted as an error.
     let da = &r.data_association["id"];
     assert_eq!(da.precision, Some(1.0), "{da:?}");
@@ -52,19 +55,32 @@ fn handmade_run_metrics_are_as_constructed() {
         da.wrong_associations + da.false_new_landmarks + da.rejects,
         0
     );
-    // Position error std 0.02 + 0.004 t (horizontal), half that vertically: the known-start ATE
-    // is of that order (a few cm), and the fit can only lower it.
+    // The known-start ATE is exactly the RMS of the injected position errors (the estimate is
+    // written in the frame of the true start), and the fit can only lower it.
     let known = r.ate_known_start.rmse;
-    assert!(known > 0.01 && known < 0.08, "{known}");
+    let injected_rms = rms(&inj.position_errors);
+    assert!(
+        (known - injected_rms).abs() < 1e-9,
+        "{known} vs {injected_rms}"
+    );
     assert!(r.ate_se3.as_ref().unwrap().stats.rmse <= known + 1e-12);
-    // Consistent by construction; 101 smooth (correlated) frames, so allow a wide band.
+    // The NEES is exactly the mean of the injected errors' NEES under the covariance written.
     let nees = r.pose_nees.as_ref().unwrap();
-    assert!(nees.anees > 3.0 && nees.anees < 10.0, "{nees:?}");
-    // Map: every key stands for its tag; landmark noise 3 cm per axis ⇒ RMSE ≈ 5 cm.
+    let expected = mean(&inj.nees);
+    assert!(
+        (nees.anees - expected).abs() < 1e-9 * expected,
+        "{nees:?} vs {expected}"
+    );
+    // Map: every key stands for its tag, and the RMSE is the injected landmark errors' RMS.
     assert_eq!(m.map.matched, m.map.landmarks);
+    assert_eq!(m.map.landmarks, inj.landmark_errors.len());
     assert_eq!(m.map.duplicated_tags, 0);
     let rmse = m.map.rmse_known_start_m.unwrap();
-    assert!(rmse > 0.02 && rmse < 0.09, "{rmse}");
+    let injected_map = rms(&inj.landmark_errors);
+    assert!(
+        (rmse - injected_map).abs() < 1e-9,
+        "{rmse} vs {injected_map}"
+    );
     assert!(m.map.ospa.distance_m < 0.1, "{:?}", m.map.ospa);
     assert_eq!(m.map.ospa.cardinality_m, 0.0, "all seen tags are mapped");
     // One robot, no links: no merges, no messages.
@@ -105,9 +121,12 @@ fn injected_association_errors_lower_the_scores() {
     assert!(da.false_detections > 5, "{da:?}");
     assert!(da.wrong_associations > 5, "{da:?}");
     assert!(da.missed_reobservations > 0, "{da:?}");
-    let p = da.precision.unwrap();
-    // About 10 % wrong among re-observations plus the accepted false detections.
-    assert!(p > 0.75 && p < 0.97, "{p}");
+    // Precision from the injected counts: of the detections not rejected, those neither
+    // wrongly associated nor false.
+    let associated = inj.true_detections + inj.false_detections - inj.rejected - inj.false_rejected;
+    let wrong = inj.wrong + inj.false_detections - inj.false_rejected;
+    let expected = (associated - wrong) as f64 / associated as f64;
+    assert_eq!(da.precision, Some(expected), "{da:?} {inj:?}");
     assert_eq!(
         m.series["auv0"].da_errors.len(),
         da.wrong_associations + da.false_new_landmarks + da.missed_reobservations

@@ -231,6 +231,10 @@ pub struct Injected {
     pub true_detections: usize,
     /// Per pose: the NEES of the injected error under the covariance written.
     pub nees: Vec<f64>,
+    /// Per pose: the length of the injected position error, metres.
+    pub position_errors: Vec<f64>,
+    /// Per landmark written: the length of its injected position error, metres.
+    pub landmark_errors: Vec<f64>,
 }
 
 /// [`fake_results`], and per robot what it injected.
@@ -315,6 +319,7 @@ pub fn fake_results_injected(
             let truth = map_from_world * Pose::from_isometry(&row.world_from_body);
             let dp = e.fixed_rows::<3>(0).into_owned();
             let dtheta = e.fixed_rows::<3>(3).into_owned();
+            inj.position_errors.push(dp.norm());
             let est = Pose::new(
                 truth.rotation * so3::exp(&(-dtheta)),
                 truth.translation - dp,
@@ -449,8 +454,9 @@ pub fn fake_results_injected(
         let noise = Normal::new(0.0, sigma).unwrap();
         for (id, key) in &key_of {
             let tag = &truth_tags[id];
-            let p = map_from_world.transform_point(&tag.world_from_tag.translation.vector)
-                + Vector3::from_fn(|_, _| noise.sample(&mut rng));
+            let error = Vector3::from_fn(|_, _| noise.sample(&mut rng));
+            inj.landmark_errors.push(error.norm());
+            let p = map_from_world.transform_point(&tag.world_from_tag.translation.vector) + error;
             map_rows.push(MapLandmarkRow {
                 landmark_key: LandmarkKey {
                     robot: robot.clone(),

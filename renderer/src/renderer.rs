@@ -31,9 +31,8 @@ const TAG_DEPTH_PULL_M: f64 = 0.01;
 /// Frames in flight in a [`FrameStream`].
 const SLOTS: usize = 2;
 /// Largest image motion between successive sub-frames of motion blur, scene texels. Each
-/// sub-frame is point-sampled, so a blurred edge is a staircase of sub-frame edges: on `tiny`
-/// at 30 ms (2.5 px of blur) the detector's corner RMS is 0.55 px with 5 sub-frames (0.62 px
-/// apart), 0.39 with 7 (0.42 px) and 0.38 with 15.
+/// sub-frame is point-sampled, so a blurred edge is a staircase of sub-frame edges, and steps
+/// much wider than half a pixel move the detector's corners (README, "Seabed realism").
 const SUB_FRAME_SPACING_TEXELS: f64 = 0.5;
 /// Margin around the wide image within which marine snow is still placed, texels (a particle
 /// centred just outside may reach in).

@@ -151,19 +151,18 @@ fn metered_range(terrain: &Terrain, world_from_camera: &Pose) -> Option<f64> {
     (d.is_finite() && d > 0.0).then_some(d)
 }
 
-/// The shot of one frame at `t_ns`: its sub-frame camera poses over the exposure (from the
-/// exact trajectory) when the scenario has motion blur, its metered range when it has
-/// auto-exposure.
+/// The shot of one frame at `t_ns`, whose camera the labels put at `world_from_camera`: its
+/// sub-frame camera poses over the exposure (from the exact trajectory, the middle one the
+/// frame's) when the scenario has motion blur, its metered range when it has auto-exposure.
 fn shot(
     scene: &Scene,
     terrain: &Terrain,
     trajectory: &Trajectory,
     body_from_camera: &Pose,
-    t_ns: u64,
+    (t_ns, world_from_camera): (u64, Pose),
     frame_index: u64,
 ) -> Shot {
     let camera_at = |t: u64| trajectory.state_at(t).world_from_body * *body_from_camera;
-    let world_from_camera = camera_at(t_ns);
     let exposure_path = scene.effects.motion_blur.map_or_else(Vec::new, |b| {
         let n = b.samples;
         (0..n)
@@ -212,12 +211,13 @@ pub fn robot_shots(
                 // Clean water: the frame's recorded pose, as before the effects existed.
                 return Shot::still(f.world_from_body * *body_from_camera, index);
             }
+            let world_from_camera = f.world_from_body * *body_from_camera;
             shot(
                 scene,
                 terrain,
                 &robot.trajectory,
                 body_from_camera,
-                f.t_ns,
+                (f.t_ns, world_from_camera),
                 index,
             )
         })

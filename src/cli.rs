@@ -122,6 +122,10 @@ enum Command {
         /// off (as for nekton run).
         #[arg(long, value_name = "N", default_value_t = 0)]
         despeckle_px: u32,
+        /// Also detect on the image divided by its local white level (caustics divided out);
+        /// 0 = off (as for nekton run).
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        flatten_px: u32,
         /// Replace existing results at --out.
         #[arg(long)]
         force: bool,
@@ -251,6 +255,11 @@ pub(crate) struct PipelineArgs {
     /// found only there; 0 = off. Doubles the detector's time.
     #[arg(long, value_name = "N", default_value_t = 0)]
     despeckle_px: u32,
+    /// AprilTag front-end: also detect on the image divided by its local white level over a
+    /// (2 N + 1)² square (sunlight caustics divided out; N near the tags' cell width in
+    /// pixels), keeping the tags found only there; 0 = off. Another detector run.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    flatten_px: u32,
     /// Central mode: ignore the formation coupling (the uncoupled baseline).
     #[arg(long)]
     no_coupling: bool,
@@ -297,6 +306,7 @@ impl PipelineArgs {
             corrupt_rate: self.corrupt_rate,
             roi: self.roi,
             despeckle_px: self.despeckle_px,
+            flatten_px: self.flatten_px,
             coupling: !self.no_coupling,
             coupling_sigma_m: self.coupling_sigma,
             time_budget_s: self.time_budget_s,
@@ -314,6 +324,7 @@ impl PipelineArgs {
             Setting::Roi => "--roi",
             Setting::Mode => "--mode",
             Setting::Despeckle => "--despeckle-px",
+            Setting::Flatten => "--flatten-px",
         })?;
         Ok(opts)
     }
@@ -698,17 +709,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             tag_size,
             despeckle_px,
+            flatten_px,
             force,
         } => {
             pipeline::check_tag_size("--tag-size", tag_size)?;
             let options = pipeline::RunOptions {
                 tag_size_m: tag_size,
                 despeckle_px,
+                flatten_px,
                 ..pipeline::RunOptions::default()
             };
             options.validate_named(|s| match s {
                 Setting::TagSize => "--tag-size",
                 Setting::Despeckle => "--despeckle-px",
+                Setting::Flatten => "--flatten-px",
                 _ => s.field(),
             })?;
             let summary = pipeline::detect(&dataset, &out, &options, force, &Terminal::default())?;

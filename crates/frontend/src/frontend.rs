@@ -35,6 +35,12 @@ pub struct FrontendConfig {
     /// erase the white cells of tags whose cells are narrower than `2 r + 1` pixels; run on
     /// both, small tags are found in the raw image. It doubles the detector's time.
     pub despeckle_radius_px: u32,
+    /// Radius of the illumination flattening, pixels; 0 = off (the default). When set, the
+    /// detector also runs on the image divided by its local white level
+    /// ([`GrayImage::normalised`]: sunlight caustics and lamp fall-off divided out) and the tags
+    /// found only there are added. The square should hold at least one white cell of the tags
+    /// (a radius near their cell's width in pixels). Another run of the detector.
+    pub flatten_radius_px: u32,
 }
 
 impl Default for FrontendConfig {
@@ -46,6 +52,7 @@ impl Default for FrontendConfig {
             rejection: RejectionConfig::default(),
             tag_size_m: 0.25,
             despeckle_radius_px: 0,
+            flatten_radius_px: 0,
         }
     }
 }
@@ -217,14 +224,26 @@ impl Frontend {
     /// The detector over the whole image; with `despeckle_radius_px`, also over its opening,
     /// keeping the tags only the opening found ([`with_despeckled`]).
     fn detect_full(&mut self, image: &GrayImage) -> Result<Vec<Detection>> {
-        let raw = self.detector.detect(image)?;
-        match self.config.despeckle_radius_px {
-            0 => Ok(raw),
-            r => {
-                let opened = self.detector.detect(&image.opened(r))?;
-                Ok(with_despeckled(raw, opened))
-            }
+        let mut found = self.detector.detect(image)?;
+        for other in self.cleaned(image) {
+            let more = self.detector.detect(&other)?;
+            found = with_despeckled(found, more);
         }
+        Ok(found)
+    }
+
+    /// The cleaned versions of `image` the detector also runs on: its opening
+    /// (`despeckle_radius_px`) and its division by the local white level
+    /// (`flatten_radius_px`), each when set.
+    fn cleaned(&self, image: &GrayImage) -> Vec<GrayImage> {
+        let mut out = Vec::new();
+        if self.config.despeckle_radius_px > 0 {
+            out.push(image.opened(self.config.despeckle_radius_px));
+        }
+        if self.config.flatten_radius_px > 0 {
+            out.push(image.normalised(self.config.flatten_radius_px));
+        }
+        out
     }
 
     /// [`Frontend::detect_rois`], and with `despeckle_radius_px` also over the opening.
@@ -334,7 +353,7 @@ impl Frontend {
     }
 }
 
-/// `raw`'s detections, and those of `opened` that no raw detection of the same id lies on
+/// `raw`'s detections, and those of `opened` (a cleaned image's) that no raw detection of the same id lies on
 /// (centres closer than half the tag's shortest side), in the detector's order (id, then
 /// centre).
 fn with_despeckled(raw: Vec<Detection>, opened: Vec<Detection>) -> Vec<Detection> {

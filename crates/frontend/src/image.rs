@@ -76,6 +76,38 @@ impl GrayImage {
         }
     }
 
+    /// Each pixel over the local white level (the maximum over a `(2 radius + 1)²` square, at
+    /// least 16), scaled to 255: illumination that varies over more than the square (caustics,
+    /// the lamp's fall-off) is divided out, and a dark cell stays dark beside a white one.
+    /// `radius = 0` is the image itself.
+    pub fn normalised(&self, radius: u32) -> Self {
+        if radius == 0 {
+            return self.clone();
+        }
+        let w = self.width as usize;
+        let data = self.contiguous().into_owned();
+        let mut white = data.clone();
+        let mut scratch = vec![0u8; data.len()];
+        for _ in 0..radius {
+            filter3(&white, &mut scratch, w, u8::max);
+            std::mem::swap(&mut white, &mut scratch);
+        }
+        let out = data
+            .iter()
+            .zip(&white)
+            .map(|(&v, &m)| {
+                let m = u32::from(m).max(16);
+                u8::try_from((u32::from(v) * 255 + m / 2) / m).unwrap_or(255)
+            })
+            .collect();
+        Self {
+            width: self.width,
+            height: self.height,
+            stride: w,
+            data: out,
+        }
+    }
+
     /// An image whose pixel `(x, y)` is `f(x, y)`, stride = width (tests and synthetic frames).
     ///
     /// # Errors
@@ -351,5 +383,34 @@ mod tests {
                 opened_reference(&noisy, i64::from(r))
             );
         }
+    }
+
+    #[test]
+    fn normalising_divides_out_illumination_wider_than_its_square() {
+        // A checkerboard of 4-px cells (white 200, black 20) lit 3x brighter on the right half
+        // would saturate: light it 0.4x on the left half instead.
+        let lit = |x: u32| if x < 40 { 0.4f64 } else { 1.0 };
+        let img = GrayImage::from_fn(80, 40, |x, y| {
+            let white = ((x / 4) + (y / 4)) % 2 == 0;
+            let albedo: f64 = if white { 200.0 } else { 20.0 };
+            // Grey levels in [8, 200]: the cast is exact.
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let v = (albedo * lit(x)).round() as u8;
+            v
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+        let flat = img.normalised(4);
+        // Away from the light's edge, cells read the same on both halves.
+        for (l, r) in [((8, 8), (56, 8)), ((12, 8), (60, 8)), ((9, 13), (57, 13))] {
+            let (a, b) = (flat.get(l.0, l.1), flat.get(r.0, r.1));
+            let (a, b) = (a.unwrap_or(0), b.unwrap_or(0));
+            assert!(a.abs_diff(b) <= 2, "{l:?}: {a}, {r:?}: {b}");
+        }
+        assert_eq!(flat.get(8, 8), Some(255), "white cells at full scale");
+        assert!(
+            flat.get(12, 8).is_some_and(|v| v < 40),
+            "black cells stay dark"
+        );
+        assert_eq!(img.normalised(0), img);
     }
 }

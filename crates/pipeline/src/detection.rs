@@ -148,6 +148,7 @@ pub(crate) fn run_frontend(
             let config = FrontendConfig {
                 tag_size_m: tag_size,
                 despeckle_radius_px: opts.despeckle_px,
+                flatten_radius_px: opts.flatten_px,
                 ..FrontendConfig::default()
             };
             let mut fe = Frontend::new(rig.camera, config)?;

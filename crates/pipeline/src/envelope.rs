@@ -49,6 +49,8 @@ pub struct Grid {
     pub frames: u32,
     /// The front-end's `--despeckle-px` (0 = off, as `nekton run`'s default), in 0..=4.
     pub despeckle_px: u32,
+    /// The front-end's `--flatten-px` (0 = off), in 0..=16.
+    pub flatten_px: u32,
 }
 
 impl Default for Grid {
@@ -62,6 +64,7 @@ impl Default for Grid {
             marine_snow_per_litre: vec![0.0],
             frames: 10,
             despeckle_px: 0,
+            flatten_px: 0,
         }
     }
 }
@@ -156,6 +159,12 @@ impl Grid {
             return Err(format!(
                 "despeckle_px = {}: must be in 0..=4",
                 self.despeckle_px
+            ));
+        }
+        if self.flatten_px > 16 {
+            return Err(format!(
+                "flatten_px = {}: must be in 0..=16",
+                self.flatten_px
             ));
         }
         if !(1..=600).contains(&self.frames) {
@@ -270,6 +279,7 @@ fn run_cell(
         let opts = RunOptions {
             tag_size_m: Some(cell.tag_size_m),
             despeckle_px: grid.despeckle_px,
+            flatten_px: grid.flatten_px,
             ..RunOptions::default()
         };
         let f = crate::detection::run_frontend(

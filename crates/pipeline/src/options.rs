@@ -104,6 +104,10 @@ pub struct RunOptions {
     /// (marine snow removed; `nekton_frontend::FrontendConfig::despeckle_radius_px`), in
     /// 0..=4; 0 = off.
     pub despeckle_px: u32,
+    /// AprilTag front-end: also detect on the image divided by its local white level over a
+    /// square of this radius, pixels (caustics divided out;
+    /// `nekton_frontend::FrontendConfig::flatten_radius_px`), in 0..=16; 0 = off.
+    pub flatten_px: u32,
     /// Central mode: apply the formation coupling (where the scenario flies a formation).
     pub coupling: bool,
     /// Central mode: spread of the formation error, metres.
@@ -140,6 +144,7 @@ impl Default for RunOptions {
             corrupt_rate: 0.0,
             roi: false,
             despeckle_px: 0,
+            flatten_px: 0,
             coupling: true,
             coupling_sigma_m: DEFAULT_COUPLING_SIGMA_M,
             time_budget_s: None,
@@ -232,6 +237,8 @@ pub enum Setting {
     Mode,
     /// [`RunOptions::despeckle_px`].
     Despeckle,
+    /// [`RunOptions::flatten_px`].
+    Flatten,
 }
 
 impl Setting {
@@ -247,6 +254,7 @@ impl Setting {
             Self::Roi => "roi",
             Self::Mode => "mode",
             Self::Despeckle => "despeckle_px",
+            Self::Flatten => "flatten_px",
         }
     }
 }
@@ -304,6 +312,13 @@ impl RunOptions {
                 "{} = {}: must be in 0..=4",
                 name(Setting::Despeckle),
                 self.despeckle_px
+            ));
+        }
+        if self.flatten_px > 16 {
+            return bad(format!(
+                "{} = {}: must be in 0..=16",
+                name(Setting::Flatten),
+                self.flatten_px
             ));
         }
         if let Some(b) = self.time_budget_s {
@@ -390,6 +405,7 @@ mod tests {
             Setting::Roi => "--roi",
             Setting::Mode => "--mode",
             Setting::Despeckle => "--despeckle-px",
+            Setting::Flatten => "--flatten-px",
             _ => "--other",
         };
         let zero = RunOptions {

@@ -330,6 +330,9 @@ pub(crate) fn run_config(
     if opts.despeckle_px > 0 {
         config.insert("despeckle_px".into(), opts.despeckle_px.into());
     }
+    if opts.flatten_px > 0 {
+        config.insert("flatten_px".into(), opts.flatten_px.into());
+    }
     config.insert("time_budget_s".into(), opts.time_budget_s.into());
     if opts.mode == ModeKind::Central {
         config.insert("coupling".into(), opts.coupling.into());
@@ -341,7 +344,7 @@ pub(crate) fn run_config(
 /// `nekton detect`: the AprilTag front-end alone on every robot's images; writes RESULTS/ with
 /// each robot's `detections.csv`, `timing.json` and `detection.json` (the front-end against the
 /// labels, [`crate::score`]) to `out`. Of `options` it uses the tag size (else the dataset's
-/// scenario.toml's) and `despeckle_px`.
+/// scenario.toml's), `despeckle_px` and `flatten_px`.
 pub fn detect(
     dataset: &Path,
     out: &Path,
@@ -369,6 +372,7 @@ fn detect_checked(
         tag_size_m: Some(tag_size),
         mode: ModeKind::Alone,
         despeckle_px: options.despeckle_px,
+        flatten_px: options.flatten_px,
         ..RunOptions::default()
     };
     let mut lines = Vec::new();
@@ -436,6 +440,9 @@ fn detect_checked(
     config.insert("tag_size_m".into(), tag_size.into());
     if opts.despeckle_px > 0 {
         config.insert("despeckle_px".into(), opts.despeckle_px.into());
+    }
+    if opts.flatten_px > 0 {
+        config.insert("flatten_px".into(), opts.flatten_px.into());
     }
     writer
         .finish(&ResultsManifest {

@@ -148,10 +148,11 @@ pub(crate) struct Guided {
 }
 
 impl Guided {
-    fn new(data: &RobotData, tag_size: f64, despeckle_px: u32) -> anyhow::Result<Self> {
+    fn new(data: &RobotData, tag_size: f64, opts: &RunOptions) -> anyhow::Result<Self> {
         let config = nekton_frontend::FrontendConfig {
             tag_size_m: tag_size,
-            despeckle_radius_px: despeckle_px,
+            despeckle_radius_px: opts.despeckle_px,
+            flatten_radius_px: opts.flatten_px,
             ..nekton_frontend::FrontendConfig::default()
         };
         Ok(Self {
@@ -876,7 +877,7 @@ pub fn run_team(
         .collect();
     let mut guided: Vec<Guided> = if opts.roi && !data.iter().any(|d| d.images.is_empty()) {
         data.iter()
-            .map(|d| Guided::new(d, tag_size, opts.despeckle_px))
+            .map(|d| Guided::new(d, tag_size, opts))
             .collect::<anyhow::Result<_>>()?
     } else {
         Vec::new()

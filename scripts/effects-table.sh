@@ -2,8 +2,9 @@
 # The front-end and the whole pipeline on each image effect at a stated realistic level,
 # against clean water on the same trajectory (README "Seabed realism"): for each variant it
 # generates the dataset with images, runs `nekton detect` (recall of whole tags, false
-# detections, corner error) and `nekton run` + `nekton eval` (ATE, DA F1), without and with
-# --despeckle-px 1, and prints one markdown row per variant and setting.
+# detections, corner error) and `nekton run` + `nekton eval` (ATE, DA F1), with the front-end
+# as it is, with --despeckle-px 1 and with --flatten-px 4, and prints one markdown row per
+# variant and setting.
 # Usage: scripts/effects-table.sh OUT [BIN]
 set -euo pipefail
 out=${1:?usage: scripts/effects-table.sh OUT [BIN]}
@@ -32,13 +33,18 @@ variant shallow-caustics "$shallow" '[effects.caustics]'
 variant high-clean "$high" ''
 variant high-auto-exposure "$high" '[effects.auto_exposure]'
 
-echo "| variant | despeckle | whole tags | recall | false detections | corner RMS px | robot ATE m | DA F1 |"
+echo "| variant | front-end | whole tags | recall | false detections | corner RMS px | robot ATE m | DA F1 |"
 echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
 for name in clean snow blur fouling all shallow-clean shallow-caustics high-clean high-auto-exposure; do
   "$bin" generate "$out/$name.toml" --out "$out/$name" --force > /dev/null 2>&1
-  for d in 0 1; do
-    "$bin" detect "$out/$name" --out "$out/$name-det$d" --despeckle-px "$d" --force > /dev/null 2>&1
-    "$bin" run "$out/$name" --out "$out/$name-run$d" --despeckle-px "$d" --force > /dev/null 2>&1
+  for d in 0 1 2; do
+    case $d in
+      0) flags=() ;;
+      1) flags=(--despeckle-px 1) ;;
+      2) flags=(--flatten-px 4) ;;
+    esac
+    "$bin" detect "$out/$name" --out "$out/$name-det$d" "${flags[@]}" --force > /dev/null 2>&1
+    "$bin" run "$out/$name" --out "$out/$name-run$d" "${flags[@]}" --force > /dev/null 2>&1
     "$bin" eval "$out/$name" "$out/$name-run$d" --out "$out/$name-eval$d" > /dev/null 2>&1
     python3 - "$out" "$name" "$d" <<'EOF'
 import json, sys
@@ -50,7 +56,8 @@ ate = run["ate_known_start"]["rmse"]
 da = run["data_association"]
 f1 = next(iter(da.values()))["f1"]
 fmt = lambda v, p: "-" if v is None else f"{v:.{p}f}"
-print(f"| {name} | {d} | {det['whole_tags']} | {fmt(det['recall'], 3)} | {det['false_detections']} | "
+setting = ["as is", "`--despeckle-px 1`", "`--flatten-px 4`"][int(d)]
+print(f"| {name} | {setting} | {det['whole_tags']} | {fmt(det['recall'], 3)} | {det['false_detections']} | "
       f"{fmt(det['corner_rms_px'], 2)} | {fmt(ate, 4)} | {fmt(f1, 4)} |")
 EOF
   done

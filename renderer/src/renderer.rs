@@ -182,6 +182,13 @@ impl Renderer {
             scene.effects.caustics.is_some(),
         );
         let accumulate_pass = blur.map(|_| pipeline::accumulate_pass(&gpu, &targets));
+        let (seabed_floor_z, seabed_top_z) = scene
+            .seabed
+            .vertices
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v[2]), hi.max(v[2]))
+            });
         let remap_pass = pipeline::remap_pass(&gpu, &remap_uniforms, &targets, scene.supersample);
         gpu.check()?;
         Ok(Self {
@@ -202,18 +209,8 @@ impl Renderer {
             padded_row,
             accumulate_pass,
             snow_vertices: None,
-            seabed_floor_z: scene
-                .seabed
-                .vertices
-                .iter()
-                .map(|v| v[2])
-                .fold(f64::INFINITY, f64::min),
-            seabed_top_z: scene
-                .seabed
-                .vertices
-                .iter()
-                .map(|v| v[2])
-                .fold(f64::NEG_INFINITY, f64::max),
+            seabed_floor_z,
+            seabed_top_z,
         })
     }
 
@@ -391,14 +388,13 @@ impl Renderer {
         }
     }
 
-    /// The marine snow [`Renderer::render`] draws from `world_from_camera` (for tests).
-    #[cfg(test)]
+    /// The marine snow drawn from `world_from_camera`: the particles in the wide image (and
+    /// its margin) above the seabed; none without marine snow.
     pub(crate) fn snow_in_view(&self, world_from_camera: &Pose) -> Vec<crate::Particle> {
-        let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
         self.scene.effects.marine_snow.map_or_else(Vec::new, |s| {
             s.particles_in_view(
                 world_from_camera,
-                [fx, fy, cx, cy],
+                self.layout.wide_intrinsics,
                 self.layout.wide_size.map(f64::from),
                 SNOW_MARGIN_TEXELS,
                 self.seabed_floor_z,
@@ -425,14 +421,8 @@ impl Renderer {
         let Some(snow) = self.scene.effects.marine_snow else {
             return (Vec::new(), 0);
         };
-        let [fx, fy, cx, cy] = self.layout.wide_intrinsics;
-        let particles = snow.particles_in_view(
-            world_from_camera,
-            [fx, fy, cx, cy],
-            self.layout.wide_size.map(f64::from),
-            SNOW_MARGIN_TEXELS,
-            self.seabed_floor_z,
-        );
+        let [fx, fy, ..] = self.layout.wide_intrinsics;
+        let particles = self.snow_in_view(world_from_camera);
         let camera_from_world = world_from_camera.inverse();
         let eye = world_from_camera.translation;
         let right = world_from_camera.transform_vector(&Vector3::x());

@@ -20,6 +20,7 @@
 //!    other), but one it misses, or the front-end rejects, is not a miss. F1 is the harmonic
 //!    mean of the two.
 
+use nalgebra::Vector2;
 use std::collections::{BTreeMap, BTreeSet};
 
 use nekton_dataset::{
@@ -77,6 +78,41 @@ pub fn wholly_visible(label: &VisibleRow, (width, height): (u32, u32)) -> bool {
             .all(|p| p.x >= cell && p.y >= cell && p.x <= w - cell && p.y <= h - cell)
 }
 
+/// Detections matched to labels (of one frame and tag id) by their corners: the pairs whose
+/// RMS corner distance is within [`LABEL_MATCH_TOL_PX`], nearest first (ties by detection, then
+/// label index), each detection and label used once, as `(rms, detection, label)`.
+pub fn nearest_pairs(
+    detections: &[[Vector2<f64>; 4]],
+    labels: &[[Vector2<f64>; 4]],
+) -> Vec<(f64, usize, usize)> {
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for (i, d) in detections.iter().enumerate() {
+        for (j, l) in labels.iter().enumerate() {
+            let rms = (d
+                .iter()
+                .zip(l)
+                .map(|(a, b)| (a - b).norm_squared())
+                .sum::<f64>()
+                / 4.0)
+                .sqrt();
+            if rms <= LABEL_MATCH_TOL_PX {
+                pairs.push((rms, i, j));
+            }
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let (mut used_d, mut used_l) = (BTreeSet::new(), BTreeSet::new());
+    pairs.retain(|&(_, i, j)| {
+        let fresh = !used_d.contains(&i) && !used_l.contains(&j);
+        if fresh {
+            used_d.insert(i);
+            used_l.insert(j);
+        }
+        fresh
+    });
+    pairs
+}
+
 /// The detections of one robot (whose images are `image` = width × height) joined with labels
 /// and associations, in time order; also returns the number of association rows that name no
 /// detection.
@@ -107,31 +143,9 @@ pub fn label_detections(
         let Some(cands) = labels_by_frame.get(frame_tag) else {
             continue;
         };
-        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
-        for (i, d) in dets.iter().enumerate() {
-            for (j, l) in cands.iter().enumerate() {
-                let rms = (d
-                    .corners
-                    .iter()
-                    .zip(&l.corners)
-                    .map(|(a, b)| (a - b).norm_squared())
-                    .sum::<f64>()
-                    / 4.0)
-                    .sqrt();
-                if rms <= LABEL_MATCH_TOL_PX {
-                    pairs.push((rms, i, j));
-                }
-            }
-        }
-        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-        let mut used_d = BTreeSet::new();
-        let mut used_l = BTreeSet::new();
-        for (_, i, j) in pairs {
-            if used_d.contains(&i) || used_l.contains(&j) {
-                continue;
-            }
-            used_d.insert(i);
-            used_l.insert(j);
+        let det_corners: Vec<_> = dets.iter().map(|d| d.corners).collect();
+        let label_corners: Vec<_> = cands.iter().map(|l| l.corners).collect();
+        for (_, i, j) in nearest_pairs(&det_corners, &label_corners) {
             label_of.insert((dets[i].timestamp, dets[i].detection), cands[j]);
         }
     }

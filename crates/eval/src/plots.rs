@@ -412,9 +412,17 @@ where
 fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
 ) -> Result<(), String> {
+    draw_legend_at(chart, SeriesLabelPosition::UpperLeft)
+}
+
+/// [`draw_legend`] at `position`.
+fn draw_legend_at<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((FONT, 16))
@@ -1068,13 +1076,6 @@ fn draw_heat_map(path: &Path, h: &HeatMap<'_>) -> Result<(), String> {
     chart
         .draw_series(points.iter().map(|&p| Circle::new(p, 5, WHITE.filled())))
         .map_err(pe)?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()
-        .map_err(pe)?;
+    draw_legend_at(&mut chart, SeriesLabelPosition::LowerRight)?;
     root.present().map_err(pe)
 }

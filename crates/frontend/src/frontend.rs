@@ -171,7 +171,7 @@ impl Frontend {
     /// As [`Frontend::process`].
     pub fn process_rois(&mut self, image: &GrayImage, rois: &[Roi]) -> Result<FrameOutput> {
         self.begin_frame(image)?;
-        let detections = self.detect_rois_despeckled(image, rois)?;
+        let detections = self.detect_rois_cleaned(image, rois)?;
         self.measure_all(image, detections)
     }
 
@@ -198,7 +198,7 @@ impl Frontend {
                 (detections, Some(*reason))
             }
             Plan::Rois(rois) => {
-                let detections = self.detect_rois_despeckled(image, rois)?;
+                let detections = self.detect_rois_cleaned(image, rois)?;
                 let missed = planner.record(&plan, predictions, &detections, width, height);
                 if missed && planner.config().retry_missing {
                     let retry = Plan::FullFrame(FullFrameReason::MissedTag);
@@ -221,13 +221,13 @@ impl Frontend {
         })
     }
 
-    /// The detector over the whole image; with `despeckle_radius_px`, also over its opening,
-    /// keeping the tags only the opening found ([`with_despeckled`]).
+    /// The detector over the whole image, and over each cleaned image ([`Frontend::cleaned`]),
+    /// keeping the tags only a cleaned image gave ([`with_cleaned`]).
     fn detect_full(&mut self, image: &GrayImage) -> Result<Vec<Detection>> {
         let mut found = self.detector.detect(image)?;
         for other in self.cleaned(image) {
             let more = self.detector.detect(&other)?;
-            found = with_despeckled(found, more);
+            found = with_cleaned(found, more);
         }
         Ok(found)
     }
@@ -246,20 +246,14 @@ impl Frontend {
         out
     }
 
-    /// [`Frontend::detect_rois`], and with `despeckle_radius_px` also over the opening.
-    fn detect_rois_despeckled(
-        &mut self,
-        image: &GrayImage,
-        rois: &[Roi],
-    ) -> Result<Vec<Detection>> {
-        let raw = self.detect_rois(image, rois)?;
-        match self.config.despeckle_radius_px {
-            0 => Ok(raw),
-            r => {
-                let opened = self.detect_rois(&image.opened(r), rois)?;
-                Ok(with_despeckled(raw, opened))
-            }
+    /// [`Frontend::detect_rois`], and also over each cleaned image ([`Frontend::cleaned`]).
+    fn detect_rois_cleaned(&mut self, image: &GrayImage, rois: &[Roi]) -> Result<Vec<Detection>> {
+        let mut found = self.detect_rois(image, rois)?;
+        for other in self.cleaned(image) {
+            let more = self.detect_rois(&other, rois)?;
+            found = with_cleaned(found, more);
         }
+        Ok(found)
     }
 
     /// [`detect_in_rois`] with this front-end's detector, and a coarse one of the regions'
@@ -353,12 +347,12 @@ impl Frontend {
     }
 }
 
-/// `raw`'s detections, and those of `opened` (a cleaned image's) that no raw detection of the same id lies on
+/// `raw`'s detections, and those of `cleaned` (a cleaned image's) that no raw detection of the same id lies on
 /// (centres closer than half the tag's shortest side), in the detector's order (id, then
 /// centre).
-fn with_despeckled(raw: Vec<Detection>, opened: Vec<Detection>) -> Vec<Detection> {
+fn with_cleaned(raw: Vec<Detection>, cleaned: Vec<Detection>) -> Vec<Detection> {
     let mut out = raw;
-    let extra: Vec<Detection> = opened
+    let extra: Vec<Detection> = cleaned
         .into_iter()
         .filter(|o| {
             !out.iter().any(|d| {

@@ -258,18 +258,16 @@ pub fn cell_scenario(base: &Scenario, grid: &Grid, cell: &Cell) -> Scenario {
     s
 }
 
-/// Renders, detects and scores one cell in `dir` (removed afterwards unless `keep`).
+/// Renders, detects and scores one cell, whose validated scenario is `s`, in `dir` (removed
+/// afterwards unless `keep`).
 fn run_cell(
-    base: &Scenario,
+    s: &Scenario,
     grid: &Grid,
     cell: &Cell,
     dir: &Path,
     keep: bool,
 ) -> anyhow::Result<DetectionScore> {
-    let s = cell_scenario(base, grid, cell);
-    let s = Scenario::from_toml_str(&s.to_toml_string()?)
-        .map_err(|e| bad_input(anyhow::anyhow!("cell {cell:?}: {e}")))?;
-    crate::generate::generate(&s, dir, true, true, &Quiet)
+    crate::generate::generate(s, dir, true, true, &Quiet)
         .map_err(|e| anyhow::anyhow!("cell {cell:?}: {e}"))?;
     let ds = DatasetDir::open(dir).map_err(bad_input)?;
     let mut tally = DetectionTally::default();
@@ -345,13 +343,17 @@ fn envelope_checked(
             out.display()
         )));
     }
-    // Every cell's scenario must be valid before anything renders.
+    // Every cell's scenario must be valid before anything renders (parsed back, so that the
+    // defaults that depend on other fields are filled in as for a scenario file).
     let cells = grid.cells();
-    for cell in &cells {
-        let s = cell_scenario(base, grid, cell);
-        Scenario::from_toml_str(&s.to_toml_string()?)
-            .map_err(|e| bad_input(anyhow::anyhow!("grid cell {cell:?}: {e}")))?;
-    }
+    let scenarios = cells
+        .iter()
+        .map(|cell| {
+            let s = cell_scenario(base, grid, cell);
+            Scenario::from_toml_str(&s.to_toml_string()?)
+                .map_err(|e| bad_input(anyhow::anyhow!("grid cell {cell:?}: {e}")))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let name = out
         .file_name()
         .map_or_else(|| "envelope".into(), |n| n.to_string_lossy().into_owned());
@@ -362,8 +364,10 @@ fn envelope_checked(
     }
     std::fs::create_dir_all(staging.join("cells"))
         .with_context(|| format!("creating {}", staging.display()))?;
-    let result = sweep(base, grid, &cells, &staging, keep_cells, observer)
-        .and_then(|e| Ok((write_heat_maps(&e, &staging)?, e)));
+    let result = sweep(
+        base, grid, &cells, &scenarios, &staging, keep_cells, observer,
+    )
+    .and_then(|e| Ok((write_heat_maps(&e, &staging)?, e)));
     if result.is_err() {
         // Nothing half-written stays behind.
         let _ = std::fs::remove_dir_all(&staging);
@@ -382,11 +386,12 @@ fn envelope_checked(
     })
 }
 
-/// Runs every cell into `staging` and writes `envelope.json` there.
+/// Runs every cell (with its scenario) into `staging` and writes `envelope.json` there.
 fn sweep(
     base: &Scenario,
     grid: &Grid,
     cells: &[Cell],
+    scenarios: &[Scenario],
     staging: &Path,
     keep_cells: bool,
     observer: &dyn Observer,
@@ -394,10 +399,11 @@ fn sweep(
     let done = std::sync::atomic::AtomicUsize::new(0);
     let scores: Vec<anyhow::Result<DetectionScore>> = cells
         .par_iter()
+        .zip(scenarios)
         .enumerate()
-        .map(|(k, cell)| {
+        .map(|(k, (cell, s))| {
             let r = run_cell(
-                base,
+                s,
                 grid,
                 cell,
                 &staging.join("cells").join(format!("{k:04}")),

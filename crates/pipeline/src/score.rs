@@ -7,7 +7,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use nalgebra::Vector2;
 use nekton_dataset::VisibleRow;
-use nekton_eval::data_association::{LABEL_MATCH_TOL_PX, wholly_visible};
+use nekton_eval::data_association::{nearest_pairs, wholly_visible};
 use serde::{Deserialize, Serialize};
 
 use crate::detection::Detected;
@@ -89,32 +89,24 @@ impl DetectionTally {
     ) {
         self.frames += 1;
         let accepted: Vec<&Detected> = detections.iter().filter(|d| d.pose.is_some()).collect();
-        // Nearest pairs of the same id first, each label and detection once.
-        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
-        for (i, d) in accepted.iter().enumerate() {
-            for (j, l) in labels.iter().enumerate() {
-                if l.tag_id.0 != d.tag_id {
-                    continue;
-                }
-                let ms = (0..4)
-                    .map(|k| (d.corners[k] - l.corners[k]).norm_squared())
-                    .sum::<f64>()
-                    / 4.0;
-                if ms <= LABEL_MATCH_TOL_PX * LABEL_MATCH_TOL_PX {
-                    pairs.push((ms, i, j));
-                }
+        // Per tag id, nearest pairs first (`nekton_eval`'s matching): label index → (mean
+        // squared corner error, detection index).
+        let ids: BTreeSet<u32> = accepted.iter().map(|d| d.tag_id).collect();
+        let mut used_l: BTreeMap<usize, (f64, usize)> = BTreeMap::new();
+        for id in ids {
+            let dets: Vec<usize> = (0..accepted.len())
+                .filter(|&i| accepted[i].tag_id == id)
+                .collect();
+            let labs: Vec<usize> = (0..labels.len())
+                .filter(|&j| labels[j].tag_id.0 == id)
+                .collect();
+            let det_corners: Vec<_> = dets.iter().map(|&i| accepted[i].corners).collect();
+            let label_corners: Vec<_> = labs.iter().map(|&j| labels[j].corners).collect();
+            for (rms, a, b) in nearest_pairs(&det_corners, &label_corners) {
+                used_l.insert(labs[b], (rms * rms, dets[a]));
             }
         }
-        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-        let (mut used_d, mut used_l) = (BTreeSet::new(), BTreeMap::new());
-        for (ms, i, j) in pairs {
-            if used_d.contains(&i) || used_l.contains_key(&j) {
-                continue;
-            }
-            used_d.insert(i);
-            used_l.insert(j, (ms, i));
-        }
-        self.false_detections += accepted.len() - used_d.len();
+        self.false_detections += accepted.len() - used_l.len();
         for (j, l) in labels.iter().enumerate() {
             if !wholly_visible(l, image) {
                 continue;

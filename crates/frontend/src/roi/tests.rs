@@ -472,3 +472,51 @@ fn bad_config_is_refused() {
         Err(FrontendError::InvalidConfig(_))
     ));
 }
+
+/// Bright one-pixel specks over the tags (marine snow): the raw detector loses tags, and with
+/// `despeckle_radius_px` both the full-frame and the ROI search find every one again (each
+/// path also searches the cleaned image).
+#[test]
+fn despeckling_finds_specked_tags_in_the_full_frame_and_in_rois() {
+    use crate::frontend::{Frontend, FrontendConfig};
+    let (clean, tags) = frame_with_tags();
+    let specked = GrayImage::from_fn(640, 480, |x, y| {
+        if x % 3 == 1 && y % 3 == 1 {
+            255
+        } else {
+            clean.get(x, y).unwrap_or(0)
+        }
+    })
+    .expect("image");
+    let camera = nekton_geom::PinholeRadtan::from_hfov(640, 480, 80.0, [0.0; 4]);
+    let ids = |out: &crate::frontend::FrameOutput| -> BTreeSet<u32> {
+        out.accepted
+            .iter()
+            .map(|m| m.detection.id.0)
+            .chain(out.rejected.iter().map(|(d, _)| d.id.0))
+            .collect()
+    };
+    let all: BTreeSet<u32> = tags.iter().map(|(id, _)| *id).collect();
+    let preds: Vec<Candidate> = tags.iter().map(|(id, c)| candidate(*id, *c, 1.5)).collect();
+    let rois = rois_from_predictions(&preds, 640, 480, &RoiConfig::default());
+    let fe = |despeckle_radius_px| {
+        Frontend::new(
+            camera,
+            FrontendConfig {
+                despeckle_radius_px,
+                ..FrontendConfig::default()
+            },
+        )
+        .expect("valid")
+    };
+    let raw = ids(&fe(0).process(&specked).expect("full"));
+    assert!(
+        raw.len() < all.len(),
+        "the specks should cost tags: {raw:?}"
+    );
+    assert_eq!(ids(&fe(1).process(&specked).expect("full")), all);
+    assert_eq!(
+        ids(&fe(1).process_rois(&specked, &rois).expect("rois")),
+        all
+    );
+}

@@ -245,6 +245,11 @@ pub(crate) struct PipelineArgs {
     /// their checksum and are dropped and counted).
     #[arg(long, default_value_t = 0.0)]
     corrupt_rate: f64,
+    /// Merge: accept alignments the ambiguity ratio and the chance test would refuse
+    /// (pairwise consistency, the conflict test and the revocation of links the grown maps
+    /// contradict stay). For studying false merges on aliased tag layouts, not for surveys.
+    #[arg(long)]
+    permissive_alignment: bool,
     /// Prediction-guided detection (apriltag front-end): search regions of interest around
     /// the filter's predicted corners, the full frame every 10 frames and when the
     /// prediction is poor.
@@ -304,6 +309,7 @@ impl PipelineArgs {
             merge: self.merge.into(),
             known_initial_poses: self.known_initial_poses,
             corrupt_rate: self.corrupt_rate,
+            permissive_alignment: self.permissive_alignment,
             roi: self.roi,
             despeckle_px: self.despeckle_px,
             flatten_px: self.flatten_px,
@@ -367,6 +373,7 @@ impl PipelineArgs {
         }
         for (on, flag) in [
             (self.known_initial_poses, "--known-initial-poses"),
+            (self.permissive_alignment, "--permissive-alignment"),
             (self.roi, "--roi"),
             (self.no_coupling, "--no-coupling"),
             (self.predictions, "--predictions"),

@@ -34,6 +34,11 @@ pub struct MergeRecord {
     /// record) had received by then, named by that robot (`received`; empty in files written
     /// before the field existed).
     pub received: Vec<LandmarkKey>,
+    /// A revocation (`"revoked": true`; absent, and false, on every other record): the robot
+    /// that aligned the pair withdrew that alignment at `timestamp`, and the pair's earlier
+    /// records no longer join the two teams (FORMAT.md). `matched` and `received` are empty and
+    /// `a_from_b` is the alignment withdrawn.
+    pub revoked: bool,
 }
 
 /// One line of `comm.jsonl`: a message between two robots.
@@ -161,6 +166,8 @@ struct MergeWire {
     bytes: u64,
     #[serde(default)]
     received: Vec<LandmarkKey>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    revoked: bool,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -188,6 +195,7 @@ pub fn read_merges(path: impl AsRef<Path>) -> Result<Vec<MergeRecord>> {
             a_from_b: Isometry3::from_parts(translation, rotation),
             bytes: wire.bytes,
             received: wire.received,
+            revoked: wire.revoked,
         })
     })
 }
@@ -207,6 +215,7 @@ pub fn write_merges(path: impl AsRef<Path>, records: &[MergeRecord]) -> Result<(
             },
             bytes: r.bytes,
             received: r.received.clone(),
+            revoked: r.revoked,
         };
         check_finite("T_a_b.translation", &wire.t_a_b.translation)?;
         check_finite("T_a_b.rotation_wxyz", &wire.t_a_b.rotation_wxyz)?;
@@ -352,6 +361,7 @@ mod tests {
                 a_from_b: pose(0.7),
                 bytes: 188,
                 received: vec![key("auv1", 0), key("auv1", 2), key("auv1", 4)],
+                revoked: false,
             },
             MergeRecord {
                 timestamp: Nanos(31_000_000_000),
@@ -360,6 +370,7 @@ mod tests {
                 a_from_b: Isometry3::identity(),
                 bytes: 0,
                 received: vec![],
+                revoked: true,
             },
         ]
     }

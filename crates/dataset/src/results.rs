@@ -347,6 +347,7 @@ mod tests {
             a_from_b: pose(0.5),
             bytes: 150,
             received: vec![key("auv1", 0)],
+            revoked: false,
         }])
         .unwrap();
         w.write_comm(&[CommRecord {

@@ -223,6 +223,7 @@ fn the_dataset_manifest_and_results_json_survive_mutation() {
             a_from_b: Isometry3::translation(1.0, -2.0, 0.0),
             bytes: 192,
             received: vec![key("robot2", 3)],
+            revoked: false,
         }],
     )
     .unwrap();

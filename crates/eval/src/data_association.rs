@@ -385,8 +385,13 @@ impl DaMetrics {
 /// Cross-robot landmark correspondences at merges, scored against the key mapping.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MergeMetrics {
-    /// Merges in merges.jsonl.
+    /// Merges in merges.jsonl (revocations not counted).
     pub merges: usize,
+    /// Revocations in merges.jsonl: alignments a robot withdrew when its grown map
+    /// contradicted them. The pairs of the records they undo still count above: they were
+    /// fused until then.
+    #[serde(default)]
+    pub revocations: usize,
     /// Matched pairs `[key_a, key_b]` over all merges.
     pub pairs: usize,
     /// Pairs whose two keys stand for the same physical tag.
@@ -450,11 +455,13 @@ pub fn score_merges(
             .filter_map(|d| d.key.as_ref().and_then(physical))
             .collect()
     };
+    let revocations = merges.iter().filter(|m| m.revoked).count();
     let mut m = MergeMetrics {
-        merges: merges.len(),
+        merges: merges.len() - revocations,
+        revocations,
         ..MergeMetrics::default()
     };
-    for merge in merges {
+    for merge in merges.iter().filter(|m| !m.revoked) {
         let mut correct = 0;
         let mut matched = BTreeSet::new();
         for [a, b] in &merge.matched {
@@ -714,6 +721,7 @@ mod tests {
             a_from_b: Isometry3::identity(),
             bytes: 100,
             received: vec![key("auv1:0")],
+            revoked: false,
         };
         // One right pair (auv0:0 is landmark 1 = auv1:1), one wrong pair.
         let merges = [merge(vec![

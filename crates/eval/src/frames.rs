@@ -23,19 +23,45 @@ pub fn world_from_map(world_from_start: &Pose) -> Pose {
 }
 
 /// The robot whose map frame each robot's results end in: results are expressed in the frame
-/// of the team a robot merged into, the frame of its first-named member. Merges are applied in
-/// file order; merging `[a, b]` puts b's whole team into a's team's frame. Robots that never
-/// merged keep their own frame.
+/// of the team a robot merged into, the frame of its first-named member (first in `robots`).
+/// The records that still stand are applied in file order: every record but a revocation and
+/// the records of a pair that a later revocation of that pair undoes. Merging `[a, b]` joins
+/// the two robots' teams in the frame of whichever team's first member comes first in
+/// `robots` (the writer puts that team's robot first, so it is a's). Robots that never merged
+/// keep their own frame.
 pub fn team_frames(robots: &[String], merges: &[MergeRecord]) -> BTreeMap<String, String> {
     let mut frame: BTreeMap<String, String> =
         robots.iter().map(|r| (r.clone(), r.clone())).collect();
-    for merge in merges {
-        let [a, b] = &merge.robots;
-        let target = frame.get(a).cloned().unwrap_or_else(|| a.clone());
-        let moving = frame.get(b).cloned().unwrap_or_else(|| b.clone());
-        if target == moving {
+    let order = |r: &str| robots.iter().position(|x| x == r).unwrap_or(usize::MAX);
+    let pair = |m: &MergeRecord| {
+        let [a, b] = &m.robots;
+        if a <= b {
+            (a.clone(), b.clone())
+        } else {
+            (b.clone(), a.clone())
+        }
+    };
+    let mut last_revoked: BTreeMap<(String, String), usize> = BTreeMap::new();
+    for (i, m) in merges.iter().enumerate() {
+        if m.revoked {
+            last_revoked.insert(pair(m), i);
+        }
+    }
+    for (i, merge) in merges.iter().enumerate() {
+        if merge.revoked || last_revoked.get(&pair(merge)).is_some_and(|&r| r > i) {
             continue;
         }
+        let [a, b] = &merge.robots;
+        let fa = frame.get(a).cloned().unwrap_or_else(|| a.clone());
+        let fb = frame.get(b).cloned().unwrap_or_else(|| b.clone());
+        if fa == fb {
+            continue;
+        }
+        let (target, moving) = if order(&fb) < order(&fa) {
+            (fb, fa)
+        } else {
+            (fa, fb)
+        };
         for f in frame.values_mut() {
             if *f == moving {
                 *f = target.clone();
@@ -167,11 +193,42 @@ mod tests {
             a_from_b: Isometry3::identity(),
             bytes: 0,
             received: vec![],
+            revoked: false,
         };
         let f = team_frames(&robots, &[merge("b", "c"), merge("a", "b")]);
         assert_eq!(f["a"], "a");
         assert_eq!(f["b"], "a");
         assert_eq!(f["c"], "a");
+        assert_eq!(f["d"], "d");
+    }
+
+    /// A revocation undoes its pair's earlier records (either way round) and nothing else; a
+    /// later record of the pair joins them again; the surviving frame is the first-named
+    /// member's whichever way a record names the pair.
+    #[test]
+    fn a_revocation_undoes_its_pair_only() {
+        let robots: Vec<String> = ["a", "b", "c", "d"].iter().map(|s| s.to_string()).collect();
+        let merge = |a: &str, b: &str, revoked: bool| MergeRecord {
+            timestamp: Nanos(0),
+            robots: [a.into(), b.into()],
+            matched: vec![],
+            a_from_b: Isometry3::identity(),
+            bytes: 0,
+            received: vec![],
+            revoked,
+        };
+        let history = [
+            merge("a", "c", false),
+            merge("c", "b", false),
+            merge("c", "a", true),
+        ];
+        let f = team_frames(&robots, &history);
+        assert_eq!((f["a"].as_str(), f["b"].as_str()), ("a", "b"));
+        assert_eq!(f["c"], "b");
+        let mut again = history.to_vec();
+        again.push(merge("a", "c", false));
+        let f = team_frames(&robots, &again);
+        assert!(["a", "b", "c"].iter().all(|r| f[*r] == "a"), "{f:?}");
         assert_eq!(f["d"], "d");
     }
 

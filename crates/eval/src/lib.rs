@@ -82,7 +82,7 @@
 //!       "world_from_map_se3", "rmse_known_start_m", "landmark_nees": Nees | null,
 //!       "ospa": {"c_m", "p", "frame", "estimated", "truth", "distance_m", "localisation_m",
 //!                "cardinality_m"} },
-//!   "merges": { "merges", "pairs", "correct_pairs", "precision", "shared_landmarks",
+//!   "merges": { "merges", "revocations", "pairs", "correct_pairs", "precision", "shared_landmarks",
 //!       "matched_shared_landmarks", "recall", "received_shared_landmarks",
 //!       "matched_received_shared_landmarks", "recall_received", "bytes", "per_merge": [...] },
 //!   "comm": { "messages", "delivered", "bytes_sent", "bytes_delivered", "duration_s",

@@ -363,6 +363,13 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
             m.comm.bytes_delivered,
             m.comm.bytes_per_second,
         );
+        if m.merges.revocations > 0 {
+            let _ = writeln!(
+                md,
+                "  {} alignments revoked (the grown maps contradicted them); their merges' pairs are counted above.",
+                m.merges.revocations
+            );
+        }
         if !m.comm.bytes_per_kind.is_empty() {
             let kinds: Vec<String> = m
                 .comm

@@ -18,6 +18,11 @@ pub const CHI2_8DOF_999999: f64 = 42.700_913_926_544_27;
 /// Mahalanobis d² in `nekton_merge::align`. Odd degrees of freedom have no closed form here.
 pub const CHI2_3DOF_99: f64 = 11.345;
 
+/// χ² with 3 degrees of freedom at 99.9% (exact to the digits given; the upper tail of χ²₃ is
+/// `erfc(√(x/2)) + √(2x/π) e^(−x/2)`, 0.001 at this x): the stricter gate at which a merge's
+/// standing landmark match is refuted by the receiver's own map.
+pub const CHI2_3DOF_999: f64 = 16.266_236_196_238_13;
+
 /// χ² with 6 degrees of freedom (a pose) at 99.9%, to the two decimals the SEIF has always gated
 /// with (exact: 22.457 744 484 825 32): the gate of a relocalisation source.
 pub const CHI2_6DOF_999: f64 = 22.46;
@@ -144,6 +149,24 @@ mod tests {
     fn rounded_gates_are_the_quantiles() {
         assert!((quantile_even(0.999, 3) - CHI2_6DOF_999).abs() <= 0.005);
         assert!((11.344_866_730_144_37 - CHI2_3DOF_99).abs() <= 0.0005);
+    }
+
+    /// χ²₃'s upper tail at [`CHI2_3DOF_999`] is 0.001: `erfc(√(x/2)) + √(2x/π) e^(−x/2)`, the
+    /// erfc by Simpson's rule over [√(x/2), √(x/2) + 8] (the rest is below 1e-40).
+    #[test]
+    fn three_dof_999_is_the_quantile() {
+        let x = CHI2_3DOF_999;
+        let a = (x / 2.0).sqrt();
+        let n = 20_000;
+        let h = 8.0 / f64::from(n);
+        let f = |t: f64| (-t * t).exp();
+        let mut sum = f(a) + f(a + 8.0);
+        for k in 1..n {
+            sum += f(a + f64::from(k) * h) * if k % 2 == 1 { 4.0 } else { 2.0 };
+        }
+        let erfc = sum * h / 3.0 * 2.0 / std::f64::consts::PI.sqrt();
+        let tail = erfc + (2.0 * x / std::f64::consts::PI).sqrt() * (-x / 2.0).exp();
+        assert!((tail - 0.001).abs() < 1e-12, "{tail}");
     }
 
     #[test]

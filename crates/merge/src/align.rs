@@ -814,6 +814,64 @@ pub fn match_known(
     keys(a, b, &cands, &kept)
 }
 
+/// How a standing alignment fares on maps that have grown since it was found ([`verify`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Verdict {
+    /// One-to-one id-equal pairs within the match gate under the alignment ([`match_known`]).
+    pub matches: usize,
+    /// Points of b it puts on a landmark of a with another id and none with their own
+    /// ([`conflicts`]).
+    pub conflicts: usize,
+}
+
+impl Verdict {
+    /// Whether the maps now contradict the alignment: at least `min_inliers` conflicts, and
+    /// more of them than matches, the conflict test an alignment passes when it is found
+    /// ([`align`]), applied to the maps as they are now. Only negative evidence revokes: the
+    /// chance test is not applied again, since a true link's few matches look weaker against a
+    /// map that has grown elsewhere without being any less true.
+    pub fn contradicts(&self, cfg: &AlignConfig) -> bool {
+        self.conflicts >= cfg.min_inliers.max(3) && self.conflicts > self.matches
+    }
+}
+
+/// A known alignment `a_from_b` (with `t_cov` of `[tx, ty, tz, yaw]`) checked against maps a and
+/// b as they are now: its matches and conflicts. O(candidates + |a| + |b|).
+pub fn verify(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    a_from_b: &Pose,
+    t_cov: &Matrix4<f64>,
+    cfg: &AlignConfig,
+) -> Verdict {
+    Verdict {
+        matches: match_known(a, b, a_from_b, t_cov, cfg).len(),
+        conflicts: conflicts(a, b, a_from_b, cfg.conflict_radius_m),
+    }
+}
+
+/// The Mahalanobis d² of one pair under a known alignment: `r = p_a − T p_b` under
+/// `Σ_a + R Σ_b Rᵀ + J P Jᵀ` plus the robustness term, as [`match_known`] gates it. None when
+/// that covariance is not positive definite.
+pub fn pair_d2(
+    pa: &MapPoint,
+    pb: &MapPoint,
+    a_from_b: &Pose,
+    t_cov: &Matrix4<f64>,
+    cfg: &AlignConfig,
+) -> Option<f64> {
+    let r_mat = a_from_b.rotation_matrix();
+    gated_d2(
+        pa,
+        pb,
+        a_from_b,
+        &r_mat,
+        Some(t_cov),
+        cfg.extra_sigma_m * cfg.extra_sigma_m,
+        f64::INFINITY,
+    )
+}
+
 /// The naive baseline: trust tag ids; pairs the first point of each id in a with the first
 /// point of that id in b, sorted by the key in a.
 pub fn match_by_id(a: &[MapPoint], b: &[MapPoint]) -> Vec<(MapKey, MapKey)> {

@@ -346,7 +346,12 @@ fn assemble_checked(
         }
     }
     let (merges, comm) = team_records(&names, &assembled.merges, &assembled.comm);
-    lines.push(team_line(&names, frames, &assembled.stats, merges.len()));
+    lines.push(team_line(
+        &names,
+        frames,
+        &assembled.stats,
+        merges.iter().filter(|m| !m.revoked).count(),
+    ));
     writer.write_map_landmarks(&map)?;
     writer.write_merges(&merges)?;
     writer.write_comm(&comm)?;

@@ -27,6 +27,8 @@ use crate::predict::predict;
 pub struct KeyBook {
     tag_of_key: BTreeMap<MapKey, u32>,
     owner_of_key: BTreeMap<MapKey, String>,
+    /// The keys' tag ids without the retired keys ([`KeyBook::retire`]): what association sees.
+    live: BTreeMap<MapKey, u32>,
 }
 
 impl KeyBook {
@@ -40,6 +42,7 @@ impl KeyBook {
     pub fn add(&mut self, tag_id: u32, owner: Option<&str>) -> MapKey {
         let key = self.next_key();
         self.tag_of_key.insert(key, tag_id);
+        self.live.insert(key, tag_id);
         if let Some(owner) = owner {
             self.owner_of_key.insert(key, owner.to_owned());
         }
@@ -56,9 +59,21 @@ impl KeyBook {
         self.owner_of_key.get(&key).map(String::as_str)
     }
 
-    /// Every key's tag id.
+    /// Every key's tag id but the retired ones': the landmarks association may predict.
     pub fn tags(&self) -> &BTreeMap<MapKey, u32> {
-        &self.tag_of_key
+        &self.live
+    }
+
+    /// Retires `key`: its landmark stays in the filter (coupled to nothing) but is no longer
+    /// predicted, matched, sent or written (a team member's import whose alignment was
+    /// revoked). Its key is not handed out again.
+    pub fn retire(&mut self, key: MapKey) {
+        self.live.remove(&key);
+    }
+
+    /// Whether `key` was retired ([`KeyBook::retire`]).
+    pub fn retired(&self, key: MapKey) -> bool {
+        self.tag_of_key.contains_key(&key) && !self.live.contains_key(&key)
     }
 }
 

@@ -306,6 +306,7 @@ pub fn run_central(
             a_from_b: input.common_from_map[k].to_isometry(),
             bytes: 0,
             received: Vec::new(),
+            revoked: false,
         })
         .collect();
     Ok(TeamOutcome {

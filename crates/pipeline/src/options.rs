@@ -97,6 +97,10 @@ pub struct RunOptions {
     pub known_initial_poses: bool,
     /// Fault injection: fraction of delivered packets with a corrupted byte.
     pub corrupt_rate: f64,
+    /// Accept alignments that the ambiguity ratio and the chance test would refuse (pairwise
+    /// consistency, the conflict test and the revocation of contradicted links stay): for
+    /// studying false merges, never for a survey (docs/merge.md).
+    pub permissive_alignment: bool,
     /// Prediction-guided AprilTag detection (regions of interest around the filter's predicted
     /// corners; full frame periodically and when the prediction is poor).
     pub roi: bool,
@@ -142,6 +146,7 @@ impl Default for RunOptions {
             merge: MergeKind::Geometric,
             known_initial_poses: false,
             corrupt_rate: 0.0,
+            permissive_alignment: false,
             roi: false,
             despeckle_px: 0,
             flatten_px: 0,

@@ -745,7 +745,12 @@ fn run_team(
     let (merges, comm) = team_records(&names, &team.merge_records(), &team.comm);
     let mut lines = Vec::new();
     if teamwork {
-        lines.push(team_line(&names, &frames, &team.stats, merges.len()));
+        lines.push(team_line(
+            &names,
+            &frames,
+            &team.stats,
+            merges.iter().filter(|m| !m.revoked).count(),
+        ));
     }
     Ok(RecordedRun {
         robots: outcomes,
@@ -925,6 +930,7 @@ fn run_central(
             a_from_b: world_from_map(&common_from_start[k]).to_isometry(),
             bytes: 0,
             received: Vec::new(),
+            revoked: false,
         })
         .collect();
     let solver = crate::team::SolverCounts::of(&joint);

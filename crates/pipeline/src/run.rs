@@ -333,6 +333,9 @@ pub(crate) fn run_config(
     if opts.flatten_px > 0 {
         config.insert("flatten_px".into(), opts.flatten_px.into());
     }
+    if opts.permissive_alignment {
+        config.insert("permissive_alignment".into(), true.into());
+    }
     config.insert("time_budget_s".into(), opts.time_budget_s.into());
     if opts.mode == ModeKind::Central {
         config.insert("coupling".into(), opts.coupling.into());

@@ -66,6 +66,10 @@ impl TeamInput {
             seed: opts.seed,
             ..TeamConfig::default()
         };
+        if opts.permissive_alignment {
+            config.align.max_chance = f64::INFINITY;
+            config.align.ambiguity_ratio = f64::INFINITY;
+        }
         let robots = ds.robots().to_vec();
         if opts.mode == ModeKind::Alone || robots.len() < 2 {
             return Ok(Self {
@@ -263,6 +267,7 @@ impl TeamFilters {
         self.nav
             .landmarks()
             .into_iter()
+            .filter(|(key, _, _)| !self.book.retired(*key))
             .map(|(key, pose, cov)| {
                 Ok(HeldLandmark {
                     key,
@@ -288,6 +293,7 @@ impl TeamFilters {
     fn entries(&self, landmarks: Vec<(MapKey, Pose, Matrix6<f64>)>) -> Vec<MapEntry> {
         landmarks
             .into_iter()
+            .filter(|(key, _, _)| !self.book.retired(*key))
             .filter_map(|(key, pose, cov)| {
                 Some(MapEntry {
                     key,
@@ -456,6 +462,11 @@ impl Member for TeamFilters {
 
     fn observed(&self, key: MapKey) -> bool {
         self.observed.contains(&key)
+    }
+
+    fn retire(&mut self, key: MapKey) {
+        self.nav_map = None;
+        self.book.retire(key);
     }
 }
 
@@ -814,6 +825,7 @@ pub(crate) fn team_records(
             a_from_b: m.a_from_b.to_isometry(),
             bytes: m.bytes as u64,
             received: m.received.iter().map(|x| key(*x)).collect(),
+            revoked: m.revoked,
         })
         .collect();
     let comm = comm
@@ -842,9 +854,21 @@ pub(crate) fn team_line(
         teams.entry(f.root).or_default().push(&names[i]);
     }
     let teams: Vec<String> = teams.values().map(|t| t.join("+")).collect();
+    // Said only when it happened: a run without either prints the line it always printed.
+    let doubted = if st.links_revoked + st.matches_refuted > 0 {
+        format!(
+            "; {} withdrawn when the grown maps contradicted them ({} imports retired), {} undone \
+             where the own map refuted them",
+            count(st.links_revoked, "alignment"),
+            st.imports_retired,
+            count(st.matches_refuted, "landmark pair"),
+        )
+    } else {
+        String::new()
+    };
     format!(
         "team: {} sent ({} delivered, {} dropped as corrupt), {}; {}; {} fused, {} imported; \
-         {} for summaries; {} tried ({} passed the screen, {} found); teams: {}",
+         {} for summaries; {} tried ({} passed the screen, {} found){doubted}; teams: {}",
         count(st.sent, "packet"),
         st.delivered,
         st.corrupt,
@@ -939,7 +963,12 @@ pub fn run_team(
     let (merges, comm) = team_records(&names, &team.merge_records(), &team.comm);
     let mut lines = Vec::new();
     if teamwork {
-        lines.push(team_line(&names, &frames, &team.stats, merges.len()));
+        lines.push(team_line(
+            &names,
+            &frames,
+            &team.stats,
+            merges.iter().filter(|m| !m.revoked).count(),
+        ));
     }
     Ok(TeamOutcome {
         robots: outcomes,

@@ -606,6 +606,42 @@ fn team_frame_covariances_hold_the_alignment_uncertainty() {
     );
 }
 
+/// Revocation: on `aliased` with the ambiguity and chance tests off (`permissive_alignment`),
+/// the robots merge on wrong pairs (seeds 4 and 6; every pair wrong). Each false link is
+/// revoked once the grown maps contradict it (more of the source's landmarks on the receiver's
+/// tags of other ids than on its own): the pair's records are undone and the robots end in
+/// their own frames. How much of each filter recovers depends on how long the link stood
+/// (docs/merge.md, "Revocation"), so this test pins the revocation, not the NEES.
+#[test]
+fn false_merges_let_through_are_revoked_and_the_team_split_again() {
+    let tmp = tempfile::tempdir().unwrap();
+    let opts = RunOptions {
+        permissive_alignment: true,
+        ..labels()
+    };
+    for seed in [4, 6] {
+        let dir = tmp.path().join(format!("aliased-{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let seeded = format!("seed = {seed}\n");
+        let ds = dataset(&dir, "aliased", &[("seed = 17\n", &seeded)]);
+        let out = dir.join("run");
+        let lines = run_lines(&ds, &out, &opts);
+        assert!(lines.contains("teams: auv0, auv1"), "seed {seed}: {lines}");
+        assert!(lines.contains("withdrawn when the grown maps"), "{lines}");
+        let records = merges(&out);
+        let revoked = records.iter().filter(|m| m.revoked).count();
+        assert!(revoked >= 1, "seed {seed}: {records:?}");
+        // The last record of the pair is a revocation: nothing stands.
+        assert!(records.last().unwrap().revoked, "seed {seed}");
+        let m = eval(&ds, &out, &dir.join("report"));
+        assert_eq!(m.merges.revocations, revoked);
+        assert_eq!(m.merges.correct_pairs, 0, "aliased: every pair is wrong");
+        for (robot, r) in &m.robots {
+            assert_eq!(&r.frame_of, robot, "seed {seed}");
+        }
+    }
+}
+
 /// Perceptual aliasing (`aliased`: 240 tags on a 1.5 m grid with 6 ids, two robots surveying
 /// disjoint halves in acoustic range): nothing is shared, so no merge may happen. On seeds 1,
 /// 4 and 6 pairwise consistency and the ambiguity ratio alone let 4–35 wrong pairs through

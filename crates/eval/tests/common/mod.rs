@@ -278,6 +278,7 @@ pub fn fake_results_injected(
             a_from_b: Isometry3::identity(),
             bytes: 0,
             received: vec![],
+            revoked: false,
         })
         .collect();
     let frame_of = team_frames(&robots, &stub_merges);
@@ -500,6 +501,7 @@ pub fn fake_results_injected(
                 matched,
                 a_from_b: Isometry3::identity(),
                 received: vec![],
+                revoked: false,
             }
         })
         .collect();

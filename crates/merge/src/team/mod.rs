@@ -28,7 +28,7 @@ mod receive;
 mod records;
 mod schedule;
 
-pub use records::FusedTerm;
+pub use records::{FusedTerm, standing};
 
 /// How a receiver finds which of its landmarks a received one is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -179,6 +179,11 @@ pub trait Member: Send {
     fn fuse(&mut self, fusions: &[PositionFusion]);
     /// Whether the robot has measured landmark `key` (of its navigation map) itself.
     fn observed(&self, key: MapKey) -> bool;
+    /// Drops landmark `key` from the navigation map as association, alignment and the written
+    /// map see it: a landmark imported from a source whose alignment was revoked, never
+    /// measured by this robot, whose source terms have been taken back (what is left of it is
+    /// the import's weak prior, coupled to nothing).
+    fn retire(&mut self, key: MapKey);
 }
 
 /// A landmark named across the team: (robot index, that robot's key).
@@ -302,6 +307,14 @@ pub struct MergeEvent {
     pub bytes: usize,
     /// The source's landmarks the receiver held (had received) at the event, by key.
     pub held: Vec<MapKey>,
+    /// Whether the receiver withdrew its alignment of the source here (the maps, grown,
+    /// contradict it: [`align::Verdict::contradicts`]): every term of the source was taken
+    /// back and the imports it never observed itself retired. `matched` is then empty and the
+    /// pose is the alignment withdrawn.
+    ///
+    /// [`align::Verdict::contradicts`]: crate::align::Verdict::contradicts
+    #[serde(default)]
+    pub revoked: bool,
 }
 
 /// A merge as merges.jsonl states it (see [`Team::merge_records`]).
@@ -321,6 +334,9 @@ pub struct MergeRecordOut {
     pub bytes: usize,
     /// The source's landmarks the receiver had received by then (named by the source).
     pub received: Vec<LandmarkRef>,
+    /// A revocation: the pair's earlier records no longer join the two teams
+    /// ([`MergeEvent::revoked`]).
+    pub revoked: bool,
 }
 
 /// Counters for the run summary and tests.
@@ -347,6 +363,19 @@ pub struct TeamStats {
     pub alignments_screened: usize,
     /// Alignments found (first ones and better re-alignments).
     pub alignments_found: usize,
+    /// Standing alignments checked against the maps as they had grown.
+    #[serde(default)]
+    pub links_checked: usize,
+    /// Alignments revoked: the grown maps contradicted them.
+    #[serde(default)]
+    pub links_revoked: usize,
+    /// Landmarks matched under a standing alignment that the receiver's own map later refuted
+    /// (their terms taken back, the source's landmark gated again).
+    #[serde(default)]
+    pub matches_refuted: usize,
+    /// Imports retired at a revocation ([`Member::retire`]).
+    #[serde(default)]
+    pub imports_retired: usize,
 }
 
 /// What a receiver has fused of one source landmark.
@@ -440,6 +469,12 @@ struct RobotState {
     recorded: PerRobot<Option<usize>>,
     /// Per source: (its landmarks held, own map size) at the last alignment attempt.
     tried: PerRobot<Option<(usize, usize)>>,
+    /// Per source: (its landmarks held, own summary's landmarks) when its standing link was
+    /// last checked ([`Team::check_link`]).
+    verified: PerRobot<Option<(usize, usize)>>,
+    /// Per source: `(source key, local key)` matches the own map refuted, never made again
+    /// under the same link.
+    refuted: PerRobot<BTreeSet<(MapKey, MapKey)>>,
     seq: u32,
     version: u32,
     credit: f64,
@@ -473,6 +508,10 @@ struct Processed {
     tries: usize,
     screened: usize,
     found: usize,
+    checked: usize,
+    revoked: usize,
+    refuted: usize,
+    retired: usize,
     merges: Vec<MergeEvent>,
 }
 
@@ -515,6 +554,8 @@ impl Team {
                     bytes_from: PerRobot::new(n, 0),
                     recorded: PerRobot::new(n, None),
                     tried: PerRobot::new(n, None),
+                    verified: PerRobot::new(n, None),
+                    refuted: PerRobot::new(n, BTreeSet::new()),
                     ..RobotState::default()
                 })
                 .collect(),
@@ -666,6 +707,10 @@ impl Team {
         self.stats.alignment_tries += p.tries;
         self.stats.alignments_found += p.found;
         self.stats.alignments_screened += p.screened;
+        self.stats.links_checked += p.checked;
+        self.stats.links_revoked += p.revoked;
+        self.stats.matches_refuted += p.refuted;
+        self.stats.imports_retired += p.retired;
         self.merges.extend(p.merges);
     }
 
@@ -746,6 +791,10 @@ impl std::ops::Add for TeamStats {
             alignment_tries: self.alignment_tries + o.alignment_tries,
             alignments_screened: self.alignments_screened + o.alignments_screened,
             alignments_found: self.alignments_found + o.alignments_found,
+            links_checked: self.links_checked + o.links_checked,
+            links_revoked: self.links_revoked + o.links_revoked,
+            matches_refuted: self.matches_refuted + o.matches_refuted,
+            imports_retired: self.imports_retired + o.imports_retired,
         }
     }
 }

@@ -3,6 +3,8 @@
 
 use std::collections::BTreeSet;
 
+use nekton_geom::chi2::CHI2_3DOF_999;
+
 use nalgebra::Matrix4;
 use nekton_geom::{MapKey, Pose};
 use nekton_seif::PositionFusion;
@@ -60,6 +62,11 @@ impl Team {
                 })
             })
             .collect();
+        // A standing link is checked against the maps as they have grown: one they contradict
+        // is revoked (and may be found again, or another, once the maps grow further).
+        if Self::check_link(cfg, r, (j, s), t_ns, &source_points, member, out) {
+            return;
+        }
         // Without an alignment, try again only when a map has grown enough
         // ([`retry_alignment`]).
         let sizes = (source_points.len(), member.nav_size());
@@ -147,7 +154,9 @@ impl Team {
                         let taken: BTreeSet<MapKey> =
                             r.fused[s].values().map(|f| f.local).collect();
                         for (mine_key, src_key) in matches {
-                            if taken.contains(&mine_key) {
+                            if taken.contains(&mine_key)
+                                || r.refuted[s].contains(&(src_key, mine_key))
+                            {
                                 continue;
                             }
                             r.fused[s].entry(src_key).or_insert(Fused {
@@ -229,6 +238,7 @@ impl Team {
                 .iter()
                 .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
                 .filter(|p| r.origin.get(&p.key).is_none_or(|o| o.robot != s))
+                .filter(|p| !r.refuted[s].contains(&(key, p.key)))
                 .copied()
                 .collect();
             let single = [MapPoint {
@@ -355,8 +365,166 @@ impl Team {
                 imported: r.fused[s].values().filter(|f| f.imported).count(),
                 bytes,
                 held: r.store[s].keys().copied().collect(),
+                revoked: false,
             });
         }
+    }
+
+    /// Checks robot `j`'s standing link to source `s` against the maps as they have grown, when
+    /// either the source's landmarks it holds or its own last summary has grown by a tenth
+    /// since the last check ([`retry_alignment`]'s schedule): against its **own** map (its
+    /// summary, its own measurements only), which the fused terms have not pulled towards the
+    /// source. When the maps contradict the link ([`align::Verdict::contradicts`]) the link is
+    /// revoked ([`Team::revoke`]) and `true` returned. Otherwise each match whose two
+    /// landmarks the own map now puts apart (d² above χ²₃ 99.9 %, with the alignment's
+    /// uncertainty) is undone: its term taken back, the source's landmark gated again, never
+    /// against that landmark. Nothing for `--merge id` or known frames (no alignment to doubt).
+    pub(super) fn check_link(
+        cfg: &TeamConfig,
+        r: &mut RobotState,
+        (j, s): (RobotIndex, RobotIndex),
+        t_ns: u64,
+        source: &[MapPoint],
+        member: &mut dyn Member,
+        out: &mut Processed,
+    ) -> bool {
+        let Some(link) = r.link[s] else {
+            return false;
+        };
+        if cfg.method != MergeMethod::Geometric || cfg.known_frames.is_some() {
+            return false;
+        }
+        let sizes = (source.len(), r.store[j].len());
+        if !retry_alignment(sizes, r.verified[s]) {
+            return false;
+        }
+        r.verified[s] = Some(sizes);
+        out.checked += 1;
+        let own: Vec<MapPoint> = r.store[j]
+            .values()
+            .filter_map(|(_, e)| {
+                e.information.try_inverse().map(|c| MapPoint {
+                    key: e.key,
+                    tag_id: e.tag_id,
+                    position: e.position,
+                    covariance: symmetric(&c),
+                })
+            })
+            .collect();
+        let verdict = align::verify(
+            &own,
+            source,
+            &link.me_from_source,
+            &link.covariance,
+            &cfg.align,
+        );
+        if verdict.contradicts(&cfg.align) {
+            Self::revoke(r, (j, s), t_ns, &link, member, out);
+            r.tried[s] = Some((source.len(), member.nav_size()));
+            return true;
+        }
+        let own_at: BTreeMap<MapKey, &MapPoint> = own.iter().map(|p| (p.key, p)).collect();
+        let source_at: BTreeMap<MapKey, &MapPoint> = source.iter().map(|p| (p.key, p)).collect();
+        let refuted: Vec<MapKey> = r.fused[s]
+            .iter()
+            .filter(|(_, f)| !f.imported)
+            .filter_map(|(k, f)| {
+                let (mine, theirs) = (own_at.get(&f.local)?, source_at.get(k)?);
+                let d2 = align::pair_d2(
+                    mine,
+                    theirs,
+                    &link.me_from_source,
+                    &link.covariance,
+                    &cfg.align,
+                )?;
+                (d2 > CHI2_3DOF_999).then_some(*k)
+            })
+            .collect();
+        let mut fusions = Vec::new();
+        for k in refuted {
+            if let Some(f) = r.fused[s].remove(&k) {
+                fusions.extend(f.term.map(|(z0, l0)| PositionFusion {
+                    key: f.local,
+                    position: z0,
+                    information: -l0,
+                }));
+                r.refuted[s].insert((k, f.local));
+                r.dirty[s].insert(k);
+                out.refuted += 1;
+            }
+        }
+        if !fusions.is_empty() {
+            member.fuse(&fusions);
+        }
+        false
+    }
+
+    /// Withdraws robot `j`'s alignment of source `s`: every term it fused of `s` is taken back
+    /// (negative information, exact), each landmark it imported from `s` is kept where it has
+    /// measured it itself (its own information stays; it is no longer named by `s`) or where
+    /// another source's term lies on it, and retired otherwise ([`Member::retire`]); the link,
+    /// its matches and refutations are forgotten, and a revocation record is written. The
+    /// source's landmarks are all gated again under whatever link comes next.
+    fn revoke(
+        r: &mut RobotState,
+        (j, s): (RobotIndex, RobotIndex),
+        t_ns: u64,
+        link: &Link,
+        member: &mut dyn Member,
+        out: &mut Processed,
+    ) {
+        let fused = std::mem::take(&mut r.fused[s]);
+        let fusions: Vec<PositionFusion> = fused
+            .values()
+            .filter_map(|f| {
+                f.term.map(|(z0, l0)| PositionFusion {
+                    key: f.local,
+                    position: z0,
+                    information: -l0,
+                })
+            })
+            .collect();
+        if !fusions.is_empty() {
+            member.fuse(&fusions);
+        }
+        for f in fused.values().filter(|f| f.imported) {
+            r.origin.remove(&f.local);
+            let other = r.fused.iter().find_map(|(s2, terms)| {
+                terms
+                    .iter()
+                    .find(|(_, g)| g.local == f.local)
+                    .map(|(&k2, _)| LandmarkRef::new(s2, k2))
+            });
+            match other {
+                Some(name) => {
+                    r.origin.insert(f.local, name);
+                }
+                None if !member.observed(f.local) => {
+                    member.retire(f.local);
+                    out.retired += 1;
+                }
+                None => {}
+            }
+        }
+        r.link[s] = None;
+        r.coupled[s] = 0;
+        r.recorded[s] = None;
+        r.verified[s] = None;
+        r.refuted[s].clear();
+        r.dirty[s] = r.store[s].keys().copied().collect();
+        out.revoked += 1;
+        out.merges.push(MergeEvent {
+            t_ns,
+            receiver: j,
+            source: s,
+            receiver_from_source: link.me_from_source,
+            covariance: link.covariance,
+            matched: Vec::new(),
+            imported: 0,
+            bytes: 0,
+            held: Vec::new(),
+            revoked: true,
+        });
     }
 
     /// The correspondences robot `j` has established with source `s`, for a merge record: its

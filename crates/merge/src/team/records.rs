@@ -8,15 +8,17 @@ use super::*;
 use crate::frame::{Chain, TeamFrame};
 
 impl Team {
-    /// Each robot's team at the end, `T_root_robot` and that frame's covariance: merges taken
-    /// in order, the team with the lower-indexed root absorbing the other (so a team's frame is
+    /// Each robot's team at the end, `T_root_robot` and that frame's covariance: the merges
+    /// that still stand ([`standing`]: a revocation undoes its pair's earlier ones) taken in
+    /// order, the team with the lower-indexed root absorbing the other (so a team's frame is
     /// its first-named member's), with each pair's latest alignment estimate and its
     /// covariance (alignments taken as independent; one reached by two paths counted once).
     pub fn frames(&self) -> Vec<TeamFrame> {
         let mut frame: Vec<(RobotIndex, Chain)> =
             self.robots().map(|i| (i, Chain::identity())).collect();
         let mut covariances: Vec<Matrix4<f64>> = Vec::new();
-        for m in &self.merges {
+        let stands = standing(&self.merges);
+        for m in self.merges.iter().zip(stands).filter(|x| x.1).map(|x| x.0) {
             let (a, b) = (m.receiver, m.source);
             let Some(link) = self.robots[a].link[b] else {
                 continue;
@@ -54,16 +56,28 @@ impl Team {
     }
 
     /// The merge events as written to merges.jsonl: robots `[a, b]` ordered so that the first
-    /// is in the team whose frame survives (as [`Team::frames`] merges them), with `T_a_b` and
-    /// pairs `[a side, b side]`.
+    /// is in the team whose frame survives (as [`Team::frames`] merges them, the teams being
+    /// those of the records before it that still stand then), with `T_a_b` and pairs
+    /// `[a side, b side]`.
     pub fn merge_records(&self) -> Vec<MergeRecordOut> {
-        // Teams so far, each named by its lowest-indexed robot.
+        // Teams so far, each named by its lowest-indexed robot: joined record by record, or,
+        // once anything was revoked, rebuilt from the records that stand.
+        let revocations = self.merges.iter().any(|m| m.revoked);
         let mut teams = UnionFind::<RobotIndex>::default();
         let mut out = Vec::new();
-        for m in &self.merges {
+        for (i, m) in self.merges.iter().enumerate() {
             let (j, s) = (m.receiver, m.source);
+            if revocations {
+                teams = UnionFind::default();
+                let before = &self.merges[..i];
+                for (e, _) in before.iter().zip(standing(before)).filter(|x| x.1) {
+                    teams.union(e.receiver, e.source);
+                }
+            }
             let forward = teams.find(j) <= teams.find(s);
-            teams.union(j, s);
+            if !revocations {
+                teams.union(j, s);
+            }
             out.push(if forward {
                 MergeRecordOut {
                     t_ns: m.t_ns,
@@ -73,6 +87,7 @@ impl Team {
                     matched: m.matched.clone(),
                     bytes: m.bytes,
                     received: m.held.iter().map(|&k| LandmarkRef::new(s, k)).collect(),
+                    revoked: m.revoked,
                 }
             } else {
                 MergeRecordOut {
@@ -83,6 +98,7 @@ impl Team {
                     matched: m.matched.iter().map(|(x, y)| (*y, *x)).collect(),
                     bytes: m.bytes,
                     received: m.held.iter().map(|&k| LandmarkRef::new(s, k)).collect(),
+                    revoked: m.revoked,
                 }
             });
         }
@@ -132,6 +148,24 @@ impl Team {
             })
             .collect()
     }
+}
+
+/// Which merge events still join their two robots' teams: each that is not itself a
+/// revocation and that no later revocation of the same pair (either robot the receiver)
+/// follows. merges.jsonl's readers apply the same rule (FORMAT.md).
+pub fn standing(events: &[MergeEvent]) -> Vec<bool> {
+    let pair = |m: &MergeEvent| (m.receiver.min(m.source), m.receiver.max(m.source));
+    let mut last_revoked: BTreeMap<(RobotIndex, RobotIndex), usize> = BTreeMap::new();
+    for (i, m) in events.iter().enumerate() {
+        if m.revoked {
+            last_revoked.insert(pair(m), i);
+        }
+    }
+    events
+        .iter()
+        .enumerate()
+        .map(|(i, m)| !m.revoked && last_revoked.get(&pair(m)).is_none_or(|&r| r < i))
+        .collect()
 }
 
 /// A source landmark as a receiver fused it ([`Team::fused_terms`]).

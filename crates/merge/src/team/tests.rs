@@ -104,7 +104,10 @@ impl Member for Fake {
         }
     }
     fn observed(&self, key: MapKey) -> bool {
-        (key.0 as usize) < self.own.len()
+        self.own.iter().any(|e| e.key == key)
+    }
+    fn retire(&mut self, key: MapKey) {
+        self.nav.remove(&key);
     }
 }
 
@@ -524,6 +527,11 @@ fn geometric_merge_beats_trusting_ids() {
             }
         }
         assert!(pairs > 0, "{method:?}: no matches");
+        if method == MergeMethod::Geometric {
+            let st = team.stats;
+            assert!(st.links_checked >= 2, "{st:?}");
+            assert_eq!((st.links_revoked, st.matches_refuted), (0, 0), "{st:?}");
+        }
         precision[m] = f64::from(good) / f64::from(pairs);
     }
     assert!(precision[0] >= 0.95, "geometric precision {}", precision[0]);
@@ -954,4 +962,176 @@ fn a_large_own_map_is_summarised_less_often_than_a_small_one() {
     run_apart(&mut nodes, &topo, &mut apart);
     assert_eq!(apart[0].own_reads, 5);
     assert_eq!(apart[1].own_reads, 13);
+}
+
+/// A strip of tags four rows deep at 1.5 m spacing, map frame = world, column `c` at x = 1.5 c:
+/// ids repeat every four columns over columns 0..8 and 14..18 and are unique elsewhere. Robot
+/// 0 sees columns 0..=10, robot 1 at first 14..18: disjoint, but a shift of twelve columns puts
+/// robot 1's four periodic columns exactly on robot 0's 2..6.
+fn strip_robot(columns: std::ops::Range<i32>) -> Fake {
+    let mut fake = Fake {
+        own: Vec::new(),
+        truth: Vec::new(),
+        nav: BTreeMap::new(),
+        next: 0,
+        alive: true,
+        nav_reads: 0,
+        own_reads: 0,
+        stale: false,
+    };
+    strip_extend(&mut fake, columns);
+    fake
+}
+
+/// Adds the strip's columns `columns` to a robot's own map (and its navigation map).
+fn strip_extend(fake: &mut Fake, columns: std::ops::Range<i32>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(u64::try_from(columns.start).unwrap());
+    for c in columns {
+        for row in 0..4 {
+            let periodic = (0..8).contains(&c) || (14..18).contains(&c);
+            let tag_id = u32::try_from(if periodic {
+                c.rem_euclid(4) * 4 + row
+            } else {
+                100 + 4 * c + row
+            })
+            .unwrap();
+            let noise = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ) * 0.01;
+            let z = Vector3::new(1.5 * f64::from(c), 1.5 * f64::from(row), -10.0) + noise;
+            // After any imports' keys, as a filter hands them out.
+            let key = MapKey(fake.next);
+            fake.next += 1;
+            let cov = Matrix3::identity() * 1e-4;
+            fake.own.push(MapEntry {
+                key,
+                tag_id,
+                pose: Pose::new(UnitQuaternion::identity(), z),
+                position_cov: cov,
+            });
+            let l = cov.try_inverse().unwrap();
+            fake.nav.insert(key, (tag_id, l, l * z));
+            fake.truth.push(usize::try_from(c * 4 + row).unwrap());
+        }
+    }
+}
+
+/// A false alignment that got through (the ambiguity and chance tests off, so four periodic
+/// columns of ids matched twelve columns away are taken for an overlap) is revoked when the
+/// source's map grows into columns whose ids the shift puts on the receiver's other tags:
+/// every term of the source taken back exactly (each robot's navigation map is its own
+/// information again, to 1e-9), every import retired, revocation records written, and the
+/// team split again, both ways round; and not aligned again on the same evidence.
+#[test]
+fn a_link_the_grown_maps_contradict_is_revoked_and_its_imports_retracted() {
+    let permissive = TeamConfig {
+        align: AlignConfig {
+            ambiguity_ratio: f64::INFINITY,
+            max_chance: f64::INFINITY,
+            ..AlignConfig::default()
+        },
+        bandwidth_bps: 64_000.0,
+        max_message_bytes: 1500,
+        ..cfg()
+    };
+    let mut fakes = vec![strip_robot(0..11), strip_robot(14..18)];
+    let topo = topology(2, 60, &|_, _, _| Some(true));
+    let mut team = Team::new(2, permissive);
+    for (k, slot) in topo.slots.iter().enumerate() {
+        if k == 20 {
+            // The false link stands: robot 1's map moved twelve columns (18 m) onto robot 0's.
+            assert!(team.aligned(robot(0), robot(1)), "{:?}", team.stats);
+            let first = &team.merges[0];
+            let x = if first.receiver == robot(0) {
+                -18.0
+            } else {
+                18.0
+            };
+            let t = first.receiver_from_source.translation;
+            assert!((t - Vector3::new(x, 0.0, 0.0)).norm() < 0.05, "{t}");
+            assert!(fakes[1].nav.len() > fakes[1].own.len(), "imports");
+            assert_eq!(team.stats.links_revoked, 0);
+            strip_extend(&mut fakes[1], 18..24);
+        }
+        let mut members: Vec<&mut dyn Member> =
+            fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
+        team.slot(slot, &mut members);
+    }
+    let st = team.stats;
+    assert_eq!(st.links_revoked, 2, "{st:?}");
+    assert!(st.imports_retired > 0, "{st:?}");
+    assert!(!team.aligned(robot(0), robot(1)) && !team.aligned(robot(1), robot(0)));
+    for (i, fake) in fakes.iter().enumerate() {
+        assert_eq!(fake.nav.len(), fake.own.len(), "robot {i}: imports retired");
+        for e in &fake.own {
+            let (_, l, eta) = fake.nav[&e.key];
+            let l0 = e.position_cov.try_inverse().unwrap();
+            assert!((l - l0).norm() <= 1e-9 * l0.norm(), "robot {i} {}", e.key);
+            assert!(
+                (eta - l0 * e.pose.translation).norm() <= 1e-9 * (l0 * e.pose.translation).norm()
+            );
+        }
+    }
+    let records = team.merge_records();
+    assert_eq!(records.iter().filter(|r| r.revoked).count(), 2);
+    assert!(standing(&team.merges).iter().all(|s| !s));
+    for (i, f) in team.frames().iter().enumerate() {
+        assert_eq!(f.root, robot(i), "robot {i} is in its own frame again");
+    }
+    assert!(team.equivalences().is_empty());
+}
+
+/// Under a true link, a match whose landmark the receiver's own map later moves away (0.6 m,
+/// about 40 σ) is undone at the next check: its term taken back, and the source's landmark
+/// gated again without that candidate (here imported, the only other option). The link stands.
+#[test]
+fn a_match_the_own_map_later_refutes_is_undone() {
+    let mut fakes = vec![strip_robot(0..11), strip_robot(6..14)];
+    let topo = topology(2, 60, &|_, _, _| Some(true));
+    let mut team = Team::new(
+        2,
+        TeamConfig {
+            bandwidth_bps: 64_000.0,
+            max_message_bytes: 1500,
+            ..cfg()
+        },
+    );
+    // Robot 0's landmark at column 9, row 0 (key 36), and robot 1's (key 12).
+    let (moved, theirs) = (MapKey(36), MapKey(12));
+    assert_eq!(fakes[0].own[36].tag_id, fakes[1].own[12].tag_id);
+    for (k, slot) in topo.slots.iter().enumerate() {
+        if k == 20 {
+            assert!(team.aligned(robot(0), robot(1)), "{:?}", team.stats);
+            let terms = team.fused_terms(robot(0), robot(1));
+            let term = terms.iter().find(|t| t.source == theirs).unwrap();
+            assert_eq!(term.local, moved);
+            let f = &mut fakes[0];
+            let delta = Vector3::new(0.0, 0.6, 0.0);
+            f.own[36].pose.translation += delta;
+            let l0 = f.own[36].position_cov.try_inverse().unwrap();
+            f.nav.get_mut(&moved).unwrap().2 += l0 * delta;
+            strip_extend(f, 11..13);
+        }
+        let mut members: Vec<&mut dyn Member> =
+            fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
+        team.slot(slot, &mut members);
+    }
+    let st = team.stats;
+    assert_eq!(st.links_revoked, 0, "{st:?}");
+    assert!(st.matches_refuted >= 1, "{st:?}");
+    assert!(team.aligned(robot(0), robot(1)));
+    let terms = team.fused_terms(robot(0), robot(1));
+    let term = terms.iter().find(|t| t.source == theirs).unwrap();
+    assert_ne!(
+        term.local, moved,
+        "gated again, not onto the refuted landmark"
+    );
+    let (_, l, _) = fakes[0].nav[&moved];
+    let l0 = fakes[0].own[36].position_cov.try_inverse().unwrap();
+    assert!(
+        (l - l0).norm() <= 1e-9 * l0.norm(),
+        "only robot 0's own information is left on it"
+    );
 }

@@ -1036,7 +1036,7 @@ fn a_link_the_grown_maps_contradict_is_revoked_and_its_imports_retracted() {
         max_message_bytes: 1500,
         ..cfg()
     };
-    let mut fakes = vec![strip_robot(0..11), strip_robot(14..18)];
+    let mut fakes = [strip_robot(0..11), strip_robot(14..18)];
     let topo = topology(2, 60, &|_, _, _| Some(true));
     let mut team = Team::new(2, permissive);
     for (k, slot) in topo.slots.iter().enumerate() {
@@ -1088,7 +1088,7 @@ fn a_link_the_grown_maps_contradict_is_revoked_and_its_imports_retracted() {
 /// gated again without that candidate (here imported, the only other option). The link stands.
 #[test]
 fn a_match_the_own_map_later_refutes_is_undone() {
-    let mut fakes = vec![strip_robot(0..11), strip_robot(6..14)];
+    let mut fakes = [strip_robot(0..11), strip_robot(6..14)];
     let topo = topology(2, 60, &|_, _, _| Some(true));
     let mut team = Team::new(
         2,

@@ -3,9 +3,8 @@
 
 use std::collections::BTreeSet;
 
-use nekton_geom::chi2::CHI2_3DOF_999;
-
 use nalgebra::Matrix4;
+use nekton_geom::chi2::CHI2_3DOF_999;
 use nekton_geom::{MapKey, Pose};
 use nekton_seif::PositionFusion;
 

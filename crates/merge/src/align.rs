@@ -768,6 +768,24 @@ impl<'m> ConflictGrid<'m> {
         c
     }
 
+    /// Whether some point of a lies within the radius of `p` (x–y cells, 3-D distance).
+    fn near_any(&self, p: &Vector3<f64>) -> bool {
+        if self.radius <= 0.0 {
+            return false;
+        }
+        let r2 = self.radius * self.radius;
+        let (cx, cy) = self.cell(p);
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                self.cells
+                    .get(&(cx + dx, cy + dy))
+                    .into_iter()
+                    .flatten()
+                    .any(|&i| (self.a[i].position - p).norm_squared() <= r2)
+            })
+        })
+    }
+
     /// The points of `b` in conflict under `a_from_b`.
     fn count(&self, b: &[MapPoint], a_from_b: &Pose) -> usize {
         if self.radius <= 0.0 || self.a.is_empty() {
@@ -822,16 +840,22 @@ pub struct Verdict {
     /// Points of b it puts on a landmark of a with another id and none with their own
     /// ([`conflicts`]).
     pub conflicts: usize,
+    /// Points of b it puts where a's robot looked and mapped nothing (no landmark of a within
+    /// the conflict radius): counted by the caller, who knows where the robot looked
+    /// ([`landed_apart`]); 0 from [`verify`].
+    pub misses: usize,
 }
 
 impl Verdict {
-    /// Whether the maps now contradict the alignment: at least `min_inliers` conflicts, and
-    /// more of them than matches, the conflict test an alignment passes when it is found
-    /// ([`align`]), applied to the maps as they are now. Only negative evidence revokes: the
-    /// chance test is not applied again, since a true link's few matches look weaker against a
-    /// map that has grown elsewhere without being any less true.
+    /// Whether the maps now contradict the alignment: at least `min_inliers` points against
+    /// it (conflicts and misses), and more of them than matches: the conflict test an
+    /// alignment passes when it is found ([`align`]), applied to the maps as they are now,
+    /// with the misses added. Only negative evidence revokes: the chance test is not applied
+    /// again, since a true link's few matches look weaker against a map that has grown
+    /// elsewhere without being any less true.
     pub fn contradicts(&self, cfg: &AlignConfig) -> bool {
-        self.conflicts >= cfg.min_inliers.max(3) && self.conflicts > self.matches
+        let against = self.conflicts + self.misses;
+        against >= cfg.min_inliers.max(3) && against > self.matches
     }
 }
 
@@ -847,7 +871,23 @@ pub fn verify(
     Verdict {
         matches: match_known(a, b, a_from_b, t_cov, cfg).len(),
         conflicts: conflicts(a, b, a_from_b, cfg.conflict_radius_m),
+        misses: 0,
     }
+}
+
+/// The points of b that `a_from_b` puts farther than `radius` in x–y from every point of a,
+/// in a's frame: where a has mapped nothing (a miss, if a's robot looked there).
+pub fn landed_apart(
+    a: &[MapPoint],
+    b: &[MapPoint],
+    a_from_b: &Pose,
+    radius: f64,
+) -> Vec<Vector3<f64>> {
+    let grid = ConflictGrid::new(a, radius);
+    b.iter()
+        .map(|q| a_from_b.transform_point(&q.position))
+        .filter(|p| !grid.near_any(p))
+        .collect()
 }
 
 /// The Mahalanobis d² of one pair under a known alignment: `r = p_a − T p_b` under

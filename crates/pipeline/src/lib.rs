@@ -44,6 +44,7 @@ mod run;
 pub mod score;
 pub mod team;
 pub mod text;
+mod views;
 #[cfg(feature = "zenoh")]
 pub mod zenoh_transport;
 

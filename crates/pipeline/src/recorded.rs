@@ -537,6 +537,7 @@ impl<'a> RecordedMember<'a> {
                 start_filter(opts, FilterRole::Navigation),
                 teamwork.then(|| start_filter(opts, FilterRole::OwnMap)),
                 0.0,
+                None,
             ),
             nav_step: Stepper::new(robot.odometry_noise, &robot.odometry, &[], &robot.times),
             own_step: teamwork.then(|| {

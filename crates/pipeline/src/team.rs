@@ -23,6 +23,7 @@ use nekton_merge::team::{
 use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::backend::TagObservation;
+use nekton_seif::measure::CameraRig;
 use nekton_seif::pipeline::Stepper;
 use nekton_seif::{Backend, PositionFusion};
 use rayon::prelude::*;
@@ -34,6 +35,7 @@ use crate::input::RobotData;
 use crate::observer::Observer;
 use crate::options::{MergeKind, ModeKind, RunOptions};
 use crate::text::count;
+use crate::views::ViewLog;
 
 /// What the team needs from the dataset besides each robot's data.
 pub struct TeamInput {
@@ -240,6 +242,8 @@ pub(crate) struct TeamFilters {
     pub(crate) nav_map: Option<Vec<MapEntry>>,
     /// Side of an imported landmark (the tag size; 0 for a point).
     pub(crate) import_size_m: f64,
+    /// Where its camera looked ([`Member::had_in_view`]).
+    pub(crate) views: ViewLog,
 }
 
 impl TeamFilters {
@@ -248,6 +252,7 @@ impl TeamFilters {
         nav: Box<dyn Backend + Send>,
         own: Option<Box<dyn Backend + Send>>,
         import_size_m: f64,
+        camera: Option<CameraRig>,
     ) -> Self {
         Self {
             nav,
@@ -257,6 +262,7 @@ impl TeamFilters {
             imported: BTreeSet::new(),
             nav_map: None,
             import_size_m,
+            views: ViewLog::new(camera),
         }
     }
 
@@ -323,6 +329,7 @@ impl<'a> RobotRun<'a> {
                 make_backend(opts, d),
                 teamwork.then(|| make_filter(opts, d, FilterRole::OwnMap)),
                 tag_size,
+                teamwork.then_some(d.rig),
             ),
             nav_step: stepper(d, deadline),
             own_step: teamwork.then(|| {
@@ -353,6 +360,7 @@ impl<'a> RobotRun<'a> {
             own,
             book,
             observed,
+            views,
             ..
         } = filters;
         let mut observe = |i: usize, b: &mut dyn Backend| {
@@ -382,7 +390,17 @@ impl<'a> RobotRun<'a> {
             if nav_step.stopped_early() {
                 step.set_frame_limit(nav_step.frames_done());
             }
-            let mut replay = |i: usize, _: &mut dyn Backend| observations[i].clone();
+            // Where the camera looked, as the own-map filter places it: fused information
+            // (a false merge's included) never moves that estimate.
+            let mut replay = |i: usize, b: &mut dyn Backend| {
+                let o = observations[i].clone();
+                views.record(
+                    data.per_frame[i].0,
+                    &b.nav().pose(),
+                    o.iter().map(|x| x.camera_from_tag.translation.z),
+                );
+                o
+            };
             step.step_until(
                 filter.as_mut(),
                 &data.rig,
@@ -467,6 +485,10 @@ impl Member for TeamFilters {
     fn retire(&mut self, key: MapKey) {
         self.nav_map = None;
         self.book.retire(key);
+    }
+
+    fn had_in_view(&self, p: &Vector3<f64>, until_ns: u64) -> bool {
+        self.views.had_in_view(p, until_ns)
     }
 }
 

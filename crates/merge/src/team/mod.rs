@@ -184,6 +184,16 @@ pub trait Member: Send {
     /// measured by this robot, whose source terms have been taken back (what is left of it is
     /// the import's weak prior, coupled to nothing).
     fn retire(&mut self, key: MapKey);
+    /// Whether this robot's camera had the point `p` (its map frame) in view, well inside the
+    /// image and within the range at which it detects tags, at a frame no later than
+    /// `until_ns`: a tag there would be in its own map's summary of that time. The negative
+    /// evidence against an alignment that puts another robot's landmark there
+    /// ([`crate::align::Verdict::misses`]). The default, for a robot without a camera or
+    /// that keeps no record of where it looked: never.
+    fn had_in_view(&self, p: &Vector3<f64>, until_ns: u64) -> bool {
+        let _ = (p, until_ns);
+        false
+    }
 }
 
 /// A landmark named across the team: (robot index, that robot's key).

@@ -132,7 +132,15 @@ impl Team {
         // Set only by a screen that aligned.
         if let Some(nav) = nav_points.as_ref() {
             let mine = evidence(r, nav);
-            if let Some(link) = Self::align_to(cfg, (j, s), &mine, &source_points) {
+            // The own map must not contradict it either, misses counted (what the conflict
+            // test of `align` cannot know: where this robot looked).
+            let found = Self::align_to(cfg, (j, s), &mine, &source_points).filter(|l| {
+                cfg.known_frames.is_some()
+                    || cfg.method != MergeMethod::Geometric
+                    || !own_verdict(cfg, r, &own_points(r, j), &source_points, l, member)
+                        .contradicts(&cfg.align)
+            });
+            if let Some(link) = found {
                 if better(r, &mine, &link) {
                     out.found += 1;
                     let first = r.link[s].is_none();
@@ -399,24 +407,8 @@ impl Team {
         }
         r.verified[s] = Some(sizes);
         out.checked += 1;
-        let own: Vec<MapPoint> = r.store[j]
-            .values()
-            .filter_map(|(_, e)| {
-                e.information.try_inverse().map(|c| MapPoint {
-                    key: e.key,
-                    tag_id: e.tag_id,
-                    position: e.position,
-                    covariance: symmetric(&c),
-                })
-            })
-            .collect();
-        let verdict = align::verify(
-            &own,
-            source,
-            &link.me_from_source,
-            &link.covariance,
-            &cfg.align,
-        );
+        let own = own_points(r, j);
+        let verdict = own_verdict(cfg, r, &own, source, &link, member);
         if verdict.contradicts(&cfg.align) {
             Self::revoke(r, (j, s), t_ns, &link, member, out);
             r.tried[s] = Some((source.len(), member.nav_size()));
@@ -575,6 +567,53 @@ impl Team {
             source_size: source.len(),
         })
     }
+}
+
+/// Robot `j`'s own map as it last summarised it (its own measurements only).
+fn own_points(r: &RobotState, j: RobotIndex) -> Vec<MapPoint> {
+    r.store[j]
+        .values()
+        .filter_map(|(_, e)| {
+            e.information.try_inverse().map(|c| MapPoint {
+                key: e.key,
+                tag_id: e.tag_id,
+                position: e.position,
+                covariance: symmetric(&c),
+            })
+        })
+        .collect()
+}
+
+/// How `link` fares against the receiver's own map `own`: matches and conflicts
+/// ([`align::verify`]), and the misses, the source's landmarks it puts where the receiver's
+/// camera had looked before that summary was read and the receiver mapped nothing
+/// ([`Member::had_in_view`]).
+fn own_verdict(
+    cfg: &TeamConfig,
+    r: &RobotState,
+    own: &[MapPoint],
+    source: &[MapPoint],
+    link: &Link,
+    member: &dyn Member,
+) -> align::Verdict {
+    let mut verdict = align::verify(
+        own,
+        source,
+        &link.me_from_source,
+        &link.covariance,
+        &cfg.align,
+    );
+    let until = r.last_summary_ns.unwrap_or(0);
+    verdict.misses = align::landed_apart(
+        own,
+        source,
+        &link.me_from_source,
+        cfg.align.conflict_radius_m,
+    )
+    .iter()
+    .filter(|p| member.had_in_view(p, until))
+    .count();
+    verdict
 }
 
 /// Whether an alignment `found` replaces the receiver's `current` link to a source: it must

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix4, UnitQuaternion, Vector3};
 use nekton_geom::Pose;
 use nekton_seif::PositionFusion;
 use rand::{Rng, SeedableRng};
@@ -35,6 +35,8 @@ struct Fake {
     /// Whether its map "as the filter stands" ([`Member::nav_map_latest`]) is scrambled (so
     /// a screen on it fails while the exact map would align).
     stale: bool,
+    /// Where its camera looked: a disc (centre, radius) in its map frame.
+    looked: Option<([f64; 2], f64)>,
 }
 
 impl Fake {
@@ -109,6 +111,10 @@ impl Member for Fake {
     fn retire(&mut self, key: MapKey) {
         self.nav.remove(&key);
     }
+    fn had_in_view(&self, p: &Vector3<f64>, _until_ns: u64) -> bool {
+        self.looked
+            .is_some_and(|(c, r)| (p.x - c[0]).hypot(p.y - c[1]) < r)
+    }
 }
 
 /// Robot `i` of a test team.
@@ -176,6 +182,7 @@ fn world(
                 nav_reads: 0,
                 own_reads: 0,
                 stale: false,
+                looked: None,
             }
         })
         .collect();
@@ -292,6 +299,7 @@ fn decentral_equals_central_and_nothing_is_counted_twice() {
             nav_reads: 0,
             own_reads: 0,
             stale: false,
+            looked: None,
         })
         .collect();
     run(&mut team, &topo, &mut fakes, None);
@@ -978,6 +986,7 @@ fn strip_robot(columns: std::ops::Range<i32>) -> Fake {
         nav_reads: 0,
         own_reads: 0,
         stale: false,
+        looked: None,
     };
     strip_extend(&mut fake, columns);
     fake
@@ -1133,5 +1142,52 @@ fn a_match_the_own_map_later_refutes_is_undone() {
     assert!(
         (l - l0).norm() <= 1e-9 * l0.norm(),
         "only robot 0's own information is left on it"
+    );
+}
+
+/// Negative evidence from where the camera looked: a false link that puts the source's map
+/// onto the receiver's surveyed disc, where it mapped no tag at those places (random tags: no
+/// conflict), is revoked on the misses alone; the receiver that keeps no record of where it
+/// looked keeps the link.
+#[test]
+fn a_link_that_puts_landmarks_where_the_receiver_looked_and_saw_none_is_revoked() {
+    let frames = [frame(0.0, 0.0, 0.0), frame(0.0, 0.0, 0.0)];
+    let mut revoked = Vec::new();
+    for looked in [Some(([-4.0, 0.0], 9.0)), None] {
+        let (mut fakes, _) = world(5, 150, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
+        fakes[0].looked = looked;
+        let topo = topology(2, 40, &|_, _, _| Some(true));
+        let mut team = Team::new(
+            2,
+            TeamConfig {
+                bandwidth_bps: 64_000.0,
+                max_message_bytes: 1500,
+                ..cfg()
+            },
+        );
+        for (k, slot) in topo.slots.iter().enumerate() {
+            if k == 10 {
+                // A false link for robot 0: robot 1's map turned a quarter and moved 8 m, onto
+                // robot 0's own disc; checked at the next slot that brings robot 1's landmarks.
+                let r = &mut team.robots[robot(0)];
+                r.link[robot(1)] = Some(Link {
+                    me_from_source: frame(-8.0, 1.0, 90.0),
+                    covariance: Matrix4::identity() * 1e-6,
+                    inliers: 4,
+                    source_size: r.store[robot(1)].len(),
+                });
+                r.verified[robot(1)] = None;
+                r.dirty[robot(1)].extend(r.store[robot(1)].keys().copied());
+            }
+            let mut members: Vec<&mut dyn Member> =
+                fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
+            team.slot(slot, &mut members);
+        }
+        revoked.push(team.stats.links_revoked);
+    }
+    assert_eq!(
+        revoked,
+        [1, 0],
+        "with and without the record of where it looked"
     );
 }

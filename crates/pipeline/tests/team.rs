@@ -607,7 +607,8 @@ fn team_frame_covariances_hold_the_alignment_uncertainty() {
 }
 
 /// Revocation: on `aliased` with the ambiguity and chance tests off (`permissive_alignment`),
-/// the robots merge on wrong pairs (seeds 4 and 6; every pair wrong). Each false link is
+/// the robots merge on wrong pairs (seed 4: one merge record, seed 6: three; every pair wrong,
+/// measured). Each false link is
 /// revoked once the grown maps contradict it (more of the source's landmarks on the receiver's
 /// tags of other ids than on its own): the pair's records are undone and the robots end in
 /// their own frames. How much of each filter recovers depends on how long the link stood

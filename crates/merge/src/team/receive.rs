@@ -384,7 +384,7 @@ impl Team {
     /// source. When the maps contradict the link ([`align::Verdict::contradicts`]) the link is
     /// revoked ([`Team::revoke`]) and `true` returned. Otherwise each match whose two
     /// landmarks the own map now puts apart (d² above χ²₃ 99.9 %, with the alignment's
-    /// uncertainty) is undone: its term taken back, the source's landmark gated again, never
+    /// uncertainty, and farther than the conflict radius) is undone: its term taken back, the source's landmark gated again, never
     /// against that landmark. Nothing for `--merge id` or known frames (no alignment to doubt).
     pub(super) fn check_link(
         cfg: &TeamConfig,
@@ -428,7 +428,13 @@ impl Team {
                     &link.covariance,
                     &cfg.align,
                 )?;
-                (d2 > CHI2_3DOF_999).then_some(*k)
+                // Apart by the statistics and in space: over the conflict radius (under half
+                // the tags' spacing), which two estimates of one tag from overconfident
+                // filters may exceed in d² but seldom in metres (team-8: 37 correct matches
+                // undone on d² alone, measured).
+                let apart =
+                    (mine.position - link.me_from_source.transform_point(&theirs.position)).norm();
+                (d2 > CHI2_3DOF_999 && apart > cfg.align.conflict_radius_m).then_some(*k)
             })
             .collect();
         let mut fusions = Vec::new();

@@ -183,18 +183,23 @@ mod tests {
         assert!(forward.y.abs() < 1e-12 && forward.x > 0.99);
     }
 
-    #[test]
-    fn teams_follow_the_first_named_robot() {
-        let robots: Vec<String> = ["a", "b", "c", "d"].iter().map(|s| s.to_string()).collect();
-        let merge = |a: &str, b: &str| MergeRecord {
+    /// A merge (or revocation) record of robots `a` and `b`, nothing matched.
+    fn record(a: &str, b: &str, revoked: bool) -> MergeRecord {
+        MergeRecord {
             timestamp: Nanos(0),
             robots: [a.into(), b.into()],
             matched: vec![],
             a_from_b: Isometry3::identity(),
             bytes: 0,
             received: vec![],
-            revoked: false,
-        };
+            revoked,
+        }
+    }
+
+    #[test]
+    fn teams_follow_the_first_named_robot() {
+        let robots: Vec<String> = ["a", "b", "c", "d"].iter().map(|s| s.to_string()).collect();
+        let merge = |a: &str, b: &str| record(a, b, false);
         let f = team_frames(&robots, &[merge("b", "c"), merge("a", "b")]);
         assert_eq!(f["a"], "a");
         assert_eq!(f["b"], "a");
@@ -208,15 +213,7 @@ mod tests {
     #[test]
     fn a_revocation_undoes_its_pair_only() {
         let robots: Vec<String> = ["a", "b", "c", "d"].iter().map(|s| s.to_string()).collect();
-        let merge = |a: &str, b: &str, revoked: bool| MergeRecord {
-            timestamp: Nanos(0),
-            robots: [a.into(), b.into()],
-            matched: vec![],
-            a_from_b: Isometry3::identity(),
-            bytes: 0,
-            received: vec![],
-            revoked,
-        };
+        let merge = record;
         let history = [
             merge("a", "c", false),
             merge("c", "b", false),

@@ -71,6 +71,13 @@ pub struct AlignConfig {
     /// Metres; below half the tags' spacing, so a true alignment with errors under that
     /// spacing has none.
     pub conflict_radius_m: f64,
+    /// Negative evidence of another kind ([`Verdict::misses`]): a source point the alignment
+    /// puts where the other robot looked, with no landmark of its map within this distance, is
+    /// a miss. Metres; wider than the conflict radius, since over a long mission drift moves a
+    /// true link's far landmarks by tens of centimetres (on `team-8` at 0.3 m the misses
+    /// revoked a true link), and under the tags' usual spacing, so that a false transform's
+    /// points still fall apart from the map.
+    pub miss_radius_m: f64,
     /// An alignment is refused when a distinct hypothesis (another transform) has, beyond the
     /// three matches every hypothesis starts from, at least this fraction of its support
     /// beyond three: the pattern repeats, and more of the maps must tell which is right.
@@ -91,6 +98,7 @@ impl Default for AlignConfig {
             seed: 0,
             extra_sigma_m: 0.05,
             conflict_radius_m: 0.3,
+            miss_radius_m: 1.0,
             ambiguity_ratio: 0.5,
             max_chance: 0.1,
         }
@@ -841,7 +849,7 @@ pub struct Verdict {
     /// ([`conflicts`]).
     pub conflicts: usize,
     /// Points of b it puts where a's robot looked and mapped nothing (no landmark of a within
-    /// the conflict radius): counted by the caller, who knows where the robot looked
+    /// `miss_radius_m`): counted by the caller, who knows where the robot looked
     /// ([`landed_apart`]); 0 from [`verify`].
     pub misses: usize,
 }

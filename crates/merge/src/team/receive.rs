@@ -50,17 +50,7 @@ impl Team {
         member: &mut dyn Member,
         out: &mut Processed,
     ) {
-        let source_points: Vec<MapPoint> = r.store[s]
-            .values()
-            .filter_map(|(_, e)| {
-                e.information.try_inverse().map(|c| MapPoint {
-                    key: e.key,
-                    tag_id: e.tag_id,
-                    position: e.position,
-                    covariance: symmetric(&c),
-                })
-            })
-            .collect();
+        let source_points = points_of(r, s);
         // A standing link is checked against the maps as they have grown: one they contradict
         // is revoked (and may be found again, or another, once the maps grow further).
         if Self::check_link(cfg, r, (j, s), t_ns, &source_points, member, out) {
@@ -137,7 +127,7 @@ impl Team {
             let found = Self::align_to(cfg, (j, s), &mine, &source_points).filter(|l| {
                 cfg.known_frames.is_some()
                     || cfg.method != MergeMethod::Geometric
-                    || !own_verdict(cfg, r, &own_points(r, j), &source_points, l, member)
+                    || !own_verdict(cfg, r, &points_of(r, j), &source_points, l, member)
                         .contradicts(&cfg.align)
             });
             if let Some(link) = found {
@@ -407,7 +397,7 @@ impl Team {
         }
         r.verified[s] = Some(sizes);
         out.checked += 1;
-        let own = own_points(r, j);
+        let own = points_of(r, j);
         let verdict = own_verdict(cfg, r, &own, source, &link, member);
         if verdict.contradicts(&cfg.align) {
             Self::revoke(r, (j, s), t_ns, &link, member, out);
@@ -575,9 +565,10 @@ impl Team {
     }
 }
 
-/// Robot `j`'s own map as it last summarised it (its own measurements only).
-fn own_points(r: &RobotState, j: RobotIndex) -> Vec<MapPoint> {
-    r.store[j]
+/// What robot `r` holds of robot `i`'s map as points: the summaries it received, or for its
+/// own index its own map as it last summarised it (its own measurements only).
+fn points_of(r: &RobotState, i: RobotIndex) -> Vec<MapPoint> {
+    r.store[i]
         .values()
         .filter_map(|(_, e)| {
             e.information.try_inverse().map(|c| MapPoint {
@@ -610,15 +601,11 @@ fn own_verdict(
         &cfg.align,
     );
     let until = r.last_summary_ns.unwrap_or(0);
-    verdict.misses = align::landed_apart(
-        own,
-        source,
-        &link.me_from_source,
-        cfg.align.conflict_radius_m,
-    )
-    .iter()
-    .filter(|p| member.had_in_view(p, until))
-    .count();
+    verdict.misses =
+        align::landed_apart(own, source, &link.me_from_source, cfg.align.miss_radius_m)
+            .iter()
+            .filter(|p| member.had_in_view(p, until))
+            .count();
     verdict
 }
 

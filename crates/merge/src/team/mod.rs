@@ -461,11 +461,20 @@ impl<T> std::ops::IndexMut<RobotIndex> for PerRobot<T> {
 }
 
 #[derive(Debug, Default)]
+/// One robot's side of the team: what it holds of every robot's map (its own included), its
+/// alignments and fused terms, and its sender's bookkeeping. Indexed by source or destination
+/// robot where a field is per robot.
 struct RobotState {
-    /// Latest entry per source and key, in the source's frame.
+    /// Per source: the latest entry (with its summary's version) per key, in the source's
+    /// frame. Its own index holds its own map as it last summarised it.
     store: PerRobot<BTreeMap<MapKey, (u32, LandmarkEntry)>>,
+    /// Per source: keys whose entry arrived (or changed) since they were last processed.
     dirty: PerRobot<BTreeSet<MapKey>>,
+    /// Per source: its alignment into this robot's frame, once found (`None` again after a
+    /// revocation).
     link: PerRobot<Option<Link>>,
+    /// Per source: what this robot has made of each of its landmarks (the local landmark,
+    /// matched or imported, and the term fused on it).
     fused: PerRobot<BTreeMap<MapKey, Fused>>,
     /// Per source: how many of its terms are on landmarks this robot has measured itself (the
     /// terms that share the conservative weight, see [`Team::process`]).
@@ -474,6 +483,7 @@ struct RobotState {
     origin: BTreeMap<MapKey, LandmarkRef>,
     /// Per destination: what was sent, by source landmark.
     sent: PerRobot<BTreeMap<LandmarkRef, Sent>>,
+    /// Per source: bytes of its summaries decoded since the pair's last merge record.
     bytes_from: PerRobot<usize>,
     /// Per source: matches listed in the last merge record.
     recorded: PerRobot<Option<usize>>,
@@ -485,12 +495,17 @@ struct RobotState {
     /// Per source: `(source key, local key)` matches the own map refuted, never made again
     /// under the same link.
     refuted: PerRobot<BTreeSet<(MapKey, MapKey)>>,
+    /// Sequence number of the next packet it sends (wrapping; it seeds the fault injection).
     seq: u32,
+    /// Version of its latest own summary: a receiver keeps only the newest per landmark.
     version: u32,
+    /// Bytes it may still send: earned at the modem's byte rate, spent per packet, capped.
     credit: f64,
+    /// When it last read its own map for a summary, ns.
     last_summary_ns: Option<u64>,
     /// Landmarks the last summary read (its own map's size then).
     last_summary_landmarks: usize,
+    /// The neighbour its next slot serves first (round-robin).
     next_neighbour: usize,
 }
 

@@ -41,7 +41,11 @@ impl Team {
         name_in(&self.robots[j], j, local)
     }
 
-    /// Aligns (if needed) and fuses what robot `j` holds of source `s`.
+    /// Aligns (if needed) and fuses what robot `j` holds of source `s`: the standing link
+    /// checked ([`Team::check_link`]), an alignment attempted when due
+    /// ([`Team::attempt_alignment`]), the source's new landmarks matched or imported
+    /// ([`Team::place_arrivals`]), their terms fused ([`Team::terms`]) and a merge record
+    /// written when one is due ([`Team::record_merge`]).
     pub(super) fn process(
         cfg: &TeamConfig,
         r: &mut RobotState,
@@ -56,6 +60,43 @@ impl Team {
         if Self::check_link(cfg, r, (j, s), t_ns, &source_points, member, out) {
             return;
         }
+        let mut attempt = Self::attempt_alignment(cfg, r, (j, s), &source_points, member, out);
+        let Some(link) = r.link[s] else {
+            return;
+        };
+        let keys: Vec<MapKey> = if attempt.realigned {
+            r.store[s].keys().copied().collect()
+        } else {
+            std::mem::take(&mut r.dirty[s]).into_iter().collect()
+        };
+        r.dirty[s].clear();
+        let mut nav_points = attempt.nav_points.take();
+        out.imported += Self::place_arrivals(cfg, r, s, &link, &keys, &mut nav_points, member);
+        let fusions = Self::terms(cfg, r, s, &link, keys, member);
+        out.fused += fusions
+            .iter()
+            .filter(|f| f.information.trace() > 0.0)
+            .count();
+        if !fusions.is_empty() {
+            member.fuse(&fusions);
+        }
+        Self::record_merge(r, (j, s), t_ns, &link, &attempt, out);
+    }
+
+    /// An alignment of source `s`'s map when one is due: the first when the maps have grown
+    /// enough since the last try ([`retry_alignment`]), a re-alignment when the source's map
+    /// has doubled since the link. Screened on the receiver's map as the filter stands, then
+    /// decided on its exact map, which must not contradict it ([`own_verdict`]); a found link
+    /// replaces the standing one only when it is better ([`replaces`]). The first alignment's
+    /// matches go into the fused set.
+    fn attempt_alignment(
+        cfg: &TeamConfig,
+        r: &mut RobotState,
+        (j, s): (RobotIndex, RobotIndex),
+        source_points: &[MapPoint],
+        member: &mut dyn Member,
+        out: &mut Processed,
+    ) -> Attempt {
         // Without an alignment, try again only when a map has grown enough
         // ([`retry_alignment`]).
         let sizes = (source_points.len(), member.nav_size());
@@ -84,7 +125,7 @@ impl Team {
             replaces(r.link[s].as_ref(), l, |x| match cfg.method {
                 MergeMethod::Geometric => align::match_known(
                     mine,
-                    &source_points,
+                    source_points,
                     &x.me_from_source,
                     &x.covariance,
                     &cfg.align,
@@ -106,7 +147,7 @@ impl Team {
                 .map(MapEntry::point)
                 .collect();
             let screen = evidence(r, &latest);
-            match Self::align_to(cfg, (j, s), &screen, &source_points) {
+            match Self::align_to(cfg, (j, s), &screen, source_points) {
                 Some(l) if better(r, &screen, &l) => {
                     out.screened += 1;
                     nav_points = Some(member.nav_map().iter().map(MapEntry::point).collect());
@@ -124,10 +165,10 @@ impl Team {
             let mine = evidence(r, nav);
             // The own map must not contradict it either, misses counted (what the conflict
             // test of `align` cannot know: where this robot looked).
-            let found = Self::align_to(cfg, (j, s), &mine, &source_points).filter(|l| {
+            let found = Self::align_to(cfg, (j, s), &mine, source_points).filter(|l| {
                 cfg.known_frames.is_some()
                     || cfg.method != MergeMethod::Geometric
-                    || !own_verdict(cfg, r, &points_of(r, j), &source_points, l, member)
+                    || !own_verdict(cfg, r, &points_of(r, j), source_points, l, member)
                         .contradicts(&cfg.align)
             });
             if let Some(link) = found {
@@ -139,10 +180,10 @@ impl Team {
                     if first {
                         // Matches found by the alignment.
                         let matches = match cfg.method {
-                            MergeMethod::Id => align::match_by_id(&mine, &source_points),
+                            MergeMethod::Id => align::match_by_id(&mine, source_points),
                             MergeMethod::Geometric => align::match_known(
                                 &mine,
-                                &source_points,
+                                source_points,
                                 &link.me_from_source,
                                 &link.covariance,
                                 &cfg.align,
@@ -168,39 +209,26 @@ impl Team {
                 }
             }
         }
-        let Some(link) = r.link[s] else {
-            return;
-        };
-        let keys: Vec<MapKey> = if realigned {
-            r.store[s].keys().copied().collect()
-        } else {
-            std::mem::take(&mut r.dirty[s]).into_iter().collect()
-        };
-        r.dirty[s].clear();
+        Attempt {
+            tried: need_align,
+            realigned,
+            nav_points,
+        }
+    }
+
+    /// Gives every new landmark of source `s` among `keys` its local landmark: a match, gated
+    /// against the receiver's landmarks of the same tag id (read once, into `nav_points`,
+    /// unless the alignment read the map already), or else an import. Returns the imports.
+    fn place_arrivals(
+        cfg: &TeamConfig,
+        r: &mut RobotState,
+        s: RobotIndex,
+        link: &Link,
+        keys: &[MapKey],
+        nav_points: &mut Option<Vec<MapPoint>>,
+        member: &mut dyn Member,
+    ) -> usize {
         let mut imported = 0;
-        // The information a term adds, as the receiver sees it (aligned into its frame, with
-        // the alignment's uncertainty).
-        // (position z, covariance in the source's frame, covariance and information here).
-        let term_of = |e: &LandmarkEntry| -> Option<Term> {
-            let t = link.me_from_source;
-            let z = t.transform_point(&e.position);
-            let cov_s = e.information.try_inverse()?;
-            let jt = transform_jacobian(&t, &e.position);
-            let rot = t.rotation.to_rotation_matrix();
-            let cov = symmetric(
-                &(rot.matrix() * cov_s * rot.matrix().transpose()
-                    + jt * link.covariance * jt.transpose()),
-            );
-            let info = cov.try_inverse().map(|m| symmetric(&m))?;
-            Some(Term {
-                z,
-                cov_s,
-                cov,
-                info,
-            })
-        };
-        // First pass: every new source landmark gets its local landmark (a match or an import),
-        // gated against the receiver's landmarks of the same tag ids (read once).
         if nav_points.is_none() {
             let tags: BTreeSet<u32> = keys
                 .iter()
@@ -208,7 +236,7 @@ impl Team {
                 .filter_map(|k| r.store[s].get(k).map(|(_, e)| e.tag_id))
                 .collect();
             if !tags.is_empty() {
-                nav_points = Some(
+                *nav_points = Some(
                     member
                         .nav_map_of_tags(&tags)
                         .iter()
@@ -217,7 +245,7 @@ impl Team {
                 );
             }
         }
-        for &key in &keys {
+        for &key in keys {
             if r.fused[s].contains_key(&key) {
                 continue;
             }
@@ -225,7 +253,7 @@ impl Team {
                 continue;
             };
             let t = link.me_from_source;
-            let Some(Term { z, cov_s, cov, .. }) = term_of(&e) else {
+            let Some(Term { z, cov_s, cov, .. }) = term_of(link, &e) else {
                 continue;
             };
             // A landmark arriving after the alignment: gate it against the map.
@@ -282,13 +310,25 @@ impl Team {
                 imported += 1;
             }
         }
-        // Second pass: the terms. A summary carries per-landmark marginals, not the
-        // cross-covariances between a source's landmarks (they share its drift and the
-        // alignment). For m such estimates with any correlation, P ⪯ m·blockdiag(P_i)
-        // (Cauchy–Schwarz), so each term on a landmark this robot has measured itself — those
-        // couple to its pose and to each other — is fused with information Λ_i / m: never more
-        // than the source knows. A landmark known only from the source couples to nothing else
-        // here and keeps its full marginal. When m changes, every coupled term is re-weighted.
+        imported
+    }
+
+    /// The terms to fuse for source `s`'s landmarks `keys`, each one's older term taken back.
+    /// A summary carries per-landmark marginals, not the cross-covariances between a source's
+    /// landmarks (they share its drift and the alignment). For m such estimates with any
+    /// correlation, P ⪯ m·blockdiag(P_i) (Cauchy–Schwarz), so each term on a landmark this
+    /// robot has measured itself — those couple to its pose and to each other — is fused with
+    /// information Λ_i / m: never more than the source knows. A landmark known only from the
+    /// source couples to nothing else here and keeps its full marginal. When m changes, every
+    /// coupled term is re-weighted.
+    fn terms(
+        cfg: &TeamConfig,
+        r: &mut RobotState,
+        s: RobotIndex,
+        link: &Link,
+        keys: Vec<MapKey>,
+        member: &dyn Member,
+    ) -> Vec<PositionFusion> {
         let coupled: BTreeSet<MapKey> = r.fused[s]
             .iter()
             .filter(|(_, f)| member.observed(f.local))
@@ -309,7 +349,7 @@ impl Team {
             let Some(&(_, e)) = r.store[s].get(&key) else {
                 continue;
             };
-            let Some(Term { z, info, .. }) = term_of(&e) else {
+            let Some(Term { z, info, .. }) = term_of(link, &e) else {
                 continue;
             };
             let info = if coupled.contains(&key) {
@@ -333,23 +373,27 @@ impl Team {
                 f.term = Some((z, info));
             }
         }
-        out.imported += imported;
-        out.fused += fusions
-            .iter()
-            .filter(|f| f.information.trace() > 0.0)
-            .count();
-        if !fusions.is_empty() {
-            member.fuse(&fusions);
-        }
-        // A merge record at the first alignment, at each re-alignment, and when the matched
-        // landmarks have grown by half since the last record (each lists all matches so far).
+        fusions
+    }
+
+    /// A merge record of source `s` at the first alignment, at each re-alignment, and when the
+    /// matched landmarks have grown by half since the last record (each lists all matches so
+    /// far).
+    fn record_merge(
+        r: &mut RobotState,
+        (j, s): (RobotIndex, RobotIndex),
+        t_ns: u64,
+        link: &Link,
+        attempt: &Attempt,
+        out: &mut Processed,
+    ) {
         let matched = Self::recorded_pairs(r, j, s);
         let matched_now = matched.len();
         let last = r.recorded[s];
         // The first record of this pair (a record is the only place `recorded` is set).
         let first = last.is_none();
         let grew = last.is_some_and(|n| matched_now >= n + 2 && 2 * matched_now >= 3 * n);
-        if (need_align && (realigned || first)) || grew {
+        if (attempt.tried && (attempt.realigned || first)) || grew {
             r.recorded[s] = Some(matched_now);
             let bytes = std::mem::take(&mut r.bytes_from[s]);
             out.merges.push(MergeEvent {
@@ -563,6 +607,37 @@ impl Team {
             source_size: source.len(),
         })
     }
+}
+
+/// The information a term of entry `e` adds, as the receiver sees it under `link`: position
+/// z in its frame, covariance in the source's frame, covariance and information here (with
+/// the alignment's uncertainty).
+fn term_of(link: &Link, e: &LandmarkEntry) -> Option<Term> {
+    let t = link.me_from_source;
+    let z = t.transform_point(&e.position);
+    let cov_s = e.information.try_inverse()?;
+    let jt = transform_jacobian(&t, &e.position);
+    let rot = t.rotation.to_rotation_matrix();
+    let cov = symmetric(
+        &(rot.matrix() * cov_s * rot.matrix().transpose() + jt * link.covariance * jt.transpose()),
+    );
+    let info = cov.try_inverse().map(|m| symmetric(&m))?;
+    Some(Term {
+        z,
+        cov_s,
+        cov,
+        info,
+    })
+}
+
+/// What an alignment attempt leaves for the rest of a slot's processing of one source.
+struct Attempt {
+    /// Whether an attempt was due.
+    tried: bool,
+    /// Whether it replaced a standing link (every term is fused again).
+    realigned: bool,
+    /// The receiver's map, if the attempt read it exactly (the gating reuses it).
+    nav_points: Option<Vec<MapPoint>>,
 }
 
 /// What robot `r` holds of robot `i`'s map as points: the summaries it received, or for its

@@ -418,8 +418,9 @@ impl Team {
     /// source. When the maps contradict the link ([`align::Verdict::contradicts`]) the link is
     /// revoked ([`Team::revoke`]) and `true` returned. Otherwise each match whose two
     /// landmarks the own map now puts apart (d² above χ²₃ 99.9 %, with the alignment's
-    /// uncertainty, and farther than the conflict radius) is undone: its term taken back, the source's landmark gated again, never
-    /// against that landmark. Nothing for `--merge id` or known frames (no alignment to doubt).
+    /// uncertainty, and farther apart than the miss radius) is undone: its term taken back, the
+    /// source's landmark gated again, never against that landmark. Nothing for `--merge id` or
+    /// known frames (no alignment to doubt).
     pub(super) fn check_link(
         cfg: &TeamConfig,
         r: &mut RobotState,
@@ -462,13 +463,13 @@ impl Team {
                     &link.covariance,
                     &cfg.align,
                 )?;
-                // Apart by the statistics and in space: over the conflict radius (under half
-                // the tags' spacing), which two estimates of one tag from overconfident
-                // filters may exceed in d² but seldom in metres (team-8: 37 correct matches
-                // undone on d² alone, measured).
+                // Apart by the statistics and in space: farther than the miss radius (1 m;
+                // two tags with one id lie farther apart), which two estimates of one tag
+                // from overconfident, drifting filters exceed in d² but not in metres (on
+                // team-8 the d² test alone undid 37 correct matches, and with 0.3 m, 32).
                 let apart =
                     (mine.position - link.me_from_source.transform_point(&theirs.position)).norm();
-                (d2 > CHI2_3DOF_999 && apart > cfg.align.conflict_radius_m).then_some(*k)
+                (d2 > CHI2_3DOF_999 && apart > cfg.align.miss_radius_m).then_some(*k)
             })
             .collect();
         let mut fusions = Vec::new();

@@ -1092,9 +1092,10 @@ fn a_link_the_grown_maps_contradict_is_revoked_and_its_imports_retracted() {
     assert!(team.equivalences().is_empty());
 }
 
-/// Under a true link, a match whose landmark the receiver's own map later moves away (0.6 m,
-/// about 40 σ) is undone at the next check: its term taken back, and the source's landmark
-/// gated again without that candidate (here imported, the only other option). The link stands.
+/// Under a true link, a match whose landmark the receiver's own map later moves away (1.2 m,
+/// about 80 σ, beyond the 1 m miss radius) is undone at the next check: its term taken back,
+/// and the source's landmark gated again without that candidate (here imported, the only
+/// other option). The link stands.
 #[test]
 fn a_match_the_own_map_later_refutes_is_undone() {
     let mut fakes = [strip_robot(0..11), strip_robot(6..14)];
@@ -1117,7 +1118,7 @@ fn a_match_the_own_map_later_refutes_is_undone() {
             let term = terms.iter().find(|t| t.source == theirs).unwrap();
             assert_eq!(term.local, moved);
             let f = &mut fakes[0];
-            let delta = Vector3::new(0.0, 0.6, 0.0);
+            let delta = Vector3::new(0.0, -1.2, 0.0);
             f.own[36].pose.translation += delta;
             let l0 = f.own[36].position_cov.try_inverse().unwrap();
             f.nav.get_mut(&moved).unwrap().2 += l0 * delta;

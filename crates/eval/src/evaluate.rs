@@ -163,8 +163,84 @@ struct RobotWork {
 pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, EvalError> {
     results.check_matches(dataset)?;
     let mut warnings = Vec::new();
-    // Robots whose run did not finish (a node that died, `nekton run --transport zenoh`): the
-    // manifest says so and why; they are not evaluated.
+    let robots = evaluated_robots(dataset, results, &mut warnings)?;
+    let merges = results.read_merges()?;
+    let frame_of = team_frames(&robots, &merges);
+    let world_from_start = starts(dataset, &robots)?;
+    let world_from_map_of = |robot: &str| -> Pose {
+        let frame = frame_of.get(robot).map_or(robot, String::as_str);
+        world_from_start
+            .get(frame)
+            .map_or_else(Pose::identity, world_from_map)
+    };
+
+    // Data association first: the key mapping is shared by every robot and by the map.
+    let (all_detections, labels_seen) =
+        labelled_detections(dataset, results, &robots, &mut warnings)?;
+    let key_map = map_keys(&all_detections);
+
+    let comm = results.read_comm()?;
+    let mut robot_metrics = BTreeMap::new();
+    let mut series = BTreeMap::new();
+    let mut work = BTreeMap::new();
+    let mut t_min = f64::INFINITY;
+    let mut t_max = f64::NEG_INFINITY;
+    for robot in &robots {
+        let frame = frame_of
+            .get(robot)
+            .cloned()
+            .unwrap_or_else(|| robot.clone());
+        let r = evaluate_robot(
+            (dataset, results),
+            robot,
+            (&world_from_map_of(robot), frame),
+            (&all_detections, &key_map),
+            &comm,
+            &mut warnings,
+        )?;
+        if let Some((a, b)) = r.span {
+            t_min = t_min.min(a);
+            t_max = t_max.max(b);
+        }
+        robot_metrics.insert(robot.clone(), r.metrics);
+        series.insert(robot.clone(), r.series);
+        work.insert(robot.clone(), r.work);
+    }
+
+    let joint = joint_metrics(&robots, &work, &all_detections, &key_map, &mut warnings)?;
+    let map = map_metrics(
+        dataset,
+        results,
+        &key_map,
+        &labels_seen,
+        &world_from_map_of,
+        &mut warnings,
+    )?;
+    let duration_s = if t_max > t_min { t_max - t_min } else { 0.0 };
+    Ok(Metrics {
+        format: METRICS_FORMAT.into(),
+        version: METRICS_VERSION,
+        dataset: dataset.manifest().scenario.clone(),
+        results: results.root().display().to_string(),
+        config: results.manifest().config.clone(),
+        robots: robot_metrics,
+        joint,
+        map,
+        merges: score_merges(&merges, &all_detections, &key_map),
+        comm: comm_metrics(&comm, duration_s),
+        series,
+        warnings,
+    })
+}
+
+/// The dataset's robots that these results evaluate: each must have results, and those the
+/// manifest's `config.incomplete` names (a node that did not finish: `nekton run --transport
+/// zenoh`) are left out with a warning, as are results of robots the dataset lacks.
+fn evaluated_robots(
+    dataset: &DatasetDir,
+    results: &ResultsDir,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<String>, EvalError> {
     let incomplete: BTreeMap<String, String> = results
         .manifest()
         .config
@@ -201,12 +277,15 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
             "results have robot {extra:?}, which the dataset does not: ignored"
         ));
     }
+    Ok(robots)
+}
 
-    let merges = results.read_merges()?;
-    let frame_of = team_frames(&robots, &merges);
+/// Each robot's first true pose `T_W_B0` (a recording's from its first truth at or after its
+/// first odometry sample).
+fn starts(dataset: &DatasetDir, robots: &[String]) -> Result<BTreeMap<String, Pose>, EvalError> {
     let mut world_from_start: BTreeMap<String, Pose> = BTreeMap::new();
     let recorded = dataset.is_recorded();
-    for robot in &robots {
+    for robot in robots {
         let start = if recorded {
             recorded_start(dataset, robot)?
         } else {
@@ -219,18 +298,23 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
         };
         world_from_start.insert(robot.clone(), start);
     }
-    let world_from_map_of = |robot: &str| -> Pose {
-        let frame = frame_of.get(robot).map_or(robot, String::as_str);
-        world_from_start
-            .get(frame)
-            .map_or_else(Pose::identity, world_from_map)
-    };
+    Ok(world_from_start)
+}
 
-    // Data association first: the key mapping is shared by every robot and by the map.
+/// Every robot's detections labelled with the tag they saw and the association decided for
+/// them, and the tags the team could have mapped (seen whole in some frame, or read by a
+/// recording's sensor).
+fn labelled_detections(
+    dataset: &DatasetDir,
+    results: &ResultsDir,
+    robots: &[String],
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<LabelledDetection>, BTreeSet<LandmarkId>), EvalError> {
+    let recorded = dataset.is_recorded();
     let mut all_detections: Vec<LabelledDetection> = Vec::new();
     let mut labels_seen: BTreeSet<LandmarkId> = BTreeSet::new();
     for robot in robots.iter().filter(|_| recorded) {
-        let (labelled, seen) = label_readings(dataset, results, robot, &mut warnings)?;
+        let (labelled, seen) = label_readings(dataset, results, robot, warnings)?;
         labels_seen.extend(seen);
         all_detections.extend(labelled);
     }
@@ -267,200 +351,208 @@ pub fn evaluate(dataset: &DatasetDir, results: &ResultsDir) -> Result<Metrics, E
         }
         all_detections.extend(labelled);
     }
-    let key_map = map_keys(&all_detections);
+    Ok((all_detections, labels_seen))
+}
 
-    let comm = results.read_comm()?;
-    let mut robot_metrics = BTreeMap::new();
-    let mut series = BTreeMap::new();
-    let mut work = BTreeMap::new();
-    let mut t_min = f64::INFINITY;
-    let mut t_max = f64::NEG_INFINITY;
-    for robot in &robots {
-        let w_m = world_from_map_of(robot);
-        let m_w = w_m.inverse();
-        let est_rows = results.read_trajectory(robot)?;
-        let gt_rows = if recorded {
-            let times: Vec<Nanos> = est_rows.iter().map(|r| r.timestamp).collect();
-            resample(
-                &dataset.read_groundtruth_tum(robot)?,
-                &times,
-                RECORDED_TRUTH_GAP,
-            )
-        } else {
-            dataset.read_groundtruth_tum(robot)?
-        };
-        let truth_world = trajectory_from_rows(&gt_rows)?;
-        if let (Some(a), Some(b)) = (truth_world.stamps().first(), truth_world.stamps().last()) {
-            t_min = t_min.min(*a);
-            t_max = t_max.max(*b);
+/// One robot's metrics, series and trajectories for the joint metrics, and its truth's time
+/// span.
+struct RobotEvaluation {
+    metrics: RobotMetrics,
+    series: RobotSeries,
+    work: RobotWork,
+    span: Option<(f64, f64)>,
+}
+
+/// Evaluates `robot`: its trajectory against the truth in its team's frame `frame_of`
+/// (`w_m` = `T_W_M` of that frame), its pose NEES, its data association against `key_map`,
+/// and its bytes sent.
+fn evaluate_robot(
+    (dataset, results): (&DatasetDir, &ResultsDir),
+    robot: &String,
+    (w_m, frame_of): (&Pose, String),
+    (all_detections, key_map): (
+        &[LabelledDetection],
+        &BTreeMap<LandmarkKey, Option<LandmarkId>>,
+    ),
+    comm: &[nekton_dataset::CommRecord],
+    warnings: &mut Vec<String>,
+) -> Result<RobotEvaluation, EvalError> {
+    let recorded = dataset.is_recorded();
+    let w_m = *w_m;
+    let m_w = w_m.inverse();
+    let est_rows = results.read_trajectory(robot)?;
+    let gt_rows = if recorded {
+        let times: Vec<Nanos> = est_rows.iter().map(|r| r.timestamp).collect();
+        resample(
+            &dataset.read_groundtruth_tum(robot)?,
+            &times,
+            RECORDED_TRUTH_GAP,
+        )
+    } else {
+        dataset.read_groundtruth_tum(robot)?
+    };
+    let truth_world = trajectory_from_rows(&gt_rows)?;
+    let span = truth_world
+        .stamps()
+        .first()
+        .zip(truth_world.stamps().last())
+        .map(|(a, b)| (*a, *b));
+    let estimate = trajectory_from_rows(&est_rows)?;
+    let pairs = associate(&truth_world, &estimate, &AssociateOptions::default()).map_err(|e| {
+        EvalError::Robot {
+            robot: robot.clone(),
+            message: format!("trajectory.tum against groundtruth/trajectory.tum: {e}"),
         }
-        let estimate = trajectory_from_rows(&est_rows)?;
-        let pairs =
-            associate(&truth_world, &estimate, &AssociateOptions::default()).map_err(|e| {
-                EvalError::Robot {
-                    robot: robot.clone(),
-                    message: format!("trajectory.tum against groundtruth/trajectory.tum: {e}"),
-                }
-            })?;
-        let truth_map = pairs.reference.map_poses(|p| m_w * *p);
-        let known = ate(&truth_map, &pairs.estimate, Alignment::None)?;
-        if nearly_straight(&pairs.reference.positions()) {
-            warnings.push(format!(
+    })?;
+    let truth_map = pairs.reference.map_poses(|p| m_w * *p);
+    let known = ate(&truth_map, &pairs.estimate, Alignment::None)?;
+    if nearly_straight(&pairs.reference.positions()) {
+        warnings.push(format!(
                 "{robot}: the path is nearly a straight line, so the SE(3) fit's rotation about it is \
                  poorly determined (the aligned ATE is still the smallest error over all rigid fits)"
             ));
+    }
+    let aligned = match ate(&pairs.reference, &pairs.estimate, Alignment::Se3) {
+        Ok(a) => Some(a),
+        Err(e) => {
+            warnings.push(format!("{robot}: no SE(3)-aligned ATE: {e}"));
+            None
         }
-        let aligned = match ate(&pairs.reference, &pairs.estimate, Alignment::Se3) {
-            Ok(a) => Some(a),
-            Err(e) => {
-                warnings.push(format!("{robot}: no SE(3)-aligned ATE: {e}"));
-                None
-            }
+    };
+    // Sim(3) too (evo's `-as`): a scale error of the estimate shows as the gap to SE(3).
+    let aligned_sim3 = ate(&pairs.reference, &pairs.estimate, Alignment::Sim3).ok();
+    let rpe_over = |metres: f64| {
+        let options = RpeOptions {
+            delta: Delta::Metres(metres),
+            ..RpeOptions::default()
         };
-        // Sim(3) too (evo's `-as`): a scale error of the estimate shows as the gap to SE(3).
-        let aligned_sim3 = ate(&pairs.reference, &pairs.estimate, Alignment::Sim3).ok();
-        let rpe_over = |metres: f64| {
-            let options = RpeOptions {
-                delta: Delta::Metres(metres),
-                ..RpeOptions::default()
-            };
-            rpe(&pairs.reference, &pairs.estimate, &options)
-                .ok()
-                .map(|r| r.stats)
-        };
+        rpe(&pairs.reference, &pairs.estimate, &options)
+            .ok()
+            .map(|r| r.stats)
+    };
 
-        // Pose NEES in the known-start frame.
-        let est_by_t: BTreeMap<Nanos, Pose> = est_rows
-            .iter()
-            .map(|r| (r.timestamp, Pose::from_isometry(&r.world_from_body)))
-            .collect();
-        let truth_by_t: BTreeMap<Nanos, Pose> = gt_rows
-            .iter()
-            .map(|r| (r.timestamp, m_w * Pose::from_isometry(&r.world_from_body)))
-            .collect();
-        let mut nees_t = Vec::new();
-        let mut nees_v = Vec::new();
-        let mut skipped = 0;
-        for row in results.read_covariance(robot)? {
-            let value = est_by_t.get(&row.timestamp).and_then(|est| {
-                let truth = pose_at(&truth_by_t, row.timestamp, COVARIANCE_TIME_TOL)?;
-                let e = pose_error(&truth, est);
-                if recorded {
-                    // Planar: x, y and yaw.
-                    let i = PLANAR_POSE;
-                    let e3 = Vector3::from_fn(|r, _| e[i[r]]);
-                    let c3 = Matrix3::from_fn(|r, c| row.covariance[(i[r], i[c])]);
-                    nees(&e3, &c3)
-                } else {
-                    nees(&e, &row.covariance)
-                }
-            });
-            match value {
-                Some(v) => {
-                    nees_t.push(row.timestamp.as_secs_f64());
-                    nees_v.push(v);
-                }
-                None => skipped += 1,
+    let (nees_t, nees_v, skipped) = pose_nees(
+        results,
+        robot,
+        (&est_rows, &gt_rows),
+        &m_w,
+        recorded,
+        warnings,
+    )?;
+
+    let mine: Vec<LabelledDetection> = all_detections
+        .iter()
+        .filter(|d| &d.robot == robot)
+        .cloned()
+        .collect();
+    let (da, da_errors) = score_robot(&mine, key_map);
+
+    let mut cumulative = 0;
+    let (comm_t_s, comm_cumulative_bytes) = comm
+        .iter()
+        .filter(|c| &c.from == robot)
+        .map(|c| {
+            cumulative += c.bytes;
+            (c.timestamp.as_secs_f64(), cumulative)
+        })
+        .unzip();
+
+    let series = RobotSeries {
+        t_s: pairs.estimate.stamps().to_vec(),
+        ate_known_start_m: known.errors.clone(),
+        ate_se3_m: aligned
+            .as_ref()
+            .map(|a| a.errors.clone())
+            .unwrap_or_default(),
+        nees_t_s: nees_t,
+        nees: nees_v.clone(),
+        da_errors,
+        comm_t_s,
+        comm_cumulative_bytes,
+    };
+    let metrics = RobotMetrics {
+        frame_of,
+        world_from_map: Transform::from_pose(&w_m),
+        estimated_poses: estimate.len(),
+        matched_poses: pairs.len(),
+        path_length_m: pairs.reference.path_length(),
+        ate_se3: aligned.map(|a| aligned_ate(a.stats, &a.alignment)),
+        ate_sim3: aligned_sim3.map(|a| AlignedSim3Ate {
+            alignment: "sim3".into(),
+            scale: a.alignment.scale,
+            stats: a.stats,
+        }),
+        ate_known_start: known.stats,
+        rpe_1m: rpe_over(1.0),
+        rpe_5m: rpe_over(5.0),
+        pose_nees: NeesSummary::from_values(&nees_v, if recorded { 3 } else { 6 }),
+        nees_skipped_frames: skipped,
+        data_association: da,
+    };
+    let work = RobotWork {
+        truth_world: pairs.reference,
+        estimate: pairs.estimate,
+        truth_map,
+    };
+    Ok(RobotEvaluation {
+        metrics,
+        series,
+        work,
+        span,
+    })
+}
+
+/// Pose NEES of `robot` at every covariance.csv row, in the known-start frame (`m_w` =
+/// `T_M_W`): times, values, and rows skipped (no pose at that time, or a covariance not
+/// positive definite; a warning). Planar (x, y, yaw) for a recording.
+fn pose_nees(
+    results: &ResultsDir,
+    robot: &str,
+    (est_rows, gt_rows): (&[nekton_dataset::TumRow], &[nekton_dataset::TumRow]),
+    m_w: &Pose,
+    recorded: bool,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<f64>, Vec<f64>, usize), EvalError> {
+    let est_by_t: BTreeMap<Nanos, Pose> = est_rows
+        .iter()
+        .map(|r| (r.timestamp, Pose::from_isometry(&r.world_from_body)))
+        .collect();
+    let truth_by_t: BTreeMap<Nanos, Pose> = gt_rows
+        .iter()
+        .map(|r| (r.timestamp, *m_w * Pose::from_isometry(&r.world_from_body)))
+        .collect();
+    let mut nees_t = Vec::new();
+    let mut nees_v = Vec::new();
+    let mut skipped = 0;
+    for row in results.read_covariance(robot)? {
+        let value = est_by_t.get(&row.timestamp).and_then(|est| {
+            let truth = pose_at(&truth_by_t, row.timestamp, COVARIANCE_TIME_TOL)?;
+            let e = pose_error(&truth, est);
+            if recorded {
+                // Planar: x, y and yaw.
+                let i = PLANAR_POSE;
+                let e3 = Vector3::from_fn(|r, _| e[i[r]]);
+                let c3 = Matrix3::from_fn(|r, c| row.covariance[(i[r], i[c])]);
+                nees(&e3, &c3)
+            } else {
+                nees(&e, &row.covariance)
             }
+        });
+        match value {
+            Some(v) => {
+                nees_t.push(row.timestamp.as_secs_f64());
+                nees_v.push(v);
+            }
+            None => skipped += 1,
         }
-        if skipped > 0 {
-            warnings.push(format!(
+    }
+    if skipped > 0 {
+        warnings.push(format!(
                 "{robot}: {skipped} covariance rows skipped (no pose at that time, or not positive definite)"
             ));
-        }
-
-        let mine: Vec<LabelledDetection> = all_detections
-            .iter()
-            .filter(|d| &d.robot == robot)
-            .cloned()
-            .collect();
-        let (da, da_errors) = score_robot(&mine, &key_map);
-
-        let mut cumulative = 0;
-        let (comm_t_s, comm_cumulative_bytes) = comm
-            .iter()
-            .filter(|c| &c.from == robot)
-            .map(|c| {
-                cumulative += c.bytes;
-                (c.timestamp.as_secs_f64(), cumulative)
-            })
-            .unzip();
-
-        series.insert(
-            robot.clone(),
-            RobotSeries {
-                t_s: pairs.estimate.stamps().to_vec(),
-                ate_known_start_m: known.errors.clone(),
-                ate_se3_m: aligned
-                    .as_ref()
-                    .map(|a| a.errors.clone())
-                    .unwrap_or_default(),
-                nees_t_s: nees_t,
-                nees: nees_v.clone(),
-                da_errors,
-                comm_t_s,
-                comm_cumulative_bytes,
-            },
-        );
-        robot_metrics.insert(
-            robot.clone(),
-            RobotMetrics {
-                frame_of: frame_of
-                    .get(robot)
-                    .cloned()
-                    .unwrap_or_else(|| robot.clone()),
-                world_from_map: Transform::from_pose(&w_m),
-                estimated_poses: estimate.len(),
-                matched_poses: pairs.len(),
-                path_length_m: pairs.reference.path_length(),
-                ate_se3: aligned.map(|a| aligned_ate(a.stats, &a.alignment)),
-                ate_sim3: aligned_sim3.map(|a| AlignedSim3Ate {
-                    alignment: "sim3".into(),
-                    scale: a.alignment.scale,
-                    stats: a.stats,
-                }),
-                ate_known_start: known.stats,
-                rpe_1m: rpe_over(1.0),
-                rpe_5m: rpe_over(5.0),
-                pose_nees: NeesSummary::from_values(&nees_v, if recorded { 3 } else { 6 }),
-                nees_skipped_frames: skipped,
-                data_association: da,
-            },
-        );
-        work.insert(
-            robot.clone(),
-            RobotWork {
-                truth_world: pairs.reference,
-                estimate: pairs.estimate,
-                truth_map,
-            },
-        );
     }
 
-    let joint = joint_metrics(&robots, &work, &all_detections, &key_map, &mut warnings)?;
-    let map = map_metrics(
-        dataset,
-        results,
-        &key_map,
-        &labels_seen,
-        &world_from_map_of,
-        &mut warnings,
-    )?;
-    let duration_s = if t_max > t_min { t_max - t_min } else { 0.0 };
-    Ok(Metrics {
-        format: METRICS_FORMAT.into(),
-        version: METRICS_VERSION,
-        dataset: dataset.manifest().scenario.clone(),
-        results: results.root().display().to_string(),
-        config: results.manifest().config.clone(),
-        robots: robot_metrics,
-        joint,
-        map,
-        merges: score_merges(&merges, &all_detections, &key_map),
-        comm: comm_metrics(&comm, duration_s),
-        series,
-        warnings,
-    })
+    Ok((nees_t, nees_v, skipped))
 }
 
 /// Whether the positions' spread across their main direction is under 1 % of the spread along

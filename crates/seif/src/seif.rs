@@ -74,11 +74,10 @@ pub struct SeifConfig {
     /// SEIF: a landmark out of view stays active for this many frames after it was last
     /// observed (0 = deactivate as soon as it leaves the field of view, Kroetsch & Clark).
     /// Default 10 (1 s at 10 Hz): a tag that just left the image is often seen again a few
-    /// frames later; cutting its link at once throws away the correlation that re-observation
-    /// uses. Measured on two-auvs (mean ATE over 3 seeds, auv0): SEIF/EKF 1.52 at 0, 1.21 at
-    /// 10, 0.90 at 20; SEIF's ANEES on tiny (20 seeds): 17.4 at 0, 8.8 at 10, 7.0 at 20 (bound
-    /// 7.6). Re-measured at db4234f. Only with a camera ([`Backend::update_frame`]): without
-    /// one ([`Backend::update_readings`]) nothing says a landmark left the view, and the SEIF
+    /// frames later, and cutting its link at once throws away the correlation that
+    /// re-observation uses (the measurements behind the default: docs/seif.md,
+    /// "Sparsification"). Only with a camera ([`Backend::update_frame`]): without one
+    /// ([`Backend::update_readings`]) nothing says a landmark left the view, and the SEIF
     /// sparsifies only beyond `max_active`.
     pub out_of_view_frames: u64,
     /// Every this many frames (0: never) an exact refresh: a sparse Cholesky of the whole Ω

@@ -491,6 +491,75 @@ impl Outbox {
 }
 
 /// Drains the transport into the inbox.
+/// Pumps the transport into the inbox until the wall clock reaches `due_unix_ns` (the pace of
+/// `--speed`).
+fn wait_until(
+    transport: &mut dyn Transport,
+    inbox: &mut Inbox,
+    due_unix_ns: u64,
+) -> anyhow::Result<()> {
+    loop {
+        pump(transport, inbox)?;
+        let now = now_unix_ns();
+        if now >= due_unix_ns {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_nanos((due_unix_ns - now).min(2_000_000)));
+    }
+}
+
+/// Waits, at most `node.sync_timeout`, for the peers that keep up (not `lagging`) to finish
+/// the slot at `slot_ns`; a lagging peer that has finished it keeps up again. Each peer the
+/// wait gives up on is marked lagging, warned about and counted; returns that count.
+fn wait_for_peers(
+    transport: &mut dyn Transport,
+    inbox: &mut Inbox,
+    (me, robots): (RobotIndex, &[String]),
+    lagging: &mut [bool],
+    slot_ns: u64,
+    node: &NodeOptions,
+    observer: &dyn Observer,
+) -> anyhow::Result<usize> {
+    let wait_until = Instant::now() + node.sync_timeout;
+    loop {
+        pump(transport, inbox)?;
+        for (i, l) in lagging.iter_mut().enumerate() {
+            if *l && inbox.done(i, slot_ns) {
+                *l = false;
+            }
+        }
+        let waiting: Vec<usize> = (0..robots.len())
+            .filter(|&i| i != me.get() && !lagging[i] && !inbox.done(i, slot_ns))
+            .collect();
+        if waiting.is_empty() {
+            return Ok(0);
+        }
+        if Instant::now() >= wait_until {
+            for &i in &waiting {
+                lagging[i] = true;
+                observer.warning(&format!(
+                    "{}: {} has not finished the slot at t = {:.1} s after {:.1} s; not \
+                     waiting for it until it catches up",
+                    node.robot,
+                    robots[i],
+                    slot_ns as f64 * 1e-9,
+                    node.sync_timeout.as_secs_f64()
+                ));
+            }
+            return Ok(waiting.len());
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+/// The `q` quantile (in [0, 1]) of `sorted` by nearest rank; None when empty.
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    // q is in [0, 1]: the rank is in range.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let i = ((sorted.len().saturating_sub(1)) as f64 * q).round() as usize;
+    sorted.get(i).copied()
+}
+
 fn pump(transport: &mut dyn Transport, inbox: &mut Inbox) -> anyhow::Result<()> {
     for (from, bytes) in transport.poll()? {
         inbox.push(&from, &bytes);
@@ -602,14 +671,7 @@ fn run_node_checked(
             // Mission time to wall time: whole nanoseconds are the precision wanted.
             #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
             let due = start_unix_ns + ((slot.t_ns - t0) as f64 / x) as u64;
-            loop {
-                pump(transport, &mut inbox)?;
-                let now = now_unix_ns();
-                if now >= due {
-                    break;
-                }
-                std::thread::sleep(Duration::from_nanos((due - now).min(2_000_000)));
-            }
+            wait_until(transport, &mut inbox, due)?;
         }
         for p in team.node_send(me, slot, &mut run.filters) {
             published += 1;
@@ -629,38 +691,15 @@ fn run_node_checked(
             None,
             Vec::new(),
         )?;
-        // Wait for the peers that keep up to finish this slot.
-        let wait_until = Instant::now() + node.sync_timeout;
-        loop {
-            pump(transport, &mut inbox)?;
-            for (i, l) in lagging.iter_mut().enumerate() {
-                if *l && inbox.done(i, slot.t_ns) {
-                    *l = false;
-                }
-            }
-            let waiting: Vec<usize> = (0..robots.len())
-                .filter(|&i| i != me.get() && !lagging[i] && !inbox.done(i, slot.t_ns))
-                .collect();
-            if waiting.is_empty() {
-                break;
-            }
-            if Instant::now() >= wait_until {
-                for i in waiting {
-                    lagging[i] = true;
-                    sync_timeouts += 1;
-                    observer.warning(&format!(
-                        "{}: {} has not finished the slot at t = {:.1} s after {:.1} s; not \
-                         waiting for it until it catches up",
-                        node.robot,
-                        robots[i],
-                        slot.t_ns as f64 * 1e-9,
-                        node.sync_timeout.as_secs_f64()
-                    ));
-                }
-                break;
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
+        sync_timeouts += wait_for_peers(
+            transport,
+            &mut inbox,
+            (me, &robots),
+            &mut lagging,
+            slot.t_ns,
+            node,
+            observer,
+        )?;
         let arrived = inbox.take(slot.t_ns, &topology);
         let packets: Vec<Vec<u8>> = arrived.iter().map(|(b, _)| b.clone()).collect();
         team.node_receive(me, slot, &mut run.filters, &packets);
@@ -711,12 +750,7 @@ fn run_node_checked(
     let wall_s = started.elapsed().as_secs_f64();
     let mut sorted = latency_ms.clone();
     sorted.sort_by(f64::total_cmp);
-    let pick = |q: f64| {
-        // q is in [0, 1]: the rank is in range.
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let i = ((sorted.len().saturating_sub(1)) as f64 * q).round() as usize;
-        sorted.get(i).copied()
-    };
+    let pick = |q: f64| quantile(&sorted, q);
     let st = inbox.stats;
     let mission_s = topology
         .slots

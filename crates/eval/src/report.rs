@@ -185,6 +185,7 @@ fn md_escape(s: &str) -> String {
 }
 
 /// report.md: comparison tables, the plots with captions, definitions, warnings.
+/// The report: a header naming the runs, then each section below.
 fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Plot]) -> String {
     let mut md = String::new();
     let robots = dataset.robots();
@@ -212,6 +213,18 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
         );
     }
 
+    per_robot(&mut md, runs, robots);
+    team_and_map(&mut md, runs);
+    association_counts(&mut md, runs, robots);
+    map_and_communication(&mut md, runs);
+    plot_section(&mut md, plots);
+    definitions(&mut md);
+    warning_section(&mut md, runs);
+    md
+}
+
+/// The per-robot table: ATE, RPE, pose ANEES, DA F1 and bytes, one row per robot and run.
+fn per_robot(md: &mut String, runs: &[(String, Metrics)], robots: &[String]) {
     md.push_str("\n## Per robot\n\n");
     md.push_str(
         "| robot | run | ATE known start RMSE [m] | ATE SE(3) RMSE [m] | RPE 1 m RMSE [m] | \
@@ -246,7 +259,7 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
                 .collect();
             let bytes = m.comm.per_robot.get(robot).map_or(0, |c| c.bytes_sent);
             let _ = writeln!(
-                md,
+                *md,
                 "| {robot} | {} | {:.3} | {} | {} | {nees} | {in_bounds} | {} | {bytes} |",
                 md_escape(label),
                 r.ate_known_start.rmse,
@@ -260,7 +273,10 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
             );
         }
     }
+}
 
+/// The whole-team table: joint ATE and DA, map error, landmark ANEES, merges, bytes/s.
+fn team_and_map(md: &mut String, runs: &[(String, Metrics)]) {
     md.push_str("\n## Whole team and map\n\n");
     md.push_str(
         "| run | joint ATE SE(3) RMSE [m] | joint ATE known start RMSE [m] | DA precision | DA recall | DA F1 | \
@@ -279,7 +295,7 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
             },
         );
         let _ = writeln!(
-            md,
+            *md,
             "| {} | {} | {:.3} | {} | {} | {} | {} | {:.3} | {lm} | {} | {} | {:.1} |",
             md_escape(label),
             f(m.joint.ate_se3.as_ref().map(|a| a.stats.rmse), 3),
@@ -294,7 +310,10 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
             m.comm.bytes_per_second,
         );
     }
+}
 
+/// The data-association counts per robot, run and method.
+fn association_counts(md: &mut String, runs: &[(String, Metrics)], robots: &[String]) {
     md.push_str("\n## Data association counts\n\n");
     md.push_str(
         "| robot | run | method | detections | false detections | associated | correct | wrong | \
@@ -308,7 +327,7 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
             };
             for (method, d) in &r.data_association {
                 let _ = writeln!(
-                    md,
+                    *md,
                     "| {robot} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     md_escape(label),
                     md_escape(method),
@@ -327,11 +346,14 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
             }
         }
     }
+}
 
+/// One paragraph per run on the map, the merges and the messages.
+fn map_and_communication(md: &mut String, runs: &[(String, Metrics)]) {
     md.push_str("\n## Map and communication\n\n");
     for (label, m) in runs {
         let _ = writeln!(
-            md,
+            *md,
             "- **{}**: {} map landmarks, {} of them standing for a real tag ({} tags duplicated); {} tags were seen. \
              Landmark RMSE {} m after an SE(3) fit, {} m in the known-start frames. OSPA (c = {} m, p = {}) {:.3} m \
              (localisation {:.3} m, cardinality {:.3} m; {} estimated vs {} true, {} positions). \
@@ -365,7 +387,7 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
         );
         if m.merges.revocations > 0 {
             let _ = writeln!(
-                md,
+                *md,
                 "  {} alignments revoked (the grown maps contradicted them); their merges' pairs are counted above.",
                 m.merges.revocations
             );
@@ -377,22 +399,28 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
                 .iter()
                 .map(|(k, b)| format!("{k}: {b} B"))
                 .collect();
-            let _ = writeln!(md, "  Bytes per message kind: {}.", kinds.join(", "));
+            let _ = writeln!(*md, "  Bytes per message kind: {}.", kinds.join(", "));
         }
     }
+}
 
+/// The plots, each with its caption.
+fn plot_section(md: &mut String, plots: &[plots::Plot]) {
     md.push_str("\n## Plots\n\n");
     for p in plots {
         let _ = writeln!(
-            md,
+            *md,
             "### {}\n\n{}\n\n![{}]({})\n",
             p.title, p.caption, p.title, p.file
         );
     }
+}
 
+/// What every number above means.
+fn definitions(md: &mut String) {
     let [b0, b1] = POSE_FRAME_BOUNDS_95;
     let _ = write!(
-        md,
+        *md,
         "## Definitions\n\n\
          - **Known-start frame M**: the estimator's map frame as the truth defines it: origin at the robot's true start \
          x, y on the surface (z = 0, so depths are absolute), x axis along the start heading. A robot that merged into \
@@ -419,6 +447,10 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
          robots had keys for at the merge; recall over received also requires that the receiver had received the \
          other robot's summary of the tag.\n",
     );
+}
+
+/// The runs' warnings, when there are any.
+fn warning_section(md: &mut String, runs: &[(String, Metrics)]) {
     let warnings: Vec<String> = runs
         .iter()
         .flat_map(|(label, m)| m.warnings.iter().map(move |w| format!("- {label}: {w}")))
@@ -428,5 +460,4 @@ fn markdown(runs: &[(String, Metrics)], dataset: &DatasetDir, plots: &[plots::Pl
         md.push_str(&warnings.join("\n"));
         md.push('\n');
     }
-    md
 }

@@ -253,7 +253,7 @@ fn bench_roi(
     };
     use nekton_seif::backend::TagObservation;
 
-    use nekton_seif::pipeline;
+    use nekton_seif::stepper;
     use nekton_seif::{Backend, Seif, SeifConfig};
 
     // `nekton run`'s defaults: 0.5 px corner noise, the sensor files' depth noise and bias priors.
@@ -289,7 +289,7 @@ fn bench_roi(
     let roi_config = RoiConfig::default();
     let mut planner = RoiPlanner::new(roi_config.clone())?;
 
-    let (nav, p0) = pipeline::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
+    let (nav, p0) = stepper::initial_state(&first_imu, depth.first().map(|d| d.1), &cfg);
     let mut backend = Seif::new(SeifConfig::default(), nav, &p0);
     let assoc_cfg = AssociationConfig::default();
     // Landmark keys handed out as `nekton run` does.
@@ -372,7 +372,7 @@ fn bench_roi(
         }
         observations
     };
-    pipeline::run_with(
+    stepper::run_with(
         &mut backend,
         &rig,
         &imu,

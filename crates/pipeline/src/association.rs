@@ -12,7 +12,7 @@ use nekton_frontend::{
 use nekton_geom::MapKey;
 use nekton_seif::backend::TagObservation;
 use nekton_seif::measure::CameraRig;
-use nekton_seif::pipeline::{self};
+use nekton_seif::stepper::{self};
 use nekton_seif::{Backend, Ekf, Recovery, Seif, SeifConfig, Sparsification};
 
 use crate::detection::*;
@@ -299,7 +299,7 @@ pub fn make_filter(
     role: FilterRole,
 ) -> Box<dyn Backend + Send> {
     let (nav, p0) =
-        pipeline::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
+        stepper::initial_state(&data.first_imu, data.depth.first().map(|d| d.1), &data.cfg);
     filter_at(opts, role, nav, &p0)
 }
 

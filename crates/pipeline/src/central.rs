@@ -31,7 +31,7 @@ use nekton_geom::Pose;
 use nekton_merge::RobotIndex;
 use nekton_merge::topology::{Slot, Topology};
 use nekton_scenario::Scenario;
-use nekton_seif::pipeline::{self, Stepper};
+use nekton_seif::stepper::{self, Stepper};
 use nekton_seif::{Backend, Ekf};
 
 use crate::association::{Associator, KeyBook};
@@ -156,7 +156,7 @@ pub fn run_central(
         .zip(&input.common_from_map)
         .map(|(d, c)| {
             let (mut nav, p0) =
-                pipeline::initial_state(&d.first_imu, d.depth.first().map(|x| x.1), &d.cfg);
+                stepper::initial_state(&d.first_imu, d.depth.first().map(|x| x.1), &d.cfg);
             nav.p = c.rotation * nav.p + c.translation;
             nav.v = c.rotation * nav.v;
             nav.q = c.rotation * nav.q;

@@ -11,7 +11,7 @@ use nekton_scenario::Scenario;
 use nekton_seif::backend::MeasurementNoise;
 use nekton_seif::imu::{ImuNoise, ImuReading};
 use nekton_seif::measure::CameraRig;
-use nekton_seif::pipeline::PipelineConfig;
+use nekton_seif::stepper::PipelineConfig;
 
 use crate::detection::*;
 use crate::error::bad_input;

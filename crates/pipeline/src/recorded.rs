@@ -32,7 +32,7 @@ use nekton_seif::model::{
     LandmarkMeasurement, Linearised, OdometryNoise, OdometryReading, RangeBearing,
     RangeBearingNoise, planar_initial_covariance,
 };
-use nekton_seif::pipeline::{PipelineConfig, PointObservation, Stepper};
+use nekton_seif::stepper::{PipelineConfig, PointObservation, Stepper};
 use nekton_seif::{Backend, Ekf, MeasurementNoise, NavState};
 
 use crate::association::{FilterRole, KeyBook, filter_at};
@@ -979,7 +979,7 @@ fn run_central(
 
 fn outcome(
     r: &RecordedRobot,
-    report: &nekton_seif::pipeline::RunReport,
+    report: &nekton_seif::stepper::RunReport,
     assoc: RangeBearingAssociator,
     solver: crate::team::SolverCounts,
     frame: &TeamFrame,
@@ -1008,7 +1008,7 @@ fn outcome(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nekton_seif::pipeline::Sensor;
+    use nekton_seif::stepper::Sensor;
 
     /// An EKF at the origin that has mapped landmark 7 at (3, 0) and landmark 8 at (0, 2) from
     /// readings, then `method`'s decisions on a frame of readings.

@@ -24,7 +24,7 @@ use nekton_merge::topology::{LinkRow, Topology};
 use nekton_scenario::Scenario;
 use nekton_seif::backend::TagObservation;
 use nekton_seif::measure::CameraRig;
-use nekton_seif::pipeline::Stepper;
+use nekton_seif::stepper::Stepper;
 use nekton_seif::{Backend, PositionFusion};
 use rayon::prelude::*;
 
@@ -611,8 +611,8 @@ impl std::ops::Add for SolverCounts {
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn robot_outcome(
     name: &str,
-    report: &nekton_seif::pipeline::RunReport,
-    own: Option<&nekton_seif::pipeline::RunReport>,
+    report: &nekton_seif::stepper::RunReport,
+    own: Option<&nekton_seif::stepper::RunReport>,
     frame: &TeamFrame,
     assoc: &mut Associator,
     guided: Option<(Vec<f64>, usize, usize)>,
@@ -678,7 +678,7 @@ pub(crate) fn robot_outcome(
 /// trajectory.tum's and covariance.csv's rows of a run's frames, expressed in `frame` (the
 /// robot's team frame: poses moved, covariances rotated and the frame's uncertainty added).
 pub(crate) fn frame_rows(
-    report: &nekton_seif::pipeline::RunReport,
+    report: &nekton_seif::stepper::RunReport,
     frame: &TeamFrame,
 ) -> (Vec<TumRow>, Vec<CovarianceRow>) {
     let trajectory = report

@@ -17,11 +17,11 @@ pub mod imu;
 pub mod info;
 pub mod measure;
 pub mod model;
-pub mod pipeline;
 pub mod registry;
 pub mod seif;
 pub mod solve;
 pub mod state;
+pub mod stepper;
 
 pub use backend::{Backend, MeasurementNoise, PositionFusion, TagObservation};
 pub use ekf::Ekf;

@@ -9,7 +9,7 @@ mod common;
 use common::*;
 use nalgebra::{Matrix3, Vector3};
 use nekton_geom::{MapKey, Pose};
-use nekton_seif::pipeline::{RunReport, Stepper};
+use nekton_seif::stepper::{RunReport, Stepper};
 use nekton_seif::{Backend, PositionFusion, Recovery, SeifConfig, Sparsification};
 
 fn exact_seif(i: &Inputs) -> nekton_seif::Seif {

@@ -9,7 +9,7 @@ mod common;
 
 use common::*;
 use nalgebra::{DMatrix, Matrix2, Vector2};
-use nekton_seif::pipeline::{RunReport, Stepper};
+use nekton_seif::stepper::{RunReport, Stepper};
 use nekton_seif::{Backend, Ekf};
 
 /// Robot `k`'s inputs with its landmark keys moved to `1000 k + key` (no shared landmarks).

@@ -15,8 +15,8 @@ use nekton_geom::{MapKey, Pose, body_from_camera_down};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
 use nekton_seif::measure::CameraRig;
-use nekton_seif::pipeline::Stepper;
 use nekton_seif::seif::FUSION_BLOCKS;
+use nekton_seif::stepper::Stepper;
 use nekton_seif::{Backend, NavState, PositionFusion, Seif, SeifConfig, Sparsification};
 
 fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {

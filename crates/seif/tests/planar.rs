@@ -13,8 +13,8 @@ use nekton_seif::model::{
     OdometryNoise, OdometryReading, RangeBearing, RangeBearingNoise, planar_initial_covariance,
     wrap_angle,
 };
-use nekton_seif::pipeline::{PipelineConfig, PointObservation, Stepper};
 use nekton_seif::seif::{Recovery, Sparsification};
+use nekton_seif::stepper::{PipelineConfig, PointObservation, Stepper};
 use nekton_seif::{Backend, Ekf, MeasurementNoise, NavState, Seif, SeifConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

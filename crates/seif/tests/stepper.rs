@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use nekton_seif::Backend;
-use nekton_seif::pipeline::{RunReport, Stepper};
+use nekton_seif::stepper::{RunReport, Stepper};
 
 fn tiny() -> Inputs {
     let s = scenario("tiny", 3);

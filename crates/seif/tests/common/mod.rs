@@ -9,7 +9,7 @@ use nekton_scenario::rng::{StreamRng, gaussian};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading};
 use nekton_seif::measure::CameraRig;
-use nekton_seif::pipeline::{self, FrameInput, PipelineConfig, RunReport};
+use nekton_seif::stepper::{self, FrameInput, PipelineConfig, RunReport};
 use nekton_seif::{Backend, Ekf, NavState, Seif, SeifConfig};
 use nekton_sim::{RobotSim, Simulation};
 
@@ -110,11 +110,11 @@ pub fn inputs(s: &Scenario, sim: &Simulation, r: &RobotSim) -> Inputs {
 }
 
 pub fn initial(i: &Inputs) -> (NavState, nalgebra::DMatrix<f64>) {
-    pipeline::initial_state(&i.imu[0], i.depth.first().map(|d| d.1), &i.cfg)
+    stepper::initial_state(&i.imu[0], i.depth.first().map(|d| d.1), &i.cfg)
 }
 
 pub fn run(backend: &mut dyn Backend, i: &Inputs) -> RunReport {
-    pipeline::run(
+    stepper::run(
         backend,
         &i.rig,
         &i.imu,

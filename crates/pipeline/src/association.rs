@@ -271,12 +271,17 @@ pub fn seif_config(
 ) -> SeifConfig {
     let default = SeifConfig::default();
     let recovery = match (role, sparsification, default.recovery) {
-        (FilterRole::OwnMap, Sparsification::Seif, Recovery::Relaxation { extra, .. }) => {
+        (
+            FilterRole::OwnMap,
+            Sparsification::Seif,
             Recovery::Relaxation {
-                sweeps: OWN_MAP_SWEEPS,
-                extra,
-            }
-        }
+                landmarks_per_sweep,
+                ..
+            },
+        ) => Recovery::Relaxation {
+            sweeps: OWN_MAP_SWEEPS,
+            landmarks_per_sweep,
+        },
         (_, _, recovery) => recovery,
     };
     let refresh_frames = match sparsification {
@@ -343,7 +348,11 @@ mod tests {
             let nav = seif_config(&opts, sparsification, FilterRole::Navigation);
             let own = seif_config(&opts, sparsification, FilterRole::OwnMap);
             assert_eq!(nav.recovery, SeifConfig::default().recovery);
-            let Recovery::Relaxation { extra, .. } = nav.recovery else {
+            let Recovery::Relaxation {
+                landmarks_per_sweep,
+                ..
+            } = nav.recovery
+            else {
                 panic!("the default recovery is relaxation");
             };
             let own_sweeps = match sparsification {
@@ -354,7 +363,7 @@ mod tests {
                 own.recovery,
                 Recovery::Relaxation {
                     sweeps: own_sweeps,
-                    extra
+                    landmarks_per_sweep,
                 }
             );
             assert_eq!(

@@ -54,7 +54,7 @@ pub enum Recovery {
         /// Sweeps per frame.
         sweeps: usize,
         /// Landmarks solved in each propagating sweep.
-        extra: usize,
+        landmarks_per_sweep: usize,
     },
     /// An exact solve after every frame (equals the EKF; O(n) or worse).
     Exact,
@@ -101,7 +101,7 @@ impl Default for SeifConfig {
             max_active: 10,
             recovery: Recovery::Relaxation {
                 sweeps: 2,
-                extra: 10,
+                landmarks_per_sweep: 10,
             },
             eseif_inflation: 2.0,
             out_of_view_frames: 10,
@@ -409,7 +409,10 @@ impl Seif {
             Recovery::Exact => {
                 let _ = self.recover_exact();
             }
-            Recovery::Relaxation { sweeps, extra } => {
+            Recovery::Relaxation {
+                sweeps,
+                landmarks_per_sweep: extra,
+            } => {
                 let mut blocks = vec![ROBOT];
                 blocks.extend(self.active());
                 for &b in &self.recently_passive {
@@ -625,7 +628,10 @@ impl Seif {
     /// Remembers blocks that just became passive for the next mean recoveries.
     fn note_passive(&mut self, blocks: &[usize]) {
         let cap = match self.config.recovery {
-            Recovery::Relaxation { extra, .. } => extra,
+            Recovery::Relaxation {
+                landmarks_per_sweep,
+                ..
+            } => landmarks_per_sweep,
             Recovery::Exact => 0,
         };
         for &b in blocks {

@@ -306,7 +306,10 @@ fn propagating_sweeps_reach_beyond_the_active_set() {
     let mut errs = Vec::new();
     for sweeps in [1, 2, 4] {
         let cfg = SeifConfig {
-            recovery: nekton_seif::Recovery::Relaxation { sweeps, extra: 10 },
+            recovery: nekton_seif::Recovery::Relaxation {
+                sweeps,
+                landmarks_per_sweep: 10,
+            },
             ..SeifConfig::default()
         };
         let (f, _, err) = line_survey(cfg, 1000);

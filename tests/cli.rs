@@ -220,26 +220,17 @@ fn envelope_with_a_bad_grid_or_despeckle_is_one_line_and_exit_2() {
         "{stderr}"
     );
     assert!(!out.exists());
-    let o = nekton(&[
-        "detect",
-        "no/such/dataset",
-        "--out",
-        out.to_str().unwrap(),
-        "--despeckle-px",
-        "9",
-    ]);
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("--despeckle-px = 9"), "{stderr}");
-    let o = nekton(&[
-        "detect",
-        "no/such/dataset",
-        "--out",
-        out.to_str().unwrap(),
-        "--flatten-px",
-        "17",
-    ]);
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("--flatten-px = 17"), "{stderr}");
+    for (flag, value) in [("--despeckle-px", "9"), ("--flatten-px", "17")] {
+        let o = nekton(&[
+            "detect",
+            "no/such/dataset",
+            "--out",
+            out.to_str().unwrap(),
+            flag,
+            value,
+        ]);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains(&format!("{flag} = {value}")), "{stderr}");
+    }
 }

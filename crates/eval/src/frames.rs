@@ -33,24 +33,15 @@ pub fn team_frames(robots: &[String], merges: &[MergeRecord]) -> BTreeMap<String
     let mut frame: BTreeMap<String, String> =
         robots.iter().map(|r| (r.clone(), r.clone())).collect();
     let order = |r: &str| robots.iter().position(|x| x == r).unwrap_or(usize::MAX);
-    let pair = |m: &MergeRecord| {
-        let [a, b] = &m.robots;
-        if a <= b {
-            (a.clone(), b.clone())
-        } else {
-            (b.clone(), a.clone())
-        }
-    };
-    let mut last_revoked: BTreeMap<(String, String), usize> = BTreeMap::new();
-    for (i, m) in merges.iter().enumerate() {
-        if m.revoked {
-            last_revoked.insert(pair(m), i);
-        }
-    }
-    for (i, merge) in merges.iter().enumerate() {
-        if merge.revoked || last_revoked.get(&pair(merge)).is_some_and(|&r| r > i) {
-            continue;
-        }
+    let records: Vec<((&String, &String), bool)> = merges
+        .iter()
+        .map(|m| {
+            let [a, b] = &m.robots;
+            ((a.min(b), a.max(b)), m.revoked)
+        })
+        .collect();
+    let stands = nekton_geom::standing(&records);
+    for (merge, _) in merges.iter().zip(stands).filter(|x| x.1) {
         let [a, b] = &merge.robots;
         let fa = frame.get(a).cloned().unwrap_or_else(|| a.clone());
         let fb = frame.get(b).cloned().unwrap_or_else(|| b.clone());

@@ -30,7 +30,7 @@ mod numdiff;
 pub use camera::{PinholeRadtan, body_from_camera_down, from_opencv_pixel, to_opencv_pixel};
 pub use key::MapKey;
 pub use se3::Pose;
-pub use union_find::UnionFind;
+pub use union_find::{UnionFind, standing};
 
 use std::fmt;
 

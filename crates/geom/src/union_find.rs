@@ -49,9 +49,39 @@ impl<T: Ord + Copy> UnionFind<T> {
     }
 }
 
+/// Which of a history of joinings and withdrawals still stand, the rule of merges.jsonl's
+/// revocations: each record names its (unordered) pair and whether it is a withdrawal; a record
+/// stands when it is not a withdrawal and no later withdrawal of the same pair follows it.
+pub fn standing<P: Ord>(records: &[(P, bool)]) -> Vec<bool> {
+    let mut last_withdrawn: BTreeMap<&P, usize> = BTreeMap::new();
+    for (i, (pair, withdrawn)) in records.iter().enumerate() {
+        if *withdrawn {
+            last_withdrawn.insert(pair, i);
+        }
+    }
+    records
+        .iter()
+        .enumerate()
+        .map(|(i, (pair, withdrawn))| !withdrawn && last_withdrawn.get(pair).is_none_or(|&w| w < i))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A withdrawal undoes its pair's earlier records only; a later record of the pair stands.
+    #[test]
+    fn a_withdrawal_undoes_its_pairs_earlier_records_only() {
+        let history = [
+            ((0, 1), false),
+            ((1, 2), false),
+            ((0, 1), true),
+            ((0, 1), false),
+        ];
+        assert_eq!(standing(&history), [false, true, false, true]);
+        assert_eq!(standing(&history[..3]), [false, true, false]);
+    }
 
     /// The union–find names each class by its smallest member whatever the order of the unions,
     /// and keeps apart what was never joined.

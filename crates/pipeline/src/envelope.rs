@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::bad_input;
 use crate::observer::{Observer, Quiet};
-use crate::options::{FrontendKind, RunOptions};
+use crate::options::{FrontendKind, RunOptions, Setting, check_cleaning};
 use crate::score::{DetectionScore, DetectionTally};
 
 /// Frame rate of a cell's pass, Hz: frames a second apart see different tags.
@@ -155,18 +155,8 @@ impl Grid {
         if self.jerlov.is_empty() {
             return Err("jerlov: an empty list".to_owned());
         }
-        if self.despeckle_px > 4 {
-            return Err(format!(
-                "despeckle_px = {}: must be in 0..=4",
-                self.despeckle_px
-            ));
-        }
-        if self.flatten_px > 16 {
-            return Err(format!(
-                "flatten_px = {}: must be in 0..=16",
-                self.flatten_px
-            ));
-        }
+        check_cleaning(Setting::field, self.despeckle_px, self.flatten_px)
+            .map_err(|e| e.to_string())?;
         if !(1..=600).contains(&self.frames) {
             return Err(format!("frames = {}: must be in [1, 600]", self.frames));
         }

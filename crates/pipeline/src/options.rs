@@ -264,6 +264,33 @@ impl Setting {
     }
 }
 
+/// The largest `--despeckle-px` (a 9 × 9 opening).
+pub(crate) const MAX_DESPECKLE_PX: u32 = 4;
+/// The largest `--flatten-px`.
+pub(crate) const MAX_FLATTEN_PX: u32 = 16;
+
+/// The front-end's cleaning radii in range: `despeckle_px` in 0..=[`MAX_DESPECKLE_PX`],
+/// `flatten_px` in 0..=[`MAX_FLATTEN_PX`]; `name` names them in the error (`nekton run`'s flags,
+/// the envelope grid's keys).
+pub(crate) fn check_cleaning(
+    name: impl Fn(Setting) -> &'static str,
+    despeckle_px: u32,
+    flatten_px: u32,
+) -> Result<()> {
+    for (setting, value, max) in [
+        (Setting::Despeckle, despeckle_px, MAX_DESPECKLE_PX),
+        (Setting::Flatten, flatten_px, MAX_FLATTEN_PX),
+    ] {
+        if value > max {
+            return Err(Error::BadInput(format!(
+                "{} = {value}: must be in 0..={max}",
+                name(setting)
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// A tag size, where given, must be a positive number of metres; `name` names it in the error.
 pub fn check_tag_size(name: &str, tag_size_m: Option<f64>) -> Result<()> {
     if tag_size_m.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
@@ -312,20 +339,7 @@ impl RunOptions {
             ));
         }
         check_tag_size(name(Setting::TagSize), self.tag_size_m)?;
-        if self.despeckle_px > 4 {
-            return bad(format!(
-                "{} = {}: must be in 0..=4",
-                name(Setting::Despeckle),
-                self.despeckle_px
-            ));
-        }
-        if self.flatten_px > 16 {
-            return bad(format!(
-                "{} = {}: must be in 0..=16",
-                name(Setting::Flatten),
-                self.flatten_px
-            ));
-        }
+        check_cleaning(&name, self.despeckle_px, self.flatten_px)?;
         if let Some(b) = self.time_budget_s {
             check_budget(name(Setting::TimeBudget), b)?;
         }

@@ -12,7 +12,7 @@ use nekton_pipeline::{Quiet, generate, load_scenario};
 use nekton_scenario::Scenario;
 
 mod common;
-use common::{repo, snapshot};
+use common::{assert_same_files, repo, snapshot};
 
 fn scenarios() -> (Scenario, Scenario) {
     let mut clean = load_scenario(&repo("datasets/tiny.toml")).unwrap();
@@ -57,15 +57,7 @@ fn every_effect_on_is_deterministic_and_only_hides_tags() {
     on(2, &clean, &c);
     on(1, &all, &a);
     on(2, &all, &b);
-    let (sa, sb) = (snapshot(&a), snapshot(&b));
-    assert_eq!(sa.keys().collect::<Vec<_>>(), sb.keys().collect::<Vec<_>>());
-    for (k, v) in &sa {
-        assert!(
-            v == &sb[k],
-            "{} differs between 1 and 2 threads",
-            k.display()
-        );
-    }
+    assert_same_files(&snapshot(&a), &snapshot(&b), "between 1 and 2 threads");
     // The same trajectory, so the same frames; the effects' labels are a subset of clean
     // water's, each no more visible.
     let (fc, fa) = (fractions(&c), fractions(&a));

@@ -12,7 +12,7 @@ use nekton_pipeline::{Error, GenerateSummary, Quiet, generate, load_scenario};
 use nekton_scenario::Scenario;
 
 mod common;
-use common::{repo, snapshot};
+use common::{assert_same_files, repo, snapshot};
 
 /// `generate` on a rayon pool of `threads` threads.
 fn generate_on(threads: usize, s: &Scenario, out: &Path) -> GenerateSummary {
@@ -32,14 +32,7 @@ fn same_scenario_gives_byte_identical_datasets_at_any_thread_count() {
     let summary = generate_on(1, &s, &a);
     assert_eq!(generate_on(2, &s, &b), summary);
     let (sa, sb) = (snapshot(&a), snapshot(&b));
-    assert_eq!(sa.keys().collect::<Vec<_>>(), sb.keys().collect::<Vec<_>>());
-    for (k, v) in &sa {
-        assert!(
-            v == &sb[k],
-            "{} differs between 1 and 2 threads",
-            k.display()
-        );
-    }
+    assert_same_files(&sa, &sb, "between 1 and 2 threads");
     assert!(sa.len() >= 20, "all files written: {:?}", sa.keys());
     assert_eq!((summary.robots, summary.tags), (2, 200));
     let text = summary.to_string();

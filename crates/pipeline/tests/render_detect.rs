@@ -14,7 +14,7 @@ use nekton_pipeline::{Quiet, generate};
 use nekton_scenario::Scenario;
 
 mod common;
-use common::{repo, snapshot};
+use common::{assert_same_files, repo, snapshot};
 
 /// The text of `datasets/tiny.toml`.
 fn tiny_toml() -> String {
@@ -168,15 +168,5 @@ fn rendered_datasets_are_byte_identical_at_one_and_two_threads() {
         .count();
     // 2 s at 10 Hz.
     assert!(pngs >= 20, "{pngs} images");
-    assert_eq!(
-        one.keys().collect::<Vec<_>>(),
-        two.keys().collect::<Vec<_>>()
-    );
-    for (path, bytes) in &one {
-        assert!(
-            bytes == &two[path],
-            "{} differs between 1 and 2 threads",
-            path.display()
-        );
-    }
+    assert_same_files(&one, &two, "between 1 and 2 threads");
 }

@@ -154,18 +154,14 @@ impl Team {
 /// revocation and that no later revocation of the same pair (either robot the receiver)
 /// follows. merges.jsonl's readers apply the same rule (FORMAT.md).
 pub fn standing(events: &[MergeEvent]) -> Vec<bool> {
-    let pair = |m: &MergeEvent| (m.receiver.min(m.source), m.receiver.max(m.source));
-    let mut last_revoked: BTreeMap<(RobotIndex, RobotIndex), usize> = BTreeMap::new();
-    for (i, m) in events.iter().enumerate() {
-        if m.revoked {
-            last_revoked.insert(pair(m), i);
-        }
-    }
-    events
+    let records: Vec<((RobotIndex, RobotIndex), bool)> = events
         .iter()
-        .enumerate()
-        .map(|(i, m)| !m.revoked && last_revoked.get(&pair(m)).is_none_or(|&r| r < i))
-        .collect()
+        .map(|m| {
+            let pair = (m.receiver.min(m.source), m.receiver.max(m.source));
+            (pair, m.revoked)
+        })
+        .collect();
+    nekton_geom::standing(&records)
 }
 
 /// A source landmark as a receiver fused it ([`Team::fused_terms`]).

@@ -33,6 +33,19 @@ pub fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     out
 }
 
+/// Asserts that two snapshots ([`snapshot`]) hold the same files, byte for byte; `what` says
+/// what differs between them in the message.
+pub fn assert_same_files(
+    a: &BTreeMap<PathBuf, Vec<u8>>,
+    b: &BTreeMap<PathBuf, Vec<u8>>,
+    what: &str,
+) {
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (path, bytes) in a {
+        assert!(bytes == &b[path], "{} differs {what}", path.display());
+    }
+}
+
 /// `datasets/NAME.toml` with `edits` (old, new) applied, generated without images into `dir`.
 pub fn dataset(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
     let mut text = std::fs::read_to_string(repo(&format!("datasets/{name}.toml"))).unwrap();

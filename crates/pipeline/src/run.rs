@@ -157,9 +157,10 @@ fn run_checked(
         }
         if r.solver.relocalisations > 0 || r.solver.sparsification_fallbacks > 0 {
             lines.push(format!(
-                "{}: ESEIF relocalised {}, sparsified as SEIF (no consistent tag) {}",
+                "{}: ESEIF relocalised {}, over its active bound waiting for a consistent tag {}, sparsified as SEIF (none within twice the bound) {}",
                 d.name,
                 count(r.solver.relocalisations, "time"),
+                count(r.solver.overruns, "frame"),
                 count(r.solver.sparsification_fallbacks, "frame")
             ));
         }

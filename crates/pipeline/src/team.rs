@@ -562,6 +562,8 @@ pub struct SolverCounts {
     pub relocalisations: u64,
     /// ESEIF frames sparsified as SEIF would (no consistent tag to relocalise from).
     pub sparsification_fallbacks: u64,
+    /// ESEIF frames left over the active bound, waiting for a consistent tag.
+    pub overruns: u64,
 }
 
 impl SolverCounts {
@@ -589,6 +591,7 @@ impl SolverCounts {
             exact_solves: b.exact_solves(),
             relocalisations: b.relocalisations(),
             sparsification_fallbacks: b.sparsification_fallbacks(),
+            overruns: b.active_overruns(),
         }
     }
 }
@@ -601,6 +604,7 @@ impl std::ops::Add for SolverCounts {
             exact_solves: self.exact_solves + o.exact_solves,
             relocalisations: self.relocalisations + o.relocalisations,
             sparsification_fallbacks: self.sparsification_fallbacks + o.sparsification_fallbacks,
+            overruns: self.overruns + o.overruns,
         }
     }
 }
@@ -636,9 +640,9 @@ pub(crate) fn robot_outcome(
     }
     if solver.sparsification_fallbacks > 0 {
         observer.warning(&format!(
-            "{name}: ESEIF cut the active set back by SEIF sparsification in {} frames (fewer than \
-             two of the frame's known tags or readings consistent enough to relocalise from); \
-             that step is overconfident",
+            "{name}: ESEIF cut the active set back by SEIF sparsification in {} frames (past twice \
+             its bound with fewer than two of the frame's known tags or readings consistent \
+             enough to relocalise from); that step is overconfident",
             solver.sparsification_fallbacks
         ));
     }

@@ -111,10 +111,16 @@ pub trait Backend {
     fn relocalisations(&self) -> u64 {
         0
     }
-    /// ESEIF frames over the active bound with no consistent tag to relocalise from, cut back
-    /// to the bound by SEIF sparsification instead: the one step of ESEIF that approximates
-    /// like SEIF (overconfident), counted and warned (0 for the other filters).
+    /// ESEIF frames past twice the active bound with no consistent tag to relocalise from,
+    /// cut back to the bound by SEIF sparsification instead: the one step of ESEIF that
+    /// approximates like SEIF (overconfident), counted and warned (0 for the other filters).
     fn sparsification_fallbacks(&self) -> u64 {
+        0
+    }
+    /// ESEIF frames that ended over the active bound, within twice it, waiting for a
+    /// consistent tag to relocalise from (exact; they cost a larger active set; 0 for the
+    /// other filters).
+    fn active_overruns(&self) -> u64 {
         0
     }
     /// The mean of one landmark.

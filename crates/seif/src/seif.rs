@@ -22,7 +22,7 @@ use crate::measure::{CameraRig, linearise_depth};
 use crate::model::{LandmarkMeasurement, TagCorners};
 use crate::registry::Registry;
 use crate::solve::{SparseFactor, solve};
-use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, retract_landmark};
+use crate::state::{LANDMARK_DIM, NavState, ROBOT_DIM, idx, retract_landmark};
 
 /// One blanket block's links into B in [`Seif::blanket_information`]: (blanket block, position
 /// in B, Ω_bj) for each of B's blocks b linked to it.
@@ -156,10 +156,14 @@ pub struct SeifStats {
     pub exact_solves: u64,
     /// Landmark blocks solved by the propagating sweeps of mean recovery.
     pub propagated: u64,
-    /// ESEIF frames over the active bound with no consistent relocalisation source, cut back
-    /// to the bound by SEIF sparsification instead (so the active set, and the per-frame cost,
-    /// stay bounded).
+    /// ESEIF frames past [`ESEIF_HARD_BOUND_FACTOR`] times the active bound with no consistent
+    /// relocalisation source, cut back to the bound by SEIF sparsification instead (so the
+    /// active set, and the per-frame cost, stay bounded).
     pub eseif_fallbacks: u64,
+    /// ESEIF frames that ended over the active bound (at most [`ESEIF_HARD_BOUND_FACTOR`]
+    /// times it) with no consistent relocalisation source: the robot stays linked to them,
+    /// exactly, until a later frame relocalises.
+    pub eseif_overruns: u64,
     /// Fused landmarks whose marginal could not take a term (a retraction larger than the
     /// approximate marginal held), computed afresh by the local marginals instead.
     pub marginals_recomputed: u64,
@@ -816,9 +820,9 @@ impl Seif {
 
     /// ESEIF's marginalise-and-relocalise (Walter, Eustice & Leonard 2007): the robot is
     /// marginalised out (exactly: its links to the active landmarks become links among them),
-    /// and a new robot state starts with no information on its pose and, on its velocity and
-    /// biases, their marginal from the old state's local covariance, inflated by
-    /// `eseif_inflation` and uncorrelated with the map. The caller then applies the reserved
+    /// and a new robot state starts with no information on its pose and, on its velocity (in
+    /// the body frame: [`Seif::carried_jacobian`]) and biases, their marginal from the old
+    /// state's local covariance, inflated by `eseif_inflation` and uncorrelated with the map. The caller then applies the reserved
     /// observations to it, which relocalise the pose and become the new active set.
     ///
     /// The pose's own marginal is not carried over: it is the information the marginalisation
@@ -826,7 +830,8 @@ impl Seif {
     /// relocalisation (on long-survey the landmarks' variances came out a thousand times too
     /// small; docs/seif.md, "ESEIF"). Velocity and biases are carried because the frame's
     /// observations say nothing about them; their errors are nearly independent of the map
-    /// (a velocity comes from pose differences, in which a landmark's error cancels), which the
+    /// (a velocity in the body frame comes from pose differences, in which a landmark's error
+    /// cancels), which the
     /// inflation covers.
     ///
     /// False (counted, the filter as it was) when a factorisation fails.
@@ -843,6 +848,7 @@ impl Seif {
         };
         let cov = local.inverse();
         let vb: Vec<usize> = (0..ROBOT_DIM).filter(|i| !pose_dims.contains(i)).collect();
+        let jac = self.carried_jacobian(&vb, pose_dims);
         // The correlation dropped here was built since the last relocalisation: the full
         // inflation after INFLATION_RAMP_FRAMES or more, proportionally less before (a robot
         // relocalised in every frame would otherwise inflate geometrically, by the whole
@@ -853,8 +859,8 @@ impl Seif {
             .min(INFLATION_RAMP_FRAMES);
         let inflation =
             1.0 + (self.config.eseif_inflation - 1.0) * since as f64 / INFLATION_RAMP_FRAMES as f64;
-        let mut carried =
-            DMatrix::from_fn(vb.len(), vb.len(), |i, j| cov[(vb[i], vb[j])]) * inflation;
+        let robot_cov = cov.view((0, 0), (ROBOT_DIM, ROBOT_DIM));
+        let mut carried = &jac * robot_cov * jac.transpose() * inflation;
         // Never less known than at the start: a robot relocalised in every frame would
         // otherwise inflate its biases' variance geometrically (they are barely observed
         // within a frame), and lose them. Rows and columns scaled alike (D C D), so the
@@ -885,17 +891,43 @@ impl Seif {
             self.info.unlink(ROBOT, l);
         }
         self.note_passive(&active);
-        let mut omega_x = DMatrix::zeros(ROBOT_DIM, ROBOT_DIM);
-        for (a, &i) in vb.iter().enumerate() {
-            for (c, &j) in vb.iter().enumerate() {
-                omega_x[(i, j)] = carried_info[(a, c)];
-            }
-        }
+        let omega_x = jac.transpose() * carried_info * &jac;
         self.info.set_dense(&[ROBOT], &omega_x);
         self.info.xi[ROBOT].fill(0.0);
         self.stats.relocalisations += 1;
         self.last_relocalisation = Some(self.frame);
         true
+    }
+
+    /// The Jacobian, over the robot's error state, of what a relocalisation carries over: the
+    /// dimensions `vb` the sources do not determine, except that the velocity is carried in
+    /// the body frame, `Rᵀ v`, when the attitude restarts (`δ(Rᵀv) = Rᵀ δv + [Rᵀv]× δθ`).
+    ///
+    /// A velocity in the map frame holds the direction of travel, and so the heading, that the
+    /// map had when it was carried; as a prior on the new robot, uncorrelated with the map, it
+    /// tied every relocalised pose to the old heading and the filter came to know its heading,
+    /// and the cross-track position that heading drives, better than it did. In the body frame
+    /// it says how fast the vehicle moves, which tags and IMU determine locally, and nothing of
+    /// where it points.
+    fn carried_jacobian(&self, vb: &[usize], pose_dims: &[usize]) -> DMatrix<f64> {
+        let mut jac = DMatrix::zeros(vb.len(), ROBOT_DIM);
+        for (a, &i) in vb.iter().enumerate() {
+            jac[(a, i)] = 1.0;
+        }
+        let turns = (0..3).any(|k| pose_dims.contains(&(idx::TH + k)));
+        let v0 = vb.iter().position(|&i| i == idx::V);
+        if let (true, Some(a)) = (turns, v0) {
+            let r_t = self.nav.q.to_rotation_matrix().matrix().transpose();
+            let v_b = r_t * self.nav.v;
+            let h = nekton_geom::so3::hat(&v_b);
+            for r in 0..3 {
+                for c in 0..3 {
+                    jac[(a + r, idx::V + c)] = r_t[(r, c)];
+                    jac[(a + r, idx::TH + c)] = h[(r, c)];
+                }
+            }
+        }
+        jac
     }
 
     fn apply_tag(&mut self, rig: &CameraRig, o: &TagObservation, noise: &MeasurementNoise) {
@@ -932,12 +964,19 @@ impl Seif {
     /// (with a camera, `rig`: landmarks out of its view and not seen for `out_of_view_frames`,
     /// and any beyond `max_active`, the least recently seen first; without one, where nothing
     /// says a landmark left the view, only those beyond `max_active`), and for ESEIF when it did
-    /// not relocalise and is over its bound (counted); then the frame's refresh or mean
+    /// not relocalise and is over [`ESEIF_HARD_BOUND_FACTOR`] times its bound (counted; between
+    /// the bound and that, counted as an overrun and left linked); then the frame's refresh or mean
     /// recovery.
     fn end_frame(&mut self, rig: Option<&CameraRig>, relocalised: bool) {
-        let over = self.info.neighbours(ROBOT).count() > self.config.max_active;
-        let eseif_fallback =
-            self.config.sparsification == Sparsification::Eseif && !relocalised && over;
+        let linked = self.info.neighbours(ROBOT).count();
+        let over = linked > self.config.max_active;
+        let waits = self.config.sparsification == Sparsification::Eseif && !relocalised && over;
+        // ESEIF over its bound with no consistent source waits for one (exact, at the cost of
+        // a larger active set) up to twice the bound; past that, SEIF sparsification.
+        let eseif_fallback = waits && linked > ESEIF_HARD_BOUND_FACTOR * self.config.max_active;
+        if waits && !eseif_fallback {
+            self.stats.eseif_overruns += 1;
+        }
         if self.config.sparsification == Sparsification::Seif || eseif_fallback {
             self.recover();
             let mut active = self.active();
@@ -976,6 +1015,13 @@ impl Seif {
         }
     }
 }
+
+/// How far past `max_active` ESEIF's active set may grow while no frame offers a consistent
+/// relocalisation source, before SEIF sparsification cuts it back (`eseif_fallbacks`): a
+/// single SEIF sparsification of a map that ESEIF's marginalisations have densely linked is
+/// overconfident far beyond its share of the frames (docs/seif.md, "Consistency in the team
+/// frame").
+pub const ESEIF_HARD_BOUND_FACTOR: usize = 2;
 
 /// Fewest tags or readings ESEIF relocalises from ([`Seif::relocalisation_sources`],
 /// [`Seif::reading_relocalisation_sources`]).
@@ -1303,6 +1349,10 @@ impl Backend for Seif {
         self.stats.eseif_fallbacks
     }
 
+    fn active_overruns(&self) -> u64 {
+        self.stats.eseif_overruns
+    }
+
     fn landmark_mean(&self, key: MapKey) -> Option<Pose> {
         self.landmarks
             .index_of(key)
@@ -1485,6 +1535,54 @@ mod tests {
             q: nalgebra::UnitQuaternion::identity(),
             bg: nalgebra::Vector3::zeros(),
             ba: nalgebra::Vector3::zeros(),
+        }
+    }
+
+    /// What a relocalisation carries is blind to a rotation of the whole map about the
+    /// vertical (which nothing the robot reads can see) and still reads the vehicle's speed:
+    /// `carried_jacobian` maps the error of that rotation to zero and a change of the
+    /// body-frame velocity to itself. Carried in the map frame, the velocity pinned the
+    /// heading at every relocalisation.
+    #[test]
+    fn the_carried_velocity_is_blind_to_the_maps_heading() {
+        let mut f = Seif::new(
+            SeifConfig {
+                sparsification: Sparsification::Eseif,
+                ..SeifConfig::default()
+            },
+            at_rest(),
+            &DMatrix::identity(ROBOT_DIM, ROBOT_DIM),
+        );
+        f.nav.q = nalgebra::UnitQuaternion::from_euler_angles(0.05, -0.03, 1.2);
+        f.nav.v = nalgebra::Vector3::new(0.4, -0.2, 0.05);
+        f.nav.p = nalgebra::Vector3::new(12.0, -7.0, -8.0);
+        let pose_dims = crate::model::POSE_DIMS;
+        let vb: Vec<usize> = (0..ROBOT_DIM).filter(|i| !pose_dims.contains(i)).collect();
+        let jac = f.carried_jacobian(&vb, &pose_dims);
+        let r = *f.nav.q.to_rotation_matrix().matrix();
+        let z = nalgebra::Vector3::z();
+        // Rotating everything by ε about the vertical: p and v turn with it, and R ← Rz(ε) R
+        // is R exp(Rᵀ z ε) in the right perturbation.
+        let mut turn = DVector::zeros(ROBOT_DIM);
+        turn.fixed_rows_mut::<3>(idx::P)
+            .copy_from(&z.cross(&f.nav.p));
+        turn.fixed_rows_mut::<3>(idx::V)
+            .copy_from(&z.cross(&f.nav.v));
+        turn.fixed_rows_mut::<3>(idx::TH)
+            .copy_from(&(r.transpose() * z));
+        assert!((&jac * &turn).norm() < 1e-12, "{}", &jac * &turn);
+        // A change of the body-frame velocity alone.
+        let dvb = nalgebra::Vector3::new(0.01, 0.02, -0.03);
+        let mut speed = DVector::zeros(ROBOT_DIM);
+        speed.fixed_rows_mut::<3>(idx::V).copy_from(&(r * dvb));
+        let out = &jac * &speed;
+        let a = vb.iter().position(|&i| i == idx::V).unwrap();
+        assert!((out.fixed_rows::<3>(a) - dvb).norm() < 1e-12);
+        // The biases pass through.
+        for (row, &i) in vb.iter().enumerate() {
+            if i >= idx::BG {
+                assert_eq!(jac[(row, i)], 1.0);
+            }
         }
     }
 

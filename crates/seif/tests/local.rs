@@ -15,7 +15,7 @@ use nekton_geom::{MapKey, Pose, body_from_camera_down};
 use nekton_seif::backend::{MeasurementNoise, TagObservation};
 use nekton_seif::imu::{ImuNoise, ImuReading, Motion, integrate};
 use nekton_seif::measure::CameraRig;
-use nekton_seif::seif::FUSION_BLOCKS;
+use nekton_seif::seif::{ESEIF_HARD_BOUND_FACTOR, FUSION_BLOCKS};
 use nekton_seif::stepper::Stepper;
 use nekton_seif::{Backend, NavState, PositionFusion, Seif, SeifConfig, Sparsification};
 
@@ -233,8 +233,13 @@ fn line_survey(cfg: SeifConfig, until: usize) -> (Seif, Vec<(usize, u64)>, f64) 
         let _ = f.joint_marginals(&keys);
         f.update_frame(&rig, &observations, &NOISE);
         let _ = f.pose_covariance();
+        let bound = match cfg.sparsification {
+            Sparsification::Off => usize::MAX,
+            Sparsification::Seif => cfg.max_active,
+            Sparsification::Eseif => ESEIF_HARD_BOUND_FACTOR * cfg.max_active,
+        };
         assert!(
-            cfg.sparsification == Sparsification::Off || f.active_count() <= cfg.max_active,
+            f.active_count() <= bound,
             "frame {frame}: active set {} {:?} failures {}",
             f.active_count(),
             f.stats,
@@ -327,10 +332,11 @@ fn propagating_sweeps_reach_beyond_the_active_set() {
     assert!(errs[1] <= errs[0] * 1.05 + 1e-3, "errors {errs:?}");
 }
 
-/// ESEIF on [`line_survey`] to 1 000 landmarks keeps the robot linked to at most `max_active`
-/// landmarks after every frame (asserted inside): it relocalises where a tag of the frame is
-/// consistent, and cuts the active set back by SEIF sparsification where none is
-/// (`eseif_fallbacks`) instead of letting it, and the cost of every frame, grow.
+/// ESEIF on [`line_survey`] to 1 000 landmarks keeps the robot linked to at most twice
+/// `max_active` landmarks after every frame (asserted inside): it relocalises where a tag of
+/// the frame is consistent, waits past the bound where none is (`eseif_overruns`), and cuts
+/// the active set back by SEIF sparsification past twice it (`eseif_fallbacks`) instead of
+/// letting it, and the cost of every frame, grow.
 #[test]
 fn eseif_keeps_its_active_bound_on_a_long_line() {
     let cfg = SeifConfig {
@@ -490,8 +496,9 @@ fn relaxation_fusion_is_a_bounded_local_step() {
 /// ESEIF relocalises only from two or more of the frame's tags (one small tag's corners leave
 /// the pose loose along the tilt–translation ambiguity, and after relocalising they are all it
 /// knows). A robot hovering 2.5 m over four tags, `max_active` 3: a frame that sees one known
-/// tag among new ones is cut back by SEIF sparsification instead (`eseif_fallbacks`); a frame
-/// that sees the four known tags relocalises from two of them.
+/// tag among new ones stays linked to them (`eseif_overruns`) up to twice the bound, and past
+/// it is cut back by SEIF sparsification (`eseif_fallbacks`); a frame that sees the four known
+/// tags relocalises from two of them.
 #[test]
 fn eseif_relocalises_from_two_tags_or_none() {
     let rig = CameraRig {
@@ -543,15 +550,20 @@ fn eseif_relocalises_from_two_tags_or_none() {
         let (nav, motion) = level_motion(*f.nav());
         f.predict(nav, &motion);
         f.update_frame(&rig, &observe(keys), &NOISE);
-        assert!(f.active_count() <= 3, "{} active", f.active_count());
+        assert!(f.active_count() <= 6, "{} active", f.active_count());
+        f.active_count()
     };
     frame(&mut f, &[3]);
-    // One known tag (3) and three new ones in each frame.
+    // One known tag (3) and three new ones in each frame: 4 linked (over the bound, waiting),
+    // then 7 (past twice the bound: cut back to 3), then 6, 3, 6.
+    let mut linked = Vec::new();
     for k in 0..5 {
-        frame(&mut f, &[3, 10 + 3 * k, 11 + 3 * k, 12 + 3 * k]);
+        linked.push(frame(&mut f, &[3, 10 + 3 * k, 11 + 3 * k, 12 + 3 * k]));
     }
+    assert_eq!(linked, [4, 3, 6, 3, 6]);
     assert_eq!(f.stats.relocalisations, 0, "{:?}", f.stats);
-    assert!(f.stats.eseif_fallbacks >= 4, "{:?}", f.stats);
+    assert_eq!(f.stats.eseif_overruns, 3, "{:?}", f.stats);
+    assert_eq!(f.stats.eseif_fallbacks, 2, "{:?}", f.stats);
     // Four known tags (0–3; 0–2 seen twice first, so that they are known).
     frame(&mut f, &[0, 1, 2]);
     frame(&mut f, &[0, 1, 2]);

@@ -822,8 +822,9 @@ impl Seif {
     /// marginalised out (exactly: its links to the active landmarks become links among them),
     /// and a new robot state starts with no information on its pose and, on its velocity (in
     /// the body frame: [`Seif::carried_jacobian`]) and biases, their marginal from the old
-    /// state's local covariance, inflated by `eseif_inflation` and uncorrelated with the map. The caller then applies the reserved
-    /// observations to it, which relocalise the pose and become the new active set.
+    /// state's local covariance, inflated by `eseif_inflation` and uncorrelated with the map.
+    /// The caller then applies the reserved observations to it, which relocalise the pose and
+    /// become the new active set.
     ///
     /// The pose's own marginal is not carried over: it is the information the marginalisation
     /// has just put into the map, and keeping it as a prior counted it twice at every
@@ -831,8 +832,7 @@ impl Seif {
     /// small; docs/seif.md, "ESEIF"). Velocity and biases are carried because the frame's
     /// observations say nothing about them; their errors are nearly independent of the map
     /// (a velocity in the body frame comes from pose differences, in which a landmark's error
-    /// cancels), which the
-    /// inflation covers.
+    /// cancels), which the inflation covers.
     ///
     /// False (counted, the filter as it was) when a factorisation fails.
     fn relocalise(&mut self, pose_dims: &[usize]) -> bool {
@@ -965,8 +965,8 @@ impl Seif {
     /// and any beyond `max_active`, the least recently seen first; without one, where nothing
     /// says a landmark left the view, only those beyond `max_active`), and for ESEIF when it did
     /// not relocalise and is over [`ESEIF_HARD_BOUND_FACTOR`] times its bound (counted; between
-    /// the bound and that, counted as an overrun and left linked); then the frame's refresh or mean
-    /// recovery.
+    /// the bound and that, counted as an overrun and left linked); then the frame's refresh or
+    /// mean recovery.
     fn end_frame(&mut self, rig: Option<&CameraRig>, relocalised: bool) {
         let linked = self.info.neighbours(ROBOT).count();
         let over = linked > self.config.max_active;

@@ -112,10 +112,12 @@ impl Team {
         // The receiver's map, read once (an exact solve) for the alignment and the gating below;
         // nothing changes the filter until the fusion at the end.
         let mut nav_points: Option<Vec<MapPoint>> = None;
-        // Landmarks imported from this source are not evidence about it.
+        // Landmarks imported from this source are not evidence about it, nor are landmarks
+        // this robot does not know where they are ([`informed`]).
         let evidence = |r: &RobotState, nav: &[MapPoint]| -> Vec<MapPoint> {
             nav.iter()
                 .filter(|e| r.origin.get(&e.key).is_none_or(|o| o.robot != s))
+                .filter(|e| informed(e))
                 .copied()
                 .collect()
         };
@@ -261,7 +263,7 @@ impl Team {
             let taken: BTreeSet<MapKey> = r.fused[s].values().map(|f| f.local).collect();
             let candidates: Vec<MapPoint> = pts
                 .iter()
-                .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key))
+                .filter(|p| p.tag_id == e.tag_id && !taken.contains(&p.key) && informed(p))
                 .filter(|p| r.origin.get(&p.key).is_none_or(|o| o.robot != s))
                 .filter(|p| !r.refuted[s].contains(&(key, p.key)))
                 .copied()
@@ -661,6 +663,20 @@ fn points_of(r: &RobotState, i: RobotIndex) -> Vec<MapPoint> {
 /// ([`align::verify`]), and the misses, the source's landmarks it puts where the receiver's
 /// camera had looked before that summary was read and the receiver mapped nothing
 /// ([`Member::had_in_view`]).
+/// The largest position σ (metres, the square root of the covariance's trace) a receiver's
+/// landmark may have to be matched or to count as evidence: beyond it the estimate cannot tell
+/// one tag from the next tag with its id (on `team-8`, 8 000 tags over 587 ids, those lie tens
+/// of metres apart), and a χ² gate over it passes anything. A landmark that has lost its
+/// information (an import whose source's terms were taken back leaves the new-landmark prior,
+/// σ 100 m) would otherwise gate with a tag of its id anywhere: on `team-8` that made 7 wrong
+/// pairs per run (docs/merge.md, "Revocation").
+pub(crate) const MAX_MATCH_SIGMA_M: f64 = 10.0;
+
+/// Whether a receiver's landmark is known well enough to match ([`MAX_MATCH_SIGMA_M`]).
+fn informed(p: &MapPoint) -> bool {
+    p.covariance.trace() <= MAX_MATCH_SIGMA_M * MAX_MATCH_SIGMA_M
+}
+
 fn own_verdict(
     cfg: &TeamConfig,
     r: &RobotState,

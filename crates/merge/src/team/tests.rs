@@ -1192,3 +1192,52 @@ fn a_link_that_puts_landmarks_where_the_receiver_looked_and_saw_none_is_revoked(
         "with and without the record of where it looked"
     );
 }
+
+/// A landmark the receiver does not know the place of (σ 100 m: an import whose source's terms
+/// were taken back keeps only the new-landmark prior) is no candidate for a source's landmark
+/// of its id: a χ² gate over its covariance passes a tag of that id anywhere. Robot 1's map
+/// grows by a column after the (true) alignment; robot 0 holds such a landmark with the id of
+/// one of its tags 57 m away, and imports that tag instead of matching it.
+#[test]
+fn a_landmark_with_no_information_is_never_matched() {
+    let mut fakes = [strip_robot(0..11), strip_robot(6..14)];
+    let topo = topology(2, 120, &|_, _, _| Some(true));
+    let mut team = Team::new(
+        2,
+        TeamConfig {
+            bandwidth_bps: 64_000.0,
+            max_message_bytes: 1500,
+            ..cfg()
+        },
+    );
+    // Robot 1's column 18, row 0 (its own entries 0–31 are columns 6–13): id 100 + 4 · 18.
+    let tag_id = 172;
+    let lost = MapKey(1000);
+    let mut theirs = None;
+    for (k, slot) in topo.slots.iter().enumerate() {
+        if k == 20 {
+            assert!(team.aligned(robot(0), robot(1)), "{:?}", team.stats);
+            let l = Matrix3::identity() * 1e-4;
+            fakes[0]
+                .nav
+                .insert(lost, (tag_id, l, l * Vector3::new(-30.0, 0.0, -10.0)));
+            strip_extend(&mut fakes[1], 18..19);
+            assert_eq!(fakes[1].own[32].tag_id, tag_id);
+            theirs = Some(fakes[1].own[32].key);
+        }
+        let mut members: Vec<&mut dyn Member> =
+            fakes.iter_mut().map(|f| f as &mut dyn Member).collect();
+        team.slot(slot, &mut members);
+    }
+    let terms = team.fused_terms(robot(0), robot(1));
+    let term = terms.iter().find(|t| Some(t.source) == theirs).unwrap();
+    assert_ne!(
+        term.local, lost,
+        "imported, not matched onto the lost landmark"
+    );
+    assert!(
+        !fakes[0].own.iter().any(|e| e.key == term.local),
+        "an import"
+    );
+    assert_eq!(team.stats.links_revoked, 0);
+}

@@ -659,24 +659,23 @@ fn points_of(r: &RobotState, i: RobotIndex) -> Vec<MapPoint> {
         .collect()
 }
 
-/// How `link` fares against the receiver's own map `own`: matches and conflicts
-/// ([`align::verify`]), and the misses, the source's landmarks it puts where the receiver's
-/// camera had looked before that summary was read and the receiver mapped nothing
-/// ([`Member::had_in_view`]).
 /// The largest position σ (metres, the square root of the covariance's trace) a receiver's
 /// landmark may have to be matched or to count as evidence: beyond it the estimate cannot tell
-/// one tag from the next tag with its id (on `team-8`, 8 000 tags over 587 ids, those lie tens
-/// of metres apart), and a χ² gate over it passes anything. A landmark that has lost its
-/// information (an import whose source's terms were taken back leaves the new-landmark prior,
-/// σ 100 m) would otherwise gate with a tag of its id anywhere: on `team-8` that made 7 wrong
-/// pairs per run (docs/merge.md, "Revocation").
-pub(crate) const MAX_MATCH_SIGMA_M: f64 = 10.0;
+/// one tag from the next tag with its id (tens of metres apart on `team-8`), and a χ² gate over
+/// it passes anything. A landmark that has lost its information (an import whose source's
+/// terms a revocation took back keeps the new-landmark prior, σ 100 m) would otherwise gate
+/// with a tag of its id anywhere (docs/merge.md, "Revocation").
+const MAX_MATCH_SIGMA_M: f64 = 10.0;
 
 /// Whether a receiver's landmark is known well enough to match ([`MAX_MATCH_SIGMA_M`]).
 fn informed(p: &MapPoint) -> bool {
     p.covariance.trace() <= MAX_MATCH_SIGMA_M * MAX_MATCH_SIGMA_M
 }
 
+/// How `link` fares against the receiver's own map `own`: matches and conflicts
+/// ([`align::verify`]), and the misses, the source's landmarks it puts where the receiver's
+/// camera had looked before that summary was read and the receiver mapped nothing
+/// ([`Member::had_in_view`]).
 fn own_verdict(
     cfg: &TeamConfig,
     r: &RobotState,

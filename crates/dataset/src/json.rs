@@ -125,9 +125,9 @@ pub struct RobotFrames {
     /// it existed (read as 0).
     #[serde(default)]
     pub relocalisations: u64,
-    /// ESEIF frames past twice the active bound with no consistent tag to relocalise from, cut back
-    /// by SEIF sparsification instead (overconfident; warned). Absent in files written before
-    /// it existed (read as 0).
+    /// ESEIF frames past twice the active bound with no consistent tag to relocalise from, cut
+    /// back by SEIF sparsification instead (overconfident; warned). Absent in files written
+    /// before it existed (read as 0).
     #[serde(default)]
     pub sparsification_fallbacks: u64,
 }

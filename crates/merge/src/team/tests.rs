@@ -265,6 +265,15 @@ fn cfg() -> TeamConfig {
     }
 }
 
+/// [`cfg`] with links wide enough that every summary travels whole in one message.
+fn wide_cfg() -> TeamConfig {
+    TeamConfig {
+        bandwidth_bps: 64_000.0,
+        max_message_bytes: 1500,
+        ..cfg()
+    }
+}
+
 /// The settings of the information-exact checks: known frames, every summary fits, no fusion
 /// noise, and plain fusion (the fakes' landmarks are independent: the marginals are the whole
 /// story).
@@ -1041,9 +1050,7 @@ fn a_link_the_grown_maps_contradict_is_revoked_and_its_imports_retracted() {
             max_chance: f64::INFINITY,
             ..AlignConfig::default()
         },
-        bandwidth_bps: 64_000.0,
-        max_message_bytes: 1500,
-        ..cfg()
+        ..wide_cfg()
     };
     let mut fakes = [strip_robot(0..11), strip_robot(14..18)];
     let topo = topology(2, 60, &|_, _, _| Some(true));
@@ -1100,14 +1107,7 @@ fn a_link_the_grown_maps_contradict_is_revoked_and_its_imports_retracted() {
 fn a_match_the_own_map_later_refutes_is_undone() {
     let mut fakes = [strip_robot(0..11), strip_robot(6..14)];
     let topo = topology(2, 60, &|_, _, _| Some(true));
-    let mut team = Team::new(
-        2,
-        TeamConfig {
-            bandwidth_bps: 64_000.0,
-            max_message_bytes: 1500,
-            ..cfg()
-        },
-    );
+    let mut team = Team::new(2, wide_cfg());
     // Robot 0's landmark at column 9, row 0 (key 36), and robot 1's (key 12).
     let (moved, theirs) = (MapKey(36), MapKey(12));
     assert_eq!(fakes[0].own[36].tag_id, fakes[1].own[12].tag_id);
@@ -1158,14 +1158,7 @@ fn a_link_that_puts_landmarks_where_the_receiver_looked_and_saw_none_is_revoked(
         let (mut fakes, _) = world(5, 150, &[[-4.0, 0.0], [4.0, 0.0]], 9.0, &frames);
         fakes[0].looked = looked;
         let topo = topology(2, 40, &|_, _, _| Some(true));
-        let mut team = Team::new(
-            2,
-            TeamConfig {
-                bandwidth_bps: 64_000.0,
-                max_message_bytes: 1500,
-                ..cfg()
-            },
-        );
+        let mut team = Team::new(2, wide_cfg());
         for (k, slot) in topo.slots.iter().enumerate() {
             if k == 10 {
                 // A false link for robot 0: robot 1's map turned a quarter and moved 8 m, onto
@@ -1202,14 +1195,7 @@ fn a_link_that_puts_landmarks_where_the_receiver_looked_and_saw_none_is_revoked(
 fn a_landmark_with_no_information_is_never_matched() {
     let mut fakes = [strip_robot(0..11), strip_robot(6..14)];
     let topo = topology(2, 120, &|_, _, _| Some(true));
-    let mut team = Team::new(
-        2,
-        TeamConfig {
-            bandwidth_bps: 64_000.0,
-            max_message_bytes: 1500,
-            ..cfg()
-        },
-    );
+    let mut team = Team::new(2, wide_cfg());
     // Robot 1's column 18, row 0 (its own entries 0–31 are columns 6–13): id 100 + 4 · 18.
     let tag_id = 172;
     let lost = MapKey(1000);

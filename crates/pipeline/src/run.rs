@@ -155,7 +155,10 @@ fn run_checked(
                 d.name, r.solver.failures
             ));
         }
-        if r.solver.relocalisations > 0 || r.solver.sparsification_fallbacks > 0 {
+        if r.solver.relocalisations > 0
+            || r.solver.overruns > 0
+            || r.solver.sparsification_fallbacks > 0
+        {
             lines.push(format!(
                 "{}: ESEIF relocalised {}, over its active bound waiting for a consistent tag {}, sparsified as SEIF (none within twice the bound) {}",
                 d.name,
